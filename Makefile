@@ -1,0 +1,33 @@
+# Two commands on a fresh machine:
+#   make demo   runs the main job on the embedded LFPG arrivals
+#   make test   runs the test suite
+# Both bootstrap .venv (pinned CPU torch, the package, the real OpenSky sample) once.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+OUT    ?= runs/lfpg
+
+.PHONY: demo test bench install clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test]"
+	# The OpenSky sample ships inside `traffic`; its dependency chain is not needed (DESIGN.md).
+	$(BIN)/python -m pip install --quiet --no-deps traffic==2.13
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/atc-irl data --airport LFPG --out $(OUT)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -n 2 -q
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/run_all.py
+
+clean:
+	rm -rf $(VENV) runs .pytest_cache

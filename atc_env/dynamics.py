@@ -1,0 +1,148 @@
+"""The Dubins airplane (paper eq. 1) and the planner's lattice.
+
+State s = (x, y, z, phi): metres east, north, up (above the airport) and the bearing in radians
+counter-clockwise from east. Horizontal speed v is constant; the controls are the turn rate
+u_phi and the climb rate u_z, held for one primitive of dt seconds:
+
+    x' = v cos(phi),  y' = v sin(phi),  z' = u_z,  phi' = u_phi
+
+A primitive is propagated in closed form (a constant-turn arc), so states stay continuous and
+exact; the lattice cell only serves duplicate detection, as in Hybrid A*. Primitive `a` is
+`turn_index * len(climb_rates) + climb_index`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from atc_env.grid import Grid, wrap_angle
+
+
+@dataclass(frozen=True)
+class DubinsAirplane:
+    """Dubins airplane parameters; the defaults are the paper's."""
+
+    speed: float = 100.0  # m/s, horizontal
+    dt: float = 30.0  # s, duration of one motion primitive
+    turn_rates: tuple[float, ...] = (-0.025, -0.0025, 0.0, 0.0025, 0.025)  # rad/s
+    climb_rates: tuple[float, ...] = (-6.0, 0.0, 6.0)  # m/s
+    samples: int = 10  # points per primitive where costs are charged (300 m apart by default)
+
+    def __post_init__(self) -> None:
+        if self.speed <= 0 or self.dt <= 0 or self.samples < 1:
+            raise ValueError("speed, dt must be positive and samples >= 1")
+        if not self.turn_rates or not self.climb_rates:
+            raise ValueError("need at least one turn rate and one climb rate")
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.turn_rates) * len(self.climb_rates)
+
+    @property
+    def controls(self) -> np.ndarray:
+        """(n_actions, 2) array of (turn_rate, climb_rate) per primitive."""
+        turn, climb = np.meshgrid(self.turn_rates, self.climb_rates, indexing="ij")
+        return np.stack([turn.ravel(), climb.ravel()], axis=1)
+
+    @property
+    def max_turn_rate(self) -> float:
+        return float(np.max(np.abs(self.turn_rates)))
+
+    @property
+    def max_climb_rate(self) -> float:
+        return float(np.max(np.abs(self.climb_rates)))
+
+    @property
+    def min_turn_radius(self) -> float:
+        """Turning radius at the largest turn rate, metres (the heuristic's Dubins car radius)."""
+        return self.speed / self.max_turn_rate
+
+    def action_index(self, turn_rate: float, climb_rate: float) -> int:
+        """Index of the primitive with these controls."""
+        matches = np.flatnonzero(
+            np.isclose(self.controls[:, 0], turn_rate) & np.isclose(self.controls[:, 1], climb_rate)
+        )
+        if matches.size == 0:
+            raise ValueError(f"no primitive with turn rate {turn_rate} and climb rate {climb_rate}")
+        return int(matches[0])
+
+    def primitive_lengths(self) -> np.ndarray:
+        """(n_actions,) exact 3-D path length of each primitive, metres."""
+        climb = self.controls[:, 1]
+        return np.hypot(self.speed * self.dt, climb * self.dt)
+
+    def propagate(self, states: np.ndarray, actions: np.ndarray | int, duration: float | np.ndarray | None = None) -> np.ndarray:
+        """Exact state after holding each primitive for `duration` (default dt).
+
+        states (N, 4) or (4,), actions (N,) or scalar, duration scalar or (N,) -> same shape as states.
+        """
+        s = np.asarray(states, dtype=np.float64)
+        single = s.ndim == 1
+        s = np.atleast_2d(s)
+        a = np.broadcast_to(np.asarray(actions, dtype=np.int64), (s.shape[0],))
+        if np.any((a < 0) | (a >= self.n_actions)):
+            raise ValueError(f"action outside 0..{self.n_actions - 1}")
+        t = self.dt if duration is None else duration
+        t = np.broadcast_to(np.asarray(t, dtype=np.float64), (s.shape[0],))
+        turn, climb = self.controls[a, 0], self.controls[a, 1]
+        out = arc_step(s, turn, climb, self.speed, t)
+        return out[0] if single else out
+
+    def sample(self, states: np.ndarray, actions: np.ndarray | int, n: int | None = None) -> np.ndarray:
+        """States at k * dt / n, k = 1..n, along each primitive.  (N, 4) -> (N, n, 4)"""
+        n = self.samples if n is None else n
+        s = np.atleast_2d(np.asarray(states, dtype=np.float64))
+        a = np.broadcast_to(np.asarray(actions, dtype=np.int64), (s.shape[0],))
+        times = self.dt * np.arange(1, n + 1) / n  # (n,)
+        rep_s = np.repeat(s, n, axis=0)
+        rep_a = np.repeat(a, n)
+        rep_t = np.tile(times, s.shape[0])
+        return self.propagate(rep_s, rep_a, rep_t).reshape(s.shape[0], n, 4)
+
+    def rollout(self, start: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """States visited by a primitive sequence, start included.  (4,), (K,) -> (K + 1, 4)"""
+        states = [np.asarray(start, dtype=np.float64)]
+        for a in np.asarray(actions, dtype=np.int64):
+            states.append(self.propagate(states[-1], a))
+        return np.stack(states)
+
+
+def arc_step(states: np.ndarray, turn_rate: np.ndarray, climb_rate: np.ndarray, speed: float, t: np.ndarray) -> np.ndarray:
+    """Closed-form constant-turn motion.  (N, 4), (N,), (N,), scalar, (N,) -> (N, 4)
+
+    Chord form: the displacement is v t sinc(w t / 2) along the mean bearing phi + w t / 2,
+    which is exact for every w, including w = 0, without a division by w.
+    """
+    half = 0.5 * turn_rate * t
+    chord = speed * t * np.sinc(half / np.pi)  # np.sinc(x) = sin(pi x) / (pi x)
+    mean_phi = states[:, 3] + half
+    out = np.empty_like(states)
+    out[:, 0] = states[:, 0] + chord * np.cos(mean_phi)
+    out[:, 1] = states[:, 1] + chord * np.sin(mean_phi)
+    out[:, 2] = states[:, 2] + climb_rate * t
+    out[:, 3] = wrap_angle(states[:, 3] + turn_rate * t)
+    return out
+
+
+@dataclass(frozen=True)
+class Lattice(Grid):
+    """The planner's lattice: resolution (paper) and the airspace bounds it searches in.
+
+    `bounds` are (min, max) of x, y, z in metres; the default box holds the 60 NM crop
+    around an airport with margin, and heights from below the runway to 15 km.
+    """
+
+    resolution: tuple[float, float, float, float] = (125.0, 125.0, 50.0, 0.05)
+    bounds: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] = field(
+        default=((-150_000.0, 150_000.0), (-150_000.0, 150_000.0), (-500.0, 15_000.0))
+    )
+
+    def contains(self, states: np.ndarray) -> np.ndarray:
+        """Whether positions lie inside the bounds (NaN is outside).  (..., >=3) -> (...) bool"""
+        s = np.asarray(states, dtype=np.float64)
+        inside = np.ones(s.shape[:-1], dtype=bool)
+        for axis, (lo, hi) in enumerate(self.bounds):
+            inside &= (s[..., axis] >= lo) & (s[..., axis] <= hi)
+        return inside

@@ -1,0 +1,197 @@
+"""Regular 4-D grids over (x, y, z, phi), packed integer cell keys, and an exact hash index.
+
+Two grids share this code: the planner's lattice (125 m, 125 m, 50 m, 0.05 rad), used for
+duplicate detection, and the coarser routing-cost grid (250 m, 250 m, 125 m, 0.125 rad) that
+holds the learned weights. A cell is `floor(s / rho)` per axis (paper eq. 5), after wrapping
+the bearing to [-pi, pi).
+
+A cell packs into one int64 key, 16 bits per axis with an offset of 2**15, so any cell within
++-32,767 cells of the origin is exact (about +-4,000 km at 125 m). `KeyIndex` maps keys to
+dense rows with open addressing; it never shares a row between two cells (hashing cells into
+buckets did, see DESIGN.md). Its arrays are plain numpy so numba loops read them directly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+TWO_PI = 2.0 * np.pi
+KEY_OFFSET = 1 << 15
+EMPTY_KEY = np.int64(np.iinfo(np.int64).min)  # unreachable: would need x = 0 with y, z, phi = -32768
+
+
+def wrap_angle(phi: np.ndarray | float) -> np.ndarray | float:
+    """Wrap radians to [-pi, pi)."""
+    return (np.asarray(phi) + np.pi) % TWO_PI - np.pi
+
+
+@numba.njit(cache=True, inline="always")
+def pack_cell(ix: int, iy: int, iz: int, iphi: int) -> np.int64:
+    """Pack four signed cell indices into one int64 key."""
+    return (
+        (np.int64(ix + KEY_OFFSET) << 48)
+        | (np.int64(iy + KEY_OFFSET) << 32)
+        | (np.int64(iz + KEY_OFFSET) << 16)
+        | np.int64(iphi + KEY_OFFSET)
+    )
+
+
+@numba.njit(cache=True, inline="always")
+def hash_key(key: np.int64, mask: np.int64) -> np.int64:
+    """Mix a key (splitmix64 finaliser) and reduce it to a slot."""
+    h = np.uint64(key)
+    h ^= h >> np.uint64(30)
+    h *= np.uint64(0xBF58476D1CE4E5B9)
+    h ^= h >> np.uint64(27)
+    h *= np.uint64(0x94D049BB133111EB)
+    h ^= h >> np.uint64(31)
+    return np.int64(h & np.uint64(mask))
+
+
+@numba.njit(cache=True)
+def lookup_rows(table_keys: np.ndarray, table_rows: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """Rows of `keys` in an open-addressing table; -1 where a key is absent.  (N,) -> (N,)"""
+    mask = np.int64(table_keys.shape[0] - 1)
+    out = np.empty(keys.shape[0], dtype=np.int64)
+    for i in range(keys.shape[0]):
+        out[i] = lookup_row(table_keys, table_rows, keys[i], mask)
+    return out
+
+
+@numba.njit(cache=True, inline="always")
+def lookup_row(table_keys: np.ndarray, table_rows: np.ndarray, key: np.int64, mask: np.int64) -> np.int64:
+    """Row of one key, or -1. `mask` is capacity - 1 (capacity is a power of two)."""
+    slot = hash_key(key, mask)
+    while True:
+        k = table_keys[slot]
+        if k == key:
+            return table_rows[slot]
+        if k == EMPTY_KEY:
+            return np.int64(-1)
+        slot = (slot + 1) & mask
+
+
+@numba.njit(cache=True)
+def _insert(table_keys, table_rows, keys, next_row):
+    """Insert keys not yet present; return their rows and the new row count."""
+    mask = np.int64(table_keys.shape[0] - 1)
+    out = np.empty(keys.shape[0], dtype=np.int64)
+    for i in range(keys.shape[0]):
+        key = keys[i]
+        slot = hash_key(key, mask)
+        while True:
+            k = table_keys[slot]
+            if k == key:
+                out[i] = table_rows[slot]
+                break
+            if k == EMPTY_KEY:
+                table_keys[slot] = key
+                table_rows[slot] = next_row
+                out[i] = next_row
+                next_row += 1
+                break
+            slot = (slot + 1) & mask
+    return out, next_row
+
+
+class KeyIndex:
+    """Exact map from int64 cell keys to dense rows 0..n-1, in insertion order.
+
+    The table doubles when it is half full, so probes stay short.
+    """
+
+    def __init__(self, capacity: int = 1 << 12) -> None:
+        capacity = 1 << max(4, int(np.ceil(np.log2(max(capacity, 16)))))
+        self.table_keys = np.full(capacity, EMPTY_KEY, dtype=np.int64)
+        self.table_rows = np.full(capacity, -1, dtype=np.int64)
+        self.keys = np.empty(0, dtype=np.int64)  # (n,) key of each row
+        self._n = 0
+
+    def __len__(self) -> int:
+        return self._n
+
+    def _grow_to(self, needed: int) -> None:
+        capacity = self.table_keys.shape[0]
+        if needed * 2 <= capacity:
+            return
+        while needed * 2 > capacity:
+            capacity *= 2
+        old_keys = self.keys
+        self.table_keys = np.full(capacity, EMPTY_KEY, dtype=np.int64)
+        self.table_rows = np.full(capacity, -1, dtype=np.int64)
+        self._n = 0
+        _, self._n = _insert(self.table_keys, self.table_rows, old_keys, 0)
+
+    def add(self, keys: np.ndarray) -> np.ndarray:
+        """Rows of `keys`, inserting unseen ones (new rows follow the existing ones)."""
+        keys = np.ascontiguousarray(keys, dtype=np.int64).ravel()
+        self._grow_to(self._n + keys.shape[0])
+        rows, n_new = _insert(self.table_keys, self.table_rows, keys, self._n)
+        if n_new > self._n:
+            fresh = np.empty(n_new, dtype=np.int64)
+            fresh[: self._n] = self.keys[: self._n]
+            fresh[rows] = keys  # later duplicates write the same key again
+            self.keys = fresh
+            self._n = int(n_new)
+        return rows
+
+    def find(self, keys: np.ndarray) -> np.ndarray:
+        """Rows of `keys`; -1 for keys never added."""
+        keys = np.ascontiguousarray(keys, dtype=np.int64).ravel()
+        return lookup_rows(self.table_keys, self.table_rows, keys)
+
+    @classmethod
+    def from_keys(cls, keys: np.ndarray) -> "KeyIndex":
+        """An index whose row i is keys[i] (keys must be unique)."""
+        keys = np.ascontiguousarray(keys, dtype=np.int64).ravel()
+        index = cls(capacity=2 * max(len(keys), 8))
+        rows = index.add(keys)
+        if not np.array_equal(rows, np.arange(len(keys))):
+            raise ValueError("KeyIndex.from_keys needs unique keys")
+        return index
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A regular grid over (x, y, z, phi); `resolution` in metres, metres, metres, radians."""
+
+    resolution: tuple[float, float, float, float]
+
+    @property
+    def rho(self) -> np.ndarray:
+        return np.asarray(self.resolution, dtype=np.float64)
+
+    def cell(self, states: np.ndarray) -> np.ndarray:
+        """Integer cells of states.  (..., 4) float -> (..., 4) int64"""
+        s = np.asarray(states, dtype=np.float64).copy()
+        s[..., 3] = wrap_angle(s[..., 3])
+        return np.floor(s / self.rho).astype(np.int64)
+
+    def center(self, cells: np.ndarray) -> np.ndarray:
+        """The representative (centre) state of cells.  (..., 4) int -> (..., 4) float"""
+        s = (np.asarray(cells, dtype=np.float64) + 0.5) * self.rho
+        s[..., 3] = wrap_angle(s[..., 3])
+        return s
+
+    def key(self, states: np.ndarray) -> np.ndarray:
+        """Packed int64 keys of the cells of states.  (..., 4) -> (...)"""
+        return pack_cells(self.cell(states))
+
+
+def pack_cells(cells: np.ndarray) -> np.ndarray:
+    """Packed int64 keys of integer cells.  (..., 4) -> (...)"""
+    c = np.asarray(cells, dtype=np.int64)
+    if np.any(np.abs(c) >= KEY_OFFSET):
+        raise ValueError(f"cell index beyond +-{KEY_OFFSET - 1}: the grid cannot pack it")
+    c = c + KEY_OFFSET
+    return (c[..., 0] << 48) | (c[..., 1] << 32) | (c[..., 2] << 16) | c[..., 3]
+
+
+def unpack_keys(keys: np.ndarray) -> np.ndarray:
+    """Inverse of `pack_cells`.  (...) -> (..., 4)"""
+    k = np.asarray(keys, dtype=np.int64)
+    fields = [(k >> shift) & 0xFFFF for shift in (48, 32, 16, 0)]
+    return np.stack(fields, axis=-1) - KEY_OFFSET

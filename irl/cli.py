@@ -1,0 +1,112 @@
+"""`atc-irl`: the project's command line.
+
+Subcommands import their module only when run, so `atc-irl --help` stays fast and a
+subcommand's heavy imports (torch, numba) are paid only where needed.
+
+    atc-irl data      summary and PNG of the recorded arrivals at an airport
+    atc-irl plan      plan one recorded arrival, PNG of plan versus recording
+    atc-irl fly       fly a time window with planner agents in the env, animation + report
+    atc-irl train     MaxEnt IRL: learn the routing and separation costs
+    atc-irl evaluate  baseline versus learned cost on held-out flights, metrics.json + figures
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _add_data_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--airport", default="LFPG", help="ICAO code of the arrival airport (default LFPG)")
+    p.add_argument(
+        "--data",
+        type=Path,
+        default=None,
+        help="state-vector table (csv, csv.gz, parquet); default: the embedded OpenSky sample",
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="atc-irl",
+        description="Inverse optimal planning for air traffic control (Tolstaya et al., IROS 2019).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("data", help="summarise the recorded arrivals and plot them")
+    _add_data_args(p)
+    p.add_argument("--out", type=Path, default=Path("runs/data"), help="folder for the PNG")
+
+    p = sub.add_parser("plan", help="plan one recorded arrival and plot plan versus recording")
+    _add_data_args(p)
+    p.add_argument("--flight", type=int, default=0, help="index of the arrival (sorted by start time)")
+    p.add_argument("--model", type=Path, default=None, help="trained model folder (default: path length only)")
+    p.add_argument("--time-limit", type=float, default=5.0, help="planner budget, seconds")
+    p.add_argument("--out", type=Path, default=Path("runs/plan"), help="folder for the PNG")
+
+    p = sub.add_parser("fly", help="fly a window of arrivals with planner agents among replayed traffic")
+    _add_data_args(p)
+    p.add_argument("--model", type=Path, default=None, help="trained model folder (default: path length only)")
+    p.add_argument("--start", type=float, default=None, help="window start, UNIX seconds (default: first arrival)")
+    p.add_argument("--duration", type=float, default=3600.0, help="window length, seconds")
+    p.add_argument("--agents", type=int, default=4, help="how many arrivals planner agents fly")
+    p.add_argument("--time-limit", type=float, default=2.0, help="planner budget per plan, seconds")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=Path("runs/fly"), help="folder for the animation and report")
+
+    p = sub.add_parser("train", help="learn the routing and separation costs by MaxEnt IRL")
+    _add_data_args(p)
+    p.add_argument("--out", type=Path, required=True, help="folder for the cost, log and checkpoints")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--iterations", type=int, default=None, help="training epochs (default: the config's)")
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+
+    p = sub.add_parser("evaluate", help="baseline versus learned cost on the held-out flights")
+    p.add_argument("--model", type=Path, required=True, help="folder written by `atc-irl train`")
+    p.add_argument("--out", type=Path, required=True, help="folder for metrics.json and the figures")
+    p.add_argument("--time-limit", type=float, default=None, help="planner budget, seconds (default: training's)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "data":
+            from atc_env.report import data_report
+
+            data_report(airport=args.airport, path=args.data, out=args.out)
+        elif args.command == "plan":
+            from planners.report import plan_report
+
+            plan_report(
+                airport=args.airport, path=args.data, flight=args.flight, model=args.model,
+                time_limit=args.time_limit, out=args.out,
+            )
+        elif args.command == "fly":
+            from planners.fly import fly
+
+            fly(
+                airport=args.airport, path=args.data, model=args.model, start=args.start,
+                duration=args.duration, n_agents=args.agents, time_limit=args.time_limit,
+                seed=args.seed, out=args.out,
+            )
+        elif args.command == "train":
+            from irl.train import train_command
+
+            train_command(
+                airport=args.airport, path=args.data, out=args.out, seed=args.seed,
+                iterations=args.iterations, resume=args.resume,
+            )
+        elif args.command == "evaluate":
+            from irl.evaluate import evaluate_command
+
+            evaluate_command(model=args.model, out=args.out, time_limit=args.time_limit)
+    except (ValueError, FileNotFoundError, KeyError) as error:
+        print(f"atc-irl {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
