@@ -8,13 +8,21 @@ u_phi and the climb rate u_z, held for one primitive of dt seconds:
 
 A primitive is propagated in closed form (a constant-turn arc), so states stay continuous and
 exact; the lattice cell only serves duplicate detection, as in Hybrid A*. Primitive `a` is
-`turn_index * len(climb_rates) + climb_index`.
+`turn_index * len(climb_rates) + climb_index`. `arc_step_nb` is the same step as a scalar numba
+kernel for search loops.
+
+What the lattice would round (tests/test_dynamics.py): an end state lies up to half a cell
+(62.5 m, 62.5 m, 25 m, 0.025 rad) from its cell centre; the gentle turn is 0.075 rad = 1.5
+bearing cells and a climb 180 m = 3.6 altitude cells, so a pure lattice would fly 0.05 or
+0.10 rad and 150 or 200 m instead. The continuous states keep them exact.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from atc_env.grid import Grid, wrap_angle
@@ -31,10 +39,20 @@ class DubinsAirplane:
     samples: int = 10  # points per primitive where costs are charged (300 m apart by default)
 
     def __post_init__(self) -> None:
-        if self.speed <= 0 or self.dt <= 0 or self.samples < 1:
-            raise ValueError("speed, dt must be positive and samples >= 1")
+        # NaN compares False with everything, so test for the good case
+        if not (math.isfinite(self.speed) and self.speed > 0):
+            raise ValueError(f"speed must be positive and finite, got {self.speed}")
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"dt must be positive and finite, got {self.dt}")
+        if int(self.samples) != self.samples or self.samples < 1:
+            raise ValueError(f"samples must be an integer >= 1, got {self.samples}")
+        # lists would make the frozen dataclass unhashable; store tuples of floats
+        object.__setattr__(self, "turn_rates", tuple(float(w) for w in self.turn_rates))
+        object.__setattr__(self, "climb_rates", tuple(float(c) for c in self.climb_rates))
         if not self.turn_rates or not self.climb_rates:
             raise ValueError("need at least one turn rate and one climb rate")
+        if not all(math.isfinite(w) for w in self.turn_rates + self.climb_rates):
+            raise ValueError("turn and climb rates must be finite")
 
     @property
     def n_actions(self) -> int:
@@ -48,11 +66,11 @@ class DubinsAirplane:
 
     @property
     def max_turn_rate(self) -> float:
-        return float(np.max(np.abs(self.turn_rates)))
+        return max(abs(w) for w in self.turn_rates)
 
     @property
     def max_climb_rate(self) -> float:
-        return float(np.max(np.abs(self.climb_rates)))
+        return max(abs(c) for c in self.climb_rates)
 
     @property
     def min_turn_radius(self) -> float:
@@ -74,18 +92,33 @@ class DubinsAirplane:
         return np.hypot(self.speed * self.dt, climb * self.dt)
 
     def propagate(self, states: np.ndarray, actions: np.ndarray | int, duration: float | np.ndarray | None = None) -> np.ndarray:
-        """Exact state after holding each primitive for `duration` (default dt).
+        """Exact state after holding each primitive for `duration` seconds (default dt).
 
-        states (N, 4) or (4,), actions (N,) or scalar, duration scalar or (N,) -> same shape as states.
+        states (N, 4) or (4,), actions (N,) or scalar, duration scalar or (N,); the three
+        broadcast together -> (N, 4), or (4,) when all are single.
         """
         s = np.asarray(states, dtype=np.float64)
-        single = s.ndim == 1
-        s = np.atleast_2d(s)
-        a = np.broadcast_to(np.asarray(actions, dtype=np.int64), (s.shape[0],))
+        if s.shape[-1:] != (4,) or s.ndim > 2:
+            raise ValueError(f"states must be (4,) or (N, 4), got shape {s.shape}")
+        a_in = np.asarray(actions)
+        if not np.issubdtype(a_in.dtype, np.integer):
+            if not np.all(a_in == np.round(a_in)):
+                raise ValueError("actions must be integer primitive indices")
+        a = a_in.astype(np.int64)
         if np.any((a < 0) | (a >= self.n_actions)):
             raise ValueError(f"action outside 0..{self.n_actions - 1}")
-        t = self.dt if duration is None else duration
-        t = np.broadcast_to(np.asarray(t, dtype=np.float64), (s.shape[0],))
+        t = np.asarray(self.dt if duration is None else duration, dtype=np.float64)
+        single = s.ndim == 1 and a.ndim == 0 and t.ndim == 0
+        try:
+            n = np.broadcast_shapes(s.shape[:-1], a.shape, t.shape)
+        except ValueError:
+            raise ValueError(f"states {s.shape}, actions {a.shape} and durations {t.shape} do not broadcast") from None
+        n = (1,) if n == () else n
+        if len(n) != 1:
+            raise ValueError("actions and durations must be scalars or 1-D")
+        s = np.broadcast_to(s, n + (4,))
+        a = np.broadcast_to(a, n)
+        t = np.broadcast_to(t, n)
         turn, climb = self.controls[a, 0], self.controls[a, 1]
         out = arc_step(s, turn, climb, self.speed, t)
         return out[0] if single else out
@@ -107,6 +140,14 @@ class DubinsAirplane:
         for a in np.asarray(actions, dtype=np.int64):
             states.append(self.propagate(states[-1], a))
         return np.stack(states)
+
+    def rollout_samples(self, start: np.ndarray, actions: np.ndarray, n: int | None = None) -> np.ndarray:
+        """Dense states along a primitive sequence, start included.  (4,), (K,) -> (K n + 1, 4)"""
+        states = self.rollout(start, actions)
+        if len(states) == 1:
+            return states
+        dense = self.sample(states[:-1], np.asarray(actions, dtype=np.int64), n)  # (K, n, 4)
+        return np.concatenate([states[:1], dense.reshape(-1, 4)])
 
 
 def arc_step(states: np.ndarray, turn_rate: np.ndarray, climb_rate: np.ndarray, speed: float, t: np.ndarray) -> np.ndarray:
@@ -146,3 +187,20 @@ class Lattice(Grid):
         for axis, (lo, hi) in enumerate(self.bounds):
             inside &= (s[..., axis] >= lo) & (s[..., axis] <= hi)
         return inside
+
+
+@numba.njit(cache=True, inline="always")
+def arc_step_nb(
+    x: float, y: float, z: float, phi: float, turn_rate: float, climb_rate: float, speed: float, t: float
+) -> tuple[float, float, float, float]:
+    """Scalar `arc_step` for numba search loops; same chord form, same wrap to [-pi, pi)."""
+    half = 0.5 * turn_rate * t
+    if abs(half) > 1e-6:
+        chord = speed * t * math.sin(half) / half
+    else:
+        chord = speed * t * (1.0 - half * half / 6.0)  # sinc series: error ~half^4/120 < 1e-25
+    mean_phi = phi + half
+    new_phi = (phi + turn_rate * t + math.pi) % (2.0 * math.pi) - math.pi
+    if new_phi >= math.pi:  # the float modulo can round up to 2 pi
+        new_phi -= 2.0 * math.pi
+    return x + chord * math.cos(mean_phi), y + chord * math.sin(mean_phi), z + climb_rate * t, new_phi

@@ -25,7 +25,12 @@ EMPTY_KEY = np.int64(np.iinfo(np.int64).min)  # unreachable: would need x = 0 wi
 
 def wrap_angle(phi: np.ndarray | float) -> np.ndarray | float:
     """Wrap radians to [-pi, pi)."""
-    return (np.asarray(phi) + np.pi) % TWO_PI - np.pi
+    p = np.asarray(phi, dtype=np.float64)
+    w = (p + np.pi) % TWO_PI - np.pi
+    # for phi a hair below -pi the float modulo rounds up to 2 pi and w would be +pi
+    w = np.where(w >= np.pi, w - TWO_PI, w)
+    # angles already in range stay bit-exact (the round trip through +-pi would perturb them)
+    return np.where((p >= -np.pi) & (p < np.pi), p, w)
 
 
 @numba.njit(cache=True, inline="always")
@@ -128,6 +133,8 @@ class KeyIndex:
     def add(self, keys: np.ndarray) -> np.ndarray:
         """Rows of `keys`, inserting unseen ones (new rows follow the existing ones)."""
         keys = np.ascontiguousarray(keys, dtype=np.int64).ravel()
+        if np.any(keys == EMPTY_KEY):
+            raise ValueError("KeyIndex cannot store EMPTY_KEY: it marks empty slots")
         self._grow_to(self._n + keys.shape[0])
         rows, n_new = _insert(self.table_keys, self.table_rows, keys, self._n)
         if n_new > self._n:

@@ -69,6 +69,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _load_cost(model: Path | None):
+    """The trained cost of a model folder, or None for path length only.
+
+    Loaded here, at the top of the dependency chain, so that `planners` never imports `irl`.
+    """
+    if model is None:
+        return None
+    from irl import load_cost
+
+    return load_cost(model)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -80,14 +92,14 @@ def main(argv: list[str] | None = None) -> int:
             from planners.report import plan_report
 
             plan_report(
-                airport=args.airport, path=args.data, flight=args.flight, model=args.model,
-                time_limit=args.time_limit, out=args.out,
+                airport=args.airport, path=args.data, flight=args.flight,
+                cost=_load_cost(args.model), time_limit=args.time_limit, out=args.out,
             )
         elif args.command == "fly":
             from planners.fly import fly
 
             fly(
-                airport=args.airport, path=args.data, model=args.model, start=args.start,
+                airport=args.airport, path=args.data, cost=_load_cost(args.model), start=args.start,
                 duration=args.duration, n_agents=args.agents, time_limit=args.time_limit,
                 seed=args.seed, out=args.out,
             )

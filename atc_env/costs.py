@@ -1,0 +1,275 @@
+"""The cost of a state, J = J_a + J_o (paper eq. 7-9), as plain arrays and numba kernels.
+
+The planner charges each motion primitive its path length times (1 + J), sampled along the
+primitive; the environment's reward and drawing read the same values. Three pieces:
+
+- `RoutingGrid` (J_a): one weight per cell of a sparse 4-D grid (250 m, 250 m, 125 m, 0.125 rad
+  by default), looked up through the exact `KeyIndex` table arrays; the value of a cell is
+  max(w, 0) and every cell without a row weighs `default` (100, the paper's initial value).
+- `SeparationCylinders` (J_o): the paper's cylinder around every other aircraft at the same
+  time, u * max(v_z - |dz|, 0) / unit_z * max(v_xy - d_xy, 0) / unit_xy, distances counted in
+  lattice cells as the paper's thresholds are (60 cells each at the initial 7.5 km / 3 km).
+  Other aircraft move on a clock; their positions are interpolated linearly in time, and an
+  aircraft contributes nothing where either bracketing sample is NaN or outside the clock.
+- `Cost(routing=None, separation=None)`: the composition; `Cost()` is path length only.
+
+`Cost.arrays()` flattens a cost into the tuple of arrays that `cost_rate_nb(x, y, z, phi, t,
+*arrays)` takes, so a numba search loop evaluates J per sample point without Python objects.
+No torch here: `irl` produces these types from its parameters through a frozen snapshot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from atc_env.grid import EMPTY_KEY, Grid, KeyIndex, lookup_row, lookup_rows, pack_cell
+
+ROUTING_RESOLUTION = (250.0, 250.0, 125.0, 0.125)  # m, m, m, rad (paper)
+
+
+@dataclass(frozen=True)
+class RoutingGrid:
+    """J_a: sparse grid weights. Build it with `RoutingGrid.from_weights`.
+
+    `weights` may be a zero-copy float64 view of a learner's parameter; values are read at
+    call time, so in-place updates show up in the next lookup.
+    """
+
+    table_keys: np.ndarray  # (C,) int64, KeyIndex open-addressing slots (EMPTY_KEY if free)
+    table_rows: np.ndarray  # (C,) int64, row of the key in each slot
+    weights: np.ndarray  # (R,) float64, one weight per row (values below 0 read as 0)
+    grid: Grid = field(default_factory=lambda: Grid(ROUTING_RESOLUTION))
+    default: float = 100.0  # weight of every cell without a row
+
+    def __post_init__(self) -> None:
+        keys = np.asarray(self.table_keys)
+        rows = np.asarray(self.table_rows)
+        if keys.ndim != 1 or keys.shape != rows.shape or keys.shape[0] & (keys.shape[0] - 1):
+            raise ValueError("table_keys and table_rows must be equal 1-D arrays of power-of-two length")
+        if keys.dtype != np.int64 or rows.dtype != np.int64:
+            raise ValueError("table_keys and table_rows must be int64 (KeyIndex tables)")
+        w = np.asarray(self.weights)
+        if w.ndim != 1 or w.dtype != np.float64:
+            raise ValueError(f"weights must be a 1-D float64 array, got {w.dtype} {w.shape}")
+        if rows.size and rows.max() >= w.shape[0]:
+            raise ValueError(f"table refers to row {rows.max()} but there are {w.shape[0]} weights")
+        if not math.isfinite(self.default) or self.default < 0:
+            raise ValueError(f"default weight must be finite and >= 0, got {self.default}")
+
+    @classmethod
+    def from_weights(
+        cls, keys: np.ndarray, weights: np.ndarray, grid: Grid | None = None, default: float = 100.0
+    ) -> "RoutingGrid":
+        """A grid whose cell `keys[i]` (packed with `grid.key`) weighs `weights[i]`.  (R,), (R,)"""
+        keys = np.ascontiguousarray(keys, dtype=np.int64).ravel()
+        w = np.ascontiguousarray(weights, dtype=np.float64).ravel()
+        if keys.shape != w.shape:
+            raise ValueError(f"{keys.shape[0]} keys but {w.shape[0]} weights")
+        if not np.all(np.isfinite(w)):
+            raise ValueError("routing weights contain NaN or infinite values")
+        index = KeyIndex.from_keys(keys)
+        return cls(index.table_keys, index.table_rows, w, grid or Grid(ROUTING_RESOLUTION), float(default))
+
+    def rows(self, states: np.ndarray) -> np.ndarray:
+        """Row of each state's cell, -1 where the cell has no weight.  (N, 4) -> (N,)"""
+        keys = self.grid.key(np.atleast_2d(states))
+        return lookup_rows(self.table_keys, self.table_rows, np.ascontiguousarray(keys))
+
+    def values(self, states: np.ndarray) -> np.ndarray:
+        """J_a of states.  (N, 4) -> (N,)"""
+        rows = self.rows(states)
+        out = np.full(rows.shape[0], self.default)
+        seen = rows >= 0
+        out[seen] = np.maximum(self.weights[rows[seen]], 0.0)
+        return out
+
+
+@dataclass(frozen=True)
+class SeparationCylinders:
+    """J_o against other aircraft whose positions are known on a clock."""
+
+    clock: np.ndarray  # (T,) UNIX s, strictly increasing
+    positions: np.ndarray  # (K, T, 3) m, x y z of each other aircraft; NaN where not airborne
+    v_xy: float = 7500.0  # m, horizontal radius of the cylinder
+    v_z: float = 3000.0  # m, half-height of the cylinder
+    u: float = 1.0  # scale (a hyper-parameter in the paper)
+    unit_xy: float = 125.0  # m per horizontal distance unit (the lattice cell)
+    unit_z: float = 50.0  # m per vertical distance unit (the lattice cell)
+
+    def __post_init__(self) -> None:
+        clock = np.asarray(self.clock)
+        pos = np.asarray(self.positions)
+        if clock.ndim != 1 or clock.dtype != np.float64 or clock.shape[0] < 1:
+            raise ValueError("clock must be a non-empty 1-D float64 array")
+        if np.any(np.diff(clock) <= 0) or not np.all(np.isfinite(clock)):
+            raise ValueError("clock must be finite and strictly increasing")
+        if pos.ndim != 3 or pos.shape[1:] != (clock.shape[0], 3) or pos.dtype != np.float64:
+            raise ValueError(f"positions must be float64 (K, {clock.shape[0]}, 3), got {pos.dtype} {pos.shape}")
+        for name in ("v_xy", "v_z", "u"):
+            if not math.isfinite(getattr(self, name)) or getattr(self, name) < 0:
+                raise ValueError(f"{name} must be finite and >= 0, got {getattr(self, name)}")
+        if not (self.unit_xy > 0 and self.unit_z > 0):
+            raise ValueError("unit_xy and unit_z must be positive")
+
+    def params(self) -> np.ndarray:
+        """(6,) [on, v_xy, v_z, u, unit_xy, unit_z] for `cost_rate_nb`."""
+        return np.array([1.0, self.v_xy, self.v_z, self.u, self.unit_xy, self.unit_z])
+
+    def values(self, states: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """J_o of states at times (UNIX s).  (N, >=3), (N,) -> (N,)"""
+        s = np.atleast_2d(np.asarray(states, dtype=np.float64))
+        t = np.broadcast_to(np.asarray(times, dtype=np.float64), (s.shape[0],))
+        return _separation_many(s, np.ascontiguousarray(t), self.params(), self.clock, self.positions)
+
+
+class CostArrays(NamedTuple):
+    """The flat arrays `cost_rate_nb` takes after (x, y, z, phi, t)."""
+
+    route_params: np.ndarray  # (6,) [on, rho_x, rho_y, rho_z, rho_phi, default]
+    table_keys: np.ndarray  # (C,) int64
+    table_rows: np.ndarray  # (C,) int64
+    weights: np.ndarray  # (R,) float64
+    sep_params: np.ndarray  # (6,) [on, v_xy, v_z, u, unit_xy, unit_z]
+    clock: np.ndarray  # (T,) float64
+    positions: np.ndarray  # (K, T, 3) float64
+
+
+@dataclass(frozen=True)
+class Cost:
+    """J = J_a + J_o; either part may be None. `Cost()` charges path length only."""
+
+    routing: RoutingGrid | None = None
+    separation: SeparationCylinders | None = None
+
+    @property
+    def time_dependent(self) -> bool:
+        return self.separation is not None
+
+    def rate(self, states: np.ndarray, times: np.ndarray | None = None) -> np.ndarray:
+        """J at states (and times, UNIX s, needed with a separation cost).  (N, 4), (N,) -> (N,)"""
+        s = np.atleast_2d(np.asarray(states, dtype=np.float64))
+        out = np.zeros(s.shape[0])
+        if self.routing is not None:
+            out += self.routing.values(s)
+        if self.separation is not None:
+            if times is None:
+                raise ValueError("a separation cost depends on time: pass times")
+            out += self.separation.values(s, times)
+        return out
+
+    def path_cost(self, states: np.ndarray, times: np.ndarray | None = None) -> float:
+        """sum_i |p_{i+1} - p_i| (3-D) * (1 + J(s_{i+1}, t_{i+1})).  (M, 4), (M,) -> float"""
+        s = np.atleast_2d(np.asarray(states, dtype=np.float64))
+        if s.shape[0] < 2:
+            return 0.0
+        step = np.linalg.norm(np.diff(s[:, :3], axis=0), axis=1)
+        t_next = None if times is None else np.asarray(times, dtype=np.float64)[1:]
+        return float(np.sum(step * (1.0 + self.rate(s[1:], t_next))))
+
+    def arrays(self) -> CostArrays:
+        """Flatten into the arrays `cost_rate_nb` reads (absent parts are switched off)."""
+        r = self.routing
+        if r is None:
+            route = np.array([0.0, 1.0, 1.0, 1.0, 1.0, 0.0])
+            keys = np.full(16, EMPTY_KEY, dtype=np.int64)
+            rows = np.full(16, -1, dtype=np.int64)
+            weights = np.zeros(1)
+        else:
+            route = np.array([1.0, *r.grid.resolution, r.default])
+            keys, rows, weights = r.table_keys, r.table_rows, r.weights
+        sep = self.separation
+        if sep is None:
+            sep_params = np.zeros(6)
+            clock = np.zeros(1)
+            positions = np.zeros((0, 1, 3))
+        else:
+            sep_params, clock, positions = sep.params(), sep.clock, sep.positions
+        return CostArrays(route, keys, rows, weights, sep_params, clock, positions)
+
+
+@numba.njit(cache=True, inline="always")
+def routing_rate_nb(x, y, z, phi, route_params, table_keys, table_rows, weights) -> float:
+    """J_a at one state (the same cell rule as `Grid.cell`)."""
+    two_pi = 2.0 * math.pi
+    wrapped = (phi + math.pi) % two_pi - math.pi
+    key = pack_cell(
+        int(math.floor(x / route_params[1])),
+        int(math.floor(y / route_params[2])),
+        int(math.floor(z / route_params[3])),
+        int(math.floor(wrapped / route_params[4])),
+    )
+    row = lookup_row(table_keys, table_rows, key, np.int64(table_keys.shape[0] - 1))
+    if row < 0:
+        return route_params[5]
+    w = weights[row]
+    return w if w > 0.0 else 0.0
+
+
+@numba.njit(cache=True, inline="always")
+def separation_rate_nb(x, y, z, t, sep_params, clock, positions) -> float:
+    """J_o at one position and time: the paper's cylinder summed over the other aircraft."""
+    n_t = clock.shape[0]
+    if t < clock[0] or t > clock[n_t - 1]:
+        return 0.0
+    i = np.searchsorted(clock, t, side="right") - 1
+    if i >= n_t - 1:
+        i = n_t - 2
+    if i < 0:  # a one-sample clock: only its instant counts
+        i = 0
+        frac = 0.0
+        j = 0
+    else:
+        j = i + 1
+        frac = (t - clock[i]) / (clock[j] - clock[i])
+    v_xy, v_z, u, unit_xy, unit_z = sep_params[1], sep_params[2], sep_params[3], sep_params[4], sep_params[5]
+    total = 0.0
+    for k in range(positions.shape[0]):
+        ox = positions[k, i, 0] + frac * (positions[k, j, 0] - positions[k, i, 0])
+        oy = positions[k, i, 1] + frac * (positions[k, j, 1] - positions[k, i, 1])
+        oz = positions[k, i, 2] + frac * (positions[k, j, 2] - positions[k, i, 2])
+        if not (math.isfinite(ox) and math.isfinite(oy) and math.isfinite(oz)):
+            continue  # not airborne at one of the bracketing samples
+        gap_z = v_z - abs(z - oz)
+        if gap_z <= 0.0:
+            continue
+        gap_xy = v_xy - math.sqrt((x - ox) ** 2 + (y - oy) ** 2)
+        if gap_xy <= 0.0:
+            continue
+        total += u * (gap_z / unit_z) * (gap_xy / unit_xy)
+    return total
+
+
+@numba.njit(cache=True)
+def cost_rate_nb(x, y, z, phi, t, route_params, table_keys, table_rows, weights, sep_params, clock, positions) -> float:
+    """J = J_a + J_o at one state (x, y, z, phi) and time t, from `Cost.arrays()`."""
+    j = 0.0
+    if route_params[0] != 0.0:
+        j += routing_rate_nb(x, y, z, phi, route_params, table_keys, table_rows, weights)
+    if sep_params[0] != 0.0:
+        j += separation_rate_nb(x, y, z, t, sep_params, clock, positions)
+    return j
+
+
+@numba.njit(cache=True)
+def _separation_many(states, times, sep_params, clock, positions):
+    out = np.empty(states.shape[0])
+    for n in range(states.shape[0]):
+        out[n] = separation_rate_nb(states[n, 0], states[n, 1], states[n, 2], times[n], sep_params, clock, positions)
+    return out
+
+
+@numba.njit(cache=True)
+def cost_rates_nb(states, times, route_params, table_keys, table_rows, weights, sep_params, clock, positions):
+    """`cost_rate_nb` over many states.  (N, 4), (N,) -> (N,)"""
+    out = np.empty(states.shape[0])
+    for n in range(states.shape[0]):
+        out[n] = cost_rate_nb(
+            states[n, 0], states[n, 1], states[n, 2], states[n, 3], times[n],
+            route_params, table_keys, table_rows, weights, sep_params, clock, positions,
+        )
+    return out

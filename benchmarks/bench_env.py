@@ -1,0 +1,70 @@
+"""Arrivals env speed: agent-steps per second without rendering, and frames per second.
+
+Runs standalone: `python benchmarks/bench_env.py`. The baseline is the same episodes stepped
+through PettingZoo's AEC wrapper (`arrivals.env()`, one agent per call), in the same process.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from atc_env import arrivals
+
+WINDOW = dict(start="2021-10-07T12:00:00", duration=3600.0, agents=16, max_cycles=120)
+
+
+def parallel_rate(seconds: float = 3.0) -> float:
+    env = arrivals.parallel_env(**WINDOW)
+    rng = np.random.default_rng(0)
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        env.reset(seed=int(rng.integers(1 << 30)))
+        while env.agents:
+            actions = {a: int(rng.integers(15)) for a in env.agents}
+            env.step(actions)
+            steps += len(actions)
+    return steps / (time.perf_counter() - t0)
+
+
+def aec_rate(seconds: float = 3.0) -> float:
+    env = arrivals.env(**WINDOW)
+    rng = np.random.default_rng(0)
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        env.reset(seed=int(rng.integers(1 << 30)))
+        for agent in env.agent_iter():
+            done = env.terminations[agent] or env.truncations[agent]
+            env.step(None if done else int(rng.integers(15)))
+            steps += not done
+    return steps / (time.perf_counter() - t0)
+
+
+def frame_rate(size: int = 600, frames: int = 200) -> float:
+    env = arrivals.parallel_env(render_mode="rgb_array", render_size=size, **WINDOW)
+    env.reset(seed=0)
+    env.render()  # build the static layer once
+    t0 = time.perf_counter()
+    for _ in range(frames):
+        if not env.agents:
+            env.reset(seed=0)
+        env.step({a: 7 for a in env.agents})
+        env.render()
+    return frames / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    env = arrivals.parallel_env(**WINDOW)
+    env.reset(seed=0)
+    print(f"window: {len(env.possible_agents)} agents, {len(env.replay_names)} replayed, max_cycles {WINDOW['max_cycles']}")
+    par, aec = parallel_rate(), aec_rate()
+    print(f"parallel env : {par:10,.0f} agent-steps/s  (target >= 10,000)")
+    print(f"AEC wrapper  : {aec:10,.0f} agent-steps/s  (baseline)")
+    print(f"ratio        : {par / aec:10.1f}x")
+    fps = frame_rate()
+    print(f"render 600x600 rgb_array, step + frame: {fps:6.1f} frames/s  (target >= 25)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,146 @@
+"""Benchmark the ARA* planner: compiled speed against plain Python, and every LFPG arrival.
+
+    python benchmarks/bench_planner.py            # all parts (~10-20 min on 2 shared cores)
+    python benchmarks/bench_planner.py --part speed
+    python benchmarks/bench_planner.py --part arrivals --budgets 1 5 30
+
+Parts:
+- speed: one fixed problem (LFPG arrival 0, path length only, one weighted-A* pass at eps 2)
+  run by the compiled search and by tests/reference_search.python_astar (the same algorithm in
+  plain Python) for the same number of expansions, in this process; prints expansions/s of
+  both and the ratio, then the compiled search's steady rate over a long run.
+- arrivals: every embedded LFPG arrival planned from its first to its last recorded state.
+  The time-out fraction at a budget B is the fraction whose first solution took longer than
+  B; the first pass does not depend on the budget, so one run per arrival, stopped at its
+  first solution (or the largest budget), gives every budget's figure. Configurations: path
+  length only (eps 5), and a routing cost shaped like a learned one
+  (planners.report.corridor_cost: weights U(0, 1) in the 4-D cells the recorded arrivals
+  pass, 100 elsewhere; eps "auto") with the cost-aware heuristic on and off, and with the
+  path-length seed. Then a full anytime run at 5 s per arrival reports the final costs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from atc_env.datasets import load_arrivals  # noqa: E402
+from planners.arastar import plan  # noqa: E402
+from planners.report import corridor_cost  # noqa: E402
+
+
+def _reference():
+    spec = importlib.util.spec_from_file_location("reference_search", ROOT / "tests" / "reference_search.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def bench_speed(flights, n_python: int, n_long: int) -> None:
+    f = flights[0]
+    start, goal = f.states[0], f.states[-1]
+    plan(start, goal, time_limit=None, max_expansions=10)  # compile / load the cache
+    ref = _reference()
+
+    t = time.perf_counter()
+    c = time.process_time()
+    py_cost, py_exp = ref.python_astar(start, goal, 2.0, n_python)
+    py_wall, py_cpu = time.perf_counter() - t, time.process_time() - c
+
+    t = time.perf_counter()
+    c = time.process_time()
+    r = plan(start, goal, time_limit=None, max_expansions=py_exp, eps_initial=2.0, eps_final=2.0)
+    nb_wall, nb_cpu = time.perf_counter() - t, time.process_time() - c
+    print(f"fixed problem: LFPG arrival 0 ({f.callsign}), path length only, one pass at eps 2")
+    print(f"  plain Python : {py_exp:>9,} expansions in {py_wall:6.2f} s wall ({py_exp / py_wall:>10,.0f}/s, "
+          f"{py_exp / py_cpu:>10,.0f}/s CPU)  cost {py_cost:,.1f}")
+    print(f"  compiled     : {r.expansions:>9,} expansions in {nb_wall:6.2f} s wall ({r.expansions / nb_wall:>10,.0f}/s, "
+          f"{r.expansions / nb_cpu:>10,.0f}/s CPU)  cost {r.cost:,.1f}")
+    print(f"  ratio        : {(r.expansions / nb_wall) / (py_exp / py_wall):.1f}x wall, "
+          f"{(r.expansions / nb_cpu) / (py_exp / py_cpu):.1f}x CPU")
+    for eps in (2.0, 1.0):
+        t = time.perf_counter()
+        c = time.process_time()
+        r = plan(start, goal, time_limit=None, max_expansions=n_long, eps_initial=eps, eps_final=eps)
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
+        print(f"  long run eps {eps}: {r.expansions:,} expansions in {wall:.2f} s: {r.expansions / wall:,.0f}/s wall, "
+              f"{r.expansions / cpu:,.0f}/s CPU ({r.status})")
+
+
+def _first_solutions(flights, cost, budget, **options):
+    """Per arrival: seconds to the first solution (inf if none within budget), expansions, s."""
+    first, expansions, seconds = [], [], []
+    for f in flights:
+        r = plan(f.states[0], f.states[-1], cost, time_limit=budget, t0=f.t0, **options)
+        first.append(r.time_to_first if not r.timed_out else math.inf)
+        expansions.append(r.expansions)
+        seconds.append(r.seconds)
+    return np.array(first), np.array(expansions), np.array(seconds)
+
+
+def _report(name, first, expansions, seconds, budgets):
+    fractions = ", ".join(f"{np.mean(first > b):.1%} at {b:g} s" for b in budgets)
+    solved = first[np.isfinite(first)]
+    median = f"{np.median(solved):.3f} s" if solved.size else "n/a"
+    print(f"  {name}: time-outs {fractions}; median time to first solution {median}; "
+          f"{expansions.sum() / seconds.sum():,.0f} expansions/s")
+
+
+def bench_arrivals(flights, budgets, full_budget: float) -> None:
+    top = max(budgets)
+    print(f"{len(flights)} LFPG arrivals, first solutions (budgets {budgets} s)")
+    first = _first_solutions(flights, None, top, eps_initial=5.0, eps_final=5.0)
+    _report("path length only, eps 5", *first, budgets)
+    cost = corridor_cost(flights, seed=0)
+    for name, options in (
+        ("corridor cost, cost-aware heuristic ON ", dict(cost_aware_heuristic=True)),
+        ("corridor cost, cost-aware heuristic OFF", dict(cost_aware_heuristic=False)),
+        ("corridor cost, path-length seed        ", dict(seed_path_length=True)),
+    ):
+        eps0 = 1.5 * (1.0 + cost.routing.default)
+        res = _first_solutions(flights, cost, top, eps_initial=eps0, eps_final=eps0, **options)
+        _report(name, *res, budgets)
+
+    print(f"anytime runs at {full_budget:g} s per arrival (eps auto, path-length seed under the corridor cost)")
+    for name, c, options in (
+        ("path length only", None, dict()),
+        ("corridor cost   ", cost, dict(eps_initial="auto", seed_path_length=True)),
+    ):
+        rows = []
+        for f in flights:
+            r = plan(f.states[0], f.states[-1], c, time_limit=full_budget, t0=f.t0, **options)
+            recorded = (c.path_cost(f.states) if c is not None else np.sum(np.linalg.norm(np.diff(f.states[:, :3], axis=0), axis=1)))
+            rows.append((r.timed_out, r.cost / recorded, r.epsilon, r.expansions / r.seconds, len(r.passes)))
+        rows = np.array(rows, dtype=float)
+        ok = rows[:, 0] == 0
+        print(f"  {name}: time-outs {np.mean(~ok):.1%}; cost / recording median {np.median(rows[ok, 1]):.2f} "
+              f"(range {rows[ok, 1].min():.2f}-{rows[ok, 1].max():.2f}); proven eps median {np.median(rows[ok, 2]):.2f}; "
+              f"{np.median(rows[:, 3]):,.0f} expansions/s median; {np.median(rows[:, 4]):.0f} passes median")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--part", choices=("speed", "arrivals", "all"), default="all")
+    parser.add_argument("--budgets", type=float, nargs="+", default=[1.0, 5.0, 30.0])
+    parser.add_argument("--full-budget", type=float, default=5.0)
+    parser.add_argument("--python-expansions", type=int, default=20_000)
+    parser.add_argument("--long-expansions", type=int, default=1_000_000)
+    args = parser.parse_args()
+    flights = load_arrivals("LFPG")
+    if args.part in ("speed", "all"):
+        bench_speed(flights, args.python_expansions, args.long_expansions)
+    if args.part in ("arrivals", "all"):
+        bench_arrivals(flights, sorted(args.budgets), args.full_budget)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,28 @@
+"""Run every benchmark script in this folder, one process each, and print their figures.
+
+Each `bench_<topic>.py` measures its part against a baseline run in the same process and
+prints figures and ratios; this runner only collects them (`make bench`).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def main() -> int:
+    here = Path(__file__).resolve().parent
+    failures = 0
+    for script in sorted(here.glob("bench_*.py")):
+        print(f"\n=== {script.name}", flush=True)
+        start = time.perf_counter()
+        completed = subprocess.run([sys.executable, str(script)], cwd=here.parent)
+        print(f"--- {script.name}: exit {completed.returncode} in {time.perf_counter() - start:.1f} s", flush=True)
+        failures += completed.returncode != 0
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

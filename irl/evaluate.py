@@ -1,0 +1,240 @@
+"""`atc-irl evaluate`: the path-length-only planner versus the learned cost on held-out flights.
+
+Writes `metrics.json` ({"baseline", "learned", "learned_separation", "heldout", ...}), prints a
+table, and draws the figures in the spirit of the paper's: `path_difference.png` (Fig. 3 bars),
+`training_curves.png` (Fig. 4), `expert_vs_learner_3d.png` (Fig. 5) and `routing_cost_map.png`
+(the learned J_a seen from above).
+
+Every held-out flight counts: a time-out is a failure (see `irl.metrics.TIMEOUT_POLICY`).
+Separation is checked by planning the held-out flights in arrival order, each among the
+earlier ones as planned (J_a + J_o), and counting losses of 3 NM / 1,000 ft among the plans,
+next to the same count for J_a-only plans and for the recordings.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from atc_env.costs import Cost
+from atc_env.datasets import Flight, load_arrivals
+from irl.costs import load_cost, load_metadata, with_traffic
+from irl.features import expert_trajectory, features, learner_trajectory, obstacle_tracks, straight_line
+from irl.maxent import TrainConfig, _json_safe
+from irl.metrics import (
+    TIMEOUT_POLICY, FlightResult, average_min_path_difference, cost_margin, final_state_error, path_length_ratio,
+    separation_losses, summarize,
+)
+from irl.split import flight_id, flow_of, read_split
+from irl.train import CONFIG_FILE, CURVES_FILE
+from planners.arastar import PlanResult, plan
+
+
+def _evaluate_plan(flight: Flight, result: PlanResult, routing_cost: Cost, spacing: float) -> FlightResult:
+    if result.timed_out:
+        line = straight_line(flight.states[0], flight.states[-1], spacing)
+        diff = average_min_path_difference(line, flight.states, flight.t)
+        final, bearing, ratio, margin = np.nan, np.nan, np.nan, np.nan
+    else:
+        states, times = learner_trajectory(result)
+        diff = average_min_path_difference(states, flight.states, flight.t)
+        final, bearing = final_state_error(states[-1], flight.states[-1])
+        ratio = path_length_ratio(states, flight.states)
+        margin = cost_margin(routing_cost, features(states, times, spacing=spacing), features(*expert_trajectory(flight), spacing=spacing))
+    return FlightResult(
+        icao24=flight.icao24, callsign=flight.callsign, t0=float(flight.t0), flow=flow_of(flight),
+        timed_out=bool(result.timed_out), min_path_diff_m=float(diff), final_error_m=final,
+        final_bearing_error_rad=bearing, length_ratio=ratio, margin_m=margin, seconds=float(result.seconds),
+        expansions=int(result.expansions),
+    )
+
+
+def _plan(flight: Flight, cost: Cost, cfg: TrainConfig, time_limit: float) -> PlanResult:
+    return plan(
+        flight.states[0], flight.states[-1], cost, time_limit=time_limit, max_expansions=cfg.max_expansions,
+        t0=float(flight.t0), eps_initial=cfg.eps_initial,
+    )
+
+
+def plan_in_sequence(flights: list[Flight], cost: Cost, cfg: TrainConfig, time_limit: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Plan flights in arrival order, each among the earlier ones as planned (recorded if timed out).
+
+    `cost` carries the separation thresholds (`SeparationCylinders`, any traffic is replaced).
+    -> the flown trajectory of each flight [(states, times), ...].
+    """
+    flown: list[tuple[np.ndarray, np.ndarray]] = []
+    for k, flight in enumerate(flights):
+        others = [flown[j] for j in range(k) if flights[j].t1 > flight.t0][-cfg.max_obstacles:]
+        this_cost = Cost(routing=cost.routing)
+        if others and cost.separation is not None:
+            clock, positions = obstacle_tracks(others, dt=cfg.obstacle_dt)
+            this_cost = with_traffic(cost, clock, positions)
+        result = _plan(flight, this_cost, cfg, time_limit)
+        flown.append(expert_trajectory(flight) if result.timed_out else learner_trajectory(result))
+    return flown
+
+
+def evaluate_command(
+    model: Path, out: Path, time_limit: float | None = None, separation: bool = True,
+    max_flights: int | None = None, quiet: bool = False,
+) -> dict:
+    """Evaluate the model folder `model` on its held-out flights (the first `max_flights` by start
+    time if given: notebook, tests); write into `out`; return the metrics."""
+    model, out = Path(model), Path(out)
+    config_path = model / CONFIG_FILE
+    if not config_path.exists():
+        raise FileNotFoundError(f"{config_path} not found: is {model} a folder written by `atc-irl train`?")
+    settings = json.loads(config_path.read_text())
+    cfg = TrainConfig.from_json(settings["train"])
+    limit = cfg.time_limit if time_limit is None else float(time_limit)
+    if limit <= 0:
+        raise ValueError(f"time limit must be positive, got {limit}")
+    out.mkdir(parents=True, exist_ok=True)
+    flights = load_arrivals(settings["airport"], settings["data"])
+    split = read_split(model, flights)
+    heldout = [flights[i] for i in split.heldout][:max_flights]
+    learned = load_cost(model)
+    routing_only = Cost(routing=learned.routing)
+
+    results: dict[str, list[FlightResult]] = {"baseline": [], "learned": []}
+    plans: dict[str, list[PlanResult]] = {"baseline": [], "learned": []}
+    for flight in heldout:
+        for name, cost in (("baseline", Cost()), ("learned", routing_only)):
+            result = _plan(flight, cost, cfg, limit)
+            plans[name].append(result)
+            results[name].append(_evaluate_plan(flight, result, routing_only, cfg.spacing))
+
+    metrics = {
+        "airport": settings["airport"],
+        "model": str(model),
+        "time_limit_s": limit,
+        "max_expansions": cfg.max_expansions,
+        "timeout_policy": TIMEOUT_POLICY,
+        "baseline": summarize(results["baseline"]),
+        "learned": summarize(results["learned"]),
+        "heldout": [flight_id(f) for f in heldout],
+        "per_flight": {name: [r.as_dict() for r in rs] for name, rs in results.items()},
+    }
+    base, learn = metrics["baseline"]["mean_min_path_diff_m"], metrics["learned"]["mean_min_path_diff_m"]
+    metrics["ratio_learned_to_baseline"] = learn / base if base > 0 else None
+    meta = load_metadata(model)
+    metrics["separation_thresholds"] = {
+        "v_xy_m": meta["separation"]["v_xy_m"], "v_z_m": meta["separation"]["v_z_m"],
+        "initial_v_xy_m": cfg.v_xy_m, "initial_v_z_m": cfg.v_z_m,
+    }
+    if separation:
+        order = sorted(range(len(heldout)), key=lambda i: heldout[i].t0)
+        seq = [heldout[i] for i in order]
+        metrics["separation_losses"] = {
+            "recorded": separation_losses([expert_trajectory(f) for f in seq]),
+            "learned_routing_only": separation_losses(plan_in_sequence(seq, routing_only, cfg, limit)),
+            "learned_routing_and_separation": separation_losses(plan_in_sequence(seq, learned, cfg, limit)),
+            "rule": "3 NM horizontal and 1,000 ft vertical at the same time, 10 s ticks, among held-out flights",
+        }
+    (out / "metrics.json").write_text(json.dumps(_json_safe(metrics), indent=2))
+
+    _figures(model, out, heldout, plans, metrics, learned)
+    if not quiet:
+        print(format_table(metrics))
+    return metrics
+
+
+def format_table(metrics: dict) -> str:
+    rows = [("", "baseline (length only)", "learned J_a")]
+    b, l = metrics["baseline"], metrics["learned"]
+
+    def km(v):
+        return "-" if v is None else f"{v / 1e3:.2f} km"
+
+    rows.append(("mean min path difference", f"{km(b['mean_min_path_diff_m'])} +- {km(b['std_min_path_diff_m'])}",
+                 f"{km(l['mean_min_path_diff_m'])} +- {km(l['std_min_path_diff_m'])}"))
+    rows.append(("  solved only", km(b["solved_mean_min_path_diff_m"]), km(l["solved_mean_min_path_diff_m"])))
+    rows.append(("time-outs", f"{b['n_timeouts']}/{b['n_flights']}", f"{l['n_timeouts']}/{l['n_flights']}"))
+    rows.append(("final-state error", km(b["mean_final_error_m"]), km(l["mean_final_error_m"])))
+    rows.append(("path length / recorded", f"{b['mean_length_ratio'] or float('nan'):.2f}", f"{l['mean_length_ratio'] or float('nan'):.2f}"))
+    width = [max(len(r[i]) for r in rows) for i in range(3)]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, width)) for r in rows]
+    t = metrics["separation_thresholds"]
+    lines.append(f"learned separation thresholds: v_xy {t['v_xy_m'] / 1e3:.2f} km (from {t['initial_v_xy_m'] / 1e3:.1f}), "
+                 f"v_z {t['v_z_m'] / 1e3:.2f} km (from {t['initial_v_z_m'] / 1e3:.1f})")
+    if "separation_losses" in metrics:
+        s = metrics["separation_losses"]
+        lines.append("pairs losing 3 NM / 1000 ft: recorded {}, J_a only {}, J_a + J_o {}".format(
+            s["recorded"]["pairs_losing_separation"], s["learned_routing_only"]["pairs_losing_separation"],
+            s["learned_routing_and_separation"]["pairs_losing_separation"]))
+    return "\n".join(lines)
+
+
+def _figures(model: Path, out: Path, heldout: list[Flight], plans: dict, metrics: dict, learned: Cost) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    # Fig. 3: path difference bars
+    fig, ax = plt.subplots(figsize=(4.5, 4))
+    names = ["baseline", "learned"]
+    means = [metrics[n]["mean_min_path_diff_m"] / 1e3 for n in names]
+    stds = [metrics[n]["std_min_path_diff_m"] / 1e3 for n in names]
+    ax.bar(["path length only", "learned J_a"], means, yerr=stds, capsize=6, color=["0.6", "tab:green"])
+    ax.set_ylabel("average minimum path difference, km")
+    ax.set_title(f"{len(heldout)} held-out flights (time-outs counted)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / "path_difference.png", dpi=110)
+    plt.close(fig)
+
+    # Fig. 4: training curves, drawn by `train` from its log
+    src = model / CURVES_FILE
+    if src.exists():
+        shutil.copyfile(src, out / CURVES_FILE)
+
+    # Fig. 5: expert versus learner in 3-D, the two held-out flights where learning helps most
+    gain = [(metrics["per_flight"]["baseline"][i]["min_path_diff_m"] - metrics["per_flight"]["learned"][i]["min_path_diff_m"], i)
+            for i in range(len(heldout))]
+    picks = [i for _, i in sorted(gain, reverse=True)[:2]]
+    fig = plt.figure(figsize=(11, 5))
+    for n, i in enumerate(picks):
+        ax = fig.add_subplot(1, 2, n + 1, projection="3d")
+        f = heldout[i]
+        ax.plot(f.x / 1e3, f.y / 1e3, f.z / 1e3, "k-", lw=2, label="recorded (expert)")
+        for name, style in (("baseline", "tab:red"), ("learned", "tab:green")):
+            r = plans[name][i]
+            if not r.timed_out:
+                s, _ = learner_trajectory(r)
+                ax.plot(s[:, 0] / 1e3, s[:, 1] / 1e3, s[:, 2] / 1e3, color=style, label=f"{name} plan")
+            else:
+                ax.plot([], [], color=style, label=f"{name}: time-out")
+        ax.set_title(f"{f.callsign} ({f.runway})", fontsize=9)
+        ax.set_xlabel("x, km")
+        ax.set_ylabel("y, km")
+        ax.set_zlabel("z, km")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "expert_vs_learner_3d.png", dpi=110)
+    plt.close(fig)
+
+    # The learned J_a from above: the cheapest weight over heights and bearings per x-y cell
+    r = learned.routing
+    from atc_env.grid import unpack_keys
+
+    cells = unpack_keys(r.table_keys[r.table_rows >= 0])
+    weights = np.maximum(r.weights[r.table_rows[r.table_rows >= 0]], 0.0)
+    fig, ax = plt.subplots(figsize=(6.5, 6))
+    if cells.size:
+        order = np.argsort(-weights)  # draw the cheapest last, on top
+        res = r.grid.resolution
+        sc = ax.scatter((cells[order, 0] + 0.5) * res[0] / 1e3, (cells[order, 1] + 0.5) * res[1] / 1e3, c=weights[order],
+                        s=1.0, cmap="Greens_r", vmin=0, vmax=r.default, marker="s")
+        fig.colorbar(sc, ax=ax, label="J_a weight (unseen cells: %g)" % r.default)
+    for f in heldout:
+        ax.plot(f.x / 1e3, f.y / 1e3, "k-", lw=0.4, alpha=0.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x east, km")
+    ax.set_ylabel("y north, km")
+    ax.set_title("learned routing cost J_a (min over height and bearing); held-out flights in black", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "routing_cost_map.png", dpi=110)
+    plt.close(fig)

@@ -1,0 +1,352 @@
+"""MaxEnt inverse optimal planning: paper Algorithm 2, in two stages.
+
+For each recorded training flight: plan from its first to its last recorded state with the
+current cost; the learner's trajectory is the plan's dense samples (the states a planner agent
+flies); the loss is cost(expert) - cost(learner), so one SGD step moves the parameters by
+step * (learner - expert feature counts), the paper's gradient-ascent step on the likelihood.
+Gaussian state noise is added before the update; warm-up epochs and planner time-outs update
+on the expert alone (the paper's "learner cost of zero").
+
+Stage one learns J_a alone. Stage two freezes it and learns the separation thresholds: flights
+are planned in arrival order, each among the earlier training flights that overlap it in time
+(their planned trajectories this epoch, the recording where a plan timed out), and expert and
+learner separation features are both counted against those same aircraft.
+
+Runs are seeded: epoch e draws its flight order and noise from default_rng([seed, e]), and the
+planner's expansion budget (not its wall clock) is the binding limit, so a run resumed from a
+checkpoint ends where an uninterrupted one does.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from atc_env.costs import Cost
+from atc_env.datasets import Flight
+from irl.costs import LearnedCost, RoutingCost, SeparationCost, atomic_savez, atomic_write_text
+from irl.features import (
+    PAPER_NOISE_STD, TrajectoryFeatures, expert_trajectory, features, learner_trajectory, obstacle_tracks,
+    separation_distances, straight_line,
+)
+from irl.metrics import average_min_path_difference, cost_margin
+from planners.arastar import PlanResult, plan
+
+CHECKPOINT_ARRAYS = "checkpoint.npz"
+CHECKPOINT_META = "checkpoint.json"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training hyperparameters; paper values unless a comment says why not."""
+
+    epochs: int = 5  # stage-one epochs over the training flights, warm-up included
+    # Expert-only epochs (paper: first 1000 iterations). One: deeper expert-only corridors made
+    # every full-length plan time out here (6 epochs: 0 of 5 solved at 600k expansions).
+    warmup_epochs: int = 1
+    stage_two_epochs: int = 1  # separation epochs after stage one
+    # Paper: 10. With noise at the cell size most samples land in cells of their own, so at 10 one
+    # expert-only epoch left 1 of 14,080 touched cells below 50 (prototype); 30 opens corridors.
+    routing_step: float = 30.0
+    separation_step: float = 0.01  # paper
+    grad_clip: float = 100.0  # paper: gradients larger than 100 clipped (element-wise)
+    noise_std: tuple[float, float, float] | None = PAPER_NOISE_STD  # m, x y z (paper Sigma)
+    noise_draws: int = 1  # noisy copies per sample
+    spacing: float = 300.0  # m, arc length between charged samples (the planner's)
+    default_weight: float = 100.0  # J_a of unseen cells (paper)
+    v_xy_m: float = 7500.0  # initial horizontal threshold (paper: 60 cells)
+    v_z_m: float = 3000.0  # initial vertical threshold (paper: 60 cells)
+    u: float = 1.0  # J_o slope (paper)
+    time_limit: float = 20.0  # s, planner wall-clock safety net; the expansion budget binds
+    max_expansions: int | None = 50_000  # planner budget per plan: the binding, deterministic limit
+    eps_initial: float = 5.0  # ARA* initial inflation (SBPL's)
+    plan_during_warmup: bool = False  # planning an untrained cost only logs time-outs; it costs minutes
+    obstacle_dt: float = 10.0  # s, clock of other aircraft's positions in stage two
+    max_obstacles: int = 8  # other aircraft per stage-two plan (the nearest in start time)
+    heldout_fraction: float = 0.25
+    max_train_flights: int | None = None  # use only the first N training flights (tests, notebook)
+
+    def __post_init__(self) -> None:
+        if self.epochs < 0 or self.warmup_epochs < 0 or self.stage_two_epochs < 0:
+            raise ValueError("epoch counts must be >= 0")
+        if self.routing_step <= 0 or self.separation_step <= 0 or self.grad_clip <= 0:
+            raise ValueError("steps and grad_clip must be positive")
+        if self.max_expansions is not None and self.max_expansions < 1:
+            raise ValueError("max_expansions must be >= 1 or None")
+
+    @property
+    def total_epochs(self) -> int:
+        return self.epochs + self.stage_two_epochs
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict) -> "TrainConfig":
+        data = dict(data)
+        if data.get("noise_std") is not None:
+            data["noise_std"] = tuple(data["noise_std"])
+        return cls(**data)
+
+
+@dataclass
+class StepRecord:
+    """One training iteration (one flight), a row of the CSV log."""
+
+    epoch: int
+    stage: int
+    iteration: int
+    flight: int  # index in the flight list
+    icao24: str
+    timed_out: bool
+    expert_only: bool
+    margin_m: float  # learner minus expert cost under J_a (nan on time-out)
+    min_path_diff_m: float  # straight line for a time-out
+    expert_cost: float  # loss terms, sample units
+    learner_cost: float
+    v_xy_m: float
+    v_z_m: float
+    n_cells: int
+    expansions: int
+    plan_seconds: float
+
+
+class MaxEntTrainer:
+    """Holds the learned cost, the log and the loop; `run()` trains (resuming if asked)."""
+
+    def __init__(
+        self,
+        flights: list[Flight],
+        train_indices: list[int] | tuple[int, ...],
+        config: TrainConfig = TrainConfig(),
+        seed: int = 0,
+        checkpoint_dir: Path | None = None,
+        progress: Callable[[StepRecord], None] | None = None,
+    ) -> None:
+        if not train_indices:
+            raise ValueError("no training flights")
+        self.flights = flights
+        train = sorted(train_indices, key=lambda i: float(flights[i].t0))  # arrival order
+        if config.max_train_flights is not None:
+            train = train[: config.max_train_flights]
+        self.train = train
+        self.config = config
+        self.seed = int(seed)
+        self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
+        self.progress = progress
+        self.model = LearnedCost(
+            RoutingCost(default=config.default_weight),
+            SeparationCost(v_xy_m=config.v_xy_m, v_z_m=config.v_z_m, u=config.u),
+        )
+        self.records: list[StepRecord] = []
+        self.epochs_done = 0
+
+    # --- one plan --------------------------------------------------------------------------
+
+    def plan_flight(self, flight: Flight, cost: Cost) -> PlanResult:
+        c = self.config
+        return plan(
+            flight.states[0], flight.states[-1], cost, time_limit=c.time_limit,
+            max_expansions=c.max_expansions, t0=float(flight.t0), eps_initial=c.eps_initial,
+        )
+
+    def _features(self, states: np.ndarray, times: np.ndarray, rng: np.random.Generator | None) -> TrajectoryFeatures:
+        c = self.config
+        noise = c.noise_std if rng is not None else None
+        return features(states, times, spacing=c.spacing, noise_std=noise, rng=rng, draws=c.noise_draws)
+
+    # --- updates ---------------------------------------------------------------------------
+
+    def routing_update(self, expert: TrajectoryFeatures, learner: TrajectoryFeatures | None) -> tuple[float, float]:
+        """One projected SGD step on J_a with loss J_a(expert) - J_a(learner); returns both costs."""
+        routing = self.model.routing
+        routing.register(expert.keys)
+        if learner is not None:
+            routing.register(learner.keys)
+        expert_cost = routing(expert)
+        learner_cost = routing(learner) if learner is not None else torch.zeros((), dtype=torch.float64)
+        self._step([routing.weight], expert_cost - learner_cost, self.config.routing_step)
+        routing.project_()
+        return float(expert_cost.detach()), float(learner_cost.detach())
+
+    def separation_update(self, expert: tuple[np.ndarray, np.ndarray, np.ndarray], learner: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> tuple[float, float]:
+        """One projected SGD step on (v_xy, v_z) with loss J_o(expert) - J_o(learner).
+
+        Each argument is (weights (M,), d_xy (M, K), d_z (M, K)).
+        """
+        sep = self.model.separation
+        expert_cost = sep(*expert)
+        learner_cost = sep(*learner) if learner is not None else torch.zeros((), dtype=torch.float64)
+        self._step([sep.v_xy, sep.v_z], expert_cost - learner_cost, self.config.separation_step)
+        sep.project_()
+        return float(expert_cost.detach()), float(learner_cost.detach())
+
+    def _step(self, params: list[torch.nn.Parameter], loss: torch.Tensor, lr: float) -> None:
+        for p in params:
+            p.grad = None
+        if not loss.requires_grad:  # nothing in reach (no other aircraft near): no step
+            return
+        loss.backward()
+        torch.nn.utils.clip_grad_value_(params, self.config.grad_clip)
+        # Plain SGD keeps no state, so a fresh optimiser per step is the paper's update exactly
+        # and survives the routing parameter growing between steps.
+        torch.optim.SGD(params, lr=lr).step()
+
+    # --- epochs ----------------------------------------------------------------------------
+
+    def _epoch_rng(self, epoch: int) -> np.random.Generator:
+        return np.random.default_rng([self.seed, epoch])
+
+    def _record(self, **kw) -> StepRecord:
+        sep = self.model.separation
+        rec = StepRecord(
+            iteration=len(self.records), v_xy_m=sep.v_xy_m, v_z_m=sep.v_z_m, n_cells=len(self.model.routing), **kw
+        )
+        self.records.append(rec)
+        if self.progress is not None:
+            self.progress(rec)
+        return rec
+
+    def _path_diff(self, flight: Flight, result: PlanResult | None, learner_states: np.ndarray | None) -> float:
+        if result is None:
+            return float("nan")
+        if learner_states is None:
+            learner_states = straight_line(flight.states[0], flight.states[-1], self.config.spacing)
+        return average_min_path_difference(learner_states, flight.states, flight.t)
+
+    def stage_one_epoch(self, epoch: int) -> None:
+        c = self.config
+        rng = self._epoch_rng(epoch)
+        warmup = epoch < c.warmup_epochs
+        for i in rng.permutation(self.train):
+            flight = self.flights[int(i)]
+            result = learner = learner_states = None
+            cost = None
+            if not warmup or c.plan_during_warmup:
+                cost = self.model.snapshot()
+                result = self.plan_flight(flight, cost)
+            solved = result is not None and not result.timed_out
+            if solved:
+                learner_states, learner_times = learner_trajectory(result)
+                clean_learner = self._features(learner_states, learner_times, None)
+                clean_expert = self._features(*expert_trajectory(flight), None)
+                margin = cost_margin(cost, clean_learner, clean_expert)
+            else:
+                margin = float("nan")
+            path_diff = self._path_diff(flight, result, learner_states)
+            expert = self._features(*expert_trajectory(flight), rng)
+            expert_only = warmup or not solved
+            if not expert_only:
+                learner = self._features(learner_states, learner_times, rng)
+            e_cost, l_cost = self.routing_update(expert, learner)
+            self._record(
+                epoch=epoch, stage=1, flight=int(i), icao24=flight.icao24,
+                timed_out=bool(result is not None and result.timed_out), expert_only=expert_only,
+                margin_m=margin, min_path_diff_m=path_diff, expert_cost=e_cost, learner_cost=l_cost,
+                expansions=int(result.expansions) if result is not None else 0,
+                plan_seconds=float(result.seconds) if result is not None else 0.0,
+            )
+
+    def _others(self, position: int) -> list[int]:
+        """Earlier training flights (arrival order) airborne during flight `train[position]`."""
+        me = self.flights[self.train[position]]
+        earlier = [j for j in self.train[:position] if self.flights[j].t1 > me.t0]
+        earlier.sort(key=lambda j: -float(self.flights[j].t0))  # most recent first
+        return earlier[: self.config.max_obstacles]
+
+    def stage_two_epoch(self, epoch: int) -> None:
+        c = self.config
+        routing_only = self.model.snapshot()  # J_a is frozen in stage two
+        flown: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # flight -> trajectory others see
+        for position, i in enumerate(self.train):
+            flight = self.flights[i]
+            others = self._others(position)
+            clock, positions = obstacle_tracks([flown[j] for j in others], dt=c.obstacle_dt)
+            cost = self.model.snapshot(clock, positions) if others else routing_only
+            result = self.plan_flight(flight, cost)
+            expert = self._features(*expert_trajectory(flight), None)
+            e_terms = (expert.weights, *separation_distances(expert, clock, positions))
+            learner_states = None
+            l_terms = None
+            margin = float("nan")
+            if not result.timed_out:
+                learner_states, learner_times = learner_trajectory(result)
+                learner = self._features(learner_states, learner_times, None)
+                l_terms = (learner.weights, *separation_distances(learner, clock, positions))
+                margin = cost_margin(routing_only, learner, expert)
+                flown[i] = (learner_states, learner_times)
+            else:
+                flown[i] = expert_trajectory(flight)
+            e_cost, l_cost = self.separation_update(e_terms, l_terms)
+            self._record(
+                epoch=epoch, stage=2, flight=int(i), icao24=flight.icao24, timed_out=bool(result.timed_out),
+                expert_only=l_terms is None, margin_m=margin,
+                min_path_diff_m=self._path_diff(flight, result, learner_states),
+                expert_cost=e_cost, learner_cost=l_cost, expansions=int(result.expansions),
+                plan_seconds=float(result.seconds),
+            )
+
+    def run(self, resume: bool = False, until_epoch: int | None = None) -> LearnedCost:
+        """Train to the end (or to `until_epoch` epochs done), checkpointing after every epoch."""
+        if resume:
+            self.load_checkpoint()
+        end = self.config.total_epochs if until_epoch is None else min(until_epoch, self.config.total_epochs)
+        while self.epochs_done < end:
+            epoch = self.epochs_done
+            if epoch < self.config.epochs:
+                self.stage_one_epoch(epoch)
+            else:
+                self.stage_two_epoch(epoch)
+            self.epochs_done += 1
+            self.save_checkpoint()
+        return self.model
+
+    # --- checkpoints ----------------------------------------------------------------------------
+
+    def save_checkpoint(self) -> None:
+        if self.checkpoint_dir is None:
+            return
+        self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+        atomic_savez(self.checkpoint_dir / CHECKPOINT_ARRAYS, self.model.state_arrays())
+        meta = {
+            "epochs_done": self.epochs_done,
+            "seed": self.seed,
+            "config": self.config.to_json(),
+            "train": [int(i) for i in self.train],
+            "records": [asdict(r) for r in self.records],
+        }
+        atomic_write_text(self.checkpoint_dir / CHECKPOINT_META, json.dumps(_json_safe(meta)))
+
+    def load_checkpoint(self) -> bool:
+        """Restore parameters, log and progress; False (and a fresh start) if there is none."""
+        if self.checkpoint_dir is None:
+            raise ValueError("resume needs a checkpoint_dir")
+        meta_path = self.checkpoint_dir / CHECKPOINT_META
+        if not meta_path.exists():
+            return False
+        meta = json.loads(meta_path.read_text())
+        if meta["seed"] != self.seed or TrainConfig.from_json(meta["config"]) != self.config:
+            raise ValueError(f"{meta_path} was written with another seed or config: start a new --out folder")
+        if meta["train"] != [int(i) for i in self.train]:
+            raise ValueError(f"{meta_path} was written for other training flights")
+        with np.load(self.checkpoint_dir / CHECKPOINT_ARRAYS) as arrays:
+            self.model.load_arrays(dict(arrays))
+        self.records = [StepRecord(**{k: (float("nan") if v is None else v) for k, v in r.items()}) for r in meta["records"]]
+        self.epochs_done = int(meta["epochs_done"])
+        return True
+
+
+def _json_safe(value):
+    """NaN and inf become null (strict JSON)."""
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    return value

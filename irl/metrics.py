@@ -1,0 +1,162 @@
+"""How close a planned trajectory is to the recorded one, and how safe a set of plans is.
+
+Paper section Results: the cost margin, the fraction of time-outs and the average minimum path
+difference (for each planned state, the distance to the nearest recorded state, averaged). Also
+the final-state error, the path-length ratio to the recording and losses of separation (3 NM
+horizontally and 1,000 ft vertically at the same time).
+
+Time-outs are failures, never dropped: a timed-out flight's path is the straight line from start
+to goal (what the paper assumes a timed-out learner did), and summaries report the mean over all
+flights with that rule next to the solved-only mean and the time-out fraction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from atc_env.costs import Cost
+from irl.features import TrajectoryFeatures, resample_by_arc_length
+
+SEPARATION_XY_M = 3.0 * 1852.0  # 3 NM, m
+SEPARATION_Z_M = 1000.0 * 0.3048  # 1,000 ft, m
+TIMEOUT_POLICY = (
+    "a time-out counts as a failure: its path is the straight line from the recorded start to the "
+    "recorded goal (the paper's assumption for a timed-out learner), included in mean/std; "
+    "solved_* fields exclude time-outs"
+)
+
+
+def min_path_differences(planned_xyz: np.ndarray, recorded_xyz: np.ndarray) -> np.ndarray:
+    """For each planned position, the distance to the nearest recorded position.  (M, 3), (N, 3) -> (M,) m"""
+    p, r = np.asarray(planned_xyz, dtype=np.float64), np.asarray(recorded_xyz, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3 or r.ndim != 2 or r.shape[1] != 3 or len(r) == 0:
+        raise ValueError(f"need (M, 3) planned and non-empty (N, 3) recorded positions, got {p.shape}, {r.shape}")
+    distances, _ = cKDTree(r).query(p)
+    return distances
+
+
+def average_min_path_difference(planned_states: np.ndarray, recorded_states: np.ndarray, recorded_times: np.ndarray | None = None, spacing: float = 50.0) -> float:
+    """Paper Fig. 3: mean over planned states of the distance to the nearest recorded state (m).
+
+    The recording is densified to `spacing` metres of arc so its sampling does not bias the
+    nearest distance (a 1 s recording at 70-250 m/s would otherwise add up to ~100 m).
+    """
+    rec = np.asarray(recorded_states, dtype=np.float64)
+    if recorded_times is None:
+        recorded_times = np.arange(len(rec), dtype=np.float64)
+    dense, _, _ = resample_by_arc_length(rec, recorded_times, spacing)
+    dense = np.vstack([rec, dense])  # the recorded points themselves and the points between
+    return float(np.mean(min_path_differences(np.asarray(planned_states)[:, :3], dense[:, :3])))
+
+
+def final_state_error(planned_final: np.ndarray, goal: np.ndarray) -> tuple[float, float]:
+    """3-D distance (m) and absolute bearing difference (rad) between a plan's end and the goal."""
+    a, b = np.asarray(planned_final, dtype=np.float64), np.asarray(goal, dtype=np.float64)
+    dphi = (a[3] - b[3] + np.pi) % (2 * np.pi) - np.pi
+    return float(np.linalg.norm(a[:3] - b[:3])), float(abs(dphi))
+
+
+def path_length(states: np.ndarray) -> float:
+    """3-D polyline length, m.  (N, >=3) -> float"""
+    s = np.asarray(states, dtype=np.float64)
+    return float(np.sum(np.linalg.norm(np.diff(s[:, :3], axis=0), axis=1)))
+
+
+def path_length_ratio(planned_states: np.ndarray, recorded_states: np.ndarray) -> float:
+    """Planned path length over recorded path length (below 1: the plan cuts corners)."""
+    return path_length(planned_states) / path_length(recorded_states)
+
+
+def feature_cost(cost: Cost, feats: TrajectoryFeatures) -> float:
+    """Path cost in metres, charged as the planner does: sum of segment length * (1 + J(sample)).
+
+    Routing part only when `cost` has no separation (the paper's margin is under J_a).
+    """
+    rate = cost.rate(feats.states, feats.times if cost.time_dependent else None)
+    return float(np.sum(feats.weights * feats.spacing * (1.0 + rate)))
+
+
+def cost_margin(cost: Cost, learner: TrajectoryFeatures, expert: TrajectoryFeatures) -> float:
+    """Learner cost minus expert cost under `cost` (m); it falls as the planner learns to follow."""
+    return feature_cost(cost, learner) - feature_cost(cost, expert)
+
+
+def separation_losses(tracks: list[tuple[np.ndarray, np.ndarray]], dt: float = 10.0, xy_m: float = SEPARATION_XY_M, z_m: float = SEPARATION_Z_M) -> dict:
+    """Losses of separation among aircraft flying `tracks` [(states (N, >=3), times (N,)), ...].
+
+    Two aircraft lose separation at a clock tick (every `dt` s over their common span) when they
+    are closer than `xy_m` horizontally and `z_m` vertically at once. Returns the number of pairs
+    that ever do, the seconds of loss summed over pairs, and the smallest horizontal distance seen
+    while vertically closer than `z_m` (inf if never).
+    """
+    pairs, seconds, closest = 0, 0.0, np.inf
+    for i in range(len(tracks)):
+        for j in range(i + 1, len(tracks)):
+            (si, ti), (sj, tj) = tracks[i], tracks[j]
+            lo, hi = max(ti[0], tj[0]), min(ti[-1], tj[-1])
+            if hi < lo:
+                continue
+            clock = np.arange(lo, hi + 1e-9, dt)
+            a = np.stack([np.interp(clock, ti, np.asarray(si)[:, k]) for k in range(3)], axis=1)
+            b = np.stack([np.interp(clock, tj, np.asarray(sj)[:, k]) for k in range(3)], axis=1)
+            d_xy = np.hypot(a[:, 0] - b[:, 0], a[:, 1] - b[:, 1])
+            close_z = np.abs(a[:, 2] - b[:, 2]) < z_m
+            if np.any(close_z):
+                closest = min(closest, float(np.min(d_xy[close_z])))
+            lost = close_z & (d_xy < xy_m)
+            if np.any(lost):
+                pairs += 1
+                seconds += float(np.count_nonzero(lost) * dt)
+    return {"pairs_losing_separation": pairs, "loss_seconds": seconds, "closest_xy_m_within_1000ft": closest}
+
+
+@dataclass(frozen=True)
+class FlightResult:
+    """One planned flight against its recording."""
+
+    icao24: str
+    callsign: str
+    t0: float  # UNIX s
+    flow: str
+    timed_out: bool
+    min_path_diff_m: float  # with the straight line for a time-out
+    final_error_m: float  # nan for a time-out
+    final_bearing_error_rad: float
+    length_ratio: float  # nan for a time-out
+    margin_m: float  # under J_a; nan for a time-out
+    seconds: float  # planner wall time
+    expansions: int
+
+    def as_dict(self) -> dict:
+        return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in self.__dict__.items()}
+
+
+def summarize(results: list[FlightResult]) -> dict:
+    """Mean/std over flights, time-outs counted as failures, plus solved-only figures."""
+    if not results:
+        raise ValueError("no flight results to summarise")
+    diff = np.array([r.min_path_diff_m for r in results])
+    out = np.array([r.timed_out for r in results])
+    solved = diff[~out]
+
+    def stat(values: np.ndarray, f) -> float | None:
+        values = values[np.isfinite(values)]
+        return float(f(values)) if values.size else None
+
+    return {
+        "n_flights": len(results),
+        "mean_min_path_diff_m": float(np.mean(diff)),
+        "std_min_path_diff_m": float(np.std(diff)),
+        "timeout_fraction": float(np.mean(out)),
+        "n_timeouts": int(np.sum(out)),
+        "solved_mean_min_path_diff_m": stat(solved, np.mean),
+        "solved_std_min_path_diff_m": stat(solved, np.std),
+        "mean_final_error_m": stat(np.array([r.final_error_m for r in results]), np.mean),
+        "mean_length_ratio": stat(np.array([r.length_ratio for r in results]), np.mean),
+        "mean_margin_m": stat(np.array([r.margin_m for r in results]), np.mean),
+        "median_planner_seconds": float(np.median([r.seconds for r in results])),
+        "timeout_policy": TIMEOUT_POLICY,
+    }

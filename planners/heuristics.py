@@ -1,0 +1,287 @@
+"""Heuristics for the ARA* planner that stay lower bounds on the cost to a goal *region*.
+
+Two pieces, combined by the planner with the straight-line distance to the goal box by max:
+
+1. `region_target`: the Dubins airplane distance to the goal *state* is not a lower bound on
+   the distance to the goal *region* (an aircraft already 400 m abeam the goal, same heading,
+   is inside the region, yet needs a 25 km loop to reach the exact goal state). By the
+   triangle inequality of the true shortest-path length D, for any state g' in the region and
+   any target t, D(s, g') >= D(s, t) - D(g', t). Put t a distance L = 2 R ahead of the goal
+   along its heading: every g' reaches t on a gentle S-curve whose exact length (the climb of
+   at most the region's height fits) is sqrt(d_car^2 + dz^2). So
+   h(s) = LB(s, t) - C with C = max over the region of D(g', t), taken over a dense sample of
+   the region plus a margin for the spacing (Dubins length moves at most ~1 m per metre of
+   position and ~R m per radian of heading), and LB the admissible Dubins airplane bound.
+2. `cost_to_go`: the cost-aware bound (Hybrid A*'s "holonomic with obstacles" idea, in 3-D
+   with the climb limit): a backward Dijkstra from the goal over a coarse x-y-z grid. Any path
+   is cut into pieces of horizontal length a (the coarse cell side) minus one sample spacing;
+   a piece that starts in cell C stays inside C's neighbour block (+-1 cell in x and y, +-k in
+   z where k cells cover the climb over a), and the planner charges each of its samples at
+   least (1 + J) of the cheapest routing cell in that block over every bearing. So
+   h(C) = min over neighbour chains of sum (a - spacing) * min_block(1 + J_a), with
+   h = 0 on the goal cells dilated by one block, is a lower bound on the planner's charge.
+   The separation cost is >= 0 and is left out (still a bound).
+
+Both are computed once per (goal, cost) and cached.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from atc_env.costs import RoutingGrid
+from atc_env.dynamics import DubinsAirplane, Lattice
+from atc_env.grid import unpack_keys
+from planners.dubins import dubins_airplane_lower_bound_nb
+
+
+@dataclass(frozen=True)
+class CostToGoConfig:
+    """The coarse grid of the cost-aware heuristic."""
+
+    cell_xy: float = 2000.0  # m, horizontal cell side (rounded to a multiple of the routing cell)
+    cell_z: float = 250.0  # m, vertical cell side (rounded to a multiple of the routing cell)
+    margin_xy: float = 20_000.0  # m, around the start-goal box
+    margin_z: float = 1_500.0  # m, above and below the start and goal heights
+
+
+@dataclass(frozen=True)
+class CostToGo:
+    """Lower bounds of the cost to go on a coarse grid; cell (i, j, k) covers
+    [(i0 + i) a, (i0 + i + 1) a) x [...] x [(k0 + k) b, ...)."""
+
+    values: np.ndarray  # (nx, ny, nz) float64, cost units (metres x (1 + J))
+    origin: np.ndarray  # (3,) int64, global index of cell (0, 0, 0)
+    cell: np.ndarray  # (3,) float64, m (a, a, b)
+
+    def lookup(self, states: np.ndarray) -> np.ndarray:
+        """h at states (0 outside the grid).  (N, >=3) -> (N,)"""
+        s = np.atleast_2d(states)
+        idx = np.floor(s[:, :3] / self.cell).astype(np.int64) - self.origin
+        inside = np.all((idx >= 0) & (idx < np.array(self.values.shape)), axis=1)
+        out = np.zeros(s.shape[0])
+        i = idx[inside]
+        out[inside] = self.values[i[:, 0], i[:, 1], i[:, 2]]
+        return out
+
+
+def region_target(goal: np.ndarray, tolerance: np.ndarray, model: DubinsAirplane) -> tuple[np.ndarray, float]:
+    """The virtual target t ahead of the goal and C = max_region D(g', t) (m).  (4,), (4,)"""
+    goal = np.asarray(goal, dtype=np.float64)
+    tol = np.asarray(tolerance, dtype=np.float64)
+    radius = model.min_turn_radius
+    lead = 2.0 * radius
+    target = goal.copy()
+    target[0] += lead * math.cos(goal[3])
+    target[1] += lead * math.sin(goal[3])
+    n_xy, n_z, n_phi = 21, 3, 17
+    worst = _region_max(goal, tol, target, n_xy, n_z, n_phi, model.speed, model.max_turn_rate, model.max_climb_rate)
+    # Between samples the length can exceed the sampled maximum by the spacing times its slope.
+    spacing_xy = 2.0 * max(tol[0], tol[1]) / (n_xy - 1)
+    spacing_phi = 2.0 * tol[3] / (n_phi - 1)
+    margin = math.sqrt(2.0) * spacing_xy / 2.0 + radius * spacing_phi / 2.0 + tol[2] / (n_z - 1)
+    return target, worst + margin
+
+
+@numba.njit(cache=True)
+def _region_max(goal, tol, target, n_xy, n_z, n_phi, speed, turn, climb):
+    worst = 0.0
+    for i in range(n_xy):
+        x = goal[0] - tol[0] + 2.0 * tol[0] * i / (n_xy - 1)
+        for j in range(n_xy):
+            y = goal[1] - tol[1] + 2.0 * tol[1] * j / (n_xy - 1)
+            for k in range(n_z):
+                z = goal[2] - tol[2] + 2.0 * tol[2] * k / (n_z - 1)
+                for m in range(n_phi):
+                    phi = goal[3] - tol[3] + 2.0 * tol[3] * m / (n_phi - 1)
+                    d = dubins_airplane_lower_bound_nb(
+                        x, y, z, phi, target[0], target[1], target[2], target[3], speed, turn, climb
+                    )
+                    worst = max(worst, d)
+    return worst
+
+
+def _multiple(value: float, unit: float) -> float:
+    return max(1, round(value / unit)) * unit
+
+
+def cost_to_go(
+    routing: RoutingGrid,
+    goal: np.ndarray,
+    tolerance: np.ndarray,
+    start: np.ndarray,
+    model: DubinsAirplane = DubinsAirplane(),
+    lattice: Lattice = Lattice(),
+    config: CostToGoConfig = CostToGoConfig(),
+) -> CostToGo:
+    """The cost-aware lower bound for one goal region and routing cost (cached)."""
+    goal = np.asarray(goal, dtype=np.float64)
+    start = np.asarray(start, dtype=np.float64)
+    tol = np.asarray(tolerance, dtype=np.float64)
+    rho = routing.grid.rho
+    a = _multiple(config.cell_xy, max(rho[0], rho[1])) if rho[0] == rho[1] else None
+    if a is None:
+        raise ValueError("the cost-to-go grid needs a routing grid with square x-y cells")
+    b = _multiple(config.cell_z, rho[2])
+    key = _cache_key(routing, goal, tol, start, model, lattice, config)
+    hit = _CACHE.get(key)
+    if hit is not None:
+        _CACHE.move_to_end(key)
+        return hit
+
+    cell = np.array([a, a, b])
+    (xlo, xhi), (ylo, yhi), (zlo, zhi) = lattice.bounds
+    lo = np.minimum(start[:3], goal[:3]) - np.array([config.margin_xy, config.margin_xy, config.margin_z])
+    hi = np.maximum(start[:3], goal[:3]) + np.array([config.margin_xy, config.margin_xy, config.margin_z])
+    lo = np.maximum(lo, [xlo, ylo, zlo])
+    hi = np.minimum(hi, [xhi, yhi, zhi])
+    origin = np.floor(lo / cell).astype(np.int64)
+    shape = np.floor(hi / cell).astype(np.int64) - origin + 1
+
+    # Cheapest routing weight per coarse cell, over every bearing; unseen cells weigh `default`.
+    ratio = np.array([a / rho[0], a / rho[1], b / rho[2]]).round().astype(np.int64)
+    n_phi = int(math.floor(math.nextafter(math.pi, 0.0) / rho[3]) - math.floor(-math.pi / rho[3]) + 1)
+    per_cell = int(np.prod(ratio)) * n_phi
+    cheapest = np.full(tuple(shape), np.inf)
+    count = np.zeros(tuple(shape), dtype=np.int64)
+    keys = routing.table_keys[routing.table_keys != np.iinfo(np.int64).min]
+    if keys.size:
+        rows = routing.table_rows[routing.table_keys != np.iinfo(np.int64).min]
+        cells = unpack_keys(keys)
+        idx = np.floor_divide(cells[:, :3], ratio) - origin
+        inside = np.all((idx >= 0) & (idx < shape), axis=1)
+        idx, w = idx[inside], np.maximum(routing.weights[rows[inside]], 0.0)
+        flat = np.ravel_multi_index(idx.T, tuple(shape))
+        np.minimum.at(cheapest.reshape(-1), flat, w)
+        np.add.at(count.reshape(-1), flat, 1)
+    cheapest = np.where(count < per_cell, np.minimum(cheapest, routing.default), cheapest)
+    unit = 1.0 + cheapest  # (nx, ny, nz) cheapest (1 + J_a) inside each cell
+
+    # 1.001: the charged polyline of chords climbs a hair faster per horizontal metre than the arc
+    climb_per_piece = 1.001 * a * model.max_climb_rate / model.speed
+    kz = int(math.ceil(climb_per_piece / b - 1e-12))
+    spacing = model.speed * model.dt / model.samples  # horizontal metres between charged samples
+    piece = max(a - spacing, 0.0)
+    goal_lo = np.floor((goal[:3] - tol[:3]) / cell).astype(np.int64) - origin
+    goal_hi = np.floor((goal[:3] + tol[:3]) / cell).astype(np.int64) - origin
+    values = _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece)
+    result = CostToGo(values, origin, cell)
+    _CACHE[key] = result
+    while len(_CACHE) > _CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return result
+
+
+_CACHE: OrderedDict = OrderedDict()
+_CACHE_SIZE = 32
+
+
+def _cache_key(routing, goal, tol, start, model, lattice, config) -> tuple:
+    # Hash the arrays' contents: a learner updates its weights in place between plans.
+    digest = hashlib.blake2b(digest_size=16)
+    for arr in (routing.table_keys, routing.table_rows, routing.weights):
+        digest.update(np.ascontiguousarray(arr).view(np.uint8))
+    return (
+        digest.hexdigest(), routing.default, routing.grid.resolution, tuple(goal), tuple(tol),
+        tuple(np.round(start[:3], -3)), model, lattice, config,
+    )
+
+
+@numba.njit(cache=True)
+def _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece):
+    """(nx, ny, nz) cell costs -> (nx, ny, nz) lower bounds of the cost to the goal."""
+    nx, ny, nz = unit.shape
+    # Dilated cheapest cost: a piece starting in a cell only reaches its neighbour block.
+    block = np.empty_like(unit)
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                best = np.inf
+                for di in range(max(i - 1, 0), min(i + 2, nx)):
+                    for dj in range(max(j - 1, 0), min(j + 2, ny)):
+                        for dk in range(max(k - kz, 0), min(k + kz + 1, nz)):
+                            best = min(best, unit[di, dj, dk])
+                block[i, j, k] = best
+    h = np.full(unit.shape, np.inf)
+    n = nx * ny * nz
+    heap_v = np.empty(n * 4 + 16)
+    heap_i = np.empty(n * 4 + 16, dtype=np.int64)
+    size = 0
+    # Sources: the goal cells dilated by one block (a last partial piece reaches the goal).
+    for i in range(max(goal_lo[0] - 1, 0), min(goal_hi[0] + 2, nx)):
+        for j in range(max(goal_lo[1] - 1, 0), min(goal_hi[1] + 2, ny)):
+            for k in range(max(goal_lo[2] - kz, 0), min(goal_hi[2] + kz + 1, nz)):
+                h[i, j, k] = 0.0
+                size = _push(heap_v, heap_i, size, 0.0, (i * ny + j) * nz + k)
+    while size > 0:
+        v = heap_v[0]
+        c = heap_i[0]
+        size = _pop(heap_v, heap_i, size)
+        i = c // (ny * nz)
+        j = (c // nz) % ny
+        k = c % nz
+        if v > h[i, j, k]:
+            continue
+        for di in range(max(i - 1, 0), min(i + 2, nx)):
+            for dj in range(max(j - 1, 0), min(j + 2, ny)):
+                for dk in range(max(k - kz, 0), min(k + kz + 1, nz)):
+                    cand = v + piece * block[di, dj, dk]
+                    if cand < h[di, dj, dk]:
+                        h[di, dj, dk] = cand
+                        if size >= heap_v.shape[0]:
+                            heap_v, heap_i = _grow(heap_v, heap_i)
+                        size = _push(heap_v, heap_i, size, cand, (di * ny + dj) * nz + dk)
+    return h
+
+
+@numba.njit(cache=True)
+def _grow(heap_v, heap_i):
+    v = np.empty(heap_v.shape[0] * 2)
+    i = np.empty(heap_i.shape[0] * 2, dtype=np.int64)
+    v[: heap_v.shape[0]] = heap_v
+    i[: heap_i.shape[0]] = heap_i
+    return v, i
+
+
+@numba.njit(cache=True, inline="always")
+def _push(heap_v, heap_i, size, value, item):
+    pos = size
+    while pos > 0:
+        parent = (pos - 1) >> 1
+        if heap_v[parent] <= value:
+            break
+        heap_v[pos] = heap_v[parent]
+        heap_i[pos] = heap_i[parent]
+        pos = parent
+    heap_v[pos] = value
+    heap_i[pos] = item
+    return size + 1
+
+
+@numba.njit(cache=True, inline="always")
+def _pop(heap_v, heap_i, size):
+    size -= 1
+    value = heap_v[size]
+    item = heap_i[size]
+    pos = 0
+    while True:
+        child = 2 * pos + 1
+        if child >= size:
+            break
+        if child + 1 < size and heap_v[child + 1] < heap_v[child]:
+            child += 1
+        if heap_v[child] >= value:
+            break
+        heap_v[pos] = heap_v[child]
+        heap_i[pos] = heap_i[child]
+        pos = child
+    if size > 0:
+        heap_v[pos] = value
+        heap_i[pos] = item
+    return size

@@ -1,0 +1,115 @@
+"""Planner agents in the arrivals env: plans replay exactly, and agents reach their goals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from atc_env import arrivals
+from planners.agent import PlannerAgent, act_all, greedy_action
+from planners.arastar import plan
+
+
+
+@pytest.fixture(scope="module")
+def busy_two(lfpg_arrivals):
+    """Two arrivals airborne together (the second appears later), others replayed."""
+    f0 = lfpg_arrivals[1]
+    overlap = [i for i, f in enumerate(lfpg_arrivals) if f0.t0 < f.t0 < f0.t1 - 300]
+    return {"start": f0.t0, "agents": (1, overlap[0]), "duration": 1800.0, "max_cycles": 200}
+
+
+def test_primitive_sequences_end_where_the_model_says():
+    env = arrivals.parallel_env(agents=1, max_cycles=40)
+    env.reset(seed=0)
+    (name,) = env.agents
+    actions = np.random.default_rng(3).integers(0, 15, size=30)
+    expected = env.model.rollout(env.agent_state(name), actions)
+    for k, a in enumerate(actions, start=1):
+        env.step({name: int(a)})
+        np.testing.assert_allclose(env.agent_state(name), expected[k], atol=1e-6)
+        if name not in env.agents:
+            break
+
+
+def test_a_plans_primitives_end_where_the_planner_said():
+    env = arrivals.parallel_env(agents=1, max_cycles=200)
+    env.reset(seed=0)
+    (name,) = env.agents
+    result = plan(
+        env.agent_state(name), env.goal(name), None, time_limit=None, max_expansions=20_000,
+        t0=env.time, model=env.model, goal_tolerance=env.config.goal_tolerance,
+    )
+    assert not result.timed_out and len(result.actions) > 10
+    for k, a in enumerate(result.actions, start=1):
+        assert name in env.agents
+        _, _, term, trunc, infos = env.step({name: int(a)})
+        np.testing.assert_allclose(env.agent_state(name), result.states[k], atol=1e-6)
+        assert env.time >= result.times[k] - 1e-6
+        # The plan reaches the goal only with its last primitive.
+        assert term[name] == (k == len(result.actions)) and not trunc[name]
+    assert infos[name]["goal_reached"] and env.agents == []
+
+
+def test_planner_agents_fly_to_their_goals_in_arrival_order(busy_two):
+    env = arrivals.parallel_env(**busy_two)
+    env.reset(seed=0)
+    agents = [PlannerAgent(name, time_limit=None, max_expansions=20_000) for name in env.possible_agents]
+    first, second = sorted(agents, key=lambda p: env.appear_time(p.agent))
+    reached = {}
+    steps = 0
+    while env.agents:
+        actions = act_all(env, agents)
+        if steps == 0:
+            # The later arrival planned with the earlier one's plan as an extra moving obstacle.
+            n_replay = env.replay_states.shape[0]
+            assert second.planning_cost(env, [first]).separation.positions.shape[0] == n_replay + 1
+            assert first.planning_cost(env, []).separation.positions.shape[0] == n_replay
+            on = first.positions_on(env.clock)
+            dense, times = first.plan.dense()
+            k = np.searchsorted(env.clock, times[3])
+            assert np.isfinite(on[k]).all()
+        _, _, term, trunc, infos = env.step(actions)
+        for a in term:
+            if term[a] or trunc[a]:
+                reached[a] = bool(term[a])
+        steps += 1
+    assert reached == {p.agent: True for p in agents}
+    assert all(p.plans >= 1 and p.timeouts == 0 for p in agents)
+
+
+def test_greedy_action_heads_for_the_goal():
+    env = arrivals.parallel_env(agents=1, max_cycles=400)
+    env.reset(seed=0)
+    (name,) = env.agents
+    start = np.linalg.norm(env.goal(name)[:2] - env.agent_state(name)[:2])
+    for _ in range(20):
+        env.step({name: greedy_action(env, name)})
+    assert np.linalg.norm(env.goal(name)[:2] - env.agent_state(name)[:2]) < start - 20 * 2500.0
+
+
+def test_fly_writes_an_animation_and_a_separation_report(tmp_path, busy_two):
+    import json
+
+    from PIL import Image
+
+    from planners.fly import SeparationTracker, fly
+
+    report = fly(
+        start=busy_two["start"], duration=600.0, n_agents=2, time_limit=None, max_expansions=20_000,
+        out=tmp_path, frame_every=4, render_size=300,
+    )
+    saved = json.loads((tmp_path / "separation.json").read_text())
+    assert saved["loss_counts"] == report["loss_counts"] and len(saved["agents"]) == 2
+    assert all(a["reached_goal"] for a in report["agents"])
+    with Image.open(tmp_path / "fly.gif") as gif:
+        assert gif.n_frames == report["steps"] // 4 + 2 - (report["steps"] % 4 == 0) and gif.size == (300, 300)
+    # The tracker against a brute-force count on a synthetic pair that closes in and separates again.
+    tracker = SeparationTracker(5556.0, 304.8)
+    for k, gap in enumerate([9000.0, 5000.0, 3000.0, 7000.0]):
+        states = np.array([[0.0, 0.0, 3000.0, 0.0], [gap, 0.0, 3100.0, np.pi]])
+        tracker.add(float(k), ["a", "b"], states, np.array([True, False]))
+    (loss,) = tracker.summary()["losses"]
+    assert loss["ticks"] == 2 and loss["first_time"] == 1.0 and loss["min_xy_m"] == 3000.0 and loss["kind"] == "agent-replay"
+    with pytest.raises(ValueError, match="n_agents"):
+        fly(start=busy_two["start"], duration=600.0, n_agents=99, out=None)

@@ -1,0 +1,187 @@
+"""planners.arastar: optimality against a plain Dijkstra, exact plans, real arrivals, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from atc_env.costs import Cost, RoutingGrid, SeparationCylinders
+from atc_env.dynamics import DubinsAirplane, Lattice
+from atc_env.grid import Grid, wrap_angle
+from planners.arastar import DEFAULT_TOLERANCE, plan
+from planners.report import corridor_cost
+from tests.reference_search import dijkstra
+
+MODEL = DubinsAirplane()
+TOL = np.array(DEFAULT_TOLERANCE)
+# So fine that only identical states share a cell: the search is then exact over primitive
+# sequences and must match the plain Dijkstra, which knows no lattice.
+FINE = Lattice(resolution=(1.0, 1.0, 1.0, 1e-4), bounds=((-30_000.0, 30_000.0), (-30_000.0, 30_000.0), (-2_000.0, 10_000.0)))
+
+
+def _in_region(state, goal, tol=TOL):
+    d = np.abs(state[:3] - goal[:3])
+    return bool(np.all(d <= tol[:3]) and abs(wrap_angle(state[3] - goal[3])) <= tol[3])
+
+
+def _small_problem(seed):
+    """A goal 3 primitives away (plus an offset), and a routing cost with weights in [0, 1]
+    on the cells around, default 1: the optimum bends, and the oracle stays small."""
+    rng = np.random.default_rng(seed)
+    start = np.array([0.0, 0.0, 1000.0, rng.uniform(-np.pi, np.pi)])
+    ends = MODEL.rollout(start, rng.integers(0, MODEL.n_actions, 3))
+    goal = ends[-1] + np.array([*rng.uniform(-200, 200, 2), rng.uniform(-10, 10), rng.uniform(-0.05, 0.05)])
+    grid = Grid((250.0, 250.0, 125.0, 0.125))
+    near = np.column_stack([
+        rng.uniform(-12_000, 12_000, 20_000), rng.uniform(-12_000, 12_000, 20_000),
+        rng.uniform(300, 1700, 20_000), rng.uniform(-np.pi, np.pi, 20_000),
+    ])
+    keys = np.unique(grid.key(near))
+    routing = RoutingGrid.from_weights(keys, rng.uniform(0.0, 1.0, keys.size), grid=grid, default=1.0)
+    return start, goal, Cost(routing=routing)
+
+
+def _check_against_oracle(start, goal, cost, optimum, t0=0.0):
+    result = plan(start, goal, cost, time_limit=None, max_expansions=300_000, lattice=FINE, t0=t0)
+    assert result.status == "optimal" and result.epsilon == 1.0
+    assert result.cost == pytest.approx(optimum, rel=1e-9)
+    costs = [p.cost for p in result.passes]
+    assert all(b <= a + 1e-9 for a, b in zip(costs, costs[1:])), "costs rose across passes"
+    for p in result.passes:
+        assert p.cost <= p.epsilon * optimum * (1 + 1e-9), f"pass at eps {p.epsilon} broke its bound"
+    assert [p.epsilon for p in result.passes][-1] == 1.0
+    return result
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_routing_optimum_matches_plain_dijkstra(seed):
+    start, goal, cost = _small_problem(seed)
+    optimum = dijkstra(start, goal, cost, MODEL, TOL, FINE.bounds)
+    assert math.isfinite(optimum)
+    _check_against_oracle(start, goal, cost, optimum)
+    # Path length only, same problem.
+    _check_against_oracle(start, goal, Cost(), dijkstra(start, goal, Cost(), MODEL, TOL, FINE.bounds))
+
+
+def test_separation_optimum_matches_plain_dijkstra():
+    start, goal, cost = _small_problem(3)
+    t0 = 1.6e9
+    clock = t0 + np.arange(0.0, 181.0, 30.0)
+    # Another aircraft crossing the straight route, in time.
+    mid = 0.5 * (start[:3] + goal[:3])
+    track = mid + np.outer(np.linspace(-1, 1, clock.size), [0.0, 4000.0, 0.0])
+    sep = SeparationCylinders(clock, track[None], v_xy=2500.0, v_z=400.0, u=0.005)
+    cost = Cost(cost.routing, sep)
+    optimum = dijkstra(start, goal, cost, MODEL, TOL, FINE.bounds, t0=t0)
+    result = _check_against_oracle(start, goal, cost, optimum, t0=t0)
+    # The optimum differs from the routing-only one: time mattered.
+    assert result.cost > dijkstra(start, goal, Cost(cost.routing), MODEL, TOL, FINE.bounds) + 1.0
+
+
+def _check_plan(result, start, goal, cost, t0=0.0):
+    """A plan is an exact rollout, ends in the region, and costs what Cost.path_cost says."""
+    assert not result.timed_out
+    k = len(result.actions)
+    assert result.states.shape == (k + 1, 4) and result.times.shape == (k + 1,)
+    np.testing.assert_allclose(result.states[0], start, atol=1e-9)
+    rolled = MODEL.rollout(result.states[0], result.actions[:-1])
+    np.testing.assert_allclose(rolled[:, :3], result.states[:-1, :3], atol=1e-6)
+    np.testing.assert_allclose(wrap_angle(rolled[:, 3] - result.states[:-1, 3]), 0.0, atol=1e-9)
+    flown = MODEL.dt * result.final_samples / MODEL.samples
+    last = MODEL.propagate(result.states[-2], result.actions[-1], flown)
+    np.testing.assert_allclose(last[:3], result.states[-1, :3], atol=1e-6)
+    assert _in_region(result.states[-1], goal)
+    np.testing.assert_allclose(result.times[:-1], t0 + MODEL.dt * np.arange(k), rtol=0, atol=1e-6)
+    assert result.times[-1] == pytest.approx(result.times[-2] + flown)
+    dense, times = result.dense()
+    assert dense.shape[0] == 1 + MODEL.samples * (k - 1) + result.final_samples
+    assert _in_region(dense[-1], goal) and not any(_in_region(s, goal) for s in dense[:-1])
+    assert result.cost == pytest.approx(cost.path_cost(dense, times), rel=1e-9)
+
+
+def test_plans_of_real_arrivals_are_exact_and_priced_like_path_cost(lfpg_arrivals):
+    cost = corridor_cost(lfpg_arrivals, seed=0)
+    for f in lfpg_arrivals[::24]:
+        start, goal = f.states[0], f.states[-1]
+        result = plan(start, goal, cost, time_limit=None, max_expansions=60_000, eps_initial="auto",
+                      seed_path_length=True, t0=f.t0)
+        _check_plan(result, start, goal, cost, f.t0)
+        assert result.epsilon >= 1.0 and result.cost < math.inf
+    # time-dependent: another recorded arrival as a moving obstacle
+    f, other = lfpg_arrivals[2], lfpg_arrivals[1]
+    clock = np.arange(f.t0, f.t1 + 600, 30.0)
+    pos = np.where(((clock >= other.t0) & (clock <= other.t1))[:, None], other.state_at(np.clip(clock, other.t0, other.t1))[:, :3], np.nan)
+    sep_cost = Cost(separation=SeparationCylinders(clock, pos[None].copy()))
+    assert sep_cost.rate(f.states, f.t).max() > 0  # the obstacle matters
+    result = plan(f.states[0], f.states[-1], sep_cost, time_limit=None, max_expansions=60_000, eps_initial=20.0,
+                  seed_path_length=True, t0=f.t0)
+    _check_plan(result, f.states[0], f.states[-1], sep_cost, f.t0)
+
+
+def test_path_length_planner_reaches_every_lfpg_arrival(lfpg_arrivals):
+    """A first (eps = 5) solution for every embedded arrival, within an expansion budget."""
+    assert len(lfpg_arrivals) >= 30
+    for f in lfpg_arrivals:
+        result = plan(f.states[0], f.states[-1], None, time_limit=None, max_expansions=200_000,
+                      eps_initial=5.0, eps_final=5.0)
+        assert not result.timed_out, f.callsign
+        assert _in_region(result.states[-1], f.states[-1])
+        straight = np.linalg.norm(np.maximum(np.abs(f.states[0, :3] - f.states[-1, :3]) - TOL[:3], 0))
+        assert straight <= result.cost <= 5.0 * 2.0 * straight  # a sane length, within the bound
+
+
+def test_same_budget_same_plan(lfpg_arrivals):
+    f = lfpg_arrivals[5]
+    cost = corridor_cost(lfpg_arrivals[:10], seed=1)
+    a = plan(f.states[0], f.states[-1], cost, time_limit=None, max_expansions=15_000, eps_initial=30.0)
+    b = plan(f.states[0], f.states[-1], cost, time_limit=None, max_expansions=15_000, eps_initial=30.0)
+    assert a.expansions == b.expansions and a.cost == b.cost and a.status == b.status
+    np.testing.assert_array_equal(a.actions, b.actions)
+    np.testing.assert_array_equal(a.states, b.states)
+
+
+def test_bad_input_is_named():
+    start, goal = np.array([0.0, 0.0, 1000.0, 0.0]), np.array([20_000.0, 0.0, 1000.0, 0.0])
+    with pytest.raises(ValueError, match="start.*NaN"):
+        plan(np.array([np.nan, 0, 0, 0]), goal)
+    with pytest.raises(ValueError, match="goal.*NaN"):
+        plan(start, np.array([0, 0, np.inf, 0]))
+    with pytest.raises(ValueError, match="goal.*outside the lattice"):
+        plan(start, np.array([1e7, 0.0, 1000.0, 0.0]))
+    with pytest.raises(ValueError, match="start.*outside the lattice"):
+        plan(np.array([0.0, 0.0, 50_000.0, 0.0]), goal)
+    with pytest.raises(ValueError, match="start must be a state"):
+        plan(np.zeros(3), goal)
+    with pytest.raises(ValueError, match="goal_tolerance"):
+        plan(start, goal, goal_tolerance=(500, 500, -1, 0.1))
+    with pytest.raises(ValueError, match="budget|time_limit or max_expansions"):
+        plan(start, goal, time_limit=None)
+    with pytest.raises(ValueError, match="eps"):
+        plan(start, goal, eps_initial=0.5)
+    with pytest.raises(ValueError, match="cost"):
+        plan(start, goal, cost="length")
+
+
+def test_budgets_end_unreachable_searches():
+    start = np.array([0.0, 0.0, 1000.0, 0.0])
+    # An expansion budget too small for a goal 100 km away, behind the aircraft.
+    far = plan(start, np.array([-100_000.0, 0.0, 1000.0, 0.0]), time_limit=None, max_expansions=50)
+    assert far.timed_out and far.status == "expansions" and far.states.shape == (0, 4)
+    assert far.expansions == 50 and far.cost == math.inf
+    # A corridor too narrow to turn around in: the search runs out of states.
+    narrow = Lattice(bounds=((-2_000.0, 20_000.0), (-1_500.0, 1_500.0), (0.0, 2_000.0)))
+    stuck = plan(start, np.array([10_000.0, 0.0, 1000.0, np.pi]), time_limit=30.0, lattice=narrow)
+    assert stuck.timed_out and stuck.status == "exhausted"
+    # A wall-clock budget ends a search that cannot finish (no assertion on the time itself).
+    cost = Cost(RoutingGrid.from_weights(np.array([0]), np.array([0.0])))  # 100 everywhere
+    timed = plan(start, np.array([-60_000.0, 30_000.0, 3000.0, 2.0]), cost, time_limit=0.3, eps_initial=1.0)
+    assert timed.status == "time"
+
+
+def test_start_inside_the_goal_region():
+    start = np.array([100.0, -50.0, 500.0, 0.1])
+    result = plan(start, start + np.array([200.0, 100.0, 10.0, 0.05]), time_limit=1.0)
+    assert result.cost == 0.0 and len(result.actions) == 0 and not result.timed_out
+    np.testing.assert_array_equal(result.dense()[0], start[None])

@@ -1,0 +1,290 @@
+"""The PettingZoo arrivals env on the real LFPG arrivals of the embedded OpenSky sample."""
+
+from __future__ import annotations
+
+import functools
+import types
+import warnings
+
+import numpy as np
+import pytest
+from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parallel_seed_test, seed_test
+
+from atc_env import arrivals
+from atc_env.dynamics import DubinsAirplane
+
+STRAIGHT_LEVEL = DubinsAirplane().action_index(0.0, 0.0)
+DESCEND = DubinsAirplane().action_index(0.0, -6.0)
+
+
+@pytest.fixture(scope="module")
+def busy(lfpg_arrivals):
+    """A window start with several arrivals airborne, and those arrivals as agents."""
+    t0 = np.array([f.t0 for f in lfpg_arrivals])
+    t1 = np.array([f.t1 for f in lfpg_arrivals])
+    grid = np.arange(t0.min(), t1.max(), 60.0)
+    counts = ((t0[None, :] <= grid[:, None]) & (t1[None, :] >= grid[:, None] + 600)).sum(axis=1)
+    start = float(grid[np.argmax(counts)])
+    up = tuple(int(i) for i in np.flatnonzero((t0 <= start) & (t1 >= start + 600)))
+    assert len(up) >= 3
+    return {"start": start, "agents": up, "duration": 900.0}
+
+
+def random_episode(env, seed: int, steps: int = 10_000):
+    """Whole episode with actions drawn from the seeded spaces under the masks."""
+    obs, infos = env.reset(seed=seed)
+    history = [({k: v.copy() for k, v in obs.items()}, None)]
+    for _ in range(steps):
+        if not env.agents:
+            break
+        actions = {a: int(env.action_space(a).sample(infos[a]["action_mask"])) for a in env.agents}
+        obs, rew, term, trunc, infos = env.step(actions)
+        history.append(({k: v.copy() for k, v in obs.items()}, (rew, term, trunc)))
+    return history
+
+
+# -- PettingZoo's own checks ----------------------------------------------------------------
+
+
+def test_api_test_aec():
+    api_test(arrivals.env(max_cycles=60), num_cycles=100)
+
+
+def test_parallel_api_test():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a key-set warning means an agent got the wrong dicts
+        parallel_api_test(arrivals.parallel_env(max_cycles=80), num_cycles=1000)
+
+
+def test_seed_tests():
+    noisy = functools.partial(arrivals.env, max_cycles=40, start_noise=(200.0, 200.0, 20.0, 0.02))
+    seed_test(noisy, num_cycles=60)
+    parallel_seed_test(functools.partial(arrivals.parallel_env, max_cycles=40, start_noise=(200.0, 200.0, 20.0, 0.02)))
+
+
+def test_max_cycles_test(busy):
+    mod = types.SimpleNamespace(
+        env=functools.partial(arrivals.env, **busy), parallel_env=functools.partial(arrivals.parallel_env, **busy)
+    )
+    max_cycles_test(mod)
+
+
+# -- episodes ---------------------------------------------------------------------------
+
+
+def test_whole_episode_determinism():
+    make = functools.partial(arrivals.parallel_env, max_cycles=60, start_noise=(300.0, 300.0, 30.0, 0.05))
+    a, b, c = random_episode(make(), 7), random_episode(make(), 7), random_episode(make(), 8)
+    assert len(a) == len(b) > 10
+    for (oa, ra), (ob, rb) in zip(a, b):
+        assert oa.keys() == ob.keys()
+        for k in oa:
+            np.testing.assert_array_equal(oa[k], ob[k])
+        assert ra == rb
+    first = next(iter(a[0][0]))
+    assert not np.array_equal(a[0][0][first], c[0][0][first]), "a different seed should perturb the start"
+
+
+def test_replay_without_agents_follows_the_recording(lfpg_arrivals):
+    env = arrivals.parallel_env(agents=0, duration=1800.0, max_cycles=80)
+    env.reset(seed=0)
+    assert env.agents == []
+    checked = 0
+    for _ in range(80):
+        names, states, is_agent = env.airborne()
+        assert not is_agent.any()
+        expected = {
+            f"aircraft_{i}" for i, f in enumerate(lfpg_arrivals) if f.t0 <= env.time <= f.t1 and i in env.members
+        }
+        assert set(names) == expected
+        for name, s in zip(names, states):
+            f = lfpg_arrivals[int(name.split("_")[1])]
+            # Independent of the env's spline path: linear interpolation of the flight's samples.
+            want = [np.interp(env.time, f.t, v) for v in (f.x, f.y, f.z)]
+            np.testing.assert_allclose(s[:3], want, atol=5.0)
+            checked += 1
+        env.step({})
+    assert checked > 100
+
+
+def test_agents_appear_at_their_recorded_start(lfpg_arrivals):
+    env = arrivals.parallel_env(agents=3, max_cycles=200)
+    _, infos = env.reset(seed=0)
+    seen = set(env.agents)
+    for name in env.agents:
+        np.testing.assert_allclose(env.agent_state(name)[:3], env.flight(name).states[0, :3], atol=5.0)
+    while env.agents:
+        before = set(env.agents)
+        obs, _, term, trunc, infos = env.step({a: STRAIGHT_LEVEL for a in env.agents})
+        for name in set(env.agents) - before - seen:
+            f = env.flight(name)
+            assert f.t0 <= env.time < f.t0 + env.config.dt + 1e-6
+            want = [np.interp(env.time, f.t, v) for v in (f.x, f.y, f.z)]
+            np.testing.assert_allclose(env.agent_state(name)[:3], want, atol=5.0)
+            assert name in obs and not term[name] and not trunc[name]
+            seen.add(name)
+    assert seen == set(env.possible_agents)
+
+
+def test_goal_is_tested_along_the_primitive():
+    env = arrivals.parallel_env(agents=1, max_cycles=10)
+    env.reset(seed=0)
+    (name,) = env.agents
+    goal = env.goal(name)
+    # Place the aircraft so the goal lies at the primitive's midpoint and the end is 1.5 km past it.
+    back = 0.5 * env.model.speed * env.model.dt
+    env._state[0] = [goal[0] - back * np.cos(goal[3]), goal[1] - back * np.sin(goal[3]), goal[2], goal[3]]
+    start = env._state[0].copy()
+    end = env.model.propagate(start, STRAIGHT_LEVEL)
+    assert np.hypot(*(end[:2] - goal[:2])) > env.config.goal_tolerance[0]
+    _, _, term, trunc, infos = env.step({name: STRAIGHT_LEVEL})
+    assert term[name] and not trunc[name] and infos[name]["goal_reached"]
+    # It stops at the first sample point inside the goal region.
+    samples = env.model.sample(start, STRAIGHT_LEVEL)[0]
+    inside = np.all(np.abs(samples - goal) <= env.config.goal_tolerance, axis=1)
+    np.testing.assert_allclose(env.agent_state(name), samples[np.argmax(inside)])
+    assert 0 < np.argmax(inside) < env.model.samples - 1
+    assert env.agents == []
+
+
+def test_truncated_below_the_floor_and_out_of_the_airspace():
+    env = arrivals.parallel_env(agents=1, max_cycles=200)
+    env.reset(seed=0)
+    (name,) = env.agents
+    while env.agents:
+        _, _, term, trunc, infos = env.step({name: DESCEND})
+    assert trunc[name] and not term[name]
+    assert env.agent_state(name)[2] < env.config.floor
+    assert infos[name]["action_mask"][DESCEND] == 0 and infos[name]["action_mask"][STRAIGHT_LEVEL] == 1
+
+    env = arrivals.parallel_env(agents=1, max_cycles=200, airspace_radius=120_000.0)
+    env.reset(seed=0)
+    x, y = env.agent_state(name)[:2]
+    env._state[0, 3] = np.arctan2(y, x)  # point it away from the airport
+    while env.agents:
+        _, _, term, trunc, _ = env.step({name: STRAIGHT_LEVEL})
+    assert trunc[name] and not term[name]
+    assert np.hypot(*env.agent_state(name)[:2]) > 120_000.0
+
+
+def test_reward_is_minus_path_length_by_default():
+    env = arrivals.parallel_env(agents=3, max_cycles=30)
+    env.reset(seed=0)
+    m = DubinsAirplane()
+    turn, climb = m.controls[:, 0], m.controls[:, 1]
+    # Closed form of what the env charges: 10 equal chords of each primitive's helix.
+    step = m.dt / m.samples
+    chords = m.samples * np.hypot(m.speed * step * np.sinc(turn * step / 2 / np.pi), climb * step)
+    assert np.all(chords <= m.primitive_lengths() + 1e-9)
+    rng = np.random.default_rng(1)
+    while env.agents:
+        actions = {a: int(rng.integers(15)) for a in env.agents}
+        _, rew, _, _, _ = env.step(actions)
+        for a, act in actions.items():
+            np.testing.assert_allclose(-rew[a], 1e-3 * chords[act], rtol=1e-9)
+
+
+def test_observations_decode_to_the_world_state():
+    env = arrivals.parallel_env(agents=4, max_cycles=60, k_nearest=3)
+    obs, infos = env.reset(seed=0)
+    rng = np.random.default_rng(2)
+    cfg = env.config
+    for _ in range(60):
+        for a in env.agents:
+            o = obs[a]
+            assert o.dtype == np.float32 and env.observation_space(a).contains(o)
+            s, g = env.agent_state(a), env.goal(a)
+            np.testing.assert_allclose(o[:3] * [cfg.airspace_radius, cfg.airspace_radius, cfg.ceiling], s[:3], atol=2.0)
+            fwd, lft = o[5] * cfg.airspace_radius, o[6] * cfg.airspace_radius
+            world = [fwd * np.cos(s[3]) - lft * np.sin(s[3]), fwd * np.sin(s[3]) + lft * np.cos(s[3])]
+            np.testing.assert_allclose(world, g[:2] - s[:2], atol=5.0)
+            assert infos[a]["distance_to_goal"] == pytest.approx(np.linalg.norm(g[:3] - s[:3]))
+            # The nearest neighbour in the observation is the brute-force nearest.
+            names, states, _ = env.airborne()
+            others = states[[n != a for n in names]]
+            if len(others):
+                d = np.hypot(others[:, 0] - s[0], others[:, 1] - s[1])
+                got = np.hypot(o[10], o[11]) * cfg.airspace_radius
+                assert o[15] == 1.0 and got == pytest.approx(d.min(), abs=5.0)
+            # Losses of separation, brute force over everything airborne.
+            dz = np.abs(states[:, 2] - s[2])
+            dxy = np.hypot(states[:, 0] - s[0], states[:, 1] - s[1])
+            want = {n for n, x, z in zip(names, dxy, dz) if n != a and x < cfg.separation_xy and z < cfg.separation_z}
+            assert set(infos[a]["separation_losses"]) == want
+        if not env.agents:
+            break
+        obs, _, _, _, infos = env.step({a: int(rng.integers(15)) for a in env.agents})
+
+
+def test_bad_input_is_named():
+    with pytest.raises(ValueError, match="unknown arrivals option"):
+        arrivals.parallel_env(max_cycle=3)
+    with pytest.raises(ValueError, match="no flight with callsign"):
+        arrivals.parallel_env(agents=("NOSUCH1",))
+    with pytest.raises(ValueError, match="max_cycles"):
+        arrivals.parallel_env(max_cycles=0)
+    with pytest.raises(ValueError, match="ISO 8601"):
+        arrivals.parallel_env(start="yesterday")
+    with pytest.raises(ValueError, match="no arrival is airborne"):
+        arrivals.parallel_env(start=0.0, duration=60.0)
+    env = arrivals.parallel_env(agents=1)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="no action for live agent"):
+        env.step({})
+    with pytest.raises(ValueError, match="actions must lie in"):
+        env.step({env.agents[0]: 15})
+    with pytest.raises(ValueError, match="unknown agent"):
+        env.step({env.agents[0]: 0, "aircraft_999": 0})
+
+
+def test_agents_by_callsign_and_iso_start(lfpg_arrivals):
+    f = lfpg_arrivals[5]
+    from datetime import datetime, timezone
+
+    iso = datetime.fromtimestamp(f.t0 - 120, tz=timezone.utc).strftime("%Y-%m-%dT%H:%M:%S")
+    env = arrivals.parallel_env(start=iso, agents=(f.callsign,))
+    assert env.possible_agents == ["aircraft_5"]
+    _, infos = env.reset(seed=0)
+    while "aircraft_5" not in infos:
+        _, _, _, _, infos = env.step({a: STRAIGHT_LEVEL for a in env.agents})
+    assert infos["aircraft_5"]["callsign"] == f.callsign and infos["aircraft_5"]["icao24"] == f.icao24
+
+
+def test_reward_under_a_routing_and_separation_cost():
+    from atc_env.costs import Cost, RoutingGrid, SeparationCylinders
+    from atc_env.grid import Grid
+
+    probe = arrivals.parallel_env(agents=4, start="2021-10-07T12:10:00", max_cycles=20)
+    probe.reset(seed=0)
+    rng = np.random.default_rng(4)
+    # Random weights on the routing cells around the agents' next 20 primitives.
+    pts = np.concatenate(
+        [probe.model.sample(np.repeat(probe.agent_state(a)[None], 15, 0), np.arange(15)).reshape(-1, 4) for a in probe.agents]
+    )
+    grid_keys = np.unique(Grid((250.0, 250.0, 125.0, 0.125)).key(pts))
+    routing = RoutingGrid.from_weights(grid_keys, rng.uniform(-5, 50, grid_keys.size))
+    sep = SeparationCylinders(np.array([0.0, 1.0]), np.zeros((0, 2, 3)), v_xy=20_000.0, v_z=2_000.0, u=0.5)
+    env = arrivals.parallel_env(agents=4, start="2021-10-07T12:10:00", max_cycles=20, cost=Cost(routing, sep))
+    env.reset(seed=0)
+    n = env.model.samples
+    for _ in range(5):
+        acts = {a: int(rng.integers(15)) for a in env.agents}
+        before = {a: env.agent_state(a) for a in env.agents}
+        t0 = env.time
+        times = t0 + env.model.dt * np.arange(0, n + 1) / n
+        # Every other aircraft's path this step: agents along their primitive, replay linear in time.
+        tracks = []
+        for a in env.agents:
+            tracks.append((a, np.vstack([before[a], env.model.sample(before[a], acts[a])[0]])[:, :3]))
+        k = env._k
+        for r, name in enumerate(env.replay_names):
+            p0, p1 = env.replay_states[r, k, :3], env.replay_states[r, k + 1, :3]
+            tracks.append((name, p0 + (p1 - p0) * (times[:, None] - t0) / env.model.dt))
+        _, rew, _, _, _ = env.step(acts)
+        for a, act in acts.items():
+            others = np.stack([p for name, p in tracks if name != a])  # (K, n+1, 3)
+            # Independent route: the costs module's own Cost.path_cost with cylinders on a fine clock.
+            cyl = SeparationCylinders(times, np.ascontiguousarray(others), v_xy=20_000.0, v_z=2_000.0, u=0.5)
+            path = np.vstack([before[a], env.model.sample(before[a], act)[0]])
+            want = Cost(routing, cyl).path_cost(path, times)
+            assert -rew[a] == pytest.approx(1e-3 * want, rel=1e-9)

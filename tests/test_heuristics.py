@@ -1,0 +1,90 @@
+"""planners.heuristics: the heuristics stay below what any flown path is charged."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra as csgraph_dijkstra
+
+from atc_env.costs import Cost
+from atc_env.dynamics import DubinsAirplane
+from atc_env.grid import wrap_angle
+from planners.arastar import DEFAULT_TOLERANCE, heuristic
+from planners.heuristics import _backward_dijkstra, cost_to_go
+from planners.report import corridor_cost
+
+MODEL = DubinsAirplane()
+TOL = np.array(DEFAULT_TOLERANCE)
+
+
+def _charged_until_region(start, actions, goal, cost):
+    """What the planner charges for flying `actions` from start until a sample enters the
+    goal region (chord x (1 + J) per sample), or None if no sample does."""
+    pts = MODEL.sample(MODEL.rollout(start, actions)[:-1], actions).reshape(-1, 4)
+    pts = np.vstack([start[None], pts])
+    inside = np.all(np.abs(pts[:, :3] - goal[:3]) <= TOL[:3], axis=1) & (np.abs(wrap_angle(pts[:, 3] - goal[3])) <= TOL[3])
+    hits = np.flatnonzero(inside[1:])
+    if hits.size == 0:
+        return None
+    upto = pts[: hits[0] + 2]
+    return cost.path_cost(upto)
+
+
+@pytest.mark.parametrize("with_routing", [False, True])
+def test_heuristic_never_exceeds_a_flown_path(lfpg_arrivals, with_routing):
+    """Random primitive sequences from recorded states; the goal is put around one of the
+    path's sample points, so the path reaches the region: h(start) must not exceed its charge."""
+    rng = np.random.default_rng(7 if with_routing else 8)
+    cost = corridor_cost(lfpg_arrivals, seed=0) if with_routing else Cost()
+    checked = 0
+    for _ in range(60):
+        f = lfpg_arrivals[rng.integers(len(lfpg_arrivals))]
+        start = f.states[rng.integers(len(f.t) // 2)]
+        actions = rng.integers(0, MODEL.n_actions, rng.integers(1, 9))
+        pts = MODEL.sample(MODEL.rollout(start, actions)[:-1], actions).reshape(-1, 4)
+        target = pts[rng.integers(pts.shape[0])]
+        goal = target + rng.uniform(-0.95, 0.95, 4) * TOL
+        charged = _charged_until_region(start, actions, goal, cost)
+        assert charged is not None
+        h = heuristic(start[None], start, goal, cost)[0]
+        assert h <= charged * (1 + 1e-9), (h, charged)
+        checked += 1
+    assert checked == 60
+
+
+def test_cost_to_go_dijkstra_matches_scipy():
+    rng = np.random.default_rng(3)
+    unit = rng.uniform(1.0, 5.0, (7, 6, 5))
+    kz, piece = 1, 1700.0
+    goal_lo, goal_hi = np.array([3, 2, 2]), np.array([3, 2, 2])
+    got = _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece)
+    nx, ny, nz = unit.shape
+    idx = np.arange(unit.size).reshape(unit.shape)
+    # block minimum: what a piece starting in a cell is charged at least
+    block = np.empty_like(unit)
+    for i, j, k in np.ndindex(unit.shape):
+        block[i, j, k] = unit[max(i - 1, 0):i + 2, max(j - 1, 0):j + 2, max(k - kz, 0):k + kz + 1].min()
+    rows, cols, weights = [], [], []
+    for i, j, k in np.ndindex(unit.shape):
+        for di, dj, dk in np.ndindex(3, 3, 3):
+            a, b, c = i + di - 1, j + dj - 1, k + dk - 1
+            if (di, dj, dk) != (1, 1, 1) and 0 <= a < nx and 0 <= b < ny and 0 <= c < nz:
+                rows.append(idx[a, b, c])  # reversed edge: from the cell nearer the goal
+                cols.append(idx[i, j, k])
+                weights.append(piece * block[i, j, k])
+    graph = coo_matrix((weights, (rows, cols)), shape=(unit.size, unit.size)).tocsr()
+    sources = idx[2:5, 1:4, 1:4].ravel()  # the goal cell dilated by one block
+    expected = csgraph_dijkstra(graph, indices=sources, min_only=True).reshape(unit.shape)
+    np.testing.assert_allclose(got, expected, rtol=1e-12)
+
+
+def test_cost_to_go_is_cached_per_goal_and_weights(lfpg_arrivals):
+    cost = corridor_cost(lfpg_arrivals[:6], seed=2)
+    f = lfpg_arrivals[0]
+    a = cost_to_go(cost.routing, f.states[-1], TOL, f.states[0])
+    assert cost_to_go(cost.routing, f.states[-1], TOL, f.states[0]) is a
+    cost.routing.weights[:] = 50.0  # updated in place, as a learner does
+    b = cost_to_go(cost.routing, f.states[-1], TOL, f.states[0])
+    assert b is not a and b.values.max() > a.values.max()
+    assert b.lookup(f.states[-1:])[0] == 0.0  # the goal costs nothing more

@@ -1,0 +1,123 @@
+"""The MaxEnt trainer on small real extracts: the last minutes of real LFPG arrivals.
+
+The expansion budget (not the wall clock) binds, so plans and therefore runs are deterministic.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from irl.features import features
+from irl.maxent import MaxEntTrainer, TrainConfig
+from irl.split import flow_of, split_flights
+
+SMALL = TrainConfig(
+    epochs=2, warmup_epochs=1, stage_two_epochs=1, max_expansions=15_000, time_limit=600.0,
+    plan_during_warmup=False, max_train_flights=4,
+)
+
+
+def _tail(flight, n=400):
+    """The last n seconds of a recorded arrival (about 30 km to the runway)."""
+    return dataclasses.replace(flight, t=flight.t[-n:], x=flight.x[-n:], y=flight.y[-n:], z=flight.z[-n:], phi=flight.phi[-n:])
+
+
+def _log(trainer):
+    """The log without wall-clock seconds, NaN made comparable."""
+    rows = []
+    for r in trainer.records:
+        row = dataclasses.asdict(r)
+        row.pop("plan_seconds")
+        rows.append({k: ("nan" if isinstance(v, float) and np.isnan(v) else v) for k, v in row.items()})
+    return rows
+
+
+@pytest.fixture(scope="module")
+def extracts(lfpg_arrivals):
+    # flights 16-19 overlap in time, so stage two has other aircraft to count
+    return [_tail(f) for f in lfpg_arrivals[14:20]]
+
+
+def test_routing_update_lowers_expert_cost_relative_to_learner(lfpg_arrivals):
+    trainer = MaxEntTrainer(lfpg_arrivals, [0, 1], TrainConfig(), seed=0)
+    expert_f, other = lfpg_arrivals[0], lfpg_arrivals[1]
+    expert = features(expert_f.states, expert_f.t, noise_std=(250, 250, 125), rng=np.random.default_rng(0))
+    learner = features(other.states, other.t, noise_std=(250, 250, 125), rng=np.random.default_rng(1))
+    e0, l0 = trainer.routing_update(expert, learner)
+    routing = trainer.model.routing
+    with torch.no_grad():
+        e1, l1 = float(routing(expert)), float(routing(learner))
+    assert e1 - l1 < e0 - l0
+    assert e1 < e0 and l1 > l0  # expert cells cheaper, learner-only cells dearer
+    assert float(routing.weight.detach().min()) >= 0.0
+
+
+def test_expert_only_update_on_timeout(lfpg_arrivals):
+    trainer = MaxEntTrainer(lfpg_arrivals, [0], TrainConfig(routing_step=10.0), seed=0)
+    expert = features(lfpg_arrivals[0].states, lfpg_arrivals[0].t)
+    trainer.routing_update(expert, None)
+    values = trainer.model.routing.values(expert.keys)
+    # each cell drops by step x its (clipped) count from 100, nothing rises
+    counts = expert.routing_counts()
+    expected = np.array([max(100.0 - 10.0 * min(counts[k], 100.0), 0.0) for k in expert.keys.tolist()])
+    np.testing.assert_allclose(values, expected)
+
+
+def test_resume_reaches_the_uninterrupted_result(tmp_path, extracts):
+    whole = MaxEntTrainer(extracts, range(len(extracts)), SMALL, seed=3, checkpoint_dir=tmp_path / "a")
+    whole.run()
+    part = MaxEntTrainer(extracts, range(len(extracts)), SMALL, seed=3, checkpoint_dir=tmp_path / "b")
+    part.run(until_epoch=2)  # stop after stage one, as an interrupted run would
+    resumed = MaxEntTrainer(extracts, range(len(extracts)), SMALL, seed=3, checkpoint_dir=tmp_path / "b")
+    resumed.run(resume=True)
+    a, b = whole.model.state_arrays(), resumed.model.state_arrays()
+    for name in a:
+        np.testing.assert_array_equal(a[name], b[name])
+    assert _log(whole) == _log(resumed)
+    # learning happened: some plans solved, thresholds moved, corridor cells below the default
+    assert any(not r.timed_out for r in whole.records if r.expansions)
+    assert whole.model.separation.v_xy_m != SMALL.v_xy_m or whole.model.separation.v_z_m != SMALL.v_z_m
+    assert float(whole.model.routing.weight.detach().min()) < SMALL.default_weight
+    # a different seed gives a different run (noise and order are seeded)
+    other = MaxEntTrainer(extracts, range(len(extracts)), dataclasses.replace(SMALL, stage_two_epochs=0, epochs=1), seed=4)
+    other.run()
+    first = MaxEntTrainer(extracts, range(len(extracts)), dataclasses.replace(SMALL, stage_two_epochs=0, epochs=1), seed=3)
+    first.run()
+    assert not np.array_equal(other.model.routing.index.keys, first.model.routing.index.keys)
+
+
+def test_resume_refuses_another_config(tmp_path, extracts):
+    cfg = dataclasses.replace(SMALL, epochs=1, stage_two_epochs=0)
+    MaxEntTrainer(extracts, range(len(extracts)), cfg, seed=0, checkpoint_dir=tmp_path).run()
+    with pytest.raises(ValueError, match="another seed or config"):
+        MaxEntTrainer(extracts, range(len(extracts)), cfg, seed=1, checkpoint_dir=tmp_path).run(resume=True)
+
+
+def test_split_is_seeded_balanced_and_disjoint(lfpg_arrivals):
+    a = split_flights(lfpg_arrivals, 0.25, seed=0)
+    b = split_flights(lfpg_arrivals, 0.25, seed=0)
+    c = split_flights(lfpg_arrivals, 0.25, seed=1)
+    assert a == b and a != c
+    assert not set(a.train) & set(a.heldout)
+    assert sorted(a.train + a.heldout) == list(range(len(lfpg_arrivals)))
+    flows = [flow_of(f) for f in lfpg_arrivals]
+    for flow in set(flows):
+        n = flows.count(flow)
+        held = sum(flows[i] == flow for i in a.heldout)
+        assert held == max(1, round(0.25 * n))
+    assert {"west", "east"} <= {flows[i] for i in a.heldout}
+    with pytest.raises(ValueError, match="heldout_fraction"):
+        split_flights(lfpg_arrivals, 1.5)
+
+
+def test_config_rejects_bad_values():
+    with pytest.raises(ValueError):
+        TrainConfig(routing_step=0.0)
+    with pytest.raises(ValueError):
+        TrainConfig(max_expansions=0)
+    with pytest.raises(ValueError, match="no training flights"):
+        MaxEntTrainer([], [], TrainConfig())

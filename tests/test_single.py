@@ -1,0 +1,76 @@
+"""The single-aircraft gymnasium view, through gymnasium's checker, make and make_vec."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import atc_env  # noqa: F401  (registers atc_env/Arrivals-v0)
+from atc_env.single import SingleArrivalEnv
+
+
+def test_check_env():
+    env = SingleArrivalEnv(max_cycles=50)
+    check_env(env, skip_render_check=True)
+    env.close()
+
+
+def test_make_with_and_without_the_module_prefix():
+    for env_id in ("atc_env/Arrivals-v0", "atc_env:atc_env/Arrivals-v0"):
+        env = gymnasium.make(env_id, max_cycles=20)
+        obs, info = env.reset(seed=3)
+        assert env.observation_space.contains(obs)
+        assert info["action_mask"].dtype == np.int8
+        env.close()
+
+
+def test_make_vec_runs_four_copies():
+    envs = gymnasium.make_vec("atc_env/Arrivals-v0", num_envs=4, max_cycles=15)
+    obs, infos = envs.reset(seed=11)
+    assert obs.shape == (4,) + envs.single_observation_space.shape and obs.dtype == np.float32
+    done = np.zeros(4, dtype=bool)
+    reset = np.zeros(4, dtype=bool)
+    for _ in range(20):
+        obs, rew, term, trunc, infos = envs.step(envs.action_space.sample())
+        # The step after an episode's end is the autoreset step, with reward 0.
+        assert np.all(rew[~reset] < 0) and np.all(rew[reset] == 0)
+        reset = term | trunc
+        done |= reset
+    assert done.all()  # every copy hit its 15-cycle limit (and autoreset)
+    envs.close()
+
+
+def test_seed_picks_ego_and_replays_the_same_episode():
+    def episode(seed):
+        env = SingleArrivalEnv(max_cycles=40)
+        obs, info = env.reset(seed=seed)
+        env.action_space.seed(seed)
+        trace = [(info["callsign"], obs.copy())]
+        done = False
+        while not done:
+            obs, rew, term, trunc, info = env.step(env.action_space.sample(info["action_mask"]))
+            trace.append((rew, obs.copy()))
+            done = term or trunc
+        return trace
+
+    a, b = episode(5), episode(5)
+    assert len(a) == len(b)
+    for (x0, x1), (y0, y1) in zip(a, b):
+        assert x0 == y0
+        np.testing.assert_array_equal(x1, y1)
+    callsigns = {episode(s)[0][0] for s in range(6)}
+    assert len(callsigns) > 1, "different seeds should pick different egos"
+
+
+def test_ego_starts_at_its_first_recorded_state(lfpg_arrivals):
+    f = lfpg_arrivals[4]
+    env = SingleArrivalEnv(ego=f.callsign, start=f.t0 - 60, duration=600.0)
+    obs, info = env.reset(seed=0)
+    assert info["callsign"] == f.callsign and info["time"] == pytest.approx(f.t0)
+    np.testing.assert_allclose(env.core.agent_state(env.agent), f.states[0], atol=1e-6)
+    with pytest.raises(ValueError, match="no flight with callsign"):
+        SingleArrivalEnv(ego="NOSUCH1")
+    with pytest.raises(ValueError, match="unknown arrivals option"):
+        SingleArrivalEnv(agents=3)

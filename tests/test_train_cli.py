@@ -1,0 +1,77 @@
+"""`atc-irl train` then `atc-irl evaluate` on a few real LFPG flights with small planner budgets."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from irl import load_cost
+from irl.cli import main
+from irl.evaluate import evaluate_command
+from irl.maxent import TrainConfig
+from irl.train import train_command
+from planners.arastar import plan
+
+TINY = TrainConfig(epochs=2, warmup_epochs=1, stage_two_epochs=1, max_expansions=8_000, time_limit=600.0, max_train_flights=4)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("model")
+    train_command("LFPG", None, out, seed=0, config=TINY, quiet=True)
+    return out
+
+
+def test_train_writes_cost_log_split_and_curves(trained, lfpg_arrivals):
+    for name in ("cost.npz", "cost.json", "split.json", "config.json", "train_log.csv", "epochs.csv",
+                 "checkpoint.npz", "checkpoint.json", "training_curves.png"):
+        assert (trained / name).exists(), name
+    with (trained / "train_log.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == TINY.total_epochs * TINY.max_train_flights
+    assert {"margin_m", "timed_out", "min_path_diff_m", "v_xy_m", "v_z_m"} <= set(rows[0])
+    split = json.loads((trained / "split.json").read_text())
+    train_ids = {(e["icao24"], e["t0"]) for e in split["train"]}
+    assert not train_ids & {(e["icao24"], e["t0"]) for e in split["heldout"]}
+    meta = json.loads((trained / "cost.json").read_text())
+    assert meta["airport"] == "LFPG" and meta["enu_frame"]["h0_m"] > 0
+    assert meta["separation"]["v_xy_m"] == pytest.approx(float(rows[-1]["v_xy_m"]), rel=1e-6)
+    # the saved cost is planner-ready: replan a held-out flight with it
+    cost = load_cost(trained)
+    held = split["heldout"][0]
+    flight = next(f for f in lfpg_arrivals if f.icao24 == held["icao24"] and abs(f.t0 - held["t0"]) < 1)
+    result = plan(flight.states[0], flight.states[-1], cost, max_expansions=2_000, time_limit=600.0, t0=flight.t0)
+    assert result.expansions > 0
+
+
+def test_evaluate_writes_metrics_and_figures(trained, tmp_path):
+    metrics = evaluate_command(trained, tmp_path, max_flights=2, quiet=True)
+    data = json.loads((tmp_path / "metrics.json").read_text())
+    for side in ("baseline", "learned"):
+        for key in ("mean_min_path_diff_m", "std_min_path_diff_m", "timeout_fraction", "n_flights"):
+            assert key in data[side]
+        assert data[side]["n_flights"] == 2
+        diffs = [r["min_path_diff_m"] for r in data["per_flight"][side]]
+        assert data[side]["mean_min_path_diff_m"] == pytest.approx(np.mean(diffs))
+    assert [h["icao24"] for h in data["heldout"]] and all("t0" in h for h in data["heldout"])
+    assert data["separation_thresholds"]["v_xy_m"] == metrics["separation_thresholds"]["v_xy_m"]
+    assert "learned_routing_and_separation" in data["separation_losses"]
+    for name in ("path_difference.png", "training_curves.png", "expert_vs_learner_3d.png", "routing_cost_map.png"):
+        assert (tmp_path / name).stat().st_size > 1000, name
+
+
+def test_resume_keeps_config_and_refuses_changes(trained):
+    with pytest.raises(ValueError, match="iterations"):
+        train_command("LFPG", None, trained, seed=0, iterations=9, resume=True, quiet=True)
+    with pytest.raises(ValueError, match="seed"):
+        train_command("LFPG", None, trained, seed=5, resume=True, quiet=True)
+
+
+def test_cli_reports_bad_input(tmp_path, capsys):
+    assert main(["train", "--airport", "ZZZZ", "--out", str(tmp_path / "x")]) == 2
+    assert "ZZZZ" in capsys.readouterr().err
+    assert main(["evaluate", "--model", str(tmp_path / "missing"), "--out", str(tmp_path / "e")]) == 2
+    assert "atc-irl train" in capsys.readouterr().err
