@@ -148,7 +148,8 @@ class Cost:
 
     @property
     def time_dependent(self) -> bool:
-        return self.separation is not None
+        """Whether J depends on time (a separation part with at least one other aircraft)."""
+        return self.separation is not None and self.separation.positions.shape[0] > 0
 
     def rate(self, states: np.ndarray, times: np.ndarray | None = None) -> np.ndarray:
         """J at states (and times, UNIX s, needed with a separation cost).  (N, 4), (N,) -> (N,)"""
@@ -156,7 +157,7 @@ class Cost:
         out = np.zeros(s.shape[0])
         if self.routing is not None:
             out += self.routing.values(s)
-        if self.separation is not None:
+        if self.time_dependent:
             if times is None:
                 raise ValueError("a separation cost depends on time: pass times")
             out += self.separation.values(s, times)

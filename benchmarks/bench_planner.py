@@ -3,6 +3,7 @@
     python benchmarks/bench_planner.py            # all parts (~10-20 min on 2 shared cores)
     python benchmarks/bench_planner.py --part speed
     python benchmarks/bench_planner.py --part arrivals --budgets 1 5 30
+    python benchmarks/bench_planner.py --part anytime --full-budget 5
 
 Parts:
 - speed: one fixed problem (LFPG arrival 0, path length only, one weighted-A* pass at eps 2)
@@ -95,7 +96,7 @@ def _report(name, first, expansions, seconds, budgets):
           f"{expansions.sum() / seconds.sum():,.0f} expansions/s")
 
 
-def bench_arrivals(flights, budgets, full_budget: float) -> None:
+def bench_arrivals(flights, budgets) -> None:
     top = max(budgets)
     print(f"{len(flights)} LFPG arrivals, first solutions (budgets {budgets} s)")
     first = _first_solutions(flights, None, top, eps_initial=5.0, eps_final=5.0)
@@ -110,6 +111,9 @@ def bench_arrivals(flights, budgets, full_budget: float) -> None:
         res = _first_solutions(flights, cost, top, eps_initial=eps0, eps_final=eps0, **options)
         _report(name, *res, budgets)
 
+
+def bench_anytime(flights, full_budget: float) -> None:
+    cost = corridor_cost(flights, seed=0)
     print(f"anytime runs at {full_budget:g} s per arrival (eps auto, path-length seed under the corridor cost)")
     for name, c, options in (
         ("path length only", None, dict()),
@@ -129,7 +133,7 @@ def bench_arrivals(flights, budgets, full_budget: float) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--part", choices=("speed", "arrivals", "all"), default="all")
+    parser.add_argument("--part", choices=("speed", "arrivals", "anytime", "all"), default="all")
     parser.add_argument("--budgets", type=float, nargs="+", default=[1.0, 5.0, 30.0])
     parser.add_argument("--full-budget", type=float, default=5.0)
     parser.add_argument("--python-expansions", type=int, default=20_000)
@@ -139,7 +143,9 @@ def main() -> None:
     if args.part in ("speed", "all"):
         bench_speed(flights, args.python_expansions, args.long_expansions)
     if args.part in ("arrivals", "all"):
-        bench_arrivals(flights, sorted(args.budgets), args.full_budget)
+        bench_arrivals(flights, sorted(args.budgets))
+    if args.part in ("anytime", "all"):
+        bench_anytime(flights, args.full_budget)
 
 
 if __name__ == "__main__":

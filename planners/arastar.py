@@ -17,10 +17,12 @@ The search, in the manner of Hybrid A*:
   When a sample of a primitive is inside, the path ends at that sample: the last action of a
   plan is flown for `final_samples` of its `samples` sample intervals.
 - Heuristic: max of the straight-line distance to the goal box, the Dubins airplane lower
-  bound to a virtual target ahead of the region, and (with a routing cost and
-  `cost_aware_heuristic`) the coarse 3-D cost-to-go (`planners.heuristics`). Ties in
-  f = g + eps h go to the larger g.
-- ARA* passes eps_initial -> eps_final by eps_decrement (SBPL's 5.0 / 0.2 / 1.0); states
+  bound to a virtual target ahead of the region (both times 1 + the cheapest J_a anywhere),
+  and (with a routing cost and `cost_aware_heuristic`) the coarse 3-D cost-to-go
+  (`planners.heuristics`). The Dubins bound is evaluated lazily, when a record reaches the
+  top of OPEN (most generated records never do). Ties in f = g + eps h go to the larger g.
+- ARA* passes eps_initial -> eps_final by eps_decrement (SBPL's 5.0 / 0.2 / 1.0; "auto"
+  starts at 1.5 (1 + default) and shrinks geometrically under a routing cost); states
   improved after their expansion wait in INCONS and join OPEN at the next pass. The last pass
   (eps = 1) re-opens them instead, so it is plain A* with re-expansions, which stays optimal
   with the cell-wise (not consistent) cost-to-go bound.
@@ -220,7 +222,7 @@ def _cheap_heuristic(x, y, z, hp, hgrid):
     ex = max(abs(x - hp[0]) - hp[4], 0.0)
     ey = max(abs(y - hp[1]) - hp[5], 0.0)
     ez = max(abs(z - hp[2]) - hp[6], 0.0)
-    h = math.sqrt(ex * ex + ey * ey + ez * ez)
+    h = math.sqrt(ex * ex + ey * ey + ez * ez) * hp[24]
     if hp[16] != 0.0:
         i = int(math.floor(x / hp[17])) - int(hp[20])
         j = int(math.floor(y / hp[18])) - int(hp[21])
@@ -243,13 +245,6 @@ def _dubins_heuristic(x, y, z, phi, hp):
 def _heuristic(x, y, z, phi, hp, hgrid):
     """The full heuristic: max of the cheap bounds and the Dubins bound."""
     return max(_cheap_heuristic(x, y, z, hp, hgrid), _dubins_heuristic(x, y, z, phi, hp))
-
-
-@numba.njit(cache=True, inline="always")
-def _in_goal(x, y, z, phi, hp):
-    if abs(x - hp[0]) > hp[4] or abs(y - hp[1]) > hp[5] or abs(z - hp[2]) > hp[6]:
-        return False
-    return abs(_wrap(phi - hp[3])) <= hp[7]
 
 
 @numba.njit(cache=True)
@@ -388,9 +383,12 @@ def _improve(
             )
             slot = _table_slot(table, rkey, rdepth, key, depth + 1, timed, mask)
             cur = table[slot, 1]
+            if cur >= 0 and new_g >= rg[cur]:
+                continue
+            h = _cheap_heuristic(sx, sy, sz, hp, hgrid)
+            if new_g + h >= fctr[0]:
+                continue  # cannot beat the incumbent solution (h is a lower bound): saves memory
             if cur >= 0:
-                if new_g >= rg[cur]:
-                    continue
                 rflag[cur] |= SUPERSEDED
             r = ctr[N_REC]
             ctr[N_REC] = r + 1
@@ -404,7 +402,6 @@ def _improve(
             rdepth[r] = depth + 1
             rkey[r] = key
             rflag[r] = 0
-            h = _cheap_heuristic(sx, sy, sz, hp, hgrid)
             rh[r] = h
             table[slot, 0] = key
             table[slot, 1] = r
@@ -563,7 +560,7 @@ def plan(
     eps_factor: float = 1.0,
     seed_path_length: bool = False,
     chunk: int = 4096,
-    max_records: int = 1 << 23,
+    max_records: int = 1 << 22,
     heuristic_config: CostToGoConfig = CostToGoConfig(),
 ) -> PlanResult:
     """Plan from `start` to the region around `goal` (states (x, y, z, phi), m and rad).
@@ -577,10 +574,10 @@ def plan(
     first pass at eps 5 floods. `seed_path_length` first plans with path length only (a single
     eps-5 pass) and uses that path, priced under `cost`, as the incumbent solution.
     `t0` is the UNIX time of the start (for a separation cost). `max_records` caps memory
-    (~100 bytes a record); hitting it ends the search like a budget.
+    (~110 bytes a record, 4.2M records ~ 460 MB by default); hitting it ends the search
+    like a budget (status "memory"). Records that cannot beat the incumbent are never stored.
     """
-    lattice_ok = isinstance(lattice, Lattice)
-    if not lattice_ok:
+    if not isinstance(lattice, Lattice):
         raise ValueError(f"lattice must be an atc_env.dynamics.Lattice, got {type(lattice).__name__}")
     start = _check_state("start", start, lattice)
     goal = _check_state("goal", goal, lattice)
@@ -628,7 +625,7 @@ def plan(
     arrays = cost.arrays()
     lat = np.array([*lattice.resolution, *np.ravel(lattice.bounds)], dtype=np.float64)
     timed = cost.time_dependent
-    cost_on = cost.routing is not None or cost.separation is not None
+    cost_on = cost.routing is not None or cost.time_dependent
 
     search = _Search(min(1 << 18, max_records), timed)
     search.rs[0] = start
@@ -649,7 +646,7 @@ def plan(
     passes: list[PassRecord] = []
     search.ctr[GOAL_PARENT] = -1
     seed = None
-    if seed_path_length and (cost.routing is not None or cost.separation is not None):
+    if seed_path_length and cost_on:
         left = None if time_limit is None else max(time_limit - (time.perf_counter() - clock0), 1e-3)
         seed = plan(start, goal, None, time_limit=left, max_expansions=max_expansions, t0=t0, model=model,
                     lattice=lattice, goal_tolerance=goal_tolerance, eps_initial=5.0, eps_final=5.0,
@@ -731,10 +728,16 @@ def _heuristic_params(start, goal, tol, cost, model, lattice, cost_aware, config
     """The flat parameters `_heuristic` reads, and the cost-to-go grid ((1, 1, 1) when off)."""
     target, region_c = region_target(goal, tol, model)
     seg = _sample_chords(_primitive_table(model, model.samples))
-    hp = np.zeros(24)
+    hp = np.zeros(25)
     hp[0:4], hp[4:8], hp[8:12], hp[12] = goal, tol, target, region_c
     hp[13:16] = model.speed, model.max_turn_rate, model.max_climb_rate
-    hp[23] = float(np.min(seg * model.samples / model.primitive_lengths()))
+    # Every charged metre costs at least (1 + the cheapest J_a anywhere): scale the length
+    # bounds by it (101x for an untrained cost where every cell weighs the default 100).
+    floor = 1.0
+    if cost.routing is not None:
+        floor += min(cost.routing.default, float(np.maximum(cost.routing.weights, 0.0).min(initial=np.inf)))
+    hp[23] = floor * float(np.min(seg * model.samples / model.primitive_lengths()))
+    hp[24] = floor  # the straight line is never longer than the chords
     hgrid = np.zeros((1, 1, 1))
     if cost_aware and cost.routing is not None:
         ctg = cost_to_go(cost.routing, goal, tol, start, model, lattice, config)

@@ -12,7 +12,7 @@ from atc_env.dynamics import DubinsAirplane, Lattice
 from atc_env.grid import Grid, wrap_angle
 from planners.arastar import DEFAULT_TOLERANCE, plan
 from planners.report import corridor_cost
-from tests.reference_search import dijkstra
+from reference_search import dijkstra  # tests/ is on sys.path (pytest rootdir-relative import)
 
 MODEL = DubinsAirplane()
 TOL = np.array(DEFAULT_TOLERANCE)
@@ -185,3 +185,16 @@ def test_start_inside_the_goal_region():
     result = plan(start, start + np.array([200.0, 100.0, 10.0, 0.05]), time_limit=1.0)
     assert result.cost == 0.0 and len(result.actions) == 0 and not result.timed_out
     np.testing.assert_array_equal(result.dense()[0], start[None])
+
+
+def test_plan_report_draws_plan_against_recording(tmp_path, lfpg_arrivals):
+    from planners.report import plan_report
+
+    result = plan_report("LFPG", None, 1, None, 2.0, tmp_path)
+    png = tmp_path / "plan_LFPG_1.png"
+    assert png.exists() and png.stat().st_size > 10_000
+    assert not result.timed_out and _in_region(result.states[-1], lfpg_arrivals[1].states[-1])
+    with pytest.raises(ValueError, match="out of range"):
+        plan_report("LFPG", None, len(lfpg_arrivals), None, 1.0, tmp_path)
+    with pytest.raises(ValueError, match="at least one flight"):
+        corridor_cost([])
