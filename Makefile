@@ -21,7 +21,9 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/atc-irl data --airport LFPG --out $(OUT)
+	$(BIN)/atc-irl data --airport LFPG --out $(OUT)/data
+	$(BIN)/atc-irl train --airport LFPG --out $(OUT)
+	$(BIN)/atc-irl evaluate --model $(OUT) --out $(OUT)/eval
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 -q

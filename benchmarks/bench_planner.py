@@ -4,6 +4,7 @@
     python benchmarks/bench_planner.py --part speed
     python benchmarks/bench_planner.py --part arrivals --budgets 1 5 30
     python benchmarks/bench_planner.py --part anytime --full-budget 5
+    python benchmarks/bench_planner.py --part arrivals --budgets 1 5 --stride 4   # quick subset
 
 Parts:
 - speed: one fixed problem (LFPG arrival 0, path length only, one weighted-A* pass at eps 2)
@@ -16,8 +17,10 @@ Parts:
   first solution (or the largest budget), gives every budget's figure. Configurations: path
   length only (eps 5), and a routing cost shaped like a learned one
   (planners.report.corridor_cost: weights U(0, 1) in the 4-D cells the recorded arrivals
-  pass, 100 elsewhere; eps "auto") with the cost-aware heuristic on and off, and with the
-  path-length seed. Then a full anytime run at 5 s per arrival reports the final costs.
+  pass, 100 elsewhere): the previous default (one ARA* pass at eps 151.5, no greedy pass)
+  as the baseline, then the greedy first pass (the default) with the cost-aware heuristic
+  on and off (max_passes=1). `--stride k` keeps every k-th arrival.
+- anytime: a full anytime run at `--full-budget` s per arrival reports the final costs.
 """
 
 from __future__ import annotations
@@ -102,22 +105,31 @@ def bench_arrivals(flights, budgets) -> None:
     first = _first_solutions(flights, None, top, eps_initial=5.0, eps_final=5.0)
     _report("path length only, eps 5", *first, budgets)
     cost = corridor_cost(flights, seed=0)
+    eps0 = 1.5 * (1.0 + cost.routing.default)
+    rows = {}
     for name, options in (
-        ("corridor cost, cost-aware heuristic ON ", dict(cost_aware_heuristic=True)),
-        ("corridor cost, cost-aware heuristic OFF", dict(cost_aware_heuristic=False)),
-        ("corridor cost, path-length seed        ", dict(seed_path_length=True)),
+        # baseline: the previous default, one ARA* pass at eps 1.5 (1 + default), no greedy pass
+        ("corridor cost, ARA* eps 151.5 (before), heuristic ON ", dict(greedy_weight=0.0, eps_initial=eps0, eps_final=eps0)),
+        ("corridor cost, greedy first pass, heuristic ON       ", dict(max_passes=1)),
+        ("corridor cost, greedy first pass, heuristic OFF      ", dict(max_passes=1, cost_aware_heuristic=False)),
     ):
-        eps0 = 1.5 * (1.0 + cost.routing.default)
-        res = _first_solutions(flights, cost, top, eps_initial=eps0, eps_final=eps0, **options)
+        rows[name] = res = _first_solutions(flights, cost, top, **options)
         _report(name, *res, budgets)
+    (before, *_), (after, *_) = list(rows.values())[:2]
+    for b in budgets:
+        print(f"  time-outs at {b:g} s: {np.mean(before > b):.1%} before, {np.mean(after > b):.1%} with the greedy pass")
+    both = np.isfinite(before) & np.isfinite(after)
+    if both.any():
+        print(f"  median time to first solution on arrivals both solve: {np.median(before[both]):.3f} s before, "
+              f"{np.median(after[both]):.3f} s after ({np.median(before[both]) / np.median(after[both]):.1f}x)")
 
 
 def bench_anytime(flights, full_budget: float) -> None:
     cost = corridor_cost(flights, seed=0)
-    print(f"anytime runs at {full_budget:g} s per arrival (eps auto, path-length seed under the corridor cost)")
+    print(f"anytime runs at {full_budget:g} s per arrival (eps auto; greedy first pass under the corridor cost)")
     for name, c, options in (
         ("path length only", None, dict()),
-        ("corridor cost   ", cost, dict(eps_initial="auto", seed_path_length=True)),
+        ("corridor cost   ", cost, dict(eps_initial="auto")),
     ):
         rows = []
         for f in flights:
@@ -138,8 +150,9 @@ def main() -> None:
     parser.add_argument("--full-budget", type=float, default=5.0)
     parser.add_argument("--python-expansions", type=int, default=20_000)
     parser.add_argument("--long-expansions", type=int, default=1_000_000)
+    parser.add_argument("--stride", type=int, default=1, help="every k-th arrival only (a quicker subset)")
     args = parser.parse_args()
-    flights = load_arrivals("LFPG")
+    flights = load_arrivals("LFPG")[:: args.stride]
     if args.part in ("speed", "all"):
         bench_speed(flights, args.python_expansions, args.long_expansions)
     if args.part in ("arrivals", "all"):

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atc_env.grid import Grid, wrap_angle
+from atc_env.grid import Grid, pack_cells, wrap_angle
 
 ROUTING_RESOLUTION = (250.0, 250.0, 125.0, 0.125)  # m, m, m, rad (paper: 0.25 km, 0.125 km, 0.125 rad)
 ROUTING_GRID = Grid(ROUTING_RESOLUTION)
@@ -102,16 +102,25 @@ def features(
     noise_std: tuple[float, float, float] | None = None,
     rng: np.random.Generator | None = None,
     draws: int = 1,
+    spread: tuple[float, float, float, float] | None = None,
 ) -> TrajectoryFeatures:
     """Features of a trajectory given as states (N, 4) and times (N,) (recorded or planned).
 
     With `noise_std` (metres, x y z), each sample's routing cell is taken after adding
     N(0, diag(noise_std^2)) to its position, `draws` times, each copy carrying 1/draws of the
     sample's weight (paper: noise before discretisation, against GPS drift).
+
+    With `spread` (standard deviations in m, m, m, rad), each sample is instead shared among
+    the neighbouring cells by exact Gaussian weights: the expectation of that noise, with no
+    sampling variance and no rng (`gaussian_spread`). The two are exclusive.
     """
     pts, pts_t, lengths = resample_by_arc_length(states, times, spacing)
     weights = lengths / spacing
-    if noise_std is None:
+    if spread is not None:
+        if noise_std is not None:
+            raise ValueError("give noise_std or spread, not both")
+        keys, key_weights = gaussian_spread(pts, weights, grid, spread)
+    elif noise_std is None:
         keys = grid.key(pts)
         key_weights = weights.copy()
     else:
@@ -129,6 +138,44 @@ def features(
     return TrajectoryFeatures(
         states=pts, times=pts_t, weights=weights, keys=keys, key_weights=key_weights, spacing=float(spacing)
     )
+
+
+def gaussian_spread(
+    points: np.ndarray, weights: np.ndarray, grid: Grid, sigma: tuple[float, float, float, float], reach: float = 1.5
+) -> tuple[np.ndarray, np.ndarray]:
+    """Share each point's weight among nearby cells in proportion to a Gaussian around it.
+
+    points (M, 4), weights (M,) -> keys (M * K,), key_weights (M * K,) with K the cells of the
+    +-ceil(reach * sigma / resolution) block per axis. A cell's share is the Gaussian density at
+    its centre, normalised over the block, so each point still counts its full weight. Why: the
+    learned weights live on exact 4-D cells; deposits on one cell per sample leave corridors full
+    of holes a 3 km primitive cannot thread, and a held-out flight 300 m off a training track
+    would see the unseen-cell weight.
+    """
+    rho = grid.rho
+    sig = np.asarray(sigma, dtype=np.float64) / rho  # (4,) in cells
+    if sig.shape != (4,) or np.any(sig < 0) or not np.all(np.isfinite(sig)):
+        raise ValueError(f"spread must be four non-negative standard deviations (m, m, m, rad), got {sigma}")
+    half = np.ceil(reach * sig).astype(np.int64)
+    axes = [np.arange(-h, h + 1) for h in half]
+    offsets = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 4)  # (K, 4)
+    p = np.asarray(points, dtype=np.float64).copy()
+    p[:, 3] = wrap_angle(p[:, 3])
+    u = p / rho  # (M, 4) position in cell units
+    cells = np.floor(u).astype(np.int64)
+    # distance from each point to the centres of the cells around its own, in sigmas
+    d = (cells[:, None, :] + offsets[None, :, :] + 0.5) - u[:, None, :]  # (M, K, 4)
+    safe = np.where(sig > 0, sig, 1.0)
+    z2 = np.where(sig > 0, (d / safe) ** 2, 0.0).sum(axis=-1)  # (M, K)
+    share = np.exp(-0.5 * z2)
+    share /= share.sum(axis=1, keepdims=True)
+    neighbours = cells[:, None, :] + offsets[None, :, :]
+    # bearing cells wrap: fold them back into the range floor(phi / rho_phi) takes on [-pi, pi)
+    n_phi = int(np.floor(np.pi / rho[3]) - np.floor(-np.pi / rho[3]) + 1)
+    low = int(np.floor(-np.pi / rho[3]))
+    neighbours[..., 3] = (neighbours[..., 3] - low) % n_phi + low
+    keys = pack_cells(neighbours).ravel()
+    return keys, (share * np.asarray(weights, dtype=np.float64)[:, None]).ravel()
 
 
 def learner_trajectory(result) -> tuple[np.ndarray, np.ndarray]:

@@ -45,26 +45,37 @@ CHECKPOINT_META = "checkpoint.json"
 class TrainConfig:
     """Training hyperparameters; paper values unless a comment says why not."""
 
-    epochs: int = 5  # stage-one epochs over the training flights, warm-up included
-    # Expert-only epochs (paper: first 1000 iterations). One: deeper expert-only corridors made
-    # every full-length plan time out here (6 epochs: 0 of 5 solved at 600k expansions).
+    epochs: int = 4  # stage-one epochs over the training flights, warm-up included
+    # Expert-only epochs (paper: first 1000 iterations, while time-outs dominate).
     warmup_epochs: int = 1
     stage_two_epochs: int = 1  # separation epochs after stage one
-    # Paper: 10. With noise at the cell size most samples land in cells of their own, so at 10 one
-    # expert-only epoch left 1 of 14,080 touched cells below 50 (prototype); 30 opens corridors.
-    routing_step: float = 30.0
+    # Paper grid: 250 m, 250 m, 125 m, 0.125 rad. With 36 training flights (the paper had three
+    # days of SEA traffic) held-out flights fly 0.5-2 km beside the training tracks and see the
+    # unseen-cell weight almost everywhere; twice as coarse, held-out expert paths find learned
+    # cells and the planner solves 9 of 12 at 5 s instead of 7 (README, "Learning").
+    routing_resolution: tuple[float, float, float, float] = (500.0, 500.0, 250.0, 0.25)  # m, m, m, rad
+    # Each sample shared over the +-1 cell block by Gaussian weights of one cell's standard
+    # deviation: the exact expectation of the paper's state noise (no sampling variance), which
+    # closes the holes single-cell deposits leave in a corridor.
+    spread: tuple[float, float, float, float] | None = (500.0, 500.0, 250.0, 0.25)  # m, m, m, rad
+    # Paper: 10 per sample landing in a cell. Spread over 81 cells, a sample's own cell gets
+    # about 4% of it, so the step is larger to open a corridor in a few epochs.
+    routing_step: float = 300.0
     separation_step: float = 0.01  # paper
     grad_clip: float = 100.0  # paper: gradients larger than 100 clipped (element-wise)
-    noise_std: tuple[float, float, float] | None = PAPER_NOISE_STD  # m, x y z (paper Sigma)
+    noise_std: tuple[float, float, float] | None = None  # m, x y z: sampled noise instead of `spread`
     noise_draws: int = 1  # noisy copies per sample
     spacing: float = 300.0  # m, arc length between charged samples (the planner's)
     default_weight: float = 100.0  # J_a of unseen cells (paper)
     v_xy_m: float = 7500.0  # initial horizontal threshold (paper: 60 cells)
     v_z_m: float = 3000.0  # initial vertical threshold (paper: 60 cells)
     u: float = 1.0  # J_o slope (paper)
-    time_limit: float = 20.0  # s, planner wall-clock safety net; the expansion budget binds
-    max_expansions: int | None = 50_000  # planner budget per plan: the binding, deterministic limit
-    eps_initial: float = 5.0  # ARA* initial inflation (SBPL's)
+    time_limit: float = 10.0  # s, planner wall-clock safety net; the expansion budget binds
+    max_expansions: int | None = 150_000  # planner budget per plan: the binding, deterministic limit
+    # ARA* inflation. SBPL starts at 5, but with unseen cells at 100x a first pass below ~30
+    # floods before it finds the corridor (README, "Planner").
+    eps_initial: float | str = 30.0
+    eps_decrement: float = 0.2  # SBPL
     plan_during_warmup: bool = False  # planning an untrained cost only logs time-outs; it costs minutes
     obstacle_dt: float = 10.0  # s, clock of other aircraft's positions in stage two
     max_obstacles: int = 8  # other aircraft per stage-two plan (the nearest in start time)
@@ -89,8 +100,9 @@ class TrainConfig:
     @classmethod
     def from_json(cls, data: dict) -> "TrainConfig":
         data = dict(data)
-        if data.get("noise_std") is not None:
-            data["noise_std"] = tuple(data["noise_std"])
+        for name in ("noise_std", "spread", "routing_resolution"):
+            if data.get(name) is not None:
+                data[name] = tuple(data[name])
         return cls(**data)
 
 
@@ -140,7 +152,7 @@ class MaxEntTrainer:
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         self.progress = progress
         self.model = LearnedCost(
-            RoutingCost(default=config.default_weight),
+            RoutingCost(resolution=config.routing_resolution, default=config.default_weight),
             SeparationCost(v_xy_m=config.v_xy_m, v_z_m=config.v_z_m, u=config.u),
         )
         self.records: list[StepRecord] = []
@@ -153,12 +165,16 @@ class MaxEntTrainer:
         return plan(
             flight.states[0], flight.states[-1], cost, time_limit=c.time_limit,
             max_expansions=c.max_expansions, t0=float(flight.t0), eps_initial=c.eps_initial,
+            eps_decrement=c.eps_decrement,
         )
 
     def _features(self, states: np.ndarray, times: np.ndarray, rng: np.random.Generator | None) -> TrajectoryFeatures:
         c = self.config
+        grid = self.model.routing.grid
+        if c.spread is not None:  # deterministic: the same with or without an rng
+            return features(states, times, spacing=c.spacing, grid=grid, spread=c.spread)
         noise = c.noise_std if rng is not None else None
-        return features(states, times, spacing=c.spacing, noise_std=noise, rng=rng, draws=c.noise_draws)
+        return features(states, times, spacing=c.spacing, grid=grid, noise_std=noise, rng=rng, draws=c.noise_draws)
 
     # --- updates ---------------------------------------------------------------------------
 

@@ -16,11 +16,19 @@ The search, in the manner of Hybrid A*:
 - Goal region (default +-500 m, +-500 m, +-25 m, +-0.125 rad) tested at every sample point.
   When a sample of a primitive is inside, the path ends at that sample: the last action of a
   plan is flown for `final_samples` of its `samples` sample intervals.
-- Heuristic: max of the straight-line distance to the goal box, the Dubins airplane lower
-  bound to a virtual target ahead of the region (both times 1 + the cheapest J_a anywhere),
-  and (with a routing cost and `cost_aware_heuristic`) the coarse 3-D cost-to-go
-  (`planners.heuristics`). The Dubins bound is evaluated lazily, when a record reaches the
-  top of OPEN (most generated records never do). Ties in f = g + eps h go to the larger g.
+- Heuristic: max of the straight-line distance to the goal box, the climb bound (the height
+  still to lose or gain takes |dz| / 6 m/s of flight, 16.7 horizontal m per m) and the turn
+  bound (R per radian of bearing still to turn), the Dubins airplane lower bound to a virtual
+  target ahead of the region (all times 1 + the cheapest J_a anywhere), and (with a routing
+  cost and `cost_aware_heuristic`) the coarse 3-D cost-to-go (`planners.heuristics`). The
+  Dubins bound is evaluated lazily, when a record reaches the top of OPEN (most generated
+  records never do). Ties in f = g + eps h go to the larger g.
+- Greedy first pass (under a routing cost, by default): keyed g + 5 max(h, (1 + default) L),
+  L the metres still to fly. Under a learned cost any lower bound sees the cheap corridors at
+  ~1 per metre, while a lattice path, which cannot stay inside 4-D corridor cells, pays ~101
+  per metre; plain ARA* at eps 151.5 then floods near the goal (42% of LFPG arrivals had no
+  plan at 5 s), the greedy pass finishes like the path-length planner. It proves only
+  cost / min over OPEN and INCONS of (g + h) (recorded as that pass's epsilon).
 - ARA* passes eps_initial -> eps_final by eps_decrement (SBPL's 5.0 / 0.2 / 1.0; "auto"
   starts at 1.5 (1 + default) and shrinks geometrically under a routing cost); states
   improved after their expansion wait in INCONS and join OPEN at the next pass. The last pass
@@ -88,7 +96,7 @@ class PlanResult:
     passes: list[PassRecord] = field(default_factory=list)
     time_to_first: float = math.inf  # s until the first solution
     final_samples: int = 0  # sample intervals of the last primitive flown (== model.samples if whole)
-    status: str = ""  # "optimal", "time", "expansions", "memory", "exhausted"
+    status: str = ""  # "optimal", "time", "expansions", "memory", "exhausted", "passes" (max_passes)
     model: DubinsAirplane = field(default_factory=DubinsAirplane)
 
     def dense(self, n: int | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -217,12 +225,23 @@ def _heap_pop(heap, size):
 
 
 @numba.njit(cache=True, inline="always")
-def _cheap_heuristic(x, y, z, hp, hgrid):
-    """Straight line to the goal box, and the cost-to-go grid when on. hp: see `plan`."""
+def _cheap_heuristic(x, y, z, phi, hp, hgrid):
+    """Straight line to the goal box, the climb and turn bounds, and the cost-to-go grid when on.
+
+    Climb and turn: the aircraft flies `speed` horizontally while its height changes at most
+    `max_climb_rate` and its bearing at most `max_turn_rate`, so reaching the region's height
+    band takes at least ez / climb seconds and its bearing band dphi / turn seconds: that many
+    seconds of flight, v t horizontal metres, each charged at least (1 + cheapest J). Near the
+    goal these are 16.7x (height) and R x (bearing) stronger than the straight line."""
     ex = max(abs(x - hp[0]) - hp[4], 0.0)
     ey = max(abs(y - hp[1]) - hp[5], 0.0)
     ez = max(abs(z - hp[2]) - hp[6], 0.0)
     h = math.sqrt(ex * ex + ey * ey + ez * ez) * hp[24]
+    ephi = max(abs(_wrap(phi - hp[3])) - hp[7], 0.0)
+    if ez > 0.0:
+        h = max(h, ez * hp[25] * hp[27])
+    if ephi > 0.0:
+        h = max(h, ephi * hp[26] * hp[27])
     if hp[16] != 0.0:
         i = int(math.floor(x / hp[17])) - int(hp[20])
         j = int(math.floor(y / hp[18])) - int(hp[21])
@@ -244,7 +263,29 @@ def _dubins_heuristic(x, y, z, phi, hp):
 @numba.njit(cache=True)
 def _heuristic(x, y, z, phi, hp, hgrid):
     """The full heuristic: max of the cheap bounds and the Dubins bound."""
-    return max(_cheap_heuristic(x, y, z, hp, hgrid), _dubins_heuristic(x, y, z, phi, hp))
+    return max(_cheap_heuristic(x, y, z, phi, hp, hgrid), _dubins_heuristic(x, y, z, phi, hp))
+
+
+@numba.njit(cache=True, inline="always")
+def _length_bound(x, y, z, phi, hp):
+    """Metres still to fly (straight line, climb and turn bounds; no cost): the greedy pass's guide."""
+    ex = max(abs(x - hp[0]) - hp[4], 0.0)
+    ey = max(abs(y - hp[1]) - hp[5], 0.0)
+    ez = max(abs(z - hp[2]) - hp[6], 0.0)
+    ephi = max(abs(_wrap(phi - hp[3])) - hp[7], 0.0)
+    d = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if ez > 0.0:
+        d = max(d, ez * hp[25])
+    if ephi > 0.0:
+        d = max(d, ephi * hp[26])
+    return d
+
+
+@numba.njit(cache=True, inline="always")
+def _key(g, h, length, eps, weight):
+    """OPEN key: g + eps max(h, weight x metres to go). weight 0: plain ARA*; weight > 0 (the
+    greedy first pass) prices every remaining metre at `weight`, not a lower bound."""
+    return g + eps * max(h, weight * length)
 
 
 @numba.njit(cache=True)
@@ -278,7 +319,7 @@ def _rebuild_table(table, rkey, rdepth, rflag, n, timed):
 
 @numba.njit(cache=True)
 def _improve(
-    rs, rg, rh, rparent, raction, rdepth, rkey, rflag, rclosed, table, heap, incons,
+    rs, rg, rh, rlen, rparent, raction, rdepth, rkey, rflag, rclosed, table, heap, incons,
     ctr, fctr, chunk,
     offsets, seg, lat, hp, hgrid, t0, dt, timed, cost_on,
     route_params, table_keys, table_rows, weights, sep_params, clock, positions,
@@ -289,6 +330,7 @@ def _improve(
     mask = np.int64(table.shape[0] - 1)
     cap = rs.shape[0]
     eps = fctr[1]
+    weight = fctr[2]
     pass_id = ctr[PASS_ID]
     reopen = ctr[REOPEN] != 0
     gx, gy, gz, tx, ty, tz = hp[0], hp[1], hp[2], hp[4], hp[5], hp[6]
@@ -315,14 +357,14 @@ def _improve(
             # Lazy heuristic: a record enters OPEN with the cheap bounds; the Dubins bound
             # (most of an expansion's work) is added only when it reaches the top.
             rflag[top] |= H_FULL
-            h = max(rh[top], _dubins_heuristic(rs[top, 0], rs[top, 1], rs[top, 2], rs[top, 3], hp))
-            if h > rh[top]:
-                rh[top] = h
-                f = rg[top] + eps * h
-                if f > heap[0, 0]:
-                    size = _heap_pop(heap, size)
-                    ctr[HEAP_N] = _heap_push(heap, size, f, rg[top], top)
-                    continue
+            dub = _dubins_heuristic(rs[top, 0], rs[top, 1], rs[top, 2], rs[top, 3], hp)
+            rh[top] = max(rh[top], dub)
+            rlen[top] = max(rlen[top], dub / hp[23])  # hp[23] > 0: the Dubins bound's scale
+            f = _key(rg[top], rh[top], rlen[top], eps, weight)
+            if f > heap[0, 0]:
+                size = _heap_pop(heap, size)
+                ctr[HEAP_N] = _heap_push(heap, size, f, rg[top], top)
+                continue
         if done >= chunk:
             return CHUNK_DONE
         if ctr[N_REC] + n_actions + 1 > cap:
@@ -385,7 +427,7 @@ def _improve(
             cur = table[slot, 1]
             if cur >= 0 and new_g >= rg[cur]:
                 continue
-            h = _cheap_heuristic(sx, sy, sz, hp, hgrid)
+            h = _cheap_heuristic(sx, sy, sz, sphi, hp, hgrid)
             if new_g + h >= fctr[0]:
                 continue  # cannot beat the incumbent solution (h is a lower bound): saves memory
             if cur >= 0:
@@ -403,6 +445,7 @@ def _improve(
             rkey[r] = key
             rflag[r] = 0
             rh[r] = h
+            rlen[r] = _length_bound(sx, sy, sz, sphi, hp) if weight > 0.0 else 0.0
             table[slot, 0] = key
             table[slot, 1] = r
             if cur >= 0 and rclosed[cur] == pass_id and not reopen:
@@ -412,12 +455,12 @@ def _improve(
                 ctr[INCONS_N] += 1
             else:
                 rclosed[r] = -1
-                ctr[HEAP_N] = _heap_push(heap, ctr[HEAP_N], new_g + eps * h, new_g, r)
+                ctr[HEAP_N] = _heap_push(heap, ctr[HEAP_N], _key(new_g, h, rlen[r], eps, weight), new_g, r)
 
 
 @numba.njit(cache=True)
-def _next_pass(rg, rh, rflag, rclosed, heap, incons, ctr, fctr, eps, reopen):
-    """OPEN <- OPEN + INCONS re-keyed with the new eps; CLOSED and INCONS emptied."""
+def _next_pass(rg, rh, rlen, rflag, rclosed, heap, incons, ctr, fctr, eps, weight, reopen):
+    """OPEN <- OPEN + INCONS re-keyed with the new eps and weight; CLOSED and INCONS emptied."""
     size = 0
     for i in range(ctr[HEAP_N]):
         r = np.int64(heap[i, 2])
@@ -435,13 +478,14 @@ def _next_pass(rg, rh, rflag, rclosed, heap, incons, ctr, fctr, eps, reopen):
     for i in range(size):
         r = np.int64(heap[i, 2])
         heap[i, 1] = rg[r]
-        heap[i, 0] = rg[r] + eps * rh[r]
+        heap[i, 0] = _key(rg[r], rh[r], rlen[r], eps, weight)
     for pos in range(size // 2 - 1, -1, -1):
         _sift_down(heap, size, pos)
     ctr[HEAP_N] = size
     ctr[PASS_ID] += 1
     ctr[REOPEN] = 1 if reopen else 0
     fctr[1] = eps
+    fctr[2] = weight
 
 
 @numba.njit(cache=True)
@@ -469,7 +513,8 @@ class _Search:
         self.timed = timed
         self.rs = np.empty((capacity, 4))  # x, y, z, phi
         self.rg = np.empty(capacity)  # g
-        self.rh = np.empty(capacity)  # h
+        self.rh = np.empty(capacity)  # h, a lower bound of the cost to go
+        self.rlen = np.zeros(capacity)  # metres still to fly, a lower bound (greedy pass only)
         self.rparent = np.empty(capacity, dtype=np.int32)
         self.raction = np.empty(capacity, dtype=np.int8)
         self.rdepth = np.empty(capacity, dtype=np.int32)
@@ -480,7 +525,7 @@ class _Search:
         self.incons = np.empty(capacity, dtype=np.int64)
         self.table = np.full((2 * capacity, 2), -1, dtype=np.int64)
         self.ctr = np.zeros(16, dtype=np.int64)
-        self.fctr = np.array([np.inf, 1.0])
+        self.fctr = np.array([np.inf, 1.0, 0.0])  # incumbent cost, eps, greedy weight
 
     @property
     def capacity(self) -> int:
@@ -488,7 +533,7 @@ class _Search:
 
     def grow(self, capacity: int) -> None:
         n = int(self.ctr[N_REC])
-        for name in ("rs", "rg", "rh", "rparent", "raction", "rdepth", "rkey", "rflag", "rclosed", "heap", "incons"):
+        for name in ("rs", "rg", "rh", "rlen", "rparent", "raction", "rdepth", "rkey", "rflag", "rclosed", "heap", "incons"):
             old = getattr(self, name)
             new = np.empty((capacity,) + old.shape[1:], dtype=old.dtype)
             keep = n if name not in ("heap", "incons") else old.shape[0]
@@ -562,6 +607,9 @@ def plan(
     chunk: int = 4096,
     max_records: int = 1 << 22,
     heuristic_config: CostToGoConfig = CostToGoConfig(),
+    greedy_weight: float | str = "auto",
+    greedy_eps: float = 5.0,
+    max_passes: int | None = None,
 ) -> PlanResult:
     """Plan from `start` to the region around `goal` (states (x, y, z, phi), m and rad).
 
@@ -576,6 +624,17 @@ def plan(
     `t0` is the UNIX time of the start (for a separation cost). `max_records` caps memory
     (~110 bytes a record, 4.2M records ~ 460 MB by default); hitting it ends the search
     like a budget (status "memory"). Records that cannot beat the incumbent are never stored.
+
+    Greedy first pass (`greedy_weight` > 0; "auto": 1 + the routing default under a routing
+    cost, off otherwise): before the ARA* schedule, one pass keyed g + greedy_eps x max(h,
+    greedy_weight x L), L the metres still to fly (straight line, climb and turn bounds, Dubins
+    bound). Under a learned cost every admissible h sees the cheap corridors (~1 per metre)
+    while a lattice path, which cannot stay in 4-D corridor cells, pays ~(1 + default) per
+    metre; priced at greedy_weight per metre the search runs like the path-length planner and
+    finishes. Its bound is not greedy_eps but the proven cost / min over OPEN of (g + h), h the
+    lower bound; the ARA* passes from eps_initial follow, reusing the search.
+    `max_passes` ends the plan after that many finished passes (1: the first solution only;
+    status "passes").
     """
     if not isinstance(lattice, Lattice):
         raise ValueError(f"lattice must be an atc_env.dynamics.Lattice, got {type(lattice).__name__}")
@@ -609,6 +668,16 @@ def plan(
         )
     if not math.isfinite(t0):
         raise ValueError("t0 must be finite")
+    if isinstance(greedy_weight, str):
+        if greedy_weight != "auto":
+            raise ValueError(f"greedy_weight must be a number or 'auto', got {greedy_weight!r}")
+        greedy_weight = 1.0 + cost.routing.default if cost.routing is not None else 0.0
+    if not (math.isfinite(greedy_weight) and greedy_weight >= 0.0):
+        raise ValueError(f"greedy_weight must be finite and >= 0, got {greedy_weight}")
+    if not (math.isfinite(greedy_eps) and greedy_eps >= 1.0):
+        raise ValueError(f"greedy_eps must be finite and >= 1, got {greedy_eps}")
+    if max_passes is not None and int(max_passes) < 1:
+        raise ValueError(f"max_passes must be >= 1, got {max_passes}")
     if not _WARM:
         _warm_up()
 
@@ -632,16 +701,23 @@ def plan(
     search.rg[0], search.rparent[0], search.raction[0], search.rdepth[0] = 0.0, -1, -1, 0
     search.rkey[0] = lattice.key(start[None])[0]
     search.rh[0] = _heuristic(*start, hp, hgrid)
+    search.rlen[0] = max(_length_bound(*start, hp), _dubins_heuristic(*start, hp) / hp[23])
+    if not math.isfinite(search.rh[0]):  # e.g. a height band the model cannot climb to
+        empty.seconds, empty.status, empty.times = time.perf_counter() - clock0, "exhausted", np.empty(0)
+        return empty
     search.rflag[0] = H_FULL
     search.rclosed[0] = -1
     mask = np.int64(search.table.shape[0] - 1)
     search.table[_table_slot(search.table, search.rkey, search.rdepth, search.rkey[0], 0, timed, mask)] = (search.rkey[0], 0)
     search.ctr[N_REC] = 1
     search.ctr[HEAP_N] = 1
-    eps = float(eps_initial)
+    greedy = greedy_weight > 0.0
+    eps = float(greedy_eps) if greedy else float(eps_initial)
+    weight = float(greedy_weight) if greedy else 0.0
     search.fctr[1] = eps
-    search.heap[0] = (eps * search.rh[0], 0.0, 0.0)
-    search.ctr[REOPEN] = 1 if eps <= eps_final else 0
+    search.fctr[2] = weight
+    search.heap[0] = (_key(0.0, search.rh[0], search.rlen[0], eps, weight), 0.0, 0.0)
+    search.ctr[REOPEN] = 1 if (eps <= eps_final and not greedy) else 0
 
     passes: list[PassRecord] = []
     search.ctr[GOAL_PARENT] = -1
@@ -665,12 +741,28 @@ def plan(
     while True:
         step = int(min(chunk, budget - search.ctr[EXPANSIONS]))
         code = _improve(
-            search.rs, search.rg, search.rh, search.rparent, search.raction, search.rdepth,
+            search.rs, search.rg, search.rh, search.rlen, search.rparent, search.raction, search.rdepth,
             search.rkey, search.rflag, search.rclosed, search.table, search.heap, search.incons,
             search.ctr, search.fctr, step,
             offsets, seg, lat, hp, hgrid, float(t0), model.dt, timed, cost_on, *arrays,
         )
         elapsed = time.perf_counter() - clock0
+        if greedy and (code == PASS_DONE or (code == EXHAUSTED and math.isfinite(search.fctr[0]))):
+            # The greedy pass proves only cost / min(g + h) over OPEN; then ARA* proper.
+            greedy = False
+            lower = _open_lower_bound(search.rg, search.rh, search.rflag, search.heap, search.incons, search.ctr)
+            proven = max(search.fctr[0] / lower, 1.0) if lower > 0 else math.inf
+            passes.append(_pass_record(search, proven if code == PASS_DONE else 1.0, elapsed, seed))
+            if code == EXHAUSTED:
+                finished_eps, status = 1.0, "exhausted"
+                break
+            if max_passes is not None and len(passes) >= max_passes:
+                status = "passes"
+                break
+            eps = float(eps_initial)
+            _next_pass(search.rg, search.rh, search.rlen, search.rflag, search.rclosed, search.heap,
+                       search.incons, search.ctr, search.fctr, eps, 0.0, eps <= eps_final)
+            continue
         if code == PASS_DONE or (code == EXHAUSTED and math.isfinite(search.fctr[0])):
             passes.append(_pass_record(search, eps, elapsed, seed))
             finished_eps = eps
@@ -679,9 +771,12 @@ def plan(
                 if code == EXHAUSTED:
                     finished_eps = 1.0  # every state was expanded: nothing cheaper remains
                 break
+            if max_passes is not None and len(passes) >= max_passes:
+                status = "passes"
+                break
             eps = max(eps_final, min(eps - eps_decrement, eps * eps_factor))
-            _next_pass(search.rg, search.rh, search.rflag, search.rclosed, search.heap,
-                       search.incons, search.ctr, search.fctr, eps, eps <= eps_final)
+            _next_pass(search.rg, search.rh, search.rlen, search.rflag, search.rclosed, search.heap,
+                       search.incons, search.ctr, search.fctr, eps, 0.0, eps <= eps_final)
             continue
         if code == EXHAUSTED:
             status = "exhausted"
@@ -705,15 +800,16 @@ def plan(
         empty.times = np.empty(0)
         return empty
     own = search.ctr[GOAL_PARENT] >= 0  # False: nothing beat the seed
-    if own:
-        best = _pass_record(search, eps, seconds, seed)
-        if not passes or best.cost < passes[-1].cost:
-            passes.append(best)  # an interrupted pass improved the solution
     lower = _open_lower_bound(search.rg, search.rh, search.rflag, search.heap, search.incons, search.ctr)
     bound = finished_eps
     if status != "optimal" and status != "exhausted":
         bound = min(finished_eps, search.fctr[0] / lower) if lower > 0 else finished_eps
     bound = max(bound, 1.0)
+    if own:
+        # an interrupted greedy pass proves only the bound from OPEN, not its eps
+        best = _pass_record(search, bound if greedy else eps, seconds, seed)
+        if not passes or best.cost < passes[-1].cost:
+            passes.append(best)  # an interrupted pass improved the solution
     if not own:
         return PlanResult(seed.states, seed.actions, seed.times, float(search.fctr[0]), float(bound), expansions,
                           seconds, False, passes, passes[0].seconds, seed.final_samples, status, model)
@@ -728,9 +824,12 @@ def _heuristic_params(start, goal, tol, cost, model, lattice, cost_aware, config
     """The flat parameters `_heuristic` reads, and the cost-to-go grid ((1, 1, 1) when off)."""
     target, region_c = region_target(goal, tol, model)
     seg = _sample_chords(_primitive_table(model, model.samples))
-    hp = np.zeros(25)
+    hp = np.zeros(28)
     hp[0:4], hp[4:8], hp[8:12], hp[12] = goal, tol, target, region_c
     hp[13:16] = model.speed, model.max_turn_rate, model.max_climb_rate
+    # horizontal metres per metre of height and per radian of bearing (inf: cannot change it)
+    hp[25] = model.speed / model.max_climb_rate if model.max_climb_rate > 0 else math.inf
+    hp[26] = model.speed / model.max_turn_rate if model.max_turn_rate > 0 else math.inf
     # Every charged metre costs at least (1 + the cheapest J_a anywhere): scale the length
     # bounds by it (101x for an untrained cost where every cell weighs the default 100).
     floor = 1.0
@@ -738,6 +837,10 @@ def _heuristic_params(start, goal, tol, cost, model, lattice, cost_aware, config
         floor += min(cost.routing.default, float(np.maximum(cost.routing.weights, 0.0).min(initial=np.inf)))
     hp[23] = floor * float(np.min(seg * model.samples / model.primitive_lengths()))
     hp[24] = floor  # the straight line is never longer than the chords
+    # v t horizontal metres are flown as horizontal chords, shorter than the arcs by this ratio
+    offsets = _primitive_table(model, model.samples)
+    hchord = np.linalg.norm(offsets[:, 0, :2], axis=1)
+    hp[27] = floor * float(np.min(hchord * model.samples / (model.speed * model.dt)))
     hgrid = np.zeros((1, 1, 1))
     if cost_aware and cost.routing is not None:
         ctg = cost_to_go(cost.routing, goal, tol, start, model, lattice, config)

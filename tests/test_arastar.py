@@ -43,8 +43,8 @@ def _small_problem(seed):
     return start, goal, Cost(routing=routing)
 
 
-def _check_against_oracle(start, goal, cost, optimum, t0=0.0):
-    result = plan(start, goal, cost, time_limit=None, max_expansions=300_000, lattice=FINE, t0=t0)
+def _check_against_oracle(start, goal, cost, optimum, t0=0.0, **options):
+    result = plan(start, goal, cost, time_limit=None, max_expansions=300_000, lattice=FINE, t0=t0, **options)
     assert result.status == "optimal" and result.epsilon == 1.0
     assert result.cost == pytest.approx(optimum, rel=1e-9)
     costs = [p.cost for p in result.passes]
@@ -63,6 +63,38 @@ def test_routing_optimum_matches_plain_dijkstra(seed):
     _check_against_oracle(start, goal, cost, optimum)
     # Path length only, same problem.
     _check_against_oracle(start, goal, Cost(), dijkstra(start, goal, Cost(), MODEL, TOL, FINE.bounds))
+
+
+def test_greedy_first_pass_keeps_the_bounds_honest():
+    """A greedy first pass (every metre to go priced at 20 or 0, here the default is 1) then
+    ARA* to eps 1: still the oracle's optimum, and each pass's cost within its proven bound."""
+    start, goal, cost = _small_problem(4)
+    optimum = dijkstra(start, goal, cost, MODEL, TOL, FINE.bounds)
+    for weight in (20.0, 0.0):
+        _check_against_oracle(start, goal, cost, optimum, greedy_weight=weight, greedy_eps=3.0)
+
+
+def test_greedy_first_pass_solves_arrivals_that_flood_without_it(lfpg_arrivals):
+    """Arrivals from the south-west must fly past the airport and turn back onto the runway
+    heading: under the corridor cost the admissible heuristic (about 1 per metre in the
+    corridors, min over bearing) floods there, while every lattice metre costs ~101."""
+    cost = corridor_cost(lfpg_arrivals, seed=0)
+    for f in (lfpg_arrivals[0], lfpg_arrivals[4]):
+        start, goal = f.states[0], f.states[-1]
+        off = plan(start, goal, cost, time_limit=None, max_expansions=10_000, eps_initial=151.5,
+                   eps_final=151.5, greedy_weight=0.0, t0=f.t0)
+        assert off.timed_out and off.status == "expansions"
+        on = plan(start, goal, cost, time_limit=None, max_expansions=10_000, t0=f.t0)
+        _check_plan(on, start, goal, cost, f.t0)
+        first = on.passes[0]
+        assert math.isfinite(first.epsilon) and first.epsilon >= 1.0  # a search result, not a seed
+        # The proven lower bound cost / eps is below what a feasible path costs: the
+        # path-length plan priced under the cost.
+        length = plan(start, goal, None, time_limit=None, max_expansions=200_000, eps_initial=5.0, eps_final=5.0)
+        assert not length.timed_out
+        assert on.cost / on.epsilon <= cost.path_cost(*length.dense()) * (1 + 1e-9)
+        costs = [p.cost for p in on.passes]
+        assert all(b <= a for a, b in zip(costs, costs[1:]))
 
 
 def test_separation_optimum_matches_plain_dijkstra():
@@ -162,6 +194,12 @@ def test_bad_input_is_named():
         plan(start, goal, eps_initial=0.5)
     with pytest.raises(ValueError, match="cost"):
         plan(start, goal, cost="length")
+    with pytest.raises(ValueError, match="greedy_weight"):
+        plan(start, goal, greedy_weight="fast")
+    with pytest.raises(ValueError, match="greedy_weight"):
+        plan(start, goal, greedy_weight=-1.0)
+    with pytest.raises(ValueError, match="greedy_eps"):
+        plan(start, goal, greedy_eps=0.5)
 
 
 def test_budgets_end_unreachable_searches():
@@ -174,6 +212,12 @@ def test_budgets_end_unreachable_searches():
     narrow = Lattice(bounds=((-2_000.0, 20_000.0), (-1_500.0, 1_500.0), (0.0, 2_000.0)))
     stuck = plan(start, np.array([10_000.0, 0.0, 1000.0, np.pi]), time_limit=30.0, lattice=narrow)
     assert stuck.timed_out and stuck.status == "exhausted"
+    # A height band a level-only aircraft never reaches: the climb bound says so at once.
+    level = DubinsAirplane(climb_rates=(0.0,))
+    high = plan(start, np.array([20_000.0, 0.0, 2000.0, 0.0]), time_limit=5.0, model=level)
+    assert high.timed_out and high.status == "exhausted" and high.expansions == 0
+    flat = plan(start, np.array([20_000.0, 0.0, 1000.0, 0.0]), time_limit=5.0, model=level)
+    assert not flat.timed_out and flat.status == "optimal"
     # A wall-clock budget ends a search that cannot finish (no assertion on the time itself).
     cost = Cost(RoutingGrid.from_weights(np.array([0]), np.array([0.0])))  # 100 everywhere
     timed = plan(start, np.array([-60_000.0, 30_000.0, 3000.0, 2.0]), cost, time_limit=0.3, eps_initial=1.0)

@@ -88,3 +88,33 @@ def test_cost_to_go_is_cached_per_goal_and_weights(lfpg_arrivals):
     b = cost_to_go(cost.routing, f.states[-1], TOL, f.states[0])
     assert b is not a and b.values.max() > a.values.max()
     assert b.lookup(f.states[-1:])[0] == 0.0  # the goal costs nothing more
+
+
+@pytest.mark.parametrize("kind", ["climb", "descend", "turn"])
+def test_climb_and_turn_bounds_are_tight_and_below_the_charge(kind):
+    """Circling climbs, descents and turns from random states: the goal region is put around
+    the end, so only the height (16.7 horizontal m per m at 6 m/s) or the bearing (R per rad)
+    tells the heuristic how far it is. h must stay below the charge and, on these paths, within
+    1% of it (the straight line alone would say a fraction: a loop ends near its start)."""
+    rng = np.random.default_rng({"climb": 11, "descend": 12, "turn": 13}[kind])
+    turn_hard = [a for a in range(MODEL.n_actions) if abs(MODEL.controls[a, 0]) == MODEL.max_turn_rate]
+    for _ in range(20):
+        start = np.array([*rng.uniform(-20_000, 20_000, 2), rng.uniform(3000, 6000), rng.uniform(-np.pi, np.pi)])
+        n = int(rng.integers(2, 9)) if kind != "turn" else int(rng.integers(1, 5))
+        climb = {"climb": 6.0, "descend": -6.0, "turn": 0.0}[kind]
+        choices = [a for a in turn_hard if MODEL.controls[a, 1] == climb]
+        actions = np.full(n, rng.choice(choices))
+        end = MODEL.rollout(start, actions)[-1]
+        # the region just reached at the path's last sample: its far edge in height / bearing
+        goal = end.copy()
+        if kind == "turn":
+            goal[3] = wrap_angle(end[3] + np.sign(MODEL.controls[actions[0], 0]) * TOL[3] * 0.999)
+        else:
+            goal[2] = end[2] + np.sign(climb) * TOL[2] * 0.999
+        goal[:2] += rng.uniform(-0.5, 0.5, 2) * TOL[:2]
+        charged = _charged_until_region(start, actions, goal, Cost())
+        assert charged is not None
+        h = heuristic(start[None], start, goal, Cost())[0]
+        assert h <= charged * (1 + 1e-9), (kind, h, charged)
+        # n x 180 m of height is n x 3000 horizontal m; n x 0.75 rad (< pi) is n x R x 0.75
+        assert h >= 0.99 * charged, (kind, h, charged)
