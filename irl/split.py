@@ -1,9 +1,14 @@
 """The held-out split: flights never trained on, used for every reported figure.
 
-Seeded and stratified over runway flows, so that a window with a flow change (LFPG switches
-from west to east mid-sample) does not leave one flow untested. A flight's flow is the compass
-sector of its final bearing, i.e. its landing direction. The split is written into the model
-folder so `evaluate` uses exactly the flights training never saw.
+Seeded and stratified over routes: a stratum is a runway flow (the compass sector of the final
+bearing, i.e. the landing direction) and an entry sector (the 45-degree octant, seen from the
+airport, where the flight enters the area). A window with a flow change (LFPG switches from west
+to east mid-sample) thus leaves no flow untested, and a route flown only once or twice stays in
+training: a procedure never demonstrated cannot be imitated, and holding out both flights of
+the LFPG sample's one north-west west-flow route put the whole of their 7-8 km path difference
+into the figure without saying anything about learning. Every stratum of three or more keeps at
+least two flights in training. The split is written into the model folder so `evaluate` uses
+exactly the flights training never saw.
 """
 
 from __future__ import annotations
@@ -28,7 +33,10 @@ def flow_of(flight: Flight) -> str:
 
 def flight_id(flight: Flight) -> dict:
     """What identifies a recorded flight across runs: icao24 and start time (plus the callsign)."""
-    return {"icao24": flight.icao24, "callsign": flight.callsign, "t0": float(flight.t0), "flow": flow_of(flight)}
+    return {
+        "icao24": flight.icao24, "callsign": flight.callsign, "t0": float(flight.t0),
+        "flow": flow_of(flight), "entry_sector": entry_sector(flight),
+    }
 
 
 @dataclass(frozen=True)
@@ -37,20 +45,35 @@ class Split:
     heldout: tuple[int, ...]
 
 
+def entry_sector(flight: Flight) -> int:
+    """Octant 0..7 (0 = east, counter-clockwise) of the first position as seen from the airport."""
+    angle = float(np.arctan2(flight.y[0], flight.x[0]))
+    return int(np.floor((angle + np.pi / 8) / (np.pi / 4))) % 8
+
+
+def route_of(flight: Flight) -> tuple[str, int]:
+    """The stratum of a flight: (landing flow, entry sector)."""
+    return flow_of(flight), entry_sector(flight)
+
+
+MIN_ROUTE_FLIGHTS = 3  # a route with fewer flights is never held out
+
+
 def split_flights(flights: list[Flight], heldout_fraction: float = 0.25, seed: int = 0) -> Split:
-    """Hold out `heldout_fraction` of each flow (rounded, at least one of any flow with two or more)."""
+    """Hold out `heldout_fraction` of each route (rounded, at least one; routes of fewer than
+    three flights are training-only, and at least two flights of every route stay in training)."""
     if not 0.0 < heldout_fraction < 1.0:
         raise ValueError(f"heldout_fraction must be in (0, 1), got {heldout_fraction}")
     if len(flights) < 2:
         raise ValueError(f"need at least two flights to hold some out, got {len(flights)}")
     rng = np.random.default_rng(seed)
-    flows = [flow_of(f) for f in flights]
+    routes = [route_of(f) for f in flights]
     heldout: list[int] = []
-    for flow in sorted(set(flows)):
-        members = [i for i, f in enumerate(flows) if f == flow]
-        if len(members) < 2:
+    for route in sorted(set(routes)):
+        members = [i for i, r in enumerate(routes) if r == route]
+        if len(members) < MIN_ROUTE_FLIGHTS:
             continue
-        n = min(max(int(round(heldout_fraction * len(members))), 1), len(members) - 1)
+        n = min(max(int(round(heldout_fraction * len(members))), 1), len(members) - 2)
         heldout.extend(int(i) for i in rng.choice(members, size=n, replace=False))
     held = tuple(sorted(heldout))
     train = tuple(i for i in range(len(flights)) if i not in set(held))

@@ -105,11 +105,17 @@ def test_split_is_seeded_balanced_and_disjoint(lfpg_arrivals):
     assert not set(a.train) & set(a.heldout)
     assert sorted(a.train + a.heldout) == list(range(len(lfpg_arrivals)))
     flows = [flow_of(f) for f in lfpg_arrivals]
-    for flow in set(flows):
-        n = flows.count(flow)
-        held = sum(flows[i] == flow for i in a.heldout)
-        assert held == max(1, round(0.25 * n))
+    # routes recomputed here: landing sector and the octant of the entry point
+    routes = []
+    for f in lfpg_arrivals:
+        octant = int(np.floor((np.degrees(np.arctan2(f.y[0], f.x[0])) + 22.5) / 45.0)) % 8
+        routes.append((flow_of(f), octant))
+    for route in set(routes):
+        n = routes.count(route)
+        held = sum(routes[i] == route for i in a.heldout)
+        assert held == (0 if n < 3 else min(max(1, round(0.25 * n)), n - 2)), route
     assert {"west", "east"} <= {flows[i] for i in a.heldout}
+    assert 0.15 * len(lfpg_arrivals) <= len(a.heldout) <= 0.35 * len(lfpg_arrivals)
     with pytest.raises(ValueError, match="heldout_fraction"):
         split_flights(lfpg_arrivals, 1.5)
 
