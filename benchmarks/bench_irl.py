@@ -11,6 +11,7 @@ import time
 import numpy as np
 
 from atc_env.datasets import load_arrivals
+from atc_env.grid import Grid
 from irl.features import PAPER_NOISE_STD, ROUTING_GRID, features, resample_by_arc_length
 from irl.maxent import MaxEntTrainer, TrainConfig
 
@@ -39,8 +40,12 @@ def main() -> None:
     fast = best_of(lambda: [features(f.states, f.t, noise_std=PAPER_NOISE_STD, rng=rng) for f in flights])
     slow = best_of(lambda: [python_counts(f.states, f.t) for f in flights])
     print(f"features of {len(flights)} flights: {fast * 1e3:.1f} ms (python loop {slow * 1e3:.1f} ms, ratio {slow / fast:.1f}x)")
-    trainer = MaxEntTrainer(flights, range(len(flights)), TrainConfig())
-    feats = [features(f.states, f.t, noise_std=PAPER_NOISE_STD, rng=rng) for f in flights]
+    config = TrainConfig()
+    grid = Grid(config.routing_resolution)
+    spread = best_of(lambda: [features(f.states, f.t, grid=grid, spread=config.spread) for f in flights])
+    print(f"Gaussian-spread features (the training default, 81 cells a sample): {spread * 1e3:.1f} ms ({spread / fast:.1f}x the single-cell ones)")
+    trainer = MaxEntTrainer(flights, range(len(flights)), config)
+    feats = [features(f.states, f.t, grid=grid, spread=config.spread) for f in flights]
     t = time.perf_counter()
     for e in feats:
         trainer.routing_update(e, None)
