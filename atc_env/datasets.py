@@ -361,14 +361,19 @@ def normalize_states(table: pd.DataFrame, source: str = "table") -> pd.DataFrame
     return out
 
 
+def _source(path: str | os.PathLike | None) -> Path:
+    """The table to read: `path`, or the embedded OpenSky sample when None."""
+    if path is None:
+        return sample_path()
+    source = Path(path)
+    if not source.is_file():
+        raise FileNotFoundError(f"state-vector table {source} does not exist")
+    return source
+
+
 def read_states(path: str | os.PathLike | None = None) -> pd.DataFrame:
     """Read and normalise a state-vector table; None reads the embedded OpenSky sample."""
-    if path is None:
-        source = sample_path()
-    else:
-        source = Path(path)
-        if not source.is_file():
-            raise FileNotFoundError(f"state-vector table {source} does not exist")
+    source = _source(path)
     return normalize_states(_read_table(source), source=str(source))
 
 
@@ -620,12 +625,7 @@ def load_arrivals(
         raise ValueError(f"load_arrivals: unknown option(s) {', '.join(unknown)}; known: {', '.join(sorted(valid))}")
     opts = ArrivalOptions(**options)
     info = get_airport(airport)
-    if path is None:
-        source = sample_path()
-    else:
-        source = Path(path)
-        if not source.is_file():
-            raise FileNotFoundError(f"state-vector table {source} does not exist")
+    source = _source(path)
     cache_file = _cache_file(source, info.icao, opts) if cache else None
     if cache_file is not None and cache_file.is_file():
         try:

@@ -253,6 +253,16 @@ def load_metadata(folder: str | Path) -> dict[str, Any]:
     return json.loads(path.read_text())
 
 
+def planner_options(folder: str | Path) -> dict[str, Any]:
+    """The planner settings a model was trained with (`plan(..., **planner_options(DIR))`).
+
+    The learned cost is shaped by the planner that trained it: replanning with SBPL's default
+    inflation instead of the model's schedule can leave a plan at its first, greedy solution.
+    """
+    train = load_metadata(folder).get("train", {})
+    return {k: train[k] for k in ("eps_initial", "eps_decrement") if k in train}
+
+
 def load_cost(folder: str | Path) -> Cost:
     """The planner-ready cost of a trained model: `planners.arastar.plan(start, goal, load_cost(DIR))`.
 

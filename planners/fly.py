@@ -34,6 +34,7 @@ def fly(
     max_cycles: int | None = None,
     frame_every: int = 1,
     render_size: int = 500,
+    plan_options: dict | None = None,
 ) -> dict:
     """Fly the window and return the report dict (also written to out/separation.json).
 
@@ -56,7 +57,10 @@ def fly(
         max_cycles=cycles, render_mode="rgb_array" if out is not None else None, render_size=render_size,
     )
     env.reset(seed=seed)
-    pilots = [PlannerAgent(name, cost, time_limit=time_limit, max_expansions=max_expansions) for name in env.possible_agents]
+    pilots = [
+        PlannerAgent(name, cost, time_limit=time_limit, max_expansions=max_expansions, plan_options=dict(plan_options or {}))
+        for name in env.possible_agents
+    ]
     frames = []
     tracker = SeparationTracker(env.config.separation_xy, env.config.separation_z)
     outcome: dict[str, dict] = {}

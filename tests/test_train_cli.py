@@ -75,3 +75,13 @@ def test_cli_reports_bad_input(tmp_path, capsys):
     assert "ZZZZ" in capsys.readouterr().err
     assert main(["evaluate", "--model", str(tmp_path / "missing"), "--out", str(tmp_path / "e")]) == 2
     assert "atc-irl train" in capsys.readouterr().err
+
+
+def test_plan_command_replans_with_the_models_schedule(trained, tmp_path):
+    from irl import planner_options
+
+    assert planner_options(trained) == {"eps_initial": TINY.eps_initial, "eps_decrement": TINY.eps_decrement}
+    code = main(["plan", "--airport", "LFPG", "--flight", "2", "--model", str(trained),
+                 "--time-limit", "2", "--out", str(tmp_path)])
+    assert code == 0
+    assert (tmp_path / "plan_LFPG_2.png").stat().st_size > 10_000
