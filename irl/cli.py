@@ -65,7 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("evaluate", help="baseline versus learned cost on the held-out flights")
     p.add_argument("--model", type=Path, required=True, help="folder written by `atc-irl train`")
     p.add_argument("--out", type=Path, required=True, help="folder for metrics.json and the figures")
-    p.add_argument("--time-limit", type=float, default=None, help="planner budget, seconds (default: training's)")
+    p.add_argument("--time-limit", type=float, default=None, help="planner wall-clock limit, seconds (default: 4x training's)")
+    p.add_argument("--max-expansions", type=int, default=None, help="planner budget, expansions (default: 4x training's)")
     return parser
 
 
@@ -123,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "evaluate":
             from irl.evaluate import evaluate_command
 
-            evaluate_command(model=args.model, out=args.out, time_limit=args.time_limit)
+            evaluate_command(model=args.model, out=args.out, time_limit=args.time_limit, max_expansions=args.max_expansions)
     except (ValueError, FileNotFoundError, KeyError) as error:
         print(f"atc-irl {args.command}: error: {error}", file=sys.stderr)
         return 2

@@ -52,10 +52,17 @@ def _evaluate_plan(flight: Flight, result: PlanResult, routing_cost: Cost, spaci
     )
 
 
-def _plan(flight: Flight, cost: Cost, cfg: TrainConfig, time_limit: float) -> PlanResult:
+# The held-out comparison gets four times the training budget (600,000 expansions by default,
+# 15-20 s here, within the paper's 30 s): training plans 180 times and needs speed, evaluation
+# plans 24 times. The separation sequences keep the training budget.
+EVAL_BUDGET_FACTOR = 4
+
+
+def _plan(flight: Flight, cost: Cost, cfg: TrainConfig, time_limit: float, max_expansions: int | None = None) -> PlanResult:
     return plan(
-        flight.states[0], flight.states[-1], cost, time_limit=time_limit, max_expansions=cfg.max_expansions,
-        t0=float(flight.t0), eps_initial=cfg.eps_initial,
+        flight.states[0], flight.states[-1], cost, time_limit=time_limit,
+        max_expansions=cfg.max_expansions if max_expansions is None else max_expansions,
+        t0=float(flight.t0), eps_initial=cfg.eps_initial, eps_decrement=cfg.eps_decrement,
     )
 
 
@@ -79,17 +86,25 @@ def plan_in_sequence(flights: list[Flight], cost: Cost, cfg: TrainConfig, time_l
 
 def evaluate_command(
     model: Path, out: Path, time_limit: float | None = None, separation: bool = True,
-    max_flights: int | None = None, quiet: bool = False,
+    max_flights: int | None = None, quiet: bool = False, max_expansions: int | None = None,
 ) -> dict:
     """Evaluate the model folder `model` on its held-out flights (the first `max_flights` by start
-    time if given: notebook, tests); write into `out`; return the metrics."""
+    time if given: notebook, tests); write into `out`; return the metrics.
+
+    `max_expansions` is the planner budget of the baseline-versus-learned comparison (default:
+    EVAL_BUDGET_FACTOR times the training budget)."""
     model, out = Path(model), Path(out)
     config_path = model / CONFIG_FILE
     if not config_path.exists():
         raise FileNotFoundError(f"{config_path} not found: is {model} a folder written by `atc-irl train`?")
     settings = json.loads(config_path.read_text())
     cfg = TrainConfig.from_json(settings["train"])
-    limit = cfg.time_limit if time_limit is None else float(time_limit)
+    if max_expansions is None and cfg.max_expansions is not None:
+        max_expansions = EVAL_BUDGET_FACTOR * cfg.max_expansions
+    if max_expansions is not None and max_expansions < 1:
+        raise ValueError(f"max_expansions must be >= 1, got {max_expansions}")
+    # the wall clock stays a safety net that scales with the budget
+    limit = cfg.time_limit * EVAL_BUDGET_FACTOR if time_limit is None else float(time_limit)
     if limit <= 0:
         raise ValueError(f"time limit must be positive, got {limit}")
     out.mkdir(parents=True, exist_ok=True)
@@ -103,7 +118,7 @@ def evaluate_command(
     plans: dict[str, list[PlanResult]] = {"baseline": [], "learned": []}
     for flight in heldout:
         for name, cost in (("baseline", Cost()), ("learned", routing_only)):
-            result = _plan(flight, cost, cfg, limit)
+            result = _plan(flight, cost, cfg, limit, max_expansions)
             plans[name].append(result)
             results[name].append(_evaluate_plan(flight, result, routing_only, cfg.spacing))
 
@@ -111,7 +126,9 @@ def evaluate_command(
         "airport": settings["airport"],
         "model": str(model),
         "time_limit_s": limit,
-        "max_expansions": cfg.max_expansions,
+        "max_expansions": max_expansions,
+        "separation_max_expansions": cfg.max_expansions,
+        "training_max_expansions": cfg.max_expansions,
         "timeout_policy": TIMEOUT_POLICY,
         "baseline": summarize(results["baseline"]),
         "learned": summarize(results["learned"]),
