@@ -7,8 +7,15 @@ so after the first run these fixtures cost a few tens of milliseconds per sessio
 from __future__ import annotations
 
 import pytest
+from hypothesis import settings
 
 from atc_env.datasets import load_arrivals
+
+# Property tests draw the same cases on every run (seeds everywhere): a CI failure can be
+# replayed, and a green run is not luck. `--hypothesis-profile=explore` draws fresh cases.
+settings.register_profile("ci", derandomize=True, print_blob=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile("ci")
 
 
 @pytest.fixture(scope="session")

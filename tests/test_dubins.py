@@ -24,8 +24,10 @@ MODEL = DubinsAirplane()
 R = MODEL.min_turn_radius  # 4,000 m
 PERIOD = 2 * math.pi / MODEL.max_turn_rate  # s, one helical loop
 
-coord = st.floats(-60_000, 60_000, allow_nan=False)
-height = st.floats(-500, 12_000, allow_nan=False)
+# Subnormal coordinates (1e-313 m) are not airspace: their last bits are below any rounding the
+# geometry can promise, and once drew a false failure.
+coord = st.floats(-60_000, 60_000, allow_nan=False, allow_subnormal=False)
+height = st.floats(-500, 12_000, allow_nan=False, allow_subnormal=False)
 bearing = st.floats(-math.pi, math.pi, allow_nan=False, exclude_max=True)
 state4 = st.tuples(coord, coord, height, bearing)
 
