@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 from atc_env.geo import ENUFrame
+from atc_env.grid import wrap_angle
 
 FT = 0.3048  # metres per foot
 
@@ -151,7 +152,7 @@ def _runway_ends(icao: str, frame: ENUFrame) -> tuple[RunwayEnd, ...]:
             # The landing direction comes from the two surveyed ends, not the table's heading
             # column (phi = pi/2 - heading): that column is sometimes wrong (RJTT 05/23 reads
             # 14 degrees off its own ends), and the ENU bearing is what the planner flies.
-            phi = float((geometric + math.pi) % (2.0 * math.pi) - math.pi)
+            phi = float(wrap_angle(geometric))
             displaced = row[f"{prefix}_displaced_threshold_ft"]
             shift = float(displaced) * FT if np.isfinite(displaced) else 0.0
             tx = float(x[i] + shift * math.cos(geometric))

@@ -426,7 +426,11 @@ class ArrivalsParallelEnv(ParallelEnv):
         return np.full((self.replay_states.shape[0], 4), np.nan)
 
     def _propagate(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """States at the primitive's sample points.  (A, 4), (A,) -> (A, n, 4)"""
+        """States at the primitive's sample points.  (A, 4), (A,) -> (A, n, 4)
+
+        `DubinsAirplane.sample` with the same numbers, minus its input checks and its per-call
+        `controls` table (about 3x slower): this runs every step, on already checked actions.
+        """
         n = self._sample_times.size
         rep = np.repeat(states, n, axis=0)
         ctrl = np.repeat(self._controls[actions], n, axis=0)

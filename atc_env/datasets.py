@@ -23,6 +23,7 @@ Processed arrivals are cached under the user cache directory (see `cache_dir`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import gzip
 import hashlib
 import importlib.metadata
@@ -187,7 +188,7 @@ class Flight:
         """The same flight every `dt` seconds from t0 (the last sample is at or before t1)."""
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"resample: dt must be a positive number of seconds, got {dt!r}")
-        t = self.t0 + dt * np.arange(int(np.floor(self.duration / dt + 1e-9)) + 1)
+        t = _ticks(self.t0, self.duration, dt)
         s = self.state_at(t)
         return dataclasses.replace(self, t=t, x=s[:, 0], y=s[:, 1], z=s[:, 2], phi=s[:, 3])
 
@@ -206,6 +207,11 @@ class Traffic:
     def n_airborne(self) -> np.ndarray:
         """(T,) how many flights are airborne at each tick."""
         return self.airborne.sum(axis=0)
+
+
+def _ticks(t0: float, duration: float, dt: float) -> np.ndarray:
+    """Times t0, t0 + dt, ... up to t0 + duration (the last at or before it)."""
+    return t0 + dt * np.arange(int(np.floor(duration / dt + 1e-9)) + 1)
 
 
 def synchronize(flights: list[Flight], dt: float = 30.0) -> Traffic:
@@ -491,7 +497,7 @@ def _fit_flight(seg: Segment, runway: str | None, airport: Airport, options: Arr
         tck = interpolate.splrep(tau, values, k=3, s=n * sigma**2)
         tcks.append((np.asarray(tck[0]), np.asarray(tck[1]), int(tck[2])))
     splines = FlightSplines(t_ref=t_ref, tck=tuple(tcks))
-    t = t_ref + options.sample_dt * np.arange(int(np.floor(tau[-1] / options.sample_dt + 1e-9)) + 1)
+    t = _ticks(t_ref, float(tau[-1]), options.sample_dt)
     s = splines.states(t)
     return Flight(
         callsign=seg.callsign,
@@ -535,7 +541,9 @@ def cache_dir() -> Path:
     return Path(base) / "atc-irl"
 
 
+@functools.lru_cache(maxsize=1)
 def _code_version() -> str:
+    """Hash of the pipeline's sources; the files are read once per process."""
     h = hashlib.sha256(PIPELINE_VERSION.encode())
     for module in ("datasets.py", "airports.py", "geo.py"):
         h.update((Path(__file__).parent / module).read_bytes())
@@ -544,6 +552,7 @@ def _code_version() -> str:
 
 def _cache_file(source: Path, airport: str, options: ArrivalOptions) -> Path:
     stat = source.stat()
+    version = _code_version()
     key = json.dumps(
         {
             "source": str(source.resolve()),
@@ -551,11 +560,11 @@ def _cache_file(source: Path, airport: str, options: ArrivalOptions) -> Path:
             "mtime_ns": stat.st_mtime_ns,
             "airport": airport,
             "options": dataclasses.asdict(options),
-            "code": _code_version(),
+            "code": version,
         },
         sort_keys=True,
     )
-    return cache_dir() / f"arrivals-{airport}-{_code_version()}-{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
+    return cache_dir() / f"arrivals-{airport}-{version}-{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
 
 
 def _prune_cache(keep: Path) -> None:
@@ -632,7 +641,7 @@ def load_arrivals(
             return _load_cache(cache_file)
         except Exception:  # corrupt or from an incompatible writer: rebuild below
             cache_file.unlink(missing_ok=True)
-    states = normalize_states(_read_table(source), source=str(source))
+    states = read_states(source)
     flights, examined = find_arrivals(states, info, opts)
     if not flights:
         raise ValueError(

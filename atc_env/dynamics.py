@@ -79,9 +79,8 @@ class DubinsAirplane:
 
     def action_index(self, turn_rate: float, climb_rate: float) -> int:
         """Index of the primitive with these controls."""
-        matches = np.flatnonzero(
-            np.isclose(self.controls[:, 0], turn_rate) & np.isclose(self.controls[:, 1], climb_rate)
-        )
+        controls = self.controls
+        matches = np.flatnonzero(np.isclose(controls[:, 0], turn_rate) & np.isclose(controls[:, 1], climb_rate))
         if matches.size == 0:
             raise ValueError(f"no primitive with turn rate {turn_rate} and climb rate {climb_rate}")
         return int(matches[0])
@@ -119,8 +118,8 @@ class DubinsAirplane:
         s = np.broadcast_to(s, n + (4,))
         a = np.broadcast_to(a, n)
         t = np.broadcast_to(t, n)
-        turn, climb = self.controls[a, 0], self.controls[a, 1]
-        out = arc_step(s, turn, climb, self.speed, t)
+        controls = self.controls[a]  # one meshgrid per call, not one per column
+        out = arc_step(s, controls[:, 0], controls[:, 1], self.speed, t)
         return out[0] if single else out
 
     def sample(self, states: np.ndarray, actions: np.ndarray | int, n: int | None = None) -> np.ndarray:

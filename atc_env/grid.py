@@ -127,7 +127,6 @@ class KeyIndex:
         old_keys = self.keys
         self.table_keys = np.full(capacity, EMPTY_KEY, dtype=np.int64)
         self.table_rows = np.full(capacity, -1, dtype=np.int64)
-        self._n = 0
         _, self._n = _insert(self.table_keys, self.table_rows, old_keys, 0)
 
     def add(self, keys: np.ndarray) -> np.ndarray:

@@ -68,7 +68,8 @@ def plot_arrivals(flights: list[Flight], airport: Airport, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    idents = sorted({f.runway or "unknown" for f in flights})
+    counts = Counter(f.runway or "unknown" for f in flights)
+    idents = sorted(counts)
     colours = {r: plt.get_cmap("tab10")(i % 10) for i, r in enumerate(idents)}
     fig, (top, side) = plt.subplots(1, 2, figsize=(14, 6.5))
     for f in flights:
@@ -98,8 +99,7 @@ def plot_arrivals(flights: list[Flight], airport: Airport, path: Path) -> None:
     zoom.tick_params(labelsize=6)
     zoom.set_facecolor("white")
     for r in idents:
-        n = sum((f.runway or "unknown") == r for f in flights)
-        top.plot([], [], color=colours[r], label=f"{r} ({n})")
+        top.plot([], [], color=colours[r], label=f"{r} ({counts[r]})")
     top.plot(0, 0, "k+", ms=10)
     top.set_aspect("equal")
     top.set_xlabel("east (km)")

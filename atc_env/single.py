@@ -20,7 +20,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from atc_env.arrivals import OBS_BOUND, ArrivalsConfig, ArrivalsParallelEnv
+from atc_env.arrivals import OBS_BOUND, ArrivalsConfig, ArrivalsParallelEnv, _select_agents
 
 
 class SingleArrivalEnv(gymnasium.Env):
@@ -45,10 +45,7 @@ class SingleArrivalEnv(gymnasium.Env):
         # The window's arrivals are the candidate egos.
         self.core = ArrivalsParallelEnv(replace(base, agents=0), render_mode=render_mode)
         window = self.core.members
-        if ego is None:
-            self.candidates = window
-        else:
-            self.candidates = np.array([_find(self.core.flights, window, ego)], dtype=np.int64)
+        self.candidates = window if ego is None else _select_agents(self.core.flights, window, (ego,))
         self.base = base
         self.render_mode = render_mode
         n_obs = 11 + 6 * base.k_nearest
@@ -78,13 +75,3 @@ class SingleArrivalEnv(gymnasium.Env):
     def close(self) -> None:
         self.core.close()
 
-
-def _find(flights, window: np.ndarray, ego: int | str) -> int:
-    if isinstance(ego, (int, np.integer)):
-        if not 0 <= int(ego) < len(flights):
-            raise ValueError(f"ego flight index {ego} outside 0..{len(flights) - 1}")
-        return int(ego)
-    for i in window:
-        if ego in (flights[i].callsign, flights[i].icao24):
-            return int(i)
-    raise ValueError(f"no flight with callsign or icao24 {ego!r} in the time window")

@@ -15,30 +15,40 @@ from atc_env import arrivals
 WINDOW = dict(start="2021-10-07T12:00:00", duration=3600.0, agents=16, max_cycles=120)
 
 
-def parallel_rate(seconds: float = 3.0) -> float:
-    env = arrivals.parallel_env(**WINDOW)
+def _rate(env, episode, seconds: float) -> float:
+    """Agent-steps per second of `episode(env, rng)` (returns its agent-steps), over fresh seeds."""
     rng = np.random.default_rng(0)
     steps, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
         env.reset(seed=int(rng.integers(1 << 30)))
-        while env.agents:
-            actions = {a: int(rng.integers(15)) for a in env.agents}
-            env.step(actions)
-            steps += len(actions)
+        steps += episode(env, rng)
     return steps / (time.perf_counter() - t0)
+
+
+def _parallel_episode(env, rng) -> int:
+    steps = 0
+    while env.agents:
+        actions = {a: int(rng.integers(15)) for a in env.agents}
+        env.step(actions)
+        steps += len(actions)
+    return steps
+
+
+def _aec_episode(env, rng) -> int:
+    steps = 0
+    for agent in env.agent_iter():
+        done = env.terminations[agent] or env.truncations[agent]
+        env.step(None if done else int(rng.integers(15)))
+        steps += not done
+    return steps
+
+
+def parallel_rate(seconds: float = 3.0) -> float:
+    return _rate(arrivals.parallel_env(**WINDOW), _parallel_episode, seconds)
 
 
 def aec_rate(seconds: float = 3.0) -> float:
-    env = arrivals.env(**WINDOW)
-    rng = np.random.default_rng(0)
-    steps, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        env.reset(seed=int(rng.integers(1 << 30)))
-        for agent in env.agent_iter():
-            done = env.terminations[agent] or env.truncations[agent]
-            env.step(None if done else int(rng.integers(15)))
-            steps += not done
-    return steps / (time.perf_counter() - t0)
+    return _rate(arrivals.env(**WINDOW), _aec_episode, seconds)
 
 
 def frame_rate(size: int = 600, frames: int = 200) -> float:

@@ -31,7 +31,7 @@ from atc_env.costs import Cost
 from atc_env.datasets import Flight
 from irl.costs import LearnedCost, RoutingCost, SeparationCost, atomic_savez, atomic_write_text
 from irl.features import (
-    PAPER_NOISE_STD, TrajectoryFeatures, expert_trajectory, features, learner_trajectory, obstacle_tracks,
+    TrajectoryFeatures, expert_trajectory, features, learner_trajectory, obstacle_tracks,
     separation_distances, straight_line,
 )
 from irl.metrics import average_min_path_difference, cost_margin
@@ -89,6 +89,8 @@ class TrainConfig:
             raise ValueError("steps and grad_clip must be positive")
         if self.max_expansions is not None and self.max_expansions < 1:
             raise ValueError("max_expansions must be >= 1 or None")
+        if self.spread is not None and self.noise_std is not None:
+            raise ValueError("give spread or noise_std, not both (features takes one of them)")
 
     @property
     def total_epochs(self) -> int:
@@ -247,18 +249,18 @@ class MaxEntTrainer:
                 cost = self.model.snapshot()
                 result = self.plan_flight(flight, cost)
             solved = result is not None and not result.timed_out
+            expert_only = warmup or not solved
+            # One feature set per trajectory: noise (if any) moves only the charged cells, while
+            # the margin (`feature_cost`) reads the resampled states and weights, noise-free.
+            expert = self._features(*expert_trajectory(flight), rng)
+            margin = float("nan")
             if solved:
                 learner_states, learner_times = learner_trajectory(result)
-                clean_learner = self._features(learner_states, learner_times, None)
-                clean_expert = self._features(*expert_trajectory(flight), None)
-                margin = cost_margin(cost, clean_learner, clean_expert)
-            else:
-                margin = float("nan")
+                learner = self._features(learner_states, learner_times, None if expert_only else rng)
+                margin = cost_margin(cost, learner, expert)
+                if expert_only:
+                    learner = None
             path_diff = self._path_diff(flight, result, learner_states)
-            expert = self._features(*expert_trajectory(flight), rng)
-            expert_only = warmup or not solved
-            if not expert_only:
-                learner = self._features(learner_states, learner_times, rng)
             e_cost, l_cost = self.routing_update(expert, learner)
             self._record(
                 epoch=epoch, stage=1, flight=int(i), icao24=flight.icao24,
@@ -283,7 +285,9 @@ class MaxEntTrainer:
             flight = self.flights[i]
             others = self._others(position)
             clock, positions = obstacle_tracks([flown[j] for j in others], dt=c.obstacle_dt)
-            cost = self.model.snapshot(clock, positions) if others else routing_only
+            cost = routing_only
+            if others:  # the frozen J_a is reused; only the cylinders change from flight to flight
+                cost = Cost(routing=routing_only.routing, separation=self.model.separation.snapshot(clock, positions))
             result = self.plan_flight(flight, cost)
             expert = self._features(*expert_trajectory(flight), None)
             e_terms = (expert.weights, *separation_distances(expert, clock, positions))

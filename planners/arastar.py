@@ -173,6 +173,14 @@ def _before(f1, g1, f2, g2):
     return f1 < f2 or (f1 == f2 and g1 > g2)
 
 
+@numba.njit(cache=True, inline="always")
+def _move(heap, dst, src):
+    """Copy heap row src (f, g, record) to row dst."""
+    heap[dst, 0] = heap[src, 0]
+    heap[dst, 1] = heap[src, 1]
+    heap[dst, 2] = heap[src, 2]
+
+
 @numba.njit(cache=True)
 def _heap_push(heap, size, f, g, r):
     """Push record r with key f. Rows of `heap` are (f, g, record): a comparison reads one
@@ -182,9 +190,7 @@ def _heap_push(heap, size, f, g, r):
         parent = (pos - 1) >> 1
         if not _before(f, g, heap[parent, 0], heap[parent, 1]):
             break
-        heap[pos, 0] = heap[parent, 0]
-        heap[pos, 1] = heap[parent, 1]
-        heap[pos, 2] = heap[parent, 2]
+        _move(heap, pos, parent)
         pos = parent
     heap[pos, 0] = f
     heap[pos, 1] = g
@@ -203,9 +209,7 @@ def _sift_down(heap, size, pos):
             child += 1
         if not _before(heap[child, 0], heap[child, 1], f, g):
             break
-        heap[pos, 0] = heap[child, 0]
-        heap[pos, 1] = heap[child, 1]
-        heap[pos, 2] = heap[child, 2]
+        _move(heap, pos, child)
         pos = child
     heap[pos, 0] = f
     heap[pos, 1] = g
@@ -217,11 +221,20 @@ def _heap_pop(heap, size):
     """Remove the top; returns the new size (read the top before calling)."""
     size -= 1
     if size > 0:
-        heap[0, 0] = heap[size, 0]
-        heap[0, 1] = heap[size, 1]
-        heap[0, 2] = heap[size, 2]
+        _move(heap, 0, size)
         _sift_down(heap, size, 0)
     return size
+
+
+@numba.njit(cache=True, inline="always")
+def _gaps(x, y, z, phi, hp):
+    """Straight-line metres to the goal box, and the height (m) and bearing (rad) still outside
+    its bands: the shared start of `_cheap_heuristic` and `_length_bound`."""
+    ex = max(abs(x - hp[0]) - hp[4], 0.0)
+    ey = max(abs(y - hp[1]) - hp[5], 0.0)
+    ez = max(abs(z - hp[2]) - hp[6], 0.0)
+    ephi = max(abs(_wrap(phi - hp[3])) - hp[7], 0.0)
+    return math.sqrt(ex * ex + ey * ey + ez * ez), ez, ephi
 
 
 @numba.njit(cache=True, inline="always")
@@ -233,11 +246,8 @@ def _cheap_heuristic(x, y, z, phi, hp, hgrid):
     band takes at least ez / climb seconds and its bearing band dphi / turn seconds: that many
     seconds of flight, v t horizontal metres, each charged at least (1 + cheapest J). Near the
     goal these are 16.7x (height) and R x (bearing) stronger than the straight line."""
-    ex = max(abs(x - hp[0]) - hp[4], 0.0)
-    ey = max(abs(y - hp[1]) - hp[5], 0.0)
-    ez = max(abs(z - hp[2]) - hp[6], 0.0)
-    h = math.sqrt(ex * ex + ey * ey + ez * ez) * hp[24]
-    ephi = max(abs(_wrap(phi - hp[3])) - hp[7], 0.0)
+    line, ez, ephi = _gaps(x, y, z, phi, hp)
+    h = line * hp[24]
     if ez > 0.0:
         h = max(h, ez * hp[25] * hp[27])
     if ephi > 0.0:
@@ -269,11 +279,7 @@ def _heuristic(x, y, z, phi, hp, hgrid):
 @numba.njit(cache=True, inline="always")
 def _length_bound(x, y, z, phi, hp):
     """Metres still to fly (straight line, climb and turn bounds; no cost): the greedy pass's guide."""
-    ex = max(abs(x - hp[0]) - hp[4], 0.0)
-    ey = max(abs(y - hp[1]) - hp[5], 0.0)
-    ez = max(abs(z - hp[2]) - hp[6], 0.0)
-    ephi = max(abs(_wrap(phi - hp[3])) - hp[7], 0.0)
-    d = math.sqrt(ex * ex + ey * ey + ez * ez)
+    d, ez, ephi = _gaps(x, y, z, phi, hp)
     if ez > 0.0:
         d = max(d, ez * hp[25])
     if ephi > 0.0:
@@ -823,7 +829,8 @@ def plan(
 def _heuristic_params(start, goal, tol, cost, model, lattice, cost_aware, config):
     """The flat parameters `_heuristic` reads, and the cost-to-go grid ((1, 1, 1) when off)."""
     target, region_c = region_target(goal, tol, model)
-    seg = _sample_chords(_primitive_table(model, model.samples))
+    offsets = _primitive_table(model, model.samples)
+    seg = _sample_chords(offsets)
     hp = np.zeros(28)
     hp[0:4], hp[4:8], hp[8:12], hp[12] = goal, tol, target, region_c
     hp[13:16] = model.speed, model.max_turn_rate, model.max_climb_rate
@@ -838,7 +845,6 @@ def _heuristic_params(start, goal, tol, cost, model, lattice, cost_aware, config
     hp[23] = floor * float(np.min(seg * model.samples / model.primitive_lengths()))
     hp[24] = floor  # the straight line is never longer than the chords
     # v t horizontal metres are flown as horizontal chords, shorter than the arcs by this ratio
-    offsets = _primitive_table(model, model.samples)
     hchord = np.linalg.norm(offsets[:, 0, :2], axis=1)
     hp[27] = floor * float(np.min(hchord * model.samples / (model.speed * model.dt)))
     hgrid = np.zeros((1, 1, 1))

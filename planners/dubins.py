@@ -128,6 +128,21 @@ def dubins_car_length_nb(x0: float, y0: float, phi0: float, x1: float, y1: float
     return max(best, d) * radius
 
 
+@numba.njit(cache=True, inline="always")
+def _planar_and_climb(x0, y0, z0, phi0, x1, y1, z1, phi1, speed, max_turn_rate, max_climb_rate):
+    """The shared start of both airplane kernels: the Dubins car length at the minimum turn
+    radius (m), |dz| (m) and the climb time t_z (s; 0 when level, inf when the model cannot climb)."""
+    d_xy = dubins_car_length_nb(x0, y0, phi0, x1, y1, phi1, speed / max_turn_rate)
+    dz = abs(z1 - z0)
+    if dz <= 0.0:
+        t_z = 0.0
+    elif max_climb_rate <= 0.0:
+        t_z = math.inf
+    else:
+        t_z = dz / max_climb_rate
+    return d_xy, dz, t_z
+
+
 @numba.njit(cache=True)
 def dubins_airplane_heuristic_nb(
     x0: float, y0: float, z0: float, phi0: float,
@@ -135,17 +150,14 @@ def dubins_airplane_heuristic_nb(
     speed: float, max_turn_rate: float, max_climb_rate: float,
 ) -> float:
     """Paper Algorithm 1, metres (see the module docstring for where it is not admissible)."""
-    d_xy = dubins_car_length_nb(x0, y0, phi0, x1, y1, phi1, speed / max_turn_rate)
-    dz = abs(z1 - z0)
+    d_xy, dz, t_z = _planar_and_climb(x0, y0, z0, phi0, x1, y1, z1, phi1, speed, max_turn_rate, max_climb_rate)
+    if t_z == math.inf:
+        return math.inf
     t_min = d_xy / speed
-    if dz > 0.0:
-        if max_climb_rate <= 0.0:
-            return math.inf
-        t_z = dz / max_climb_rate
-        if t_z > t_min * (1.0 + _TIME_SLACK):
-            period = TWO_PI / max_turn_rate
-            # the while loop of Algorithm 1, counted in closed form
-            t_min += period * math.ceil((t_z - t_min) / period - _TIME_SLACK)
+    if t_z > t_min * (1.0 + _TIME_SLACK):
+        period = TWO_PI / max_turn_rate
+        # the while loop of Algorithm 1, counted in closed form
+        t_min += period * math.ceil((t_z - t_min) / period - _TIME_SLACK)
     return math.hypot(speed * t_min, dz)
 
 
@@ -156,13 +168,11 @@ def dubins_airplane_lower_bound_nb(
     speed: float, max_turn_rate: float, max_climb_rate: float,
 ) -> float:
     """Admissible variant of Algorithm 1: sqrt(max(d_xy, v t_z)^2 + dz^2), metres."""
-    d_xy = dubins_car_length_nb(x0, y0, phi0, x1, y1, phi1, speed / max_turn_rate)
-    dz = abs(z1 - z0)
-    h = d_xy
-    if dz > 0.0:
-        if max_climb_rate <= 0.0:
-            return math.inf
-        h = max(h, speed * dz / max_climb_rate)
+    d_xy, dz, t_z = _planar_and_climb(x0, y0, z0, phi0, x1, y1, z1, phi1, speed, max_turn_rate, max_climb_rate)
+    if t_z == math.inf:
+        return math.inf
+    # speed * dz / climb (not speed * t_z): the same rounding as before, so plans stay bit-identical
+    h = d_xy if dz <= 0.0 else max(d_xy, speed * dz / max_climb_rate)
     return math.hypot(h, dz)
 
 

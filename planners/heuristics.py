@@ -37,7 +37,7 @@ import numpy as np
 
 from atc_env.costs import RoutingGrid
 from atc_env.dynamics import DubinsAirplane, Lattice
-from atc_env.grid import unpack_keys
+from atc_env.grid import EMPTY_KEY, unpack_keys
 from planners.dubins import dubins_airplane_lower_bound_nb
 
 
@@ -125,9 +125,9 @@ def cost_to_go(
     start = np.asarray(start, dtype=np.float64)
     tol = np.asarray(tolerance, dtype=np.float64)
     rho = routing.grid.rho
-    a = _multiple(config.cell_xy, max(rho[0], rho[1])) if rho[0] == rho[1] else None
-    if a is None:
+    if rho[0] != rho[1]:
         raise ValueError("the cost-to-go grid needs a routing grid with square x-y cells")
+    a = _multiple(config.cell_xy, rho[0])
     b = _multiple(config.cell_z, rho[2])
     key = _cache_key(routing, goal, tol, start, model, lattice, config)
     hit = _CACHE.get(key)
@@ -150,9 +150,10 @@ def cost_to_go(
     per_cell = int(np.prod(ratio)) * n_phi
     cheapest = np.full(tuple(shape), np.inf)
     count = np.zeros(tuple(shape), dtype=np.int64)
-    keys = routing.table_keys[routing.table_keys != np.iinfo(np.int64).min]
+    used = routing.table_keys != EMPTY_KEY
+    keys = routing.table_keys[used]
     if keys.size:
-        rows = routing.table_rows[routing.table_keys != np.iinfo(np.int64).min]
+        rows = routing.table_rows[used]
         cells = unpack_keys(keys)
         idx = np.floor_divide(cells[:, :3], ratio) - origin
         inside = np.all((idx >= 0) & (idx < shape), axis=1)

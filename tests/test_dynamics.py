@@ -101,6 +101,7 @@ def test_sample_is_consistent_with_propagate_and_the_ode():
         _, ref = integrate(starts[i], [(w, c, MODEL.dt)], MODEL.speed, t_eval=list(times))
         assert np.max(np.abs(samples[i, :, :3] - ref[:, :3])) < 0.01
     assert MODEL.sample(starts[0], actions[0], n=3).shape == (1, 3, 4)
+    np.testing.assert_array_equal(MODEL.sample(starts[0], actions[0], n=3)[0, -1], MODEL.propagate(starts[0], actions[0]))
 
 
 def test_rollout_is_consistent_with_propagate_and_the_ode():

@@ -92,6 +92,11 @@ def test_shapes_broadcast_and_scalars():
     assert np.all(x == x[0, 0])
     lat2, lon2, h2 = frame.inverse(x, y, up)
     assert lat2.shape == (3, 4) and np.allclose(lat2, 49.1)
+    # scalars in, 0-d arrays out, the same values as the broadcast call
+    xs, ys, ups = frame.forward(49.1, 2.6, 0.0)
+    assert np.ndim(xs) == np.ndim(ys) == np.ndim(ups) == 0
+    assert float(xs) == x[0, 0] and float(ys) == y[0, 0]
+    assert np.allclose(lon2, 2.6) and np.allclose(h2, 0.0, atol=1e-6)
 
 
 @pytest.mark.parametrize("args", [(91.0, 0.0, 0.0), (float("nan"), 0.0, 0.0), (0.0, 400.0, 0.0), (0.0, 0.0, float("inf"))])

@@ -122,8 +122,31 @@ def test_split_is_seeded_balanced_and_disjoint(lfpg_arrivals):
 
 def test_config_rejects_bad_values():
     with pytest.raises(ValueError):
+        TrainConfig(noise_std=(250.0, 250.0, 125.0))  # the default spread is on: one or the other
+    with pytest.raises(ValueError):
         TrainConfig(routing_step=0.0)
     with pytest.raises(ValueError):
         TrainConfig(max_expansions=0)
     with pytest.raises(ValueError, match="no training flights"):
         MaxEntTrainer([], [], TrainConfig())
+
+
+def test_sampled_noise_path_is_seeded_and_spread_is_deterministic(extracts):
+    # Warm-up only (no plans): each epoch updates on the expert features alone.
+    base = dataclasses.replace(SMALL, epochs=1, stage_two_epochs=0)
+    noisy = dataclasses.replace(base, spread=None, noise_std=(250.0, 250.0, 125.0))
+    plain = dataclasses.replace(base, spread=None, noise_std=None)
+
+    def keys(config, seed):
+        trainer = MaxEntTrainer(extracts, range(len(extracts)), config, seed=seed)
+        trainer.run()
+        return np.sort(trainer.model.routing.index.keys)
+
+    # sampled noise is seeded: same seed, same cells; another seed, other cells
+    np.testing.assert_array_equal(keys(noisy, 0), keys(noisy, 0))
+    assert not np.array_equal(keys(noisy, 0), keys(noisy, 1))
+    # noise reaches cells the noise-free recording never touches
+    assert not set(keys(noisy, 0).tolist()) <= set(keys(plain, 0).tolist())
+    # without sampled noise the cells charged do not depend on the seed
+    np.testing.assert_array_equal(keys(plain, 0), keys(plain, 1))
+    np.testing.assert_array_equal(keys(base, 0), keys(base, 1))

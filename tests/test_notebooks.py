@@ -17,8 +17,14 @@ def test_notebook_executes(path):
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}).execute()
     errors = [o for cell in nb.cells if cell.cell_type == "code" for o in cell.get("outputs", []) if o.output_type == "error"]
     assert not errors
+    outputs = [o for c in nb.cells for o in c.get("outputs", [])]
+    images = [o for o in outputs if o.output_type == "display_data" and "image/png" in o.get("data", {})]
+    text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
     if path.name == "quickstart.ipynb":  # it shows rendered frames
-        assert any(o.output_type == "display_data" and "image/png" in o.get("data", {}) for c in nb.cells for o in c.get("outputs", []))
+        assert images
+    if path.name == "train_and_evaluate.ipynb":  # it trains, evaluates and shows the figures
+        assert len(images) >= 2
+        assert "mean min path difference" in text and "cost.npz" in text
 
 
 def test_there_is_a_quickstart():

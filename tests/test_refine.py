@@ -65,10 +65,18 @@ def test_straight_level_plan_is_refined_exactly():
 
 
 def test_uneven_times_and_coarse_dt():
-    states, times, _ = random_plan(np.random.default_rng(7), 4)
+    states, times, actions = random_plan(np.random.default_rng(7), 4)
     dense, dense_t = refine(states, times, dt=45.0)  # coarser than the plan: knots still there
     assert set(times).issubset(set(dense_t.tolist()))
     np.testing.assert_allclose(dense_t, np.unique(np.concatenate([times, times[0] + 45.0 * np.arange(3)])))
+    # a plan's last primitive stops early in the goal region: the last interval is 12 s, not 30 s
+    states[-1] = MODEL.propagate(states[-2], actions[-1], 12.0)
+    times = times.copy()
+    times[-1] = times[-2] + 12.0
+    dense, dense_t = refine(states, times, dt=5.0)
+    assert set(times).issubset(set(dense_t.tolist()))
+    knots = np.searchsorted(dense_t, times)
+    np.testing.assert_allclose(dense[knots, :3], states[:, :3], atol=1e-6)
 
 
 def test_bad_input_raises():

@@ -62,6 +62,7 @@ def test_max_airborne_against_brute_force():
         assert most == counts.max()
         assert when == grid[np.argmax(counts)]
     assert max_airborne([])[0] == 0
+    assert np.isnan(max_airborne([])[1])
 
 
 def test_distance_to_go(lfpg_arrivals):

@@ -70,7 +70,11 @@ def test_ego_starts_at_its_first_recorded_state(lfpg_arrivals):
     obs, info = env.reset(seed=0)
     assert info["callsign"] == f.callsign and info["time"] == pytest.approx(f.t0)
     np.testing.assert_allclose(env.core.agent_state(env.agent), f.states[0], atol=1e-6)
+    by_index = SingleArrivalEnv(ego=int(env.candidates[0]), start=f.t0 - 60, duration=600.0)
+    assert by_index.candidates.tolist() == env.candidates.tolist() and by_index.reset(seed=1)[1]["callsign"] == f.callsign
     with pytest.raises(ValueError, match="no flight with callsign"):
         SingleArrivalEnv(ego="NOSUCH1")
+    with pytest.raises(ValueError, match="flight index"):
+        SingleArrivalEnv(ego=len(lfpg_arrivals) + 5)
     with pytest.raises(ValueError, match="unknown arrivals option"):
         SingleArrivalEnv(agents=3)
