@@ -1,0 +1,65 @@
+"""The airspace: where an aircraft may be, for the planner and the environments alike.
+
+One definition, so that a plan the planner returns is a trajectory the environment lets an
+agent fly to its goal: the planner never keeps a successor outside it, and the environments
+truncate an agent that leaves it. Heights are above the airport elevation (metres); the
+floor lies below 0 because barometric finals read -20 to -120 m in the embedded sample
+(README, "Data"), so 0 would reject recorded goals.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Airspace:
+    """A cylinder around the airport: horizontal `radius` (m), `floor` and `ceiling` (m above it)."""
+
+    radius: float = 130_000.0  # m; the data crop is 60 NM (111 km), so every recorded start is inside
+    floor: float = -200.0  # m above the airport elevation
+    ceiling: float = 15_000.0  # m above the airport elevation
+
+    def __post_init__(self) -> None:
+        for name in ("radius", "floor", "ceiling"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"airspace {name} must be finite, got {getattr(self, name)}")
+        if self.radius <= 0:
+            raise ValueError(f"airspace radius must be positive, got {self.radius}")
+        if self.floor >= self.ceiling:
+            raise ValueError(f"airspace floor ({self.floor}) must lie below its ceiling ({self.ceiling})")
+
+    @property
+    def box(self) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
+        """(min, max) of x, y, z of the box around the cylinder, metres."""
+        r = self.radius
+        return (-r, r), (-r, r), (self.floor, self.ceiling)
+
+    def contains(self, states: np.ndarray) -> np.ndarray:
+        """Whether positions lie inside (boundary included; NaN is outside).  (..., >=3) -> (...) bool"""
+        s = np.asarray(states, dtype=np.float64)
+        return (np.hypot(s[..., 0], s[..., 1]) <= self.radius) & (s[..., 2] >= self.floor) & (s[..., 2] <= self.ceiling)
+
+    def below_floor(self, states: np.ndarray) -> np.ndarray:
+        """(..., >=3) -> (...) bool"""
+        return np.asarray(states, dtype=np.float64)[..., 2] < self.floor
+
+    def require(self, name: str, state: np.ndarray) -> None:
+        """Raise a ValueError naming `name` when the state lies outside."""
+        s = np.asarray(state, dtype=np.float64)
+        if not bool(self.contains(s)):
+            raise ValueError(
+                f"{name} at x={s[0]:.0f} m, y={s[1]:.0f} m, z={s[2]:.0f} m lies outside the airspace "
+                f"(radius {self.radius:.0f} m, floor {self.floor:.0f} m, ceiling {self.ceiling:.0f} m); "
+                "pass a larger atc_env.airspace.Airspace"
+            )
+
+    def to_json(self) -> dict:
+        return {"radius": self.radius, "floor": self.floor, "ceiling": self.ceiling}
+
+    @classmethod
+    def from_json(cls, data: dict) -> "Airspace":
+        return cls(float(data["radius"]), float(data["floor"]), float(data["ceiling"]))
