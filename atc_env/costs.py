@@ -141,10 +141,16 @@ class CostArrays(NamedTuple):
 
 @dataclass(frozen=True)
 class Cost:
-    """J = J_a + J_o; either part may be None. `Cost()` charges path length only."""
+    """J = J_a + J_o; either part may be None. `Cost()` charges path length only.
+
+    `planner_settings`: how the model that learned this cost searched (a JSON dict of
+    `planners.config.PlannerConfig` fields, budgets excluded; `irl.load_cost` fills it), so
+    planning under the cost searches as its training did. Plain data: atc_env knows no planner.
+    """
 
     routing: RoutingGrid | None = None
     separation: SeparationCylinders | None = None
+    planner_settings: dict | None = field(default=None, compare=False, hash=False)
 
     @property
     def time_dependent(self) -> bool:

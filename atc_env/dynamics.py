@@ -20,7 +20,7 @@ bearing cells and a climb 180 m = 3.6 altitude cells, so a pure lattice would fl
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -168,24 +168,10 @@ def arc_step(states: np.ndarray, turn_rate: np.ndarray, climb_rate: np.ndarray, 
 
 @dataclass(frozen=True)
 class Lattice(Grid):
-    """The planner's lattice: resolution (paper) and the airspace bounds it searches in.
-
-    `bounds` are (min, max) of x, y, z in metres; the default box holds the 60 NM crop
-    around an airport with margin, and heights from below the runway to 15 km.
-    """
+    """The planner's lattice (paper resolution): it only detects duplicate states. Where the
+    planner may search is the airspace (`atc_env.airspace.Airspace`)."""
 
     resolution: tuple[float, float, float, float] = (125.0, 125.0, 50.0, 0.05)
-    bounds: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] = field(
-        default=((-150_000.0, 150_000.0), (-150_000.0, 150_000.0), (-500.0, 15_000.0))
-    )
-
-    def contains(self, states: np.ndarray) -> np.ndarray:
-        """Whether positions lie inside the bounds (NaN is outside).  (..., >=3) -> (...) bool"""
-        s = np.asarray(states, dtype=np.float64)
-        inside = np.ones(s.shape[:-1], dtype=bool)
-        for axis, (lo, hi) in enumerate(self.bounds):
-            inside &= (s[..., axis] >= lo) & (s[..., axis] <= hi)
-        return inside
 
 
 @numba.njit(cache=True, inline="always")

@@ -82,15 +82,6 @@ def _load_cost(model: Path | None):
     return load_cost(model)
 
 
-def _plan_options(model: Path | None) -> dict:
-    """The inflation schedule the model was trained and evaluated with (none for path length)."""
-    if model is None:
-        return {}
-    from irl import planner_options
-
-    return planner_options(model)
-
-
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -104,7 +95,6 @@ def main(argv: list[str] | None = None) -> int:
             plan_report(
                 airport=args.airport, path=args.data, flight=args.flight,
                 cost=_load_cost(args.model), time_limit=args.time_limit, out=args.out,
-                plan_options=_plan_options(args.model),
             )
         elif args.command == "fly":
             from planners.fly import fly
@@ -112,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
             fly(
                 airport=args.airport, path=args.data, cost=_load_cost(args.model), start=args.start,
                 duration=args.duration, n_agents=args.agents, time_limit=args.time_limit,
-                seed=args.seed, out=args.out, plan_options=_plan_options(args.model),
+                seed=args.seed, out=args.out,
             )
         elif args.command == "train":
             from irl.train import train_command

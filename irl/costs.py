@@ -11,6 +11,7 @@ plus JSON (grid, frame, thresholds, config), both open formats.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -253,14 +254,12 @@ def load_metadata(folder: str | Path) -> dict[str, Any]:
     return json.loads(path.read_text())
 
 
-def planner_options(folder: str | Path) -> dict[str, Any]:
-    """The planner settings a model was trained with (`plan(..., **planner_options(DIR))`).
+def trained_planner(folder: str | Path):
+    """The `planners.config.PlannerConfig` a model was trained with (budgets included)."""
+    from irl.maxent import TrainConfig  # irl.maxent imports this module
 
-    The learned cost is shaped by the planner that trained it: replanning with SBPL's default
-    inflation instead of the model's schedule can leave a plan at its first, greedy solution.
-    """
-    train = load_metadata(folder).get("train", {})
-    return {k: train[k] for k in ("eps_initial", "eps_decrement") if k in train}
+    meta = load_metadata(folder)
+    return TrainConfig.from_json(meta.get("train", {})).planner
 
 
 def load_cost(folder: str | Path) -> Cost:
@@ -271,7 +270,10 @@ def load_cost(folder: str | Path) -> Cost:
     """
     model = LearnedCost.load(folder)
     cost = model.snapshot()
-    return Cost(routing=cost.routing, separation=model.separation.snapshot(np.zeros(1), np.zeros((0, 1, 3))))
+    # The learned cost is shaped by the planner that trained it: it plans the same way.
+    settings = trained_planner(folder).search_settings()
+    return Cost(routing=cost.routing, separation=model.separation.snapshot(np.zeros(1), np.zeros((0, 1, 3))),
+                planner_settings=settings)
 
 
 def with_traffic(cost: Cost, clock: np.ndarray, positions: np.ndarray) -> Cost:
@@ -283,7 +285,7 @@ def with_traffic(cost: Cost, clock: np.ndarray, positions: np.ndarray) -> Cost:
         clock=np.asarray(clock, dtype=np.float64), positions=np.asarray(positions, dtype=np.float64),
         v_xy=s.v_xy, v_z=s.v_z, u=s.u, unit_xy=s.unit_xy, unit_z=s.unit_z,
     )
-    return Cost(routing=cost.routing, separation=cylinders)
+    return dataclasses.replace(cost, separation=cylinders)
 
 
 # --- atomic files ------------------------------------------------------------------------------

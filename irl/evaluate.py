@@ -31,6 +31,7 @@ from irl.metrics import (
 from irl.split import flight_id, flow_of, read_split
 from irl.train import CONFIG_FILE, CURVES_FILE
 from planners.arastar import PlanResult, plan
+from planners.config import PlannerConfig
 
 
 def _evaluate_plan(flight: Flight, result: PlanResult, routing_cost: Cost, spacing: float) -> FlightResult:
@@ -58,15 +59,11 @@ def _evaluate_plan(flight: Flight, result: PlanResult, routing_cost: Cost, spaci
 EVAL_BUDGET_FACTOR = 4
 
 
-def _plan(flight: Flight, cost: Cost, cfg: TrainConfig, time_limit: float, max_expansions: int | None = None) -> PlanResult:
-    return plan(
-        flight.states[0], flight.states[-1], cost, time_limit=time_limit,
-        max_expansions=cfg.max_expansions if max_expansions is None else max_expansions,
-        t0=float(flight.t0), eps_initial=cfg.eps_initial, eps_decrement=cfg.eps_decrement,
-    )
+def _plan(flight: Flight, cost: Cost, planner: PlannerConfig) -> PlanResult:
+    return plan(flight.states[0], flight.states[-1], cost, planner, t0=float(flight.t0))
 
 
-def plan_in_sequence(flights: list[Flight], cost: Cost, cfg: TrainConfig, time_limit: float) -> list[tuple[np.ndarray, np.ndarray]]:
+def plan_in_sequence(flights: list[Flight], cost: Cost, cfg: TrainConfig, planner: PlannerConfig) -> list[tuple[np.ndarray, np.ndarray]]:
     """Plan flights in arrival order, each among the earlier ones as planned (recorded if timed out).
 
     `cost` carries the separation thresholds (`SeparationCylinders`, any traffic is replaced).
@@ -79,7 +76,7 @@ def plan_in_sequence(flights: list[Flight], cost: Cost, cfg: TrainConfig, time_l
         if others and cost.separation is not None:
             clock, positions = obstacle_tracks(others, dt=cfg.obstacle_dt)
             this_cost = with_traffic(cost, clock, positions)
-        result = _plan(flight, this_cost, cfg, time_limit)
+        result = _plan(flight, this_cost, planner)
         flown.append(expert_trajectory(flight) if result.timed_out else learner_trajectory(result))
     return flown
 
@@ -99,14 +96,13 @@ def evaluate_command(
         raise FileNotFoundError(f"{config_path} not found: is {model} a folder written by `atc-irl train`?")
     settings = json.loads(config_path.read_text())
     cfg = TrainConfig.from_json(settings["train"])
-    if max_expansions is None and cfg.max_expansions is not None:
-        max_expansions = EVAL_BUDGET_FACTOR * cfg.max_expansions
-    if max_expansions is not None and max_expansions < 1:
-        raise ValueError(f"max_expansions must be >= 1, got {max_expansions}")
+    trained = cfg.planner
+    if max_expansions is None and trained.max_expansions is not None:
+        max_expansions = EVAL_BUDGET_FACTOR * trained.max_expansions
     # the wall clock stays a safety net that scales with the budget
-    limit = cfg.time_limit * EVAL_BUDGET_FACTOR if time_limit is None else float(time_limit)
-    if limit <= 0:
-        raise ValueError(f"time limit must be positive, got {limit}")
+    limit = trained.time_limit * EVAL_BUDGET_FACTOR if time_limit is None and trained.time_limit else time_limit
+    comparison = trained.replace(time_limit=limit, max_expansions=max_expansions)  # validates both
+    in_sequence = trained.replace(time_limit=limit)
     out.mkdir(parents=True, exist_ok=True)
     flights = load_arrivals(settings["airport"], settings["data"])
     split = read_split(model, flights)
@@ -118,7 +114,7 @@ def evaluate_command(
     plans: dict[str, list[PlanResult]] = {"baseline": [], "learned": []}
     for flight in heldout:
         for name, cost in (("baseline", Cost()), ("learned", routing_only)):
-            result = _plan(flight, cost, cfg, limit, max_expansions)
+            result = _plan(flight, cost, comparison)
             plans[name].append(result)
             results[name].append(_evaluate_plan(flight, result, routing_only, cfg.spacing))
 
@@ -127,8 +123,9 @@ def evaluate_command(
         "model": str(model),
         "time_limit_s": limit,
         "max_expansions": max_expansions,
-        "separation_max_expansions": cfg.max_expansions,
-        "training_max_expansions": cfg.max_expansions,
+        "separation_max_expansions": trained.max_expansions,
+        "training_max_expansions": trained.max_expansions,
+        "planner": comparison.to_json(),
         "timeout_policy": TIMEOUT_POLICY,
         "baseline": summarize(results["baseline"]),
         "learned": summarize(results["learned"]),
@@ -147,8 +144,8 @@ def evaluate_command(
         seq = [heldout[i] for i in order]
         metrics["separation_losses"] = {
             "recorded": separation_losses([expert_trajectory(f) for f in seq]),
-            "learned_routing_only": separation_losses(plan_in_sequence(seq, routing_only, cfg, limit)),
-            "learned_routing_and_separation": separation_losses(plan_in_sequence(seq, learned, cfg, limit)),
+            "learned_routing_only": separation_losses(plan_in_sequence(seq, routing_only, cfg, in_sequence)),
+            "learned_routing_and_separation": separation_losses(plan_in_sequence(seq, learned, cfg, in_sequence)),
             "rule": "3 NM horizontal and 1,000 ft vertical at the same time, 10 s ticks, among held-out flights",
         }
     (out / "metrics.json").write_text(json.dumps(_json_safe(metrics), indent=2))

@@ -20,7 +20,7 @@ checkpoint ends where an uninterrupted one does.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Callable
 
@@ -36,9 +36,15 @@ from irl.features import (
 )
 from irl.metrics import average_min_path_difference, cost_margin
 from planners.arastar import PlanResult, plan
+from planners.config import PlannerConfig
 
 CHECKPOINT_ARRAYS = "checkpoint.npz"
 CHECKPOINT_META = "checkpoint.json"
+# Training plans: a deterministic budget (about 4 s a plan here; the clock is a safety net far
+# above it, so a busy machine does not change a run) and the inflation that trained
+# the README's model: with unseen cells at 100x, ARA* passes below ~30 flood (README, "The planner").
+TRAINING_PLANNER = PlannerConfig(time_limit=60.0, max_expansions=150_000, eps_initial=30.0)
+LEGACY_PLANNER_FIELDS = ("time_limit", "max_expansions", "eps_initial", "eps_decrement")
 
 
 @dataclass(frozen=True)
@@ -70,12 +76,10 @@ class TrainConfig:
     v_xy_m: float = 7500.0  # initial horizontal threshold (paper: 60 cells)
     v_z_m: float = 3000.0  # initial vertical threshold (paper: 60 cells)
     u: float = 1.0  # J_o slope (paper)
-    time_limit: float = 10.0  # s, planner wall-clock safety net; the expansion budget binds
-    max_expansions: int | None = 150_000  # planner budget per plan: the binding, deterministic limit
-    # ARA* inflation. SBPL starts at 5, but with unseen cells at 100x a first pass below ~30
-    # floods before it finds the corridor (README, "Planner").
-    eps_initial: float | str = 30.0
-    eps_decrement: float = 0.2  # SBPL
+    # The planner of every training plan; its expansion budget (not its wall clock, a safety
+    # net) binds, so runs are deterministic. Saved with the model: planning under the learned
+    # cost later searches the same way (planners.config).
+    planner: PlannerConfig = field(default_factory=lambda: TRAINING_PLANNER)
     plan_during_warmup: bool = False  # planning an untrained cost only logs time-outs; it costs minutes
     obstacle_dt: float = 10.0  # s, clock of other aircraft's positions in stage two
     max_obstacles: int = 8  # other aircraft per stage-two plan (the nearest in start time)
@@ -87,8 +91,8 @@ class TrainConfig:
             raise ValueError("epoch counts must be >= 0")
         if self.routing_step <= 0 or self.separation_step <= 0 or self.grad_clip <= 0:
             raise ValueError("steps and grad_clip must be positive")
-        if self.max_expansions is not None and self.max_expansions < 1:
-            raise ValueError("max_expansions must be >= 1 or None")
+        if not isinstance(self.planner, PlannerConfig):
+            raise ValueError(f"planner must be a planners.config.PlannerConfig, got {type(self.planner).__name__}")
         if self.spread is not None and self.noise_std is not None:
             raise ValueError("give spread or noise_std, not both (features takes one of them)")
 
@@ -97,7 +101,9 @@ class TrainConfig:
         return self.epochs + self.stage_two_epochs
 
     def to_json(self) -> dict:
-        return asdict(self)
+        data = {f.name: getattr(self, f.name) for f in fields(self)}
+        data["planner"] = self.planner.to_json()
+        return data
 
     @classmethod
     def from_json(cls, data: dict) -> "TrainConfig":
@@ -105,6 +111,11 @@ class TrainConfig:
         for name in ("noise_std", "spread", "routing_resolution"):
             if data.get(name) is not None:
                 data[name] = tuple(data[name])
+        if "planner" in data:
+            data["planner"] = PlannerConfig.from_json(data["planner"])
+        else:  # written before the planner had one configuration: what those models trained with
+            legacy = {k: data.pop(k) for k in LEGACY_PLANNER_FIELDS if k in data}
+            data["planner"] = PlannerConfig(heuristic="cost3d", eps_factor=1.0, **legacy)
         return cls(**data)
 
 
@@ -163,12 +174,7 @@ class MaxEntTrainer:
     # --- one plan --------------------------------------------------------------------------
 
     def plan_flight(self, flight: Flight, cost: Cost) -> PlanResult:
-        c = self.config
-        return plan(
-            flight.states[0], flight.states[-1], cost, time_limit=c.time_limit,
-            max_expansions=c.max_expansions, t0=float(flight.t0), eps_initial=c.eps_initial,
-            eps_decrement=c.eps_decrement,
-        )
+        return plan(flight.states[0], flight.states[-1], cost, self.config.planner, t0=float(flight.t0))
 
     def _features(self, states: np.ndarray, times: np.ndarray, rng: np.random.Generator | None) -> TrajectoryFeatures:
         c = self.config

@@ -14,13 +14,15 @@ agent flies a few greedy primitives toward the goal and plans again.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from atc_env.airspace import Airspace
 from atc_env.costs import Cost, SeparationCylinders
-from atc_env.dynamics import Lattice
+from planners.config import PlannerConfig
 from planners.dubins import dubins_airplane_heuristics
 
 
@@ -39,7 +41,9 @@ class PlannerAgent:
     traffic_z: float = 1000 * 0.3048  # m, cylinder half-height
     traffic_u: float = 1.0  # scale
     greedy_steps: int = 5  # primitives flown greedily after a failed plan before trying again
-    plan_options: dict[str, Any] = field(default_factory=dict)  # more keywords for planners.arastar.plan
+    # Search settings; None: the cost's own (a trained model's, from irl.load_cost) or the
+    # defaults. The budgets above, the env's model, goal region and airspace always apply.
+    config: PlannerConfig | None = None
     plan: Any = field(default=None, init=False)  # the current PlanResult
     plans: int = field(default=0, init=False)  # plans made
     timeouts: int = field(default=0, init=False)  # plans that found no solution
@@ -63,24 +67,15 @@ class PlannerAgent:
 
     def replan(self, env, earlier: list["PlannerAgent"] = ()) -> None:
         """Plan from the agent's state now to its goal; `self.plan` is None on a time-out."""
-        from planners.arastar import plan  # the search (numba) is loaded on first use only
+        from planners.arastar import plan, planner_config  # the search (numba) loads on first use
 
         cost = self.planning_cost(env, earlier)
-        cfg = env.config
-        # Search no lower or higher than the env lets the aircraft fly (a plan dipping below the
-        # floor would be truncated); horizontally the box around the airspace disc.
-        r = cfg.airspace_radius
-        lattice = Lattice(bounds=((-r, r), (-r, r), (cfg.floor, cfg.ceiling)))
-        options = {
-            "lattice": lattice,
-            "time_limit": self.time_limit,
-            "max_expansions": self.max_expansions,
-            "t0": env.time,
-            "model": env.model,
-            "goal_tolerance": env.config.goal_tolerance,
-            **self.plan_options,
-        }
-        result = plan(env.agent_state(self.agent), env.goal(self.agent), cost, **options)
+        # The env's own model, goal region and airspace: a plan the env truncates is no plan.
+        config = planner_config(
+            cost, self.config, time_limit=self.time_limit, max_expansions=self.max_expansions, model=env.model,
+            goal_tolerance=tuple(env.config.goal_tolerance), airspace=env_airspace(env.config),
+        )
+        result = plan(env.agent_state(self.agent), env.goal(self.agent), cost, config, t0=env.time)
         self.plans += 1
         if result.timed_out or len(result.actions) == 0:
             self.timeouts += int(result.timed_out)
@@ -107,7 +102,7 @@ class PlannerAgent:
         else:
             shape = dict(v_xy=params.v_xy, v_z=params.v_z, u=params.u, unit_xy=params.unit_xy, unit_z=params.unit_z)
         cyl = SeparationCylinders(clock=np.asarray(clock, dtype=np.float64), positions=positions, **shape)
-        return Cost(routing=base.routing, separation=cyl)
+        return dataclasses.replace(base, separation=cyl)
 
     def positions_on(self, clock: np.ndarray) -> np.ndarray:
         """The planned positions at clock times, NaN outside the plan.  (T,) -> (T, 3)"""
@@ -119,6 +114,12 @@ class PlannerAgent:
         for j in range(3):
             out[inside, j] = np.interp(clock[inside], times, states[:, j])
         return out
+
+
+def env_airspace(config) -> Airspace:
+    """The airspace of an arrivals env config."""
+    airspace = getattr(config, "airspace", None)
+    return airspace if airspace is not None else Airspace(config.airspace_radius, config.floor, config.ceiling)
 
 
 def greedy_action(env, agent: str) -> int:

@@ -34,7 +34,6 @@ def fly(
     max_cycles: int | None = None,
     frame_every: int = 1,
     render_size: int = 500,
-    plan_options: dict | None = None,
 ) -> dict:
     """Fly the window and return the report dict (also written to out/separation.json).
 
@@ -58,7 +57,7 @@ def fly(
     )
     env.reset(seed=seed)
     pilots = [
-        PlannerAgent(name, cost, time_limit=time_limit, max_expansions=max_expansions, plan_options=dict(plan_options or {}))
+        PlannerAgent(name, cost, time_limit=time_limit, max_expansions=max_expansions)
         for name in env.possible_agents
     ]
     frames = []

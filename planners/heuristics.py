@@ -36,7 +36,8 @@ import numba
 import numpy as np
 
 from atc_env.costs import RoutingGrid
-from atc_env.dynamics import DubinsAirplane, Lattice
+from atc_env.airspace import Airspace
+from atc_env.dynamics import DubinsAirplane
 from atc_env.grid import EMPTY_KEY, unpack_keys
 from planners.dubins import dubins_airplane_lower_bound_nb
 
@@ -117,7 +118,7 @@ def cost_to_go(
     tolerance: np.ndarray,
     start: np.ndarray,
     model: DubinsAirplane = DubinsAirplane(),
-    lattice: Lattice = Lattice(),
+    airspace: Airspace = Airspace(),
     config: CostToGoConfig = CostToGoConfig(),
 ) -> CostToGo:
     """The cost-aware lower bound for one goal region and routing cost (cached)."""
@@ -129,14 +130,14 @@ def cost_to_go(
         raise ValueError("the cost-to-go grid needs a routing grid with square x-y cells")
     a = _multiple(config.cell_xy, rho[0])
     b = _multiple(config.cell_z, rho[2])
-    key = _cache_key(routing, goal, tol, start, model, lattice, config)
+    key = _cache_key(routing, goal, tol, start, model, airspace, config)
     hit = _CACHE.get(key)
     if hit is not None:
         _CACHE.move_to_end(key)
         return hit
 
     cell = np.array([a, a, b])
-    (xlo, xhi), (ylo, yhi), (zlo, zhi) = lattice.bounds
+    (xlo, xhi), (ylo, yhi), (zlo, zhi) = airspace.box
     lo = np.minimum(start[:3], goal[:3]) - np.array([config.margin_xy, config.margin_xy, config.margin_z])
     hi = np.maximum(start[:3], goal[:3]) + np.array([config.margin_xy, config.margin_xy, config.margin_z])
     lo = np.maximum(lo, [xlo, ylo, zlo])
@@ -183,14 +184,14 @@ _CACHE: OrderedDict = OrderedDict()
 _CACHE_SIZE = 32
 
 
-def _cache_key(routing, goal, tol, start, model, lattice, config) -> tuple:
+def _cache_key(routing, goal, tol, start, model, airspace, config) -> tuple:
     # Hash the arrays' contents: a learner updates its weights in place between plans.
     digest = hashlib.blake2b(digest_size=16)
     for arr in (routing.table_keys, routing.table_rows, routing.weights):
         digest.update(np.ascontiguousarray(arr).view(np.uint8))
     return (
         digest.hexdigest(), routing.default, routing.grid.resolution, tuple(goal), tuple(tol),
-        tuple(np.round(start[:3], -3)), model, lattice, config,
+        tuple(np.round(start[:3], -3)), model, airspace, config,
     )
 
 
@@ -209,10 +210,13 @@ def _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece):
                         for dk in range(max(k - kz, 0), min(k + kz + 1, nz)):
                             best = min(best, unit[di, dj, dk])
                 block[i, j, k] = best
+    # The edge into a cell costs piece x its block minimum whichever neighbour it comes from,
+    # and Dijkstra settles cells in increasing h, so the first settled neighbour fixes a
+    # cell's h: every cell is pushed once, no decrease-key.
     h = np.full(unit.shape, np.inf)
     n = nx * ny * nz
-    heap_v = np.empty(n * 4 + 16)
-    heap_i = np.empty(n * 4 + 16, dtype=np.int64)
+    heap_v = np.empty(n + 1)
+    heap_i = np.empty(n + 1, dtype=np.int64)
     size = 0
     # Sources: the goal cells dilated by one block (a last partial piece reaches the goal).
     for i in range(max(goal_lo[0] - 1, 0), min(goal_hi[0] + 2, nx)):
@@ -227,27 +231,13 @@ def _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece):
         i = c // (ny * nz)
         j = (c // nz) % ny
         k = c % nz
-        if v > h[i, j, k]:
-            continue
         for di in range(max(i - 1, 0), min(i + 2, nx)):
             for dj in range(max(j - 1, 0), min(j + 2, ny)):
                 for dk in range(max(k - kz, 0), min(k + kz + 1, nz)):
-                    cand = v + piece * block[di, dj, dk]
-                    if cand < h[di, dj, dk]:
-                        h[di, dj, dk] = cand
-                        if size >= heap_v.shape[0]:
-                            heap_v, heap_i = _grow(heap_v, heap_i)
-                        size = _push(heap_v, heap_i, size, cand, (di * ny + dj) * nz + dk)
+                    if h[di, dj, dk] == np.inf:
+                        h[di, dj, dk] = v + piece * block[di, dj, dk]
+                        size = _push(heap_v, heap_i, size, h[di, dj, dk], (di * ny + dj) * nz + dk)
     return h
-
-
-@numba.njit(cache=True)
-def _grow(heap_v, heap_i):
-    v = np.empty(heap_v.shape[0] * 2)
-    i = np.empty(heap_i.shape[0] * 2, dtype=np.int64)
-    v[: heap_v.shape[0]] = heap_v
-    i[: heap_i.shape[0]] = heap_i
-    return v, i
 
 
 @numba.njit(cache=True, inline="always")

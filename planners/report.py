@@ -34,20 +34,18 @@ def plan_report(
     cost: Cost | None = None,
     time_limit: float = 5.0,
     out: str | Path = "out",
-    plan_options: dict | None = None,
 ) -> PlanResult:
     """Plan arrival `flight` from its first to its last recorded state and write
     out/plan_<airport>_<flight>.png (top-down in km, altitude against time).
 
-    `plan_options` are more keywords for `planners.arastar.plan` (a trained model's inflation
-    schedule, say)."""
+    A trained model's cost (`irl.load_cost`) carries the search settings it was trained with."""
     from atc_env.datasets import load_arrivals
 
     flights = load_arrivals(airport, path)
     if not 0 <= flight < len(flights):
         raise ValueError(f"flight {flight} out of range: {airport} has {len(flights)} arrivals (0..{len(flights) - 1})")
     f = flights[flight]
-    result = plan(f.states[0], f.states[-1], cost, time_limit=time_limit, t0=f.t0, **(plan_options or {}))
+    result = plan(f.states[0], f.states[-1], cost, time_limit=time_limit, t0=f.t0)
     print(_summary(airport, flight, f, result, cost))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from atc_env.airspace import Airspace
 from atc_env.costs import Cost
 from atc_env.dynamics import DubinsAirplane, Lattice
 from atc_env.grid import wrap_angle
@@ -34,7 +35,7 @@ def dijkstra(
     cost: Cost,
     model: DubinsAirplane,
     tolerance: np.ndarray,
-    bounds: tuple = ((-1e9, 1e9), (-1e9, 1e9), (-1e9, 1e9)),
+    airspace: Airspace = Airspace(radius=1e9, floor=-1e9, ceiling=1e9),
     t0: float = 0.0,
     max_pops: int = 200_000,
 ) -> float:
@@ -79,7 +80,7 @@ def dijkstra(
                 g_goal = min(g_goal, running[a, hits[0]])
                 continue
             end = pts[a, -1]
-            if not all(lo <= end[i] <= hi for i, (lo, hi) in enumerate(bounds)):
+            if not airspace.contains(end):
                 continue
             k = key(end, depth + 1)
             if running[a, -1] < best.get(k, math.inf):
@@ -96,24 +97,25 @@ def python_astar(
     model: DubinsAirplane = DubinsAirplane(),
     lattice: Lattice = Lattice(),
     tolerance=(500.0, 500.0, 25.0, 0.125),
+    airspace: Airspace = Airspace(),
 ) -> tuple[float, int]:
     """One weighted-A* pass of the compiled search (path length only) in plain Python.
 
     Returns (cost of the solution or inf, expansions done)."""
-    from planners.arastar import _primitive_table, _sample_chords
     from planners.dubins import dubins_airplane_lower_bound_nb
     from planners.heuristics import region_target
+    from planners.primitives import primitive_offsets, sample_chords
 
     goal = np.asarray(goal, dtype=float)
     tol = [float(v) for v in tolerance]
-    offsets = _primitive_table(model, model.samples).tolist()
-    chords = _sample_chords(np.asarray(offsets)).tolist()
+    offsets = primitive_offsets(model, model.samples).tolist()
+    chords = sample_chords(np.asarray(offsets)).tolist()
     ratio = float(np.min(np.asarray(chords) * model.samples / model.primitive_lengths()))
     target, region_c = region_target(goal, np.asarray(tol), model)
     tx, ty, tz, tphi = (float(v) for v in target)
     gx, gy, gz, gphi = (float(v) for v in goal)
     rx, ry, rz, rphi = lattice.resolution
-    (xlo, xhi), (ylo, yhi), (zlo, zhi) = lattice.bounds
+    radius2, floor, ceiling = airspace.radius ** 2, airspace.floor, airspace.ceiling
     speed, turn, climb = model.speed, model.max_turn_rate, model.max_climb_rate
     two_pi = 2.0 * math.pi
     table_arr = np.asarray(offsets)
@@ -175,7 +177,7 @@ def python_astar(
             if hit:
                 g_goal = min(g_goal, g + edge)
                 continue
-            if not (xlo <= sx <= xhi and ylo <= sy <= yhi and zlo <= sz <= zhi):
+            if sx * sx + sy * sy > radius2 or sz < floor or sz > ceiling:
                 continue
             sphi = (phi + table[-1][3] + math.pi) % two_pi - math.pi
             cell = (math.floor(sx / rx), math.floor(sy / ry), math.floor(sz / rz), math.floor(sphi / rphi))

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from atc_env.airspace import Airspace
 from atc_env.costs import Cost, RoutingGrid, SeparationCylinders
 from atc_env.dynamics import DubinsAirplane, Lattice
 from atc_env.grid import Grid, wrap_angle
@@ -18,7 +19,8 @@ MODEL = DubinsAirplane()
 TOL = np.array(DEFAULT_TOLERANCE)
 # So fine that only identical states share a cell: the search is then exact over primitive
 # sequences and must match the plain Dijkstra, which knows no lattice.
-FINE = Lattice(resolution=(1.0, 1.0, 1.0, 1e-4), bounds=((-30_000.0, 30_000.0), (-30_000.0, 30_000.0), (-2_000.0, 10_000.0)))
+FINE = Lattice(resolution=(1.0, 1.0, 1.0, 1e-4))
+SMALL = Airspace(radius=30_000.0, floor=-2_000.0, ceiling=10_000.0)
 
 
 def _in_region(state, goal, tol=TOL):
@@ -44,7 +46,8 @@ def _small_problem(seed):
 
 
 def _check_against_oracle(start, goal, cost, optimum, t0=0.0, **options):
-    result = plan(start, goal, cost, time_limit=None, max_expansions=300_000, lattice=FINE, t0=t0, **options)
+    result = plan(start, goal, cost, time_limit=None, max_expansions=300_000, lattice=FINE, airspace=SMALL, t0=t0,
+                  **options)
     assert result.status == "optimal" and result.epsilon == 1.0
     assert result.cost == pytest.approx(optimum, rel=1e-9)
     costs = [p.cost for p in result.passes]
@@ -58,20 +61,22 @@ def _check_against_oracle(start, goal, cost, optimum, t0=0.0, **options):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_routing_optimum_matches_plain_dijkstra(seed):
     start, goal, cost = _small_problem(seed)
-    optimum = dijkstra(start, goal, cost, MODEL, TOL, FINE.bounds)
+    optimum = dijkstra(start, goal, cost, MODEL, TOL, SMALL)
     assert math.isfinite(optimum)
     _check_against_oracle(start, goal, cost, optimum)
     # Path length only, same problem.
-    _check_against_oracle(start, goal, Cost(), dijkstra(start, goal, Cost(), MODEL, TOL, FINE.bounds))
+    _check_against_oracle(start, goal, Cost(), dijkstra(start, goal, Cost(), MODEL, TOL, SMALL))
 
 
 def test_greedy_first_pass_keeps_the_bounds_honest():
-    """A greedy first pass (every metre to go priced at 20 or 0, here the default is 1) then
-    ARA* to eps 1: still the oracle's optimum, and each pass's cost within its proven bound."""
+    """A greedy first pass (every metre to go priced at 1 + default) or none, then ARA* to
+    eps 1: still the oracle's optimum, and each pass's cost within its proven bound, under
+    each heuristic."""
     start, goal, cost = _small_problem(4)
-    optimum = dijkstra(start, goal, cost, MODEL, TOL, FINE.bounds)
-    for weight in (20.0, 0.0):
-        _check_against_oracle(start, goal, cost, optimum, greedy_weight=weight, greedy_eps=3.0)
+    optimum = dijkstra(start, goal, cost, MODEL, TOL, SMALL)
+    for greedy in (True, False):
+        for kind in ("geometric", "cost3d", "heading"):
+            _check_against_oracle(start, goal, cost, optimum, greedy_first_pass=greedy, greedy_eps=3.0, heuristic=kind)
 
 
 def test_greedy_first_pass_solves_arrivals_that_flood_without_it(lfpg_arrivals):
@@ -82,7 +87,7 @@ def test_greedy_first_pass_solves_arrivals_that_flood_without_it(lfpg_arrivals):
     for f in (lfpg_arrivals[0], lfpg_arrivals[4]):
         start, goal = f.states[0], f.states[-1]
         off = plan(start, goal, cost, time_limit=None, max_expansions=10_000, eps_initial=151.5,
-                   eps_final=151.5, greedy_weight=0.0, t0=f.t0)
+                   eps_final=151.5, greedy_first_pass=False, heuristic="cost3d", t0=f.t0)
         assert off.timed_out and off.status == "expansions"
         on = plan(start, goal, cost, time_limit=None, max_expansions=10_000, t0=f.t0)
         _check_plan(on, start, goal, cost, f.t0)
@@ -106,10 +111,10 @@ def test_separation_optimum_matches_plain_dijkstra():
     track = mid + np.outer(np.linspace(-1, 1, clock.size), [0.0, 4000.0, 0.0])
     sep = SeparationCylinders(clock, track[None], v_xy=2500.0, v_z=400.0, u=0.005)
     cost = Cost(cost.routing, sep)
-    optimum = dijkstra(start, goal, cost, MODEL, TOL, FINE.bounds, t0=t0)
+    optimum = dijkstra(start, goal, cost, MODEL, TOL, SMALL, t0=t0)
     result = _check_against_oracle(start, goal, cost, optimum, t0=t0)
     # The optimum differs from the routing-only one: time mattered.
-    assert result.cost > dijkstra(start, goal, Cost(cost.routing), MODEL, TOL, FINE.bounds) + 1.0
+    assert result.cost > dijkstra(start, goal, Cost(cost.routing), MODEL, TOL, SMALL) + 1.0
 
 
 def _check_plan(result, start, goal, cost, t0=0.0):
@@ -137,8 +142,7 @@ def test_plans_of_real_arrivals_are_exact_and_priced_like_path_cost(lfpg_arrival
     cost = corridor_cost(lfpg_arrivals, seed=0)
     for f in lfpg_arrivals[::24]:
         start, goal = f.states[0], f.states[-1]
-        result = plan(start, goal, cost, time_limit=None, max_expansions=60_000, eps_initial="auto",
-                      seed_path_length=True, t0=f.t0)
+        result = plan(start, goal, cost, time_limit=None, max_expansions=60_000, t0=f.t0)
         _check_plan(result, start, goal, cost, f.t0)
         assert result.epsilon >= 1.0 and result.cost < math.inf
     # time-dependent: another recorded arrival as a moving obstacle
@@ -148,7 +152,7 @@ def test_plans_of_real_arrivals_are_exact_and_priced_like_path_cost(lfpg_arrival
     sep_cost = Cost(separation=SeparationCylinders(clock, pos[None].copy()))
     assert sep_cost.rate(f.states, f.t).max() > 0  # the obstacle matters
     result = plan(f.states[0], f.states[-1], sep_cost, time_limit=None, max_expansions=60_000, eps_initial=20.0,
-                  seed_path_length=True, t0=f.t0)
+                  t0=f.t0)
     _check_plan(result, f.states[0], f.states[-1], sep_cost, f.t0)
 
 
@@ -180,10 +184,12 @@ def test_bad_input_is_named():
         plan(np.array([np.nan, 0, 0, 0]), goal)
     with pytest.raises(ValueError, match="goal.*NaN"):
         plan(start, np.array([0, 0, np.inf, 0]))
-    with pytest.raises(ValueError, match="goal.*outside the lattice"):
+    with pytest.raises(ValueError, match="goal.*outside the airspace"):
         plan(start, np.array([1e7, 0.0, 1000.0, 0.0]))
-    with pytest.raises(ValueError, match="start.*outside the lattice"):
+    with pytest.raises(ValueError, match="start.*outside the airspace"):
         plan(np.array([0.0, 0.0, 50_000.0, 0.0]), goal)
+    with pytest.raises(ValueError, match="start.*outside the airspace"):
+        plan(np.array([0.0, 0.0, -300.0, 0.0]), goal)  # below the floor
     with pytest.raises(ValueError, match="start must be a state"):
         plan(np.zeros(3), goal)
     with pytest.raises(ValueError, match="goal_tolerance"):
@@ -194,12 +200,46 @@ def test_bad_input_is_named():
         plan(start, goal, eps_initial=0.5)
     with pytest.raises(ValueError, match="cost"):
         plan(start, goal, cost="length")
-    with pytest.raises(ValueError, match="greedy_weight"):
-        plan(start, goal, greedy_weight="fast")
-    with pytest.raises(ValueError, match="greedy_weight"):
-        plan(start, goal, greedy_weight=-1.0)
+    with pytest.raises(ValueError, match="unknown planner setting.*greedy_weight"):
+        plan(start, goal, greedy_weight=2.0)
+    with pytest.raises(ValueError, match="heuristic"):
+        plan(start, goal, heuristic="fast")
     with pytest.raises(ValueError, match="greedy_eps"):
         plan(start, goal, greedy_eps=0.5)
+    with pytest.raises(ValueError, match="config must be"):
+        plan(start, goal, None, {"time_limit": 1.0})
+    with pytest.raises(ValueError, match="t0"):
+        plan(start, goal, t0=float("nan"))
+
+
+@pytest.mark.parametrize("settings, match", [
+    (dict(max_expansions=2.7, time_limit=None), "max_expansions"),
+    (dict(max_expansions=0, time_limit=None), "max_expansions"),
+    (dict(max_expansions=True, time_limit=None), "max_expansions"),
+    (dict(max_expansions=float("nan"), time_limit=None), "max_expansions"),
+    (dict(chunk=0), "chunk"),
+    (dict(chunk=2.5), "chunk"),
+    (dict(max_records=0), "max_records"),
+    (dict(max_records=10), "max_records"),
+    (dict(time_limit=0.0), "time_limit"),
+    (dict(time_limit=float("inf")), "time_limit"),
+    (dict(time_limit="5"), "time_limit"),
+    (dict(max_passes=0), "max_passes"),
+])
+def test_bad_budgets_are_rejected_before_searching(settings, match):
+    """No budget can make the search spin: a non-integer or non-positive one is an error."""
+    start, goal = np.array([0.0, 0.0, 1000.0, 0.0]), np.array([-100_000.0, 0.0, 1000.0, 0.0])
+    with pytest.raises(ValueError, match=match):
+        plan(start, goal, **settings)
+
+
+def test_tiny_budgets_end_the_search():
+    """The smallest legal budgets still return promptly with an honest status."""
+    start, goal = np.array([0.0, 0.0, 1000.0, 0.0]), np.array([-100_000.0, 0.0, 1000.0, 0.0])
+    one = plan(start, goal, time_limit=None, max_expansions=1, chunk=1)
+    assert one.timed_out and one.expansions == 1 and one.status == "expansions"
+    small = plan(start, goal, time_limit=None, max_expansions=100_000, max_records=64)
+    assert small.timed_out and small.status == "memory"
 
 
 def test_budgets_end_unreachable_searches():
@@ -208,9 +248,10 @@ def test_budgets_end_unreachable_searches():
     far = plan(start, np.array([-100_000.0, 0.0, 1000.0, 0.0]), time_limit=None, max_expansions=50)
     assert far.timed_out and far.status == "expansions" and far.states.shape == (0, 4)
     assert far.expansions == 50 and far.cost == math.inf
-    # A corridor too narrow to turn around in: the search runs out of states.
-    narrow = Lattice(bounds=((-2_000.0, 20_000.0), (-1_500.0, 1_500.0), (0.0, 2_000.0)))
-    stuck = plan(start, np.array([10_000.0, 0.0, 1000.0, np.pi]), time_limit=30.0, lattice=narrow)
+    # An airspace too small to turn around in (a U-turn needs 8 km): the search runs out of states.
+    narrow = Airspace(radius=3_500.0, floor=0.0, ceiling=2_000.0)
+    stuck = plan(np.array([-2_000.0, 0.0, 1000.0, 0.0]), np.array([2_000.0, 0.0, 1000.0, np.pi]),
+                 time_limit=30.0, airspace=narrow)
     assert stuck.timed_out and stuck.status == "exhausted"
     # A height band a level-only aircraft never reaches: the climb bound says so at once.
     level = DubinsAirplane(climb_rates=(0.0,))
@@ -220,7 +261,8 @@ def test_budgets_end_unreachable_searches():
     assert not flat.timed_out and flat.status == "optimal"
     # A wall-clock budget ends a search that cannot finish (no assertion on the time itself).
     cost = Cost(RoutingGrid.from_weights(np.array([0]), np.array([0.0])))  # 100 everywhere
-    timed = plan(start, np.array([-60_000.0, 30_000.0, 3000.0, 2.0]), cost, time_limit=0.3, eps_initial=1.0)
+    timed = plan(start, np.array([-60_000.0, 30_000.0, 3000.0, 2.0]), cost, time_limit=0.3, eps_initial=1.0,
+                 greedy_first_pass=False)
     assert timed.status == "time"
 
 

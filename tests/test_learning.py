@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from irl.maxent import MaxEntTrainer, TrainConfig
+from irl.maxent import TRAINING_PLANNER, MaxEntTrainer, TrainConfig
 from irl.metrics import average_min_path_difference
 from irl.split import flow_of
 from planners.arastar import plan
@@ -13,8 +13,8 @@ BUDGET = 150_000  # expansions: deterministic plans
 
 
 def _plan_difference(flight, cost) -> float:
-    result = plan(flight.states[0], flight.states[-1], cost, time_limit=None, max_expansions=BUDGET,
-                  t0=float(flight.t0), eps_initial=30.0)
+    result = plan(flight.states[0], flight.states[-1], cost, TRAINING_PLANNER, t0=float(flight.t0),
+                  time_limit=None, max_expansions=BUDGET)
     assert not result.timed_out
     dense, _ = result.dense()
     return average_min_path_difference(dense, flight.states, flight.t)
@@ -22,7 +22,7 @@ def _plan_difference(flight, cost) -> float:
 
 def test_learned_routing_cost_pulls_plans_onto_the_recorded_routes(lfpg_arrivals):
     east = [i for i, f in enumerate(lfpg_arrivals) if flow_of(f) == "east"][:10]
-    config = TrainConfig(epochs=1, warmup_epochs=1, stage_two_epochs=0, max_expansions=BUDGET)
+    config = TrainConfig(epochs=1, warmup_epochs=1, stage_two_epochs=0, planner=TRAINING_PLANNER.replace(max_expansions=BUDGET))
     trainer = MaxEntTrainer(lfpg_arrivals, east, config, seed=0)
     trainer.run()
     learned = trainer.model.snapshot()

@@ -12,11 +12,11 @@ import pytest
 import torch
 
 from irl.features import features
-from irl.maxent import MaxEntTrainer, TrainConfig
+from irl.maxent import TRAINING_PLANNER, MaxEntTrainer, TrainConfig
 from irl.split import flow_of, split_flights
 
 SMALL = TrainConfig(
-    epochs=2, warmup_epochs=1, stage_two_epochs=1, max_expansions=15_000, time_limit=600.0,
+    epochs=2, warmup_epochs=1, stage_two_epochs=1, planner=TRAINING_PLANNER.replace(max_expansions=15_000, time_limit=600.0),
     plan_during_warmup=False, max_train_flights=4,
 )
 
@@ -126,7 +126,7 @@ def test_config_rejects_bad_values():
     with pytest.raises(ValueError):
         TrainConfig(routing_step=0.0)
     with pytest.raises(ValueError):
-        TrainConfig(max_expansions=0)
+        TrainConfig(planner={"max_expansions": 150_000})  # a dict is not a PlannerConfig
     with pytest.raises(ValueError, match="no training flights"):
         MaxEntTrainer([], [], TrainConfig())
 

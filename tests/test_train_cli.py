@@ -11,11 +11,12 @@ import pytest
 from irl import load_cost
 from irl.cli import main
 from irl.evaluate import evaluate_command
-from irl.maxent import TrainConfig
+from irl.maxent import TRAINING_PLANNER, TrainConfig
 from irl.train import train_command
 from planners.arastar import plan
 
-TINY = TrainConfig(epochs=2, warmup_epochs=1, stage_two_epochs=1, max_expansions=8_000, time_limit=600.0, max_train_flights=4)
+TINY = TrainConfig(epochs=2, warmup_epochs=1, stage_two_epochs=1, max_train_flights=4,
+                   planner=TRAINING_PLANNER.replace(max_expansions=8_000, time_limit=600.0))
 
 
 @pytest.fixture(scope="module")
@@ -77,10 +78,24 @@ def test_cli_reports_bad_input(tmp_path, capsys):
     assert "atc-irl train" in capsys.readouterr().err
 
 
-def test_plan_command_replans_with_the_models_schedule(trained, tmp_path):
-    from irl import planner_options
+def test_a_saved_model_plans_as_it_was_trained(trained, lfpg_arrivals, tmp_path):
+    """The planner configuration round-trips through the model folder, and the plain call
+    `plan(start, goal, load_cost(DIR), budget)` searches exactly as with the trained config."""
+    from irl import trained_planner
+    from planners.arastar import plan
 
-    assert planner_options(trained) == {"eps_initial": TINY.eps_initial, "eps_decrement": TINY.eps_decrement}
+    assert trained_planner(trained) == TINY.planner
+    cost = load_cost(trained)
+    assert cost.planner_settings == TINY.planner.search_settings()
+    assert "time_limit" not in cost.planner_settings and "max_expansions" not in cost.planner_settings
+    f = lfpg_arrivals[2]
+    plain = plan(f.states[0], f.states[-1], cost, time_limit=None, max_expansions=6_000, t0=f.t0)
+    explicit = plan(f.states[0], f.states[-1], cost, TINY.planner.replace(time_limit=None, max_expansions=6_000), t0=f.t0)
+    default = plan(f.states[0], f.states[-1], cost, TINY.planner.replace(heuristic="geometric", time_limit=None,
+                                                                          max_expansions=6_000), t0=f.t0)
+    np.testing.assert_array_equal(plain.actions, explicit.actions)
+    assert plain.cost == explicit.cost and plain.expansions == explicit.expansions
+    assert (default.cost, default.expansions) != (plain.cost, plain.expansions)  # the settings did matter
     code = main(["plan", "--airport", "LFPG", "--flight", "2", "--model", str(trained),
                  "--time-limit", "2", "--out", str(tmp_path)])
     assert code == 0

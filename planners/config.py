@@ -1,0 +1,151 @@
+"""One object for every setting of a plan, the role SBPL's `ReplanParams` plays.
+
+`plan(start, goal, cost, config)` reads nothing else: the budgets, the inflation schedule, the
+goal region, the heuristic and its tables, the model, the lattice and the airspace. A trained
+model saves the configuration it was trained with; `irl.load_cost(DIR)` hands its search
+settings (everything but the budgets) to the planner through `Cost.planner_settings`, so
+`plan(start, goal, irl.load_cost(DIR), time_limit=5.0)` searches as training and
+`atc-irl evaluate` do.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from atc_env.airspace import Airspace
+from atc_env.dynamics import DubinsAirplane, Lattice
+from planners.heading_table import HeadingTableConfig
+from planners.heuristic_kernels import HEURISTICS
+from planners.heuristics import CostToGoConfig
+
+DEFAULT_TOLERANCE = (500.0, 500.0, 25.0, 0.125)  # m, m, m, rad: the paper's goal region
+BUDGET_FIELDS = ("time_limit", "max_expansions")  # the caller's, not part of a model's search settings
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of one ARA* plan. Budgets: either may be None, not both; with the expansion
+    budget binding (and the clock not), a plan is deterministic."""
+
+    time_limit: float | None = 5.0  # s of wall clock, the heuristic's tables included
+    max_expansions: int | None = None  # expansions over all passes
+    goal_tolerance: tuple[float, float, float, float] = DEFAULT_TOLERANCE  # m, m, m, rad half-widths
+    # Lower bounds combined by max (planners.heuristic_kernels): "geometric" (straight line, climb,
+    # turn, Dubins airplane), "cost3d" (+ the 3-D cost-to-go under a routing cost), "heading"
+    # (+ the heading-aware (x, y, bearing) cost-to-go). "heading" planned the held-out flights of
+    # the default model exactly as "cost3d" did at 150k expansions and builds a table more per
+    # goal (README, "The planner"), so "cost3d" stays the default.
+    heuristic: str = "cost3d"
+    # Under a routing cost, a first pass keyed g + greedy_eps max(h, (1 + default) x metres to
+    # go): a first solution fast whatever the heuristic (README, "The planner").
+    greedy_first_pass: bool = True
+    greedy_eps: float = 5.0
+    # What the greedy pass prices the rest at: "length" (metres to go x (1 + default)) or
+    # "heading" (the heading table's guide along the learned corridors; needs heuristic "heading").
+    greedy_guide: str = "length"
+    # ARA* inflation after the greedy pass: eps_{k+1} = max(eps_final, min(eps_k - eps_decrement,
+    # eps_k x eps_factor)); SBPL's schedule is 5.0 / 0.2 / 1.0 with eps_factor 1.
+    eps_initial: float = 5.0
+    eps_decrement: float = 0.2
+    eps_factor: float = 1.0
+    eps_final: float = 1.0
+    max_passes: int | None = None  # stop after this many finished passes (1: the first solution)
+    chunk: int = 4096  # expansions between two looks at the clock
+    max_records: int = 1 << 22  # search records (~150 bytes each); the search stops there ("memory")
+    cost_to_go: CostToGoConfig = field(default_factory=CostToGoConfig)
+    heading_table: HeadingTableConfig = field(default_factory=HeadingTableConfig)
+    model: DubinsAirplane = field(default_factory=DubinsAirplane)
+    lattice: Lattice = field(default_factory=Lattice)
+    airspace: Airspace = field(default_factory=Airspace)
+
+    def __post_init__(self) -> None:
+        if self.time_limit is None and self.max_expansions is None:
+            raise ValueError("give a time_limit or max_expansions: an unreachable goal would never end")
+        if self.time_limit is not None and not (_is_number(self.time_limit) and self.time_limit > 0
+                                                and math.isfinite(self.time_limit)):
+            raise ValueError(f"time_limit must be a positive number of seconds or None, got {self.time_limit!r}")
+        _positive_int("max_expansions", self.max_expansions, optional=True)
+        _positive_int("max_passes", self.max_passes, optional=True)
+        _positive_int("chunk", self.chunk)
+        _positive_int("max_records", self.max_records)
+        if self.max_records < 64:
+            raise ValueError(f"max_records must be >= 64, got {self.max_records}")
+        tol = self.goal_tolerance
+        if (len(tol) != 4 or not all(_is_number(t) and math.isfinite(t) and t > 0 for t in tol)):
+            raise ValueError(f"goal_tolerance must be four positive numbers (m, m, m, rad), got {tol}")
+        if self.heuristic not in HEURISTICS:
+            raise ValueError(f"heuristic must be one of {HEURISTICS}, got {self.heuristic!r}")
+        if self.greedy_guide not in ("length", "heading"):
+            raise ValueError(f"greedy_guide must be 'length' or 'heading', got {self.greedy_guide!r}")
+        if self.greedy_guide == "heading" and self.heuristic != "heading":
+            raise ValueError("greedy_guide 'heading' needs heuristic 'heading' (the guide is that table's)")
+        if not (_is_number(self.greedy_eps) and math.isfinite(self.greedy_eps) and self.greedy_eps >= 1.0):
+            raise ValueError(f"greedy_eps must be a finite number >= 1, got {self.greedy_eps!r}")
+        if not (_is_number(self.eps_factor) and 0.0 < self.eps_factor <= 1.0):
+            raise ValueError(f"eps_factor must be in (0, 1], got {self.eps_factor!r}")
+        numbers = (self.eps_initial, self.eps_final, self.eps_decrement)
+        if not (all(_is_number(v) and math.isfinite(v) for v in numbers)
+                and self.eps_final >= 1.0 and self.eps_initial >= self.eps_final and self.eps_decrement > 0):
+            raise ValueError("need eps_initial >= eps_final >= 1 and eps_decrement > 0, got "
+                             f"{self.eps_initial}, {self.eps_final}, {self.eps_decrement}")
+        for name, kind in (("cost_to_go", CostToGoConfig), ("heading_table", HeadingTableConfig),
+                           ("model", DubinsAirplane), ("lattice", Lattice), ("airspace", Airspace)):
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"{name} must be a {kind.__module__}.{kind.__name__}, got {type(getattr(self, name)).__name__}")
+
+    def replace(self, **changes: Any) -> "PlannerConfig":
+        """A copy with some fields changed (unknown names are an error)."""
+        unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
+        if unknown:
+            raise ValueError(f"unknown planner setting(s) {unknown}; see planners.config.PlannerConfig")
+        return dataclasses.replace(self, **changes)
+
+    def search_settings(self) -> dict[str, Any]:
+        """Everything but the budgets, as JSON: what a trained model hands to the planner."""
+        data = self.to_json()
+        for name in BUDGET_FIELDS:
+            data.pop(name)
+        return data
+
+    def to_json(self) -> dict[str, Any]:
+        data = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        data["goal_tolerance"] = list(self.goal_tolerance)
+        for name in ("cost_to_go", "heading_table", "model", "lattice"):
+            data[name] = dataclasses.asdict(data[name])
+        data["airspace"] = self.airspace.to_json()
+        return data
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any], base: "PlannerConfig | None" = None) -> "PlannerConfig":
+        """Inverse of `to_json`; fields absent from `data` keep `base`'s values (default config)."""
+        if not isinstance(data, dict):
+            raise ValueError(f"planner settings must be a JSON object, got {type(data).__name__}")
+        base = cls() if base is None else base
+        changes = dict(data)
+        nested = {"cost_to_go": CostToGoConfig, "heading_table": HeadingTableConfig, "model": DubinsAirplane,
+                  "lattice": Lattice}
+        try:
+            for name, kind in nested.items():
+                if name in changes:
+                    changes[name] = kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in changes[name].items()})
+            if "airspace" in changes:
+                changes["airspace"] = Airspace.from_json(changes["airspace"])
+            if "goal_tolerance" in changes:
+                changes["goal_tolerance"] = tuple(changes["goal_tolerance"])
+        except (TypeError, KeyError, AttributeError) as err:
+            raise ValueError(f"planner settings do not fit planners.config.PlannerConfig: {err}") from None
+        return base.replace(**changes)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _positive_int(name: str, value: Any, optional: bool = False) -> None:
+    if optional and value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name} must be a positive whole number{' or None' if optional else ''}, got {value!r}")

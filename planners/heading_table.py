@@ -1,0 +1,377 @@
+"""A cost-to-go lower bound that knows bearing: backward Dijkstra over (x, y, bearing) cells.
+
+Why: the 3-D cost-to-go (`planners.heuristics.cost_to_go`) takes the cheapest routing cell over
+every bearing, so a corridor flown the other way (a downwind leg beside the final approach)
+looks as cheap to it as the corridor the aircraft must fly. This table keeps the bearing and
+the Dubins-airplane turn limit, and it is still a lower bound of what the planner charges.
+
+The argument (each step is a test in tests/test_heading_table.py):
+- Cut any flown path into pieces of horizontal arc length `piece` (= the cell side a); the
+  aircraft flies `speed` horizontally, so a piece lasts piece / speed seconds whatever it does.
+- A piece that starts in cell (i, j) with bearing in bin m (width beta) turns at most
+  piece / R (R the minimum turn radius): its bearing stays in the bins m - k .. m + k,
+  k = ceil(piece / (R beta)).
+- Its displacement is piece times an average of unit vectors with bearings in that range,
+  so it lies in piece x conv(arc); the end state lies in the cell square plus that set and the
+  samples charged on the way in the cell square plus conv({0}, piece x arc). Both sets are
+  convex polygons (the arc circumscribed by a polygon); the cells they touch are the piece's
+  successors and its footprint (`_piece_geometry`, exact separating-axis tests).
+- The planner charges samples `spacing` metres of horizontal arc apart, each at least
+  `chord` x (1 + J) (J >= the routing weight of the sample's cell, the separation part >= 0),
+  so a piece is charged at least floor(piece / spacing) x chord x (1 + the cheapest routing
+  weight in its footprint over its bearing bins and every height).
+- From a cell within `piece` (plus the bearing a piece can turn) of the goal region the rest
+  may be shorter than a piece: those cells are the sources (h = 0).
+So h(i, j, m) = min over successor chains of the pieces' lower bounds is admissible, by
+induction over the number of whole pieces. Height is left out (every height counts as the
+cheapest); the planner takes the max of this table and the 3-D one, both lower bounds.
+
+The table covers the whole airspace box and depends on the goal only through its source
+cells, so it is cached per (routing cost contents, source cells) and shared by every flight
+that lands on the same runway end.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from atc_env.airspace import Airspace
+from atc_env.costs import RoutingGrid
+from atc_env.dynamics import DubinsAirplane
+from atc_env.grid import EMPTY_KEY, unpack_keys
+from planners.heuristics import _pop, _push
+
+
+@dataclass(frozen=True)
+class HeadingTableConfig:
+    """The coarse (x, y, bearing) grid of the heading-aware cost-to-go."""
+
+    cell_xy: float = 2000.0  # m, cell side and piece length (rounded to a multiple of the routing cell)
+    bins: int = 24  # bearing bins over the circle (0.26 rad each)
+
+    def __post_init__(self) -> None:
+        if not (self.cell_xy > 0 and math.isfinite(self.cell_xy)):
+            raise ValueError(f"cell_xy must be a positive number of metres, got {self.cell_xy}")
+        if int(self.bins) != self.bins or self.bins < 4:
+            raise ValueError(f"bins must be an integer >= 4, got {self.bins}")
+
+
+@dataclass(frozen=True)
+class HeadingCostToGo:
+    """Lower bounds of the cost to go on (x, y, bearing) cells; cell (i, j, m) covers
+    [(i0 + i) a, (i0 + i + 1) a) x [(j0 + j) a, ...) x [-pi + m beta, -pi + (m + 1) beta).
+
+    `guide` is the same Dijkstra with each piece priced at its own cell and bin (a x (1 + the
+    cheapest J_a there), no footprint, no neighbouring bins): an estimate, not a bound, that
+    the greedy first pass follows along the learned corridors."""
+
+    values: np.ndarray  # (nx, ny, bins) float64, cost units (metres x (1 + J))
+    guide: np.ndarray  # (nx, ny, bins) float64, cost units
+    origin: np.ndarray  # (2,) int64, global index of cell (0, 0)
+    cell: float  # m, a
+    bins: int
+
+    def lookup(self, states: np.ndarray) -> np.ndarray:
+        """h at states (0 outside the table).  (N, 4) -> (N,)"""
+        s = np.atleast_2d(np.asarray(states, dtype=np.float64))
+        out = np.empty(s.shape[0])
+        for n in range(s.shape[0]):
+            out[n] = heading_lookup_nb(s[n, 0], s[n, 1], s[n, 3], self.values, self.origin[0], self.origin[1],
+                                       self.cell, self.bins)
+        return out
+
+
+@numba.njit(cache=True, inline="always")
+def heading_lookup_nb(x, y, phi, values, i0, j0, cell, bins):
+    """Table value at one state (0 outside)."""
+    i = int(math.floor(x / cell)) - i0
+    j = int(math.floor(y / cell)) - j0
+    if i < 0 or j < 0 or i >= values.shape[0] or j >= values.shape[1]:
+        return 0.0
+    wrapped = (phi + math.pi) % (2.0 * math.pi)
+    m = int(wrapped * bins / (2.0 * math.pi))
+    if m >= bins:
+        m = bins - 1
+    return values[i, j, m]
+
+
+def heading_cost_to_go(
+    routing: RoutingGrid,
+    goal: np.ndarray,
+    tolerance: np.ndarray,
+    model: DubinsAirplane = DubinsAirplane(),
+    airspace: Airspace = Airspace(),
+    config: HeadingTableConfig = HeadingTableConfig(),
+) -> HeadingCostToGo:
+    """The heading-aware lower bound for one goal region and routing cost (cached)."""
+    goal = np.asarray(goal, dtype=np.float64)
+    tol = np.asarray(tolerance, dtype=np.float64)
+    rho = routing.grid.rho
+    if rho[0] != rho[1]:
+        raise ValueError("the heading cost-to-go needs a routing grid with square x-y cells")
+    a = max(1, round(config.cell_xy / rho[0])) * float(rho[0])
+    bins = int(config.bins)
+    (xlo, xhi), (ylo, yhi), _ = airspace.box
+    origin = np.array([math.floor(xlo / a), math.floor(ylo / a)], dtype=np.int64)
+    shape = (int(math.floor(xhi / a)) - origin[0] + 1, int(math.floor(yhi / a)) - origin[1] + 1)
+    radius = model.min_turn_radius
+    spread, ends, swept = _piece_geometry(a, radius, bins)
+    sources = _source_cells(goal, tol, a, radius, bins, origin, shape)
+    key = (_routing_digest(routing), a, bins, radius, sources.tobytes(), airspace, model)
+    hit = _CACHE.get(key)
+    if hit is not None:
+        _CACHE.move_to_end(key)
+        return hit
+
+    cheapest = _cheapest_by_column_and_bin(routing, a, bins, origin, shape)  # (nx, ny, bins)
+    spacing = model.speed * model.dt / model.samples
+    charged = math.floor(PIECE_FRACTION * a / spacing) * _min_horizontal_chord(model)
+    piece = _piece_lower_bounds(cheapest, swept, spread, charged)
+    values = _backward_dijkstra(piece, ends, spread, sources)
+    guide = _backward_dijkstra(PIECE_FRACTION * a * (1.0 + cheapest), ends, spread, sources)
+    result = HeadingCostToGo(values, guide, origin, a, bins)
+    _CACHE[key] = result
+    while len(_CACHE) > _CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return result
+
+
+_CACHE: OrderedDict = OrderedDict()
+_CACHE_SIZE = 16
+
+
+def _routing_digest(routing: RoutingGrid) -> str:
+    digest = hashlib.blake2b(digest_size=16)
+    for arr in (routing.table_keys, routing.table_rows, routing.weights):
+        digest.update(np.ascontiguousarray(arr).view(np.uint8))
+    digest.update(np.array([routing.default, *routing.grid.resolution]).view(np.uint8))
+    return digest.hexdigest()
+
+
+def _min_horizontal_chord(model: DubinsAirplane) -> float:
+    """The shortest horizontal chord between consecutive charged samples, over every primitive."""
+    t = model.dt / model.samples
+    w = np.abs(model.controls[:, 0]) * t
+    sinc = np.where(w > 1e-12, np.sin(w / 2) / np.maximum(w / 2, 1e-300), 1.0)
+    return float(np.min(model.speed * t * sinc))
+
+
+# --------------------------------------------------------------------------- geometry of a piece
+
+
+# A piece is a hair shorter than the cell side, so that flying exactly along a cell row never
+# reaches the cell after next (it would, at the limit, with pieces exactly one side long).
+PIECE_FRACTION = 0.999
+
+
+@functools.lru_cache(maxsize=8)
+def _piece_geometry(a: float, radius: float, bins: int) -> tuple[int, np.ndarray, np.ndarray]:
+    """Bin spread k, and per bearing bin the cell offsets a piece can end in and pass through.
+
+    -> k, ends (bins, E, 2) int64 padded with a sentinel of 2**30, swept (bins, S, 2) likewise."""
+    beta = 2.0 * math.pi / bins
+    piece = PIECE_FRACTION * a
+    turn = piece / radius
+    k = int(math.ceil(turn / beta - 1e-12))
+    ends, swept = [], []
+    for m in range(bins):
+        arc = piece * _arc_polygon(-math.pi + m * beta - turn, -math.pi + (m + 1) * beta + turn)
+        ends.append(_reachable_cells(_convex_hull(arc), a))
+        swept.append(_reachable_cells(_convex_hull(np.vstack([arc, [[0.0, 0.0]]])), a))
+    return k, _pad(ends), _pad(swept)
+
+
+def _arc_polygon(lo: float, hi: float, pieces: int = 256) -> np.ndarray:
+    """Vertices of a polygon containing the unit arc from bearing lo to hi (circumscribed)."""
+    delta = (hi - lo) / pieces
+    mids = lo + delta * (np.arange(pieces) + 0.5)
+    scale = 1.0 / math.cos(delta / 2.0)
+    pts = [[math.cos(lo), math.sin(lo)]]
+    pts += [[scale * math.cos(t), scale * math.sin(t)] for t in mids]
+    pts.append([math.cos(hi), math.sin(hi)])
+    return np.array(pts)
+
+
+def _convex_hull(points: np.ndarray) -> np.ndarray:
+    """Andrew's monotone chain, counter-clockwise, no repeated end point."""
+    pts = sorted(set(map(tuple, points)))
+    if len(pts) <= 2:
+        return np.array(pts)
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower, upper = [], []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def _reachable_cells(displacements: np.ndarray, a: float) -> np.ndarray:
+    """Cell offsets (i, j) a start anywhere in cell (0, 0) reaches with a displacement in the
+    convex polygon: p + d lies in cell (i, j) for some p in [0, a)^2 exactly when d lies in the
+    open box ((i - 1) a, (i + 1) a) x ((j - 1) a, (j + 1) a). Separating-axis test against
+    that open box (strict: a polygon that only touches it does not count)."""
+    lo = np.floor(displacements.min(axis=0) / a).astype(int)
+    hi = np.floor(displacements.max(axis=0) / a).astype(int) + 1
+    edges = np.roll(displacements, -1, axis=0) - displacements
+    axes = np.vstack([np.stack([edges[:, 1], -edges[:, 0]], axis=1), [[1.0, 0.0], [0.0, 1.0]]])
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    proj = displacements @ axes.T  # (V, A)
+    pmin, pmax = proj.min(axis=0), proj.max(axis=0)
+    out = []
+    for i in range(lo[0], hi[0] + 1):
+        for j in range(lo[1], hi[1] + 1):
+            box = a * np.array([[i - 1, j - 1], [i + 1, j - 1], [i + 1, j + 1], [i - 1, j + 1]], dtype=float)
+            bproj = box @ axes.T
+            if np.all(bproj.min(axis=0) < pmax) and np.all(bproj.max(axis=0) > pmin):
+                out.append((i, j))
+    return np.array(out, dtype=np.int64)
+
+
+_PAD = 1 << 30
+
+
+def _pad(rows: list[np.ndarray]) -> np.ndarray:
+    n = max(len(r) for r in rows)
+    out = np.full((len(rows), n, 2), _PAD, dtype=np.int64)
+    for m, r in enumerate(rows):
+        out[m, : len(r)] = r
+    return out
+
+
+def _source_cells(goal, tol, a, radius, bins, origin, shape) -> np.ndarray:
+    """(nx, ny, bins) bool: cells from which the goal region may be less than one piece away."""
+    beta = 2.0 * math.pi / bins
+    gx = np.array([goal[0] - tol[0], goal[0] + tol[0]])
+    gy = np.array([goal[1] - tol[1], goal[1] + tol[1]])
+    xs = (origin[0] + np.arange(shape[0])) * a  # cell lower edges
+    ys = (origin[1] + np.arange(shape[1])) * a
+    # distance between each cell square and the goal box, per axis, then Euclidean
+    dx = np.maximum(np.maximum(gx[0] - (xs + a), xs - gx[1]), 0.0)
+    dy = np.maximum(np.maximum(gy[0] - (ys + a), ys - gy[1]), 0.0)
+    piece = PIECE_FRACTION * a
+    near = np.hypot(dx[:, None], dy[None, :]) < piece * (1.0 + 1e-9)
+    # bearing: a piece turns at most piece / R; the region's bearing band is goal phi +- tol
+    reach = piece / radius + tol[3] + 1e-9
+    centre = -math.pi + beta * (np.arange(bins) + 0.5)
+    gap = np.abs((centre - goal[3] + math.pi) % (2.0 * math.pi) - math.pi) - beta / 2.0
+    turnable = gap <= reach
+    return near[:, :, None] & turnable[None, None, :]
+
+
+# --------------------------------------------------------------------------- costs and the search
+
+
+def _cheapest_by_column_and_bin(routing: RoutingGrid, a: float, bins: int, origin, shape) -> np.ndarray:
+    """Cheapest J_a per (x-y cell, bearing bin) over every height; `default` wherever a routing
+    cell of the column may be unseen (always, in practice: columns span the whole airspace)."""
+    out = np.full((shape[0], shape[1], bins), float(routing.default))
+    used = routing.table_keys != EMPTY_KEY
+    if not np.any(used):
+        return out
+    cells = unpack_keys(routing.table_keys[used])
+    w = np.maximum(routing.weights[routing.table_rows[used]], 0.0)
+    rho = routing.grid.rho
+    ratio = int(round(a / rho[0]))
+    i = np.floor_divide(cells[:, 0], ratio) - origin[0]
+    j = np.floor_divide(cells[:, 1], ratio) - origin[1]
+    inside = (i >= 0) & (i < shape[0]) & (j >= 0) & (j < shape[1])
+    beta = 2.0 * math.pi / bins
+    # the routing cell's bearing interval [p rho, (p + 1) rho) within [-pi, pi) meets these bins
+    lo = np.maximum(cells[:, 3] * rho[3], -math.pi)
+    hi = np.minimum((cells[:, 3] + 1) * rho[3], math.pi)
+    m_lo = np.floor((lo + math.pi) / beta).astype(np.int64)
+    m_hi = np.minimum(np.ceil((hi + math.pi) / beta).astype(np.int64) - 1, bins - 1)
+    _scatter_min(out, i[inside], j[inside], m_lo[inside], m_hi[inside], w[inside])
+    return out
+
+
+@numba.njit(cache=True)
+def _scatter_min(out, i, j, m_lo, m_hi, w):
+    for n in range(i.shape[0]):
+        for m in range(max(m_lo[n], 0), m_hi[n] + 1):
+            if w[n] < out[i[n], j[n], m]:
+                out[i[n], j[n], m] = w[n]
+
+
+@numba.njit(cache=True)
+def _piece_lower_bounds(cheapest, swept, spread, charged):
+    """(nx, ny, bins): charged x (1 + cheapest J_a over the piece's footprint and bearing bins)."""
+    nx, ny, nb = cheapest.shape
+    out = np.empty_like(cheapest)
+    for i in range(nx):
+        for j in range(ny):
+            for m in range(nb):
+                best = np.inf
+                for q in range(swept.shape[1]):
+                    di = swept[m, q, 0]
+                    if di == 1 << 30:
+                        break
+                    ii = i + di
+                    jj = j + swept[m, q, 1]
+                    for dm in range(-spread, spread + 1):
+                        mm = (m + dm) % nb
+                        if 0 <= ii < nx and 0 <= jj < ny:
+                            v = cheapest[ii, jj, mm]
+                        else:
+                            v = 0.0  # outside the table: nothing known, charge nothing
+                        if v < best:
+                            best = v
+                out[i, j, m] = charged * (1.0 + best)
+    return out
+
+
+@numba.njit(cache=True)
+def _backward_dijkstra(piece, ends, spread, sources):
+    """h(C) = piece(C) + min over successors h(C'); h = 0 on sources.  -> (nx, ny, bins)
+
+    The edge into C costs piece(C) whichever successor it comes from, and Dijkstra settles
+    cells in increasing h, so the first settled successor of C fixes h(C): every cell is
+    pushed once, no decrease-key."""
+    nx, ny, nb = piece.shape
+    h = np.full(piece.shape, np.inf)
+    n = nx * ny * nb
+    heap_v = np.empty(n + 1)
+    heap_i = np.empty(n + 1, dtype=np.int64)
+    size = 0
+    for i in range(nx):
+        for j in range(ny):
+            for m in range(nb):
+                if sources[i, j, m]:
+                    h[i, j, m] = 0.0
+                    size = _push(heap_v, heap_i, size, 0.0, (i * ny + j) * nb + m)
+    while size > 0:
+        v = heap_v[0]
+        c = heap_i[0]
+        size = _pop(heap_v, heap_i, size)
+        i2 = c // (ny * nb)
+        j2 = (c // nb) % ny
+        m2 = c % nb
+        # predecessors: bins m whose pieces can end in bin m2, cells whose end offsets reach (i2, j2)
+        for dm in range(-spread, spread + 1):
+            m = (m2 + dm) % nb
+            for q in range(ends.shape[1]):
+                di = ends[m, q, 0]
+                if di == 1 << 30:
+                    break
+                i = i2 - di
+                j = j2 - ends[m, q, 1]
+                if i < 0 or j < 0 or i >= nx or j >= ny or h[i, j, m] != np.inf:
+                    continue
+                h[i, j, m] = v + piece[i, j, m]
+                size = _push(heap_v, heap_i, size, h[i, j, m], (i * ny + j) * nb + m)
+    return h

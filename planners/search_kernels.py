@@ -1,0 +1,330 @@
+"""The compiled pieces of the ARA* search: OPEN (a binary heap), the cell table, one expansion
+loop and the step between passes. `planners.arastar` drives them; everything here is numba.
+
+Records are immutable arrivals in a cell (state, g, parent record, action); the cell table
+maps a lattice cell (and the step depth when the cost depends on time) to the cell's current
+record, so a cheaper arrival *replaces* a cell's state (Hybrid A*) and a path read back
+through parents is always an exact rollout.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from atc_env.costs import cost_rate_nb
+from atc_env.grid import hash_key, pack_cell
+from planners.heuristic_kernels import (
+    H_DUBINS_SCALE, H_GOAL, H_GUIDE_ON, H_TOL, cheap_heuristic, dubins_heuristic, greedy_guide, wrap_nb,
+)
+
+# Status codes of `improve`.
+PASS_DONE, CHUNK_DONE, EXHAUSTED, FULL = 0, 1, 2, 3
+# Slots of the int64 counter array `ctr`.
+N_REC, HEAP_N, INCONS_N, EXPANSIONS, PASS_ID, GOAL_PARENT, GOAL_ACTION, GOAL_K, REOPEN = range(9)
+N_CTR = 9
+# Slots of the float64 array `fctr`.
+F_INCUMBENT, F_EPS, F_WEIGHT = 0, 1, 2  # best solution's cost, the pass's inflation, greedy weight
+# Record flag bits.
+SUPERSEDED, IN_INCONS, H_FULL = 1, 2, 4
+# Slots of the float64 array `lat`: the lattice resolution and the airspace.
+L_RES = 0  # 4: x, y, z, phi cell sides
+L_RADIUS, L_FLOOR, L_CEILING = 4, 5, 6
+N_LAT = 7
+DEPTH_MIX = np.int64(-7046029254386353131)  # 0x9E3779B97F4A7C15 as int64: spreads depths over keys
+
+
+# --------------------------------------------------------------------------- OPEN
+
+
+@numba.njit(cache=True, inline="always")
+def _before(f1, g1, f2, g2):
+    """Heap order: smaller f first, ties to the larger g (deeper)."""
+    return f1 < f2 or (f1 == f2 and g1 > g2)
+
+
+@numba.njit(cache=True, inline="always")
+def _move(heap, dst, src):
+    """Copy heap row src (f, g, record) to row dst."""
+    heap[dst, 0] = heap[src, 0]
+    heap[dst, 1] = heap[src, 1]
+    heap[dst, 2] = heap[src, 2]
+
+
+@numba.njit(cache=True)
+def heap_push(heap, size, f, g, r):
+    """Push record r with key f. Rows of `heap` are (f, g, record): a comparison reads one
+    cache line instead of chasing the record index into the big record arrays."""
+    pos = size
+    while pos > 0:
+        parent = (pos - 1) >> 1
+        if not _before(f, g, heap[parent, 0], heap[parent, 1]):
+            break
+        _move(heap, pos, parent)
+        pos = parent
+    heap[pos, 0] = f
+    heap[pos, 1] = g
+    heap[pos, 2] = r
+    return size + 1
+
+
+@numba.njit(cache=True)
+def sift_down(heap, size, pos):
+    f, g, r = heap[pos, 0], heap[pos, 1], heap[pos, 2]
+    while True:
+        child = 2 * pos + 1
+        if child >= size:
+            break
+        if child + 1 < size and _before(heap[child + 1, 0], heap[child + 1, 1], heap[child, 0], heap[child, 1]):
+            child += 1
+        if not _before(heap[child, 0], heap[child, 1], f, g):
+            break
+        _move(heap, pos, child)
+        pos = child
+    heap[pos, 0] = f
+    heap[pos, 1] = g
+    heap[pos, 2] = r
+
+
+@numba.njit(cache=True)
+def heap_pop(heap, size):
+    """Remove the top; returns the new size (read the top before calling)."""
+    size -= 1
+    if size > 0:
+        _move(heap, 0, size)
+        sift_down(heap, size, 0)
+    return size
+
+
+@numba.njit(cache=True, inline="always")
+def open_key(g, h, length, eps, weight):
+    """OPEN key: g + eps max(h, weight x metres to go). weight 0: plain ARA*; weight > 0 (the
+    greedy first pass) prices every remaining metre at `weight`, not a lower bound."""
+    return g + eps * max(h, weight * length)
+
+
+# --------------------------------------------------------------------------- the cell table
+
+
+@numba.njit(cache=True)
+def table_slot(table, rdepth, key, depth, timed, mask):
+    """Slot of (key, depth) in the cell table: its record there, or the empty slot to use.
+
+    Rows of `table` are (cell key, record); the key sits beside the record so a probe reads
+    one cache line, and only a time-dependent search looks up the record's depth."""
+    mixed = key ^ (np.int64(depth) * DEPTH_MIX) if timed else key
+    slot = hash_key(mixed, mask)
+    while True:
+        r = table[slot, 1]
+        if r < 0:
+            return slot
+        if table[slot, 0] == key and (not timed or rdepth[r] == depth):
+            return slot
+        slot = (slot + 1) & mask
+
+
+@numba.njit(cache=True)
+def rebuild_table(table, rkey, rdepth, rflag, n, timed):
+    table[:, :] = -1
+    mask = np.int64(table.shape[0] - 1)
+    for r in range(n):
+        if rflag[r] & SUPERSEDED:
+            continue
+        slot = table_slot(table, rdepth, rkey[r], rdepth[r], timed, mask)
+        table[slot, 0] = rkey[r]
+        table[slot, 1] = r
+
+
+# --------------------------------------------------------------------------- expansions
+
+
+@numba.njit(cache=True)
+def improve(
+    rs, rg, rh, rlen, rparent, raction, rdepth, rkey, rflag, rclosed, table, heap, incons,
+    ctr, fctr, chunk,
+    offsets, seg, lat, hp, grid3d, heading, guide, t0, dt, timed, cost_on,
+    route_params, table_keys, table_rows, weights, sep_params, clock, positions,
+):
+    """Expand until the pass ends, `chunk` expansions are done, or the record arrays fill up."""
+    n_actions = offsets.shape[0]
+    n_samples = offsets.shape[1]
+    mask = np.int64(table.shape[0] - 1)
+    cap = rs.shape[0]
+    eps = fctr[F_EPS]
+    weight = fctr[F_WEIGHT]
+    pass_id = ctr[PASS_ID]
+    reopen = ctr[REOPEN] != 0
+    gx, gy, gz = hp[H_GOAL], hp[H_GOAL + 1], hp[H_GOAL + 2]
+    tx, ty, tz = hp[H_TOL], hp[H_TOL + 1], hp[H_TOL + 2]
+    radius2 = lat[L_RADIUS] * lat[L_RADIUS]
+    reach_xy = 0.0  # farthest a sample point gets from the node, per axis
+    reach_z = 0.0
+    for a in range(n_actions):
+        for k in range(n_samples):
+            reach_xy = max(reach_xy, abs(offsets[a, k, 0]), abs(offsets[a, k, 1]))
+            reach_z = max(reach_z, abs(offsets[a, k, 2]))
+    reach_xy += 1.0
+    reach_z += 1.0
+    done = 0
+    while True:
+        size = ctr[HEAP_N]
+        if size == 0:
+            return EXHAUSTED
+        top = np.int64(heap[0, 2])
+        if rflag[top] & SUPERSEDED:
+            ctr[HEAP_N] = heap_pop(heap, size)
+            continue
+        if fctr[F_INCUMBENT] <= heap[0, 0]:
+            return PASS_DONE
+        if not (rflag[top] & H_FULL):
+            # Lazy heuristic: a record enters OPEN with the cheap bounds; the Dubins bound
+            # (most of an expansion's work) is added only when it reaches the top.
+            rflag[top] |= H_FULL
+            dub = dubins_heuristic(rs[top, 0], rs[top, 1], rs[top, 2], rs[top, 3], hp)
+            rh[top] = max(rh[top], dub)
+            # metres to go (a guide in cost units is compared with the bound in cost units)
+            rlen[top] = max(rlen[top], dub if hp[H_GUIDE_ON] != 0.0 else dub / hp[H_DUBINS_SCALE])
+            f = open_key(rg[top], rh[top], rlen[top], eps, weight)
+            if f > heap[0, 0]:
+                size = heap_pop(heap, size)
+                ctr[HEAP_N] = heap_push(heap, size, f, rg[top], top)
+                continue
+        if done >= chunk:
+            return CHUNK_DONE
+        if ctr[N_REC] + n_actions + 1 > cap:
+            return FULL
+        ctr[HEAP_N] = heap_pop(heap, size)
+        rclosed[top] = pass_id
+        done += 1
+        ctr[EXPANSIONS] += 1
+
+        x, y, z, phi = rs[top, 0], rs[top, 1], rs[top, 2], rs[top, 3]
+        g = rg[top]
+        depth = rdepth[top]
+        t_node = t0 + depth * dt
+        c = math.cos(phi)
+        s = math.sin(phi)
+        # Far from the region and with J = 0, only the end point of a primitive matters.
+        near = abs(x - gx) <= tx + reach_xy and abs(y - gy) <= ty + reach_xy and abs(z - gz) <= tz + reach_z
+        first = 0 if (near or cost_on) else n_samples - 1
+        for a in range(n_actions):
+            edge = first * seg[a]
+            hit = -1
+            sx = sy = sz = 0.0
+            step = seg[a]
+            for k in range(first, n_samples):
+                bx = offsets[a, k, 0]
+                by = offsets[a, k, 1]
+                sx = x + (c * bx - s * by)
+                sy = y + (s * bx + c * by)
+                sz = z + offsets[a, k, 2]
+                if cost_on:
+                    j = cost_rate_nb(
+                        sx, sy, sz, wrap_nb(phi + offsets[a, k, 3]), t_node + dt * (k + 1) / n_samples,
+                        route_params, table_keys, table_rows, weights, sep_params, clock, positions,
+                    )
+                    edge += step * (1.0 + j)
+                else:
+                    edge += step
+                # bearing last: the position test rejects almost every sample cheaply
+                if abs(sx - gx) <= tx and abs(sy - gy) <= ty and abs(sz - gz) <= tz:
+                    if abs(wrap_nb(phi + offsets[a, k, 3] - hp[H_GOAL + 3])) <= hp[H_TOL + 3]:
+                        hit = k
+                        break
+            if hit >= 0:
+                # Stopping at the region is never dearer than flying on, so no successor.
+                if g + edge < fctr[F_INCUMBENT]:
+                    fctr[F_INCUMBENT] = g + edge
+                    ctr[GOAL_PARENT] = top
+                    ctr[GOAL_ACTION] = a
+                    ctr[GOAL_K] = hit + 1
+                continue
+            # The airspace (atc_env.airspace): the environments truncate an aircraft outside it.
+            if sx * sx + sy * sy > radius2 or sz < lat[L_FLOOR] or sz > lat[L_CEILING]:
+                continue
+            sphi = wrap_nb(phi + offsets[a, n_samples - 1, 3])
+            new_g = g + edge
+            key = pack_cell(
+                int(math.floor(sx / lat[L_RES])), int(math.floor(sy / lat[L_RES + 1])),
+                int(math.floor(sz / lat[L_RES + 2])), int(math.floor(sphi / lat[L_RES + 3])),
+            )
+            slot = table_slot(table, rdepth, key, depth + 1, timed, mask)
+            cur = table[slot, 1]
+            if cur >= 0 and new_g >= rg[cur]:
+                continue
+            h = cheap_heuristic(sx, sy, sz, sphi, hp, grid3d, heading)
+            if new_g + h >= fctr[F_INCUMBENT]:
+                continue  # cannot beat the incumbent solution (h is a lower bound): saves memory
+            if cur >= 0:
+                rflag[cur] |= SUPERSEDED
+            r = ctr[N_REC]
+            ctr[N_REC] = r + 1
+            rs[r, 0] = sx
+            rs[r, 1] = sy
+            rs[r, 2] = sz
+            rs[r, 3] = sphi
+            rg[r] = new_g
+            rparent[r] = top
+            raction[r] = a
+            rdepth[r] = depth + 1
+            rkey[r] = key
+            rflag[r] = 0
+            rh[r] = h
+            rlen[r] = greedy_guide(sx, sy, sz, sphi, hp, guide) if weight > 0.0 else 0.0
+            table[slot, 0] = key
+            table[slot, 1] = r
+            if cur >= 0 and rclosed[cur] == pass_id and not reopen:
+                rclosed[r] = pass_id
+                rflag[r] |= IN_INCONS
+                incons[ctr[INCONS_N]] = r
+                ctr[INCONS_N] += 1
+            else:
+                rclosed[r] = -1
+                ctr[HEAP_N] = heap_push(heap, ctr[HEAP_N], open_key(new_g, h, rlen[r], eps, weight), new_g, r)
+
+
+@numba.njit(cache=True)
+def next_pass(rg, rh, rlen, rflag, rclosed, heap, incons, ctr, fctr, eps, weight, reopen):
+    """OPEN <- OPEN + INCONS re-keyed with the new eps and weight; CLOSED and INCONS emptied."""
+    size = 0
+    for i in range(ctr[HEAP_N]):
+        r = np.int64(heap[i, 2])
+        if not (rflag[r] & SUPERSEDED):
+            heap[size, 2] = r
+            size += 1
+    for i in range(ctr[INCONS_N]):
+        r = incons[i]
+        if not (rflag[r] & SUPERSEDED):
+            rflag[r] &= ~IN_INCONS
+            rclosed[r] = -1
+            heap[size, 2] = r
+            size += 1
+    ctr[INCONS_N] = 0
+    for i in range(size):
+        r = np.int64(heap[i, 2])
+        heap[i, 1] = rg[r]
+        heap[i, 0] = open_key(rg[r], rh[r], rlen[r], eps, weight)
+    for pos in range(size // 2 - 1, -1, -1):
+        sift_down(heap, size, pos)
+    ctr[HEAP_N] = size
+    ctr[PASS_ID] += 1
+    ctr[REOPEN] = 1 if reopen else 0
+    fctr[F_EPS] = eps
+    fctr[F_WEIGHT] = weight
+
+
+@numba.njit(cache=True)
+def open_lower_bound(rg, rh, rflag, heap, incons, ctr):
+    """min over OPEN and INCONS of g + h (inf when both are empty)."""
+    best = np.inf
+    for i in range(ctr[HEAP_N]):
+        r = np.int64(heap[i, 2])
+        if not (rflag[r] & SUPERSEDED):
+            best = min(best, rg[r] + rh[r])
+    for i in range(ctr[INCONS_N]):
+        r = incons[i]
+        if not (rflag[r] & SUPERSEDED):
+            best = min(best, rg[r] + rh[r])
+    return best
