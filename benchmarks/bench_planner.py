@@ -4,6 +4,7 @@
     python benchmarks/bench_planner.py --part speed
     python benchmarks/bench_planner.py --part arrivals --budgets 1 5 30
     python benchmarks/bench_planner.py --part anytime --full-budget 5
+    python benchmarks/bench_planner.py --part heldout --model runs/lfpg --budgets 1 5 15
     python benchmarks/bench_planner.py --part arrivals --budgets 1 5 --stride 4   # quick subset
 
 Parts:
@@ -109,9 +110,9 @@ def bench_arrivals(flights, budgets) -> None:
     rows = {}
     for name, options in (
         # baseline: the previous default, one ARA* pass at eps 1.5 (1 + default), no greedy pass
-        ("corridor cost, ARA* eps 151.5 (before), heuristic ON ", dict(greedy_weight=0.0, eps_initial=eps0, eps_final=eps0)),
+        ("corridor cost, ARA* eps 151.5 (before), heuristic ON ", dict(greedy_first_pass=False, eps_initial=eps0, eps_final=eps0)),
         ("corridor cost, greedy first pass, heuristic ON       ", dict(max_passes=1)),
-        ("corridor cost, greedy first pass, heuristic OFF      ", dict(max_passes=1, cost_aware_heuristic=False)),
+        ("corridor cost, greedy first pass, heuristic OFF      ", dict(max_passes=1, heuristic="geometric")),
     ):
         rows[name] = res = _first_solutions(flights, cost, top, **options)
         _report(name, *res, budgets)
@@ -126,10 +127,10 @@ def bench_arrivals(flights, budgets) -> None:
 
 def bench_anytime(flights, full_budget: float) -> None:
     cost = corridor_cost(flights, seed=0)
-    print(f"anytime runs at {full_budget:g} s per arrival (eps auto; greedy first pass under the corridor cost)")
+    print(f"anytime runs at {full_budget:g} s per arrival (default config; greedy first pass under the corridor cost)")
     for name, c, options in (
         ("path length only", None, dict()),
-        ("corridor cost   ", cost, dict(eps_initial="auto")),
+        ("corridor cost   ", cost, dict()),
     ):
         rows = []
         for f in flights:
@@ -143,9 +144,48 @@ def bench_anytime(flights, full_budget: float) -> None:
               f"{np.median(rows[:, 3]):,.0f} expansions/s median; {np.median(rows[:, 4]):.0f} passes median")
 
 
+def bench_heldout(model: str, budgets) -> None:
+    """The held-out flights of a trained model under its learned cost, through the plain call
+    `plan(start, goal, load_cost(DIR), time_limit=B)`, with today's heuristic ("cost3d") and
+    the heading-aware one, at each wall-clock budget: proven bounds, path differences, margins
+    (learned cost of the plan minus that of the recording), heuristic build time and memory."""
+    import json
+
+    from atc_env.costs import Cost
+    from irl.costs import load_cost
+    from irl.features import expert_trajectory, features, learner_trajectory
+    from irl.metrics import average_min_path_difference, cost_margin
+    from irl.split import read_split
+
+    meta = json.loads((Path(model) / "config.json").read_text())
+    flights = load_arrivals(meta["airport"], meta["data"])
+    held = [flights[i] for i in read_split(model, flights).heldout]
+    learned = load_cost(model)
+    routing = Cost(routing=learned.routing, planner_settings=learned.planner_settings)
+    print(f"{len(held)} held-out flights of {model} under its learned cost (plain plan(..., load_cost(DIR), time_limit=B))")
+    for heuristic in ("cost3d", "heading"):
+        for budget in budgets:
+            rows = []
+            for f in held:
+                r = plan(f.states[0], f.states[-1], routing, t0=f.t0, time_limit=budget, heuristic=heuristic)
+                if r.timed_out:
+                    line = np.linspace(f.states[0], f.states[-1], 100)
+                    rows.append((average_min_path_difference(line, f.states, f.t), np.inf, np.nan, r.heuristic_seconds))
+                    continue
+                states, times = learner_trajectory(r)
+                margin = cost_margin(routing, features(states, times), features(*expert_trajectory(f)))
+                rows.append((average_min_path_difference(states, f.states, f.t), r.epsilon, margin, r.heuristic_seconds))
+            d, e, m, hs = (np.array(c, dtype=float) for c in zip(*rows))
+            print(f"  {heuristic:8s} {budget:>4g} s: path difference mean {d.mean() / 1e3:.2f} km (median "
+                  f"{np.median(d) / 1e3:.2f}, max {d.max() / 1e3:.2f}); bound <= 2 on {(e <= 2).sum()}/{len(e)} "
+                  f"(median {np.median(e):.2f}); plan no dearer than the recording on {(m <= 0).sum()}/{len(m)}; "
+                  f"heuristic build {np.median(hs):.3f} s median")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--part", choices=("speed", "arrivals", "anytime", "all"), default="all")
+    parser.add_argument("--part", choices=("speed", "arrivals", "anytime", "heldout", "all"), default="all")
+    parser.add_argument("--model", default="runs/lfpg", help="a trained model folder (part heldout)")
     parser.add_argument("--budgets", type=float, nargs="+", default=[1.0, 5.0, 30.0])
     parser.add_argument("--full-budget", type=float, default=5.0)
     parser.add_argument("--python-expansions", type=int, default=20_000)
@@ -159,6 +199,8 @@ def main() -> None:
         bench_arrivals(flights, sorted(args.budgets))
     if args.part in ("anytime", "all"):
         bench_anytime(flights, args.full_budget)
+    if args.part in ("heldout", "all") and (Path(args.model) / "cost.json").exists():
+        bench_heldout(args.model, sorted(args.budgets))
 
 
 if __name__ == "__main__":
