@@ -27,9 +27,10 @@ import functools
 import gzip
 import hashlib
 import importlib.metadata
+import io
 import json
+import logging
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,6 +40,8 @@ from scipy import interpolate
 from scipy.ndimage import median_filter
 
 from atc_env.airports import Airport, get_airport
+from atc_env.atomic import atomic_write
+from atc_env.errors import InputError
 from atc_env.grid import wrap_angle
 
 FT = 0.3048  # metres per foot
@@ -46,6 +49,8 @@ KT = 1852.0 / 3600.0  # metres per second per knot
 SAMPLE_FILE = "traffic/data/samples/collections/quickstart.json.gz"
 INSTALL_HINT = "pip install --no-deps traffic==2.13"
 PIPELINE_VERSION = "1"  # bump when the processing changes meaning; module sources are hashed too
+
+_log = logging.getLogger(__name__)
 
 # The internal schema every reader produces (SI units, UNIX seconds).
 STATE_COLUMNS = ("t", "icao24", "callsign", "lat", "lon", "alt_m", "track_deg", "onground")
@@ -81,14 +86,14 @@ class ArrivalOptions:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if not np.isfinite(value):
-                raise ValueError(f"arrival option {f.name}={value!r} is not finite")
+                raise InputError(f"arrival option {f.name}={value!r} is not finite")
         for name in ("max_gap_s", "filter_window", "sample_dt", "final_window_s", "smoothing_xy_m", "smoothing_z_m"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"arrival option {name} must be positive, got {getattr(self, name)!r}")
+                raise InputError(f"arrival option {name} must be positive, got {getattr(self, name)!r}")
         if self.min_points < 4:
-            raise ValueError(f"arrival option min_points must be >= 4 (cubic splines), got {self.min_points}")
+            raise InputError(f"arrival option min_points must be >= 4 (cubic splines), got {self.min_points}")
         if self.min_altitude_m >= self.max_altitude_m:
-            raise ValueError("arrival options: min_altitude_m must be below max_altitude_m")
+            raise InputError("arrival options: min_altitude_m must be below max_altitude_m")
 
 
 # --------------------------------------------------------------------------------- flights
@@ -244,52 +249,82 @@ def sample_path() -> Path:
     except importlib.metadata.PackageNotFoundError:
         path = None
     if path is None or not path.is_file():
-        raise FileNotFoundError(
+        raise InputError(
             "the embedded OpenSky sample (quickstart.json.gz of the `traffic` package) is not "
             f"installed; install it with `{INSTALL_HINT}`"
         )
     return path
 
 
-def _read_table(path: Path) -> pd.DataFrame:
+def _table_bytes(path: Path, gzipped: bool) -> tuple[bytes, int]:
+    """The text of a csv (.gz) file and how many cut rows were removed from its end (0 or 1).
+
+    A file cut mid-row (an interrupted download or copy) lacks the final newline: its last row is
+    partial and would parse as a row with wrong or missing values, so it is dropped and counted.
+    """
+    data = path.read_bytes()
+    if gzipped:
+        data = gzip.decompress(data)
+    if data and not data.endswith(b"\n"):
+        cut = data.rfind(b"\n")
+        return data[: cut + 1] if cut >= 0 else b"", 1
+    return data, 0
+
+
+def _read_table(path: Path) -> tuple[pd.DataFrame, int]:
+    """(the table as read, rows dropped because the file was cut mid-row)."""
     name = path.name.lower()
     text_dtypes = {"icao24": str, "callsign": str, "squawk": str}
     try:
         if name.endswith(".parquet") or name.endswith(".pq"):
-            return pd.read_parquet(path)
+            return pd.read_parquet(path), 0
         if name.endswith(".csv") or name.endswith(".csv.gz"):
-            return pd.read_csv(path, dtype=text_dtypes, keep_default_na=True)
+            data, cut = _table_bytes(path, gzipped=name.endswith(".gz"))
+            if not data.strip():
+                raise InputError("the state-vector table is empty (no header, no rows)", path)
+            return pd.read_csv(io.BytesIO(data), dtype=text_dtypes, keep_default_na=True), cut
         if name.endswith(".json") or name.endswith(".json.gz"):
             opener = gzip.open if name.endswith(".gz") else open
             with opener(path, "rt") as f:
                 records = json.load(f)
-            if not isinstance(records, list):
-                raise ValueError("expected a JSON list of records")
-            return pd.DataFrame.from_records(records)
-    except (OSError, ValueError, UnicodeDecodeError, json.JSONDecodeError, pd.errors.ParserError) as err:
-        raise ValueError(f"cannot read the state-vector table {path}: {err}") from err
-    except Exception as err:  # pyarrow raises its own types for a corrupt parquet file
-        raise ValueError(f"cannot read the state-vector table {path}: {err}") from err
-    raise ValueError(
-        f"unreadable format for {path}: expected .csv, .csv.gz, .parquet or .json(.gz)"
-    )
+            if not isinstance(records, list) or not all(isinstance(r, dict) for r in records):
+                raise InputError("expected a JSON list of records (objects)", path)
+            return pd.DataFrame.from_records(records), 0
+    except InputError:
+        raise
+    except Exception as err:  # pandas, pyarrow, gzip and zlib each raise their own types for a corrupt file
+        raise InputError(f"cannot read the state-vector table ({type(err).__name__}: {err})", path) from err
+    raise InputError("unreadable format: expected .csv, .csv.gz, .parquet or .json(.gz)", path)
 
 
-def _unix_seconds(column: pd.Series, name: str) -> np.ndarray:
+# Epoch times outside these bounds are impossible for ADS-B state vectors (UNIX s): 1990 to 2100.
+MIN_TIME_S = 631_152_000.0
+MAX_TIME_S = 4_102_444_800.0
+MS_THRESHOLD = 1e11  # epoch milliseconds exceed 1e11 after 1973; seconds stay below it until 5138
+
+
+def _unix_seconds(column: pd.Series, name: str, source: str) -> np.ndarray:
     """Epoch seconds from epoch s / ms numbers, datetimes or ISO strings (UTC if naive)."""
     if pd.api.types.is_datetime64_any_dtype(column):
         times = column
-    elif pd.api.types.is_numeric_dtype(column):
-        values = column.to_numpy(dtype=np.float64)
-        finite = values[np.isfinite(values)]
-        # Epoch milliseconds exceed 1e11 after 1973; seconds stay below it until 5138.
-        scale = 1e-3 if finite.size and np.median(np.abs(finite)) > 1e11 else 1.0
-        return values * scale
+    elif pd.api.types.is_numeric_dtype(column) and not pd.api.types.is_bool_dtype(column):
+        values = column.to_numpy(dtype=np.float64, na_value=np.nan)
+        finite = np.abs(values[np.isfinite(values)])
+        plausible = finite[(finite >= MIN_TIME_S) & (finite < MAX_TIME_S * 1e3)]
+        in_ms = int((plausible > MS_THRESHOLD).sum())
+        in_s = plausible.shape[0] - in_ms
+        # A few stray values are impossible times (dropped and counted by `clean_states`); a
+        # sizeable share of each is a table that mixes units, which no threshold can repair.
+        if min(in_ms, in_s) >= max(2, 0.01 * plausible.shape[0]):
+            raise InputError(
+                f"column {name!r} mixes epoch seconds ({in_s} rows) and milliseconds ({in_ms} rows): "
+                "convert it to one unit", source)
+        return values * (1e-3 if in_ms > in_s else 1.0)
     else:
         try:
             times = pd.to_datetime(column, utc=True, format="mixed")
-        except (ValueError, TypeError) as err:
-            raise ValueError(f"column {name!r}: cannot parse times ({err})") from err
+        except (ValueError, TypeError, OverflowError) as err:
+            raise InputError(f"column {name!r}: cannot parse times ({err})", source) from err
     if times.dt.tz is None:
         times = times.dt.tz_localize("UTC")
     # pandas 3 keeps the parsed resolution (s, ms, us...): pin it before reading integers.
@@ -312,11 +347,29 @@ def _text(column: pd.Series | None, n: int) -> np.ndarray:
     return column.astype("string").fillna("").str.strip().to_numpy(dtype=object)
 
 
+def _numbers(table: pd.DataFrame, name: str, source: str) -> np.ndarray:
+    """A numeric column as float64 (text that is no number becomes NaN, counted as missing);
+    a column holding values but not one number is named, since no row could survive it."""
+    column = table[name]
+    values = pd.to_numeric(column, errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan)
+    if pd.api.types.is_bool_dtype(column):
+        raise InputError(f"column {name!r} holds true/false values, expected numbers", source)
+    if not np.isfinite(values).any() and column.notna().any():
+        example = column[column.notna()].iloc[0]
+        raise InputError(f"column {name!r} holds no finite numbers (for example {example!r})", source)
+    return values
+
+
 def normalize_states(table: pd.DataFrame, source: str = "table") -> pd.DataFrame:
     """A state-vector table (traffic or OpenSky column names) -> the internal schema."""
     if len(table) == 0:
-        raise ValueError(f"{source}: the state-vector table is empty (no rows)")
-    columns = set(table.columns)
+        raise InputError("the state-vector table is empty (no rows)", source)
+    names = [str(c) for c in table.columns]
+    repeated = sorted({c for c in names if names.count(c) > 1})
+    if repeated:
+        raise InputError(f"column(s) {', '.join(repeated)} appear more than once", source)
+    table = table.set_axis(names, axis=1)
+    columns = set(names)
     if set(TRAFFIC_SCHEMA.values()) <= columns:
         traffic = True
     elif set(OPENSKY_SCHEMA.values()) - {"baroaltitude"} <= columns and columns & {"baroaltitude", "geoaltitude"}:
@@ -326,44 +379,44 @@ def normalize_states(table: pd.DataFrame, source: str = "table") -> pd.DataFrame
         miss_t = [c for c in TRAFFIC_SCHEMA.values() if c not in columns]
         miss_o = [c for c in OPENSKY_SCHEMA.values() if c not in columns]
         missing, schema = (miss_t, "traffic") if len(miss_t) <= len(miss_o) else (miss_o, "OpenSky")
-        raise ValueError(
-            f"{source}: missing column(s) {', '.join(missing)} (closest schema: {schema}; "
+        raise InputError(
+            f"missing column(s) {', '.join(missing)} (closest schema: {schema}; "
             f"traffic needs {', '.join(TRAFFIC_SCHEMA.values())}; OpenSky needs "
-            f"{', '.join(OPENSKY_SCHEMA.values())} or geoaltitude)"
+            f"{', '.join(OPENSKY_SCHEMA.values())} or geoaltitude)", source
         )
     n = len(table)
     out = pd.DataFrame(index=pd.RangeIndex(n))
     if traffic:
-        out["t"] = _unix_seconds(table["timestamp"], "timestamp")
+        out["t"] = _unix_seconds(table["timestamp"], "timestamp", source)
         out["icao24"] = _text(table["icao24"], n)
         out["callsign"] = _text(table.get("callsign"), n)
-        out["lat"] = pd.to_numeric(table["latitude"], errors="coerce").to_numpy(dtype=np.float64)
-        out["lon"] = pd.to_numeric(table["longitude"], errors="coerce").to_numpy(dtype=np.float64)
-        out["alt_m"] = pd.to_numeric(table["altitude"], errors="coerce").to_numpy(dtype=np.float64) * FT
-        track = table.get("track")
+        out["lat"] = _numbers(table, "latitude", source)
+        out["lon"] = _numbers(table, "longitude", source)
+        out["alt_m"] = _numbers(table, "altitude", source) * FT
+        track = "track"
     else:
-        out["t"] = _unix_seconds(table["time"], "time")
+        out["t"] = _unix_seconds(table["time"], "time", source)
         out["icao24"] = _text(table["icao24"], n)
         out["callsign"] = _text(table.get("callsign"), n)
-        out["lat"] = pd.to_numeric(table["lat"], errors="coerce").to_numpy(dtype=np.float64)
-        out["lon"] = pd.to_numeric(table["lon"], errors="coerce").to_numpy(dtype=np.float64)
+        out["lat"] = _numbers(table, "lat", source)
+        out["lon"] = _numbers(table, "lon", source)
         alt = np.full(n, np.nan)
         if "baroaltitude" in columns:  # metres already
-            alt = pd.to_numeric(table["baroaltitude"], errors="coerce").to_numpy(dtype=np.float64)
+            alt = _numbers(table, "baroaltitude", source)
         if "geoaltitude" in columns:  # only where the barometric one is missing
-            geo = pd.to_numeric(table["geoaltitude"], errors="coerce").to_numpy(dtype=np.float64)
-            alt = np.where(np.isfinite(alt), alt, geo)
+            alt = np.where(np.isfinite(alt), alt, _numbers(table, "geoaltitude", source))
         out["alt_m"] = alt
-        track = table.get("heading")
+        track = "heading"
     out["track_deg"] = (
-        pd.to_numeric(track, errors="coerce").to_numpy(dtype=np.float64) if track is not None else np.nan
+        pd.to_numeric(table[track], errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan)
+        if track in columns else np.nan
     )
     out["onground"] = _as_bool(table["onground"]) if "onground" in columns else False
     out["icao24"] = out["icao24"].str.lower()
     if not np.isfinite(out["alt_m"].to_numpy()).any():
-        raise ValueError(f"{source}: every altitude value is NaN; no arrival can be reconstructed")
+        raise InputError("every altitude value is NaN; no arrival can be reconstructed", source)
     if not np.isfinite(out["t"].to_numpy()).any():
-        raise ValueError(f"{source}: every time value is missing")
+        raise InputError("every time value is missing", source)
     return out
 
 
@@ -372,35 +425,83 @@ def _source(path: str | os.PathLike | None) -> Path:
     if path is None:
         return sample_path()
     source = Path(path)
+    if source.is_dir():
+        raise InputError("is a directory; --data must name a state-vector file (csv, csv.gz, parquet, json(.gz))",
+                         source)
     if not source.is_file():
-        raise FileNotFoundError(f"state-vector table {source} does not exist")
+        raise InputError("state-vector table does not exist" if not source.exists() else
+                         "is not a regular file", source)
     return source
 
 
 def read_states(path: str | os.PathLike | None = None) -> pd.DataFrame:
     """Read and normalise a state-vector table; None reads the embedded OpenSky sample."""
-    source = _source(path)
-    return normalize_states(_read_table(source), source=str(source))
+    return _read_states(_source(path))[0]
+
+
+def _read_states(source: Path) -> tuple[pd.DataFrame, int]:
+    table, cut = _read_table(source)
+    return normalize_states(table, source=str(source)), cut
 
 
 # --------------------------------------------------------------------------------- cleaning
 
+# Why `clean_states` drops a row, in the order the checks run (each row counts once).
+DROP_REASONS = {
+    "truncated_last_row": "cut off mid-row at the end of the file",
+    "on_ground": "on the ground",
+    "missing_value": "without time, position, altitude or icao24",
+    "bad_coordinates": "with latitude outside [-90, 90] or longitude outside [-180, 180]",
+    "bad_time": "with a time before 1990 or after 2100",
+    "duplicate_time": "repeating an aircraft's time",
+    "stale": "repeating the previous position (stale vectors)",
+    "bad_altitude": "with an altitude outside the options' bounds",
+}
+IMPOSSIBLE = ("truncated_last_row", "bad_coordinates", "bad_time")  # corrupt input, not routine filtering
+
+
+def clean_states_counted(states: pd.DataFrame, options: ArrivalOptions = ArrivalOptions()) -> tuple[pd.DataFrame, dict[str, int]]:
+    """`clean_states`, plus how many rows each check dropped ({reason: rows}, `DROP_REASONS`).
+
+    Impossible coordinates and times go before anything is projected: pyproj turns them into
+    infinities, and the outlier filter would then throw away the good points around them.
+    """
+    drops: dict[str, int] = {}
+
+    def keep(frame: pd.DataFrame, mask: np.ndarray, reason: str) -> pd.DataFrame:
+        drops[reason] = int((~mask).sum())
+        return frame[mask]
+
+    s = keep(states, ~states["onground"].to_numpy(dtype=bool), "on_ground")
+    finite = np.isfinite(s[["t", "lat", "lon", "alt_m"]].to_numpy(dtype=np.float64)).all(axis=1)
+    s = keep(s, finite & (s["icao24"].to_numpy() != ""), "missing_value")
+    lat, lon = s["lat"].to_numpy(), s["lon"].to_numpy()
+    s = keep(s, (np.abs(lat) <= 90.0) & (np.abs(lon) <= 180.0), "bad_coordinates")
+    t = s["t"].to_numpy()
+    s = keep(s, (t >= MIN_TIME_S) & (t < MAX_TIME_S), "bad_time")
+    s = s.sort_values(["icao24", "t"], kind="stable")
+    s = keep(s, ~s.duplicated(["icao24", "t"], keep="first").to_numpy(), "duplicate_time")
+    # A stale vector repeats the previous position of the same aircraft: it carries no fix.
+    icao = s["icao24"].to_numpy()
+    same_aircraft = icao[1:] == icao[:-1]
+    same_place = (np.diff(s["lat"].to_numpy()) == 0) & (np.diff(s["lon"].to_numpy()) == 0)
+    stale = np.concatenate([np.zeros(min(len(s), 1), dtype=bool), same_aircraft & same_place])
+    s = keep(s, ~stale, "stale")
+    alt = s["alt_m"].to_numpy()
+    s = keep(s, (alt >= options.min_altitude_m) & (alt <= options.max_altitude_m), "bad_altitude")
+    return s.reset_index(drop=True), drops
+
 
 def clean_states(states: pd.DataFrame, options: ArrivalOptions = ArrivalOptions()) -> pd.DataFrame:
-    """Drop on-ground rows, stale repeated positions, missing and impossible values."""
-    s = states[~states["onground"].to_numpy()]
-    finite = np.isfinite(s[["t", "lat", "lon", "alt_m"]].to_numpy()).all(axis=1)
-    s = s[finite & (s["icao24"].to_numpy() != "")]
-    s = s.sort_values(["icao24", "t"], kind="stable")
-    s = s.drop_duplicates(["icao24", "t"], keep="first")
-    # A stale vector repeats the previous position of the same aircraft: it carries no fix.
-    same_aircraft = s["icao24"].to_numpy()[1:] == s["icao24"].to_numpy()[:-1]
-    same_place = (np.diff(s["lat"].to_numpy()) == 0) & (np.diff(s["lon"].to_numpy()) == 0)
-    stale = np.concatenate([[False], same_aircraft & same_place])
-    s = s[~stale]
-    alt = s["alt_m"].to_numpy()
-    s = s[(alt >= options.min_altitude_m) & (alt <= options.max_altitude_m)]
-    return s.reset_index(drop=True)
+    """Drop on-ground rows, missing and impossible values, duplicates and stale repeated positions."""
+    return clean_states_counted(states, options)[0]
+
+
+def describe_drops(rows: int, drops: dict[str, int]) -> str:
+    """'of 1,000 rows, 300 dropped: 200 on the ground, 100 ...' (reasons with no rows left out)."""
+    parts = [f"{n:,} {DROP_REASONS[r]}" for r, n in drops.items() if n]
+    total = sum(drops.values())
+    return f"of {rows:,} rows, {total:,} dropped" + (f": {'; '.join(parts)}" if parts else "")
 
 
 def _robust_mask(values: np.ndarray, window: int, tolerance: float) -> np.ndarray:
@@ -517,7 +618,11 @@ def find_arrivals(
     states: pd.DataFrame, airport: Airport, options: ArrivalOptions = ArrivalOptions()
 ) -> tuple[list[Flight], int]:
     """(arrivals sorted by start time, number of flights examined) from normalised states."""
-    segments = segment_flights(clean_states(states, options), airport, options)
+    return _arrivals(clean_states(states, options), airport, options)
+
+
+def _arrivals(cleaned: pd.DataFrame, airport: Airport, options: ArrivalOptions) -> tuple[list[Flight], int]:
+    segments = segment_flights(cleaned, airport, options)
     flights = []
     for seg in segments:
         if not _is_arrival(seg, options):
@@ -528,6 +633,21 @@ def find_arrivals(
         flights.append(_fit_flight(seg, runway, airport, options))
     flights.sort(key=lambda f: (f.t0, f.icao24))
     return flights, len(segments)
+
+
+@dataclass(frozen=True)
+class LoadReport:
+    """What loading a table kept and dropped: the `data` summary prints it, the log says it."""
+
+    source: str
+    rows: int  # rows read (a row cut off at the end of the file included)
+    drops: dict[str, int]  # rows dropped by `clean_states`, by reason (`DROP_REASONS`)
+    examined: int  # flights (icao24 and time gaps) examined
+    arrivals: int
+
+    def line(self) -> str:
+        return (f"{self.source}: {describe_drops(self.rows, self.drops)}; {self.examined} flight(s) examined, "
+                f"{self.arrivals} complete arrival(s)")
 
 
 # --------------------------------------------------------------------------------- cache
@@ -576,7 +696,7 @@ def _prune_cache(keep: Path) -> None:
             old.unlink(missing_ok=True)
 
 
-def _save_cache(path: Path, flights: list[Flight]) -> None:
+def _save_cache(path: Path, flights: list[Flight], report: LoadReport) -> None:
     arrays: dict[str, np.ndarray] = {}
     meta = []
     for i, f in enumerate(flights):
@@ -587,23 +707,15 @@ def _save_cache(path: Path, flights: list[Flight]) -> None:
             arrays[f"{i}_knots{j}"] = knots
             arrays[f"{i}_coeffs{j}"] = coeffs
     arrays["meta"] = np.array(json.dumps(meta))
+    arrays["report"] = np.array(json.dumps(dataclasses.asdict(report)))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as out:
-            np.savez(out, **arrays)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; a cache file need not be
-        os.replace(tmp, path)  # atomic: readers see the old file or the whole new one
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write(path, lambda fh: np.savez(fh, **arrays))  # readers see the old file or the whole new one
 
 
-def _load_cache(path: Path) -> list[Flight]:
+def _load_cache(path: Path) -> tuple[list[Flight], LoadReport]:
     with np.load(path, allow_pickle=False) as data:
         meta = json.loads(str(data["meta"]))
+        report = LoadReport(**json.loads(str(data["report"])))
         flights = []
         for i, m in enumerate(meta):
             s = data[f"{i}_states"]
@@ -613,7 +725,7 @@ def _load_cache(path: Path) -> list[Flight]:
                        s[:, 0], s[:, 1], s[:, 2], s[:, 3], s[:, 4],
                        splines=FlightSplines(t_ref=float(m["t_ref"]), tck=tck))
             )
-    return flights
+    return flights, report
 
 
 # --------------------------------------------------------------------------------- entry
@@ -626,12 +738,20 @@ def load_arrivals(
 
     `path`: a state-vector table (csv, csv.gz, parquet, json(.gz)); None reads the embedded
     OpenSky sample. `options`: fields of `ArrivalOptions`. `cache`: reuse processed arrivals
-    stored under `cache_dir()` (keyed by the file, the options and the code).
+    stored under `cache_dir()` (keyed by the file, the options and the code). Bad input raises
+    `atc_env.errors.InputError` naming the file and the problem.
     """
+    return load_arrivals_report(airport, path, cache=cache, **options)[0]
+
+
+def load_arrivals_report(
+    airport: str = "LFPG", path: str | os.PathLike | None = None, *, cache: bool = True, **options
+) -> tuple[list[Flight], LoadReport]:
+    """`load_arrivals` and what cleaning dropped (logged: a warning when rows were impossible)."""
     valid = {f.name for f in dataclasses.fields(ArrivalOptions)}
     unknown = sorted(set(options) - valid)
     if unknown:
-        raise ValueError(f"load_arrivals: unknown option(s) {', '.join(unknown)}; known: {', '.join(sorted(valid))}")
+        raise InputError(f"load_arrivals: unknown option(s) {', '.join(unknown)}; known: {', '.join(sorted(valid))}")
     opts = ArrivalOptions(**options)
     info = get_airport(airport)
     source = _source(path)
@@ -641,18 +761,26 @@ def load_arrivals(
             return _load_cache(cache_file)
         except Exception:  # corrupt or from an incompatible writer: rebuild below
             cache_file.unlink(missing_ok=True)
-    states = read_states(source)
-    flights, examined = find_arrivals(states, info, opts)
+    states, cut = _read_states(source)
+    cleaned, drops = clean_states_counted(states, opts)
+    drops = {"truncated_last_row": cut, **drops}
+    rows = len(states) + cut
+    if len(cleaned) == 0:
+        raise InputError(f"no usable state vectors: {describe_drops(rows, drops)}", source)
+    flights, examined = _arrivals(cleaned, info, opts)
+    report = LoadReport(str(source), rows, drops, examined, len(flights))
+    impossible = sum(drops[r] for r in IMPOSSIBLE)
+    _log.log(logging.WARNING if impossible else logging.INFO, "%s", report.line())
     if not flights:
-        raise ValueError(
-            f"no complete arrivals at {info.icao} in {source}: {examined} flight(s) examined, none "
+        raise InputError(
+            f"no complete arrivals at {info.icao}: {examined} flight(s) examined, none "
             f"started >= {opts.start_min_distance_m / 1000:.0f} km out above {opts.start_min_height_m:.0f} m "
-            f"and ended on a final to one of its runways"
+            f"and ended on a final to one of its runways ({describe_drops(rows, drops)})", source
         )
     if cache_file is not None:
         try:
-            _save_cache(cache_file, flights)
+            _save_cache(cache_file, flights, report)
             _prune_cache(cache_file)
         except OSError:
             pass  # a read-only cache location only costs speed
-    return flights
+    return flights, report

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from atc_env.airports import Airport, get_airport
-from atc_env.datasets import Flight, load_arrivals
+from atc_env.datasets import Flight, describe_drops, load_arrivals_report
 
 
 def max_airborne(flights: list[Flight]) -> tuple[int, float]:
@@ -124,14 +124,16 @@ def plot_arrivals(flights: list[Flight], airport: Airport, path: Path) -> None:
 def data_report(airport: str = "LFPG", path: str | os.PathLike | None = None, out: str | os.PathLike = "runs/data") -> dict:
     """Print a summary of the arrivals at `airport` and write out/<airport>_arrivals.png."""
     info = get_airport(airport)
-    flights = load_arrivals(info.icao, path)
+    flights, report = load_arrivals_report(info.icao, path)
     summary = summarize(flights, info)
+    summary["rows"], summary["dropped"] = report.rows, report.drops
     png = Path(out) / f"{info.icao}_arrivals.png"
     plot_arrivals(flights, info, png)
     summary["png"] = str(png)
     runways = ", ".join(f"{r} {n}" for r, n in summary["runways"].items())
     print(f"{info.icao} ({info.name}): {summary['arrivals']} complete arrivals")
     print(f"  runways: {runways}")
+    print(f"  state vectors: {describe_drops(report.rows, report.drops)}")
     print(f"  time span: {summary['start']} to {summary['end']}")
     print(f"  most airborne at once: {summary['max_airborne']} (at {summary['max_airborne_at']})")
     print(f"  median flight time in the area: {summary['median_duration_s'] / 60:.1f} min")

@@ -60,7 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="folder for the cost, log and checkpoints")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--iterations", type=int, default=None, help="training epochs (default: the config's)")
-    p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.add_argument("--overwrite", action="store_true", help="replace the model or run already in --out")
 
     p = sub.add_parser("evaluate", help="baseline versus learned cost on the held-out flights")
     p.add_argument("--model", type=Path, required=True, help="folder written by `atc-irl train`")
@@ -91,44 +92,73 @@ def _plan_options(model: Path | None) -> dict:
     return planner_options(model)
 
 
+def _out_folder(out: Path) -> None:
+    """--out names a folder (created if need be), never an existing file."""
+    from atc_env.errors import InputError
+
+    if out.exists() and not out.is_dir():
+        raise InputError("is a file; --out must name a folder (new or existing)", out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"cannot create the output folder ({err.strerror or err})", out) from err
+
+
+def _run(args: argparse.Namespace) -> None:
+    if args.command == "data":
+        from atc_env.report import data_report
+
+        _out_folder(args.out)
+        data_report(airport=args.airport, path=args.data, out=args.out)
+    elif args.command == "plan":
+        from planners.report import plan_report
+
+        _out_folder(args.out)
+        plan_report(
+            airport=args.airport, path=args.data, flight=args.flight,
+            cost=_load_cost(args.model), time_limit=args.time_limit, out=args.out,
+            plan_options=_plan_options(args.model),
+        )
+    elif args.command == "fly":
+        from planners.fly import fly
+
+        _out_folder(args.out)
+        fly(
+            airport=args.airport, path=args.data, cost=_load_cost(args.model), start=args.start,
+            duration=args.duration, n_agents=args.agents, time_limit=args.time_limit,
+            seed=args.seed, out=args.out, plan_options=_plan_options(args.model),
+        )
+    elif args.command == "train":
+        from irl.train import train_command
+
+        train_command(
+            airport=args.airport, path=args.data, out=args.out, seed=args.seed,
+            iterations=args.iterations, resume=args.resume, overwrite=args.overwrite,
+        )
+    elif args.command == "evaluate":
+        from irl.evaluate import evaluate_command
+
+        evaluate_command(model=args.model, out=args.out, time_limit=args.time_limit, max_expansions=args.max_expansions)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one subcommand. Bad input (the project's InputError, a ValueError of a config's own
+    checks, an OS error on a file the user named) prints one line and exits 2; anything else is a
+    bug and keeps its traceback."""
     args = build_parser().parse_args(argv)
     try:
-        if args.command == "data":
-            from atc_env.report import data_report
-
-            data_report(airport=args.airport, path=args.data, out=args.out)
-        elif args.command == "plan":
-            from planners.report import plan_report
-
-            plan_report(
-                airport=args.airport, path=args.data, flight=args.flight,
-                cost=_load_cost(args.model), time_limit=args.time_limit, out=args.out,
-                plan_options=_plan_options(args.model),
-            )
-        elif args.command == "fly":
-            from planners.fly import fly
-
-            fly(
-                airport=args.airport, path=args.data, cost=_load_cost(args.model), start=args.start,
-                duration=args.duration, n_agents=args.agents, time_limit=args.time_limit,
-                seed=args.seed, out=args.out, plan_options=_plan_options(args.model),
-            )
-        elif args.command == "train":
-            from irl.train import train_command
-
-            train_command(
-                airport=args.airport, path=args.data, out=args.out, seed=args.seed,
-                iterations=args.iterations, resume=args.resume,
-            )
-        elif args.command == "evaluate":
-            from irl.evaluate import evaluate_command
-
-            evaluate_command(model=args.model, out=args.out, time_limit=args.time_limit, max_expansions=args.max_expansions)
-    except (ValueError, FileNotFoundError, KeyError) as error:
-        print(f"atc-irl {args.command}: error: {error}", file=sys.stderr)
+        _run(args)
+    except (ValueError, OSError) as error:
+        print(f"atc-irl {args.command}: error: {_one_line(error)}", file=sys.stderr)
         return 2
     return 0
+
+
+def _one_line(error: BaseException) -> str:
+    text = " ".join(str(error).split())
+    if isinstance(error, OSError) and error.filename is not None and str(error.filename) not in text:
+        text = f"{error.filename}: {text}"
+    return text
 
 
 if __name__ == "__main__":

@@ -11,8 +11,7 @@ plus JSON (grid, frame, thresholds, config), both open formats.
 
 from __future__ import annotations
 
-import json
-import os
+import hashlib
 from pathlib import Path
 from typing import Any
 
@@ -20,13 +19,17 @@ import numpy as np
 import torch
 from torch import nn
 
+from atc_env.atomic import atomic_savez, atomic_write_json
 from atc_env.costs import Cost, RoutingGrid, SeparationCylinders
-from atc_env.grid import Grid, KeyIndex
+from atc_env.errors import InputError, read_json, read_npz, require_mapping, require_number
+from atc_env.grid import EMPTY_KEY, Grid, KeyIndex
 from irl.features import ROUTING_RESOLUTION, TrajectoryFeatures
 
 COST_WEIGHTS_FILE = "cost.npz"
 COST_META_FILE = "cost.json"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: cost.json names the SHA-256 of cost.npz and of the files it belongs with
+OLD_FORMATS = (1,)
+HASHES_FIELD = "sha256"  # cost.json: {file name: SHA-256 of its bytes}, the files this cost belongs with
 
 
 class RoutingCost(nn.Module):
@@ -181,17 +184,14 @@ class LearnedCost(nn.Module):
             "thresholds_cells": np.array([float(self.separation.v_xy.detach()), float(self.separation.v_z.detach())]),
         }
 
-    def load_arrays(self, arrays: dict[str, np.ndarray]) -> None:
-        keys = np.asarray(arrays["keys"], dtype=np.int64)
-        weights = np.asarray(arrays["weights"], dtype=np.float64)
-        if keys.shape != weights.shape:
-            raise ValueError(f"keys {keys.shape} and weights {weights.shape} differ in shape")
+    def load_arrays(self, arrays: dict[str, np.ndarray], source: str | Path = "arrays") -> None:
+        """Restore the parameters from `state_arrays()` output, validated (InputError naming `source`)."""
+        keys, weights, thresholds = validate_arrays(arrays, source)
         self.routing.index = KeyIndex.from_keys(keys)
         self.routing.weight = nn.Parameter(torch.from_numpy(weights.copy()))
-        v = np.asarray(arrays["thresholds_cells"], dtype=np.float64)
         with torch.no_grad():
-            self.separation.v_xy.copy_(torch.tensor(v[0]))
-            self.separation.v_z.copy_(torch.tensor(v[1]))
+            self.separation.v_xy.copy_(torch.tensor(thresholds[0]))
+            self.separation.v_z.copy_(torch.tensor(thresholds[1]))
 
     def metadata(self) -> dict[str, Any]:
         r, s = self.routing, self.separation
@@ -215,42 +215,122 @@ class LearnedCost(nn.Module):
         }
 
     def save(self, folder: str | Path, extra: dict[str, Any] | None = None) -> Path:
-        """Write cost.npz and cost.json into `folder` (atomically); `extra` goes into the JSON
-        (airport, ENU frame, training config)."""
+        """Write cost.npz, then cost.json (each atomically); `extra` goes into the JSON (airport,
+        ENU frame, training config, and `sha256`: the content hashes of other files it vouches for).
+
+        cost.json is written last and names the SHA-256 of the cost.npz it belongs to, so a kill
+        between the two writes leaves a pair `load_cost` refuses instead of one it mixes.
+        """
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        atomic_savez(folder / COST_WEIGHTS_FILE, self.state_arrays())
+        data = atomic_savez(folder / COST_WEIGHTS_FILE, self.state_arrays())
         meta = self.metadata()
-        meta.update(extra or {})
-        atomic_write_text(folder / COST_META_FILE, json.dumps(meta, indent=2))
+        extra = dict(extra or {})
+        hashes = {**extra.pop(HASHES_FIELD, {}), COST_WEIGHTS_FILE: hashlib.sha256(data).hexdigest()}
+        meta.update(extra)
+        meta[HASHES_FIELD] = hashes
+        atomic_write_json(folder / COST_META_FILE, meta)
         return folder
 
     @classmethod
     def load(cls, folder: str | Path) -> "LearnedCost":
+        """The saved model, every field and array validated; InputError naming the file otherwise."""
         folder = Path(folder)
         npz_path, json_path = folder / COST_WEIGHTS_FILE, folder / COST_META_FILE
-        for path in (npz_path, json_path):
-            if not path.exists():
-                raise FileNotFoundError(f"{path} not found: is {folder} a folder written by `atc-irl train`?")
-        meta = json.loads(json_path.read_text())
-        if meta.get("format_version") != FORMAT_VERSION:
-            raise ValueError(f"{json_path}: unsupported format_version {meta.get('format_version')!r}")
+        meta = load_metadata(folder)
         r, s = meta["routing"], meta["separation"]
         model = cls(
             RoutingCost(resolution=tuple(r["grid_resolution"]), default=r["default_weight"]),
             SeparationCost(v_xy_m=s["v_xy_m"], v_z_m=s["v_z_m"], u=s["u"], unit_xy=s["unit_xy_m"], unit_z=s["unit_z_m"]),
         )
-        with np.load(npz_path) as arrays:
-            model.load_arrays(dict(arrays))
+        if not npz_path.is_file():
+            raise InputError(f"{COST_WEIGHTS_FILE} not found next to {json_path.name}: {NOT_A_MODEL_HINT}", folder)
+        data = npz_path.read_bytes()
+        if hashlib.sha256(data).hexdigest() != meta[HASHES_FIELD][COST_WEIGHTS_FILE]:
+            raise InputError(
+                f"content differs from the one {COST_META_FILE} was saved with (SHA-256): the pair was "
+                "interrupted mid-write or edited; `atc-irl train --resume` rewrites both", npz_path,
+            )
+        arrays = read_npz(npz_path, "cost weights")
+        model.load_arrays(arrays, npz_path)
+        if len(model.routing) != r["n_cells"]:
+            raise InputError(f"holds {len(model.routing)} cells, {COST_META_FILE} says {r['n_cells']}", npz_path)
         return model
 
 
+NOT_A_MODEL_HINT = "is this a folder written (to the end) by `atc-irl train`?"
+
+
+def validate_arrays(arrays: dict[str, np.ndarray], source: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(keys int64 (R,), weights float64 (R,), thresholds_cells (2,)) of saved parameters, checked."""
+    for name in ("keys", "weights", "thresholds_cells"):
+        if name not in arrays:
+            raise InputError(f"array {name!r} is missing (found {', '.join(sorted(arrays)) or 'none'})", source)
+    keys, weights, thresholds = arrays["keys"], arrays["weights"], arrays["thresholds_cells"]
+    if keys.dtype.kind not in "iu" or keys.ndim != 1:
+        raise InputError(f"keys must be a 1-D integer array, found {keys.dtype} {keys.shape}", source)
+    for name, a in (("weights", weights), ("thresholds_cells", thresholds)):
+        if a.dtype.kind not in "iuf":
+            raise InputError(f"{name} must be numbers, found dtype {a.dtype}", source)
+    if weights.shape != keys.shape:
+        raise InputError(f"keys {keys.shape} and weights {weights.shape} differ in shape", source)
+    if thresholds.shape != (2,):
+        raise InputError(f"thresholds_cells must hold 2 values (v_xy, v_z), found shape {thresholds.shape}", source)
+    weights, thresholds = weights.astype(np.float64), thresholds.astype(np.float64)
+    if not (np.all(np.isfinite(weights)) and np.all(weights >= 0)):
+        raise InputError("weights must be finite and >= 0 (training projects them there)", source)
+    if not (np.all(np.isfinite(thresholds)) and np.all(thresholds >= 0)):
+        raise InputError(f"thresholds_cells must be finite and >= 0, found {thresholds.tolist()}", source)
+    if keys.dtype.kind == "u" and keys.size and keys.max() > np.iinfo(np.int64).max:
+        raise InputError("keys beyond int64", source)
+    keys = keys.astype(np.int64)
+    if np.any(keys == EMPTY_KEY) or np.unique(keys).shape != keys.shape:
+        raise InputError("keys must be distinct routing-grid cells", source)
+    return keys, weights, thresholds
+
+
+def _validate_metadata(meta: Any, path: Path) -> dict[str, Any]:
+    meta = require_mapping(meta, path, "cost.json")
+    version = meta.get("format_version")
+    if version != FORMAT_VERSION:
+        if version in OLD_FORMATS:
+            raise InputError(f"format_version {version} was written by an older atc-irl without content hashes; "
+                             "retrain the model (`atc-irl train --overwrite`)", path)
+        raise InputError(f"unsupported format_version {version!r} (this atc-irl reads {FORMAT_VERSION})", path)
+    routing = require_mapping(meta.get("routing"), path, "field 'routing'")
+    resolution = routing.get("grid_resolution")
+    if not (isinstance(resolution, list) and len(resolution) == 4):
+        raise InputError(f"routing.grid_resolution must be a list of 4 numbers (m, m, m, rad), found {resolution!r}", path)
+    for i, value in enumerate(resolution):
+        name = f"routing.grid_resolution[{i}]"
+        require_number({name: value}, name, path, positive=True)
+    require_number(routing, "default_weight", path, minimum=0, where="routing.")
+    require_number(routing, "n_cells", path, minimum=0, integer=True, where="routing.")
+    separation = require_mapping(meta.get("separation"), path, "field 'separation'")
+    for key in ("v_xy_m", "v_z_m", "u"):
+        require_number(separation, key, path, minimum=0, where="separation.")
+    for key in ("unit_xy_m", "unit_z_m"):
+        require_number(separation, key, path, positive=True, where="separation.")
+    hashes = require_mapping(meta.get(HASHES_FIELD), path, f"field {HASHES_FIELD!r}")
+    for name, digest in hashes.items():
+        if not (isinstance(digest, str) and len(digest) == 64 and all(c in "0123456789abcdef" for c in digest)):
+            raise InputError(f"{HASHES_FIELD}.{name} must be a SHA-256 hex digest, found {digest!r}", path)
+    if COST_WEIGHTS_FILE not in hashes:
+        raise InputError(f"{HASHES_FIELD} does not name {COST_WEIGHTS_FILE}", path)
+    return meta
+
+
 def load_metadata(folder: str | Path) -> dict[str, Any]:
-    """The JSON side of a saved model (grid, thresholds, airport, frame, config)."""
-    path = Path(folder) / COST_META_FILE
+    """The JSON side of a saved model (grid, thresholds, airport, frame, config), validated."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(f"model folder not found: {NOT_A_MODEL_HINT}" if not folder.exists() else
+                         "is a file, expected a model folder written by `atc-irl train`", folder)
+    path = folder / COST_META_FILE
     if not path.exists():
-        raise FileNotFoundError(f"{path} not found: is {folder} a folder written by `atc-irl train`?")
-    return json.loads(path.read_text())
+        raise InputError(f"{COST_META_FILE} not found: {NOT_A_MODEL_HINT} (an unfinished training run "
+                         "continues with `atc-irl train --resume`)", folder)
+    return _validate_metadata(read_json(path, COST_META_FILE), path)
 
 
 def planner_options(folder: str | Path) -> dict[str, Any]:
@@ -284,19 +364,3 @@ def with_traffic(cost: Cost, clock: np.ndarray, positions: np.ndarray) -> Cost:
         v_xy=s.v_xy, v_z=s.v_z, u=s.u, unit_xy=s.unit_xy, unit_z=s.unit_z,
     )
     return Cost(routing=cost.routing, separation=cylinders)
-
-
-# --- atomic files ------------------------------------------------------------------------------
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write then rename, so a crash never leaves half a file where a good one was."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def atomic_savez(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)

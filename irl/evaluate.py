@@ -13,23 +13,23 @@ next to the same count for J_a-only plans and for the recordings.
 
 from __future__ import annotations
 
-import json
-import shutil
 from pathlib import Path
 
 import numpy as np
 
+from atc_env.atomic import atomic_write, atomic_write_bytes, atomic_write_json
 from atc_env.costs import Cost
 from atc_env.datasets import Flight, load_arrivals
-from irl.costs import load_cost, load_metadata, with_traffic
+from atc_env.errors import InputError
+from irl.costs import load_cost, with_traffic
 from irl.features import expert_trajectory, features, learner_trajectory, obstacle_tracks, straight_line
 from irl.maxent import TrainConfig, _json_safe
 from irl.metrics import (
     TIMEOUT_POLICY, FlightResult, average_min_path_difference, cost_margin, final_state_error, path_length_ratio,
     separation_losses, summarize,
 )
+from irl.model_folder import CONFIG_FILE, CURVES_FILE, check_model_folder, file_sha256
 from irl.split import flight_id, flow_of, read_split
-from irl.train import CONFIG_FILE, CURVES_FILE
 from planners.arastar import PlanResult, plan
 
 
@@ -94,22 +94,24 @@ def evaluate_command(
     `max_expansions` is the planner budget of the baseline-versus-learned comparison (default:
     EVAL_BUDGET_FACTOR times the training budget)."""
     model, out = Path(model), Path(out)
-    config_path = model / CONFIG_FILE
-    if not config_path.exists():
-        raise FileNotFoundError(f"{config_path} not found: is {model} a folder written by `atc-irl train`?")
-    settings = json.loads(config_path.read_text())
-    cfg = TrainConfig.from_json(settings["train"])
+    # cost, config and split must come from one training run (their content hashes agree)
+    settings, cfg, meta = check_model_folder(model)
     if max_expansions is None and cfg.max_expansions is not None:
         max_expansions = EVAL_BUDGET_FACTOR * cfg.max_expansions
     if max_expansions is not None and max_expansions < 1:
-        raise ValueError(f"max_expansions must be >= 1, got {max_expansions}")
+        raise InputError(f"max_expansions must be >= 1, got {max_expansions}")
     # the wall clock stays a safety net that scales with the budget
     limit = cfg.time_limit * EVAL_BUDGET_FACTOR if time_limit is None else float(time_limit)
-    if limit <= 0:
-        raise ValueError(f"time limit must be positive, got {limit}")
-    out.mkdir(parents=True, exist_ok=True)
+    if not limit > 0:
+        raise InputError(f"time limit must be positive, got {limit}")
+    if out.exists() and not out.is_dir():
+        raise InputError("is a file; --out must name a folder (new or existing)", out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"cannot create the output folder ({err.strerror or err})", out) from err
     flights = load_arrivals(settings["airport"], settings["data"])
-    split = read_split(model, flights)
+    split = read_split(model, flights, config_sha256=file_sha256(model / CONFIG_FILE))
     heldout = [flights[i] for i in split.heldout][:max_flights]
     learned = load_cost(model)
     routing_only = Cost(routing=learned.routing)
@@ -137,7 +139,6 @@ def evaluate_command(
     }
     base, learn = metrics["baseline"]["mean_min_path_diff_m"], metrics["learned"]["mean_min_path_diff_m"]
     metrics["ratio_learned_to_baseline"] = learn / base if base > 0 else None
-    meta = load_metadata(model)
     metrics["separation_thresholds"] = {
         "v_xy_m": meta["separation"]["v_xy_m"], "v_z_m": meta["separation"]["v_z_m"],
         "initial_v_xy_m": cfg.v_xy_m, "initial_v_z_m": cfg.v_z_m,
@@ -151,7 +152,7 @@ def evaluate_command(
             "learned_routing_and_separation": separation_losses(plan_in_sequence(seq, learned, cfg, limit)),
             "rule": "3 NM horizontal and 1,000 ft vertical at the same time, 10 s ticks, among held-out flights",
         }
-    (out / "metrics.json").write_text(json.dumps(_json_safe(metrics), indent=2))
+    atomic_write_json(out / "metrics.json", _json_safe(metrics))
 
     _figures(model, out, heldout, plans, metrics, learned)
     if not quiet:
@@ -185,6 +186,10 @@ def format_table(metrics: dict) -> str:
     return "\n".join(lines)
 
 
+def _save_png(fig, path: Path) -> None:
+    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=110))
+
+
 def _figures(model: Path, out: Path, heldout: list[Flight], plans: dict, metrics: dict, learned: Cost) -> None:
     import matplotlib
 
@@ -200,13 +205,13 @@ def _figures(model: Path, out: Path, heldout: list[Flight], plans: dict, metrics
     ax.set_ylabel("average minimum path difference, km")
     ax.set_title(f"{len(heldout)} held-out flights (time-outs counted)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(out / "path_difference.png", dpi=110)
+    _save_png(fig, out / "path_difference.png")
     plt.close(fig)
 
     # Fig. 4: training curves, drawn by `train` from its log
     src = model / CURVES_FILE
     if src.exists():
-        shutil.copyfile(src, out / CURVES_FILE)
+        atomic_write_bytes(out / CURVES_FILE, src.read_bytes())
 
     # Fig. 5: expert versus learner in 3-D, the two held-out flights where learning helps most
     gain = [(metrics["per_flight"]["baseline"][i]["min_path_diff_m"] - metrics["per_flight"]["learned"][i]["min_path_diff_m"], i)
@@ -230,7 +235,7 @@ def _figures(model: Path, out: Path, heldout: list[Flight], plans: dict, metrics
         ax.set_zlabel("z, km")
         ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(out / "expert_vs_learner_3d.png", dpi=110)
+    _save_png(fig, out / "expert_vs_learner_3d.png")
     plt.close(fig)
 
     # The learned J_a from above: the cheapest weight over heights and bearings per x-y cell
@@ -253,5 +258,5 @@ def _figures(model: Path, out: Path, heldout: list[Flight], plans: dict, metrics
     ax.set_ylabel("y north, km")
     ax.set_title("learned routing cost J_a (min over height and bearing); held-out flights in black", fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "routing_cost_map.png", dpi=110)
+    _save_png(fig, out / "routing_cost_map.png")
     plt.close(fig)

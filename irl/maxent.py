@@ -20,7 +20,7 @@ checkpoint ends where an uninterrupted one does.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Callable
 
@@ -29,7 +29,9 @@ import torch
 
 from atc_env.costs import Cost
 from atc_env.datasets import Flight
-from irl.costs import LearnedCost, RoutingCost, SeparationCost, atomic_savez, atomic_write_text
+from atc_env.atomic import atomic_savez
+from atc_env.errors import InputError, dataclass_from_json, read_npz, require_mapping, require_number
+from irl.costs import LearnedCost, RoutingCost, SeparationCost
 from irl.features import (
     TrajectoryFeatures, expert_trajectory, features, learner_trajectory, obstacle_tracks,
     separation_distances, straight_line,
@@ -37,8 +39,9 @@ from irl.features import (
 from irl.metrics import average_min_path_difference, cost_margin
 from planners.arastar import PlanResult, plan
 
-CHECKPOINT_ARRAYS = "checkpoint.npz"
-CHECKPOINT_META = "checkpoint.json"
+CHECKPOINT_FILE = "checkpoint.npz"  # parameters plus a JSON 'meta' entry: one file, one atomic write
+LEGACY_CHECKPOINT_META = "checkpoint.json"  # the second file of checkpoints before CHECKPOINT_VERSION 1
+CHECKPOINT_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -128,6 +131,9 @@ class StepRecord:
     n_cells: int
     expansions: int
     plan_seconds: float
+
+
+_RECORD_FIELDS = {f.name: str(f.type) for f in fields(StepRecord)}
 
 
 class MaxEntTrainer:
@@ -329,36 +335,81 @@ class MaxEntTrainer:
     # --- checkpoints ----------------------------------------------------------------------------
 
     def save_checkpoint(self) -> None:
+        """One file, replaced atomically after every epoch: parameters and the JSON of progress,
+        log, seed and config together, so a kill leaves the previous checkpoint or this one."""
         if self.checkpoint_dir is None:
             return
         self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
-        atomic_savez(self.checkpoint_dir / CHECKPOINT_ARRAYS, self.model.state_arrays())
         meta = {
+            "checkpoint_version": CHECKPOINT_VERSION,
             "epochs_done": self.epochs_done,
             "seed": self.seed,
             "config": self.config.to_json(),
             "train": [int(i) for i in self.train],
             "records": [asdict(r) for r in self.records],
         }
-        atomic_write_text(self.checkpoint_dir / CHECKPOINT_META, json.dumps(_json_safe(meta)))
+        arrays = {**self.model.state_arrays(), "meta": np.array(json.dumps(_json_safe(meta), allow_nan=False))}
+        atomic_savez(self.checkpoint_dir / CHECKPOINT_FILE, arrays)
 
     def load_checkpoint(self) -> bool:
-        """Restore parameters, log and progress; False (and a fresh start) if there is none."""
+        """Restore parameters, log and progress; False (and a fresh start) if there is none.
+
+        Everything read is validated; a corrupt, foreign or mismatched checkpoint raises InputError.
+        """
         if self.checkpoint_dir is None:
             raise ValueError("resume needs a checkpoint_dir")
-        meta_path = self.checkpoint_dir / CHECKPOINT_META
-        if not meta_path.exists():
+        path = self.checkpoint_dir / CHECKPOINT_FILE
+        if (self.checkpoint_dir / LEGACY_CHECKPOINT_META).exists():
+            raise InputError(f"{LEGACY_CHECKPOINT_META} was written by an older atc-irl (two-file checkpoints); "
+                             "start a new --out folder or pass --overwrite", self.checkpoint_dir)
+        if not path.exists():
             return False
-        meta = json.loads(meta_path.read_text())
-        if meta["seed"] != self.seed or TrainConfig.from_json(meta["config"]) != self.config:
-            raise ValueError(f"{meta_path} was written with another seed or config: start a new --out folder")
+        arrays = read_npz(path, "checkpoint")
+        meta = _checkpoint_meta(arrays.pop("meta", None), path)
+        config = dataclass_from_json(TrainConfig, meta["config"], path, "config")
+        if meta["seed"] != self.seed or config != self.config:
+            raise InputError("was written with another seed or config: start a new --out folder", path)
         if meta["train"] != [int(i) for i in self.train]:
-            raise ValueError(f"{meta_path} was written for other training flights")
-        with np.load(self.checkpoint_dir / CHECKPOINT_ARRAYS) as arrays:
-            self.model.load_arrays(dict(arrays))
-        self.records = [StepRecord(**{k: (float("nan") if v is None else v) for k, v in r.items()}) for r in meta["records"]]
+            raise InputError("was written for other training flights", path)
+        if not 0 <= meta["epochs_done"] <= self.config.total_epochs:
+            raise InputError(f"epochs_done {meta['epochs_done']} is outside 0..{self.config.total_epochs}", path)
+        if len(meta["records"]) != meta["epochs_done"] * len(self.train):
+            raise InputError(f"holds {len(meta['records'])} log rows for {meta['epochs_done']} epochs of "
+                             f"{len(self.train)} flights", path)
+        records = [_step_record(r, path) for r in meta["records"]]
+        self.model.load_arrays(arrays, path)
+        self.records = records
         self.epochs_done = int(meta["epochs_done"])
         return True
+
+
+def _checkpoint_meta(raw: np.ndarray | None, path: Path) -> dict:
+    if raw is None or raw.dtype.kind != "U" or raw.ndim != 0:
+        raise InputError("has no JSON 'meta' entry (not a checkpoint of this atc-irl)", path)
+    try:
+        meta = json.loads(str(raw))
+    except (json.JSONDecodeError, RecursionError) as err:
+        raise InputError(f"its 'meta' entry is not valid JSON ({err})", path) from err
+    meta = require_mapping(meta, path, "checkpoint meta")
+    if meta.get("checkpoint_version") != CHECKPOINT_VERSION:
+        raise InputError(f"checkpoint_version {meta.get('checkpoint_version')!r}, this atc-irl reads "
+                         f"{CHECKPOINT_VERSION}", path)
+    for key in ("epochs_done", "seed"):
+        require_number(meta, key, path, integer=True)
+    train = meta.get("train")
+    if not (isinstance(train, list) and all(isinstance(i, int) and not isinstance(i, bool) for i in train)):
+        raise InputError("'train' must be a list of flight indices", path)
+    if not isinstance(meta.get("records"), list):
+        raise InputError("'records' must be a list", path)
+    return meta
+
+
+def _step_record(row, path: Path) -> StepRecord:
+    """A logged iteration from JSON, validated; NaN was stored as null (strict JSON)."""
+    row = require_mapping(row, path, "a log record")
+    probe = {k: (0.0 if v is None and _RECORD_FIELDS.get(k) == "float" else v) for k, v in row.items()}
+    dataclass_from_json(StepRecord, probe, path, "records[]")
+    return StepRecord(**{k: (float("nan") if v is None else v) for k, v in row.items()})
 
 
 def _json_safe(value):

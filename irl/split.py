@@ -13,13 +13,14 @@ exactly the flights training never saw.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from atc_env.atomic import atomic_write_json
 from atc_env.datasets import Flight
+from atc_env.errors import InputError, read_json, require_mapping, require_number
 
 SPLIT_FILE = "split.json"
 _SECTORS = ("east", "north", "west", "south")  # landing direction, CCW from east
@@ -80,25 +81,43 @@ def split_flights(flights: list[Flight], heldout_fraction: float = 0.25, seed: i
     return Split(train=train, heldout=held)
 
 
-def write_split(folder: Path, flights: list[Flight], split: Split) -> None:
+def write_split(folder: Path, flights: list[Flight], split: Split, config_sha256: str) -> None:
+    """split.json, atomically, naming the SHA-256 of the config.json it was drawn for."""
     data = {
+        "config_sha256": config_sha256,
         "train": [flight_id(flights[i]) for i in split.train],
         "heldout": [flight_id(flights[i]) for i in split.heldout],
     }
-    (Path(folder) / SPLIT_FILE).write_text(json.dumps(data, indent=2))
+    atomic_write_json(Path(folder) / SPLIT_FILE, data)
 
 
-def read_split(folder: Path, flights: list[Flight]) -> Split:
-    """The split saved in a model folder, matched to `flights` by icao24 and start time."""
+def read_split(folder: Path, flights: list[Flight], config_sha256: str | None = None) -> Split:
+    """The split saved in a model folder, matched to `flights` by icao24 and start time; with
+    `config_sha256`, refused unless it was drawn for that config.json."""
     path = Path(folder) / SPLIT_FILE
-    if not path.exists():
-        raise FileNotFoundError(f"{path} not found: is {folder} a folder written by `atc-irl train`?")
-    data = json.loads(path.read_text())
+    data = require_mapping(read_json(path, SPLIT_FILE), path, SPLIT_FILE)
+    if config_sha256 is not None and data.get("config_sha256") != config_sha256:
+        raise InputError("was drawn for another config.json (its config_sha256 differs): the folder mixes two "
+                         "training runs; train again into a new --out or with --overwrite", path)
 
-    def find(entry: dict) -> int:
+    def find(entry, part: str) -> int:
+        if not (isinstance(entry, dict) and isinstance(entry.get("icao24"), str)):
+            raise InputError(f"{part}: every entry needs an icao24 string, found {entry!r}", path)
+        t0 = require_number(entry, "t0", path, where=f"{part}[].")
         for i, f in enumerate(flights):
-            if f.icao24 == entry["icao24"] and abs(float(f.t0) - entry["t0"]) < 1.0:
+            if f.icao24 == entry["icao24"] and abs(float(f.t0) - t0) < 1.0:
                 return i
-        raise ValueError(f"flight {entry['icao24']} at t0={entry['t0']} of {path} is not in the loaded data")
+        raise InputError(f"flight {entry['icao24']} at t0={t0} is not in the loaded data (was the model trained "
+                         "on another --data?)", path)
 
-    return Split(train=tuple(sorted(find(e) for e in data["train"])), heldout=tuple(sorted(find(e) for e in data["heldout"])))
+    parts = {}
+    for part in ("train", "heldout"):
+        if not isinstance(data.get(part), list):
+            raise InputError(f"field {part!r} must be a list of flights, found {data.get(part)!r}", path)
+        parts[part] = [find(e, part) for e in data[part]]
+    train, heldout = parts["train"], parts["heldout"]
+    if len(set(train)) != len(train) or len(set(heldout)) != len(heldout) or set(train) & set(heldout):
+        raise InputError("a flight is listed twice (training and held-out flights must be distinct)", path)
+    if not train:
+        raise InputError("lists no training flights", path)
+    return Split(train=tuple(sorted(train)), heldout=tuple(sorted(heldout)))

@@ -3,15 +3,15 @@
 The folder receives: `cost.npz` + `cost.json` (the learned cost, `irl.load_cost(DIR)`),
 `split.json` (the held-out flights, never trained on), `config.json`, `train_log.csv` (one
 row per iteration: margin, time-out, path difference, thresholds), `epochs.csv` (per-epoch
-means), `checkpoint.npz` + `checkpoint.json` (after every epoch; `--resume` continues from
-them) and `training_curves.png`.
+means), `checkpoint.npz` (after every epoch; `--resume` continues from it) and
+`training_curves.png`; `irl.model_folder` says in which order and how they vouch for each other.
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
-import json
+import io
 import time
 from pathlib import Path
 
@@ -19,15 +19,16 @@ import numpy as np
 from tqdm import tqdm
 
 from atc_env.airports import get_airport
+from atc_env.atomic import atomic_write, atomic_write_json, atomic_write_text
 from atc_env.datasets import load_arrivals
-from irl.costs import atomic_write_text
+from atc_env.errors import InputError
+from irl.costs import HASHES_FIELD
 from irl.maxent import MaxEntTrainer, StepRecord, TrainConfig, _json_safe
-from irl.split import read_split, split_flights, write_split
-
-CONFIG_FILE = "config.json"
-LOG_FILE = "train_log.csv"
-EPOCH_FILE = "epochs.csv"
-CURVES_FILE = "training_curves.png"
+from irl.model_folder import (
+    CONFIG_FILE, CURVES_FILE, EPOCH_FILE, LOG_FILE, SCHEMA_VERSION, VOUCHED_FILES, file_sha256, present_model_files,
+    read_config, remove_model,
+)
+from irl.split import SPLIT_FILE, read_split, split_flights, write_split
 LOG_FIELDS = [f.name for f in dataclasses.fields(StepRecord)]
 
 
@@ -56,19 +57,18 @@ def epoch_summary(records: list[StepRecord]) -> list[dict]:
 
 
 def write_csv(path: Path, rows: list[dict], fields: list[str]) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with tmp.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=fields)
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(path)
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=fields)
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, text.getvalue())
 
 
 def read_log(folder: Path) -> list[dict]:
     """The per-iteration log of a model folder as dicts of floats/ints/str."""
     path = Path(folder) / LOG_FILE
-    if not path.exists():
-        raise FileNotFoundError(f"{path} not found")
+    if not path.is_file():
+        raise InputError("training log not found", path)
     with path.open() as fh:
         return list(csv.DictReader(fh))
 
@@ -103,8 +103,48 @@ def plot_training_curves(records: list[StepRecord], path: Path) -> None:
     axes[3].set_xlabel("iteration")
     axes[3].legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=110))
     plt.close(fig)
+
+
+def _prepare_folder(out: Path, resume: bool, overwrite: bool) -> None:
+    """A folder to train into: new, empty of model files, or (--resume) a run to continue."""
+    if resume and overwrite:
+        raise InputError("give --resume (continue the run in the folder) or --overwrite (replace it), not both")
+    if out.exists() and not out.is_dir():
+        raise InputError("is a file; --out must name a folder (new or existing)", out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"cannot create the model folder ({err.strerror or err})", out) from err
+    present = present_model_files(out)
+    if present and not (resume or overwrite):
+        raise InputError(
+            f"already holds a model or a training run ({', '.join(present)}): pass --resume to continue it, "
+            "--overwrite to replace it, or choose a new --out", out)
+    if overwrite:
+        remove_model(out)
+    for stale in out.glob(".*.tmp"):  # temporary files of a killed write: never complete, never read
+        stale.unlink(missing_ok=True)
+
+
+def _data_path(path: Path | None) -> str | None:
+    return None if path is None else str(Path(path).resolve())
+
+
+def _resumed_settings(config_path: Path, airport: str, data: str | None, seed: int, iterations: int | None):
+    """The saved settings and config of the run to continue; refused if the request differs."""
+    saved, cfg = read_config(config_path.parent)
+    if saved["airport"] != airport or int(saved["seed"]) != int(seed):
+        raise InputError(f"this folder was trained for {saved['airport']} with seed {saved['seed']}: "
+                         "--resume keeps them", config_path)
+    if saved["data"] != data:
+        raise InputError(f"this folder was trained on --data {saved['data'] or '(the embedded sample)'}, not "
+                         f"{data or '(the embedded sample)'}: --resume keeps the data", config_path)
+    if iterations is not None and iterations != cfg.epochs:
+        raise InputError(f"--iterations {iterations} differs from the folder's {cfg.epochs}: resume keeps the config",
+                         config_path)
+    return saved, cfg
 
 
 def train_command(
@@ -116,46 +156,47 @@ def train_command(
     resume: bool = False,
     config: TrainConfig | None = None,
     quiet: bool = False,
+    overwrite: bool = False,
 ) -> Path:
     """Train, writing everything into `out`; returns `out`.
 
-    `iterations` sets the stage-one epochs (the config's default otherwise). With `resume`, the
-    folder's config, seed and split are reused and training continues from the last checkpoint.
+    `iterations` sets the stage-one epochs (the config's default otherwise). A folder holding
+    model files is refused unless `resume` (reuse its config, seed, data and split and continue
+    from the last checkpoint) or `overwrite` (remove them first). The write order is in
+    `irl.model_folder`: cost.json comes last and vouches for the rest.
     """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    _prepare_folder(out, resume, overwrite)
+    info = get_airport(airport)
+    data = _data_path(path)
     config_path = out / CONFIG_FILE
     if resume and config_path.exists():
-        saved = json.loads(config_path.read_text())
-        if saved["airport"] != airport.upper() or int(saved["seed"]) != int(seed):
-            raise ValueError(f"{config_path}: this folder was trained for {saved['airport']} with seed {saved['seed']}")
-        cfg = TrainConfig.from_json(saved["train"])
-        if iterations is not None and iterations != cfg.epochs:
-            raise ValueError(f"--iterations {iterations} differs from the folder's {cfg.epochs}: resume keeps the config")
+        settings, cfg = _resumed_settings(config_path, info.icao, data, seed, iterations)
     else:
         cfg = config if config is not None else TrainConfig()
         if iterations is not None:
             if iterations < 1:
-                raise ValueError(f"--iterations must be >= 1, got {iterations}")
+                raise InputError(f"--iterations must be >= 1, got {iterations}")
             cfg = dataclasses.replace(cfg, epochs=iterations, warmup_epochs=min(cfg.warmup_epochs, iterations - 1))
-    info = get_airport(airport)
-    flights = load_arrivals(info.icao, path)
-    if resume and (out / "split.json").exists():
-        split = read_split(out, flights)
+        frame = {"lat0_deg": info.frame.lat0_deg, "lon0_deg": info.frame.lon0_deg, "h0_m": info.frame.h0_m}
+        settings = {
+            "schema_version": SCHEMA_VERSION, "airport": info.icao, "data": data, "seed": int(seed),
+            "enu_frame": frame, "train": cfg.to_json(),
+        }
+        atomic_write_json(config_path, settings)
+    config_sha = file_sha256(config_path)
+    flights = load_arrivals(info.icao, data)
+    if resume and (out / SPLIT_FILE).exists():
+        split = read_split(out, flights, config_sha256=config_sha)
     else:
         split = split_flights(flights, cfg.heldout_fraction, seed)
-        write_split(out, flights, split)
-    frame = {"lat0_deg": info.frame.lat0_deg, "lon0_deg": info.frame.lon0_deg, "h0_m": info.frame.h0_m}
-    settings = {
-        "airport": info.icao, "data": str(path) if path is not None else None, "seed": int(seed),
-        "enu_frame": frame, "train": cfg.to_json(),
-    }
-    atomic_write_text(config_path, json.dumps(settings, indent=2))
+        write_split(out, flights, split, config_sha)
 
     log_path = out / LOG_FILE
     bar = None
 
     def progress(rec: StepRecord) -> None:
+        # Appended row by row; a kill can cut the last row, and --resume rewrites the log from the checkpoint.
         with log_path.open("a", newline="") as fh:
             csv.DictWriter(fh, fieldnames=LOG_FIELDS).writerow(dataclasses.asdict(rec))
         if bar is not None:
@@ -176,12 +217,14 @@ def train_command(
 
     summary = epoch_summary(trainer.records)
     write_csv(out / EPOCH_FILE, summary, list(summary[0].keys()) if summary else ["epoch"])
-    trainer.model.save(out, extra=_json_safe({
-        **settings, "n_train": len(trainer.train), "n_heldout": len(split.heldout),
-        "train_seconds_this_run": seconds, "epochs": summary,
-    }))
     if trainer.records:
         plot_training_curves(trainer.records, out / CURVES_FILE)
+    described = {k: v for k, v in settings.items() if k != "schema_version"}
+    trainer.model.save(out, extra=_json_safe({  # last: cost.json is the manifest of the finished model
+        **described, "n_train": len(trainer.train), "n_heldout": len(split.heldout),
+        "train_seconds_this_run": seconds, "epochs": summary,
+        HASHES_FIELD: {name: file_sha256(out / name) for name in VOUCHED_FILES},
+    }))
     if not quiet:
         last = summary[-1] if summary else {}
         sep = trainer.model.separation

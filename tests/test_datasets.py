@@ -18,6 +18,7 @@ import pytest
 
 from atc_env import datasets
 from atc_env.airports import get_airport
+from atc_env.errors import InputError
 from atc_env.datasets import (
     ArrivalOptions,
     Flight,
@@ -416,7 +417,7 @@ def test_unreadable_files(bad, extract, tmp_path):
     corrupt.write_bytes(b"PAR1 this is not parquet")
     with pytest.raises(ValueError, match="cannot read"):
         load_arrivals("LFPG", corrupt)
-    with pytest.raises(FileNotFoundError, match="does not exist"):
+    with pytest.raises(InputError, match="does not exist"):
         load_arrivals("LFPG", tmp_path / "nowhere.csv")
 
 
@@ -432,7 +433,7 @@ def test_bad_options(bad, extract):
 
 def test_missing_sample_names_the_install_command(monkeypatch):
     monkeypatch.setattr(datasets, "SAMPLE_FILE", "traffic/data/samples/nothing-here.json.gz")
-    with pytest.raises(FileNotFoundError, match=r"pip install --no-deps traffic==2\.13"):
+    with pytest.raises(InputError, match=r"pip install --no-deps traffic==2\.13"):
         load_arrivals("LFPG")
 
 

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from atc_env.costs import Cost
 from atc_env.dynamics import DubinsAirplane
+from atc_env.errors import InputError
 from atc_env.grid import unpack_keys
 from irl import load_cost
 from irl.costs import LearnedCost, RoutingCost, SeparationCost, load_metadata, with_traffic
@@ -233,5 +234,5 @@ def test_bad_input_raises():
         features(np.array([[0, 0, 0, 0], [300.0, 0, 0, 0]]), np.arange(2.0), noise_std=(1, 1, 1))
     with pytest.raises(ValueError, match="not registered"):
         RoutingCost().rows(np.array([7], dtype=np.int64))
-    with pytest.raises(FileNotFoundError, match="atc-irl train"):
+    with pytest.raises(InputError, match="atc-irl train"):
         load_cost("/nonexistent/model")

@@ -27,7 +27,7 @@ def trained(tmp_path_factory):
 
 def test_train_writes_cost_log_split_and_curves(trained, lfpg_arrivals):
     for name in ("cost.npz", "cost.json", "split.json", "config.json", "train_log.csv", "epochs.csv",
-                 "checkpoint.npz", "checkpoint.json", "training_curves.png"):
+                 "checkpoint.npz", "training_curves.png"):
         assert (trained / name).exists(), name
     with (trained / "train_log.csv").open() as fh:
         rows = list(csv.DictReader(fh))
