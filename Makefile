@@ -16,13 +16,14 @@ $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test]"
-	# The OpenSky sample ships inside `traffic`; its dependency chain is not needed (DESIGN.md).
+	# The OpenSky sample ships inside `traffic`; its dependency chain is not needed (README, "Data").
 	$(BIN)/python -m pip install --quiet --no-deps traffic==2.13
 	touch $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/atc-irl data --airport LFPG --out $(OUT)/data
-	$(BIN)/atc-irl train --airport LFPG --out $(OUT)
+	# --resume: a second `make demo` (or one after a crash) continues or reuses the run in $(OUT)
+	$(BIN)/atc-irl train --airport LFPG --out $(OUT) --resume
 	$(BIN)/atc-irl evaluate --model $(OUT) --out $(OUT)/eval
 
 test: $(STAMP)

@@ -16,7 +16,7 @@ The pipeline, in order (each step a function below):
    points one second apart, arctan2(dy, dx).
 
 Frame: x, y east/north of the airport reference point (`atc_env.geo.ENUFrame`); z is the
-altitude minus the airport elevation, not the topocentric up (DESIGN.md, Geometry).
+altitude minus the airport elevation, not the topocentric up (docs/architecture.md, "Design facts").
 Processed arrivals are cached under the user cache directory (see `cache_dir`).
 """
 

@@ -6,7 +6,7 @@ the ellipsoid normal, metres. pyproj does the work offline through a PROJ pipeli
 
 Note for callers: the topocentric `up` is NOT the height above the airport. The tangent plane
 drops away from the Earth (about 950 m at 110 km), so the data pipeline takes z as altitude
-minus the airport elevation and uses only x, y from here (see DESIGN.md, Geometry).
+minus the airport elevation and uses only x, y from here (docs/architecture.md, "Design facts").
 """
 
 from __future__ import annotations

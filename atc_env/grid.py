@@ -8,7 +8,7 @@ the bearing to [-pi, pi).
 A cell packs into one int64 key, 16 bits per axis with an offset of 2**15, so any cell within
 +-32,767 cells of the origin is exact (about +-4,000 km at 125 m). `KeyIndex` maps keys to
 dense rows with open addressing; it never shares a row between two cells (hashing cells into
-buckets did, see DESIGN.md). Its arrays are plain numpy so numba loops read them directly.
+buckets did, docs/architecture.md, "Design facts"). Its arrays are plain numpy so numba loops read them directly.
 """
 
 from __future__ import annotations

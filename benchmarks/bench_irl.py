@@ -52,7 +52,7 @@ def main() -> None:
     per = (time.perf_counter() - t) / len(feats)
     print(f"expert-only routing update: {per * 1e3:.2f} ms per flight, {len(trainer.model.routing)} cells")
     t = time.perf_counter()
-    snap = trainer.model.snapshot()
+    trainer.model.snapshot()
     print(f"snapshot of {len(trainer.model.routing)} cells: {(time.perf_counter() - t) * 1e3:.2f} ms")
 
 

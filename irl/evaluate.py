@@ -28,7 +28,7 @@ from irl.metrics import (
     TIMEOUT_POLICY, FlightResult, average_min_path_difference, cost_margin, final_state_error, path_length_ratio,
     separation_losses, summarize,
 )
-from irl.model_folder import CONFIG_FILE, CURVES_FILE, check_model_folder, file_sha256
+from irl.model_folder import CURVES_FILE, check_model_folder
 from irl.split import flight_id, flow_of, read_split
 from planners.arastar import PlanResult, plan
 
@@ -111,7 +111,7 @@ def evaluate_command(
     except OSError as err:
         raise InputError(f"cannot create the output folder ({err.strerror or err})", out) from err
     flights = load_arrivals(settings["airport"], settings["data"])
-    split = read_split(model, flights, config_sha256=file_sha256(model / CONFIG_FILE))
+    split = read_split(model, flights)  # drawn for this config.json: check_model_folder checked
     heldout = [flights[i] for i in split.heldout][:max_flights]
     learned = load_cost(model)
     routing_only = Cost(routing=learned.routing)

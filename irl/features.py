@@ -2,7 +2,8 @@
 
 The planner charges `|p_{i+1} - p_i| * (1 + J(s_{i+1}))` at its samples, 300 m apart on the
 ground (a 3 km primitive, 10 samples). The authors' code charged the planner once per primitive but trained on
-~100 m samples, so learner and expert were counted differently (DESIGN.md). Here every
+~100 m samples, so learner and expert were counted differently (docs/architecture.md,
+"Design facts"). Here every
 trajectory, whatever its source, is resampled at the same horizontal arc-length spacing and each
 sample carries the 3-D length of the segment that ends at it, in units of the spacing (so one sample
 counts about 1, the paper's feature count, and the routing step of 10 keeps its meaning).

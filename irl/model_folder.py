@@ -96,4 +96,8 @@ def check_model_folder(folder: Path) -> tuple[dict, TrainConfig, dict]:
             raise InputError(
                 f"{name} is not the one {COST_META_FILE} was trained with (SHA-256 differs): the folder mixes "
                 "two training runs or was edited; train again (`atc-irl train --overwrite`)", folder)
+    split = require_mapping(read_json(folder / SPLIT_FILE, SPLIT_FILE), folder / SPLIT_FILE, SPLIT_FILE)
+    if split.get("config_sha256") != vouched[CONFIG_FILE]:
+        raise InputError(f"{SPLIT_FILE} was drawn for another config.json (its config_sha256 differs): the folder "
+                         "mixes two training runs; train again (`atc-irl train --overwrite`)", folder)
     return settings, cfg, meta

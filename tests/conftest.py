@@ -17,6 +17,14 @@ settings.register_profile("ci", derandomize=True, print_blob=True)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile("ci")
 
+# Cases per fuzz test (tests/test_fuzz.py) under each profile: a few hundred in all in CI,
+# thousands with `--hypothesis-profile=explore`.
+FUZZ_EXAMPLES = {"ci": 120, "explore": 2500}
+
+
+def fuzz_examples() -> int:
+    return FUZZ_EXAMPLES.get(settings.get_current_profile_name(), FUZZ_EXAMPLES["ci"])
+
 
 @pytest.fixture(scope="session")
 def lfpg_arrivals():

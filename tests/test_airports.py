@@ -7,7 +7,6 @@ import gzip
 import importlib.metadata
 import math
 
-import numpy as np
 import pytest
 from pyproj import Geod
 

@@ -1,0 +1,281 @@
+"""Model folders and checkpoints cannot be half-written or mixed; bad model files get one clear
+line from the command line (issue cases 1, 2 and 5), on small real training runs."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import os
+import re
+import shutil
+
+import numpy as np
+import pytest
+
+from atc_env import atomic
+from atc_env.errors import InputError
+from irl import load_cost
+from irl.cli import main
+from irl.costs import COST_META_FILE, COST_WEIGHTS_FILE, HASHES_FIELD, LearnedCost
+from irl.evaluate import evaluate_command
+from irl.maxent import CHECKPOINT_FILE, MaxEntTrainer, TrainConfig
+from irl.model_folder import CONFIG_FILE, check_model_folder
+from irl.split import SPLIT_FILE
+from irl.train import train_command
+
+# Expert-only epochs: no planning, so a run takes seconds and still learns (every epoch moves weights).
+QUICK = TrainConfig(epochs=2, warmup_epochs=2, stage_two_epochs=0, max_train_flights=3)
+
+
+class Killed(BaseException):
+    """Stands for the process dying: not an Exception, so nothing on the way catches it."""
+
+
+def die_after_replaces(monkeypatch, n: int) -> None:
+    """The process dies right after its next `n` completed file renames (atomic writes)."""
+    real = os.replace
+    left = [n]
+
+    def replace(src, dst):
+        real(src, dst)
+        left[0] -= 1
+        if left[0] == 0:
+            raise Killed(dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+
+
+def arrays_equal(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    out = tmp_path_factory.mktemp("finished") / "model"
+    train_command("LFPG", None, out, seed=0, config=QUICK, quiet=True)
+    return out
+
+
+@pytest.fixture()
+def copy(finished, tmp_path):
+    target = tmp_path / "model"
+    shutil.copytree(finished, target)
+    return target
+
+
+# ------------------------------------------------------------------ case 1: the checkpoint pair
+
+
+def test_kill_between_checkpoint_files_resumes_to_the_uninterrupted_result(tmp_path, lfpg_arrivals, monkeypatch):
+    whole = MaxEntTrainer(lfpg_arrivals, range(10), QUICK, seed=1, checkpoint_dir=tmp_path / "whole")
+    whole.run()
+    part = MaxEntTrainer(lfpg_arrivals, range(10), QUICK, seed=1, checkpoint_dir=tmp_path / "part")
+    part.run(until_epoch=1)
+    die_after_replaces(monkeypatch, 1)  # the second epoch's checkpoint: dead after its first file
+    with pytest.raises(Killed):
+        MaxEntTrainer(lfpg_arrivals, range(10), QUICK, seed=1, checkpoint_dir=tmp_path / "part").run(resume=True)
+    monkeypatch.undo()
+    resumed = MaxEntTrainer(lfpg_arrivals, range(10), QUICK, seed=1, checkpoint_dir=tmp_path / "part")
+    resumed.run(resume=True)
+    arrays_equal(whole.model.state_arrays(), resumed.model.state_arrays())
+    assert resumed.epochs_done == whole.epochs_done == 2
+    assert sorted(p.name for p in (tmp_path / "part").iterdir()) == [CHECKPOINT_FILE]
+
+
+def test_kill_between_cost_files_is_refused_not_mixed(tmp_path, lfpg_arrivals, monkeypatch):
+    first = MaxEntTrainer(lfpg_arrivals, range(5), dataclasses.replace(QUICK, epochs=1, warmup_epochs=1), seed=0)
+    first.run()
+    first.model.save(tmp_path)
+    second = MaxEntTrainer(lfpg_arrivals, range(5), QUICK, seed=0)
+    second.run()
+    die_after_replaces(monkeypatch, 1)  # cost.npz of the second model in place, cost.json not yet
+    with pytest.raises(Killed):
+        second.model.save(tmp_path)
+    monkeypatch.undo()
+    with pytest.raises(InputError, match="SHA-256"):
+        load_cost(tmp_path)
+    second.model.save(tmp_path)  # writing again (as --resume does) makes the pair whole
+    arrays_equal(LearnedCost.load(tmp_path).state_arrays(), second.model.state_arrays())
+
+
+def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path):
+    target = tmp_path / "split.json"
+    atomic.atomic_write_json(target, {"old": True})
+
+    def half_then_die(fh):
+        fh.write(b'{"new": ')
+        raise Killed("mid-write")
+
+    with pytest.raises(Killed):
+        atomic.atomic_write(target, half_then_die)
+    assert json.loads(target.read_text()) == {"old": True}
+    assert [p.name for p in tmp_path.iterdir()] == ["split.json"]
+
+
+def test_every_model_and_evaluation_file_is_written_atomically(tmp_path, monkeypatch):
+    renamed = []
+    real = os.replace
+    monkeypatch.setattr(os, "replace", lambda src, dst: (renamed.append(os.path.basename(dst)), real(src, dst))[1])
+    model = tmp_path / "model"
+    train_command("LFPG", None, model, seed=0, config=dataclasses.replace(QUICK, epochs=1, warmup_epochs=1), quiet=True)
+    assert renamed[-1] == COST_META_FILE  # the manifest comes last
+    evaluate_command(model, tmp_path / "eval", max_flights=1, separation=False, quiet=True, max_expansions=3_000)
+    written = {p.name for p in model.iterdir()} | {p.name for p in (tmp_path / "eval").iterdir()}
+    # the log is appended row by row between checkpoints; every other file is only ever replaced whole
+    assert written - set(renamed) <= {"train_log.csv"}
+    assert {"metrics.json", SPLIT_FILE, CONFIG_FILE, COST_WEIGHTS_FILE, CHECKPOINT_FILE, "path_difference.png"} <= set(renamed)
+
+
+# ------------------------------------------------------------------ case 2: a folder is one run
+
+
+def test_training_into_a_used_folder_needs_resume_or_overwrite(copy):
+    before = (copy / COST_WEIGHTS_FILE).read_bytes()
+    with pytest.raises(InputError, match="--resume to continue it, --overwrite to replace it"):
+        train_command("LFPG", None, copy, seed=1, config=QUICK, quiet=True)
+    assert (copy / COST_WEIGHTS_FILE).read_bytes() == before  # nothing touched
+    with pytest.raises(InputError, match="not both"):
+        train_command("LFPG", None, copy, seed=1, config=QUICK, quiet=True, resume=True, overwrite=True)
+
+
+def test_overwrite_interrupted_leaves_no_model_to_evaluate(copy, tmp_path, monkeypatch):
+    def interrupt(self):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(MaxEntTrainer, "save_checkpoint", interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        train_command("LFPG", None, copy, seed=1, config=QUICK, quiet=True, overwrite=True)
+    monkeypatch.undo()
+    assert json.loads((copy / CONFIG_FILE).read_text())["seed"] == 1
+    # the old seed-0 cost is gone with its manifest; evaluate does not run a seed-1 split on it
+    with pytest.raises(InputError, match="cost.json not found.*--resume"):
+        evaluate_command(copy, tmp_path / "eval", quiet=True)
+    train_command("LFPG", None, copy, seed=1, config=QUICK, quiet=True, resume=True)
+    settings, _, meta = check_model_folder(copy)
+    assert settings["seed"] == 1 and meta["seed"] == 1
+
+
+def test_evaluate_refuses_a_folder_mixing_two_runs(finished, copy, tmp_path):
+    other = tmp_path / "other"
+    train_command("LFPG", None, other, seed=3, config=QUICK, quiet=True)
+    for name in (SPLIT_FILE, CONFIG_FILE, COST_WEIGHTS_FILE):
+        mixed = tmp_path / f"mixed-{name}"
+        shutil.copytree(finished, mixed)
+        shutil.copyfile(other / name, mixed / name)
+        with pytest.raises(InputError, match="SHA-256|mixes two"):
+            evaluate_command(mixed, tmp_path / "eval", quiet=True)
+    # a hand-edited config is another run too
+    settings = json.loads((copy / CONFIG_FILE).read_text())
+    settings["train"]["routing_step"] = 1.0
+    (copy / CONFIG_FILE).write_text(json.dumps(settings, indent=2))
+    with pytest.raises(InputError, match="config.json is not the one"):
+        evaluate_command(copy, tmp_path / "eval", quiet=True)
+
+
+def test_resume_refuses_other_data(copy, tmp_path, capsys):
+    table = tmp_path / "other.csv"
+    table.write_text("timestamp,icao24,latitude,longitude,altitude\n")
+    with pytest.raises(InputError, match="trained on --data .*embedded sample.*resume keeps the data"):
+        train_command("LFPG", table, copy, seed=0, quiet=True, resume=True)
+    assert main(["train", "--out", str(copy), "--resume", "--data", str(table)]) == 2
+    assert "resume keeps the data" in capsys.readouterr().err
+
+
+def test_resume_of_a_finished_run_changes_nothing(copy):
+    before = {name: (copy / name).read_bytes() for name in (COST_WEIGHTS_FILE, CHECKPOINT_FILE, SPLIT_FILE, CONFIG_FILE)}
+    train_command("LFPG", None, copy, seed=0, quiet=True, resume=True)
+    for name, data in before.items():
+        assert (copy / name).read_bytes() == data, name
+
+
+# ------------------------------------------------------------------ case 5: one line, exit 2
+
+
+def restamp(folder):
+    """Re-write cost.json's hash of cost.npz (as if the npz had been edited on purpose)."""
+    import hashlib
+
+    meta = json.loads((folder / COST_META_FILE).read_text())
+    meta[HASHES_FIELD][COST_WEIGHTS_FILE] = hashlib.sha256((folder / COST_WEIGHTS_FILE).read_bytes()).hexdigest()
+    (folder / COST_META_FILE).write_text(json.dumps(meta))
+
+
+def edit_cost_json(folder, edit):
+    meta = json.loads((folder / COST_META_FILE).read_text())
+    (folder / COST_META_FILE).write_text(json.dumps(edit(meta)))
+
+
+def rewrite_npz(folder, **changes):
+    with np.load(folder / COST_WEIGHTS_FILE) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays.update(changes)
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    (folder / COST_WEIGHTS_FILE).write_bytes(buffer.getvalue())
+    restamp(folder)
+
+
+def set_routing(key, value):
+    def edit(meta):
+        meta["routing"][key] = value
+        return meta
+    return edit
+
+
+CASES = {
+    "truncated cost.npz": (lambda f: (f / COST_WEIGHTS_FILE).write_bytes((f / COST_WEIGHTS_FILE).read_bytes()[:300]),
+                           "cost.npz.*SHA-256"),
+    "truncated cost.npz, hash re-stamped": (
+        lambda f: ((f / COST_WEIGHTS_FILE).write_bytes((f / COST_WEIGHTS_FILE).read_bytes()[:300]), restamp(f)),
+        "cost.npz: cost weights is not a readable .npz"),
+    "empty cost.npz, hash re-stamped": (lambda f: ((f / COST_WEIGHTS_FILE).write_bytes(b""), restamp(f)),
+                                        "cost.npz: cost weights is not a readable .npz"),
+    "cost.json a list": (lambda f: (f / COST_META_FILE).write_text("[1, 2]"), "cost.json: cost.json must be a JSON object"),
+    "cost.json not JSON": (lambda f: (f / COST_META_FILE).write_text('{"routing": '), "cost.json: cost.json is not valid JSON"),
+    "wrong-typed field": (lambda f: edit_cost_json(f, set_routing("default_weight", "high")),
+                          "routing.default_weight' must be a number"),
+    "grid_resolution of length 2": (lambda f: edit_cost_json(f, set_routing("grid_resolution", [500, 500])),
+                                    "grid_resolution must be a list of 4"),
+    "negative grid_resolution": (lambda f: edit_cost_json(f, set_routing("grid_resolution", [500, -500, 250, 0.25])),
+                                 r"grid_resolution\[1\]' must be > 0"),
+    "thresholds of length 1": (lambda f: rewrite_npz(f, thresholds_cells=np.array([60.0])),
+                               "thresholds_cells must hold 2 values"),
+    "weights of another length": (lambda f: rewrite_npz(f, weights=np.zeros(3)), "differ in shape"),
+    "split.json not JSON": (lambda f: (f / SPLIT_FILE).write_text("{"), "split.json"),
+    "config.json a string": (lambda f: (f / CONFIG_FILE).write_text('"x"'), "config.json"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_cli_prints_one_line_for_a_bad_model(copy, tmp_path, capsys, case):
+    damage, message = CASES[case]
+    damage(copy)
+    for argv in (["evaluate", "--model", str(copy), "--out", str(tmp_path / "eval")],
+                 ["plan", "--model", str(copy), "--out", str(tmp_path / "plan")]):
+        if argv[0] == "plan" and case.startswith(("split", "config")):
+            continue  # `plan` reads only the cost
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "Traceback" not in err, err
+        assert err.startswith(f"atc-irl {argv[0]}: error: ")
+        assert re.search(message, err), (message, err)
+
+
+def test_cli_out_naming_a_file(copy, tmp_path, capsys):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("not a folder")
+    for argv in (["evaluate", "--model", str(copy), "--out", str(a_file)],
+                 ["train", "--out", str(a_file)],
+                 ["data", "--out", str(a_file)]):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "a_file: is a file; --out must name a folder" in err, err
+
+
+def test_checkpoint_of_an_older_version_is_refused(copy):
+    (copy / "checkpoint.json").write_text("{}")
+    with pytest.raises(InputError, match="older atc-irl.*--overwrite"):
+        train_command("LFPG", None, copy, seed=0, quiet=True, resume=True)

@@ -1,0 +1,58 @@
+"""A small real training run that SIGKILLs itself at a chosen point (tests/test_kill.py drives it).
+
+    python tests/train_until_killed.py OUT KILL_AT
+
+Points are numbered in the order the run reaches them: just before and just after each rename
+of a file into OUT (every write of the model folder is one), and before each training
+iteration is logged. KILL_AT = 0 never kills and prints how many points the run passed.
+The run always continues the folder (`--resume`), as a user would after a crash.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+from pathlib import Path
+
+from irl.maxent import MaxEntTrainer, TrainConfig
+from irl.train import train_command
+
+# Stage one (one warm-up epoch, one planned) and stage two on three flights, small budgets.
+TINY = TrainConfig(epochs=2, warmup_epochs=1, stage_two_epochs=1, max_expansions=3_000, time_limit=600.0,
+                   max_train_flights=3)
+
+
+def run(out: Path, kill_at: int) -> int:
+    """Train (continuing `out`), SIGKILLed at point `kill_at` (0: never); -> points passed."""
+    passed = [0]
+
+    def point() -> None:
+        passed[0] += 1
+        if passed[0] == kill_at:
+            os.kill(os.getpid(), signal.SIGKILL)
+
+    real_replace, real_record = os.replace, MaxEntTrainer._record
+
+    def replace(src, dst):
+        inside = Path(dst).resolve().parent == out.resolve()
+        if inside:
+            point()
+        real_replace(src, dst)
+        if inside:
+            point()
+
+    def record(self, **kw):
+        point()
+        return real_record(self, **kw)
+
+    os.replace, MaxEntTrainer._record = replace, record
+    try:
+        train_command("LFPG", None, out, seed=0, config=TINY, resume=True, quiet=True)
+    finally:
+        os.replace, MaxEntTrainer._record = real_replace, real_record
+    return passed[0]
+
+
+if __name__ == "__main__":
+    print(run(Path(sys.argv[1]), int(sys.argv[2])))
