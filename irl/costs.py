@@ -21,7 +21,7 @@ from torch import nn
 
 from atc_env.atomic import atomic_savez, atomic_write_json
 from atc_env.costs import Cost, RoutingGrid, SeparationCylinders
-from atc_env.errors import InputError, read_json, read_npz, require_mapping, require_number
+from atc_env.errors import InputError, dataclass_from_json, read_json, read_npz, require_mapping, require_number
 from atc_env.grid import EMPTY_KEY, Grid, KeyIndex
 from irl.features import ROUTING_RESOLUTION, TrajectoryFeatures
 
@@ -317,6 +317,10 @@ def _validate_metadata(meta: Any, path: Path) -> dict[str, Any]:
             raise InputError(f"{HASHES_FIELD}.{name} must be a SHA-256 hex digest, found {digest!r}", path)
     if COST_WEIGHTS_FILE not in hashes:
         raise InputError(f"{HASHES_FIELD} does not name {COST_WEIGHTS_FILE}", path)
+    if "train" in meta:  # the training config rides along: `planner_options` replans with it
+        from irl.maxent import TrainConfig  # imported here: irl.maxent imports this module
+
+        dataclass_from_json(TrainConfig, meta["train"], path, "train")
     return meta
 
 

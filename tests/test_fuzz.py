@@ -19,9 +19,11 @@ import gzip
 import hashlib
 import io
 import json
+import os
 import re
 import shutil
 import signal
+from collections import Counter
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -69,7 +71,7 @@ KINDS = [
     ("unknown field", "unknown field"), ("version", "schema version"), ("was written", "foreign checkpoint"),
     ("differ", "inconsistent arrays"), ("distinct", "inconsistent arrays"), ("holds", "inconsistent arrays"),
     ("not in the loaded data", "foreign split"), ("listed twice", "foreign split"), ("lists no", "foreign split"),
-    ("not found", "missing file"), ("is not the one", "mixed folder"), ("does not name", "mixed folder"),
+    ("not found", "missing file"), ("needs an", "missing field"), ("is not the one", "mixed folder"), ("does not name", "mixed folder"),
     ("was drawn for", "mixed folder"), ("not a checkpoint", "foreign checkpoint"), ("outside", "wrong type or range"),
 ]
 
@@ -79,6 +81,21 @@ def kind_of(error: InputError) -> str:
         if needle in error.problem:
             return kind
     return "other InputError"
+
+
+COUNTS: Counter = Counter()  # (test, outcome) -> cases, for the README: FUZZ_COUNTS=path.json writes them
+
+
+def outcome(test: str, what: str) -> None:
+    event(f"{test}: {what}")
+    COUNTS[f"{test}: {what}"] += 1
+
+
+@pytest.fixture(scope="module", autouse=True)
+def write_counts():
+    yield
+    if os.environ.get("FUZZ_COUNTS"):
+        Path(os.environ["FUZZ_COUNTS"]).write_text(json.dumps(dict(sorted(COUNTS.items())), indent=2))
 
 
 # ------------------------------------------------------------------ state-vector tables
@@ -215,10 +232,10 @@ def test_corrupt_state_vector_tables(rows, tmp_path_factory, ops, suffix, damage
             flights = load_arrivals("LFPG", path, cache=False)
         except InputError as error:
             assert str(path) in str(error) or error.path is not None
-            event(f"data: InputError: {kind_of(error)}")
+            outcome("data", f"InputError: {kind_of(error)}")
             return
     check_flights(flights)
-    event(f"data: valid, {len(flights)} arrival(s)")
+    outcome("data", f"valid, {len(flights)} arrival(s)")
 
 
 # ------------------------------------------------------------------ model folders and checkpoints
@@ -402,9 +419,11 @@ def test_corrupt_model_folders(model, lfpg_arrivals, tmp_path_factory, damages):
         try:
             ok = check_everything(folder, lfpg_arrivals)
         except InputError as error:
-            event(f"model: InputError: {kind_of(error)}")
+            outcome("model", f"InputError: {kind_of(error)}")
+            if kind_of(error) == "other InputError":
+                print("other InputError:", error.problem)
             return
-    event(f"model: valid ({', '.join(ok)})")
+    outcome("model", f"valid ({', '.join(ok)})")
 
 
 def test_an_undamaged_model_reads_back(model, lfpg_arrivals):
