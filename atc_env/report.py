@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from atc_env.airports import Airport, get_airport
+from atc_env.atomic import atomic_write
 from atc_env.datasets import Flight, describe_drops, load_arrivals_report
 
 
@@ -115,10 +116,8 @@ def plot_arrivals(flights: list[Flight], airport: Airport, path: Path) -> None:
     fig.text(0.01, 0.01, "Data: OpenSky Network (via the traffic package)", fontsize=7, alpha=0.7)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".{os.getpid()}.tmp.png")
-    fig.savefig(tmp, dpi=120)
+    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=120))
     plt.close(fig)
-    os.replace(tmp, path)
 
 
 def data_report(airport: str = "LFPG", path: str | os.PathLike | None = None, out: str | os.PathLike = "runs/data") -> dict:

@@ -28,7 +28,7 @@ from irl.metrics import (
     TIMEOUT_POLICY, FlightResult, average_min_path_difference, cost_margin, final_state_error, path_length_ratio,
     separation_losses, summarize,
 )
-from irl.model_folder import CURVES_FILE, check_model_folder
+from irl.model_folder import CURVES_FILE, check_model_folder, file_sha256
 from irl.split import flight_id, flow_of, read_split
 from planners.arastar import PlanResult, plan
 
@@ -127,6 +127,7 @@ def evaluate_command(
     metrics = {
         "airport": settings["airport"],
         "model": str(model),
+        "model_cost_sha256": file_sha256(model / "cost.json"),  # which model, even if the folder is retrained
         "time_limit_s": limit,
         "max_expansions": max_expansions,
         "separation_max_expansions": cfg.max_expansions,

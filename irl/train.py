@@ -166,8 +166,10 @@ def train_command(
     `irl.model_folder`: cost.json comes last and vouches for the rest.
     """
     out = Path(out)
+    info = get_airport(airport)  # arguments first: --overwrite removes nothing for a typo
+    if iterations is not None and iterations < 1:
+        raise InputError(f"--iterations must be >= 1, got {iterations}")
     _prepare_folder(out, resume, overwrite)
-    info = get_airport(airport)
     data = _data_path(path)
     config_path = out / CONFIG_FILE
     if resume and config_path.exists():
@@ -175,8 +177,6 @@ def train_command(
     else:
         cfg = config if config is not None else TrainConfig()
         if iterations is not None:
-            if iterations < 1:
-                raise InputError(f"--iterations must be >= 1, got {iterations}")
             cfg = dataclasses.replace(cfg, epochs=iterations, warmup_epochs=min(cfg.warmup_epochs, iterations - 1))
         frame = {"lat0_deg": info.frame.lat0_deg, "lon0_deg": info.frame.lon0_deg, "h0_m": info.frame.h0_m}
         settings = {

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from atc_env import arrivals
+from atc_env.atomic import atomic_write, atomic_write_text
 from planners.agent import PlannerAgent, act_all
 
 
@@ -108,7 +109,7 @@ def fly(
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "separation.json").write_text(json.dumps(report, indent=2))
+        atomic_write_text(out / "separation.json", json.dumps(report, indent=2))
         save_gif(frames, out / "fly.gif", fps=env.metadata["render_fps"])
         report["files"] = [str(out / "separation.json"), str(out / "fly.gif")]
     return report
@@ -163,4 +164,5 @@ def save_gif(frames: list[np.ndarray], path: Path, fps: int = 10) -> None:
     if not frames:
         raise ValueError("no frames to write")
     images = [Image.fromarray(f).quantize(colors=64) for f in frames]
-    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0, optimize=True)
+    atomic_write(path, lambda fh: images[0].save(fh, format="GIF", save_all=True, append_images=images[1:],
+                                                 duration=int(1000 / fps), loop=0, optimize=True))

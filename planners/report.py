@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from atc_env.atomic import atomic_write
 from atc_env.costs import Cost, RoutingGrid
 from atc_env.grid import Grid
 from planners.arastar import PlanResult, plan
@@ -91,5 +92,5 @@ def _draw(f, r: PlanResult, png: Path, airport: str, index: int) -> None:
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    fig.savefig(png, dpi=110)
+    atomic_write(png, lambda fh: fig.savefig(fh, format="png", dpi=110))
     plt.close(fig)
