@@ -21,7 +21,7 @@ from atc_env.atomic import atomic_write, atomic_write_bytes, atomic_write_json
 from atc_env.costs import Cost
 from atc_env.datasets import Flight, load_arrivals
 from atc_env.errors import InputError
-from irl.costs import load_cost, with_traffic
+from irl.costs import COST_META_FILE, load_cost, with_traffic
 from irl.features import expert_trajectory, features, learner_trajectory, obstacle_tracks, straight_line
 from irl.maxent import TrainConfig, _json_safe
 from irl.metrics import (
@@ -127,7 +127,7 @@ def evaluate_command(
     metrics = {
         "airport": settings["airport"],
         "model": str(model),
-        "model_cost_sha256": file_sha256(model / "cost.json"),  # which model, even if the folder is retrained
+        "model_cost_sha256": file_sha256(model / COST_META_FILE),  # which model, even if the folder is retrained
         "time_limit_s": limit,
         "max_expansions": max_expansions,
         "separation_max_expansions": cfg.max_expansions,
