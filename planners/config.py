@@ -82,6 +82,8 @@ class PlannerConfig:
             raise ValueError(f"greedy_guide must be 'length' or 'heading', got {self.greedy_guide!r}")
         if self.greedy_guide == "heading" and self.heuristic != "heading":
             raise ValueError("greedy_guide 'heading' needs heuristic 'heading' (the guide is that table's)")
+        if not isinstance(self.greedy_first_pass, bool):
+            raise ValueError(f"greedy_first_pass must be true or false, got {self.greedy_first_pass!r}")
         if not (_is_number(self.greedy_eps) and math.isfinite(self.greedy_eps) and self.greedy_eps >= 1.0):
             raise ValueError(f"greedy_eps must be a finite number >= 1, got {self.greedy_eps!r}")
         if not (_is_number(self.eps_factor) and 0.0 < self.eps_factor <= 1.0):
@@ -119,10 +121,14 @@ class PlannerConfig:
         return data
 
     @classmethod
-    def from_json(cls, data: dict[str, Any], base: "PlannerConfig | None" = None) -> "PlannerConfig":
-        """Inverse of `to_json`; fields absent from `data` keep `base`'s values (default config)."""
+    def from_json(cls, data: dict[str, Any], base: "PlannerConfig | None" = None, strict: bool = False) -> "PlannerConfig":
+        """Inverse of `to_json`; fields absent from `data` keep `base`'s values (default config),
+        or are an error when `strict` (a saved model names every field)."""
         if not isinstance(data, dict):
             raise ValueError(f"planner settings must be a JSON object, got {type(data).__name__}")
+        missing = sorted({f.name for f in dataclasses.fields(cls)} - set(data))
+        if strict and missing:
+            raise ValueError(f"planner settings lack field(s) {', '.join(missing)}")
         base = cls() if base is None else base
         changes = dict(data)
         nested = {"cost_to_go": CostToGoConfig, "heading_table": HeadingTableConfig, "model": DubinsAirplane,
@@ -135,9 +141,9 @@ class PlannerConfig:
                 changes["airspace"] = Airspace.from_json(changes["airspace"])
             if "goal_tolerance" in changes:
                 changes["goal_tolerance"] = tuple(changes["goal_tolerance"])
+            return base.replace(**changes)
         except (TypeError, KeyError, AttributeError) as err:
             raise ValueError(f"planner settings do not fit planners.config.PlannerConfig: {err}") from None
-        return base.replace(**changes)
 
 
 def _is_number(value: Any) -> bool:
