@@ -26,9 +26,8 @@ import numpy as np
 import pandas as pd
 
 from atc_env.geo import ENUFrame
-from atc_env.grid import wrap_angle
+from atc_env.units import FT, wrap_angle
 
-FT = 0.3048  # metres per foot
 
 
 @dataclass(frozen=True)

@@ -39,10 +39,8 @@ from scipy import interpolate
 from scipy.ndimage import median_filter
 
 from atc_env.airports import Airport, get_airport
-from atc_env.grid import wrap_angle
+from atc_env.units import FT, KT, wrap_angle
 
-FT = 0.3048  # metres per foot
-KT = 1852.0 / 3600.0  # metres per second per knot
 SAMPLE_FILE = "traffic/data/samples/collections/quickstart.json.gz"
 INSTALL_HINT = "pip install --no-deps traffic==2.13"
 PIPELINE_VERSION = "1"  # bump when the processing changes meaning; module sources are hashed too

@@ -18,19 +18,10 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-TWO_PI = 2.0 * np.pi
+from atc_env.units import wrap_angle  # noqa: F401  (re-exported: the one bearing wrap)
+
 KEY_OFFSET = 1 << 15
 EMPTY_KEY = np.int64(np.iinfo(np.int64).min)  # unreachable: would need x = 0 with y, z, phi = -32768
-
-
-def wrap_angle(phi: np.ndarray | float) -> np.ndarray | float:
-    """Wrap radians to [-pi, pi)."""
-    p = np.asarray(phi, dtype=np.float64)
-    w = (p + np.pi) % TWO_PI - np.pi
-    # for phi a hair below -pi the float modulo rounds up to 2 pi and w would be +pi
-    w = np.where(w >= np.pi, w - TWO_PI, w)
-    # angles already in range stay bit-exact (the round trip through +-pi would perturb them)
-    return np.where((p >= -np.pi) & (p < np.pi), p, w)
 
 
 @numba.njit(cache=True, inline="always")

@@ -1,16 +1,22 @@
 """Top-down pictures of the arrivals world (the paper's Fig. 6), drawn with pygame offscreen.
 
-A square map in km around the airport: runways, every aircraft as a heading triangle with its
-trail and a label (callsign, altitude in hundreds of feet above the airport), agents in orange
-and replayed traffic in blue, a circle of the separation radius around each aircraft (red when
-separation is lost), the routing cost as a shaded background when one is supplied, and the
-clock. The static layer (background, routing shade, grid, runways) is drawn once to a surface
-and blitted each frame, so a 600x600 frame takes a few milliseconds.
+A square map in km around the airport: runways, range rings with their distances, every
+aircraft as a heading triangle with its trail and a label (callsign, altitude in hundreds of
+feet above the airport), agents in orange and replayed traffic in blue, each agent's goal (its
+recorded final state) as a diamond joined to the agent, a circle of the separation radius
+around each aircraft (red when separation is lost), the routing cost as a shaded background
+with its scale when one is supplied, a legend and the clock.
+
+The renderer knows nothing of the env: `Renderer(**env.static_scene())` takes what stays fixed
+(runways, the routing cost, sizes) and `render(env.scene(), mode)` draws a `Scene`. The static
+layer (background, routing shade, rings, runways, legend) is drawn once and blitted each frame,
+so a 600x600 frame takes a few milliseconds.
 """
 
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 
 import numpy as np
@@ -21,17 +27,33 @@ os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pygame  # noqa: E402
 
 from atc_env.grid import EMPTY_KEY, unpack_keys  # noqa: E402
+from atc_env.units import FT  # noqa: E402
 
 BACKGROUND = (18, 24, 33)
 GRID_LINE = (42, 52, 66)
+RING_LABEL = (140, 155, 175)  # range ring distances: readable on the background
 RUNWAY = (235, 235, 235)
 AGENT = (255, 150, 40)
 REPLAY = (90, 170, 255)
+GOAL = (255, 215, 90)
 LOSS = (235, 60, 60)
 TEXT = (220, 225, 230)
 CORRIDOR = (40, 120, 80)  # tint of cheap routing cells
 
-FT = 0.3048
+
+@dataclass(frozen=True)
+class Scene:
+    """One frame's content, built by the env (`ArrivalsParallelEnv.scene`)."""
+
+    time: float | None  # UNIX s, shown as the clock
+    names: tuple[str, ...]  # every aircraft airborne
+    callsigns: tuple[str, ...]
+    states: np.ndarray  # (M, 4) x, y, z, phi
+    is_agent: np.ndarray  # (M,) bool
+    losses: np.ndarray  # (M,) bool: within the separation minima of another aircraft
+    trails: tuple[np.ndarray, ...]  # (k, >=2) past positions of each aircraft
+    goals: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # (G, 4) goals of the live agents
+    goal_owners: tuple[str, ...] = ()  # (G,) the agent of each goal
 
 
 class Renderer:
@@ -44,6 +66,7 @@ class Renderer:
         radius: float = 80_000.0,
         routing=None,
         separation_radius: float | None = None,
+        airspace_radius: float | None = None,
         title: str = "",
     ) -> None:
         if size < 64 or radius <= 0:
@@ -53,28 +76,13 @@ class Renderer:
         self.radius = float(radius)
         self.scale = self.size / (2.0 * self.radius)  # px per metre
         self.separation_radius = separation_radius
+        self.airspace_radius = airspace_radius
         self.title = title
         self.font = pygame.font.Font(None, max(12, self.size // 45))
         self._labels: dict[str, pygame.Surface] = {}  # rendered text is the slow part: reuse it
         self._window = None
         self.static = self._static_layer(runways, routing)
         self.canvas = pygame.Surface((self.size, self.size))
-
-    @classmethod
-    def for_env(cls, env) -> "Renderer":
-        """A renderer for an ArrivalsParallelEnv: its airport's runways, cost and view."""
-        from atc_env.arrivals import cached_airport
-
-        cfg = env.config
-        airport = cached_airport(cfg.airport)
-        runways = [
-            ((r.x, r.y), (r.x + r.length_m * np.cos(r.phi), r.y + r.length_m * np.sin(r.phi))) for r in airport.runways
-        ]
-        cost = cfg.cost
-        routing = getattr(cost, "routing", None)
-        separation = getattr(cost, "separation", None)
-        sep_radius = separation.v_xy if separation is not None else cfg.separation_xy
-        return cls(runways, cfg.render_size, cfg.render_radius, routing, sep_radius, title=airport.icao)
 
     # -- geometry ----------------------------------------------------------------------
 
@@ -92,39 +100,85 @@ class Renderer:
         if routing is not None:
             shade = routing_shade(routing, self.size, self.radius)
             surface.blit(pygame.surfarray.make_surface(np.ascontiguousarray(shade.transpose(1, 0, 2))), (0, 0))
+            self._cost_scale(surface, float(routing.default))
+        centre = self.size // 2
         step = 20_000.0 if self.radius > 30_000 else 5_000.0
-        for r in np.arange(step, self.radius * 1.5, step):  # range rings every 20 km
-            pygame.draw.circle(surface, GRID_LINE, (self.size // 2, self.size // 2), int(r * self.scale), 1)
-            label = self.font.render(f"{r / 1000:.0f} km", True, GRID_LINE)
-            surface.blit(label, (self.size // 2 + int(r * self.scale) + 2, self.size // 2 + 2))
+        for r in np.arange(step, self.radius * 1.5, step):  # range rings, labelled on the 45 degree diagonal
+            pygame.draw.circle(surface, GRID_LINE, (centre, centre), int(r * self.scale), 1)
+            label = self.font.render(f"{r / 1000:.0f} km", True, RING_LABEL)
+            at = centre + int(r * self.scale / np.sqrt(2.0))
+            if at + label.get_width() < self.size:
+                surface.blit(label, (at + 2, at + 2))
+        if self.airspace_radius and self.airspace_radius * self.scale < self.size:
+            pygame.draw.circle(surface, _dim(LOSS, 0.6), (centre, centre), int(self.airspace_radius * self.scale), 1)
         for a, b in runways:
             pa, pb = self.to_px(np.array([a, b]))
             pygame.draw.line(surface, RUNWAY, pa, pb, max(2, self.size // 200))
+        self._legend(surface)
         return surface
+
+    def _legend(self, surface: pygame.Surface) -> None:
+        """Top right: what the colours and marks mean."""
+        line = self.font.get_height() + 2
+        entries = [("agent", AGENT, "triangle"), ("replayed", REPLAY, "triangle"), ("agent's goal", GOAL, "diamond"),
+                   ("loss of separation", LOSS, "triangle")]
+        if self.separation_radius:
+            entries.append((f"separation radius {self.separation_radius / 1000:.1f} km", _dim(AGENT), "circle"))
+        if self.airspace_radius and self.airspace_radius * self.scale < self.size:
+            entries.append(("airspace edge", _dim(LOSS, 0.6), "circle"))
+        width = max(self.font.size(text)[0] for text, _, _ in entries) + line + 12
+        x0, y0 = self.size - width - 6, 6
+        box = pygame.Surface((width, line * len(entries) + 8))
+        box.set_alpha(200)
+        box.fill(BACKGROUND)
+        surface.blit(box, (x0, y0))
+        for n, (text, colour, mark) in enumerate(entries):
+            cx, cy = x0 + 4 + line // 2, y0 + 4 + n * line + line // 2
+            r = max(3, line // 3)
+            if mark == "triangle":
+                pygame.draw.polygon(surface, colour, ((cx + r, cy), (cx - r, cy - r), (cx - r, cy + r)))
+            elif mark == "diamond":
+                pygame.draw.polygon(surface, colour, ((cx, cy - r), (cx + r, cy), (cx, cy + r), (cx - r, cy)), 1)
+            else:
+                pygame.draw.circle(surface, colour, (cx, cy), r, 1)
+            surface.blit(self.font.render(text, True, TEXT), (x0 + 8 + line, cy - self.font.get_height() // 2))
+
+    def _cost_scale(self, surface: pygame.Surface, default: float) -> None:
+        """Bottom right: the shading's scale, cheapest routing weight 0 .. the default of unseen cells."""
+        width, height = self.size // 4, max(8, self.size // 60)
+        x0, y0 = self.size - width - 10, self.size - 3 * self.font.get_height() - height
+        bg, tint = np.array(BACKGROUND, float), np.array(CORRIDOR, float)
+        for i in range(width):
+            cheap = 1.0 - i / max(width - 1, 1)
+            colour = tuple(int(v) for v in bg + cheap * (tint - bg))
+            pygame.draw.line(surface, colour, (x0 + i, y0), (x0 + i, y0 + height))
+        pygame.draw.rect(surface, GRID_LINE, (x0, y0, width, height), 1)
+        caption = self.font.render("routing cost J_a (cheapest over altitude, heading)", True, TEXT)
+        surface.blit(caption, (min(x0, self.size - caption.get_width() - 4), y0 - self.font.get_height() - 2))
+        for text, x in (("0", x0), (f"{default:.0f} (unseen)", x0 + width)):
+            label = self.font.render(text, True, TEXT)
+            surface.blit(label, (min(x, self.size - label.get_width() - 4), y0 + height + 2))
 
     # -- frames ------------------------------------------------------------------------
 
-    def draw(
-        self,
-        names: list[str],
-        states: np.ndarray,
-        is_agent: np.ndarray,
-        trails: dict[str, list[np.ndarray]],
-        labels: list[str],
-        losses: np.ndarray,
-        time: float | None,
-    ) -> pygame.Surface:
-        """Draw one frame onto the canvas.  states (M, 4), is_agent (M,), losses (M,) bool"""
+    def draw(self, scene: Scene) -> pygame.Surface:
+        """Draw one frame of a Scene onto the canvas."""
         c = self.canvas
         c.blit(self.static, (0, 0))
-        for name, agent in zip(names, is_agent):
-            trail = trails.get(name)
-            if trail and len(trail) > 1:
-                pts = self.to_px(np.asarray(trail)[:, :2])
-                pygame.draw.lines(c, _dim(AGENT if agent else REPLAY), False, pts, 1)
-        px = self.to_px(states[:, :2]) if len(names) else np.zeros((0, 2))
+        states, is_agent, losses = scene.states, scene.is_agent, scene.losses
+        for trail, agent in zip(scene.trails, is_agent):
+            if len(trail) > 1:
+                pygame.draw.lines(c, _dim(AGENT if agent else REPLAY), False, self.to_px(np.asarray(trail)[:, :2]), 1)
+        px = self.to_px(states[:, :2]) if len(scene.names) else np.zeros((0, 2))
+        where = {name: px[m] for m, name in enumerate(scene.names)}
         tri = max(4.0, self.size / 90)
-        for m, name in enumerate(names):
+        for goal, owner in zip(scene.goals, scene.goal_owners):
+            gx, gy = self.to_px(goal[:2])
+            if owner in where:
+                pygame.draw.line(c, _dim(GOAL, 0.3), where[owner], (gx, gy), 1)
+            r = tri * 0.8
+            pygame.draw.polygon(c, GOAL, ((gx, gy - r), (gx + r, gy), (gx, gy + r), (gx - r, gy)), 1)
+        for m in range(len(scene.names)):
             colour = AGENT if is_agent[m] else REPLAY
             x, y = px[m]
             if self.separation_radius:
@@ -137,27 +191,19 @@ class Renderer:
             left = (x + tri * 0.6 * np.cos(phi + 2.5), y - tri * 0.6 * np.sin(phi + 2.5))
             right = (x + tri * 0.6 * np.cos(phi - 2.5), y - tri * 0.6 * np.sin(phi - 2.5))
             pygame.draw.polygon(c, LOSS if losses[m] else colour, (nose, left, right))
-            c.blit(self._label(labels[m], colour), (x + tri + 2, y - tri))
-        if time is not None:
-            clock = datetime.fromtimestamp(time, tz=timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
+            label = f"{scene.callsigns[m]} {max(0.0, states[m, 2] / FT / 100):03.0f}"
+            c.blit(self._label(label, colour), (x + tri + 2, y - tri))
+        if scene.time is not None:
+            clock = datetime.fromtimestamp(scene.time, tz=timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
             c.blit(self.font.render(f"{self.title}  {clock}", True, TEXT), (8, 8))
-        legend = f"agents {int(np.sum(is_agent))}  replayed {len(names) - int(np.sum(is_agent))}  losses {int(np.sum(losses))}"
-        c.blit(self.font.render(legend, True, TEXT), (8, self.size - 8 - self.font.get_height()))
+        n_agents = int(np.sum(is_agent))
+        counts = f"agents {n_agents}  replayed {len(scene.names) - n_agents}  losses {int(np.sum(losses))}"
+        c.blit(self.font.render(counts, True, TEXT), (8, self.size - 8 - self.font.get_height()))
         return c
 
-    def render(self, env, mode: str):
-        """Draw the env now; a fresh (H, W, 3) uint8 array for "rgb_array", None for "human"."""
-        names, states, is_agent = env.airborne()
-        labels, losses = [], np.zeros(len(names), dtype=bool)
-        if len(names) > 1:
-            dxy = np.hypot(states[:, None, 0] - states[None, :, 0], states[:, None, 1] - states[None, :, 1])
-            dz = np.abs(states[:, None, 2] - states[None, :, 2])
-            close = (dxy < env.config.separation_xy) & (dz < env.config.separation_z)
-            np.fill_diagonal(close, False)
-            losses = close.any(axis=1)
-        for name, s in zip(names, states):
-            labels.append(f"{env.flight(name).callsign} {max(0.0, s[2] / FT / 100):03.0f}")
-        surface = self.draw(names, states, is_agent, env._trails, labels, losses, env.time)
+    def render(self, scene: Scene, mode: str):
+        """Draw a Scene; a fresh (H, W, 3) uint8 array for "rgb_array", None for "human"."""
+        surface = self.draw(scene)
         if mode == "human":
             if self._window is None:
                 pygame.display.init()

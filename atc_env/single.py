@@ -4,23 +4,30 @@ Each episode flies one recorded arrival (the ego) from its first recorded state 
 while every other flight airborne meanwhile is replayed from the recording. The ego is drawn
 from the arrivals of the configured time window with the reset seed (same seed, same ego and
 episode), or fixed with `ego=` (a callsign, icao24 or flight index). Observations, actions,
-reward and infos are those of `atc_env.arrivals` for that aircraft; `infos["action_mask"]` holds
-the int8 mask of allowed primitives.
+reward and infos are those of `atc_env.arrivals` for that aircraft (atc_env/rewards.py for the
+reward); `action_masks()` gives the int8 mask of allowed primitives (sb3-contrib's MaskablePPO
+calls it), also in `info["action_mask"]`.
+
+Reset options: `ego` (this episode's ego) and `start` (UNIX s or ISO 8601: the episode starts
+then, the ego at its recorded state then, drawn among the arrivals airborne then unless `ego`
+names it). Other keys are an error.
 
     import gymnasium, atc_env
-    env = gymnasium.make("atc_env/Arrivals-v0", max_cycles=120)
+    env = gymnasium.make("atc_env/Arrivals-v0", config={"max_cycles": 120})
 """
 
 from __future__ import annotations
 
-from dataclasses import fields, replace
+from dataclasses import replace
 from typing import Any
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from atc_env.arrivals import OBS_BOUND, ArrivalsConfig, ArrivalsParallelEnv, _select_agents
+from atc_env.arrivals import OBS_BOUND, ArrivalsConfig, ArrivalsParallelEnv, resolve_flights, start_seconds
+
+RESET_OPTIONS = ("ego", "start")
 
 
 class SingleArrivalEnv(gymnasium.Env):
@@ -30,48 +37,69 @@ class SingleArrivalEnv(gymnasium.Env):
 
     def __init__(
         self,
-        config: ArrivalsConfig | None = None,
+        config: ArrivalsConfig | dict | None = None,
         render_mode: str | None = None,
         ego: int | str | None = None,
         **overrides: Any,
     ) -> None:
-        known = {f.name for f in fields(ArrivalsConfig)} - {"agents"}
-        unknown = set(overrides) - known
-        if unknown:
-            raise ValueError(f"unknown arrivals option(s) {sorted(unknown)}; known: {sorted(known)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} not in {self.metadata['render_modes']}")
-        base = replace(config or ArrivalsConfig(), **overrides)
-        # The window's arrivals are the candidate egos.
-        self.core = ArrivalsParallelEnv(replace(base, agents=0), render_mode=render_mode)
-        window = self.core.members
-        self.candidates = window if ego is None else _select_agents(self.core.flights, window, (ego,))
+        given = dict(config) if isinstance(config, dict) else {}
+        if "agents" in {**given, **overrides} or "fixed_agents" in {**given, **overrides}:
+            raise ValueError("unknown arrivals option(s) ['agents'] for the single-aircraft env: it flies one ego; pass ego=")
+        base = ArrivalsConfig.build(config, **overrides)
+        # The window's arrivals are the candidate egos; each episode re-tabulates the core for its ego.
+        self.core = ArrivalsParallelEnv(replace(base, agents=0, fixed_agents=True), render_mode=render_mode)
         self.base = base
+        self.candidates = self._egos(ego)
+        self.core.config = replace(self.core.config, duration=base.max_cycles * base.dt)  # an episode's window
         self.render_mode = render_mode
-        n_obs = 11 + 6 * base.k_nearest
-        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(n_obs,), dtype=np.float32)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(11 + 6 * base.k_nearest,), dtype=np.float32)
         self.action_space = spaces.Discrete(self.core.model.n_actions)
         self.agent: str | None = None
 
+    def _egos(self, ego) -> np.ndarray:
+        """Flight indices an episode may fly: the window's arrivals, or the one named."""
+        window = self.core.members
+        return window if ego is None else resolve_flights(self.core.flights, window, (ego,))
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        ego = int(self.candidates[self.np_random.integers(self.candidates.size)])
-        start = self.core.flights[ego].t0
-        # The ego's whole recording is the episode; replay every flight airborne meanwhile.
-        self.core._configure(start, self.base.max_cycles * self.base.dt, (ego,))
-        self.agent = self.core.possible_agents[0]
-        obs, infos = self.core.reset(seed=int(self.np_random.integers(2**31)))
+        options = dict(options or {})
+        unknown = set(options) - set(RESET_OPTIONS)
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; Arrivals-v0 takes {list(RESET_OPTIONS)}")
+        core = self.core
+        start = start_seconds(options.get("start"))
+        pool = self.candidates if options.get("ego") is None else self._egos(options["ego"])
+        if start is not None:
+            airborne = pool[(core._t0[pool] <= start) & (core._t1[pool] >= start + self.base.dt)]
+            if airborne.size == 0:
+                names = [core.flights[i].callsign for i in pool[:5]]
+                raise ValueError(f"start {options['start']!r}: none of the candidate egos {names}... is airborne then")
+            pool = airborne
+        ego = int(pool[self.np_random.integers(pool.size)])
+        begin = core.flights[ego].t0 if start is None else start
+        # The ego's recording from `begin` is the episode; every flight airborne meanwhile is replayed.
+        core._configure(begin, (ego,))
+        self.agent = core.possible_agents[0]
+        obs, infos = core.reset(seed=int(self.np_random.integers(2**31)))
         return obs[self.agent], infos[self.agent]
 
     def step(self, action):
         if self.agent is None or self.agent not in self.core.agents:
             raise ValueError("step() called before reset() or after the episode ended")
-        obs, rew, term, trunc, infos = self.core.step({self.agent: int(action)})
+        obs, rew, term, trunc, infos = self.core.step({self.agent: action})
         return obs[self.agent], rew[self.agent], term[self.agent], trunc[self.agent], infos[self.agent]
+
+    def action_masks(self) -> np.ndarray:
+        """(15,) int8: the primitives allowed now (sb3-contrib's MaskablePPO reads this)."""
+        if self.agent is None:
+            raise ValueError("action_masks() called before reset()")
+        return self.core.action_masks(self.core.agent_state(self.agent)[None])[0]
 
     def render(self):
         return self.core.render()
 
     def close(self) -> None:
         self.core.close()
-

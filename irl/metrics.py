@@ -18,10 +18,11 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from atc_env.costs import Cost
+from atc_env.units import SEPARATION_XY, SEPARATION_Z, separation_lost, wrap_angle
 from irl.features import TrajectoryFeatures, resample_by_arc_length
 
-SEPARATION_XY_M = 3.0 * 1852.0  # 3 NM, m
-SEPARATION_Z_M = 1000.0 * 0.3048  # 1,000 ft, m
+SEPARATION_XY_M = SEPARATION_XY  # 3 NM, m (atc_env.units)
+SEPARATION_Z_M = SEPARATION_Z  # 1,000 ft, m
 TIMEOUT_POLICY = (
     "a time-out counts as a failure: its path is the straight line from the recorded start to the "
     "recorded goal (the paper's assumption for a timed-out learner), included in mean/std; "
@@ -55,7 +56,7 @@ def average_min_path_difference(planned_states: np.ndarray, recorded_states: np.
 def final_state_error(planned_final: np.ndarray, goal: np.ndarray) -> tuple[float, float]:
     """3-D distance (m) and absolute bearing difference (rad) between a plan's end and the goal."""
     a, b = np.asarray(planned_final, dtype=np.float64), np.asarray(goal, dtype=np.float64)
-    dphi = (a[3] - b[3] + np.pi) % (2 * np.pi) - np.pi
+    dphi = wrap_angle(a[3] - b[3])
     return float(np.linalg.norm(a[:3] - b[:3])), float(abs(dphi))
 
 
@@ -106,7 +107,7 @@ def separation_losses(tracks: list[tuple[np.ndarray, np.ndarray]], dt: float = 1
             close_z = np.abs(a[:, 2] - b[:, 2]) < z_m
             if np.any(close_z):
                 closest = min(closest, float(np.min(d_xy[close_z])))
-            lost = close_z & (d_xy < xy_m)
+            lost = separation_lost(a, b, xy_m, z_m)
             if np.any(lost):
                 pairs += 1
                 seconds += float(np.count_nonzero(lost) * dt)

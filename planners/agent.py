@@ -21,6 +21,7 @@ import numpy as np
 
 from atc_env.costs import Cost, SeparationCylinders
 from atc_env.dynamics import Lattice
+from atc_env.units import SEPARATION_XY, SEPARATION_Z
 from planners.dubins import dubins_airplane_heuristics
 
 
@@ -35,8 +36,8 @@ class PlannerAgent:
     avoid_traffic: bool = True  # charge separation cylinders around known traffic
     # Cylinders used when `cost` has no separation part: the separation minima (3 NM, 1,000 ft).
     # The paper's initial 7.5 km x 3 km with u = 1 made every plan here time out at 5 s.
-    traffic_xy: float = 3 * 1852.0  # m, cylinder radius
-    traffic_z: float = 1000 * 0.3048  # m, cylinder half-height
+    traffic_xy: float = SEPARATION_XY  # m, cylinder radius
+    traffic_z: float = SEPARATION_Z  # m, cylinder half-height
     traffic_u: float = 1.0  # scale
     greedy_steps: int = 5  # primitives flown greedily after a failed plan before trying again
     plan_options: dict[str, Any] = field(default_factory=dict)  # more keywords for planners.arastar.plan
@@ -69,8 +70,7 @@ class PlannerAgent:
         cfg = env.config
         # Search no lower or higher than the env lets the aircraft fly (a plan dipping below the
         # floor would be truncated); horizontally the box around the airspace disc.
-        r = cfg.airspace_radius
-        lattice = Lattice(bounds=((-r, r), (-r, r), (cfg.floor, cfg.ceiling)))
+        lattice = Lattice(bounds=cfg.airspace.box)
         options = {
             "lattice": lattice,
             "time_limit": self.time_limit,

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from atc_env import arrivals
+from atc_env.units import separation_lost
 from planners.agent import PlannerAgent, act_all
 
 
@@ -127,7 +128,8 @@ class SeparationTracker:
             return
         dxy = np.hypot(states[:, None, 0] - states[None, :, 0], states[:, None, 1] - states[None, :, 1])
         dz = np.abs(states[:, None, 2] - states[None, :, 2])
-        i, j = np.nonzero(np.triu((dxy < self.min_xy) & (dz < self.min_z), k=1))
+        lost = separation_lost(states[:, None, :3], states[None, :, :3], self.min_xy, self.min_z)
+        i, j = np.nonzero(np.triu(lost, k=1))
         for a, b in zip(i, j):
             key = tuple(sorted((names[a], names[b])))
             kind = ["replay-replay", "agent-replay", "agent-agent"][int(is_agent[a]) + int(is_agent[b])]

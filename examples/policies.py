@@ -1,0 +1,105 @@
+"""Reference policies on `atc_env/Arrivals-v0`, and their returns on seeds 0-9.
+
+The planner agent (planners/agent.py: ARA* to the goal under the env's cost), the two exit
+policies of issue 10 (dive: straight descent, action 6, every step; hold: straight and level,
+action 7), and uniform random actions. Under the reward of atc_env/rewards.py the planner agent
+should return more than every other one on every seed.
+
+    python examples/policies.py                      # path length only
+    python examples/policies.py --model runs/lfpg    # under a learned cost
+    python examples/policies.py --corridor           # under planners.report.corridor_cost
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import gymnasium
+import numpy as np
+
+import atc_env  # noqa: F401  (registers atc_env/Arrivals-v0)
+from atc_env.dynamics import DubinsAirplane
+
+DIVE = DubinsAirplane().action_index(0.0, -6.0)  # 6
+HOLD = DubinsAirplane().action_index(0.0, 0.0)  # 7
+
+
+def episode(env, policy, seed: int) -> dict:
+    """One episode of `policy(env, obs, info, rng) -> action`: return, steps, outcome."""
+    obs, info = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    total, steps, done = 0.0, 0, False
+    while not done:
+        obs, reward, term, trunc, info = env.step(policy(env, obs, info, rng))
+        total += reward
+        steps += 1
+        done = term or trunc
+    return {"return": total, "steps": steps, "outcome": info["outcome"], "callsign": info["callsign"]}
+
+
+def dive(env, obs, info, rng) -> int:
+    return DIVE
+
+
+def hold(env, obs, info, rng) -> int:
+    return HOLD
+
+
+def uniform(env, obs, info, rng) -> int:
+    return int(rng.integers(env.action_space.n))
+
+
+def planner(cost=None, max_expansions: int = 100_000):
+    """The planner agent as a policy: it plans once per episode (and again if its plan runs out)."""
+    from planners.agent import PlannerAgent
+
+    state = {}
+
+    def act(env, obs, info, rng) -> int:
+        core = env.unwrapped.core
+        key = (id(core), core.start, env.unwrapped.agent)
+        if state.get("key") != key:  # a new episode
+            state["key"] = key
+            state["pilot"] = PlannerAgent(env.unwrapped.agent, cost, time_limit=None, max_expansions=max_expansions, avoid_traffic=False)
+        return state["pilot"].act(core)
+
+    return act
+
+
+def compare(cost=None, seeds=range(10), max_cycles: int = 240, max_expansions: int = 100_000) -> dict[str, list[dict]]:
+    """Every reference policy on every seed: {policy name: [episode dicts]}."""
+    env = gymnasium.make("atc_env/Arrivals-v0", config={"cost": cost, "max_cycles": max_cycles})
+    policies = {"planner": planner(cost, max_expansions), "dive": dive, "hold": hold, "random": uniform}
+    out = {name: [episode(env, p, s) for s in seeds] for name, p in policies.items()}
+    env.close()
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--model", help="a trained model directory (irl.load_cost)")
+    parser.add_argument("--corridor", action="store_true", help="planners.report.corridor_cost of the recorded arrivals")
+    parser.add_argument("--max-expansions", type=int, default=100_000)
+    args = parser.parse_args()
+    cost = None
+    if args.model:
+        import irl
+
+        cost = irl.load_cost(args.model)
+    elif args.corridor:
+        from atc_env.datasets import load_arrivals
+        from planners.report import corridor_cost
+
+        cost = corridor_cost(load_arrivals("LFPG"))
+    results = compare(cost, max_expansions=args.max_expansions)
+    print(f"{'seed':>4} {'callsign':<9}" + "".join(f"{name:>22}" for name in results))
+    for s in range(len(results["planner"])):
+        row = "".join(f"{r[s]['return']:>12.1f} {r[s]['outcome'][:8]:>9}" for r in results.values())
+        print(f"{s:>4} {results['planner'][s]['callsign']:<9}{row}")
+    best = all(results["planner"][s]["return"] > max(results[p][s]["return"] for p in ("dive", "hold", "random"))
+               for s in range(len(results["planner"])))
+    print("planner return above dive, hold and random on every seed:", best)
+
+
+if __name__ == "__main__":
+    main()
