@@ -413,8 +413,9 @@ class ArrivalsParallelEnv(ParallelEnv):
         self._trails = {}
         self._bring_in()
         self.agents = [self.possible_agents[a] for a in np.flatnonzero(self._alive)]
-        observations = self._observations(self.agents)
-        infos = self._infos(self.agents, {})
+        pool = self._pool()
+        observations = self._observations(self.agents, pool)
+        infos = self._infos(self.agents, {}, pool)
         self._record_trails()
         return observations, infos
 
@@ -432,8 +433,9 @@ class ArrivalsParallelEnv(ParallelEnv):
         new = self._advance()
 
         keys = names + [self.possible_agents[a] for a in np.flatnonzero(new)]
-        observations = self._observations(keys)
-        infos = self._infos(keys, {name: {p: float(parts[p][m]) for p in PARTS} for m, name in enumerate(names)})
+        pool = self._pool()
+        observations = self._observations(keys, pool)
+        infos = self._infos(keys, {name: {p: float(parts[p][m]) for p in PARTS} for m, name in enumerate(names)}, pool)
         total = sum(parts[p] for p in PARTS)
         rewards = {name: float(r) for name, r in zip(names, total)}
         term_d = {name: bool(x) for name, x in zip(names, terminated)}
@@ -629,14 +631,14 @@ class ArrivalsParallelEnv(ParallelEnv):
             return np.zeros(len(self.possible_agents), dtype=bool)
         return self._bring_in()
 
-    def _observations(self, keys: list[str]) -> dict[str, np.ndarray]:
-        """float32 observations of the named agents (see the module docstring)."""
+    def _observations(self, keys: list[str], pool: tuple) -> dict[str, np.ndarray]:
+        """float32 observations of the named agents (see the module docstring); `pool` is `_pool()`."""
         if not keys:
             return {}
         cfg = self.config
         idx = np.array([self._index[name] for name in keys])
         own = self._state[idx]  # (M, 4)
-        pool, pool_owner, _ = self._pool()
+        pool, pool_owner, _ = pool
         cos, sin = np.cos(own[:, 3]), np.sin(own[:, 3])
         scale = np.array([cfg.airspace.radius, cfg.airspace.radius, cfg.airspace.ceiling])
 
@@ -667,13 +669,13 @@ class ArrivalsParallelEnv(ParallelEnv):
         obs = np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
         return {name: obs[m] for m, name in enumerate(keys)}
 
-    def _infos(self, keys: list[str], rewards: dict[str, dict[str, float]]) -> dict[str, dict]:
+    def _infos(self, keys: list[str], rewards: dict[str, dict[str, float]], pool: tuple) -> dict[str, dict]:
         """Infos of the named agents; `rewards` holds the parts of those that acted."""
         if not keys:
             return {}
         idx = np.array([self._index[name] for name in keys])
         own = self._state[idx]
-        pool, pool_owner, pool_names = self._pool()
+        pool, pool_owner, pool_names = pool
         lost = separation_lost(own[:, None, :3], pool[None, :, :3], self.config.separation_xy, self.config.separation_z)
         lost &= pool_owner[None, :] != idx[:, None]
         masks = self.action_masks(own)

@@ -14,8 +14,9 @@ its goal, so no truncation returns more than flying on to the goal at best:
   TAC 2008, Lemma 3.1: kappa < 2.658; tests/test_rewards.py checks it against
   planners/dubins.py), with r the minimum turn radius (4 km);
 - vertically, whole circles of 2 pi r are added until the climb rate covers the height change
-  (the helices of the paper's Algorithm 1), and the 3-D length of a constant climb over that
-  horizontal length is sqrt(H^2 + dz^2);
+  (the helices of the paper's Algorithm 1, `planners.dubins.dubins_airplane_heuristic`, whose
+  length this bounds), and the 3-D length of a constant climb over that horizontal length H is
+  sqrt(H^2 + dz^2);
 - under a routing cost every metre costs at most 1 + max J_a (the largest weight or the
   default of unseen cells), so the bound is that factor times the length.
 
@@ -44,12 +45,14 @@ def path_length_bound(states: np.ndarray, goals: np.ndarray, model: DubinsAirpla
     shortest one.  (N, 4), (N, 4) -> (N,)"""
     s, g = np.asarray(states, dtype=np.float64), np.asarray(goals, dtype=np.float64)
     r = model.min_turn_radius
-    horizontal = np.hypot(g[..., 0] - s[..., 0], g[..., 1] - s[..., 1]) + DUBINS_KAPPA * math.pi * r
+    d = np.hypot(g[..., 0] - s[..., 0], g[..., 1] - s[..., 1])
     dz = np.abs(g[..., 2] - s[..., 2])
-    # Horizontal metres needed to change height at the maximum climb rate; whole circles make up the rest.
+    # Horizontal metres needed to change height at the maximum climb rate. The Dubins car path
+    # (length L in [d, d + kappa pi r]) plus ceil((needed - L) / 2 pi r) circles covers them;
+    # counting circles from d instead of L never needs fewer, so the sum bounds that path.
     needed = dz * model.speed / model.max_climb_rate
-    circles = np.ceil(np.maximum(needed - horizontal, 0.0) / (2.0 * math.pi * r))
-    horizontal = horizontal + circles * 2.0 * math.pi * r
+    circles = np.ceil(np.maximum(needed - d, 0.0) / (2.0 * math.pi * r))
+    horizontal = d + DUBINS_KAPPA * math.pi * r + circles * 2.0 * math.pi * r
     return np.hypot(horizontal, dz)
 
 

@@ -2,6 +2,8 @@
 
 Runs standalone: `python benchmarks/bench_env.py`. The baseline is the same episodes stepped
 through PettingZoo's AEC wrapper (`arrivals.env()`, one agent per call), in the same process.
+The busy window lets 16 agents appear over an hour (`fixed_agents=False`); the defaults
+(3 agents airborne from reset) and the single-aircraft `Arrivals-v0` are measured too.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import numpy as np
 
 from atc_env import arrivals
 
-WINDOW = dict(start="2021-10-07T12:00:00", duration=3600.0, agents=16, max_cycles=120)
+WINDOW = dict(start="2021-10-07T12:00:00", duration=3600.0, agents=16, max_cycles=120, fixed_agents=False)
 
 
 def _rate(env, episode, seconds: float) -> float:
@@ -43,8 +45,26 @@ def _aec_episode(env, rng) -> int:
     return steps
 
 
-def parallel_rate(seconds: float = 3.0) -> float:
-    return _rate(arrivals.parallel_env(**WINDOW), _parallel_episode, seconds)
+def parallel_rate(seconds: float = 3.0, **window) -> float:
+    return _rate(arrivals.parallel_env(**(window or WINDOW)), _parallel_episode, seconds)
+
+
+def single_rate(seconds: float = 3.0) -> float:
+    """Steps per second of the single-aircraft gymnasium env (one agent-step each)."""
+    import gymnasium
+
+    import atc_env  # noqa: F401  (registers atc_env/Arrivals-v0)
+
+    env = gymnasium.make("atc_env/Arrivals-v0")
+    rng = np.random.default_rng(0)
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        env.reset(seed=int(rng.integers(1 << 30)))
+        done = False
+        while not done:
+            _, _, term, trunc, _ = env.step(int(rng.integers(15)))
+            done, steps = term or trunc, steps + 1
+    return steps / (time.perf_counter() - t0)
 
 
 def aec_rate(seconds: float = 3.0) -> float:
@@ -72,6 +92,9 @@ def main() -> None:
     print(f"parallel env : {par:10,.0f} agent-steps/s  (target >= 10,000)")
     print(f"AEC wrapper  : {aec:10,.0f} agent-steps/s  (baseline)")
     print(f"ratio        : {par / aec:10.1f}x")
+    defaults = parallel_rate(max_cycles=WINDOW["max_cycles"])
+    print(f"defaults (3 fixed agents): {defaults:10,.0f} agent-steps/s")
+    print(f"Arrivals-v0 (1 agent)    : {single_rate():10,.0f} steps/s")
     fps = frame_rate()
     print(f"render 600x600 rgb_array, step + frame: {fps:6.1f} frames/s  (target >= 25)")
 

@@ -60,7 +60,9 @@ def planner(cost=None, max_expansions: int = 100_000):
         key = (id(core), core.start, env.unwrapped.agent)
         if state.get("key") != key:  # a new episode
             state["key"] = key
-            state["pilot"] = PlannerAgent(env.unwrapped.agent, cost, time_limit=None, max_expansions=max_expansions, avoid_traffic=False)
+            # Around the replayed traffic only when the reward charges separation (a learned J_o).
+            avoid = cost is not None and cost.separation is not None
+            state["pilot"] = PlannerAgent(env.unwrapped.agent, cost, time_limit=None, max_expansions=max_expansions, avoid_traffic=avoid)
         return state["pilot"].act(core)
 
     return act

@@ -46,7 +46,7 @@ def fly(
         raise ValueError(f"time_limit must be positive seconds, got {time_limit}")
     if frame_every < 1:
         raise ValueError(f"frame_every must be >= 1, got {frame_every}")
-    probe = arrivals.parallel_env(airport=airport, path=path, start=start, duration=duration, agents=0)
+    probe = arrivals.parallel_env(airport=airport, path=path, start=start, duration=duration, agents=0, fixed_agents=False)
     n_window = len(probe.members)
     n = n_window if n_agents is None else int(n_agents)
     if not 0 <= n <= n_window:
@@ -56,6 +56,7 @@ def fly(
     env = arrivals.parallel_env(
         airport=airport, path=path, start=probe.start, duration=duration, agents=n, cost=cost,
         max_cycles=cycles, render_mode="rgb_array" if out is not None else None, render_size=render_size,
+        fixed_agents=False,  # the window's first n arrivals, each appearing when its flight begins
     )
     env.reset(seed=seed)
     pilots = [

@@ -16,7 +16,7 @@ def busy_two(lfpg_arrivals):
     """Two arrivals airborne together (the second appears later), others replayed."""
     f0 = lfpg_arrivals[1]
     overlap = [i for i, f in enumerate(lfpg_arrivals) if f0.t0 < f.t0 < f0.t1 - 300]
-    return {"start": f0.t0, "agents": (1, overlap[0]), "duration": 1800.0, "max_cycles": 200}
+    return {"start": f0.t0, "agents": (1, overlap[0]), "duration": 1800.0, "max_cycles": 200, "fixed_agents": False}
 
 
 def test_primitive_sequences_end_where_the_model_says():

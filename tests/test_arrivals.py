@@ -11,6 +11,7 @@ import pytest
 from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parallel_seed_test, seed_test
 
 from atc_env import arrivals
+from atc_env.airspace import Airspace
 from atc_env.dynamics import DubinsAirplane
 
 STRAIGHT_LEVEL = DubinsAirplane().action_index(0.0, 0.0)
@@ -47,33 +48,89 @@ def random_episode(env, seed: int, steps: int = 10_000):
 
 
 def test_api_test_aec():
-    api_test(arrivals.env(max_cycles=60), num_cycles=100)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"reset option\(s\) \['options'\]")  # the API test's probe
+        api_test(arrivals.env(), num_cycles=100)
+        api_test(arrivals.env(max_cycles=60, fixed_agents=False), num_cycles=100)
 
 
 def test_parallel_api_test():
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # a key-set warning means an agent got the wrong dicts
-        parallel_api_test(arrivals.parallel_env(max_cycles=80), num_cycles=1000)
+    for kwargs in ({}, {"max_cycles": 80, "fixed_agents": False}):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            parallel_api_test(arrivals.parallel_env(**kwargs), num_cycles=1000)
+        # A key-set warning would mean an agent got the wrong dicts; only the probe's option is expected.
+        assert [str(w.message) for w in caught if "unknown to the arrivals env" not in str(w.message)] == []
 
 
 def test_seed_tests():
     noisy = functools.partial(arrivals.env, max_cycles=40, start_noise=(200.0, 200.0, 20.0, 0.02))
-    seed_test(noisy, num_cycles=60)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"reset option")
+        seed_test(noisy, num_cycles=60)
     parallel_seed_test(functools.partial(arrivals.parallel_env, max_cycles=40, start_noise=(200.0, 200.0, 20.0, 0.02)))
 
 
-def test_max_cycles_test(busy):
+def test_max_cycles_test_on_the_defaults(busy):
+    max_cycles_test(arrivals)  # the module itself: env() and parallel_env() with default arguments
     mod = types.SimpleNamespace(
         env=functools.partial(arrivals.env, **busy), parallel_env=functools.partial(arrivals.parallel_env, **busy)
     )
     max_cycles_test(mod)
 
 
+def test_supersuit_vector_env_on_the_defaults():
+    import supersuit as ss
+
+    vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(ss.black_death_v3(arrivals.parallel_env())), 2, num_cpus=0)
+    n = vec.num_envs
+    assert n == 2 * len(arrivals.parallel_env().possible_agents)
+    obs, infos = vec.reset(seed=0)
+    assert obs.shape == (n, 35) and obs.dtype == np.float32
+    rng = np.random.default_rng(0)
+    finished, rewards = 0, []
+    for _ in range(600):
+        obs, rew, term, trunc, infos = vec.step(rng.integers(0, 15, size=n))
+        assert obs.shape == (n, 35) and np.all(np.isfinite(obs)) and np.all(np.abs(obs) <= arrivals.OBS_BOUND)
+        finished += int(np.sum(term | trunc))
+        rewards.append(rew)
+    # Episodes ended (random flight leaves the airspace or runs out of cycles) and restarted.
+    assert finished >= n and np.all(np.concatenate(rewards) <= 0.0)
+    vec.close()
+
+
+def test_fixed_agents_are_all_there_at_reset(lfpg_arrivals):
+    env = arrivals.parallel_env()
+    obs, infos = env.reset(seed=0)
+    assert env.agents == env.possible_agents and len(env.agents) == env.config.agents == 3
+    for a in env.agents:
+        f = env.flight(a)
+        assert f.t0 <= env.start <= f.t1 - env.config.dt
+        want = [np.interp(env.start, f.t, v) for v in (f.x, f.y, f.z)]
+        np.testing.assert_allclose(env.agent_state(a)[:3], want, atol=5.0)
+    # The default start is the first moment three arrivals are airborne together.
+    t0, t1 = np.array([f.t0 for f in lfpg_arrivals]), np.array([f.t1 for f in lfpg_arrivals])
+    up = lambda t: int(np.sum((t0 <= t) & (t1 >= t + 30.0)))  # noqa: E731
+    assert up(env.start) >= 3 and all(up(t) < 3 for t in t0 if t < env.start)
+    # Agents never appear later: the set only shrinks.
+    rng = np.random.default_rng(0)
+    seen = set(env.agents)
+    while env.agents:
+        env.step({a: int(rng.integers(15)) for a in env.agents})
+        assert set(env.agents) <= seen
+        seen = set(env.agents)
+
+
 # -- episodes ---------------------------------------------------------------------------
 
 
 def test_whole_episode_determinism():
-    make = functools.partial(arrivals.parallel_env, max_cycles=60, start_noise=(300.0, 300.0, 30.0, 0.05))
+    for fixed in (True, False):
+        make = functools.partial(arrivals.parallel_env, max_cycles=60, start_noise=(300.0, 300.0, 30.0, 0.05), fixed_agents=fixed)
+        check_determinism(make)
+
+
+def check_determinism(make):
     a, b, c = random_episode(make(), 7), random_episode(make(), 7), random_episode(make(), 8)
     assert len(a) == len(b) > 10
     for (oa, ra), (ob, rb) in zip(a, b):
@@ -108,7 +165,7 @@ def test_replay_without_agents_follows_the_recording(lfpg_arrivals):
 
 
 def test_agents_appear_at_their_recorded_start(lfpg_arrivals):
-    env = arrivals.parallel_env(agents=3, max_cycles=200)
+    env = arrivals.parallel_env(agents=3, max_cycles=200, fixed_agents=False)
     _, infos = env.reset(seed=0)
     seen = set(env.agents)
     for name in env.agents:
@@ -154,10 +211,11 @@ def test_truncated_below_the_floor_and_out_of_the_airspace():
     while env.agents:
         _, _, term, trunc, infos = env.step({name: DESCEND})
     assert trunc[name] and not term[name]
-    assert env.agent_state(name)[2] < env.config.floor
+    assert env.agent_state(name)[2] < env.config.airspace.floor and infos[name]["outcome"] == "airspace"
     assert infos[name]["action_mask"][DESCEND] == 0 and infos[name]["action_mask"][STRAIGHT_LEVEL] == 1
 
-    env = arrivals.parallel_env(agents=1, max_cycles=200, airspace_radius=120_000.0)
+    env = arrivals.parallel_env(config={"agents": 1, "max_cycles": 200, "airspace": {"radius": 120_000.0}})
+    assert env.config.airspace == Airspace(radius=120_000.0)
     env.reset(seed=0)
     x, y = env.agent_state(name)[:2]
     env._state[0, 3] = np.arctan2(y, x)  # point it away from the airport
@@ -165,6 +223,7 @@ def test_truncated_below_the_floor_and_out_of_the_airspace():
         _, _, term, trunc, _ = env.step({name: STRAIGHT_LEVEL})
     assert trunc[name] and not term[name]
     assert np.hypot(*env.agent_state(name)[:2]) > 120_000.0
+    assert not env.config.airspace.contains(env.agent_state(name))
 
 
 def test_reward_is_minus_path_length_by_default():
@@ -179,13 +238,14 @@ def test_reward_is_minus_path_length_by_default():
     rng = np.random.default_rng(1)
     while env.agents:
         actions = {a: int(rng.integers(15)) for a in env.agents}
-        _, rew, _, _, _ = env.step(actions)
+        _, rew, term, trunc, _ = env.step(actions)
         for a, act in actions.items():
-            np.testing.assert_allclose(-rew[a], 1e-3 * chords[act], rtol=1e-9)
+            if not (term[a] or trunc[a]):  # the last step stops at the goal or adds the terminal charge
+                np.testing.assert_allclose(-rew[a], 1e-3 * chords[act], rtol=1e-9)
 
 
 def test_observations_decode_to_the_world_state():
-    env = arrivals.parallel_env(agents=4, max_cycles=60, k_nearest=3)
+    env = arrivals.parallel_env(agents=4, max_cycles=60, k_nearest=3, fixed_agents=False)
     obs, infos = env.reset(seed=0)
     rng = np.random.default_rng(2)
     cfg = env.config
@@ -194,8 +254,9 @@ def test_observations_decode_to_the_world_state():
             o = obs[a]
             assert o.dtype == np.float32 and env.observation_space(a).contains(o)
             s, g = env.agent_state(a), env.goal(a)
-            np.testing.assert_allclose(o[:3] * [cfg.airspace_radius, cfg.airspace_radius, cfg.ceiling], s[:3], atol=2.0)
-            fwd, lft = o[5] * cfg.airspace_radius, o[6] * cfg.airspace_radius
+            radius, ceiling = cfg.airspace.radius, cfg.airspace.ceiling
+            np.testing.assert_allclose(o[:3] * [radius, radius, ceiling], s[:3], atol=2.0)
+            fwd, lft = o[5] * radius, o[6] * radius
             world = [fwd * np.cos(s[3]) - lft * np.sin(s[3]), fwd * np.sin(s[3]) + lft * np.cos(s[3])]
             np.testing.assert_allclose(world, g[:2] - s[:2], atol=5.0)
             assert infos[a]["distance_to_goal"] == pytest.approx(np.linalg.norm(g[:3] - s[:3]))
@@ -204,7 +265,7 @@ def test_observations_decode_to_the_world_state():
             others = states[[n != a for n in names]]
             if len(others):
                 d = np.hypot(others[:, 0] - s[0], others[:, 1] - s[1])
-                got = np.hypot(o[10], o[11]) * cfg.airspace_radius
+                got = np.hypot(o[10], o[11]) * radius
                 assert o[15] == 1.0 and got == pytest.approx(d.min(), abs=5.0)
             # Losses of separation, brute force over everything airborne.
             dz = np.abs(states[:, 2] - s[2])
@@ -219,6 +280,8 @@ def test_observations_decode_to_the_world_state():
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match="unknown arrivals option"):
         arrivals.parallel_env(max_cycle=3)
+    with pytest.raises(ValueError, match="unknown arrivals option"):
+        arrivals.parallel_env(config={"max_cycle": 3})
     with pytest.raises(ValueError, match="no flight with callsign"):
         arrivals.parallel_env(agents=("NOSUCH1",))
     with pytest.raises(ValueError, match="max_cycles"):
@@ -227,6 +290,16 @@ def test_bad_input_is_named():
         arrivals.parallel_env(start="yesterday")
     with pytest.raises(ValueError, match="no arrival is airborne"):
         arrivals.parallel_env(start=0.0, duration=60.0)
+    with pytest.raises(TypeError, match=r"irl.load_cost\('runs/lfpg'\)"):
+        arrivals.parallel_env(cost="runs/lfpg")
+    with pytest.raises(TypeError, match="irl.load_cost"):
+        arrivals.parallel_env(cost=42)
+    with pytest.raises(TypeError, match="Airspace"):
+        arrivals.parallel_env(airspace=130_000.0)
+    with pytest.raises(TypeError, match="agents"):
+        arrivals.parallel_env(agents=True)
+    with pytest.raises(ValueError, match="shaping_gamma"):
+        arrivals.parallel_env(shaping_gamma=1.5)
     env = arrivals.parallel_env(agents=1)
     env.reset(seed=0)
     with pytest.raises(ValueError, match="no action for live agent"):
@@ -235,6 +308,82 @@ def test_bad_input_is_named():
         env.step({env.agents[0]: 15})
     with pytest.raises(ValueError, match="unknown agent"):
         env.step({env.agents[0]: 0, "aircraft_999": 0})
+    for bad in (3.7, 3.0, "3", True, None, np.float32(3), np.array([1, 2])):
+        with pytest.raises(ValueError, match="integer primitive index|no action"):
+            env.step({env.agents[0]: bad})
+    for good in (np.int64(3), np.array(3), np.array([3], dtype=np.int32)):
+        env.reset(seed=0)
+        start = env.agent_state(env.agents[0])
+        env.step({env.agents[0]: good})
+        np.testing.assert_allclose(env.agent_state(env.possible_agents[0]), env.model.propagate(start, 3), atol=1e-9)
+
+
+def test_config_as_dict_dataclass_or_keywords():
+    cfg = arrivals.ArrivalsConfig(agents=2, max_cycles=50, airspace=Airspace(radius=125_000.0))
+    by_object = arrivals.parallel_env(config=cfg)
+    by_dict = arrivals.parallel_env(config={"agents": 2, "max_cycles": 50, "airspace": {"radius": 125_000.0}})
+    by_keywords = arrivals.parallel_env(agents=2, max_cycles=50, airspace=Airspace(radius=125_000.0))
+    assert by_object.config == by_dict.config == by_keywords.config == cfg
+    assert arrivals.parallel_env(config=cfg, max_cycles=7).config.max_cycles == 7  # keywords override
+    assert arrivals.ArrivalsConfig.build(cfg.to_dict()) == cfg  # round trip
+    with pytest.raises(TypeError, match="config must be"):
+        arrivals.parallel_env(config=[("agents", 2)])
+
+
+def test_agents_one_callsign_string_and_too_many(lfpg_arrivals):
+    env = arrivals.parallel_env()
+    env.reset(seed=0)
+    callsign = env.flight(env.agents[1]).callsign
+    one = arrivals.parallel_env(agents=callsign, start=env.start)
+    assert one.config.agents == (callsign,) and one.possible_agents == [env.agents[1]]
+    # How many arrivals are airborne together at most, by brute force over the recording.
+    t0, t1 = np.array([f.t0 for f in lfpg_arrivals]), np.array([f.t1 for f in lfpg_arrivals])
+    most = max(int(np.sum((t0 <= t) & (t1 >= t + 30.0))) for t in t0)
+    arrivals.parallel_env(agents=most)
+    with pytest.raises(ValueError, match=f"at most {most} arrivals"):
+        arrivals.parallel_env(agents=most + 1)
+    with pytest.raises(ValueError, match=f"only {len(env.members)} arrivals are in the time window"):
+        arrivals.parallel_env(agents=1000, fixed_agents=False, start=env.start)
+    airborne = int(np.sum((t0 <= env.start) & (t1 >= env.start + 30.0)))
+    with pytest.raises(ValueError, match=f"only {airborne} arrivals are airborne at the window start"):
+        arrivals.parallel_env(agents=airborne + 1, start=env.start)
+
+
+def test_finished_agents_cannot_act():
+    env = arrivals.parallel_env(agents=2, max_cycles=200)
+    env.reset(seed=0)
+    first, second = env.agents
+    while first in env.agents:
+        env.step({first: DESCEND, second: STRAIGHT_LEVEL})
+    assert second in env.agents
+    with pytest.raises(ValueError, match=f"action for {first}, which has finished \\(airspace\\)"):
+        env.step({first: STRAIGHT_LEVEL, second: STRAIGHT_LEVEL})
+    env.step({first: None, second: STRAIGHT_LEVEL})  # None for a finished agent is the AEC protocol
+    # AEC: a finished agent's last turn takes None; an action then is named.
+    aec = arrivals.env(agents=2, max_cycles=200)
+    aec.reset(seed=0)
+    for agent in aec.agent_iter():
+        if aec.terminations[agent] or aec.truncations[agent]:
+            with pytest.raises(ValueError, match="step it with None"):
+                aec.step(STRAIGHT_LEVEL)
+            break
+        aec.step(DESCEND if agent == first else STRAIGHT_LEVEL)
+
+
+def test_reset_option_start_is_honoured_and_unknown_ones_warned():
+    env = arrivals.parallel_env()
+    env.reset(seed=0)
+    default = env.start
+    later = default + 1800.0
+    _, infos = env.reset(seed=0, options={"start": later})
+    assert env.start == later and all(i["time"] == later for i in infos.values())
+    for a in env.agents:
+        f = env.flight(a)
+        assert f.t0 <= later <= f.t1
+    env.reset(seed=0)
+    assert env.start == default  # the next reset without it is the configured window again
+    with pytest.warns(UserWarning, match=r"\['ego'\] unknown to the arrivals env"):
+        env.reset(seed=0, options={"ego": "x"})
 
 
 def test_agents_by_callsign_and_iso_start(lfpg_arrivals):
@@ -242,7 +391,7 @@ def test_agents_by_callsign_and_iso_start(lfpg_arrivals):
     from datetime import datetime, timezone
 
     iso = datetime.fromtimestamp(f.t0 - 120, tz=timezone.utc).strftime("%Y-%m-%dT%H:%M:%S")
-    env = arrivals.parallel_env(start=iso, agents=(f.callsign,))
+    env = arrivals.parallel_env(start=iso, agents=(f.callsign,), fixed_agents=False)
     assert env.possible_agents == ["aircraft_5"]
     _, infos = env.reset(seed=0)
     while "aircraft_5" not in infos:
@@ -254,7 +403,7 @@ def test_reward_under_a_routing_and_separation_cost():
     from atc_env.costs import Cost, RoutingGrid, SeparationCylinders
     from atc_env.grid import Grid
 
-    probe = arrivals.parallel_env(agents=4, start="2021-10-07T12:10:00", max_cycles=20)
+    probe = arrivals.parallel_env(agents=4, start="2021-10-07T12:10:00", max_cycles=20, fixed_agents=False)
     probe.reset(seed=0)
     rng = np.random.default_rng(4)
     # Random weights on the routing cells around the agents' next 20 primitives.
@@ -264,7 +413,7 @@ def test_reward_under_a_routing_and_separation_cost():
     grid_keys = np.unique(Grid((250.0, 250.0, 125.0, 0.125)).key(pts))
     routing = RoutingGrid.from_weights(grid_keys, rng.uniform(-5, 50, grid_keys.size))
     sep = SeparationCylinders(np.array([0.0, 1.0]), np.zeros((0, 2, 3)), v_xy=20_000.0, v_z=2_000.0, u=0.5)
-    env = arrivals.parallel_env(agents=4, start="2021-10-07T12:10:00", max_cycles=20, cost=Cost(routing, sep))
+    env = arrivals.parallel_env(agents=4, start="2021-10-07T12:10:00", max_cycles=20, cost=Cost(routing, sep), fixed_agents=False)
     env.reset(seed=0)
     n = env.model.samples
     for _ in range(5):
@@ -280,8 +429,9 @@ def test_reward_under_a_routing_and_separation_cost():
         for r, name in enumerate(env.replay_names):
             p0, p1 = env.replay_states[r, k, :3], env.replay_states[r, k + 1, :3]
             tracks.append((name, p0 + (p1 - p0) * (times[:, None] - t0) / env.model.dt))
-        _, rew, _, _, _ = env.step(acts)
+        _, rew, term, trunc, _ = env.step(acts)
         for a, act in acts.items():
+            assert not (term[a] or trunc[a])
             others = np.stack([p for name, p in tracks if name != a])  # (K, n+1, 3)
             # Independent route: the costs module's own Cost.path_cost with cylinders on a fine clock.
             cyl = SeparationCylinders(times, np.ascontiguousarray(others), v_xy=20_000.0, v_z=2_000.0, u=0.5)

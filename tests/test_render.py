@@ -10,11 +10,12 @@ from pettingzoo.test import render_test
 
 from atc_env import arrivals
 from atc_env.costs import Cost, RoutingGrid
-from atc_env.render import AGENT, REPLAY, Renderer, routing_shade
+from atc_env.render import AGENT, GOAL, REPLAY, RING_LABEL, TEXT, Renderer, routing_shade
 
 
 def test_pettingzoo_render_test():
     render_test(functools.partial(arrivals.env, max_cycles=30))
+    render_test(arrivals.env)  # the defaults
 
 
 def colour_pixels(frame: np.ndarray, colour) -> np.ndarray:
@@ -23,7 +24,7 @@ def colour_pixels(frame: np.ndarray, colour) -> np.ndarray:
 
 
 def test_frames_are_fresh_arrays_and_aircraft_move():
-    env = arrivals.parallel_env(start="2021-10-07T12:10:00", agents=4, max_cycles=40, render_mode="rgb_array", render_size=400)
+    env = arrivals.parallel_env(start="2021-10-07T12:10:00", agents=4, max_cycles=40, render_mode="rgb_array", render_size=400, fixed_agents=False)
     env.reset(seed=0)
     first = env.render()
     again = env.render()
@@ -48,7 +49,7 @@ def test_aircraft_are_drawn_where_they_are():
     for _ in range(3):
         frame = env.render()
         ys, xs = np.nonzero(colour_pixels(frame, AGENT))
-        px = env._renderer.to_px(env.agent_state(name)[:2])
+        px = Renderer(**env.static_scene()).to_px(env.agent_state(name)[:2])
         # The heading triangle is a few px around the aircraft; labels are text of the same colour
         # to its right, so look at the nearest orange pixel.
         assert np.min(np.hypot(xs - px[0], ys - px[1])) < 3.0
@@ -81,3 +82,41 @@ def test_routing_shade_marks_cheap_cells():
     row = row_of_y(125.0)
     assert np.mean(np.all(img[row] == shade[row], axis=1)) > 0.8  # rings and runways cover a few pixels
     env.close()
+
+
+def test_goals_legend_scale_and_ring_labels_are_drawn():
+    env = arrivals.parallel_env(agents=3, max_cycles=10, render_mode="rgb_array", render_size=500)
+    env.reset(seed=0)
+    frame = env.render()
+    renderer = Renderer(**env.static_scene())
+    # Each agent's goal is a diamond outline in GOAL colour around its pixel.
+    ys, xs = np.nonzero(colour_pixels(frame, GOAL))
+    for a in env.agents:
+        gx, gy = renderer.to_px(env.goal(a)[:2])
+        assert np.min(np.hypot(xs - gx, ys - gy)) < 8.0
+    # Legend (top right) and range ring distances are text: TEXT and RING_LABEL pixels there.
+    near = lambda img, colour: np.all(np.abs(img.astype(int) - colour) < 40, axis=2)  # noqa: E731  (anti-aliased text)
+    assert near(frame[:120, -260:], TEXT).sum() > 50
+    assert near(frame, RING_LABEL).sum() > 100
+    # The scene is what the env says is airborne; the renderer reads nothing else from it.
+    scene = env.scene()
+    names, states, _ = env.airborne()
+    assert scene.names == tuple(names) and np.array_equal(scene.states, states)
+    assert scene.goal_owners == tuple(env.agents) and scene.goals.shape == (3, 4)
+    env.close()
+
+
+def test_cost_shading_has_a_scale():
+    rng = np.random.default_rng(0)
+    from atc_env.grid import pack_cells
+
+    cells = np.column_stack([rng.integers(-100, 100, (500, 2)), np.full((500, 2), 5)])
+    routing = RoutingGrid.from_weights(np.unique(pack_cells(cells)), np.zeros(len(np.unique(pack_cells(cells)))))
+    plain = Renderer(size=400, radius=60_000.0)
+    shaded = Renderer(size=400, radius=60_000.0, routing=routing)
+    a = np.ascontiguousarray(pygame.surfarray.array3d(plain.static).transpose(1, 0, 2))
+    b = np.ascontiguousarray(pygame.surfarray.array3d(shaded.static).transpose(1, 0, 2))
+    # The scale bar sits bottom right: a horizontal gradient from the corridor tint to the background.
+    bar = b[-400 // 60 - 3 * shaded.font.get_height() + 2, -100 - 10 : -10]
+    assert np.any(bar != a[-400 // 60 - 3 * shaded.font.get_height() + 2, -110:-10])
+    assert len({tuple(p) for p in bar}) > 10  # a gradient, not one colour

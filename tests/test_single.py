@@ -78,3 +78,72 @@ def test_ego_starts_at_its_first_recorded_state(lfpg_arrivals):
         SingleArrivalEnv(ego=len(lfpg_arrivals) + 5)
     with pytest.raises(ValueError, match="unknown arrivals option"):
         SingleArrivalEnv(agents=3)
+
+
+def test_config_dict_or_dataclass_through_make():
+    from atc_env.arrivals import ArrivalsConfig
+
+    by_dict = gymnasium.make("atc_env/Arrivals-v0", config={"max_cycles": 25, "airspace": {"radius": 125_000.0}})
+    by_object = gymnasium.make("atc_env/Arrivals-v0", config=ArrivalsConfig(max_cycles=25), airspace={"radius": 125_000.0})
+    for env in (by_dict, by_object):
+        assert env.unwrapped.base.max_cycles == 25 and env.unwrapped.core.config.airspace.radius == 125_000.0
+        env.reset(seed=0)
+        steps = 0
+        done = False
+        while not done:
+            _, _, term, trunc, _ = env.step(7)
+            done, steps = term or trunc, steps + 1
+        assert steps <= 25
+    with pytest.raises(TypeError, match="irl.load_cost"):
+        gymnasium.make("atc_env/Arrivals-v0", config={"cost": "runs/lfpg"})
+
+
+def test_action_masks_match_the_infos_and_the_ceiling():
+    env = SingleArrivalEnv(max_cycles=60)
+    obs, info = env.reset(seed=2)
+    np.testing.assert_array_equal(env.action_masks(), info["action_mask"])
+    ceiling = env.core.config.airspace.ceiling
+    for _ in range(60):
+        mask = env.action_masks()
+        z = env.core.agent_state(env.agent)[2]
+        climbs = env.core.model.controls[:, 1]
+        # Independent: a climb is allowed iff it ends at or below the ceiling, a descent iff at or above the floor.
+        want = np.where(climbs > 0, z + 30 * climbs <= ceiling, np.where(climbs < 0, z + 30 * climbs >= env.core.config.airspace.floor, True))
+        np.testing.assert_array_equal(mask.astype(bool), want)
+        assert mask.dtype == np.int8
+        obs, _, term, trunc, info = env.step(8)  # straight climb
+        if term or trunc:
+            break
+        np.testing.assert_array_equal(env.action_masks(), info["action_mask"])
+
+
+def test_reset_options_ego_and_start(lfpg_arrivals):
+    env = SingleArrivalEnv()
+    f = lfpg_arrivals[int(env.candidates[3])]
+    _, info = env.reset(seed=0, options={"ego": f.callsign})
+    assert info["callsign"] == f.callsign and info["time"] == pytest.approx(f.t0)
+    mid = (f.t0 + f.t1) / 2
+    _, info = env.reset(seed=0, options={"ego": f.callsign, "start": mid})
+    assert info["callsign"] == f.callsign and info["time"] == pytest.approx(mid)
+    want = [np.interp(mid, f.t, v) for v in (f.x, f.y, f.z)]
+    np.testing.assert_allclose(env.core.agent_state(env.agent)[:3], want, atol=5.0)
+    # A start alone draws the ego among the arrivals airborne then.
+    for seed in range(5):
+        _, info = env.reset(seed=seed, options={"start": mid})
+        g = env.core.flight(env.agent)
+        assert g.t0 <= mid <= g.t1 and info["time"] == pytest.approx(mid)
+    with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['egoo'\]"):
+        env.reset(seed=0, options={"egoo": f.callsign})
+    with pytest.raises(ValueError, match="no flight with callsign"):
+        env.reset(seed=0, options={"ego": "NOSUCH1"})
+    with pytest.raises(ValueError, match="airborne then"):
+        env.reset(seed=0, options={"ego": f.callsign, "start": f.t1 + 600})
+
+
+def test_non_integer_actions_are_rejected():
+    env = SingleArrivalEnv(max_cycles=20)
+    env.reset(seed=0)
+    for bad in (3.7, "3", 3.0, True):
+        with pytest.raises(ValueError, match="integer primitive index"):
+            env.step(bad)
+    env.step(np.int64(3))

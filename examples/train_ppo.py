@@ -1,0 +1,224 @@
+"""PPO on `atc_env/Arrivals-v0` with the learned cost as the reward, against reference policies.
+
+Stable-Baselines3's PPO (sb3-contrib's MaskablePPO with the env's `action_masks()` when
+sb3-contrib is installed; both come with `pip install -e ".[rl]"`) learns to fly one recorded
+arrival at a time among the replayed traffic. Every `--eval-every` steps the policy flies the
+evaluation seeds (each seed picks an ego, so the same arrivals every time) and the goal-reach
+rate and mean return are logged; the random policy, the exit policies and the planner agent
+(examples/policies.py) fly the same seeds once. Writes OUT/ppo_curve.csv, OUT/ppo_summary.json
+and the figure OUT/ppo_arrivals.png.
+
+    python examples/train_ppo.py --model runs/lfpg --steps 200000 --out docs
+    python examples/train_ppo.py --corridor --steps 3000 --out /tmp/ppo   # no trained model needed
+
+The reward is atc_env/rewards.py's: minus the path cost, and on truncation the bound on the
+cost still to go. That charge stands for the rest of the arrival, so the learner must not
+bootstrap a value after it: `ChargedEnd` reports such truncations to SB3 as terminations.
+The reward is divided by (1 + the cost's largest rate) so returns stay near the path-length
+scale (km); the figure shows them in the env's units (reward_scale 1e-3: km-equivalents).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # examples/policies.py beside this file
+
+import atc_env  # noqa: E402,F401  (registers atc_env/Arrivals-v0)
+from atc_env.rewards import max_rate  # noqa: E402
+from policies import dive, episode, hold, planner, uniform  # noqa: E402
+
+try:  # MaskablePPO where sb3-contrib is present
+    from sb3_contrib import MaskablePPO as Algorithm
+
+    MASKED = True
+except ImportError:  # pragma: no cover - the rl extra installs both
+    from stable_baselines3 import PPO as Algorithm
+
+    MASKED = False
+
+
+class ChargedEnd(gymnasium.Wrapper):
+    """What the learner sees: truncations carry the cost-to-go charge already, so they are
+    reported as terminal; rewards are scaled by `factor`; with `gamma`, potential-based shaping
+    gamma Phi(s') - Phi(s) (Ng et al. 1999, Phi = 0 at the end) with Phi = minus the paper's
+    Dubins-airplane distance to the goal (planners/dubins.py, Algorithm 1), which also counts
+    the heading and height still to change. Shaping of this form leaves the optimal policies as
+    they are; evaluation uses the plain env."""
+
+    def __init__(self, env, factor: float = 1.0, gamma: float | None = None) -> None:
+        super().__init__(env)
+        self.factor, self.gamma = factor, gamma
+        self._phi = 0.0
+
+    def _potential(self) -> float:
+        from planners.dubins import dubins_airplane_heuristics
+
+        core, agent = self.env.unwrapped.core, self.env.unwrapped.agent
+        start, goal = core.agent_state(agent)[None], core.goal(agent)[None]
+        return -1e-3 * float(dubins_airplane_heuristics(start, goal, core.model)[0])  # km
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._phi = self._potential() if self.gamma is not None else 0.0
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        reward *= self.factor
+        if self.gamma is not None:
+            phi = 0.0 if terminated or truncated else self._potential()
+            reward += self.gamma * phi - self._phi
+            self._phi = phi
+        return obs, reward, terminated or truncated, False, info
+
+    def action_masks(self) -> np.ndarray:
+        return self.env.unwrapped.action_masks()
+
+
+def make_env(cost, max_cycles: int, factor: float = 1.0, shaping_gamma: float | None = None):
+    config = {"cost": cost, "max_cycles": max_cycles}
+    return ChargedEnd(gymnasium.make("atc_env/Arrivals-v0", config=config), factor, shaping_gamma)
+
+
+def policy_of(model):
+    """A trained model as a policy for examples/policies.episode (deterministic, masked)."""
+
+    def act(env, obs, info, rng) -> int:
+        kwargs = {"action_masks": info["action_mask"].astype(bool)} if MASKED else {}
+        action, _ = model.predict(obs, deterministic=True, **kwargs)
+        return int(action)
+
+    return act
+
+
+def evaluate(env, policy, seeds) -> dict:
+    runs = [episode(env, policy, s) for s in seeds]
+    return {
+        "goal_rate": float(np.mean([r["outcome"] == "goal" for r in runs])),
+        "mean_return": float(np.mean([r["return"] for r in runs])),
+        "returns": [r["return"] for r in runs],
+    }
+
+
+def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_000, seeds=range(10),
+          max_cycles: int = 240, references: bool = True, planner_expansions: int = 100_000, verbose: int = 0,
+          shaping: bool = True, gamma: float = 0.995, n_envs: int = 4) -> dict:
+    """Train, evaluating every `eval_every` steps; returns the curve and the reference figures.
+
+    With `shaping` the training env adds potential-based shaping at the learner's discount
+    (`ChargedEnd`); evaluation never shapes."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    torch.set_num_threads(1)  # a small MLP: more threads only contend for the cores
+    factor = 1.0 / (1.0 + max_rate(cost))
+    train_env = DummyVecEnv([lambda: make_env(cost, max_cycles, factor, gamma if shaping else None) for _ in range(n_envs)])
+    eval_env = gymnasium.make("atc_env/Arrivals-v0", config={"cost": cost, "max_cycles": max_cycles})
+    model = Algorithm(
+        "MlpPolicy", train_env, seed=seed, n_steps=512, batch_size=256, gamma=gamma, gae_lambda=0.95,
+        ent_coef=0.01, learning_rate=3e-4, verbose=verbose, device="cpu",
+    )
+    curve = []
+
+    def log(step: int) -> None:
+        row = {"steps": step, **evaluate(eval_env, policy_of(model), seeds)}
+        curve.append(row)
+        print(f"{step:>8} steps: goal rate {row['goal_rate']:.2f}, mean return {row['mean_return']:.1f}", flush=True)
+
+    class Evaluate(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps // eval_every > curve[-1]["steps"] // eval_every:
+                log(self.num_timesteps)
+            return True
+
+    started = time.perf_counter()
+    log(0)
+    model.learn(total_timesteps=steps, callback=Evaluate())
+    if curve[-1]["steps"] != model.num_timesteps:
+        log(model.num_timesteps)
+    result = {"algorithm": Algorithm.__name__, "steps": model.num_timesteps, "seed": seed, "seeds": list(seeds), "shaping": shaping,
+              "train_seconds": time.perf_counter() - started, "curve": curve, "references": {}}
+    if references:
+        for name, p in (("random", uniform), ("dive", dive), ("hold", hold), ("planner", planner(cost, planner_expansions))):
+            result["references"][name] = evaluate(eval_env, p, seeds)
+            print(f"{name:>8}: goal rate {result['references'][name]['goal_rate']:.2f}, "
+                  f"mean return {result['references'][name]['mean_return']:.1f}", flush=True)
+    train_env.close()
+    eval_env.close()
+    result["model"] = model
+    return result
+
+
+def plot(result: dict, png: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [r["steps"] for r in result["curve"]]
+    fig, (rate, ret) = plt.subplots(1, 2, figsize=(11, 4))
+    rate.plot(steps, [r["goal_rate"] for r in result["curve"]], "o-", label=result["algorithm"])
+    ret.plot(steps, [r["mean_return"] for r in result["curve"]], "o-", label=result["algorithm"])
+    styles = {"planner": ("tab:green", "-"), "random": ("0.4", "--"), "dive": ("tab:red", ":"), "hold": ("tab:purple", ":")}
+    for name, ref in result["references"].items():
+        colour, ls = styles[name]
+        label = "planner agent" if name == "planner" else name
+        rate.axhline(ref["goal_rate"], color=colour, ls=ls, label=label)
+        ret.axhline(ref["mean_return"], color=colour, ls=ls, label=label)
+    rate.set(xlabel="training steps", ylabel=f"goal-reach rate ({len(result['seeds'])} seeds)", ylim=(-0.05, 1.05))
+    ret.set(xlabel="training steps", ylabel="mean return (km-equivalent)", yscale="symlog")
+    for ax in (rate, ret):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--model", help="trained model directory (irl.load_cost); the reward's cost")
+    parser.add_argument("--corridor", action="store_true", help="use planners.report.corridor_cost instead")
+    parser.add_argument("--steps", type=int, default=200_000)
+    parser.add_argument("--eval-every", type=int, default=10_000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-shaping", action="store_true", help="train on the unshaped reward")
+    parser.add_argument("--out", default="runs/ppo")
+    args = parser.parse_args()
+    cost, kind = None, "path length only"
+    if args.model:
+        import irl
+
+        cost, kind = irl.load_cost(args.model), f"learned cost {args.model}"
+    elif args.corridor:
+        from atc_env.datasets import load_arrivals
+        from planners.report import corridor_cost
+
+        cost, kind = corridor_cost(load_arrivals("LFPG")), "corridor cost"
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    result = train(cost, args.steps, args.seed, args.eval_every, shaping=not args.no_shaping)
+    with open(out / "ppo_curve.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["steps", "goal_rate", "mean_return"])
+        writer.writerows([r["steps"], r["goal_rate"], r["mean_return"]] for r in result["curve"])
+    summary = {k: v for k, v in result.items() if k != "model"}
+    summary["cost"] = kind
+    (out / "ppo_summary.json").write_text(json.dumps(summary, indent=2))
+    plot(result, out / "ppo_arrivals.png", f"{result['algorithm']} on atc_env/Arrivals-v0, {kind}, seeds 0-9")
+    print(f"wrote {out / 'ppo_arrivals.png'}, {out / 'ppo_curve.csv'}, {out / 'ppo_summary.json'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,81 @@
+"""examples/: the reference policies on Arrivals-v0 and a few thousand steps of the PPO example."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+sys.path.insert(0, str(EXAMPLES))
+
+import policies  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def corridor(lfpg_arrivals):
+    from planners.report import corridor_cost
+
+    return corridor_cost(lfpg_arrivals)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["path length", "corridor"])
+def test_the_planner_agent_returns_more_than_exits_and_random_on_seeds_0_to_9(kind, corridor):
+    """Issue 10's criterion: under the reward of atc_env/rewards.py completing the arrival pays."""
+    results = policies.compare(None if kind == "path length" else corridor, seeds=range(10))
+    for s in range(10):
+        plan = results["planner"][s]
+        assert plan["outcome"] == "goal"
+        for other in ("dive", "hold", "random"):
+            assert results[other][s]["outcome"] != "goal"
+            assert plan["return"] > results[other][s]["return"], (kind, s, other)
+    assert policies.DIVE == 6 and policies.HOLD == 7  # the action table: turn index * 3 + climb index
+
+
+def test_charged_end_reports_truncations_as_terminal_and_shapes_by_a_potential():
+    import train_ppo
+
+    plain = train_ppo.make_env(None, 40)
+    shaped = train_ppo.make_env(None, 40, factor=0.5, shaping_gamma=1.0)
+    for env in (plain, shaped):
+        env.reset(seed=3)
+    phi0 = shaped._potential()
+    totals = {"plain": 0.0, "shaped": 0.0}
+    done = False
+    while not done:
+        _, r_plain, term_p, trunc_p, info = plain.step(7)
+        _, r_shaped, term_s, trunc_s, _ = shaped.step(7)
+        totals["plain"] += r_plain
+        totals["shaped"] += r_shaped
+        assert not trunc_p and not trunc_s and term_p == term_s
+        done = term_p
+    assert info["outcome"] in ("airspace", "cycles")  # a truncation in the env, terminal for the learner
+    # Undiscounted shaping telescopes to -Phi(start): the returns differ by that and the scale only.
+    assert totals["shaped"] == pytest.approx(0.5 * totals["plain"] - phi0, rel=1e-9)
+    np.testing.assert_array_equal(shaped.action_masks(), info["action_mask"])
+
+
+def test_ppo_example_runs_a_few_thousand_steps(tmp_path):
+    import train_ppo
+    from sb3_contrib.common.maskable.utils import get_action_masks
+
+    result = train_ppo.train(None, steps=3000, eval_every=1500, seeds=range(2), references=False, max_cycles=60)
+    model = result["model"]
+    assert result["algorithm"] == "MaskablePPO" and result["steps"] >= 3000
+    assert [r["steps"] for r in result["curve"]][0] == 0 and len(result["curve"]) >= 3
+    assert all(np.isfinite(r["mean_return"]) and 0.0 <= r["goal_rate"] <= 1.0 for r in result["curve"])
+    # The masks reach the learner through action_masks(), and masked actions are never chosen.
+    env = model.get_env()
+    obs = env.reset()
+    for _ in range(50):
+        masks = get_action_masks(env)
+        assert masks.shape == (env.num_envs, 15)
+        actions, _ = model.predict(obs, action_masks=masks)
+        assert all(masks[i, a] for i, a in enumerate(actions))
+        obs, _, _, _ = env.step(actions)
+    result["references"] = {"random": {"goal_rate": 0.0, "mean_return": -300.0}}
+    train_ppo.plot(result, tmp_path / "ppo.png", "test")
+    assert (tmp_path / "ppo.png").stat().st_size > 10_000
