@@ -29,7 +29,6 @@ from atc_env.geo import ENUFrame
 from atc_env.units import FT, wrap_angle
 
 
-
 @dataclass(frozen=True)
 class RunwayEnd:
     """One landing direction of a runway."""

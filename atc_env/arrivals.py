@@ -10,7 +10,7 @@
 | Agents count       | `ArrivalsConfig.agents` (default 3)                    |
 | Action shape       | (1,)                                                   |
 | Action values      | Discrete(15), mask in `infos[agent]["action_mask"]`    |
-| Observation shape  | (11 + 6 k,) with k = `k_nearest` (default 4: (35,))    |
+| Observation shape  | (14 + 6 k,) with k = `k_nearest` (default 4: (38,))    |
 | Observation values | float32 in [-2.5, 2.5]                                 |
 
 Real arrivals at an airport (default: the OpenSky sample's Paris-CDG arrivals) replayed on their
@@ -57,8 +57,10 @@ warning, as PettingZoo's API test passes `{"options": 1}`.
 
 All float32, positions divided by the airspace radius (x, y) and ceiling (z), relative vectors in
 the aircraft's body frame (forward, left, up):
-own `x, y, z, cos phi, sin phi`; goal `forward, left, up, cos dphi, sin dphi`; then for each
-of the k nearest other airborne aircraft (agents and replayed, by horizontal distance)
+own `x, y, z, cos phi, sin phi`; goal `forward, left, up, cos dphi, sin dphi`; the goal's
+`forward, left, up` again on the scale of the final approach (divided by `GOAL_SCALE`, 10 km,
+10 km, 1 km, so the +-500 m, +-25 m goal region is resolved; clipped); then for each of the k
+nearest other airborne aircraft (agents and replayed, by horizontal distance)
 `forward, left, up, cos dphi, sin dphi, present`; last the fraction of cycles left.
 
 ### Action space
@@ -108,6 +110,13 @@ from atc_env.rewards import PARTS, cost_to_go_bound, primitive_costs
 from atc_env.units import SEPARATION_XY, SEPARATION_Z, separation_lost, wrap_angle
 
 OBS_BOUND = 2.5  # observation Box is [-OBS_BOUND, OBS_BOUND]; values are clipped into it
+GOAL_SCALE = (10_000.0, 10_000.0, 1_000.0)  # m: the goal's offsets again at the final approach's scale
+N_OWN = 13  # own state (5), goal (5), goal at the approach scale (3)
+
+
+def observation_size(k_nearest: int) -> int:
+    """Length of an observation with k neighbours: own and goal parts, 6 per neighbour, time left."""
+    return N_OWN + 6 * k_nearest + 1
 
 
 @dataclass(frozen=True)
@@ -309,7 +318,7 @@ class ArrivalsParallelEnv(ParallelEnv):
         self.goals = np.array([self.flights[i].states[-1] for i in self.agent_flights]).reshape(-1, 4)
 
         # Spaces are built once per agent name and kept (PettingZoo's tests compare them by identity).
-        n_obs = 11 + 6 * cfg.k_nearest
+        n_obs = observation_size(cfg.k_nearest)
         for name in self.possible_agents:
             if name not in self._space_cache:
                 box = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(n_obs,), dtype=np.float32)
@@ -651,10 +660,11 @@ class ArrivalsParallelEnv(ParallelEnv):
                 [fwd / scale[0], lft / scale[1], rel[..., 2] / scale[2], np.cos(rel[..., 3]), np.sin(rel[..., 3])], axis=-1
             )
 
-        obs = np.zeros((len(keys), 11 + 6 * cfg.k_nearest))
+        obs = np.zeros((len(keys), observation_size(cfg.k_nearest)))
         obs[:, 0:3] = own[:, :3] / scale
         obs[:, 3], obs[:, 4] = cos, sin
         obs[:, 5:10] = body(self.goals[idx] - own)
+        obs[:, 10:13] = obs[:, 5:8] * scale / np.asarray(GOAL_SCALE)
         k = cfg.k_nearest
         if k and pool.shape[0]:
             rel = pool[None, :, :] - own[:, None, :]  # (M, P, 4)
@@ -664,7 +674,7 @@ class ArrivalsParallelEnv(ParallelEnv):
             present = np.isfinite(np.take_along_axis(dxy, order, axis=1))
             feats = np.concatenate([body(near), present[..., None].astype(np.float64)], axis=2)  # (M, <=k, 6)
             feats[~present] = 0.0
-            obs[:, 10 : 10 + 6 * order.shape[1]] = feats.reshape(len(keys), -1)
+            obs[:, N_OWN : N_OWN + 6 * order.shape[1]] = feats.reshape(len(keys), -1)
         obs[:, -1] = (cfg.max_cycles - self.cycles) / cfg.max_cycles
         obs = np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
         return {name: obs[m] for m, name in enumerate(keys)}

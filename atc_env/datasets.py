@@ -39,7 +39,7 @@ from scipy import interpolate
 from scipy.ndimage import median_filter
 
 from atc_env.airports import Airport, get_airport
-from atc_env.units import FT, KT, wrap_angle
+from atc_env.units import FT, wrap_angle
 
 SAMPLE_FILE = "traffic/data/samples/collections/quickstart.json.gz"
 INSTALL_HINT = "pip install --no-deps traffic==2.13"

@@ -25,7 +25,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from atc_env.arrivals import OBS_BOUND, ArrivalsConfig, ArrivalsParallelEnv, resolve_flights, start_seconds
+from atc_env.arrivals import OBS_BOUND, ArrivalsConfig, ArrivalsParallelEnv, observation_size, resolve_flights, start_seconds
 
 RESET_OPTIONS = ("ego", "start")
 
@@ -54,7 +54,7 @@ class SingleArrivalEnv(gymnasium.Env):
         self.candidates = self._egos(ego)
         self.core.config = replace(self.core.config, duration=base.max_cycles * base.dt)  # an episode's window
         self.render_mode = render_mode
-        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(11 + 6 * base.k_nearest,), dtype=np.float32)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(observation_size(base.k_nearest),), dtype=np.float32)
         self.action_space = spaces.Discrete(self.core.model.n_actions)
         self.agent: str | None = None
 

@@ -32,9 +32,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # examples/policies.py beside this file
 
+from policies import dive, episode, hold, planner, uniform  # noqa: E402
+
 import atc_env  # noqa: E402,F401  (registers atc_env/Arrivals-v0)
 from atc_env.rewards import max_rate  # noqa: E402
-from policies import dive, episode, hold, planner, uniform  # noqa: E402
 
 try:  # MaskablePPO where sb3-contrib is present
     from sb3_contrib import MaskablePPO as Algorithm

@@ -86,12 +86,12 @@ def test_supersuit_vector_env_on_the_defaults():
     n = vec.num_envs
     assert n == 2 * len(arrivals.parallel_env().possible_agents)
     obs, infos = vec.reset(seed=0)
-    assert obs.shape == (n, 35) and obs.dtype == np.float32
+    assert obs.shape == (n, 38) and obs.dtype == np.float32
     rng = np.random.default_rng(0)
     finished, rewards = 0, []
     for _ in range(600):
         obs, rew, term, trunc, infos = vec.step(rng.integers(0, 15, size=n))
-        assert obs.shape == (n, 35) and np.all(np.isfinite(obs)) and np.all(np.abs(obs) <= arrivals.OBS_BOUND)
+        assert obs.shape == (n, 38) and np.all(np.isfinite(obs)) and np.all(np.abs(obs) <= arrivals.OBS_BOUND)
         finished += int(np.sum(term | trunc))
         rewards.append(rew)
     # Episodes ended (random flight leaves the airspace or runs out of cycles) and restarted.
@@ -259,14 +259,17 @@ def test_observations_decode_to_the_world_state():
             fwd, lft = o[5] * radius, o[6] * radius
             world = [fwd * np.cos(s[3]) - lft * np.sin(s[3]), fwd * np.sin(s[3]) + lft * np.cos(s[3])]
             np.testing.assert_allclose(world, g[:2] - s[:2], atol=5.0)
+            # The approach-scale copy of the goal offset, clipped into the box.
+            near = np.clip(np.array([fwd, lft, o[7] * ceiling]) / arrivals.GOAL_SCALE, -2.5, 2.5)
+            np.testing.assert_allclose(o[10:13], near, atol=1e-3)
             assert infos[a]["distance_to_goal"] == pytest.approx(np.linalg.norm(g[:3] - s[:3]))
             # The nearest neighbour in the observation is the brute-force nearest.
             names, states, _ = env.airborne()
             others = states[[n != a for n in names]]
             if len(others):
                 d = np.hypot(others[:, 0] - s[0], others[:, 1] - s[1])
-                got = np.hypot(o[10], o[11]) * radius
-                assert o[15] == 1.0 and got == pytest.approx(d.min(), abs=5.0)
+                got = np.hypot(o[13], o[14]) * radius
+                assert o[18] == 1.0 and got == pytest.approx(d.min(), abs=5.0)
             # Losses of separation, brute force over everything airborne.
             dz = np.abs(states[:, 2] - s[2])
             dxy = np.hypot(states[:, 0] - s[0], states[:, 1] - s[1])

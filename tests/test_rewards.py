@@ -102,6 +102,8 @@ def test_shaping_changes_each_return_by_the_start_potential_only():
     for a, (s0, g) in starts.items():
         assert shaped[a] - plain[a] == pytest.approx(1e-3 * path_length_bound(s0[None], g[None], env.model)[0], rel=1e-9)
     _, _, _, steps = run(0.9)
+    def phi(state, goal):
+        return -1e-3 * path_length_bound(state[None], goal[None], env.model)[0]
+
     for before, after, goal, done, value in steps:
-        phi = lambda s: -1e-3 * path_length_bound(s[None], goal[None], env.model)[0]  # noqa: E731
-        assert value == pytest.approx(0.9 * (0.0 if done else phi(after)) - phi(before), rel=1e-9, abs=1e-12)
+        assert value == pytest.approx(0.9 * (0.0 if done else phi(after, goal)) - phi(before, goal), rel=1e-9, abs=1e-12)
