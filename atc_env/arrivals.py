@@ -444,11 +444,11 @@ class ArrivalsParallelEnv(ParallelEnv):
         keys = names + [self.possible_agents[a] for a in np.flatnonzero(new)]
         pool = self._pool()
         observations = self._observations(keys, pool)
-        infos = self._infos(keys, {name: {p: float(parts[p][m]) for p in PARTS} for m, name in enumerate(names)}, pool)
-        total = sum(parts[p] for p in PARTS)
-        rewards = {name: float(r) for name, r in zip(names, total)}
-        term_d = {name: bool(x) for name, x in zip(names, terminated)}
-        trunc_d = {name: bool(x) for name, x in zip(names, truncated)}
+        table = np.stack([parts[p] for p in PARTS], axis=1)  # (A, parts)
+        infos = self._infos(keys, {name: dict(zip(PARTS, row)) for name, row in zip(names, table.tolist())}, pool)
+        rewards = dict(zip(names, table.sum(axis=1).tolist()))
+        term_d = dict(zip(names, terminated.tolist()))
+        trunc_d = dict(zip(names, truncated.tolist()))
         for a in np.flatnonzero(new):
             name = self.possible_agents[a]
             rewards[name], term_d[name], trunc_d[name] = 0.0, False, False
@@ -572,19 +572,20 @@ class ArrivalsParallelEnv(ParallelEnv):
         """Live agents' indices and integer actions; anything else named clearly.  -> (A,), (A,)"""
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict agent -> primitive index, got {type(actions).__name__}")
+        alive = self._alive.tolist()
         for name, a in actions.items():
             idx = self._index.get(name)
             if idx is None:
                 raise ValueError(f"action for unknown agent {name!r}; agents now: {self.agents}")
-            if not self._alive[idx] and a is not None:
+            if not alive[idx] and a is not None:
                 why = f"has finished ({self._outcome[idx]})" if self._done[idx] else "has not appeared yet"
                 raise ValueError(f"action for {name}, which {why}: step only the agents in env.agents")
         acting = np.flatnonzero(self._alive)
-        names = [self.possible_agents[a] for a in acting]
-        missing = [name for name in names if actions.get(name) is None]
-        if missing:
-            raise ValueError(f"no action for live agent(s) {missing}")
-        act = np.array([_integer_action(name, actions[name]) for name in names], dtype=np.int64)
+        names = [self.possible_agents[a] for a in acting.tolist()]
+        chosen = [actions.get(name) for name in names]
+        if any(a is None for a in chosen):
+            raise ValueError(f"no action for live agent(s) {[n for n, a in zip(names, chosen) if a is None]}")
+        act = np.array([a if type(a) is int else _integer_action(n, a) for n, a in zip(names, chosen)], dtype=np.int64)
         if np.any((act < 0) | (act >= self.model.n_actions)):
             raise ValueError(f"actions must lie in 0..{self.model.n_actions - 1}, got {act.tolist()}")
         return acting, act
@@ -624,7 +625,9 @@ class ArrivalsParallelEnv(ParallelEnv):
         metres = primitive_costs(before, samples, getattr(cost, "routing", None), sep)
         parts = {name: -cfg.reward_scale * value for name, value in metres.items()}
         after, goals = self._state[acting], self.goals[acting]
-        parts["terminal"] = np.where(truncated, -cfg.reward_scale * self.cost_to_go(after, goals), 0.0)
+        parts["terminal"] = np.zeros(acting.size)
+        if truncated.any():
+            parts["terminal"][truncated] = -cfg.reward_scale * self.cost_to_go(after[truncated], goals[truncated])
         parts["shaping"] = np.zeros(acting.size)
         if cfg.shaping_gamma is not None:
             # Phi = -scale * bound, and 0 once the arrival is over (Ng et al. 1999).
@@ -648,33 +651,34 @@ class ArrivalsParallelEnv(ParallelEnv):
         idx = np.array([self._index[name] for name in keys])
         own = self._state[idx]  # (M, 4)
         pool, pool_owner, _ = pool
-        cos, sin = np.cos(own[:, 3]), np.sin(own[:, 3])
         scale = np.array([cfg.airspace.radius, cfg.airspace.radius, cfg.airspace.ceiling])
-
-        def body(rel: np.ndarray) -> np.ndarray:
-            """World-frame (M, ..., 4) differences to body frame (forward, left, up, cos, sin)."""
-            c, s = cos.reshape((-1,) + (1,) * (rel.ndim - 2)), sin.reshape((-1,) + (1,) * (rel.ndim - 2))
-            fwd = c * rel[..., 0] + s * rel[..., 1]
-            lft = -s * rel[..., 0] + c * rel[..., 1]
-            return np.stack(
-                [fwd / scale[0], lft / scale[1], rel[..., 2] / scale[2], np.cos(rel[..., 3]), np.sin(rel[..., 3])], axis=-1
-            )
+        k = min(cfg.k_nearest, pool.shape[0])
+        # Relative states of the goal (slot 0) and the k nearest others (slots 1..k), body frame.
+        rel = np.empty((len(keys), 1 + k, 4))
+        rel[:, 0] = self.goals[idx] - own
+        present = np.ones((len(keys), 1 + k), dtype=bool)
+        if k:
+            others = pool[None, :, :] - own[:, None, :]  # (M, P, 4)
+            dxy = np.hypot(others[..., 0], others[..., 1])
+            dxy[pool_owner[None, :] == idx[:, None]] = np.inf  # not oneself
+            order = np.argsort(dxy, axis=1, kind="stable")[:, :k]  # (M, k)
+            rel[:, 1:] = np.take_along_axis(others, order[..., None], axis=1)
+            present[:, 1:] = np.isfinite(np.take_along_axis(dxy, order, axis=1))
+        cos, sin = np.cos(own[:, 3])[:, None], np.sin(own[:, 3])[:, None]
+        body = np.empty((len(keys), 1 + k, 6))  # forward, left, up, cos dphi, sin dphi, present
+        body[..., 0] = (cos * rel[..., 0] + sin * rel[..., 1]) / scale[0]
+        body[..., 1] = (cos * rel[..., 1] - sin * rel[..., 0]) / scale[1]
+        body[..., 2] = rel[..., 2] / scale[2]
+        body[..., 3], body[..., 4] = np.cos(rel[..., 3]), np.sin(rel[..., 3])
+        body[..., 5] = present
+        body[~present] = 0.0
 
         obs = np.zeros((len(keys), observation_size(cfg.k_nearest)))
         obs[:, 0:3] = own[:, :3] / scale
-        obs[:, 3], obs[:, 4] = cos, sin
-        obs[:, 5:10] = body(self.goals[idx] - own)
-        obs[:, 10:13] = obs[:, 5:8] * scale / np.asarray(GOAL_SCALE)
-        k = cfg.k_nearest
-        if k and pool.shape[0]:
-            rel = pool[None, :, :] - own[:, None, :]  # (M, P, 4)
-            dxy = np.where(pool_owner[None, :] == idx[:, None], np.inf, np.hypot(rel[..., 0], rel[..., 1]))
-            order = np.argsort(dxy, axis=1, kind="stable")[:, :k]  # (M, <=k)
-            near = np.take_along_axis(rel, order[..., None], axis=1)
-            present = np.isfinite(np.take_along_axis(dxy, order, axis=1))
-            feats = np.concatenate([body(near), present[..., None].astype(np.float64)], axis=2)  # (M, <=k, 6)
-            feats[~present] = 0.0
-            obs[:, N_OWN : N_OWN + 6 * order.shape[1]] = feats.reshape(len(keys), -1)
+        obs[:, 3], obs[:, 4] = cos[:, 0], sin[:, 0]
+        obs[:, 5:10] = body[:, 0, :5]
+        obs[:, 10:13] = body[:, 0, :3] * scale / np.asarray(GOAL_SCALE)
+        obs[:, N_OWN : N_OWN + 6 * k] = body[:, 1:].reshape(len(keys), -1)
         obs[:, -1] = (cfg.max_cycles - self.cycles) / cfg.max_cycles
         obs = np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
         return {name: obs[m] for m, name in enumerate(keys)}
@@ -688,21 +692,25 @@ class ArrivalsParallelEnv(ParallelEnv):
         pool, pool_owner, pool_names = pool
         lost = separation_lost(own[:, None, :3], pool[None, :, :3], self.config.separation_xy, self.config.separation_z)
         lost &= pool_owner[None, :] != idx[:, None]
+        losses: list[list[str]] = [[] for _ in keys]
+        for m, j in zip(*np.nonzero(lost)):  # few pairs: cheaper than a search per agent
+            losses[m].append(pool_names[j])
         masks = self.action_masks(own)
-        dist = np.linalg.norm(self.goals[idx, :3] - own[:, :3], axis=1)
+        dist = np.linalg.norm(self.goals[idx, :3] - own[:, :3], axis=1).tolist()
+        now = self.time
         infos = {}
-        for m, name in enumerate(keys):
-            flight = self.flights[self.agent_flights[idx[m]]]
+        for m, (name, a) in enumerate(zip(keys, idx.tolist())):
+            flight = self.flights[self.agent_flights[a]]
             infos[name] = {
                 "callsign": flight.callsign,
                 "icao24": flight.icao24,
-                "distance_to_goal": float(dist[m]),
-                "goal_reached": self._outcome[idx[m]] == "goal",
-                "outcome": self._outcome[idx[m]],
+                "distance_to_goal": dist[m],
+                "goal_reached": self._outcome[a] == "goal",
+                "outcome": self._outcome[a],
                 "rewards": rewards.get(name) or dict.fromkeys(PARTS, 0.0),
-                "separation_losses": tuple(pool_names[j] for j in np.flatnonzero(lost[m])),
+                "separation_losses": tuple(losses[m]),
                 "action_mask": masks[m],
-                "time": self.time,
+                "time": now,
             }
         return infos
 

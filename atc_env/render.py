@@ -100,15 +100,18 @@ class Renderer:
         if routing is not None:
             shade = routing_shade(routing, self.size, self.radius)
             surface.blit(pygame.surfarray.make_surface(np.ascontiguousarray(shade.transpose(1, 0, 2))), (0, 0))
-            self._cost_scale(surface, float(routing.default))
         centre = self.size // 2
+        # Ring labels stop above the bottom band (counts line, and the cost scale when shown).
+        bottom = self.size - (4 * self.font.get_height() + max(8, self.size // 60) if routing is not None else 2 * self.font.get_height())
         step = 20_000.0 if self.radius > 30_000 else 5_000.0
         for r in np.arange(step, self.radius * 1.5, step):  # range rings, labelled on the 45 degree diagonal
             pygame.draw.circle(surface, GRID_LINE, (centre, centre), int(r * self.scale), 1)
             label = self.font.render(f"{r / 1000:.0f} km", True, RING_LABEL)
             at = centre + int(r * self.scale / np.sqrt(2.0))
-            if at + label.get_width() < self.size:
+            if at + label.get_width() < self.size and at + label.get_height() < bottom:
                 surface.blit(label, (at + 2, at + 2))
+        if routing is not None:
+            self._cost_scale(surface, float(routing.default))
         if self.airspace_radius and self.airspace_radius * self.scale < self.size:
             pygame.draw.circle(surface, _dim(LOSS, 0.6), (centre, centre), int(self.airspace_radius * self.scale), 1)
         for a, b in runways:

@@ -53,11 +53,14 @@ class ChargedEnd(gymnasium.Wrapper):
     gamma Phi(s') - Phi(s) (Ng et al. 1999, Phi = 0 at the end) with Phi = minus the paper's
     Dubins-airplane distance to the goal (planners/dubins.py, Algorithm 1), which also counts
     the heading and height still to change. Shaping of this form leaves the optimal policies as
-    they are; evaluation uses the plain env."""
+    they are; evaluation uses the plain env. With `midway` > 0, that fraction of episodes starts
+    the ego at its recorded state at a random time of its recording (the env's `start` reset
+    option), so the final approach is met early in training (a start-state curriculum)."""
 
-    def __init__(self, env, factor: float = 1.0, gamma: float | None = None) -> None:
+    def __init__(self, env, factor: float = 1.0, gamma: float | None = None, midway: float = 0.0, seed: int = 0) -> None:
         super().__init__(env)
-        self.factor, self.gamma = factor, gamma
+        self.factor, self.gamma, self.midway = factor, gamma, midway
+        self.rng = np.random.default_rng(seed)
         self._phi = 0.0
 
     def _potential(self) -> float:
@@ -69,6 +72,11 @@ class ChargedEnd(gymnasium.Wrapper):
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
+        if self.midway and self.rng.random() < self.midway:
+            agent = self.env.unwrapped.agent  # aircraft_<flight index>
+            flight = self.env.unwrapped.core.flight(agent)
+            start = flight.t0 + self.rng.random() * max(flight.t1 - flight.t0 - 120.0, 0.0)
+            obs, info = self.env.reset(options={"ego": int(agent.rsplit("_", 1)[1]), "start": start})
         self._phi = self._potential() if self.gamma is not None else 0.0
         return obs, info
 
@@ -85,9 +93,9 @@ class ChargedEnd(gymnasium.Wrapper):
         return self.env.unwrapped.action_masks()
 
 
-def make_env(cost, max_cycles: int, factor: float = 1.0, shaping_gamma: float | None = None):
+def make_env(cost, max_cycles: int, factor: float = 1.0, shaping_gamma: float | None = None, midway: float = 0.0, seed: int = 0):
     config = {"cost": cost, "max_cycles": max_cycles}
-    return ChargedEnd(gymnasium.make("atc_env/Arrivals-v0", config=config), factor, shaping_gamma)
+    return ChargedEnd(gymnasium.make("atc_env/Arrivals-v0", config=config), factor, shaping_gamma, midway, seed)
 
 
 def policy_of(model):
@@ -112,7 +120,7 @@ def evaluate(env, policy, seeds) -> dict:
 
 def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_000, seeds=range(10),
           max_cycles: int = 240, references: bool = True, planner_expansions: int = 100_000, verbose: int = 0,
-          shaping: bool = True, gamma: float = 0.995, n_envs: int = 4) -> dict:
+          shaping: bool = True, gamma: float = 0.995, n_envs: int = 4, midway: float = 0.5) -> dict:
     """Train, evaluating every `eval_every` steps; returns the curve and the reference figures.
 
     With `shaping` the training env adds potential-based shaping at the learner's discount
@@ -123,7 +131,10 @@ def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_0
 
     torch.set_num_threads(1)  # a small MLP: more threads only contend for the cores
     factor = 1.0 / (1.0 + max_rate(cost))
-    train_env = DummyVecEnv([lambda: make_env(cost, max_cycles, factor, gamma if shaping else None) for _ in range(n_envs)])
+    shaping_gamma = gamma if shaping else None
+    train_env = DummyVecEnv(
+        [lambda i=i: make_env(cost, max_cycles, factor, shaping_gamma, midway, seed + i) for i in range(n_envs)]
+    )
     eval_env = gymnasium.make("atc_env/Arrivals-v0", config={"cost": cost, "max_cycles": max_cycles})
     model = Algorithm(
         "MlpPolicy", train_env, seed=seed, n_steps=512, batch_size=256, gamma=gamma, gae_lambda=0.95,
@@ -147,7 +158,7 @@ def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_0
     model.learn(total_timesteps=steps, callback=Evaluate())
     if curve[-1]["steps"] != model.num_timesteps:
         log(model.num_timesteps)
-    result = {"algorithm": Algorithm.__name__, "steps": model.num_timesteps, "seed": seed, "seeds": list(seeds), "shaping": shaping,
+    result = {"algorithm": Algorithm.__name__, "steps": model.num_timesteps, "seed": seed, "seeds": list(seeds), "shaping": shaping, "midway": midway,
               "train_seconds": time.perf_counter() - started, "curve": curve, "references": {}}
     if references:
         for name, p in (("random", uniform), ("dive", dive), ("hold", hold), ("planner", planner(cost, planner_expansions))):

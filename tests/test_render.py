@@ -120,3 +120,12 @@ def test_cost_shading_has_a_scale():
     bar = b[-400 // 60 - 3 * shaded.font.get_height() + 2, -100 - 10 : -10]
     assert np.any(bar != a[-400 // 60 - 3 * shaded.font.get_height() + 2, -110:-10])
     assert len({tuple(p) for p in bar}) > 10  # a gradient, not one colour
+
+
+def test_the_renderer_does_not_import_the_env():
+    import subprocess
+    import sys
+
+    code = "import sys, atc_env.render; print('atc_env.arrivals' in sys.modules, 'atc_env.single' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["False", "False"]
