@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from atc_env.airspace import Airspace
 from atc_env.costs import Cost, SeparationCylinders
+from atc_env.units import SEPARATION_XY, SEPARATION_Z
 from planners.config import PlannerConfig
 from planners.dubins import dubins_airplane_heuristics
 
@@ -37,8 +37,8 @@ class PlannerAgent:
     avoid_traffic: bool = True  # charge separation cylinders around known traffic
     # Cylinders used when `cost` has no separation part: the separation minima (3 NM, 1,000 ft).
     # The paper's initial 7.5 km x 3 km with u = 1 made every plan here time out at 5 s.
-    traffic_xy: float = 3 * 1852.0  # m, cylinder radius
-    traffic_z: float = 1000 * 0.3048  # m, cylinder half-height
+    traffic_xy: float = SEPARATION_XY  # m, cylinder radius
+    traffic_z: float = SEPARATION_Z  # m, cylinder half-height
     traffic_u: float = 1.0  # scale
     greedy_steps: int = 5  # primitives flown greedily after a failed plan before trying again
     # Search settings; None: the cost's own (a trained model's, from irl.load_cost) or the
@@ -73,7 +73,7 @@ class PlannerAgent:
         # The env's own model, goal region and airspace: a plan the env truncates is no plan.
         config = planner_config(
             cost, self.config, time_limit=self.time_limit, max_expansions=self.max_expansions, model=env.model,
-            goal_tolerance=tuple(env.config.goal_tolerance), airspace=env_airspace(env.config),
+            goal_tolerance=tuple(env.config.goal_tolerance), airspace=env.config.airspace,
         )
         result = plan(env.agent_state(self.agent), env.goal(self.agent), cost, config, t0=env.time)
         self.plans += 1
@@ -114,12 +114,6 @@ class PlannerAgent:
         for j in range(3):
             out[inside, j] = np.interp(clock[inside], times, states[:, j])
         return out
-
-
-def env_airspace(config) -> Airspace:
-    """The airspace of an arrivals env config."""
-    airspace = getattr(config, "airspace", None)
-    return airspace if airspace is not None else Airspace(config.airspace_radius, config.floor, config.ceiling)
 
 
 def greedy_action(env, agent: str) -> int:

@@ -17,6 +17,7 @@ import numpy as np
 
 from atc_env import arrivals
 from atc_env.atomic import atomic_write, atomic_write_text
+from atc_env.units import separation_lost
 from planners.agent import PlannerAgent, act_all
 
 
@@ -45,7 +46,7 @@ def fly(
         raise ValueError(f"time_limit must be positive seconds, got {time_limit}")
     if frame_every < 1:
         raise ValueError(f"frame_every must be >= 1, got {frame_every}")
-    probe = arrivals.parallel_env(airport=airport, path=path, start=start, duration=duration, agents=0)
+    probe = arrivals.parallel_env(airport=airport, path=path, start=start, duration=duration, agents=0, fixed_agents=False)
     n_window = len(probe.members)
     n = n_window if n_agents is None else int(n_agents)
     if not 0 <= n <= n_window:
@@ -55,6 +56,7 @@ def fly(
     env = arrivals.parallel_env(
         airport=airport, path=path, start=probe.start, duration=duration, agents=n, cost=cost,
         max_cycles=cycles, render_mode="rgb_array" if out is not None else None, render_size=render_size,
+        fixed_agents=False,  # the window's first n arrivals, each appearing when its flight begins
     )
     env.reset(seed=seed)
     pilots = [
@@ -127,7 +129,8 @@ class SeparationTracker:
             return
         dxy = np.hypot(states[:, None, 0] - states[None, :, 0], states[:, None, 1] - states[None, :, 1])
         dz = np.abs(states[:, None, 2] - states[None, :, 2])
-        i, j = np.nonzero(np.triu((dxy < self.min_xy) & (dz < self.min_z), k=1))
+        lost = separation_lost(states[:, None, :3], states[None, :, :3], self.min_xy, self.min_z)
+        i, j = np.nonzero(np.triu(lost, k=1))
         for a, b in zip(i, j):
             key = tuple(sorted((names[a], names[b])))
             kind = ["replay-replay", "agent-replay", "agent-agent"][int(is_agent[a]) + int(is_agent[b])]
