@@ -140,3 +140,15 @@ def dataclass_from_json(cls: type, data: Any, path: str | Path, where: str) -> A
         return cls(**values)
     except ValueError as err:
         raise InputError(f"{where}: {err}", path) from err
+
+
+def output_folder(out: str | Path, what: str = "output folder") -> Path:
+    """`out` as a folder, created if need be; an existing file or an uncreatable path is an InputError."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError("is a file; --out must name a folder (new or existing)", out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"cannot create the {what} ({err.strerror or err})", out) from err
+    return out

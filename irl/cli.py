@@ -85,14 +85,9 @@ def _load_cost(model: Path | None):
 
 def _out_folder(out: Path) -> None:
     """--out names a folder (created if need be), never an existing file."""
-    from atc_env.errors import InputError
+    from atc_env.errors import output_folder
 
-    if out.exists() and not out.is_dir():
-        raise InputError("is a file; --out must name a folder (new or existing)", out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise InputError(f"cannot create the output folder ({err.strerror or err})", out) from err
+    output_folder(out)
 
 
 def _run(args: argparse.Namespace) -> None:

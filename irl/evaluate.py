@@ -20,7 +20,7 @@ import numpy as np
 from atc_env.atomic import atomic_write, atomic_write_bytes, atomic_write_json
 from atc_env.costs import Cost
 from atc_env.datasets import Flight, load_arrivals
-from atc_env.errors import InputError
+from atc_env.errors import InputError, output_folder
 from irl.costs import COST_META_FILE, load_cost, with_traffic
 from irl.features import expert_trajectory, features, learner_trajectory, obstacle_tracks, straight_line
 from irl.maxent import TrainConfig, _json_safe
@@ -103,12 +103,7 @@ def evaluate_command(
     except ValueError as err:
         raise InputError(str(err)) from None
     in_sequence = trained.replace(time_limit=limit)
-    if out.exists() and not out.is_dir():
-        raise InputError("is a file; --out must name a folder (new or existing)", out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise InputError(f"cannot create the output folder ({err.strerror or err})", out) from err
+    output_folder(out)
     flights = load_arrivals(settings["airport"], settings["data"])
     split = read_split(model, flights)  # drawn for this config.json: check_model_folder checked
     heldout = [flights[i] for i in split.heldout][:max_flights]

@@ -21,7 +21,7 @@ from tqdm import tqdm
 from atc_env.airports import get_airport
 from atc_env.atomic import atomic_write, atomic_write_json, atomic_write_text
 from atc_env.datasets import load_arrivals
-from atc_env.errors import InputError
+from atc_env.errors import InputError, output_folder
 from irl.costs import HASHES_FIELD
 from irl.maxent import MaxEntTrainer, StepRecord, TrainConfig, _json_safe
 from irl.model_folder import (
@@ -111,12 +111,7 @@ def _prepare_folder(out: Path, resume: bool, overwrite: bool) -> None:
     """A folder to train into: new, empty of model files, or (--resume) a run to continue."""
     if resume and overwrite:
         raise InputError("give --resume (continue the run in the folder) or --overwrite (replace it), not both")
-    if out.exists() and not out.is_dir():
-        raise InputError("is a file; --out must name a folder (new or existing)", out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise InputError(f"cannot create the model folder ({err.strerror or err})", out) from err
+    output_folder(out, "model folder")
     present = present_model_files(out)
     if present and not (resume or overwrite):
         raise InputError(

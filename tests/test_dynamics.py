@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from atc_env.airspace import Airspace
 from atc_env.dynamics import DubinsAirplane, Lattice, arc_step, arc_step_nb
 from atc_env.grid import wrap_angle
 
@@ -213,10 +214,17 @@ def test_remaining_discretisation_error_of_a_primitive_against_its_lattice_cell(
     assert path[-1, 3] - start[3] == pytest.approx(20 * small_turn, abs=1e-9)
 
 
-def test_lattice_contains_and_cells():
+def test_airspace_contains_and_lattice_cells():
+    airspace = Airspace()
+    inside = np.array([[0.0, 0.0, 0.0, 0.0], [91_000.0, -91_000.0, 14_000.0, 3.0], [0.0, 130_000.0, -200.0, 0.0]])
+    outside = np.array([[92_000.0, -92_000.0, 0.0, 0.0], [0.0, 0.0, -201.0, 0.0], [0.0, 0.0, 15_001.0, 0.0],
+                        [np.nan, 0.0, 0.0, 0.0]])
+    assert airspace.contains(inside).all() and not airspace.contains(outside).any()
+    assert airspace.contains(inside[0]) == np.True_
+    with pytest.raises(ValueError, match="goal at x=92000.*outside the airspace"):
+        airspace.require("goal", outside[0])
+    with pytest.raises(ValueError, match="floor"):
+        Airspace(floor=100.0, ceiling=50.0)
+    assert Airspace.from_json(airspace.to_json()) == airspace
     lattice = Lattice()
-    inside = np.array([[0.0, 0.0, 0.0, 0.0], [149_000.0, -149_000.0, 14_000.0, 3.0]])
-    outside = np.array([[151_000.0, 0.0, 0.0, 0.0], [0.0, 0.0, -600.0, 0.0], [np.nan, 0.0, 0.0, 0.0]])
-    assert lattice.contains(inside).all() and not lattice.contains(outside).any()
-    assert lattice.contains(inside[0]) == np.True_
     np.testing.assert_array_equal(lattice.cell(np.array([130.0, -1.0, 49.9, 0.051])), [1, -1, 0, 1])

@@ -15,12 +15,12 @@ import signal
 import sys
 from pathlib import Path
 
-from irl.maxent import MaxEntTrainer, TrainConfig
+from irl.maxent import TRAINING_PLANNER, MaxEntTrainer, TrainConfig
 from irl.train import train_command
 
 # Stage one (one warm-up epoch, one planned) and stage two on three flights, small budgets.
-TINY = TrainConfig(epochs=2, warmup_epochs=1, stage_two_epochs=1, max_expansions=3_000, time_limit=600.0,
-                   max_train_flights=3)
+TINY = TrainConfig(epochs=2, warmup_epochs=1, stage_two_epochs=1, max_train_flights=3,
+                   planner=TRAINING_PLANNER.replace(max_expansions=3_000, time_limit=600.0))
 
 
 def run(out: Path, kill_at: int) -> int:
