@@ -97,7 +97,7 @@ def heuristic(states: np.ndarray, start: np.ndarray, goal: np.ndarray, cost: Cos
     """The planner's heuristic (a lower bound of the cost to the region) at states.  (N, 4) -> (N,)"""
     cost = _check_cost(cost)
     config = planner_config(cost, config, **settings)
-    hp, grid3d, heading, _ = heuristic_params(np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64),
+    hp, grid3d, heading, _, _ = heuristic_params(np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64),
                                               cost, config)
     s = np.atleast_2d(np.asarray(states, dtype=np.float64))
     return np.array([full_heuristic(r[0], r[1], r[2], float(wrap_angle(r[3])), hp, grid3d, heading) for r in s])
@@ -164,7 +164,8 @@ class _AnytimeSearch:
 
     def _build_heuristic(self) -> None:
         t = time.perf_counter()
-        self.hp, self.grid3d, self.heading, self.guide = heuristic_params(self.start, self.goal, self.cost, self.config)
+        self.hp, self.grid3d, self.heading, self.guide, self.guide3d = heuristic_params(
+            self.start, self.goal, self.cost, self.config)
         self.heuristic_seconds = time.perf_counter() - t
 
     def _build_open(self) -> bool:
@@ -177,7 +178,7 @@ class _AnytimeSearch:
         s.rh[0] = full_heuristic(*start, self.hp, self.grid3d, self.heading)
         dub = dubins_heuristic(*start, self.hp)
         if self.hp[H_GUIDE_ON]:
-            s.rlen[0] = max(greedy_guide(*start, self.hp, self.guide), dub)
+            s.rlen[0] = max(greedy_guide(*start, self.hp, self.guide, self.guide3d), dub)
         else:
             s.rlen[0] = max(length_bound(*start, self.hp), dub / self.hp[H_DUBINS_SCALE])
         if not math.isfinite(s.rh[0]):
@@ -203,7 +204,8 @@ class _AnytimeSearch:
         return sk.improve(
             s.rs, s.rg, s.rh, s.rlen, s.rparent, s.raction, s.rdepth, s.rkey, s.rflag, s.rclosed, s.table, s.heap,
             s.incons, s.ctr, s.fctr, step,
-            self.offsets, self.seg, self.lat, self.hp, self.grid3d, self.heading, self.guide, self.t0, self.model.dt,
+            self.offsets, self.seg, self.lat, self.hp, self.grid3d, self.heading, self.guide, self.guide3d, self.t0,
+            self.model.dt,
             self.timed, self.cost_on, *self.arrays,
         )
 

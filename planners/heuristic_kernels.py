@@ -86,11 +86,7 @@ def cheap_heuristic(x, y, z, phi, hp, grid3d, heading):
     if ephi > 0.0:
         h = max(h, ephi * hp[H_M_PER_RAD] * hp[H_HCHORD_SCALE])
     if hp[H_GRID3D_ON] != 0.0:
-        i = int(math.floor(x / hp[H_GRID3D_CELL])) - int(hp[H_GRID3D_ORIGIN])
-        j = int(math.floor(y / hp[H_GRID3D_CELL + 1])) - int(hp[H_GRID3D_ORIGIN + 1])
-        k = int(math.floor(z / hp[H_GRID3D_CELL + 2])) - int(hp[H_GRID3D_ORIGIN + 2])
-        if 0 <= i < grid3d.shape[0] and 0 <= j < grid3d.shape[1] and 0 <= k < grid3d.shape[2]:
-            h = max(h, grid3d[i, j, k])
+        h = max(h, _grid3d_lookup(x, y, z, hp, grid3d))
     if hp[H_HEADING_ON] != 0.0:
         v = heading_lookup_nb(x, y, phi, heading, int(hp[H_HEADING_ORIGIN]), int(hp[H_HEADING_ORIGIN + 1]),
                               hp[H_HEADING_CELL], int(hp[H_HEADING_BINS]))
@@ -115,12 +111,24 @@ def full_heuristic(x, y, z, phi, hp, grid3d, heading):
 
 
 @numba.njit(cache=True, inline="always")
-def greedy_guide(x, y, z, phi, hp, guide):
-    """What the greedy first pass prices the rest at: the heading table's guide (cost units)
-    when on, else the metres still to fly (`length_bound`; the pass multiplies by its weight)."""
+def _grid3d_lookup(x, y, z, hp, table):
+    i = int(math.floor(x / hp[H_GRID3D_CELL])) - int(hp[H_GRID3D_ORIGIN])
+    j = int(math.floor(y / hp[H_GRID3D_CELL + 1])) - int(hp[H_GRID3D_ORIGIN + 1])
+    k = int(math.floor(z / hp[H_GRID3D_CELL + 2])) - int(hp[H_GRID3D_ORIGIN + 2])
+    if 0 <= i < table.shape[0] and 0 <= j < table.shape[1] and 0 <= k < table.shape[2]:
+        return table[i, j, k]
+    return 0.0
+
+
+@numba.njit(cache=True, inline="always")
+def greedy_guide(x, y, z, phi, hp, guide, guide3d):
+    """What the greedy first pass prices the rest at: with the tables' guides on, the larger of
+    the heading guide (knows bearing) and the 3-D guide (knows height), in cost units; else the
+    metres still to fly (`length_bound`; the pass multiplies them by its weight)."""
     if hp[H_GUIDE_ON] != 0.0:
-        return heading_lookup_nb(x, y, phi, guide, int(hp[H_HEADING_ORIGIN]), int(hp[H_HEADING_ORIGIN + 1]),
-                                 hp[H_HEADING_CELL], int(hp[H_HEADING_BINS]))
+        v = heading_lookup_nb(x, y, phi, guide, int(hp[H_HEADING_ORIGIN]), int(hp[H_HEADING_ORIGIN + 1]),
+                              hp[H_HEADING_CELL], int(hp[H_HEADING_BINS]))
+        return max(v, _grid3d_lookup(x, y, z, hp, guide3d))
     return length_bound(x, y, z, phi, hp)
 
 
@@ -160,10 +168,10 @@ def heuristic_params(start: np.ndarray, goal: np.ndarray, cost: Cost, config) ->
     hchord = np.linalg.norm(offsets[:, 0, :2], axis=1)
     hp[H_HCHORD_SCALE] = floor * float(np.min(hchord * model.samples / (model.speed * model.dt)))
     grid3d = np.zeros((1, 1, 1))
-    heading = guide = np.zeros((1, 1, 1))
+    heading = guide = guide3d = np.zeros((1, 1, 1))
     if cost.routing is not None and config.heuristic in ("cost3d", "heading"):
         ctg = cost_to_go(cost.routing, goal, tol, start, model, config.airspace, config.cost_to_go)
-        grid3d = ctg.values
+        grid3d, guide3d = ctg.values, ctg.guide
         hp[H_GRID3D_ON] = 1.0
         hp[H_GRID3D_CELL:H_GRID3D_CELL + 3] = ctg.cell
         hp[H_GRID3D_ORIGIN:H_GRID3D_ORIGIN + 3] = ctg.origin
@@ -177,4 +185,4 @@ def heuristic_params(start: np.ndarray, goal: np.ndarray, cost: Cost, config) ->
         if config.greedy_guide == "heading":
             guide = table.guide
             hp[H_GUIDE_ON] = 1.0
-    return hp, grid3d, heading, guide
+    return hp, grid3d, heading, guide, guide3d

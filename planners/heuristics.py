@@ -60,6 +60,9 @@ class CostToGo:
     values: np.ndarray  # (nx, ny, nz) float64, cost units (metres x (1 + J))
     origin: np.ndarray  # (3,) int64, global index of cell (0, 0, 0)
     cell: np.ndarray  # (3,) float64, m (a, a, b)
+    # The same Dijkstra with each piece priced at its own cell (no neighbour block, a whole
+    # cell side): an estimate, not a bound, for the greedy first pass (`greedy_guide`).
+    guide: np.ndarray | None = None  # (nx, ny, nz) float64, cost units
 
     def lookup(self, states: np.ndarray) -> np.ndarray:
         """h at states (0 outside the grid).  (N, >=3) -> (N,)"""
@@ -173,7 +176,8 @@ def cost_to_go(
     goal_lo = np.floor((goal[:3] - tol[:3]) / cell).astype(np.int64) - origin
     goal_hi = np.floor((goal[:3] + tol[:3]) / cell).astype(np.int64) - origin
     values = _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece)
-    result = CostToGo(values, origin, cell)
+    guide = _backward_dijkstra(unit, goal_lo, goal_hi, kz, a, False)
+    result = CostToGo(values, origin, cell, guide)
     _CACHE[key] = result
     while len(_CACHE) > _CACHE_SIZE:
         _CACHE.popitem(last=False)
@@ -196,12 +200,13 @@ def _cache_key(routing, goal, tol, start, model, airspace, config) -> tuple:
 
 
 @numba.njit(cache=True)
-def _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece):
-    """(nx, ny, nz) cell costs -> (nx, ny, nz) lower bounds of the cost to the goal."""
+def _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece, dilate=True):
+    """(nx, ny, nz) cell costs -> (nx, ny, nz) lower bounds of the cost to the goal
+    (`dilate` False: each piece priced at its own cell, an estimate instead of a bound)."""
     nx, ny, nz = unit.shape
     # Dilated cheapest cost: a piece starting in a cell only reaches its neighbour block.
     block = np.empty_like(unit)
-    for i in range(nx):
+    for i in range(nx if dilate else 0):
         for j in range(ny):
             for k in range(nz):
                 best = np.inf
@@ -210,6 +215,8 @@ def _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece):
                         for dk in range(max(k - kz, 0), min(k + kz + 1, nz)):
                             best = min(best, unit[di, dj, dk])
                 block[i, j, k] = best
+    if not dilate:
+        block[:, :, :] = unit
     # The edge into a cell costs piece x its block minimum whichever neighbour it comes from,
     # and Dijkstra settles cells in increasing h, so the first settled neighbour fixes a
     # cell's h: every cell is pushed once, no decrease-key.

@@ -144,7 +144,7 @@ def rebuild_table(table, rkey, rdepth, rflag, n, timed):
 def improve(
     rs, rg, rh, rlen, rparent, raction, rdepth, rkey, rflag, rclosed, table, heap, incons,
     ctr, fctr, chunk,
-    offsets, seg, lat, hp, grid3d, heading, guide, t0, dt, timed, cost_on,
+    offsets, seg, lat, hp, grid3d, heading, guide, guide3d, t0, dt, timed, cost_on,
     route_params, table_keys, table_rows, weights, sep_params, clock, positions,
 ):
     """Expand until the pass ends, `chunk` expansions are done, or the record arrays fill up."""
@@ -272,7 +272,7 @@ def improve(
             rkey[r] = key
             rflag[r] = 0
             rh[r] = h
-            rlen[r] = greedy_guide(sx, sy, sz, sphi, hp, guide) if weight > 0.0 else 0.0
+            rlen[r] = greedy_guide(sx, sy, sz, sphi, hp, guide, guide3d) if weight > 0.0 else 0.0
             table[slot, 0] = key
             table[slot, 1] = r
             if cur >= 0 and rclosed[cur] == pass_id and not reopen:
