@@ -120,6 +120,9 @@ class _AnytimeSearch:
         self.lat[sk.L_RES:sk.L_RES + 4] = res
         self.lat[sk.L_RADIUS], self.lat[sk.L_FLOOR], self.lat[sk.L_CEILING] = air.radius, air.floor, air.ceiling
         self.greedy = config.greedy_first_pass and cost.routing is not None
+        self.guided_left = config.guided_pass and cost.routing is not None  # the guided pass is still to come
+        self.in_guided = False
+        self.guided_until = (np.iinfo(np.int64).max, math.inf)  # expansions, seconds: its share ends there
         self.passes: list[PassRecord] = []
         self.finished_eps = math.inf  # inflation of the last finished pass
         self.heuristic_seconds = 0.0
@@ -141,10 +144,12 @@ class _AnytimeSearch:
         cfg, s = self.config, self.search
         budget = cfg.max_expansions if cfg.max_expansions is not None else np.iinfo(np.int64).max
         while True:
-            step = int(min(cfg.chunk, budget - s.ctr[sk.EXPANSIONS]))
-            code = self._improve_path(step)
+            step = int(min(cfg.chunk, budget - s.ctr[sk.EXPANSIONS], self.guided_until[0] - s.ctr[sk.EXPANSIONS]))
+            code = self._improve_path(max(step, 0))
             solved = code == sk.PASS_DONE or (code == sk.EXHAUSTED and math.isfinite(s.fctr[sk.F_INCUMBENT]))
-            if solved:
+            # the guided pass ends at its share of the budget, keeping what it improved
+            share_spent = s.ctr[sk.EXPANSIONS] >= self.guided_until[0] or self._elapsed() >= self.guided_until[1]
+            if solved or (self.in_guided and share_spent and math.isfinite(s.fctr[sk.F_INCUMBENT])):
                 done = self._finish_pass(exhausted=code == sk.EXHAUSTED)
                 if done:
                     return done
@@ -176,11 +181,13 @@ class _AnytimeSearch:
         s.rg[0], s.rparent[0], s.raction[0], s.rdepth[0] = 0.0, -1, -1, 0
         s.rkey[0] = cfg.lattice.key(start[None])[0]
         s.rh[0] = full_heuristic(*start, self.hp, self.grid3d, self.heading)
-        dub = dubins_heuristic(*start, self.hp)
-        if self.hp[H_GUIDE_ON]:
-            s.rlen[0] = max(greedy_guide(*start, self.hp, self.guide, self.guide3d), dub)
-        else:
-            s.rlen[0] = max(length_bound(*start, self.hp), dub / self.hp[H_DUBINS_SCALE])
+        s.rlen[0] = max(length_bound(*start, self.hp), dubins_heuristic(*start, self.hp) / self.hp[H_DUBINS_SCALE])
+        if self.guided_left and not self.greedy:  # no metre-priced pass first: guide from the start
+            self.hp[H_GUIDE_ON] = 1.0
+            self.guided_left = False
+            self.greedy = True
+            self._set_guided_share()
+            s.rlen[0] = greedy_guide(*start, self.hp, self.guide, self.guide3d)
         if not math.isfinite(s.rh[0]):
             return False
         s.rflag[0] = sk.H_FULL
@@ -214,14 +221,21 @@ class _AnytimeSearch:
         cfg, s = self.config, self.search
         eps = float(s.fctr[sk.F_EPS])
         if self.greedy:
-            # The greedy pass proves only cost / min(g + h); then ARA* proper.
-            self.greedy = False
+            # A greedy pass proves only cost / min(g + h); then the guided pass, then ARA* proper.
             lower = self._lower_bound()
             proven = max(s.fctr[sk.F_INCUMBENT] / lower, 1.0) if lower > 0 else math.inf
             self.passes.append(self._pass_record(1.0 if exhausted else proven))
             if exhausted:
                 self.finished_eps = 1.0
                 return "exhausted"
+            if cfg.max_passes is not None and len(self.passes) >= cfg.max_passes:
+                return "passes"
+            if self.guided_left:
+                self._start_guided_pass()
+                return ""
+            self.greedy = self.in_guided = False
+            self.guided_until = (np.iinfo(np.int64).max, math.inf)
+            self.hp[H_GUIDE_ON] = 0.0
             next_eps = cfg.eps_initial
         else:
             self.passes.append(self._pass_record(eps))
@@ -237,6 +251,23 @@ class _AnytimeSearch:
         sk.next_pass(s.rg, s.rh, s.rlen, s.rflag, s.rclosed, s.heap, s.incons, s.ctr, s.fctr,
                      next_eps, 0.0, next_eps <= cfg.eps_final)
         return ""
+
+    def _start_guided_pass(self) -> None:
+        """OPEN and INCONS re-keyed g + greedy_eps max(h, guide) (the guide in cost units)."""
+        s = self.search
+        self.guided_left = False
+        self._set_guided_share()
+        self.hp[H_GUIDE_ON] = 1.0
+        sk.refresh_guides(s.rs, s.rlen, s.rflag, s.heap, s.incons, s.ctr, self.hp, self.guide, self.guide3d)
+        sk.next_pass(s.rg, s.rh, s.rlen, s.rflag, s.rclosed, s.heap, s.incons, s.ctr, s.fctr,
+                     self.config.greedy_eps, 1.0, False)
+
+    def _set_guided_share(self) -> None:
+        cfg, done = self.config, int(self.search.ctr[sk.EXPANSIONS])
+        self.in_guided = True
+        expansions = done + int(cfg.guided_share * cfg.max_expansions) if cfg.max_expansions else np.iinfo(np.int64).max
+        seconds = self._elapsed() + cfg.guided_share * cfg.time_limit if cfg.time_limit else math.inf
+        self.guided_until = (max(expansions, done + 1), seconds)
 
     def _reconstruct(self, status: str) -> PlanResult:
         s = self.search

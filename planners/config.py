@@ -35,17 +35,18 @@ class PlannerConfig:
     goal_tolerance: tuple[float, float, float, float] = DEFAULT_TOLERANCE  # m, m, m, rad half-widths
     # Lower bounds combined by max (planners.heuristic_kernels): "geometric" (straight line, climb,
     # turn, Dubins airplane), "cost3d" (+ the 3-D cost-to-go under a routing cost), "heading"
-    # (+ the heading-aware (x, y, bearing) cost-to-go). "heading" planned the held-out flights of
-    # the default model exactly as "cost3d" did at 150k expansions and builds a table more per
-    # goal (README, "The planner"), so "cost3d" stays the default.
-    heuristic: str = "cost3d"
+    # (+ the heading-aware (x, y, bearing) cost-to-go, whose guides the guided pass follows).
+    heuristic: str = "heading"
     # Under a routing cost, a first pass keyed g + greedy_eps max(h, (1 + default) x metres to
     # go): a first solution fast whatever the heuristic (README, "The planner").
     greedy_first_pass: bool = True
     greedy_eps: float = 5.0
-    # What the greedy pass prices the rest at: "length" (metres to go x (1 + default)) or
-    # "heading" (the heading table's guide along the learned corridors; needs heuristic "heading").
-    greedy_guide: str = "length"
+    # After the greedy pass, a second one keyed g + greedy_eps max(h, guide), the guide the
+    # larger of the heading and 3-D tables' estimates along the learned corridors (needs
+    # heuristic "heading"). It starts with the first solution as incumbent, so it can only
+    # improve on it; where the guides are too optimistic it spends the budget (README).
+    guided_pass: bool = True
+    guided_share: float = 0.3  # of the budgets (expansions and seconds) the guided pass may use
     # ARA* inflation after the greedy pass: eps_{k+1} = max(eps_final, min(eps_k - eps_decrement,
     # eps_k x eps_factor)); SBPL's schedule is 5.0 / 0.2 / 1.0 with eps_factor 1.
     eps_initial: float = 5.0
@@ -78,10 +79,12 @@ class PlannerConfig:
             raise ValueError(f"goal_tolerance must be four positive numbers (m, m, m, rad), got {tol}")
         if self.heuristic not in HEURISTICS:
             raise ValueError(f"heuristic must be one of {HEURISTICS}, got {self.heuristic!r}")
-        if self.greedy_guide not in ("length", "heading"):
-            raise ValueError(f"greedy_guide must be 'length' or 'heading', got {self.greedy_guide!r}")
-        if self.greedy_guide == "heading" and self.heuristic != "heading":
-            raise ValueError("greedy_guide 'heading' needs heuristic 'heading' (the guide is that table's)")
+        if not isinstance(self.guided_pass, bool):
+            raise ValueError(f"guided_pass must be true or false, got {self.guided_pass!r}")
+        if not (_is_number(self.guided_share) and 0.0 < self.guided_share <= 1.0):
+            raise ValueError(f"guided_share must be in (0, 1], got {self.guided_share!r}")
+        if self.guided_pass and self.heuristic != "heading":
+            raise ValueError("guided_pass needs heuristic 'heading' (the guides are its tables')")
         if not isinstance(self.greedy_first_pass, bool):
             raise ValueError(f"greedy_first_pass must be true or false, got {self.greedy_first_pass!r}")
         if not (_is_number(self.greedy_eps) and math.isfinite(self.greedy_eps) and self.greedy_eps >= 1.0):

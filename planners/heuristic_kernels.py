@@ -46,7 +46,7 @@ H_HEADING_ON = 28  # 1.0 when the heading table is on
 H_HEADING_CELL = 29  # its cell side, m
 H_HEADING_ORIGIN = 30  # 2: global index of its cell (0, 0)
 H_HEADING_BINS = 32  # its bearing bins
-H_GUIDE_ON = 33  # 1.0: the greedy pass prices the rest by the heading table's guide, not metres
+H_GUIDE_ON = 33  # 1.0 during the guided pass: the rest is priced by the tables' guides, not metres
 N_HP = 34
 
 HEURISTICS = ("geometric", "cost3d", "heading")  # PlannerConfig.heuristic choices
@@ -182,7 +182,5 @@ def heuristic_params(start: np.ndarray, goal: np.ndarray, cost: Cost, config) ->
         hp[H_HEADING_CELL] = table.cell
         hp[H_HEADING_ORIGIN:H_HEADING_ORIGIN + 2] = table.origin
         hp[H_HEADING_BINS] = table.bins
-        if config.greedy_guide == "heading":
-            guide = table.guide
-            hp[H_GUIDE_ON] = 1.0
+        guide = table.guide  # the search switches it on for the guided pass (H_GUIDE_ON)
     return hp, grid3d, heading, guide, guide3d

@@ -316,6 +316,20 @@ def next_pass(rg, rh, rlen, rflag, rclosed, heap, incons, ctr, fctr, eps, weight
 
 
 @numba.njit(cache=True)
+def refresh_guides(rs, rlen, rflag, heap, incons, ctr, hp, guide, guide3d):
+    """rlen of every record in OPEN and INCONS recomputed for the pass about to start (the
+    guide switched on or off in hp); `next_pass` then keys them."""
+    for i in range(ctr[HEAP_N]):
+        r = np.int64(heap[i, 2])
+        if not (rflag[r] & SUPERSEDED):
+            rlen[r] = greedy_guide(rs[r, 0], rs[r, 1], rs[r, 2], rs[r, 3], hp, guide, guide3d)
+    for i in range(ctr[INCONS_N]):
+        r = incons[i]
+        if not (rflag[r] & SUPERSEDED):
+            rlen[r] = greedy_guide(rs[r, 0], rs[r, 1], rs[r, 2], rs[r, 3], hp, guide, guide3d)
+
+
+@numba.njit(cache=True)
 def open_lower_bound(rg, rh, rflag, heap, incons, ctr):
     """min over OPEN and INCONS of g + h (inf when both are empty)."""
     best = np.inf
