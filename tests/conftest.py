@@ -19,7 +19,7 @@ settings.load_profile("ci")
 
 # Cases per fuzz test (tests/test_fuzz.py) under each profile: a few hundred in all in CI,
 # thousands with `--hypothesis-profile=explore`.
-FUZZ_EXAMPLES = {"ci": 120, "explore": 2500}
+FUZZ_EXAMPLES = {"ci": 150, "explore": 2500}
 
 
 def fuzz_examples() -> int:
