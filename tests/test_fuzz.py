@@ -248,7 +248,7 @@ def model(tmp_path_factory, lfpg_arrivals):
     from irl.train import train_command
 
     out = tmp_path_factory.mktemp("model")
-    cfg = TrainConfig(epochs=2, warmup_epochs=2, stage_two_epochs=0, max_train_flights=3)
+    cfg = TrainConfig(epochs=2, warmup_epochs=2, stage_two_epochs=0, max_train_flights=3, spread=None)
     train_command("LFPG", None, out, seed=0, config=cfg, quiet=True)
     return out
 
