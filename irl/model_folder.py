@@ -2,9 +2,10 @@
 and the checks that refuse a folder mixing two training runs.
 
 Write order (each file atomic, `atc_env.atomic`): config.json, split.json (names the SHA-256 of
-config.json), checkpoint.npz after every epoch, then at the end cost.npz, train_log.csv,
-epochs.csv, training_curves.png and last cost.json, the manifest: it names the SHA-256 of
-cost.npz, config.json and split.json (`VOUCHED_FILES`). A folder without cost.json is an
+config.json), train_log.csv (rewritten from the checkpoint, then appended row by row),
+checkpoint.npz after every epoch, then at the end epochs.csv, training_curves.png, cost.npz and
+last cost.json, the manifest: it names the SHA-256 of cost.npz, config.json and split.json
+(`VOUCHED_FILES`). A folder without cost.json is an
 unfinished run (`--resume` continues it); one whose hashes disagree mixes two runs and is refused.
 """
 
