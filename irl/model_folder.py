@@ -5,8 +5,8 @@ Write order (each file atomic, `atc_env.atomic`): config.json, split.json (names
 config.json), train_log.csv (rewritten from the checkpoint, then appended row by row),
 checkpoint.npz after every epoch, then at the end epochs.csv, training_curves.png, cost.npz and
 last cost.json, the manifest: it names the SHA-256 of cost.npz, config.json and split.json
-(`VOUCHED_FILES`). A folder without cost.json is an
-unfinished run (`--resume` continues it); one whose hashes disagree mixes two runs and is refused.
+(`VOUCHED_FILES`). A folder without cost.json is an unfinished run (`--resume` continues it);
+one whose hashes disagree mixes two runs and is refused.
 """
 
 from __future__ import annotations

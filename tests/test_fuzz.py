@@ -188,7 +188,7 @@ def write_table(table: pd.DataFrame, path: Path) -> None:
                 table[col] = table[col].map(lambda v: None if v is None else str(v))
         table.to_parquet(path)
     elif path.name.endswith(".json"):
-        table.to_json(path, orient="records")
+        table.to_json(path, orient="records", date_format="iso")
     else:
         table.to_csv(path, index=False)
 
