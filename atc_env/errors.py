@@ -49,21 +49,26 @@ def read_json(path: str | Path, what: str = "file") -> Any:
         raise InputError(f"cannot read {what} ({err.strerror or err})", path) from err
 
 
+# What numpy raises for a truncated or garbled archive, depending on where it breaks.
+_NPZ_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, ValueError, KeyError, OSError, NotImplementedError,
+               UnicodeDecodeError)
+
+
 def read_npz(path: str | Path, what: str = "file") -> dict[str, np.ndarray]:
     """Every array of an .npz file (never unpickling); a corrupt one raises InputError naming it."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{what} not found" if not path.exists() else f"{what} is not a file", path)
     try:
-        with np.load(path, allow_pickle=False) as data:
-            if not isinstance(data, np.lib.npyio.NpzFile):
-                raise InputError(f"{what} is a bare .npy array, expected an .npz archive", path)
+        data = np.load(path, allow_pickle=False)
+    except _NPZ_ERRORS as err:
+        raise InputError(f"{what} is not a readable .npz archive ({type(err).__name__}: {err})", path) from err
+    if not isinstance(data, np.lib.npyio.NpzFile):
+        raise InputError(f"{what} is a bare .npy array, expected an .npz archive", path)
+    try:
+        with data:
             return {name: data[name] for name in data.files}
-    except InputError:
-        raise
-    except (zipfile.BadZipFile, zlib.error, EOFError, ValueError, KeyError, OSError, NotImplementedError,
-            UnicodeDecodeError) as err:
-        # numpy reports a truncated or garbled archive through any of these, depending on where it breaks
+    except _NPZ_ERRORS as err:
         raise InputError(f"{what} is not a readable .npz archive ({type(err).__name__}: {err})", path) from err
 
 

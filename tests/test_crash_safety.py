@@ -233,6 +233,9 @@ CASES = {
         "cost.npz: cost weights is not a readable .npz"),
     "empty cost.npz, hash re-stamped": (lambda f: ((f / COST_WEIGHTS_FILE).write_bytes(b""), restamp(f)),
                                         "cost.npz: cost weights is not a readable .npz"),
+    "cost.npz a bare .npy array, hash re-stamped": (
+        lambda f: (np.save(f / "bare.npy", np.zeros(3)), (f / "bare.npy").replace(f / COST_WEIGHTS_FILE), restamp(f)),
+        "cost.npz: cost weights is a bare .npy array"),
     "cost.json a list": (lambda f: (f / COST_META_FILE).write_text("[1, 2]"), "cost.json: cost.json must be a JSON object"),
     "cost.json not JSON": (lambda f: (f / COST_META_FILE).write_text('{"routing": '), "cost.json: cost.json is not valid JSON"),
     "wrong-typed field": (lambda f: edit_cost_json(f, set_routing("default_weight", "high")),

@@ -67,7 +67,7 @@ KINDS = [
     ("no usable state vectors", "no row survives cleaning"), ("no complete arrivals", "no complete arrival"),
     ("NaN", "all altitudes missing"), ("time value", "all times missing"), ("empty", "empty table"),
     ("SHA-256", "content hash differs"), ("not valid JSON", "bad JSON"), ("not UTF-8", "bad JSON"),
-    ("npz", "unreadable npz"), ("must be", "wrong type or range"), ("missing", "missing field"),
+    ("npz", "unreadable npz"), (".npy", "unreadable npz"), ("must be", "wrong type or range"), ("missing", "missing field"),
     ("unknown field", "unknown field"), ("version", "schema version"), ("was written", "foreign checkpoint"),
     ("differ", "inconsistent arrays"), ("distinct", "inconsistent arrays"), ("holds", "inconsistent arrays"),
     ("not in the loaded data", "foreign split"), ("listed twice", "foreign split"), ("lists no", "foreign split"),
@@ -347,7 +347,7 @@ def folder_damage(draw):
         how = draw(st.sampled_from(["flip", "cut", "edit", "edit", "delete", "replace"]))
     else:
         how = draw(st.sampled_from(["flip", "cut", "empty", "drop", "shorten", "nan", "negative", "retype",
-                                    "reshape", "duplicate", "meta"]))
+                                    "reshape", "duplicate", "meta", "npy"]))
     return (name, how, draw(st.integers(0, 2**16)), draw(st.floats(0.0, 1.0)), draw(JSON_VALUES),
             draw(st.booleans()))
 
@@ -359,6 +359,10 @@ def damage_folder(folder: Path, damages) -> None:
             corrupt_bytes(path, how, where, seed)
         elif how == "empty":
             path.write_bytes(b"")
+        elif how == "npy":  # a bare array where an archive belongs
+            buffer = io.BytesIO()
+            np.save(buffer, np.random.default_rng(seed).random(seed % 5))
+            path.write_bytes(buffer.getvalue())
         elif how == "edit" or how == "delete":
             edit_json(path, seed, value, delete=how == "delete")
         elif how == "replace":
