@@ -277,7 +277,13 @@ def _read_table(path: Path) -> tuple[pd.DataFrame, int]:
     text_dtypes = {"icao24": str, "callsign": str, "squawk": str}
     try:
         if name.endswith(".parquet") or name.endswith(".pq"):
-            return pd.read_parquet(path), 0
+            import pyarrow.parquet
+
+            table = pyarrow.parquet.read_table(path)
+            # Flipped bytes can leave invalid UTF-8 in a text column that reads without complaint
+            # and breaks pandas later: check every value now, where the error names the file.
+            table.validate(full=True)
+            return table.to_pandas(), 0
         if name.endswith(".csv") or name.endswith(".csv.gz"):
             data, cut = _table_bytes(path, gzipped=name.endswith(".gz"))
             if not data.strip():

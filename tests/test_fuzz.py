@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from conftest import fuzz_examples
-from hypothesis import HealthCheck, event, given, reject, settings
+from hypothesis import HealthCheck, event, example, given, reject, settings
 from hypothesis import strategies as st
 
 from atc_env.datasets import Flight, load_arrivals, sample_path
@@ -217,6 +217,8 @@ def check_flights(flights) -> None:
 
 
 @FUZZ
+# found by the explore profile: flipped bytes left invalid UTF-8 in a parquet text column
+@example(ops=[("values", "track", np.nan, 0.5, 253)], suffix=".parquet", damage="flip", where=0.0, seed=42)
 @given(ops=corruptions(), suffix=st.sampled_from([".csv", ".csv.gz", ".parquet", ".json"]),
        damage=st.sampled_from(["none", "none", "cut", "flip"]), where=st.floats(0.0, 1.0), seed=st.integers(0, 2**16))
 def test_corrupt_state_vector_tables(rows, tmp_path_factory, ops, suffix, damage, where, seed):
