@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from conftest import fuzz_examples
-from hypothesis import HealthCheck, event, given, reject, settings
+from hypothesis import HealthCheck, event, example, given, reject, settings
 from hypothesis import strategies as st
 
 from atc_env.datasets import Flight, load_arrivals, sample_path
@@ -67,7 +67,7 @@ KINDS = [
     ("no usable state vectors", "no row survives cleaning"), ("no complete arrivals", "no complete arrival"),
     ("NaN", "all altitudes missing"), ("time value", "all times missing"), ("empty", "empty table"),
     ("SHA-256", "content hash differs"), ("not valid JSON", "bad JSON"), ("not UTF-8", "bad JSON"),
-    ("npz", "unreadable npz"), ("must be", "wrong type or range"), ("missing", "missing field"),
+    ("npz", "unreadable npz"), (".npy", "unreadable npz"), ("must be", "wrong type or range"), ("missing", "missing field"),
     ("unknown field", "unknown field"), ("version", "schema version"), ("was written", "foreign checkpoint"),
     ("differ", "inconsistent arrays"), ("distinct", "inconsistent arrays"), ("holds", "inconsistent arrays"),
     ("not in the loaded data", "foreign split"), ("listed twice", "foreign split"), ("lists no", "foreign split"),
@@ -188,7 +188,7 @@ def write_table(table: pd.DataFrame, path: Path) -> None:
                 table[col] = table[col].map(lambda v: None if v is None else str(v))
         table.to_parquet(path)
     elif path.name.endswith(".json"):
-        table.to_json(path, orient="records")
+        table.to_json(path, orient="records", date_format="iso")
     else:
         table.to_csv(path, index=False)
 
@@ -217,6 +217,8 @@ def check_flights(flights) -> None:
 
 
 @FUZZ
+# found by the explore profile: flipped bytes left invalid UTF-8 in a parquet text column
+@example(ops=[("values", "track", np.nan, 0.5, 253)], suffix=".parquet", damage="flip", where=0.0, seed=42)
 @given(ops=corruptions(), suffix=st.sampled_from([".csv", ".csv.gz", ".parquet", ".json"]),
        damage=st.sampled_from(["none", "none", "cut", "flip"]), where=st.floats(0.0, 1.0), seed=st.integers(0, 2**16))
 def test_corrupt_state_vector_tables(rows, tmp_path_factory, ops, suffix, damage, where, seed):
@@ -248,7 +250,7 @@ def model(tmp_path_factory, lfpg_arrivals):
     from irl.train import train_command
 
     out = tmp_path_factory.mktemp("model")
-    cfg = TrainConfig(epochs=2, warmup_epochs=2, stage_two_epochs=0, max_train_flights=3)
+    cfg = TrainConfig(epochs=2, warmup_epochs=2, stage_two_epochs=0, max_train_flights=3, spread=None)
     train_command("LFPG", None, out, seed=0, config=cfg, quiet=True)
     return out
 
@@ -347,7 +349,7 @@ def folder_damage(draw):
         how = draw(st.sampled_from(["flip", "cut", "edit", "edit", "delete", "replace"]))
     else:
         how = draw(st.sampled_from(["flip", "cut", "empty", "drop", "shorten", "nan", "negative", "retype",
-                                    "reshape", "duplicate", "meta"]))
+                                    "reshape", "duplicate", "meta", "npy"]))
     return (name, how, draw(st.integers(0, 2**16)), draw(st.floats(0.0, 1.0)), draw(JSON_VALUES),
             draw(st.booleans()))
 
@@ -359,6 +361,10 @@ def damage_folder(folder: Path, damages) -> None:
             corrupt_bytes(path, how, where, seed)
         elif how == "empty":
             path.write_bytes(b"")
+        elif how == "npy":  # a bare array where an archive belongs
+            buffer = io.BytesIO()
+            np.save(buffer, np.random.default_rng(seed).random(seed % 5))
+            path.write_bytes(buffer.getvalue())
         elif how == "edit" or how == "delete":
             edit_json(path, seed, value, delete=how == "delete")
         elif how == "replace":
