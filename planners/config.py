@@ -42,8 +42,8 @@ class PlannerConfig:
     greedy_first_pass: bool = True
     greedy_eps: float = 5.0
     # After the greedy pass, a second one keyed g + greedy_eps max(h, guide), the guide the
-    # larger of the heading and 3-D tables' estimates along the learned corridors (needs
-    # heuristic "heading"). It starts with the first solution as incumbent, so it can only
+    # larger of the heading and 3-D tables' estimates along the learned corridors (with
+    # heuristic "heading" only: the guides are its tables). It starts with the first solution as incumbent, so it can only
     # improve on it; where the guides are too optimistic it spends the budget (README).
     guided_pass: bool = True
     guided_share: float = 0.3  # of the budgets (expansions and seconds) the guided pass may use
@@ -83,8 +83,6 @@ class PlannerConfig:
             raise ValueError(f"guided_pass must be true or false, got {self.guided_pass!r}")
         if not (_is_number(self.guided_share) and 0.0 < self.guided_share <= 1.0):
             raise ValueError(f"guided_share must be in (0, 1], got {self.guided_share!r}")
-        if self.guided_pass and self.heuristic != "heading":
-            raise ValueError("guided_pass needs heuristic 'heading' (the guides are its tables')")
         if not isinstance(self.greedy_first_pass, bool):
             raise ValueError(f"greedy_first_pass must be true or false, got {self.greedy_first_pass!r}")
         if not (_is_number(self.greedy_eps) and math.isfinite(self.greedy_eps) and self.greedy_eps >= 1.0):
