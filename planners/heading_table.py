@@ -45,7 +45,7 @@ import numpy as np
 from atc_env.airspace import Airspace
 from atc_env.costs import RoutingGrid
 from atc_env.dynamics import DubinsAirplane
-from atc_env.grid import EMPTY_KEY, unpack_keys
+from atc_env.grid import EMPTY_KEY, KEY_OFFSET
 from planners.heuristics import _pop, _push
 
 
@@ -280,32 +280,35 @@ def _cheapest_by_column_and_bin(routing: RoutingGrid, a: float, bins: int, origi
     """Cheapest J_a per (x-y cell, bearing bin) over every height; `default` wherever a routing
     cell of the column may be unseen (always, in practice: columns span the whole airspace)."""
     out = np.full((shape[0], shape[1], bins), float(routing.default))
-    used = routing.table_keys != EMPTY_KEY
-    if not np.any(used):
-        return out
-    cells = unpack_keys(routing.table_keys[used])
-    w = np.maximum(routing.weights[routing.table_rows[used]], 0.0)
     rho = routing.grid.rho
-    ratio = int(round(a / rho[0]))
-    i = np.floor_divide(cells[:, 0], ratio) - origin[0]
-    j = np.floor_divide(cells[:, 1], ratio) - origin[1]
-    inside = (i >= 0) & (i < shape[0]) & (j >= 0) & (j < shape[1])
-    beta = 2.0 * math.pi / bins
-    # the routing cell's bearing interval [p rho, (p + 1) rho) within [-pi, pi) meets these bins
-    lo = np.maximum(cells[:, 3] * rho[3], -math.pi)
-    hi = np.minimum((cells[:, 3] + 1) * rho[3], math.pi)
-    m_lo = np.floor((lo + math.pi) / beta).astype(np.int64)
-    m_hi = np.minimum(np.ceil((hi + math.pi) / beta).astype(np.int64) - 1, bins - 1)
-    _scatter_min(out, i[inside], j[inside], m_lo[inside], m_hi[inside], w[inside])
+    _scatter_min(out, routing.table_keys, routing.table_rows, routing.weights, int(round(a / rho[0])),
+                 float(rho[3]), origin[0], origin[1])
     return out
 
 
 @numba.njit(cache=True)
-def _scatter_min(out, i, j, m_lo, m_hi, w):
-    for n in range(i.shape[0]):
-        for m in range(max(m_lo[n], 0), m_hi[n] + 1):
-            if w[n] < out[i[n], j[n], m]:
-                out[i[n], j[n], m] = w[n]
+def _scatter_min(out, table_keys, table_rows, weights, ratio, rho_phi, i0, j0):
+    """One pass over the routing table (keys unpacked as `atc_env.grid.unpack_keys` does): the
+    cell's bearing interval [p rho, (p + 1) rho) within [-pi, pi) meets bins m_lo..m_hi."""
+    nx, ny, bins = out.shape
+    beta = 2.0 * math.pi / bins
+    for n in range(table_keys.shape[0]):
+        key = table_keys[n]
+        if key == EMPTY_KEY:
+            continue
+        i = (((key >> 48) & 0xFFFF) - KEY_OFFSET) // ratio - i0
+        j = (((key >> 32) & 0xFFFF) - KEY_OFFSET) // ratio - j0
+        if not (0 <= i < nx and 0 <= j < ny):
+            continue
+        p = ((key & 0xFFFF) - KEY_OFFSET)
+        lo = max(p * rho_phi, -math.pi)
+        hi = min((p + 1) * rho_phi, math.pi)
+        m_lo = max(int(math.floor((lo + math.pi) / beta)), 0)
+        m_hi = min(int(math.ceil((hi + math.pi) / beta)) - 1, bins - 1)
+        w = max(weights[table_rows[n]], 0.0)
+        for m in range(m_lo, m_hi + 1):
+            if w < out[i, j, m]:
+                out[i, j, m] = w
 
 
 @numba.njit(cache=True)

@@ -38,7 +38,7 @@ import numpy as np
 from atc_env.costs import RoutingGrid
 from atc_env.airspace import Airspace
 from atc_env.dynamics import DubinsAirplane
-from atc_env.grid import EMPTY_KEY, unpack_keys
+from atc_env.grid import EMPTY_KEY, KEY_OFFSET
 from planners.dubins import dubins_airplane_lower_bound_nb
 
 
@@ -154,17 +154,7 @@ def cost_to_go(
     per_cell = int(np.prod(ratio)) * n_phi
     cheapest = np.full(tuple(shape), np.inf)
     count = np.zeros(tuple(shape), dtype=np.int64)
-    used = routing.table_keys != EMPTY_KEY
-    keys = routing.table_keys[used]
-    if keys.size:
-        rows = routing.table_rows[used]
-        cells = unpack_keys(keys)
-        idx = np.floor_divide(cells[:, :3], ratio) - origin
-        inside = np.all((idx >= 0) & (idx < shape), axis=1)
-        idx, w = idx[inside], np.maximum(routing.weights[rows[inside]], 0.0)
-        flat = np.ravel_multi_index(idx.T, tuple(shape))
-        np.minimum.at(cheapest.reshape(-1), flat, w)
-        np.add.at(count.reshape(-1), flat, 1)
+    _scatter_cheapest(routing.table_keys, routing.table_rows, routing.weights, ratio, origin, cheapest, count)
     cheapest = np.where(count < per_cell, np.minimum(cheapest, routing.default), cheapest)
     unit = 1.0 + cheapest  # (nx, ny, nz) cheapest (1 + J_a) inside each cell
 
@@ -197,6 +187,28 @@ def _cache_key(routing, goal, tol, start, model, airspace, config) -> tuple:
         digest.hexdigest(), routing.default, routing.grid.resolution, tuple(goal), tuple(tol),
         tuple(np.round(start[:3], -3)), model, airspace, config,
     )
+
+
+@numba.njit(cache=True)
+def _scatter_cheapest(table_keys, table_rows, weights, ratio, origin, cheapest, count):
+    """Per coarse cell: the smallest max(w, 0) of the routing cells in it, and how many there
+    are (one pass over the routing table; keys unpacked as `atc_env.grid.unpack_keys` does)."""
+    nx, ny, nz = cheapest.shape
+    for n in range(table_keys.shape[0]):
+        key = table_keys[n]
+        if key == EMPTY_KEY:
+            continue
+        i = ((key >> 48) & 0xFFFF) - KEY_OFFSET
+        j = ((key >> 32) & 0xFFFF) - KEY_OFFSET
+        k = ((key >> 16) & 0xFFFF) - KEY_OFFSET
+        ci = i // ratio[0] - origin[0]
+        cj = j // ratio[1] - origin[1]
+        ck = k // ratio[2] - origin[2]
+        if 0 <= ci < nx and 0 <= cj < ny and 0 <= ck < nz:
+            w = max(weights[table_rows[n]], 0.0)
+            if w < cheapest[ci, cj, ck]:
+                cheapest[ci, cj, ck] = w
+            count[ci, cj, ck] += 1
 
 
 @numba.njit(cache=True)
