@@ -206,6 +206,8 @@ def main() -> None:
     parser.add_argument("--eval-every", type=int, default=10_000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-shaping", action="store_true", help="train on the unshaped reward")
+    parser.add_argument("--midway", type=float, default=0.5, help="fraction of training episodes started midway")
+    parser.add_argument("--gamma", type=float, default=0.995)
     parser.add_argument("--out", default="runs/ppo")
     args = parser.parse_args()
     cost, kind = None, "path length only"
@@ -220,7 +222,8 @@ def main() -> None:
         cost, kind = corridor_cost(load_arrivals("LFPG")), "corridor cost"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    result = train(cost, args.steps, args.seed, args.eval_every, shaping=not args.no_shaping)
+    result = train(cost, args.steps, args.seed, args.eval_every, shaping=not args.no_shaping, gamma=args.gamma, midway=args.midway)
+    result["model"].save(out / "ppo_model.zip")
     with open(out / "ppo_curve.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(["steps", "goal_rate", "mean_return"])
@@ -229,7 +232,7 @@ def main() -> None:
     summary["cost"] = kind
     (out / "ppo_summary.json").write_text(json.dumps(summary, indent=2))
     plot(result, out / "ppo_arrivals.png", f"{result['algorithm']} on atc_env/Arrivals-v0, {kind}, seeds 0-9")
-    print(f"wrote {out / 'ppo_arrivals.png'}, {out / 'ppo_curve.csv'}, {out / 'ppo_summary.json'}")
+    print(f"wrote {out / 'ppo_arrivals.png'}, {out / 'ppo_curve.csv'}, {out / 'ppo_summary.json'}, {out / 'ppo_model.zip'}")
 
 
 if __name__ == "__main__":
