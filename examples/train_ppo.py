@@ -109,6 +109,47 @@ def policy_of(model):
     return act
 
 
+def demonstrations(cost, episodes: int, max_cycles: int, seed: int, midway: float, expansions: int):
+    """(obs (N, D), actions (N,)) of the planner agent flying `episodes` episodes (seeds from
+    `seed` on, `midway` of them started midway), for behaviour cloning."""
+    env = make_env(cost, max_cycles, midway=midway, seed=seed)
+    pilot, rng = planner(cost, expansions), np.random.default_rng(seed)
+    observations, actions = [], []
+    for e in range(episodes):
+        obs, info = env.reset(seed=seed + e)
+        done = False
+        while not done:
+            action = pilot(env, obs, info, rng)
+            observations.append(obs)
+            actions.append(action)
+            obs, _, done, _, info = env.step(action)
+    env.close()
+    return np.array(observations), np.array(actions)
+
+
+def clone(model, observations: np.ndarray, actions: np.ndarray, epochs: int = 150, batch: int = 256, lr: float = 1e-3) -> float:
+    """Behaviour cloning: fit the policy's action distribution to the demonstrations (maximum
+    likelihood) before PPO, so that exploration starts from flights that reach the goal.
+    Returns the last epoch's mean negative log-likelihood."""
+    import torch
+
+    policy = model.policy
+    obs_t = torch.as_tensor(observations, dtype=torch.float32)
+    act_t = torch.as_tensor(actions, dtype=torch.int64)
+    optimiser = torch.optim.Adam(policy.parameters(), lr=lr)
+    generator = torch.Generator().manual_seed(0)
+    for _ in range(epochs):
+        losses = []
+        for chunk in torch.randperm(len(obs_t), generator=generator).split(batch):
+            _, log_prob, _ = policy.evaluate_actions(obs_t[chunk], act_t[chunk])
+            loss = -log_prob.mean()
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            losses.append(loss.item())
+    return float(np.mean(losses))
+
+
 def evaluate(env, policy, seeds) -> dict:
     runs = [episode(env, policy, s) for s in seeds]
     return {
@@ -120,7 +161,8 @@ def evaluate(env, policy, seeds) -> dict:
 
 def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_000, seeds=range(10),
           max_cycles: int = 240, references: bool = True, planner_expansions: int = 100_000, verbose: int = 0,
-          shaping: bool = True, gamma: float = 0.995, n_envs: int = 4, midway: float = 0.5) -> dict:
+          shaping: bool = True, gamma: float = 0.995, n_envs: int = 4, midway: float = 0.5,
+          demos: int = 0, learning_rate: float = 3e-4) -> dict:
     """Train, evaluating every `eval_every` steps; returns the curve and the reference figures.
 
     With `shaping` the training env adds potential-based shaping at the learner's discount
@@ -138,8 +180,14 @@ def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_0
     eval_env = gymnasium.make("atc_env/Arrivals-v0", config={"cost": cost, "max_cycles": max_cycles})
     model = Algorithm(
         "MlpPolicy", train_env, seed=seed, n_steps=512, batch_size=256, gamma=gamma, gae_lambda=0.95,
-        ent_coef=0.01, learning_rate=3e-4, verbose=verbose, device="cpu",
+        ent_coef=0.01, learning_rate=learning_rate, verbose=verbose, device="cpu",
     )
+    cloned = None
+    if demos:
+        # Demonstrations from seeds 1000 on: other episodes than the evaluation seeds.
+        obs, acts = demonstrations(cost, demos, max_cycles, 1000 + seed, midway, planner_expansions)
+        cloned = {"episodes": demos, "pairs": int(len(acts)), "nll": clone(model, obs, acts)}
+        print(f"behaviour cloning on {len(acts)} planner steps ({demos} episodes): nll {cloned['nll']:.3f}", flush=True)
     curve = []
 
     def log(step: int) -> None:
@@ -158,7 +206,7 @@ def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_0
     model.learn(total_timesteps=steps, callback=Evaluate())
     if curve[-1]["steps"] != model.num_timesteps:
         log(model.num_timesteps)
-    result = {"algorithm": Algorithm.__name__, "steps": model.num_timesteps, "seed": seed, "seeds": list(seeds), "shaping": shaping, "midway": midway,
+    result = {"algorithm": Algorithm.__name__, "steps": model.num_timesteps, "seed": seed, "seeds": list(seeds), "shaping": shaping, "midway": midway, "gamma": gamma, "cloned": cloned,
               "train_seconds": time.perf_counter() - started, "curve": curve, "references": {}}
     if references:
         for name, p in (("random", uniform), ("dive", dive), ("hold", hold), ("planner", planner(cost, planner_expansions))):
@@ -208,13 +256,15 @@ def main() -> None:
     parser.add_argument("--no-shaping", action="store_true", help="train on the unshaped reward")
     parser.add_argument("--midway", type=float, default=0.5, help="fraction of training episodes started midway")
     parser.add_argument("--gamma", type=float, default=0.995)
+    parser.add_argument("--demos", type=int, default=40, help="planner episodes to clone before PPO (0: none)")
+    parser.add_argument("--learning-rate", type=float, default=1e-4)
     parser.add_argument("--out", default="runs/ppo")
     args = parser.parse_args()
     cost, kind = None, "path length only"
     if args.model:
         import irl
 
-        cost, kind = irl.load_cost(args.model), f"learned cost {args.model}"
+        cost, kind = irl.load_cost(args.model), f"learned cost {Path(args.model).name}"
     elif args.corridor:
         from atc_env.datasets import load_arrivals
         from planners.report import corridor_cost
@@ -222,7 +272,8 @@ def main() -> None:
         cost, kind = corridor_cost(load_arrivals("LFPG")), "corridor cost"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    result = train(cost, args.steps, args.seed, args.eval_every, shaping=not args.no_shaping, gamma=args.gamma, midway=args.midway)
+    result = train(cost, args.steps, args.seed, args.eval_every, shaping=not args.no_shaping, gamma=args.gamma,
+                   midway=args.midway, demos=args.demos, learning_rate=args.learning_rate)
     result["model"].save(out / "ppo_model.zip")
     with open(out / "ppo_curve.csv", "w", newline="") as fh:
         writer = csv.writer(fh)

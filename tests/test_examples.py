@@ -62,8 +62,10 @@ def test_ppo_example_runs_a_few_thousand_steps(tmp_path):
     import train_ppo
     from sb3_contrib.common.maskable.utils import get_action_masks
 
-    result = train_ppo.train(None, steps=3000, eval_every=1500, seeds=range(2), references=False, max_cycles=60)
+    result = train_ppo.train(None, steps=3000, eval_every=1500, seeds=range(2), references=False, max_cycles=60, demos=2)
     model = result["model"]
+    # Behaviour cloning fitted the planner's actions better than the untrained, near-uniform policy.
+    assert result["cloned"]["pairs"] > 10 and result["cloned"]["nll"] < np.log(15) - 0.3
     assert result["algorithm"] == "MaskablePPO" and result["steps"] >= 3000
     assert [r["steps"] for r in result["curve"]][0] == 0 and len(result["curve"]) >= 3
     assert all(np.isfinite(r["mean_return"]) and 0.0 <= r["goal_rate"] <= 1.0 for r in result["curve"])
