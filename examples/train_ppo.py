@@ -206,7 +206,8 @@ def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_0
     model.learn(total_timesteps=steps, callback=Evaluate())
     if curve[-1]["steps"] != model.num_timesteps:
         log(model.num_timesteps)
-    result = {"algorithm": Algorithm.__name__, "steps": model.num_timesteps, "seed": seed, "seeds": list(seeds), "shaping": shaping, "midway": midway, "gamma": gamma, "cloned": cloned,
+    result = {"algorithm": Algorithm.__name__, "steps": model.num_timesteps, "seed": seed, "seeds": list(seeds),
+              "shaping": shaping, "midway": midway, "gamma": gamma, "cloned": cloned,
               "train_seconds": time.perf_counter() - started, "curve": curve, "references": {}}
     if references:
         for name, p in (("random", uniform), ("dive", dive), ("hold", hold), ("planner", planner(cost, planner_expansions))):
