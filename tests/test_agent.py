@@ -113,3 +113,27 @@ def test_fly_writes_an_animation_and_a_separation_report(tmp_path, busy_two):
     assert loss["ticks"] == 2 and loss["first_time"] == 1.0 and loss["min_xy_m"] == 3000.0 and loss["kind"] == "agent-replay"
     with pytest.raises(ValueError, match="n_agents"):
         fly(start=busy_two["start"], duration=600.0, n_agents=99, out=None)
+
+
+@pytest.mark.parametrize("cost_kind", ["length", "corridor"])
+def test_every_plan_is_flyable_to_its_goal_in_the_env(lfpg_arrivals, cost_kind):
+    """One airspace for planner and env: every embedded LFPG arrival, planned from where the env
+    places it, flies the plan's primitives to its goal without the env truncating it (no exit,
+    no dip below the floor), under path length and under a learned-like routing cost."""
+    from planners.report import corridor_cost
+
+    cost = corridor_cost(lfpg_arrivals, seed=0) if cost_kind == "corridor" else None
+    for f in lfpg_arrivals:
+        env = arrivals.parallel_env(agents=f.icao24, start=f.t0, duration=60.0, max_cycles=400, cost=cost,
+                                    replay_others=False)
+        env.reset(seed=0)
+        (name,) = env.agents
+        result = plan(env.agent_state(name), env.goal(name), cost, time_limit=None, max_expansions=200_000, max_passes=1,
+                      t0=env.time, model=env.model, goal_tolerance=tuple(env.config.goal_tolerance),
+                      airspace=env.config.airspace)
+        assert not result.timed_out, f.callsign
+        assert env.config.airspace.contains(result.dense()[0]).all(), f.callsign
+        for a in result.actions:
+            _, _, term, trunc, infos = env.step({name: int(a)})
+            assert not trunc[name], (f.callsign, infos[name].get("outcome"))
+        assert term[name] and infos[name]["goal_reached"], f.callsign

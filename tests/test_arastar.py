@@ -284,3 +284,22 @@ def test_plan_report_draws_plan_against_recording(tmp_path, lfpg_arrivals):
         plan_report("LFPG", None, len(lfpg_arrivals), None, 1.0, tmp_path)
     with pytest.raises(ValueError, match="at least one flight"):
         corridor_cost([])
+
+
+def test_guided_pass_keeps_to_its_share_and_only_improves(lfpg_arrivals):
+    """The guided pass starts from the greedy solution (never dearer than it), ends at its share
+    of the expansion budget, and the ARA* passes follow; switched off, no such pass runs."""
+    cost = corridor_cost(lfpg_arrivals, seed=0)
+    f = lfpg_arrivals[4]
+    budget = 40_000
+    on = plan(f.states[0], f.states[-1], cost, time_limit=None, max_expansions=budget, t0=f.t0, guided_share=0.25)
+    greedy, guided = on.passes[0], on.passes[1]
+    assert guided.cost <= greedy.cost
+    assert guided.expansions - greedy.expansions <= 0.25 * budget
+    costs = [p.cost for p in on.passes]
+    assert all(b <= a for a, b in zip(costs, costs[1:]))
+    _check_plan(on, f.states[0], f.states[-1], cost, f.t0)
+    assert guided.expansions - greedy.expansions == 0.25 * budget  # here it did not finish before its share
+    off = plan(f.states[0], f.states[-1], cost, time_limit=None, max_expansions=budget, t0=f.t0, guided_pass=False)
+    assert (off.passes[0].cost, off.passes[0].expansions) == (greedy.cost, greedy.expansions)  # the same greedy pass
+    assert all(p.expansions != guided.expansions for p in off.passes)
