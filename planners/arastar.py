@@ -120,8 +120,8 @@ class _AnytimeSearch:
         self.lat[sk.L_RES:sk.L_RES + 4] = res
         self.lat[sk.L_RADIUS], self.lat[sk.L_FLOOR], self.lat[sk.L_CEILING] = air.radius, air.floor, air.ceiling
         self.greedy = config.greedy_first_pass and cost.routing is not None
-        # the guided pass is still to come (its guides are the heading heuristic's tables)
-        self.guided_left = config.guided_pass and config.heuristic == "heading" and cost.routing is not None
+        # the guided pass is still to come (its guides come from the cost-to-go tables)
+        self.guided_left = config.guided_pass and cost.routing is not None
         self.in_guided = False
         self.guided_until = (np.iinfo(np.int64).max, math.inf)  # expansions, seconds: its share ends there
         self.passes: list[PassRecord] = []

@@ -169,16 +169,16 @@ def heuristic_params(start: np.ndarray, goal: np.ndarray, cost: Cost, config) ->
     hp[H_HCHORD_SCALE] = floor * float(np.min(hchord * model.samples / (model.speed * model.dt)))
     grid3d = np.zeros((1, 1, 1))
     heading = guide = guide3d = np.zeros((1, 1, 1))
-    if cost.routing is not None and config.heuristic in ("cost3d", "heading"):
+    if cost.routing is not None and (config.heuristic in ("cost3d", "heading") or config.guided_pass):
         ctg = cost_to_go(cost.routing, goal, tol, start, model, config.airspace, config.cost_to_go)
         grid3d, guide3d = ctg.values, ctg.guide
-        hp[H_GRID3D_ON] = 1.0
+        hp[H_GRID3D_ON] = 1.0 if config.heuristic != "geometric" else 0.0  # the bound; the guide either way
         hp[H_GRID3D_CELL:H_GRID3D_CELL + 3] = ctg.cell
         hp[H_GRID3D_ORIGIN:H_GRID3D_ORIGIN + 3] = ctg.origin
-    if cost.routing is not None and config.heuristic == "heading":
+    if cost.routing is not None and (config.heuristic == "heading" or config.guided_pass):
         table = heading_cost_to_go(cost.routing, goal, tol, model, config.airspace, config.heading_table)
         heading = table.values
-        hp[H_HEADING_ON] = 1.0
+        hp[H_HEADING_ON] = 1.0 if config.heuristic == "heading" else 0.0  # the bound; the guide either way
         hp[H_HEADING_CELL] = table.cell
         hp[H_HEADING_ORIGIN:H_HEADING_ORIGIN + 2] = table.origin
         hp[H_HEADING_BINS] = table.bins

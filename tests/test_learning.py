@@ -13,8 +13,10 @@ BUDGET = 150_000  # expansions: deterministic plans
 
 
 def _plan_difference(flight, cost) -> float:
+    # The 3-D cost-to-go heuristic, as when this test was written: it asserts what learning does
+    # to plans, so a change of the planner's default search must not move it (README, "The planner").
     result = plan(flight.states[0], flight.states[-1], cost, TRAINING_PLANNER, t0=float(flight.t0),
-                  time_limit=None, max_expansions=BUDGET)
+                  time_limit=None, max_expansions=BUDGET, heuristic="cost3d")
     assert not result.timed_out
     dense, _ = result.dense()
     return average_min_path_difference(dense, flight.states, flight.t)
