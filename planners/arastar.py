@@ -155,6 +155,9 @@ class _AnytimeSearch:
                 if done:
                     return done
                 continue
+            if self.in_guided and share_spent:  # its share is gone and it found nothing: ARA* proper
+                self._end_guided_pass()
+                continue
             if code == sk.EXHAUSTED:
                 return "exhausted"
             if code == sk.FULL:
@@ -262,6 +265,15 @@ class _AnytimeSearch:
         sk.refresh_guides(s.rs, s.rlen, s.rflag, s.heap, s.incons, s.ctr, self.hp, self.guide, self.guide3d)
         sk.next_pass(s.rg, s.rh, s.rlen, s.rflag, s.rclosed, s.heap, s.incons, s.ctr, s.fctr,
                      self.config.greedy_eps, 1.0, False)
+
+    def _end_guided_pass(self) -> None:
+        """Leave a guided pass that found no solution: OPEN re-keyed for the first ARA* pass."""
+        s, cfg = self.search, self.config
+        self.greedy = self.in_guided = False
+        self.guided_until = (np.iinfo(np.int64).max, math.inf)
+        self.hp[H_GUIDE_ON] = 0.0
+        sk.next_pass(s.rg, s.rh, s.rlen, s.rflag, s.rclosed, s.heap, s.incons, s.ctr, s.fctr,
+                     cfg.eps_initial, 0.0, cfg.eps_initial <= cfg.eps_final)
 
     def _set_guided_share(self) -> None:
         cfg, done = self.config, int(self.search.ctr[sk.EXPANSIONS])

@@ -303,3 +303,13 @@ def test_guided_pass_keeps_to_its_share_and_only_improves(lfpg_arrivals):
     off = plan(f.states[0], f.states[-1], cost, time_limit=None, max_expansions=budget, t0=f.t0, guided_pass=False)
     assert (off.passes[0].cost, off.passes[0].expansions) == (greedy.cost, greedy.expansions)  # the same greedy pass
     assert all(p.expansions != guided.expansions for p in off.passes)
+
+
+def test_a_guided_pass_that_finds_nothing_hands_over_and_never_spins(lfpg_arrivals):
+    """Guided from the start (no greedy pass) with a share too small to find anything: the
+    search goes on with ARA* and ends at the expansion budget, as every budget must."""
+    cost = corridor_cost(lfpg_arrivals, seed=0)
+    f = lfpg_arrivals[0]
+    r = plan(f.states[0], f.states[-1], cost, time_limit=None, max_expansions=3_000, greedy_first_pass=False,
+             guided_share=0.01, t0=f.t0)
+    assert r.expansions == 3_000 and r.status in ("expansions", "optimal")
