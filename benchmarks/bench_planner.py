@@ -146,14 +146,15 @@ def bench_anytime(flights, full_budget: float) -> None:
 
 def bench_heldout(model: str, budgets) -> None:
     """The held-out flights of a trained model under its learned cost, through the plain call
-    `plan(start, goal, load_cost(DIR), time_limit=B)`, with today's heuristic ("cost3d") and
-    the heading-aware one, at each wall-clock budget: proven bounds, path differences, margins
-    (learned cost of the plan minus that of the recording), heuristic build time and memory."""
+    `plan(start, goal, load_cost(DIR), time_limit=B)`, with the previous search (3-D cost-to-go,
+    no guided pass) and the default one, at each wall-clock budget, next to path length only:
+    path differences, proven bounds, margins (learned cost of the plan minus that of the
+    recording) and the heuristic's build time."""
     import json
 
     from atc_env.costs import Cost
     from irl.costs import load_cost
-    from irl.features import expert_trajectory, features, learner_trajectory
+    from irl.features import expert_trajectory, features, learner_trajectory, straight_line
     from irl.metrics import average_min_path_difference, cost_margin
     from irl.split import read_split
 
@@ -161,25 +162,28 @@ def bench_heldout(model: str, budgets) -> None:
     flights = load_arrivals(meta["airport"], meta["data"])
     held = [flights[i] for i in read_split(model, flights).heldout]
     learned = load_cost(model)
-    routing = Cost(routing=learned.routing, planner_settings=learned.planner_settings)
+    routing = Cost(routing=learned.routing)
     print(f"{len(held)} held-out flights of {model} under its learned cost (plain plan(..., load_cost(DIR), time_limit=B))")
-    for heuristic in ("cost3d", "heading"):
-        for budget in budgets:
+
+    def difference(f, r):
+        states = learner_trajectory(r)[0] if not r.timed_out else straight_line(f.states[0], f.states[-1])
+        return average_min_path_difference(states, f.states, f.t)
+
+    for budget in budgets:
+        base = np.mean([difference(f, plan(f.states[0], f.states[-1], None, time_limit=budget)) for f in held])
+        print(f"  path length only {budget:>4g} s: path difference mean {base / 1e3:.2f} km")
+        for name, settings in (("previous", dict(heuristic="cost3d", guided_pass=False)), ("default ", {})):
             rows = []
             for f in held:
-                r = plan(f.states[0], f.states[-1], routing, t0=f.t0, time_limit=budget, heuristic=heuristic)
-                if r.timed_out:
-                    line = np.linspace(f.states[0], f.states[-1], 100)
-                    rows.append((average_min_path_difference(line, f.states, f.t), np.inf, np.nan, r.heuristic_seconds))
-                    continue
-                states, times = learner_trajectory(r)
-                margin = cost_margin(routing, features(states, times), features(*expert_trajectory(f)))
-                rows.append((average_min_path_difference(states, f.states, f.t), r.epsilon, margin, r.heuristic_seconds))
-            d, e, m, hs = (np.array(c, dtype=float) for c in zip(*rows))
-            print(f"  {heuristic:8s} {budget:>4g} s: path difference mean {d.mean() / 1e3:.2f} km (median "
-                  f"{np.median(d) / 1e3:.2f}, max {d.max() / 1e3:.2f}); bound <= 2 on {(e <= 2).sum()}/{len(e)} "
-                  f"(median {np.median(e):.2f}); plan no dearer than the recording on {(m <= 0).sum()}/{len(m)}; "
-                  f"heuristic build {np.median(hs):.3f} s median")
+                r = plan(f.states[0], f.states[-1], learned, t0=f.t0, time_limit=budget, **settings)
+                margin = np.nan if r.timed_out else cost_margin(
+                    routing, features(*learner_trajectory(r)), features(*expert_trajectory(f)))
+                rows.append((difference(f, r), r.epsilon, margin, r.heuristic_seconds, r.expansions / r.seconds))
+            d, e, m, hs, rate = (np.array(c, dtype=float) for c in zip(*rows))
+            print(f"  {name} {budget:>4g} s: path difference mean {d.mean() / 1e3:.2f} km (ratio {d.mean() / base:.2f}, "
+                  f"max {d.max() / 1e3:.2f}); bound <= 2 on {(e <= 2).sum()}/{len(e)} (median {np.median(e):.2f}); "
+                  f"no dearer than the recording on {(m <= 0).sum()}/{len(m)}; heuristic build {np.median(hs):.2f} s, "
+                  f"{np.median(rate):,.0f} expansions/s median")
 
 
 def main() -> None:
