@@ -34,9 +34,7 @@ that lands on the same runway end.
 from __future__ import annotations
 
 import functools
-import hashlib
 import math
-from collections import OrderedDict
 from dataclasses import dataclass
 
 import numba
@@ -46,7 +44,7 @@ from atc_env.airspace import Airspace
 from atc_env.costs import RoutingGrid
 from atc_env.dynamics import DubinsAirplane
 from atc_env.grid import EMPTY_KEY, KEY_OFFSET
-from planners.heuristics import _pop, _push
+from planners.heuristics import TableCache, _pop, _push, multiple_of, routing_digest
 
 
 @dataclass(frozen=True)
@@ -116,7 +114,7 @@ def heading_cost_to_go(
     rho = routing.grid.rho
     if rho[0] != rho[1]:
         raise ValueError("the heading cost-to-go needs a routing grid with square x-y cells")
-    a = max(1, round(config.cell_xy / rho[0])) * float(rho[0])
+    a = multiple_of(config.cell_xy, float(rho[0]))
     bins = int(config.bins)
     (xlo, xhi), (ylo, yhi), _ = airspace.box
     origin = np.array([math.floor(xlo / a), math.floor(ylo / a)], dtype=np.int64)
@@ -124,10 +122,9 @@ def heading_cost_to_go(
     radius = model.min_turn_radius
     spread, ends, swept = _piece_geometry(a, radius, bins)
     sources = _source_cells(goal, tol, a, radius, bins, origin, shape)
-    key = (_routing_digest(routing), a, bins, radius, sources.tobytes(), airspace, model)
+    key = (routing_digest(routing), a, bins, radius, sources.tobytes(), airspace, model)
     hit = _CACHE.get(key)
     if hit is not None:
-        _CACHE.move_to_end(key)
         return hit
 
     cheapest = _cheapest_by_column_and_bin(routing, a, bins, origin, shape)  # (nx, ny, bins)
@@ -137,22 +134,11 @@ def heading_cost_to_go(
     values = _backward_dijkstra(piece, ends, spread, sources)
     guide = _backward_dijkstra(PIECE_FRACTION * a * (1.0 + cheapest), ends, spread, sources)
     result = HeadingCostToGo(values, guide, origin, a, bins)
-    _CACHE[key] = result
-    while len(_CACHE) > _CACHE_SIZE:
-        _CACHE.popitem(last=False)
+    _CACHE.put(key, result)
     return result
 
 
-_CACHE: OrderedDict = OrderedDict()
-_CACHE_SIZE = 16
-
-
-def _routing_digest(routing: RoutingGrid) -> str:
-    digest = hashlib.blake2b(digest_size=16)
-    for arr in (routing.table_keys, routing.table_rows, routing.weights):
-        digest.update(np.ascontiguousarray(arr).view(np.uint8))
-    digest.update(np.array([routing.default, *routing.grid.resolution]).view(np.uint8))
-    return digest.hexdigest()
+_CACHE = TableCache(16)
 
 
 def _min_horizontal_chord(model: DubinsAirplane) -> float:

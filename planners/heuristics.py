@@ -111,7 +111,8 @@ def _region_max(goal, tol, target, n_xy, n_z, n_phi, speed, turn, climb):
     return worst
 
 
-def _multiple(value: float, unit: float) -> float:
+def multiple_of(value: float, unit: float) -> float:
+    """`value` rounded to a whole number (>= 1) of `unit`s."""
     return max(1, round(value / unit)) * unit
 
 
@@ -131,12 +132,11 @@ def cost_to_go(
     rho = routing.grid.rho
     if rho[0] != rho[1]:
         raise ValueError("the cost-to-go grid needs a routing grid with square x-y cells")
-    a = _multiple(config.cell_xy, rho[0])
-    b = _multiple(config.cell_z, rho[2])
-    key = _cache_key(routing, goal, tol, start, model, airspace, config)
+    a = multiple_of(config.cell_xy, rho[0])
+    b = multiple_of(config.cell_z, rho[2])
+    key = (routing_digest(routing), tuple(goal), tuple(tol), tuple(np.round(start[:3], -3)), model, airspace, config)
     hit = _CACHE.get(key)
     if hit is not None:
-        _CACHE.move_to_end(key)
         return hit
 
     cell = np.array([a, a, b])
@@ -168,25 +168,43 @@ def cost_to_go(
     values = _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece)
     guide = _backward_dijkstra(unit, goal_lo, goal_hi, kz, a, False)
     result = CostToGo(values, origin, cell, guide)
-    _CACHE[key] = result
-    while len(_CACHE) > _CACHE_SIZE:
-        _CACHE.popitem(last=False)
+    _CACHE.put(key, result)
     return result
 
 
-_CACHE: OrderedDict = OrderedDict()
-_CACHE_SIZE = 32
+class TableCache:
+    """The most recently used tables, by key (a least-recently-used dict of bounded size)."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self._items: OrderedDict = OrderedDict()
+
+    def get(self, key):
+        hit = self._items.get(key)
+        if hit is not None:
+            self._items.move_to_end(key)
+        return hit
+
+    def put(self, key, value) -> None:
+        self._items[key] = value
+        while len(self._items) > self.size:
+            self._items.popitem(last=False)
+
+    def clear(self) -> None:
+        self._items.clear()
 
 
-def _cache_key(routing, goal, tol, start, model, airspace, config) -> tuple:
-    # Hash the arrays' contents: a learner updates its weights in place between plans.
+_CACHE = TableCache(32)
+
+
+def routing_digest(routing: RoutingGrid) -> str:
+    """A digest of a routing cost's contents: tables are cached by what the cost is, not by the
+    object (a caller may reuse arrays it changed in place)."""
     digest = hashlib.blake2b(digest_size=16)
     for arr in (routing.table_keys, routing.table_rows, routing.weights):
         digest.update(np.ascontiguousarray(arr).view(np.uint8))
-    return (
-        digest.hexdigest(), routing.default, routing.grid.resolution, tuple(goal), tuple(tol),
-        tuple(np.round(start[:3], -3)), model, airspace, config,
-    )
+    digest.update(np.array([routing.default, *routing.grid.resolution]).view(np.uint8))
+    return digest.hexdigest()
 
 
 @numba.njit(cache=True)
