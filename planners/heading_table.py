@@ -107,8 +107,10 @@ def heading_cost_to_go(
     model: DubinsAirplane = DubinsAirplane(),
     airspace: Airspace = Airspace(),
     config: HeadingTableConfig = HeadingTableConfig(),
+    digest: str | None = None,
 ) -> HeadingCostToGo:
-    """The heading-aware lower bound for one goal region and routing cost (cached)."""
+    """The heading-aware lower bound for one goal region and routing cost (cached; `digest`:
+    `routing_digest(routing)` if the caller has it already)."""
     goal = np.asarray(goal, dtype=np.float64)
     tol = np.asarray(tolerance, dtype=np.float64)
     rho = routing.grid.rho
@@ -122,7 +124,7 @@ def heading_cost_to_go(
     radius = model.min_turn_radius
     spread, ends, swept = _piece_geometry(a, radius, bins)
     sources = _source_cells(goal, tol, a, radius, bins, origin, shape)
-    key = (routing_digest(routing), a, bins, radius, sources.tobytes(), airspace, model)
+    key = (digest or routing_digest(routing), a, bins, radius, sources.tobytes(), airspace, model)
     hit = _CACHE.get(key)
     if hit is not None:
         return hit
@@ -240,10 +242,15 @@ def _pad(rows: list[np.ndarray]) -> np.ndarray:
 
 
 def _source_cells(goal, tol, a, radius, bins, origin, shape) -> np.ndarray:
-    """(nx, ny, bins) bool: cells from which the goal region may be less than one piece away."""
+    """(nx, ny, bins) bool: cells from which the goal region may be less than one piece away.
+
+    The region is widened to every goal in the goal's own cell and bearing bin: more sources
+    only lower h (still a bound), and flights landing on the same runway end, whose recorded
+    final states lie within a few hundred metres, then share one table."""
     beta = 2.0 * math.pi / bins
-    gx = np.array([goal[0] - tol[0], goal[0] + tol[0]])
-    gy = np.array([goal[1] - tol[1], goal[1] + tol[1]])
+    ci, cj = math.floor(goal[0] / a), math.floor(goal[1] / a)
+    gx = np.array([ci * a - tol[0], (ci + 1) * a + tol[0]])
+    gy = np.array([cj * a - tol[1], (cj + 1) * a + tol[1]])
     xs = (origin[0] + np.arange(shape[0])) * a  # cell lower edges
     ys = (origin[1] + np.arange(shape[1])) * a
     # distance between each cell square and the goal box, per axis, then Euclidean
@@ -254,7 +261,10 @@ def _source_cells(goal, tol, a, radius, bins, origin, shape) -> np.ndarray:
     # bearing: a piece turns at most piece / R; the region's bearing band is goal phi +- tol
     reach = piece / radius + tol[3] + 1e-9
     centre = -math.pi + beta * (np.arange(bins) + 0.5)
-    gap = np.abs((centre - goal[3] + math.pi) % (2.0 * math.pi) - math.pi) - beta / 2.0
+    goal_bin = min(int(((goal[3] + math.pi) % (2.0 * math.pi)) / beta), bins - 1)
+    goal_centre = -math.pi + beta * (goal_bin + 0.5)
+    # bins whose interval comes within `reach` of any bearing of the goal's bin
+    gap = np.abs((centre - goal_centre + math.pi) % (2.0 * math.pi) - math.pi) - beta
     turnable = gap <= reach
     return near[:, :, None] & turnable[None, None, :]
 

@@ -124,8 +124,10 @@ def cost_to_go(
     model: DubinsAirplane = DubinsAirplane(),
     airspace: Airspace = Airspace(),
     config: CostToGoConfig = CostToGoConfig(),
+    digest: str | None = None,
 ) -> CostToGo:
-    """The cost-aware lower bound for one goal region and routing cost (cached)."""
+    """The cost-aware lower bound for one goal region and routing cost (cached; `digest`:
+    `routing_digest(routing)` if the caller has it already)."""
     goal = np.asarray(goal, dtype=np.float64)
     start = np.asarray(start, dtype=np.float64)
     tol = np.asarray(tolerance, dtype=np.float64)
@@ -134,7 +136,7 @@ def cost_to_go(
         raise ValueError("the cost-to-go grid needs a routing grid with square x-y cells")
     a = multiple_of(config.cell_xy, rho[0])
     b = multiple_of(config.cell_z, rho[2])
-    key = (routing_digest(routing), tuple(goal), tuple(tol), tuple(np.round(start[:3], -3)), model, airspace, config)
+    key = (digest or routing_digest(routing), tuple(goal), tuple(tol), tuple(np.round(start[:3], -3)), model, airspace, config)
     hit = _CACHE.get(key)
     if hit is not None:
         return hit
