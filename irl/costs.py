@@ -340,11 +340,13 @@ def load_metadata(folder: str | Path) -> dict[str, Any]:
 
 def trained_planner(folder: str | Path):
     """The `planners.config.PlannerConfig` a model was trained with (budgets included)."""
+    return _planner_from_metadata(load_metadata(folder), Path(folder) / COST_META_FILE)
+
+
+def _planner_from_metadata(meta: dict, path: Path):
     from irl.maxent import TrainConfig  # irl.maxent imports this module
 
-    path = Path(folder) / COST_META_FILE
-    return dataclass_from_json(TrainConfig, require_mapping(load_metadata(folder), path, "cost.json").get("train"),
-                               path, "train").planner
+    return dataclass_from_json(TrainConfig, require_mapping(meta, path, "cost.json").get("train"), path, "train").planner
 
 
 def load_cost(folder: str | Path) -> Cost:
@@ -356,7 +358,8 @@ def load_cost(folder: str | Path) -> Cost:
     model = LearnedCost.load(folder)
     cost = model.snapshot()
     # The learned cost is shaped by the planner that trained it: it plans the same way.
-    settings = trained_planner(folder).search_settings() if "train" in load_metadata(folder) else None
+    meta = load_metadata(folder)
+    settings = _planner_from_metadata(meta, Path(folder) / COST_META_FILE).search_settings() if "train" in meta else None
     return Cost(routing=cost.routing, separation=model.separation.snapshot(np.zeros(1), np.zeros((0, 1, 3))),
                 planner_settings=settings)
 

@@ -187,10 +187,7 @@ class _AnytimeSearch:
         s.rh[0] = full_heuristic(*start, self.hp, self.grid3d, self.heading)
         s.rlen[0] = max(length_bound(*start, self.hp), dubins_heuristic(*start, self.hp) / self.hp[H_DUBINS_SCALE])
         if self.guided_left and not self.greedy:  # no metre-priced pass first: guide from the start
-            self.hp[H_GUIDE_ON] = 1.0
-            self.guided_left = False
-            self.greedy = True
-            self._set_guided_share()
+            self._enter_guided()
             s.rlen[0] = greedy_guide(*start, self.hp, self.guide, self.guide3d)
         if not math.isfinite(s.rh[0]):
             return False
@@ -237,9 +234,7 @@ class _AnytimeSearch:
             if self.guided_left:
                 self._start_guided_pass()
                 return ""
-            self.greedy = self.in_guided = False
-            self.guided_until = (np.iinfo(np.int64).max, math.inf)
-            self.hp[H_GUIDE_ON] = 0.0
+            self._leave_greedy()
             next_eps = cfg.eps_initial
         else:
             self.passes.append(self._pass_record(eps))
@@ -259,9 +254,7 @@ class _AnytimeSearch:
     def _start_guided_pass(self) -> None:
         """OPEN and INCONS re-keyed g + greedy_eps max(h, guide) (the guide in cost units)."""
         s = self.search
-        self.guided_left = False
-        self._set_guided_share()
-        self.hp[H_GUIDE_ON] = 1.0
+        self._enter_guided()
         sk.refresh_guides(s.rs, s.rlen, s.rflag, s.heap, s.incons, s.ctr, self.hp, self.guide, self.guide3d)
         sk.next_pass(s.rg, s.rh, s.rlen, s.rflag, s.rclosed, s.heap, s.incons, s.ctr, s.fctr,
                      self.config.greedy_eps, 1.0, False)
@@ -269,27 +262,32 @@ class _AnytimeSearch:
     def _end_guided_pass(self) -> None:
         """Leave a guided pass that found no solution: OPEN re-keyed for the first ARA* pass."""
         s, cfg = self.search, self.config
-        self.greedy = self.in_guided = False
-        self.guided_until = (np.iinfo(np.int64).max, math.inf)
-        self.hp[H_GUIDE_ON] = 0.0
+        self._leave_greedy()
         sk.next_pass(s.rg, s.rh, s.rlen, s.rflag, s.rclosed, s.heap, s.incons, s.ctr, s.fctr,
                      cfg.eps_initial, 0.0, cfg.eps_initial <= cfg.eps_final)
 
-    def _set_guided_share(self) -> None:
+    def _enter_guided(self) -> None:
+        """Guides on, and the pass's share of the budgets from now."""
         cfg, done = self.config, int(self.search.ctr[sk.EXPANSIONS])
-        self.in_guided = True
+        self.greedy = self.in_guided = True
+        self.guided_left = False
+        self.hp[H_GUIDE_ON] = 1.0
         expansions = done + int(cfg.guided_share * cfg.max_expansions) if cfg.max_expansions else np.iinfo(np.int64).max
         seconds = self._elapsed() + cfg.guided_share * cfg.time_limit if cfg.time_limit else math.inf
         self.guided_until = (max(expansions, done + 1), seconds)
+
+    def _leave_greedy(self) -> None:
+        """Greedy (and guided) passes over: guides off, no share left to watch."""
+        self.greedy = self.in_guided = False
+        self.guided_until = (np.iinfo(np.int64).max, math.inf)
+        self.hp[H_GUIDE_ON] = 0.0
 
     def _reconstruct(self, status: str) -> PlanResult:
         s = self.search
         seconds = self._elapsed()
         expansions = int(s.ctr[sk.EXPANSIONS])
         if not math.isfinite(s.fctr[sk.F_INCUMBENT]):
-            result = PlanResult.failure(self.model, status, expansions, seconds)
-            result.heuristic_seconds = self.heuristic_seconds
-            return result
+            return PlanResult.failure(self.model, status, expansions, seconds, self.heuristic_seconds)
         bound = self.finished_eps
         if status not in ("optimal", "exhausted"):
             lower = self._lower_bound()

@@ -230,7 +230,7 @@ def _reachable_cells(displacements: np.ndarray, a: float) -> np.ndarray:
     return np.array(out, dtype=np.int64)
 
 
-_PAD = 1 << 30
+_PAD = 1 << 30  # pads the offset tables: rows of fewer offsets end at the first _PAD
 
 
 def _pad(rows: list[np.ndarray]) -> np.ndarray:
@@ -318,7 +318,7 @@ def _piece_lower_bounds(cheapest, swept, spread, charged):
                 best = np.inf
                 for q in range(swept.shape[1]):
                     di = swept[m, q, 0]
-                    if di == 1 << 30:
+                    if di == _PAD:
                         break
                     ii = i + di
                     jj = j + swept[m, q, 1]
@@ -365,7 +365,7 @@ def _backward_dijkstra(piece, ends, spread, sources):
             m = (m2 + dm) % nb
             for q in range(ends.shape[1]):
                 di = ends[m, q, 0]
-                if di == 1 << 30:
+                if di == _PAD:
                     break
                 i = i2 - di
                 j = j2 - ends[m, q, 1]

@@ -169,14 +169,15 @@ def heuristic_params(start: np.ndarray, goal: np.ndarray, cost: Cost, config) ->
     hp[H_HCHORD_SCALE] = floor * float(np.min(hchord * model.samples / (model.speed * model.dt)))
     grid3d = np.zeros((1, 1, 1))
     heading = guide = guide3d = np.zeros((1, 1, 1))
-    digest = routing_digest(cost.routing) if cost.routing is not None else None
-    if cost.routing is not None and (config.heuristic in ("cost3d", "heading") or config.guided_pass):
+    tables = cost.routing is not None and (config.heuristic != "geometric" or config.guided_pass)
+    digest = routing_digest(cost.routing) if tables else None  # one per plan, for both tables
+    if tables:
         ctg = cost_to_go(cost.routing, goal, tol, start, model, config.airspace, config.cost_to_go, digest)
         grid3d, guide3d = ctg.values, ctg.guide
         hp[H_GRID3D_ON] = 1.0 if config.heuristic != "geometric" else 0.0  # the bound; the guide either way
         hp[H_GRID3D_CELL:H_GRID3D_CELL + 3] = ctg.cell
         hp[H_GRID3D_ORIGIN:H_GRID3D_ORIGIN + 3] = ctg.origin
-    if cost.routing is not None and (config.heuristic == "heading" or config.guided_pass):
+    if tables and (config.heuristic == "heading" or config.guided_pass):
         table = heading_cost_to_go(cost.routing, goal, tol, model, config.airspace, config.heading_table, digest)
         heading = table.values
         hp[H_HEADING_ON] = 1.0 if config.heuristic == "heading" else 0.0  # the bound; the guide either way

@@ -237,8 +237,8 @@ def _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece, dilate=True):
     (`dilate` False: each piece priced at its own cell, an estimate instead of a bound)."""
     nx, ny, nz = unit.shape
     # Dilated cheapest cost: a piece starting in a cell only reaches its neighbour block.
-    block = np.empty_like(unit)
-    for i in range(nx if dilate else 0):
+    block = unit.copy()
+    for i in range(nx if dilate else 0):  # undilated: each cell's own cost
         for j in range(ny):
             for k in range(nz):
                 best = np.inf
@@ -247,8 +247,6 @@ def _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece, dilate=True):
                         for dk in range(max(k - kz, 0), min(k + kz + 1, nz)):
                             best = min(best, unit[di, dj, dk])
                 block[i, j, k] = best
-    if not dilate:
-        block[:, :, :] = unit
     # The edge into a cell costs piece x its block minimum whichever neighbour it comes from,
     # and Dijkstra settles cells in increasing h, so the first settled neighbour fixes a
     # cell's h: every cell is pushed once, no decrease-key.

@@ -43,10 +43,11 @@ class PlanResult:
     heuristic_seconds: float = 0.0  # s of `seconds` spent building the heuristic's tables
 
     @classmethod
-    def failure(cls, model: DubinsAirplane, status: str, expansions: int = 0, seconds: float = 0.0) -> "PlanResult":
+    def failure(cls, model: DubinsAirplane, status: str, expansions: int = 0, seconds: float = 0.0,
+                heuristic_seconds: float = 0.0) -> "PlanResult":
         """No solution within the budget (`timed_out`)."""
         return cls(np.empty((0, 4)), np.empty(0, dtype=np.int64), np.empty(0), math.inf, math.inf, expansions,
-                   seconds, True, [], math.inf, 0, status, model)
+                   seconds, True, [], math.inf, 0, status, model, heuristic_seconds)
 
     def dense(self, n: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """States and times at the primitives' sample points, start included.  -> (M, 4), (M,)
