@@ -15,6 +15,9 @@ primitive; the environment's reward and drawing read the same values. Three piec
 
 `Cost.arrays()` flattens a cost into the tuple of arrays that `cost_rate_nb(x, y, z, phi, t,
 *arrays)` takes, so a numba search loop evaluates J per sample point without Python objects.
+It snapshots J_a into one open-addressing table whose rows hold a cell's key beside its value:
+a search looks up J_a at every sample of every primitive (150 lookups an expansion), and one
+cache line a lookup instead of three (key, row, weight) is what a learned-cost search runs at.
 No torch here: `irl` produces these types from its parameters through a frozen snapshot.
 """
 
@@ -27,7 +30,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from atc_env.grid import EMPTY_KEY, Grid, KeyIndex, lookup_row, lookup_rows, pack_cell
+from atc_env.grid import EMPTY_KEY, Grid, KeyIndex, hash_key, lookup_rows, pack_cell
+from atc_env.units import wrap
 
 ROUTING_RESOLUTION = (250.0, 250.0, 125.0, 0.125)  # m, m, m, rad (paper)
 
@@ -131,9 +135,8 @@ class CostArrays(NamedTuple):
     """The flat arrays `cost_rate_nb` takes after (x, y, z, phi, t)."""
 
     route_params: np.ndarray  # (6,) [on, rho_x, rho_y, rho_z, rho_phi, default]
-    table_keys: np.ndarray  # (C,) int64
-    table_rows: np.ndarray  # (C,) int64
-    weights: np.ndarray  # (R,) float64
+    cell_keys: np.ndarray  # (C,) int64, a view of column 0 of one (C, 2) table (EMPTY_KEY if free)
+    cell_values: np.ndarray  # (C,) float64, column 1 of the same table: max(w, 0) of the slot's cell
     sep_params: np.ndarray  # (6,) [on, v_xy, v_z, u, unit_xy, unit_z]
     clock: np.ndarray  # (T,) float64
     positions: np.ndarray  # (K, T, 3) float64
@@ -183,12 +186,10 @@ class Cost:
         r = self.routing
         if r is None:
             route = np.array([0.0, 1.0, 1.0, 1.0, 1.0, 0.0])
-            keys = np.full(16, EMPTY_KEY, dtype=np.int64)
-            rows = np.full(16, -1, dtype=np.int64)
-            weights = np.zeros(1)
+            keys, values = _cell_table(np.full(16, EMPTY_KEY, dtype=np.int64), np.full(16, -1, dtype=np.int64), np.zeros(1))
         else:
             route = np.array([1.0, *r.grid.resolution, r.default])
-            keys, rows, weights = r.table_keys, r.table_rows, r.weights
+            keys, values = _cell_table(r.table_keys, r.table_rows, r.weights)
         sep = self.separation
         if sep is None:
             sep_params = np.zeros(6)
@@ -196,25 +197,49 @@ class Cost:
             positions = np.zeros((0, 1, 3))
         else:
             sep_params, clock, positions = sep.params(), sep.clock, sep.positions
-        return CostArrays(route, keys, rows, weights, sep_params, clock, positions)
+        return CostArrays(route, keys, values, sep_params, clock, positions)
+
+
+def _cell_table(table_keys: np.ndarray, table_rows: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The `KeyIndex` slots with each key's value max(w, 0) beside it: views of one (C, 2) array."""
+    table = np.empty((table_keys.shape[0], 2), dtype=np.int64)
+    table[:, 0] = table_keys
+    values = table.view(np.float64)[:, 1]
+    seen = table_rows >= 0
+    values[:] = 0.0
+    values[seen] = np.maximum(weights[table_rows[seen]], 0.0)
+    return table[:, 0], values
 
 
 @numba.njit(cache=True, inline="always")
-def routing_rate_nb(x, y, z, phi, route_params, table_keys, table_rows, weights) -> float:
-    """J_a at one state (the same cell rule as `Grid.cell`)."""
-    two_pi = 2.0 * math.pi
-    wrapped = (phi + math.pi) % two_pi - math.pi
-    key = pack_cell(
+def routing_key_nb(x, y, z, phi, route_params) -> np.int64:
+    """The packed routing cell of one state (the same cell rule as `Grid.cell`)."""
+    return pack_cell(
         int(math.floor(x / route_params[1])),
         int(math.floor(y / route_params[2])),
         int(math.floor(z / route_params[3])),
-        int(math.floor(wrapped / route_params[4])),
+        int(math.floor(wrap(phi) / route_params[4])),
     )
-    row = lookup_row(table_keys, table_rows, key, np.int64(table_keys.shape[0] - 1))
-    if row < 0:
-        return route_params[5]
-    w = weights[row]
-    return w if w > 0.0 else 0.0
+
+
+@numba.njit(cache=True, inline="always")
+def routing_value_nb(key, route_params, cell_keys, cell_values) -> float:
+    """J_a of one packed cell: its value in the table, or the default weight of unseen cells."""
+    mask = np.int64(cell_keys.shape[0] - 1)
+    slot = hash_key(key, mask)
+    while True:
+        k = cell_keys[slot]
+        if k == key:
+            return cell_values[slot]
+        if k == EMPTY_KEY:
+            return route_params[5]
+        slot = (slot + 1) & mask
+
+
+@numba.njit(cache=True, inline="always")
+def routing_rate_nb(x, y, z, phi, route_params, cell_keys, cell_values) -> float:
+    """J_a at one state."""
+    return routing_value_nb(routing_key_nb(x, y, z, phi, route_params), route_params, cell_keys, cell_values)
 
 
 @numba.njit(cache=True, inline="always")
@@ -252,11 +277,11 @@ def separation_rate_nb(x, y, z, t, sep_params, clock, positions) -> float:
 
 
 @numba.njit(cache=True)
-def cost_rate_nb(x, y, z, phi, t, route_params, table_keys, table_rows, weights, sep_params, clock, positions) -> float:
+def cost_rate_nb(x, y, z, phi, t, route_params, cell_keys, cell_values, sep_params, clock, positions) -> float:
     """J = J_a + J_o at one state (x, y, z, phi) and time t, from `Cost.arrays()`."""
     j = 0.0
     if route_params[0] != 0.0:
-        j += routing_rate_nb(x, y, z, phi, route_params, table_keys, table_rows, weights)
+        j += routing_rate_nb(x, y, z, phi, route_params, cell_keys, cell_values)
     if sep_params[0] != 0.0:
         j += separation_rate_nb(x, y, z, t, sep_params, clock, positions)
     return j
@@ -271,12 +296,12 @@ def _separation_many(states, times, sep_params, clock, positions):
 
 
 @numba.njit(cache=True)
-def cost_rates_nb(states, times, route_params, table_keys, table_rows, weights, sep_params, clock, positions):
+def cost_rates_nb(states, times, route_params, cell_keys, cell_values, sep_params, clock, positions):
     """`cost_rate_nb` over many states.  (N, 4), (N,) -> (N,)"""
     out = np.empty(states.shape[0])
     for n in range(states.shape[0]):
         out[n] = cost_rate_nb(
             states[n, 0], states[n, 1], states[n, 2], states[n, 3], times[n],
-            route_params, table_keys, table_rows, weights, sep_params, clock, positions,
+            route_params, cell_keys, cell_values, sep_params, clock, positions,
         )
     return out

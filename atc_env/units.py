@@ -24,10 +24,20 @@ TWO_PI = 2.0 * math.pi
 
 @numba.njit(cache=True, inline="always")
 def wrap(phi: float) -> float:
-    """One angle (rad) wrapped to [-pi, pi); angles already in range come back bit-exact."""
+    """One angle (rad) wrapped to [-pi, pi); angles already in range come back bit-exact.
+
+    A bearing plus one turn lies within a turn of the range: one add or subtract, not the float
+    modulo (a few ns against ~30; the planner wraps a few times per successor)."""
     if -math.pi <= phi < math.pi:
         return phi
-    w = (phi + math.pi) % TWO_PI - math.pi
+    if math.pi <= phi < 3.0 * math.pi:
+        w = phi - TWO_PI
+    elif -3.0 * math.pi <= phi < -math.pi:
+        w = phi + TWO_PI
+    else:
+        w = (phi + math.pi) % TWO_PI - math.pi
+    if w < -math.pi:  # rounding at the edges
+        w += TWO_PI
     # For phi a hair below -pi the float modulo rounds up to 2 pi and w would be +pi.
     if w >= math.pi:
         w -= TWO_PI

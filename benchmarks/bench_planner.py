@@ -39,7 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from atc_env.datasets import load_arrivals  # noqa: E402
-from planners.arastar import plan  # noqa: E402
+from planners.arastar import plan, planner_config  # noqa: E402
 from planners.report import corridor_cost  # noqa: E402
 
 
@@ -72,12 +72,15 @@ def bench_speed(flights, n_python: int, n_long: int) -> None:
           f"{r.expansions / nb_cpu:>10,.0f}/s CPU)  cost {r.cost:,.1f}")
     print(f"  ratio        : {(r.expansions / nb_wall) / (py_exp / py_wall):.1f}x wall, "
           f"{(r.expansions / nb_cpu) / (py_exp / py_cpu):.1f}x CPU")
-    for eps in (2.0, 1.0):
+    # 1M expansions: eps 1 on the same problem runs that far (about 8 records an expansion,
+    # so max_records above the default). The first run maps fresh pages, the second reuses the
+    # thread's search memory (planners.arastar._Buffers), as every plan after the first does.
+    for run in ("first", "second"):
         t = time.perf_counter()
         c = time.process_time()
-        r = plan(start, goal, time_limit=None, max_expansions=n_long, eps_initial=eps, eps_final=eps)
+        r = plan(start, goal, time_limit=None, max_expansions=n_long, eps_initial=1.0, eps_final=1.0, max_records=1 << 24)
         wall, cpu = time.perf_counter() - t, time.process_time() - c
-        print(f"  long run eps {eps}: {r.expansions:,} expansions in {wall:.2f} s: {r.expansions / wall:,.0f}/s wall, "
+        print(f"  long run eps 1 ({run}): {r.expansions:,} expansions in {wall:.2f} s: {r.expansions / wall:,.0f}/s wall, "
               f"{r.expansions / cpu:,.0f}/s CPU ({r.status})")
 
 
@@ -169,6 +172,7 @@ def bench_heldout(model: str, budgets) -> None:
         states = learner_trajectory(r)[0] if not r.timed_out else straight_line(f.states[0], f.states[-1])
         return average_min_path_difference(states, f.states, f.t)
 
+    _learned_speed(held, learned)
     for budget in budgets:
         base = np.mean([difference(f, plan(f.states[0], f.states[-1], None, time_limit=budget)) for f in held])
         print(f"  path length only {budget:>4g} s: path difference mean {base / 1e3:.2f} km")
@@ -184,6 +188,29 @@ def bench_heldout(model: str, budgets) -> None:
                   f"max {d.max() / 1e3:.2f}); bound <= 2 on {(e <= 2).sum()}/{len(e)} (median {np.median(e):.2f}); "
                   f"no dearer than the recording on {(m <= 0).sum()}/{len(m)}; heuristic build {np.median(hs):.2f} s, "
                   f"{np.median(rate):,.0f} expansions/s median")
+
+
+def _learned_speed(held, learned, expansions: int = 100_000) -> None:
+    """Expansions/s (CPU) at a fixed expansion budget, and the heuristic tables' build time and
+    memory, for the previous heuristic (3-D cost-to-go) and the default (3-D + heading tables)."""
+    from planners import heading_table, heuristics
+    from planners.heuristic_kernels import heuristic_params
+
+    for name, settings in (("previous", dict(heuristic="cost3d", guided_pass=False)), ("default ", {})):
+        config = planner_config(learned, None, **settings)
+        sizes, builds, rates = [], [], []
+        for f in held:
+            heuristics._CACHE.clear()  # cold: time the build, not a cache hit
+            heading_table._CACHE.clear()
+            t = time.perf_counter()
+            tables = heuristic_params(f.states[0], f.states[-1], learned, config)
+            builds.append(time.perf_counter() - t)
+            sizes.append(sum(a.nbytes for a in tables))
+            c = time.process_time()
+            r = plan(f.states[0], f.states[-1], learned, t0=f.t0, time_limit=None, max_expansions=expansions, **settings)
+            rates.append(r.expansions / (time.process_time() - c))
+        print(f"  {name} search at {expansions:,} expansions: {np.median(rates):,.0f} expansions/s CPU median; "
+              f"heuristic tables built cold in {np.median(builds):.2f} s median, {np.median(sizes) / 1e6:.1f} MB")
 
 
 def main() -> None:

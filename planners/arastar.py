@@ -36,6 +36,7 @@ plain Dijkstra).
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 import numpy as np
@@ -135,10 +136,13 @@ class _AnytimeSearch:
             return PlanResult(self.start[None].copy(), np.empty(0, dtype=np.int64), np.array([self.t0]), 0.0, 1.0, 0,
                               self._elapsed(), False, [], 0.0, self.model.samples, "optimal", self.model)
         self._build_heuristic()
-        if not self._build_open():  # e.g. a height band the model cannot climb to
-            return PlanResult.failure(self.model, "exhausted", 0, self._elapsed())
-        status = self._improve_until_done()
-        return self._reconstruct(status)
+        try:
+            if not self._build_open():  # e.g. a height band the model cannot climb to
+                return PlanResult.failure(self.model, "exhausted", 0, self._elapsed())
+            status = self._improve_until_done()
+            return self._reconstruct(status)
+        finally:
+            self.search.release()
 
     def _improve_until_done(self) -> str:
         """Run passes until the last one finishes or a budget ends; -> the plan's status."""
@@ -161,9 +165,7 @@ class _AnytimeSearch:
             if code == sk.EXHAUSTED:
                 return "exhausted"
             if code == sk.FULL:
-                if s.capacity >= cfg.max_records:
-                    return "memory"
-                s.grow(min(2 * s.capacity, cfg.max_records))
+                return "memory"
             if cfg.time_limit is not None and self._elapsed() >= cfg.time_limit:
                 return "time"
             if s.ctr[sk.EXPANSIONS] >= budget:
@@ -180,10 +182,9 @@ class _AnytimeSearch:
     def _build_open(self) -> bool:
         """OPEN holds the start; False when the start's bound is infinite (unreachable)."""
         cfg, start = self.config, self.start
-        s = self.search = _SearchArrays(min(1 << 18, cfg.max_records), self.timed)
+        s = self.search = _SearchArrays(self._capacity(), self.timed)
         s.rs[0] = start
         s.rg[0], s.rparent[0], s.raction[0], s.rdepth[0] = 0.0, -1, -1, 0
-        s.rkey[0] = cfg.lattice.key(start[None])[0]
         s.rh[0] = full_heuristic(*start, self.hp, self.grid3d, self.heading)
         s.rlen[0] = max(length_bound(*start, self.hp), dubins_heuristic(*start, self.hp) / self.hp[H_DUBINS_SCALE])
         if self.guided_left and not self.greedy:  # no metre-priced pass first: guide from the start
@@ -194,7 +195,8 @@ class _AnytimeSearch:
         s.rflag[0] = sk.H_FULL
         s.rclosed[0] = -1
         mask = np.int64(s.table.shape[0] - 1)
-        s.table[sk.table_slot(s.table, s.rdepth, s.rkey[0], 0, self.timed, mask)] = (s.rkey[0], 0)
+        key = cfg.lattice.key(start[None])[0]
+        s.table[sk.table_slot(s.table, s.rdepth, key, 0, self.timed, mask)] = (key, 1)  # record 0, + 1
         s.ctr[sk.N_REC] = 1
         s.ctr[sk.HEAP_N] = 1
         s.ctr[sk.GOAL_PARENT] = -1
@@ -207,10 +209,19 @@ class _AnytimeSearch:
         s.ctr[sk.REOPEN] = 1 if (eps <= cfg.eps_final and not self.greedy) else 0
         return True
 
+    def _capacity(self) -> int:
+        """Records to allocate: an expansion adds at most one per primitive, so an expansion
+        budget bounds them; never more than `max_records`. Allocated once, untouched pages
+        cost nothing (`_SearchArrays`), and a search that never grows never copies."""
+        cfg = self.config
+        if cfg.max_expansions is None:
+            return cfg.max_records
+        return int(min(cfg.max_records, max(64, cfg.max_expansions * self.offsets.shape[0] + 1)))
+
     def _improve_path(self, step: int) -> int:
         s = self.search
         return sk.improve(
-            s.rs, s.rg, s.rh, s.rlen, s.rparent, s.raction, s.rdepth, s.rkey, s.rflag, s.rclosed, s.table, s.heap,
+            s.rs, s.rg, s.rh, s.rlen, s.rparent, s.raction, s.rdepth, s.rflag, s.rclosed, s.table, s.heap,
             s.incons, s.ctr, s.fctr, step,
             self.offsets, self.seg, self.lat, self.hp, self.grid3d, self.heading, self.guide, self.guide3d, self.t0,
             self.model.dt,
@@ -335,41 +346,87 @@ class _AnytimeSearch:
         return np.stack(states), times
 
 
+def _aligned_rows(raw: np.ndarray, n: int, width: int, dtype) -> np.ndarray:
+    """(n, width) rows of `dtype` inside a byte buffer, starting on a 64-byte cache line."""
+    itemsize = np.dtype(dtype).itemsize
+    start = -raw.ctypes.data % 64
+    return raw[start:start + n * width * itemsize].view(dtype).reshape(n, width)
+
+
+class _Buffers:
+    """The memory of the last search of this thread, kept for the next one: pages a search
+    has touched stay mapped, and mapping fresh ones is a quarter of a 1M-expansion search's
+    time (kernel time; benchmarks/bench_planner.py). Grows to the largest search seen."""
+
+    def __init__(self) -> None:
+        self.floats = self.ints = np.empty(0, dtype=np.uint8)
+        self.heap = np.empty((0, 3))
+        self.incons = np.empty(0, dtype=np.int64)
+        self.table = np.zeros((0, 2), dtype=np.int64)
+        self.in_use = False
+
+    def take(self, capacity: int, table_rows: int) -> "_Buffers":
+        """These buffers, large enough; a fresh set while a search in this thread holds them."""
+        if self.in_use:
+            return _Buffers().take(capacity, table_rows)
+        row_bytes = 8 * 8 * capacity + 64
+        if self.floats.shape[0] < row_bytes:
+            self.floats = np.empty(row_bytes, dtype=np.uint8)
+            self.ints = np.empty(8 * 4 * capacity + 64, dtype=np.uint8)
+            self.heap = np.empty((capacity, 3))
+            self.incons = np.empty(capacity, dtype=np.int64)
+        if self.table.shape[0] < table_rows:
+            self.table = np.zeros((table_rows, 2), dtype=np.int64)  # lazily zeroed pages
+        else:
+            self.table[:table_rows] = 0
+        self.in_use = True
+        return self
+
+
+_BUFFERS = threading.local()
+
+
 class _SearchArrays:
-    """Flat record arrays of one search; grows by doubling between compiled chunks."""
+    """Flat record arrays of one search, at their full capacity from the start: a search never
+    grows, copies or rehashes (growing by doubling took a quarter of a 1M-expansion search).
+    Pages are mapped in as the search first writes them, so a short search stays cheap, and
+    the next search in the thread reuses them (`_Buffers`); `release()` hands them back."""
 
     def __init__(self, capacity: int, timed: bool) -> None:
         self.timed = timed
-        self.rs = np.empty((capacity, 4))  # x, y, z, phi
-        self.rg = np.empty(capacity)  # g
-        self.rh = np.empty(capacity)  # h, a lower bound of the cost to go
-        self.rlen = np.zeros(capacity)  # metres still to fly, a lower bound (greedy pass only)
-        self.rparent = np.empty(capacity, dtype=np.int32)
-        self.raction = np.empty(capacity, dtype=np.int8)
-        self.rdepth = np.empty(capacity, dtype=np.int32)
-        self.rkey = np.empty(capacity, dtype=np.int64)
-        self.rflag = np.zeros(capacity, dtype=np.int8)
-        self.rclosed = np.empty(capacity, dtype=np.int32)
-        self.heap = np.empty((capacity, 3))  # OPEN: binary heap rows (f, g, record), lazy deletion
-        self.incons = np.empty(capacity, dtype=np.int64)
-        self.table = np.full((2 * capacity, 2), -1, dtype=np.int64)
+        # (key, record + 1), 0: empty; a power of two at most half full (the probe masks)
+        table_rows = 1 << (2 * capacity - 1).bit_length()
+        if not hasattr(_BUFFERS, "buffers"):
+            _BUFFERS.buffers = _Buffers()
+        self.buffers = _BUFFERS.buffers.take(capacity, table_rows)
+        b = self.buffers
+        # What an expansion reads of one record sits in one 64-byte row of floats and one of
+        # ints: the top of OPEN and a cell's current record are random accesses, and separate
+        # arrays would cost a cache miss per field.
+        floats = _aligned_rows(b.floats, capacity, 8, np.float64)
+        self.rs = floats[:, 0:4]  # x, y, z, phi
+        self.rg = floats[:, 4]  # g
+        self.rh = floats[:, 5]  # h, a lower bound of the cost to go
+        self.rlen = floats[:, 6]  # metres still to fly, a lower bound (greedy pass only)
+        ints = _aligned_rows(b.ints, capacity, 8, np.int32)
+        self.rparent = ints[:, 0]
+        self.raction = ints[:, 1]
+        self.rdepth = ints[:, 2]
+        self.rflag = ints[:, 3]
+        self.rclosed = ints[:, 4]
+        self.heap = b.heap[:capacity]  # OPEN: 4-ary heap rows (f, g, record), lazy deletion
+        self.incons = b.incons[:capacity]
+        self.table = b.table[:table_rows]
         self.ctr = np.zeros(sk.N_CTR, dtype=np.int64)
         self.fctr = np.array([np.inf, 1.0, 0.0])  # F_INCUMBENT, F_EPS, F_WEIGHT
+
+    def release(self) -> None:
+        self.buffers.in_use = False
 
     @property
     def capacity(self) -> int:
         return self.rs.shape[0]
 
-    def grow(self, capacity: int) -> None:
-        n = int(self.ctr[sk.N_REC])
-        for name in ("rs", "rg", "rh", "rlen", "rparent", "raction", "rdepth", "rkey", "rflag", "rclosed", "heap", "incons"):
-            old = getattr(self, name)
-            new = np.empty((capacity,) + old.shape[1:], dtype=old.dtype)
-            keep = n if name not in ("heap", "incons") else old.shape[0]
-            new[:keep] = old[:keep]
-            setattr(self, name, new)
-        self.table = np.full((2 * capacity, 2), -1, dtype=np.int64)
-        sk.rebuild_table(self.table, self.rkey, self.rdepth, self.rflag, n, self.timed)
 
     def path(self, goal_parent: int) -> tuple[list[int], list[int]]:
         records, actions = [], []
@@ -429,5 +486,3 @@ def _warm_up() -> None:
     for cost in (Cost(), Cost(routing=routing, separation=sep)):
         config = PlannerConfig(time_limit=None, max_expansions=50, eps_initial=1.4)
         _AnytimeSearch(start, goal, cost, config, 0.0).run()
-        search = _SearchArrays(16, cost.time_dependent)
-        search.grow(32)  # compiles the table rebuild

@@ -23,6 +23,7 @@ import numba
 import numpy as np
 
 from atc_env.costs import Cost
+from atc_env.units import wrap
 from planners.dubins import dubins_airplane_lower_bound_nb
 from planners.heading_table import heading_cost_to_go, heading_lookup_nb
 from planners.heuristics import cost_to_go, region_target, routing_digest
@@ -52,11 +53,6 @@ N_HP = 34
 HEURISTICS = ("geometric", "cost3d", "heading")  # PlannerConfig.heuristic choices
 
 
-@numba.njit(cache=True, inline="always")
-def wrap_nb(phi):
-    """Angle wrap to [-pi, pi), for compiled loops (the float modulo can round up to pi)."""
-    out = (phi + math.pi) % (2.0 * math.pi) - math.pi
-    return out - 2.0 * math.pi if out >= math.pi else out
 
 
 @numba.njit(cache=True, inline="always")
@@ -66,7 +62,7 @@ def goal_gaps(x, y, z, phi, hp):
     ex = max(abs(x - hp[H_GOAL]) - hp[H_TOL], 0.0)
     ey = max(abs(y - hp[H_GOAL + 1]) - hp[H_TOL + 1], 0.0)
     ez = max(abs(z - hp[H_GOAL + 2]) - hp[H_TOL + 2], 0.0)
-    ephi = max(abs(wrap_nb(phi - hp[H_GOAL + 3])) - hp[H_TOL + 3], 0.0)
+    ephi = max(abs(wrap(phi - hp[H_GOAL + 3])) - hp[H_TOL + 3], 0.0)
     return math.sqrt(ex * ex + ey * ey + ez * ez), ez, ephi
 
 

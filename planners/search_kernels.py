@@ -1,4 +1,4 @@
-"""The compiled pieces of the ARA* search: OPEN (a binary heap), the cell table, one expansion
+"""The compiled pieces of the ARA* search: OPEN (a 4-ary heap), the cell table, one expansion
 loop and the step between passes. `planners.arastar` drives them; everything here is numba.
 
 Records are immutable arrivals in a cell (state, g, parent record, action); the cell table
@@ -14,10 +14,11 @@ import math
 import numba
 import numpy as np
 
-from atc_env.costs import cost_rate_nb
-from atc_env.grid import hash_key, pack_cell
+from atc_env.costs import routing_key_nb, routing_value_nb, separation_rate_nb
+from atc_env.grid import EMPTY_KEY, hash_key, pack_cell
+from atc_env.units import wrap
 from planners.heuristic_kernels import (
-    H_DUBINS_SCALE, H_GOAL, H_GUIDE_ON, H_TOL, cheap_heuristic, dubins_heuristic, greedy_guide, wrap_nb,
+    H_DUBINS_SCALE, H_GOAL, H_GUIDE_ON, H_TOL, cheap_heuristic, dubins_heuristic, greedy_guide,
 )
 
 # Status codes of `improve`.
@@ -56,10 +57,12 @@ def _move(heap, dst, src):
 @numba.njit(cache=True)
 def heap_push(heap, size, f, g, r):
     """Push record r with key f. Rows of `heap` are (f, g, record): a comparison reads one
-    cache line instead of chasing the record index into the big record arrays."""
+    cache line instead of chasing the record index into the record arrays. The heap is 4-ary
+    (children of i at 4i+1..4i+4): half the levels of a binary heap, and the children of a
+    node share cache lines, which is what a sift through a million rows pays for."""
     pos = size
     while pos > 0:
-        parent = (pos - 1) >> 1
+        parent = (pos - 1) >> 2
         if not _before(f, g, heap[parent, 0], heap[parent, 1]):
             break
         _move(heap, pos, parent)
@@ -74,11 +77,13 @@ def heap_push(heap, size, f, g, r):
 def sift_down(heap, size, pos):
     f, g, r = heap[pos, 0], heap[pos, 1], heap[pos, 2]
     while True:
-        child = 2 * pos + 1
-        if child >= size:
+        first = 4 * pos + 1
+        if first >= size:
             break
-        if child + 1 < size and _before(heap[child + 1, 0], heap[child + 1, 1], heap[child, 0], heap[child, 1]):
-            child += 1
+        child = first
+        for k in range(first + 1, min(first + 4, size)):
+            if _before(heap[k, 0], heap[k, 1], heap[child, 0], heap[child, 1]):
+                child = k
         if not _before(heap[child, 0], heap[child, 1], f, g):
             break
         _move(heap, pos, child)
@@ -112,12 +117,14 @@ def open_key(g, h, length, eps, weight):
 def table_slot(table, rdepth, key, depth, timed, mask):
     """Slot of (key, depth) in the cell table: its record there, or the empty slot to use.
 
-    Rows of `table` are (cell key, record); the key sits beside the record so a probe reads
-    one cache line, and only a time-dependent search looks up the record's depth."""
+    Rows of `table` are (cell key, record + 1), 0 marking an empty slot so that the table can
+    be lazily zeroed memory (`np.zeros`: the kernel maps pages in as probes first touch them);
+    the key sits beside the record so a probe reads one cache line, and only a time-dependent
+    search looks up the record's depth."""
     mixed = key ^ (np.int64(depth) * DEPTH_MIX) if timed else key
     slot = hash_key(mixed, mask)
     while True:
-        r = table[slot, 1]
+        r = table[slot, 1] - 1
         if r < 0:
             return slot
         if table[slot, 0] == key and (not timed or rdepth[r] == depth):
@@ -125,27 +132,25 @@ def table_slot(table, rdepth, key, depth, timed, mask):
         slot = (slot + 1) & mask
 
 
-@numba.njit(cache=True)
-def rebuild_table(table, rkey, rdepth, rflag, n, timed):
-    table[:, :] = -1
-    mask = np.int64(table.shape[0] - 1)
-    for r in range(n):
-        if rflag[r] & SUPERSEDED:
-            continue
-        slot = table_slot(table, rdepth, rkey[r], rdepth[r], timed, mask)
-        table[slot, 0] = rkey[r]
-        table[slot, 1] = r
-
 
 # --------------------------------------------------------------------------- expansions
+
+MEMO_SIZE = 1024  # entries of the routing-cell memo of `improve` (16 KB)
+
+
+@numba.njit(cache=True, inline="always")
+def memo_slot(cell):
+    """Memo entry of a packed routing cell: the low bits of its four indices, mixed."""
+    return np.int64((cell ^ (cell >> 13) ^ (cell >> 29) ^ (cell >> 45)) & (MEMO_SIZE - 1))
+
 
 
 @numba.njit(cache=True)
 def improve(
-    rs, rg, rh, rlen, rparent, raction, rdepth, rkey, rflag, rclosed, table, heap, incons,
+    rs, rg, rh, rlen, rparent, raction, rdepth, rflag, rclosed, table, heap, incons,
     ctr, fctr, chunk,
     offsets, seg, lat, hp, grid3d, heading, guide, guide3d, t0, dt, timed, cost_on,
-    route_params, table_keys, table_rows, weights, sep_params, clock, positions,
+    route_params, cell_keys, cell_values, sep_params, clock, positions,
 ):
     """Expand until the pass ends, `chunk` expansions are done, or the record arrays fill up."""
     n_actions = offsets.shape[0]
@@ -167,6 +172,13 @@ def improve(
             reach_z = max(reach_z, abs(offsets[a, k, 2]))
     reach_xy += 1.0
     reach_z += 1.0
+    route_on = route_params[0] != 0.0
+    sep_on = sep_params[0] != 0.0
+    # J_a of recently seen routing cells: the primitives of one expansion, and the expansions
+    # that follow it, sample the same few cells again and again (a cache-resident memo of the
+    # cell table; every entry is exact, the table does not change during a search)
+    memo_keys = np.full(MEMO_SIZE, EMPTY_KEY, dtype=np.int64)
+    memo_j = np.zeros(MEMO_SIZE)
     done = 0
     while True:
         size = ctr[HEAP_N]
@@ -187,9 +199,9 @@ def improve(
             # metres to go (a guide in cost units is compared with the bound in cost units)
             rlen[top] = max(rlen[top], dub if hp[H_GUIDE_ON] != 0.0 else dub / hp[H_DUBINS_SCALE])
             f = open_key(rg[top], rh[top], rlen[top], eps, weight)
-            if f > heap[0, 0]:
-                size = heap_pop(heap, size)
-                ctr[HEAP_N] = heap_push(heap, size, f, rg[top], top)
+            if f > heap[0, 0]:  # the key only grew: re-key the root in place and sift it down
+                heap[0, 0] = f
+                sift_down(heap, size, 0)
                 continue
         if done >= chunk:
             return CHUNK_DONE
@@ -221,16 +233,23 @@ def improve(
                 sy = y + (s * bx + c * by)
                 sz = z + offsets[a, k, 2]
                 if cost_on:
-                    j = cost_rate_nb(
-                        sx, sy, sz, wrap_nb(phi + offsets[a, k, 3]), t_node + dt * (k + 1) / n_samples,
-                        route_params, table_keys, table_rows, weights, sep_params, clock, positions,
-                    )
+                    j = 0.0
+                    if route_on:
+                        # samples 300 m apart often share a routing cell: one lookup per cell
+                        cell = routing_key_nb(sx, sy, sz, wrap(phi + offsets[a, k, 3]), route_params)
+                        m = memo_slot(cell)
+                        if memo_keys[m] != cell:
+                            memo_keys[m] = cell
+                            memo_j[m] = routing_value_nb(cell, route_params, cell_keys, cell_values)
+                        j = memo_j[m]
+                    if sep_on:
+                        j += separation_rate_nb(sx, sy, sz, t_node + dt * (k + 1) / n_samples, sep_params, clock, positions)
                     edge += step * (1.0 + j)
                 else:
                     edge += step
                 # bearing last: the position test rejects almost every sample cheaply
                 if abs(sx - gx) <= tx and abs(sy - gy) <= ty and abs(sz - gz) <= tz:
-                    if abs(wrap_nb(phi + offsets[a, k, 3] - hp[H_GOAL + 3])) <= hp[H_TOL + 3]:
+                    if abs(wrap(phi + offsets[a, k, 3] - hp[H_GOAL + 3])) <= hp[H_TOL + 3]:
                         hit = k
                         break
             if hit >= 0:
@@ -244,14 +263,14 @@ def improve(
             # The airspace (atc_env.airspace): the environments truncate an aircraft outside it.
             if sx * sx + sy * sy > radius2 or sz < lat[L_FLOOR] or sz > lat[L_CEILING]:
                 continue
-            sphi = wrap_nb(phi + offsets[a, n_samples - 1, 3])
+            sphi = wrap(phi + offsets[a, n_samples - 1, 3])
             new_g = g + edge
             key = pack_cell(
                 int(math.floor(sx / lat[L_RES])), int(math.floor(sy / lat[L_RES + 1])),
                 int(math.floor(sz / lat[L_RES + 2])), int(math.floor(sphi / lat[L_RES + 3])),
             )
             slot = table_slot(table, rdepth, key, depth + 1, timed, mask)
-            cur = table[slot, 1]
+            cur = table[slot, 1] - 1
             if cur >= 0 and new_g >= rg[cur]:
                 continue
             h = cheap_heuristic(sx, sy, sz, sphi, hp, grid3d, heading)
@@ -269,12 +288,11 @@ def improve(
             rparent[r] = top
             raction[r] = a
             rdepth[r] = depth + 1
-            rkey[r] = key
             rflag[r] = 0
             rh[r] = h
             rlen[r] = greedy_guide(sx, sy, sz, sphi, hp, guide, guide3d) if weight > 0.0 else 0.0
             table[slot, 0] = key
-            table[slot, 1] = r
+            table[slot, 1] = r + 1
             if cur >= 0 and rclosed[cur] == pass_id and not reopen:
                 rclosed[r] = pass_id
                 rflag[r] |= IN_INCONS
@@ -306,7 +324,7 @@ def next_pass(rg, rh, rlen, rflag, rclosed, heap, incons, ctr, fctr, eps, weight
         r = np.int64(heap[i, 2])
         heap[i, 1] = rg[r]
         heap[i, 0] = open_key(rg[r], rh[r], rlen[r], eps, weight)
-    for pos in range(size // 2 - 1, -1, -1):
+    for pos in range((size - 2) // 4, -1, -1):  # the last parent of a 4-ary heap down to the root
         sift_down(heap, size, pos)
     ctr[HEAP_N] = size
     ctr[PASS_ID] += 1
