@@ -386,6 +386,13 @@ class _Buffers:
 _BUFFERS = threading.local()
 
 
+def release_search_memory() -> None:
+    """Drop this thread's kept search memory (up to ~160 bytes per record of the largest search
+    it ran, `PlannerConfig.max_records` at most); the next plan allocates afresh."""
+    if hasattr(_BUFFERS, "buffers") and not _BUFFERS.buffers.in_use:
+        del _BUFFERS.buffers
+
+
 class _SearchArrays:
     """Flat record arrays of one search, at their full capacity from the start: a search never
     grows, copies or rehashes (growing by doubling took a quarter of a 1M-expansion search).

@@ -313,3 +313,30 @@ def test_a_guided_pass_that_finds_nothing_hands_over_and_never_spins(lfpg_arriva
     r = plan(f.states[0], f.states[-1], cost, time_limit=None, max_expansions=3_000, greedy_first_pass=False,
              guided_share=0.01, t0=f.t0)
     assert r.expansions == 3_000 and r.status in ("expansions", "optimal")
+
+
+def test_search_memory_reused_between_plans_changes_no_plan(lfpg_arrivals):
+    """A plan's result does not depend on what the thread's previous searches left in memory
+    (planners.arastar._Buffers), and a search started while another holds it gets its own."""
+    from planners.arastar import _SearchArrays, release_search_memory
+
+    f, g = lfpg_arrivals[5], lfpg_arrivals[11]
+    cost = corridor_cost(lfpg_arrivals[:10], seed=1)
+    settings = dict(time_limit=None, eps_initial=30.0, t0=f.t0)
+    first = plan(f.states[0], f.states[-1], cost, max_expansions=4_000, **settings)
+    plan(g.states[0], g.states[-1], cost, max_expansions=40_000, **settings)  # a larger search between
+    again = plan(f.states[0], f.states[-1], cost, max_expansions=4_000, **settings)
+    np.testing.assert_array_equal(first.states, again.states)
+    assert (first.cost, first.expansions, first.epsilon) == (again.cost, again.expansions, again.epsilon)
+    held = _SearchArrays(1_000, timed=False)
+    other = _SearchArrays(1_000, timed=False)
+    assert not np.shares_memory(held.rs, other.rs) and not np.shares_memory(held.table, other.table)
+    held.release()
+    other.release()
+    reused = _SearchArrays(500, timed=False)
+    assert np.shares_memory(reused.rs, held.rs) and not reused.table.any()  # same pages, table emptied
+    reused.release()
+    release_search_memory()
+    fresh = _SearchArrays(500, timed=False)
+    assert not np.shares_memory(fresh.rs, held.rs)
+    fresh.release()
