@@ -82,7 +82,11 @@ with that bound (off by default). A learned separation cost is charged against t
 actually in the env. Infos: `callsign`, `icao24`, `distance_to_goal` (m, 3-D), `goal_reached`,
 `outcome` (None while flying, then "goal", "airspace" or "cycles"), `rewards` (the reward's
 parts: length, routing, separation, terminal, shaping), `separation_losses` (names of aircraft
-within 3 NM and 1,000 ft), `action_mask`, `time` (the simulation clock, UNIX s).
+within 3 NM and 1,000 ft), `predicted_conflicts` (one dict per aircraft with which a loss of
+separation is predicted within `conflict_lookahead` seconds, soonest first: `with` its name,
+`time_to_loss` s, `time_to_cpa` s, `distance_at_cpa` m horizontal, `dz_at_cpa` m; closest point
+of approach of straight-line extrapolations, atc_env/conflicts.py; velocities are each aircraft's
+displacement over the last step), `action_mask`, `time` (the simulation clock, UNIX s).
 
 ### Version history
 * v0: first version.
@@ -104,6 +108,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import BaseWrapper, parallel_to_aec, wrappers
 
 from atc_env.airspace import Airspace
+from atc_env.conflicts import LOOKAHEAD, cpa
 from atc_env.costs import Cost, SeparationCylinders
 from atc_env.dynamics import DubinsAirplane, arc_step
 from atc_env.rewards import PARTS, cost_to_go_bound, primitive_costs
@@ -141,6 +146,7 @@ class ArrivalsConfig:
     start_noise: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # std of agents' start states
     separation_xy: float = SEPARATION_XY  # m, horizontal separation minimum (3 NM)
     separation_z: float = SEPARATION_Z  # m, vertical separation minimum (1,000 ft)
+    conflict_lookahead: float = LOOKAHEAD  # s, horizon of the predicted conflicts in the infos
     render_size: int = 600  # px, square frame
     render_radius: float = 110_000.0  # m from the airport to the frame's edge (the data crop is 60 NM)
     trail_length: int = 20  # past positions drawn per aircraft
@@ -176,6 +182,8 @@ class ArrivalsConfig:
             raise ValueError(f"goal_tolerance must be 4 positive numbers, got {self.goal_tolerance}")
         if not (math.isfinite(self.reward_scale) and self.reward_scale > 0):
             raise ValueError(f"reward_scale must be positive and finite, got {self.reward_scale}")
+        if not (math.isfinite(self.conflict_lookahead) and self.conflict_lookahead >= 0):
+            raise ValueError(f"conflict_lookahead must be finite seconds >= 0, got {self.conflict_lookahead}")
         if self.shaping_gamma is not None and not 0 < self.shaping_gamma <= 1:
             raise ValueError(f"shaping_gamma must lie in (0, 1] (the learner's discount) or be None, got {self.shaping_gamma}")
 
@@ -306,6 +314,15 @@ class ArrivalsParallelEnv(ParallelEnv):
             on = (self._clock >= flight.t0) & (self._clock <= flight.t1)
             if on.any():
                 self.replay_states[r, on] = flight.state_at(self._clock[on])
+        # Velocities of the replayed aircraft at each tick: the displacement since the previous
+        # tick (what a radar track knows), the next one at a recording's first tick.
+        pos = self.replay_states[:, :, :3]
+        back = np.full_like(pos, np.nan)
+        back[:, 1:] = np.diff(pos, axis=1) / cfg.dt
+        if n_clock > 1:
+            first = np.isnan(back[..., 0])
+            back[:, :-1][first[:, :-1]] = back[:, 1:][first[:, :-1]]
+        self._replay_vel = back
 
         # Each agent appears at the first clock tick inside its recording (tick 0 if it began earlier).
         self._appear = np.array(
@@ -325,6 +342,7 @@ class ArrivalsParallelEnv(ParallelEnv):
                 self._space_cache[name] = (box, spaces.Discrete(self.model.n_actions))
         self.agents = []
         self._state = self._first_state.copy()
+        self._vel = self._heading_velocity(self._first_state)
         self._alive = np.zeros(len(self.possible_agents), dtype=bool)
         self._done = np.zeros(len(self.possible_agents), dtype=bool)
         self._outcome: list[str | None] = [None] * len(self.possible_agents)
@@ -414,6 +432,7 @@ class ArrivalsParallelEnv(ParallelEnv):
         noise = np.asarray(self.config.start_noise, dtype=np.float64)
         self._state = self._first_state + self.np_random.normal(size=self._first_state.shape) * noise
         self._state[:, 3] = wrap_angle(self._state[:, 3])
+        self._vel = self._heading_velocity(self._state)
         self._alive[:] = False
         self._done[:] = False
         self._outcome = [None] * len(self.possible_agents)
@@ -597,6 +616,7 @@ class ArrivalsParallelEnv(ParallelEnv):
         hit = self._goal_hits(acting, samples)  # (A, n)
         reached = hit.any(axis=1)
         first = np.where(reached, np.argmax(hit, axis=1), samples.shape[1] - 1)
+        self._vel[acting] = (samples[:, -1, :3] - self._state[acting, :3]) / self.config.dt
         self._state[acting] = samples[np.arange(acting.size), first]
         self._k += 1
         self.cycles += 1
@@ -650,7 +670,7 @@ class ArrivalsParallelEnv(ParallelEnv):
         cfg = self.config
         idx = np.array([self._index[name] for name in keys])
         own = self._state[idx]  # (M, 4)
-        pool, pool_owner, _ = pool
+        pool, pool_owner = pool[0], pool[1]
         scale = np.array([cfg.airspace.radius, cfg.airspace.radius, cfg.airspace.ceiling])
         k = min(cfg.k_nearest, pool.shape[0])
         # Relative states of the goal (slot 0) and the k nearest others (slots 1..k), body frame.
@@ -689,12 +709,22 @@ class ArrivalsParallelEnv(ParallelEnv):
             return {}
         idx = np.array([self._index[name] for name in keys])
         own = self._state[idx]
-        pool, pool_owner, pool_names = pool
-        lost = separation_lost(own[:, None, :3], pool[None, :, :3], self.config.separation_xy, self.config.separation_z)
-        lost &= pool_owner[None, :] != idx[:, None]
+        pool, pool_owner, pool_names, pool_vel = pool
+        cfg = self.config
+        lost = separation_lost(own[:, None, :3], pool[None, :, :3], cfg.separation_xy, cfg.separation_z)
+        itself = pool_owner[None, :] == idx[:, None]
+        lost &= ~itself
         losses: list[list[str]] = [[] for _ in keys]
         for m, j in zip(*np.nonzero(lost)):  # few pairs: cheaper than a search per agent
             losses[m].append(pool_names[j])
+        pred = cpa(own[:, None, :3], self._vel[idx][:, None, :], pool[None, :, :3], pool_vel[None, :, :],
+                   cfg.conflict_lookahead, cfg.separation_xy, cfg.separation_z)
+        conflicts: list[list[dict]] = [[] for _ in keys]
+        for m, j in zip(*np.nonzero(pred.conflict & ~itself)):
+            conflicts[m].append({
+                "with": pool_names[j], "time_to_loss": float(pred.t_in[m, j]), "time_to_cpa": float(pred.t_cpa[m, j]),
+                "distance_at_cpa": float(pred.d_cpa[m, j]), "dz_at_cpa": float(pred.dz_cpa[m, j]),
+            })
         masks = self.action_masks(own)
         dist = np.linalg.norm(self.goals[idx, :3] - own[:, :3], axis=1).tolist()
         now = self.time
@@ -709,6 +739,7 @@ class ArrivalsParallelEnv(ParallelEnv):
                 "outcome": self._outcome[a],
                 "rewards": rewards.get(name) or dict.fromkeys(PARTS, 0.0),
                 "separation_losses": tuple(losses[m]),
+                "predicted_conflicts": tuple(sorted(conflicts[m], key=lambda c: c["time_to_loss"])),
                 "action_mask": masks[m],
                 "time": now,
             }
@@ -716,15 +747,25 @@ class ArrivalsParallelEnv(ParallelEnv):
 
     # -- internals -----------------------------------------------------------------------
 
-    def _pool(self) -> tuple[np.ndarray, np.ndarray, list[str]]:
-        """Everything airborne now: (P, 4) states, (P,) owning agent index (-1 replayed), names."""
+    def _pool(self) -> tuple[np.ndarray, np.ndarray, list[str], np.ndarray]:
+        """Everything airborne now: (P, 4) states, (P,) owning agent index (-1 replayed), names,
+        (P, 3) velocities (m/s)."""
         live = np.flatnonzero(self._alive)
         rs = self._replay_at(self._k)
         on = np.flatnonzero(~np.isnan(rs[:, 0]))
         pool = np.concatenate([self._state[live], rs[on]])
         owner = np.r_[live, np.full(on.size, -1)]
         names = [self.possible_agents[a] for a in live] + [self.replay_names[r] for r in on]
-        return pool, owner, names
+        k = min(self._k, self._replay_vel.shape[1] - 1)
+        vel = np.concatenate([self._vel[live], self._replay_vel[on, k]])
+        return pool, owner, names, vel
+
+    def _heading_velocity(self, states: np.ndarray) -> np.ndarray:
+        """(N, 3) level flight along the bearing at the model's speed: an agent's velocity before its first step."""
+        v = np.zeros((states.shape[0], 3))
+        v[:, 0] = self.model.speed * np.cos(states[:, 3])
+        v[:, 1] = self.model.speed * np.sin(states[:, 3])
+        return v
 
     def _bring_in(self) -> np.ndarray:
         """Agents whose appearance tick is now come alive; when none is airborne but some are

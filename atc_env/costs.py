@@ -11,6 +11,10 @@ primitive; the environment's reward and drawing read the same values. Three piec
   lattice cells as the paper's thresholds are (60 cells each at the initial 7.5 km / 3 km).
   Other aircraft move on a clock; their positions are interpolated linearly in time, and an
   aircraft contributes nothing where either bracketing sample is NaN or outside the clock.
+  Optional hard minima (`hard_xy`, `hard_z`, e.g. the 3 NM / 1,000 ft of atc_env/units.py): a
+  position closer than both to aircraft k at a time >= `hard_from[k]` costs +inf, so the planner
+  never expands it (a hard constraint under the soft cylinder). `hard_from` lets a plan leave a
+  minimum it starts in (planners/agent.py sets it); -inf (the default) makes it hard throughout.
 - `Cost(routing=None, separation=None)`: the composition; `Cost()` is path length only.
 
 `Cost.arrays()` flattens a cost into the tuple of arrays that `cost_rate_nb(x, y, z, phi, t,
@@ -30,6 +34,10 @@ import numpy as np
 from atc_env.grid import EMPTY_KEY, Grid, KeyIndex, lookup_row, lookup_rows, pack_cell
 
 ROUTING_RESOLUTION = (250.0, 250.0, 125.0, 0.125)  # m, m, m, rad (paper)
+# Slots of `sep_params`, the flat parameter array of `separation_rate_nb`. The hard-minimum
+# slots exist only when hard minima are on; SEP_HARD_FROM is followed by one time per aircraft.
+SEP_ON, SEP_V_XY, SEP_V_Z, SEP_U, SEP_UNIT_XY, SEP_UNIT_Z = range(6)
+SEP_HARD_ON, SEP_HARD_XY, SEP_HARD_Z, SEP_HARD_FROM = 6, 7, 8, 9
 
 
 @dataclass(frozen=True)
@@ -100,10 +108,21 @@ class SeparationCylinders:
     u: float = 1.0  # scale (a hyper-parameter in the paper)
     unit_xy: float = 125.0  # m per horizontal distance unit (the lattice cell)
     unit_z: float = 50.0  # m per vertical distance unit (the lattice cell)
+    hard_xy: float | None = None  # m, hard horizontal minimum (None: no hard minima)
+    hard_z: float | None = None  # m, hard vertical minimum
+    hard_from: np.ndarray | None = None  # (K,) UNIX s from which each minimum is hard; None: always
 
     def __post_init__(self) -> None:
         clock = np.asarray(self.clock)
         pos = np.asarray(self.positions)
+        if (self.hard_xy is None) != (self.hard_z is None):
+            raise ValueError("give both hard_xy and hard_z (the hard minima) or neither")
+        if self.hard_xy is not None and not (self.hard_xy >= 0 and self.hard_z >= 0 and math.isfinite(self.hard_xy + self.hard_z)):
+            raise ValueError(f"hard minima must be finite and >= 0 m, got {self.hard_xy}, {self.hard_z}")
+        if self.hard_from is not None:
+            hf = np.asarray(self.hard_from, dtype=np.float64)
+            if hf.shape != (pos.shape[0],) or np.any(np.isnan(hf)):
+                raise ValueError(f"hard_from must hold one time (UNIX s, -inf allowed) per aircraft, got shape {hf.shape}")
         if clock.ndim != 1 or clock.dtype != np.float64 or clock.shape[0] < 1:
             raise ValueError("clock must be a non-empty 1-D float64 array")
         if np.any(np.diff(clock) <= 0) or not np.all(np.isfinite(clock)):
@@ -117,8 +136,14 @@ class SeparationCylinders:
             raise ValueError("unit_xy and unit_z must be positive")
 
     def params(self) -> np.ndarray:
-        """(6,) [on, v_xy, v_z, u, unit_xy, unit_z] for `cost_rate_nb`."""
-        return np.array([1.0, self.v_xy, self.v_z, self.u, self.unit_xy, self.unit_z])
+        """[on, v_xy, v_z, u, unit_xy, unit_z] (6,), then with hard minima [1, hard_xy, hard_z,
+        hard_from (K,)] (the SEP_* slots), for `cost_rate_nb`."""
+        soft = [1.0, self.v_xy, self.v_z, self.u, self.unit_xy, self.unit_z]
+        if self.hard_xy is None:
+            return np.array(soft)
+        k = self.positions.shape[0]
+        hard_from = np.full(k, -np.inf) if self.hard_from is None else np.asarray(self.hard_from, dtype=np.float64)
+        return np.concatenate([soft, [1.0, self.hard_xy, self.hard_z], hard_from])
 
     def values(self, states: np.ndarray, times: np.ndarray) -> np.ndarray:
         """J_o of states at times (UNIX s).  (N, >=3), (N,) -> (N,)"""
@@ -134,7 +159,7 @@ class CostArrays(NamedTuple):
     table_keys: np.ndarray  # (C,) int64
     table_rows: np.ndarray  # (C,) int64
     weights: np.ndarray  # (R,) float64
-    sep_params: np.ndarray  # (6,) [on, v_xy, v_z, u, unit_xy, unit_z]
+    sep_params: np.ndarray  # (6,) [on, v_xy, v_z, u, unit_xy, unit_z], + hard minima (SEP_* slots)
     clock: np.ndarray  # (T,) float64
     positions: np.ndarray  # (K, T, 3) float64
 
@@ -234,6 +259,7 @@ def separation_rate_nb(x, y, z, t, sep_params, clock, positions) -> float:
         j = i + 1
         frac = (t - clock[i]) / (clock[j] - clock[i])
     v_xy, v_z, u, unit_xy, unit_z = sep_params[1], sep_params[2], sep_params[3], sep_params[4], sep_params[5]
+    hard = sep_params.shape[0] > SEP_HARD_ON and sep_params[SEP_HARD_ON] != 0.0
     total = 0.0
     for k in range(positions.shape[0]):
         ox = positions[k, i, 0] + frac * (positions[k, j, 0] - positions[k, i, 0])
@@ -241,6 +267,9 @@ def separation_rate_nb(x, y, z, t, sep_params, clock, positions) -> float:
         oz = positions[k, i, 2] + frac * (positions[k, j, 2] - positions[k, i, 2])
         if not (math.isfinite(ox) and math.isfinite(oy) and math.isfinite(oz)):
             continue  # not airborne at one of the bracketing samples
+        if hard and t >= sep_params[SEP_HARD_FROM + k] and abs(z - oz) < sep_params[SEP_HARD_Z]:
+            if (x - ox) ** 2 + (y - oy) ** 2 < sep_params[SEP_HARD_XY] ** 2:
+                return math.inf  # inside a hard minimum: never expanded
         gap_z = v_z - abs(z - oz)
         if gap_z <= 0.0:
             continue

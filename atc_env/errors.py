@@ -123,6 +123,9 @@ def dataclass_from_json(cls: type, data: Any, path: str | Path, where: str) -> A
     """A frozen config dataclass from its JSON form (`dataclasses.asdict`): every field present,
     none unknown, each of its declared type (lists become tuples), then the class's own checks."""
     data = require_mapping(data, path, f"field {where!r}")
+    # Fields the class added after older files were written: missing, they take the value that
+    # reproduces the older behaviour (the class's JSON_ADDED), so saved models keep loading.
+    data = {**getattr(cls, "JSON_ADDED", {}), **data}
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown, missing = sorted(set(data) - set(fields)), sorted(set(fields) - set(data))
     if unknown or missing:

@@ -50,8 +50,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", type=Path, default=None, help="trained model folder (default: path length only)")
     p.add_argument("--start", type=float, default=None, help="window start, UNIX seconds (default: first arrival)")
     p.add_argument("--duration", type=float, default=3600.0, help="window length, seconds")
-    p.add_argument("--agents", type=int, default=4, help="how many arrivals planner agents fly")
+    p.add_argument("--agents", type=_agents, default=4,
+                   help="how many arrivals planner agents fly, or 'all' (every arrival of the window)")
     p.add_argument("--time-limit", type=float, default=2.0, help="planner budget per plan, seconds")
+    p.add_argument("--max-expansions", type=int, default=None, help="planner budget per plan, expansions (deterministic)")
+    p.add_argument("--separation-nm", type=float, default=3.0, help="horizontal separation minimum, NM (e.g. 5 en route)")
+    p.add_argument("--separation-ft", type=float, default=1000.0, help="vertical separation minimum, ft")
+    p.add_argument("--soft-only", action="store_true", help="no hard separation minima (the learned J_o alone)")
+    p.add_argument("--baseline", action="store_true",
+                   help="also fly the window with routing-only agents (no separation) and compare path differences")
+    p.add_argument("--frame-every", type=int, default=1, help="render every n-th step into fly.gif")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("runs/fly"), help="folder for the animation and report")
 
@@ -69,6 +77,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=float, default=None, help="planner wall-clock limit, seconds (default: 4x training's)")
     p.add_argument("--max-expansions", type=int, default=None, help="planner budget, expansions (default: 4x training's)")
     return parser
+
+
+def _agents(text: str) -> int | None:
+    """--agents: a count, or 'all' (None: every arrival of the window)."""
+    if text.strip().lower() == "all":
+        return None
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of agents or 'all', got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"the number of agents must be >= 0, got {n}")
+    return n
 
 
 def _load_cost(model: Path | None):
@@ -105,13 +126,18 @@ def _run(args: argparse.Namespace) -> None:
             cost=_load_cost(args.model), time_limit=args.time_limit, out=args.out,
         )
     elif args.command == "fly":
+        from atc_env.units import FT, NM
+        from irl.metrics import average_min_path_difference
         from planners.fly import fly
 
         _out_folder(args.out)
         fly(
             airport=args.airport, path=args.data, cost=_load_cost(args.model), start=args.start,
             duration=args.duration, n_agents=args.agents, time_limit=args.time_limit,
-            seed=args.seed, out=args.out,
+            seed=args.seed, out=args.out, max_expansions=args.max_expansions,
+            separation_xy=args.separation_nm * NM, separation_z=args.separation_ft * FT, hard=not args.soft_only,
+            baseline=args.baseline, path_difference=average_min_path_difference, frame_every=args.frame_every,
+            progress=True,
         )
     elif args.command == "train":
         from irl.train import train_command

@@ -56,7 +56,12 @@ class TrainConfig:
     epochs: int = 4  # stage-one epochs over the training flights, warm-up included
     # Expert-only epochs (paper: first 1000 iterations, while time-outs dominate).
     warmup_epochs: int = 1
-    stage_two_epochs: int = 1  # separation epochs after stage one
+    # Stage two (J_o) runs until the thresholds settle: it stops after the first epoch over which
+    # (v_xy, v_z) moved by less than `stage_two_tolerance` of their size (relative change of the
+    # vector, |theta_e - theta_{e-1}| / |theta_{e-1}|), and after `stage_two_epochs` at most. One
+    # epoch moved them 7.5/3.0 -> 5.75/2.31 km, still moving (README, "Separation").
+    stage_two_epochs: int = 8  # cap on separation epochs after stage one
+    stage_two_tolerance: float = 0.02  # relative change per epoch that counts as converged; 0: run the cap
     # Paper grid: 250 m, 250 m, 125 m, 0.125 rad. With 36 training flights (the paper had three
     # days of SEA traffic) held-out flights fly 0.5-2 km beside the training tracks and see the
     # unseen-cell weight almost everywhere; twice as coarse, held-out expert paths find learned
@@ -90,10 +95,15 @@ class TrainConfig:
 
     # atc_env.errors.dataclass_from_json: fields whose JSON is a nested configuration
     JSON_NESTED = {"planner": lambda data: PlannerConfig.from_json(data, base=None, strict=True)}
+    # Fields added after models were saved, with the value that reproduces what those models did
+    # (a config without `stage_two_tolerance` ran exactly `stage_two_epochs` separation epochs).
+    JSON_ADDED = {"stage_two_tolerance": 0.0}
 
     def __post_init__(self) -> None:
         if self.epochs < 0 or self.warmup_epochs < 0 or self.stage_two_epochs < 0:
             raise ValueError("epoch counts must be >= 0")
+        if not (isinstance(self.stage_two_tolerance, (int, float)) and 0.0 <= self.stage_two_tolerance < 1.0):
+            raise ValueError(f"stage_two_tolerance must be a relative change in [0, 1), got {self.stage_two_tolerance!r}")
         if self.routing_step <= 0 or self.separation_step <= 0 or self.grad_clip <= 0:
             raise ValueError("steps and grad_clip must be positive")
         if not isinstance(self.planner, PlannerConfig):
@@ -112,7 +122,7 @@ class TrainConfig:
 
     @classmethod
     def from_json(cls, data: dict) -> "TrainConfig":
-        data = dict(data)
+        data = {**cls.JSON_ADDED, **dict(data)}
         for name in ("noise_std", "spread", "routing_resolution"):
             if data.get(name) is not None:
                 data[name] = tuple(data[name])
@@ -327,7 +337,7 @@ class MaxEntTrainer:
         if resume:
             self.load_checkpoint()
         end = self.config.total_epochs if until_epoch is None else min(until_epoch, self.config.total_epochs)
-        while self.epochs_done < end:
+        while self.epochs_done < end and not self.stage_two_converged():
             epoch = self.epochs_done
             if epoch < self.config.epochs:
                 self.stage_one_epoch(epoch)
@@ -336,6 +346,27 @@ class MaxEntTrainer:
             self.epochs_done += 1
             self.save_checkpoint()
         return self.model
+
+    def stage_two_changes(self) -> list[float]:
+        """Relative change of (v_xy, v_z) over each finished stage-two epoch, from the log (so a
+        resumed run decides as an uninterrupted one): |theta_e - theta_{e-1}| / |theta_{e-1}|,
+        theta_{-1} the initial thresholds (stage one does not move them)."""
+        ends = {}
+        for r in self.records:
+            if r.stage == 2:
+                ends[r.epoch] = (r.v_xy_m, r.v_z_m)  # the last row of an epoch wins
+        before = np.array([self.config.v_xy_m, self.config.v_z_m])
+        changes = []
+        for epoch in sorted(ends):
+            after = np.array(ends[epoch])
+            changes.append(float(np.linalg.norm(after - before) / max(np.linalg.norm(before), 1e-12)))
+            before = after
+        return changes
+
+    def stage_two_converged(self) -> bool:
+        """Whether the last stage-two epoch moved the thresholds by less than the tolerance."""
+        changes = self.stage_two_changes()
+        return bool(changes) and changes[-1] < self.config.stage_two_tolerance
 
     # --- checkpoints ----------------------------------------------------------------------------
 
@@ -376,7 +407,7 @@ class MaxEntTrainer:
             raise InputError("was written with another seed or config: start a new --out folder", path)
         if meta["train"] != [int(i) for i in self.train]:
             raise InputError("was written for other training flights", path)
-        if not 0 <= meta["epochs_done"] <= self.config.total_epochs:
+        if not 0 <= meta["epochs_done"] <= self.config.total_epochs:  # a converged run stops earlier
             raise InputError(f"epochs_done {meta['epochs_done']} is outside 0..{self.config.total_epochs}", path)
         if len(meta["records"]) != meta["epochs_done"] * len(self.train):
             raise InputError(f"holds {len(meta['records'])} log rows for {meta['epochs_done']} epochs of "

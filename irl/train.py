@@ -5,6 +5,8 @@ The folder receives: `cost.npz` + `cost.json` (the learned cost, `irl.load_cost(
 row per iteration: margin, time-out, path difference, thresholds), `epochs.csv` (per-epoch
 means), `checkpoint.npz` (after every epoch; `--resume` continues from it) and
 `training_curves.png`; `irl.model_folder` says in which order and how they vouch for each other.
+Last, outside the vouched files, `spacing.json` + `spacing.png`: the closest spacing recorded pairs
+kept, per flow phase, next to the learned thresholds (atc_env/spacing.py).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from atc_env.airports import get_airport
 from atc_env.atomic import atomic_write, atomic_write_json, atomic_write_text
 from atc_env.datasets import load_arrivals
 from atc_env.errors import InputError, output_folder
+from atc_env.spacing import spacing_report
 from irl.costs import HASHES_FIELD
 from irl.maxent import MaxEntTrainer, StepRecord, TrainConfig, _json_safe
 from irl.model_folder import (
@@ -218,15 +221,25 @@ def train_command(
     trainer.model.save(out, extra=_json_safe({  # last: cost.json is the manifest of the finished model
         **described, "n_train": len(trainer.train), "n_heldout": len(split.heldout),
         "train_seconds_this_run": seconds, "epochs": summary,
+        "stage_two": {"relative_changes": trainer.stage_two_changes(), "converged": trainer.stage_two_converged(),
+                      "tolerance": cfg.stage_two_tolerance, "cap": cfg.stage_two_epochs},
         HASHES_FIELD: {name: file_sha256(out / name) for name in VOUCHED_FILES},
     }))
+    # Next to the learned thresholds, the spacing the recorded controllers kept (atc_env/spacing.py).
+    sep = trainer.model.separation
+    spacing = spacing_report(flights, info.icao, sep.v_xy_m, sep.v_z_m, out)
     if not quiet:
         last = summary[-1] if summary else {}
-        sep = trainer.model.separation
         print(
             f"trained on {len(trainer.train)} {info.icao} arrivals ({len(split.heldout)} held out) in {seconds:.0f} s; "
             f"last epoch: time-outs {last.get('timeout_fraction', float('nan')):.2f}, "
             f"path difference {last.get('mean_min_path_diff_m', float('nan')) / 1e3:.2f} km; "
-            f"thresholds v_xy {sep.v_xy_m / 1e3:.2f} km, v_z {sep.v_z_m / 1e3:.2f} km -> {out}"
+            f"thresholds v_xy {sep.v_xy_m / 1e3:.2f} km, v_z {sep.v_z_m / 1e3:.2f} km "
+            f"({'converged' if trainer.stage_two_converged() else 'not converged'} after "
+            f"{len(trainer.stage_two_changes())} stage-two epochs) -> {out}"
         )
+        every = spacing["table"]["all"]
+        if every["pairs"]:
+            print(f"recorded pairs within 1,000 ft: {every['pairs']}, closest spacing median {every['median_km']:.1f} km, "
+                  f"{every['inside_learned_v_xy']:.0%} inside v_xy (spacing.json, spacing.png)")
     return out

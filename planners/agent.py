@@ -2,10 +2,23 @@
 
 The agent plans from its current state to its goal (the recorded final state) under a cost,
 and returns the plan's primitives one per step. As in the paper's second stage, aircraft are
-planned in arrival order: the replayed aircraft's recorded future and the plans of agents that
-planned before this one enter the cost as moving separation cylinders, so later arrivals give
-way to earlier ones. When the plan runs out (or the planner found nothing in its budget) the
-agent flies a few greedy primitives toward the goal and plans again.
+planned in arrival order: the replayed aircraft's recorded future and the current plans of the
+other agents enter the cost as moving obstacles, so later arrivals give way to earlier ones.
+
+Separation is kept two ways against every aircraft whose trajectory the agent knows:
+- a hard constraint: a state closer than the minima (`hard_xy`, `hard_z`; 3 NM / 1,000 ft by
+  default, atc_env/units.py) to a known aircraft at that time is never expanded
+  (`SeparationCylinders.hard_xy`, atc_env/costs.py); the learned J_o (or, without one, cylinders
+  of the minima's size) stays the soft preference on top. Start rule: against an aircraft the
+  agent already is within the minima of when it plans, the minimum becomes hard only `grace`
+  seconds after the plan's start, so the plan can leave it; if no plan is found with the hard
+  minima, the agent plans once more with the soft cost alone (counted in `unconstrained`).
+- a look-ahead check every step: the rest of its plan against the current plans of the other
+  agents it did not plan against (new arrivals, agents that replanned since), segment by segment
+  with the closest point of approach of `atc_env.conflicts`; a conflict within `lookahead`
+  seconds makes it replan with those trajectories as obstacles.
+When the plan runs out (or the planner found nothing) the agent flies a few greedy primitives
+toward the goal and plans again.
 
     agents = [PlannerAgent(name, time_limit=2.0) for name in env.possible_agents]
     while env.agents:
@@ -20,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from atc_env.conflicts import LOOKAHEAD, segment_conflicts
 from atc_env.costs import Cost, SeparationCylinders
 from atc_env.units import SEPARATION_XY, SEPARATION_Z
 from planners.config import PlannerConfig
@@ -41,58 +55,89 @@ class PlannerAgent:
     traffic_z: float = SEPARATION_Z  # m, cylinder half-height
     traffic_u: float = 1.0  # scale
     greedy_steps: int = 5  # primitives flown greedily after a failed plan before trying again
+    # Hard separation minima against known traffic (None: soft cylinders only, as before issue 13).
+    hard_xy: float | None = SEPARATION_XY  # m
+    hard_z: float | None = SEPARATION_Z  # m
+    grace: float = 60.0  # s after a plan's start before a minimum it starts inside becomes hard
+    lookahead: float = LOOKAHEAD  # s of its plan checked against newly known plans every step
     # Search settings; None: the cost's own (a trained model's, from irl.load_cost) or the
     # defaults. The budgets above, the env's model, goal region and airspace always apply.
     config: PlannerConfig | None = None
     plan: Any = field(default=None, init=False)  # the current PlanResult
     plans: int = field(default=0, init=False)  # plans made
     timeouts: int = field(default=0, init=False)  # plans that found no solution
+    unconstrained: int = field(default=0, init=False)  # plans made with the soft cost alone (start rule)
+    lookahead_replans: int = field(default=0, init=False)  # replans the look-ahead check asked for
+    version: int = field(default=0, init=False)  # bumped at every new plan (others see it changed)
+    _known: dict = field(default_factory=dict, init=False)  # agent -> plan version planned against
     _cursor: int = field(default=0, init=False)
+    _dense: Any = field(default=None, init=False)  # (plan, states, times) of `plan.dense()`
     _greedy_left: int = field(default=0, init=False)
 
-    def act(self, env, earlier: list["PlannerAgent"] = ()) -> int:
-        """The next primitive index for this agent; `earlier` agents' plans are obstacles."""
+    def act(self, env, others: list["PlannerAgent"] = ()) -> int:
+        """The next primitive index for this agent; the `others`' current plans are obstacles."""
         if self.plan is not None and self._cursor < len(self.plan.actions):
+            if self.avoid_traffic and self.hard_xy is not None and self.conflict_ahead(env, others):
+                self.lookahead_replans += 1
+                self.replan(env, others)
+                if self.plan is not None:
+                    self._cursor = 1
+                    return int(self.plan.actions[0])
+                self._greedy_left = self.greedy_steps - 1
+                return greedy_action(env, self.agent)
             self._cursor += 1
             return int(self.plan.actions[self._cursor - 1])
         if self._greedy_left > 0:
             self._greedy_left -= 1
             return greedy_action(env, self.agent)
-        self.replan(env, earlier)
+        self.replan(env, others)
         if self.plan is None:
             self._greedy_left = self.greedy_steps - 1
             return greedy_action(env, self.agent)
         self._cursor = 1
         return int(self.plan.actions[0])
 
-    def replan(self, env, earlier: list["PlannerAgent"] = ()) -> None:
-        """Plan from the agent's state now to its goal; `self.plan` is None on a time-out."""
+    def replan(self, env, others: list["PlannerAgent"] = ()) -> None:
+        """Plan from the agent's state now to its goal; `self.plan` is None on a time-out.
+
+        With hard minima, a search that finds nothing is retried once with the soft cost alone."""
         from planners.arastar import plan, planner_config  # the search (numba) loads on first use
 
-        cost = self.planning_cost(env, earlier)
+        cost = self.planning_cost(env, others)
         # The env's own model, goal region and airspace: a plan the env truncates is no plan.
         config = planner_config(
             cost, self.config, time_limit=self.time_limit, max_expansions=self.max_expansions, model=env.model,
             goal_tolerance=tuple(env.config.goal_tolerance), airspace=env.config.airspace,
         )
-        result = plan(env.agent_state(self.agent), env.goal(self.agent), cost, config, t0=env.time)
+        start, goal = env.agent_state(self.agent), env.goal(self.agent)
+        result = plan(start, goal, cost, config, t0=env.time)
         self.plans += 1
+        hard = cost.separation is not None and cost.separation.hard_xy is not None
+        if hard and (result.timed_out or len(result.actions) == 0):
+            soft = dataclasses.replace(cost, separation=dataclasses.replace(cost.separation, hard_xy=None, hard_z=None,
+                                                                            hard_from=None))
+            result = plan(start, goal, soft, config, t0=env.time)
+            self.plans += 1
+            self.unconstrained += 1
+        self._known = {o.agent: o.version for o in others if o is not self and o.plan is not None}
         if result.timed_out or len(result.actions) == 0:
             self.timeouts += int(result.timed_out)
             self.plan = None
         else:
             self.plan = result
+            self.version += 1
         self._cursor = 0
 
-    def planning_cost(self, env, earlier: list["PlannerAgent"] = ()) -> Cost:
-        """The cost this agent plans under: its routing cost, plus cylinders around the traffic
-        it knows (replayed aircraft's recorded future, earlier agents' plans) on the env clock."""
+    def planning_cost(self, env, others: list["PlannerAgent"] = ()) -> Cost:
+        """The cost this agent plans under: its routing cost, plus cylinders (and hard minima)
+        around the traffic it knows (replayed aircraft's recorded future, the others' current
+        plans) on the env clock."""
         base = self.cost or Cost()
         if not self.avoid_traffic:
             return base
         clock = env.clock
         tracks = [env.replay_states[:, :, :3]]
-        for other in earlier:
+        for other in others:
             if other is not self and other.plan is not None and other.agent in env.agents:
                 tracks.append(other.positions_on(clock)[None])
         positions = np.ascontiguousarray(np.concatenate(tracks, axis=0))
@@ -101,15 +146,51 @@ class PlannerAgent:
             shape = dict(v_xy=self.traffic_xy, v_z=self.traffic_z, u=self.traffic_u)
         else:
             shape = dict(v_xy=params.v_xy, v_z=params.v_z, u=params.u, unit_xy=params.unit_xy, unit_z=params.unit_z)
+        if self.hard_xy is not None:
+            shape.update(hard_xy=self.hard_xy, hard_z=self.hard_z, hard_from=self._hard_from(env, positions))
         cyl = SeparationCylinders(clock=np.asarray(clock, dtype=np.float64), positions=positions, **shape)
         return dataclasses.replace(base, separation=cyl)
+
+    def _hard_from(self, env, positions: np.ndarray) -> np.ndarray:
+        """(K,) UNIX s from which each known aircraft's minimum is hard: now, or now + grace
+        for one the agent is already within the minima of (the start rule)."""
+        k = min(int(np.searchsorted(env.clock, env.time - 1e-6)), positions.shape[1] - 1)
+        here = env.agent_state(self.agent)[:3]
+        with np.errstate(invalid="ignore"):
+            inside = (np.hypot(positions[:, k, 0] - here[0], positions[:, k, 1] - here[1]) < self.hard_xy) & (
+                np.abs(positions[:, k, 2] - here[2]) < self.hard_z)
+        return np.where(inside, env.time + self.grace, -np.inf)
+
+    def conflict_ahead(self, env, others: list["PlannerAgent"]) -> bool:
+        """Whether the rest of the plan meets, within `lookahead`, the plan of another agent
+        that this plan was not made against (closest point of approach per 30 s segment)."""
+        clock = env.clock
+        now = int(np.searchsorted(clock, env.time - 1e-6))
+        ticks = clock[now: now + int(self.lookahead // env.config.dt) + 1]
+        if ticks.size < 2:
+            return False
+        mine = None
+        for other in others:
+            if other is self or other.plan is None or other.agent not in env.agents:
+                continue
+            if self._known.get(other.agent) == other.version:
+                continue  # planned against this very plan (its minimum was hard already)
+            mine = self.positions_on(ticks) if mine is None else mine
+            theirs = other.positions_on(ticks)
+            both = np.isfinite(mine).all(axis=1) & np.isfinite(theirs).all(axis=1)
+            if both.sum() >= 2 and segment_conflicts(mine[both], theirs[both], env.config.dt,
+                                                     self.hard_xy, self.hard_z)[0]:
+                return True
+        return False
 
     def positions_on(self, clock: np.ndarray) -> np.ndarray:
         """The planned positions at clock times, NaN outside the plan.  (T,) -> (T, 3)"""
         out = np.full((len(clock), 3), np.nan)
         if self.plan is None:
             return out
-        states, times = self.plan.dense()  # start included
+        if self._dense is None or self._dense[0] is not self.plan:  # one densification per plan
+            self._dense = (self.plan, *self.plan.dense())  # start included
+        _, states, times = self._dense
         inside = (clock >= times[0]) & (clock <= times[-1])
         for j in range(3):
             out[inside, j] = np.interp(clock[inside], times, states[:, j])
@@ -128,10 +209,8 @@ def greedy_action(env, agent: str) -> int:
 
 
 def act_all(env, agents: list[PlannerAgent]) -> dict[str, int]:
-    """Actions for every live agent, planning in arrival order (earlier arrivals first)."""
+    """Actions for every live agent, planning in arrival order (earlier arrivals first, so a
+    new arrival plans around the plans of those already flying)."""
     live = [p for p in agents if p.agent in env.agents]
     live.sort(key=lambda p: (env.appear_time(p.agent), p.agent))
-    actions = {}
-    for i, p in enumerate(live):
-        actions[p.agent] = p.act(env, earlier=live[:i])
-    return actions
+    return {p.agent: p.act(env, others=live) for p in live}

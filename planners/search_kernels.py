@@ -226,6 +226,8 @@ def improve(
                         route_params, table_keys, table_rows, weights, sep_params, clock, positions,
                     )
                     edge += step * (1.0 + j)
+                    if j == math.inf:
+                        break  # inside a hard separation minimum (atc_env/costs.py)
                 else:
                     edge += step
                 # bearing last: the position test rejects almost every sample cheaply
@@ -233,6 +235,8 @@ def improve(
                     if abs(wrap_nb(phi + offsets[a, k, 3] - hp[H_GOAL + 3])) <= hp[H_TOL + 3]:
                         hit = k
                         break
+            if edge == math.inf:
+                continue  # pruned by a hard minimum: never a successor, never a solution
             if hit >= 0:
                 # Stopping at the region is never dearer than flying on, so no successor.
                 if g + edge < fctr[F_INCUMBENT]:

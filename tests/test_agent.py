@@ -137,3 +137,50 @@ def test_every_plan_is_flyable_to_its_goal_in_the_env(lfpg_arrivals, cost_kind):
             _, _, term, trunc, infos = env.step({name: int(a)})
             assert not trunc[name], (f.callsign, infos[name].get("outcome"))
         assert term[name] and infos[name]["goal_reached"], f.callsign
+
+
+def test_a_plan_never_enters_a_hard_minimum(lfpg_arrivals):
+    """An aircraft flying the free plan's own path backwards (head-on, same heights) loses
+    separation with the free plan; with its minimum hard, the plan found never comes within it."""
+    from atc_env.costs import Cost, SeparationCylinders
+    from atc_env.units import SEPARATION_XY, SEPARATION_Z, separation_lost
+
+    f = lfpg_arrivals[3]
+    t0 = float(f.t0)
+    budget = dict(max_expansions=40_000, time_limit=None, t0=t0)
+    free = plan(f.states[0], f.states[-1], None, **budget)
+    s, t = free.dense()
+    clock = np.arange(t0, t[-1] + 600.0, 10.0)
+    back = np.stack([np.interp(t[-1] - (clock - t0), t, s[:, j]) for j in range(3)], axis=-1)
+    back[clock > t[-1]] = np.nan
+    cyl = SeparationCylinders(clock, back[None].copy(), u=0.0, hard_xy=SEPARATION_XY, hard_z=SEPARATION_Z)
+    cost = Cost(separation=cyl)
+
+    def losses(states, times):
+        other = np.stack([np.interp(times, clock, back[:, j]) for j in range(3)], axis=-1)
+        return int(separation_lost(states[:, :3], other).sum())
+
+    assert losses(s, t) > 0
+    hard = plan(f.states[0], f.states[-1], cost, **budget)
+    assert not hard.timed_out
+    s2, t2 = hard.dense()
+    assert losses(s2, t2) == 0
+    assert np.isfinite(hard.cost) and hard.cost == pytest.approx(cost.path_cost(s2, t2))
+
+
+def test_agents_keep_the_minima_that_routing_only_agents_lose(lfpg_arrivals):
+    """The README's 15-minute window from 12:10 UTC with two agents: flown by path length alone
+    an agent loses separation with a replayed aircraft; with the hard minima nobody does, and
+    the report counts the recordings' own pairs over the same ticks."""
+    from planners.fly import fly
+
+    report = fly(start="2021-10-07T12:10:00", duration=900.0, n_agents=2, time_limit=None, max_expansions=30_000,
+                 out=None, baseline=True)
+    assert report["routing_only"]["loss_counts"]["agent-replay"] >= 1
+    assert report["loss_counts"]["agent-agent"] == report["loss_counts"]["agent-replay"] == 0
+    assert all(a["reached_goal"] for a in report["agents"])
+    rec = report["recordings"]
+    assert set(rec["separation"]) == {"agent-agent", "agent-replay", "replay-replay"}
+    assert rec["loss_counts"]["agent-agent"] == rec["loss_counts"]["agent-replay"] == 0
+    assert report["separation"]["agent-replay"]["closest_approach_m"] is None or \
+        report["separation"]["agent-replay"]["closest_approach_m"] >= 3 * 1852.0

@@ -441,3 +441,38 @@ def test_reward_under_a_routing_and_separation_cost():
             path = np.vstack([before[a], env.model.sample(before[a], act)[0]])
             want = Cost(routing, cyl).path_cost(path, times)
             assert -rew[a] == pytest.approx(1e-3 * want, rel=1e-9)
+
+
+def test_infos_predict_conflicts_by_closest_point_of_approach():
+    """`predicted_conflicts` is atc_env.conflicts.cpa on the env's own positions and last-step
+    velocities; every loss of separation now is among them with time_to_loss 0."""
+    from atc_env.conflicts import cpa
+
+    env = arrivals.parallel_env(start="2021-10-07T12:00:00", duration=3600.0, agents=16, max_cycles=120, fixed_agents=False)
+    env.reset(seed=0)
+    seen = losses = 0
+    while env.agents:
+        acting = list(env.agents)
+        before = {a: env.agent_state(a) for a in acting}
+        _, _, term, trunc, infos = env.step({a: 7 for a in acting})  # straight and level: they meet
+        names, states, _ = env.airborne()
+        where = {n: s[:3] for n, s in zip(names, states)}
+        for a in acting:
+            if term[a] or trunc[a]:
+                continue
+            info = infos[a]
+            found = {c["with"]: c for c in info["predicted_conflicts"]}
+            for other in info["separation_losses"]:
+                assert found[other]["time_to_loss"] == 0.0
+                losses += 1
+            v_own = (env.agent_state(a)[:3] - before[a][:3]) / env.config.dt
+            for other, c in found.items():
+                if other in env.agents and other in before:
+                    v_other = (env.agent_state(other)[:3] - before[other][:3]) / env.config.dt
+                    p = cpa(where[a], v_own, where[other], v_other, env.config.conflict_lookahead)
+                    assert p.conflict and p.t_in == pytest.approx(c["time_to_loss"])
+                    assert p.d_cpa == pytest.approx(c["distance_at_cpa"]) and p.t_cpa == pytest.approx(c["time_to_cpa"])
+                seen += 1
+            times = [c["time_to_loss"] for c in info["predicted_conflicts"]]
+            assert times == sorted(times) and all(0.0 <= t <= env.config.conflict_lookahead for t in times)
+    assert seen > 10 and losses > 0

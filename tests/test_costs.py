@@ -137,3 +137,25 @@ def test_bad_input_is_named():
     with pytest.raises(ValueError, match="time"):
         Cost(separation=sep).rate(np.zeros((1, 4)))
     assert Cost(separation=sep).time_dependent and not Cost().time_dependent
+
+
+def test_hard_minima_cost_infinity_inside_only_from_their_time():
+    from atc_env.costs import SeparationCylinders
+    from atc_env.units import SEPARATION_XY, SEPARATION_Z
+
+    clock = np.array([0.0, 100.0])
+    other = np.array([[[0.0, 0.0, 1000.0], [10_000.0, 0.0, 1000.0]]])  # flies east at 100 m/s
+    cyl = SeparationCylinders(clock, other, v_xy=7500.0, v_z=3000.0, hard_xy=SEPARATION_XY, hard_z=SEPARATION_Z,
+                              hard_from=np.array([50.0]))
+    pts = np.array([[5_000.0 + 5_000.0, 0.0, 1000.0], [5_000.0, 5_500.0, 1000.0], [5_000.0, 0.0, 1000.0 + 310.0],
+                    [5_000.0, 0.0, 1000.0]])
+    at_60 = cyl.values(pts, np.full(4, 60.0))  # the other is at x = 6,000 m then
+    assert np.isinf(at_60[3]) and np.isinf(at_60[0])  # 4 km and 1 km away at the same height
+    assert np.isfinite(at_60[1]) and np.isfinite(at_60[2])  # 5.5 km beside (> 3 NM); 310 m above (> 1,000 ft)
+    before = cyl.values(pts[3:], np.array([40.0]))  # inside, but before hard_from: the soft cylinder only
+    soft = SeparationCylinders(clock, other, v_xy=7500.0, v_z=3000.0).values(pts[3:], np.array([40.0]))
+    assert np.isfinite(before[0]) and before[0] == pytest.approx(soft[0])
+    with pytest.raises(ValueError, match="hard_from"):
+        SeparationCylinders(clock, other, hard_xy=1.0, hard_z=1.0, hard_from=np.zeros(2))
+    with pytest.raises(ValueError, match="both"):
+        SeparationCylinders(clock, other, hard_xy=1.0)

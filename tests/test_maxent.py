@@ -150,3 +150,55 @@ def test_sampled_noise_path_is_seeded_and_spread_is_deterministic(extracts):
     # without sampled noise the cells charged do not depend on the seed
     np.testing.assert_array_equal(keys(plain, 0), keys(plain, 1))
     np.testing.assert_array_equal(keys(base, 0), keys(base, 1))
+
+
+def _stage_two_rows(trainer, thresholds):
+    """Log rows of finished stage-two epochs ending at the given (v_xy, v_z) (metres)."""
+    from irl.maxent import StepRecord
+
+    rows = []
+    for e, (vxy, vz) in enumerate(thresholds):
+        epoch = trainer.config.epochs + e
+        rows.append(StepRecord(epoch, 2, len(rows), 0, "x", False, False, 0.0, 0.0, 0.0, 0.0, vxy, vz, 0, 1, 0.0))
+    return rows
+
+
+def test_stage_two_stopping_rule_on_the_thresholds_relative_change(lfpg_arrivals):
+    cfg = dataclasses.replace(SMALL, v_xy_m=7500.0, v_z_m=3000.0, stage_two_epochs=5, stage_two_tolerance=0.02)
+    trainer = MaxEntTrainer(lfpg_arrivals, [0, 1], cfg, seed=0)
+    assert trainer.stage_two_changes() == [] and not trainer.stage_two_converged()
+    trainer.records = _stage_two_rows(trainer, [(6000.0, 2500.0), (5950.0, 2480.0)])
+    changes = trainer.stage_two_changes()
+    assert changes[0] == pytest.approx(np.hypot(1500.0, 500.0) / np.hypot(7500.0, 3000.0))
+    assert changes[1] == pytest.approx(np.hypot(50.0, 20.0) / np.hypot(6000.0, 2500.0))  # 0.83% < 2%
+    assert trainer.stage_two_converged()
+    trainer.records = _stage_two_rows(trainer, [(6000.0, 2500.0), (5700.0, 2400.0)])  # 5%: still moving
+    assert not trainer.stage_two_converged()
+
+
+def test_stage_two_stops_when_converged_and_runs_the_cap_otherwise(extracts):
+    # Flights 16-19 overlap; with a tolerance of 0.99 the first stage-two epoch already counts as
+    # converged, with 0 (the old behaviour) every capped epoch runs.
+    base = dataclasses.replace(SMALL, epochs=1, warmup_epochs=1, stage_two_epochs=3)
+    early = MaxEntTrainer(extracts, range(len(extracts)), dataclasses.replace(base, stage_two_tolerance=0.99), seed=0)
+    early.run()
+    assert early.epochs_done == 2 and early.stage_two_converged()
+    capped = MaxEntTrainer(extracts, range(len(extracts)), dataclasses.replace(base, stage_two_tolerance=0.0), seed=0)
+    capped.run()
+    assert capped.epochs_done == 4 and len(capped.stage_two_changes()) == 3
+    assert capped.stage_two_changes()[0] > 0  # the thresholds did move
+    with pytest.raises(ValueError, match="stage_two_tolerance"):
+        TrainConfig(stage_two_tolerance=1.5)
+
+
+def test_configs_saved_before_the_stopping_rule_still_load(tmp_path):
+    from atc_env.errors import dataclass_from_json
+
+    import json
+
+    old = json.loads(json.dumps(TrainConfig(stage_two_epochs=1).to_json()))
+    del old["stage_two_tolerance"]  # what models saved before the stopping rule hold
+    cfg = dataclass_from_json(TrainConfig, old, tmp_path / "config.json", "train")
+    assert cfg.stage_two_tolerance == 0.0 and cfg.stage_two_epochs == 1  # exactly one epoch, as they ran
+    assert TrainConfig.from_json(old) == cfg
+    assert TrainConfig.from_json(TrainConfig().to_json()) == TrainConfig()

@@ -73,3 +73,25 @@ def test_distance_to_go(lfpg_arrivals):
         assert d[-1] == pytest.approx(np.hypot(f.x[-1] - end.x, f.y[-1] - end.y))
         assert np.all(np.diff(d) <= 0)
         assert d[0] >= np.hypot(f.x[0] - end.x, f.y[0] - end.y) - 1e-6  # never shorter than straight
+
+
+def test_recorded_spacing_per_flow_phase(lfpg_arrivals, lfpo_arrivals, tmp_path):
+    """The four LFPG pairs under 3 NM within 1,000 ft (none at LFPO), phases as documented."""
+    import json
+
+    from atc_env.spacing import PHASES, flow_phase, recorded_spacing, spacing_report
+
+    pairs = recorded_spacing(lfpg_arrivals, "LFPG")
+    lost = sorted((p for p in pairs if p["lost_3nm"]), key=lambda p: p["closest_xy_m"])
+    assert len(lost) == 4 and 3_000.0 < lost[0]["closest_xy_m"] < 4_000.0
+    assert all(p["phase"] in PHASES and abs(p["dz_m"]) < 304.8 and p["closest_xy_m"] < 30_000.0 for p in pairs)
+    assert not [p for p in recorded_spacing(lfpo_arrivals, "LFPO") if p["lost_3nm"]]
+    # phases: 10 km before a threshold landing east, heading east is final, west downwind, north en route
+    states = np.array([[-10_000.0, 0.0, 500.0, 0.0], [-10_000.0, 3_000.0, 900.0, np.pi], [-10_000.0, 0.0, 900.0, np.pi / 2],
+                       [-60_000.0, 0.0, 3000.0, np.pi]])
+    assert flow_phase(states, (0.0, 0.0), 0.0).tolist() == [2, 1, 0, 0]
+    report = spacing_report(lfpg_arrivals, "LFPG", 5750.0, 2300.0, tmp_path)
+    saved = json.loads((tmp_path / "spacing.json").read_text())
+    assert saved["table"] == report["table"] and saved["table"]["all"]["under_3nm"] == 4
+    assert sum(saved["table"][p]["pairs"] for p in PHASES) == saved["table"]["all"]["pairs"] == len(pairs)
+    assert (tmp_path / "spacing.png").read_bytes()[:4] == b"\x89PNG"

@@ -1,0 +1,128 @@
+"""Conflict prediction: closest point of approach (CPA) of two aircraft flying straight lines.
+
+The one place the project predicts a loss of separation before it happens; the env infos
+(atc_env/arrivals.py), the planner agents' look-ahead (planners/agent.py) and the separation
+reports (planners/fly.py) all call it. The rule is BlueSky's state-based detection
+(`bluesky/traffic/asas/statebased.py`): extrapolate both aircraft along their current velocity;
+the horizontal distance |d + w t| (d relative position, w relative velocity) is smallest at
+t_cpa = -d.w / |w|^2; the pair is *in conflict* when the time interval in which it is closer than
+`min_xy` horizontally overlaps the interval in which it is closer than `min_z` vertically, within
+[0, lookahead]. Both intervals have closed forms (a quadratic in t, a linear one), so nothing is
+sampled. The minima are those of `atc_env.units` (3 NM, 1,000 ft) unless given.
+
+`cpa` works on states (positions and velocities) and broadcasts; `segment_conflicts` applies the
+same closed form piecewise to trajectories known on a common clock (planned or recorded
+positions, straight between ticks), which is what a planner agent knows of the others.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from atc_env.units import SEPARATION_XY, SEPARATION_Z
+
+LOOKAHEAD = 300.0  # s, BlueSky's default look-ahead time (dtlookahead)
+
+
+class Prediction(NamedTuple):
+    """Arrays of the broadcast shape of the inputs (positions without their last axis)."""
+
+    t_cpa: np.ndarray  # s, time to the closest horizontal approach, clipped to [0, lookahead]
+    d_cpa: np.ndarray  # m, horizontal distance then
+    dz_cpa: np.ndarray  # m, vertical distance then
+    t_in: np.ndarray  # s, time to loss of separation (inf when there is no conflict)
+    t_out: np.ndarray  # s, time separation is regained (inf if not within the look-ahead)
+    conflict: np.ndarray  # bool, loss of separation predicted within [0, lookahead]
+
+
+def cpa(
+    p_a: np.ndarray, v_a: np.ndarray, p_b: np.ndarray, v_b: np.ndarray, lookahead: float = LOOKAHEAD,
+    min_xy: float = SEPARATION_XY, min_z: float = SEPARATION_Z,
+) -> Prediction:
+    """Closest point of approach and conflict of aircraft a and b on straight lines.
+
+    Positions (..., 3) m and velocities (..., 3) m/s broadcast against each other; NaN inputs
+    (an aircraft not airborne) give no conflict. A pair already in loss has t_in 0.
+    """
+    if not lookahead >= 0:
+        raise ValueError(f"lookahead must be >= 0 seconds, got {lookahead}")
+    d = np.asarray(p_b, dtype=np.float64) - np.asarray(p_a, dtype=np.float64)
+    w = np.asarray(v_b, dtype=np.float64) - np.asarray(v_a, dtype=np.float64)
+    d, w = np.broadcast_arrays(d, w)
+    shape = d.shape[:-1]
+    out = np.empty((6, int(np.prod(shape, dtype=np.int64))))
+    _cpa_many(np.ascontiguousarray(d.reshape(-1, 3)), np.ascontiguousarray(w.reshape(-1, 3)),
+              float(lookahead), float(min_xy), float(min_z), out)
+    out = out.reshape((6,) + shape)
+    return Prediction(out[0], out[1], out[2], out[3], out[4], out[5] != 0.0)
+
+
+@numba.njit(cache=True)
+def _cpa_many(d, w, lookahead, min_xy, min_z, out):
+    """The closed form per pair (rows of d, w); out (6, N): t_cpa, d_cpa, dz_cpa, t_in, t_out, conflict."""
+    r2 = min_xy * min_xy
+    for n in range(d.shape[0]):
+        dx, dy, dz = d[n, 0], d[n, 1], d[n, 2]
+        wx, wy, wz = w[n, 0], w[n, 1], w[n, 2]
+        w2 = wx * wx + wy * wy
+        moving = w2 > 1e-12
+        t_min = -(dx * wx + dy * wy) / w2 if moving else 0.0  # unclipped
+        t_cpa = min(max(t_min, 0.0), lookahead)
+        out[0, n] = t_cpa
+        out[1, n] = math.sqrt((dx + wx * t_cpa) ** 2 + (dy + wy * t_cpa) ** 2)
+        out[2, n] = abs(dz + wz * t_cpa)
+        # Horizontal intrusion |d + w t| < min_xy: t_min -+ sqrt(min_xy^2 - d2_min) / |w|.
+        if moving:
+            d2_min = max((dx + wx * t_min) ** 2 + (dy + wy * t_min) ** 2, 0.0)
+            h_hit = d2_min < r2
+            half = math.sqrt(max(r2 - d2_min, 0.0) / w2)
+            h_in, h_out = t_min - half, t_min + half
+        else:
+            h_hit = dx * dx + dy * dy < r2
+            h_in, h_out = -math.inf, math.inf
+        # Vertical intrusion |dz + wz t| < min_z.
+        if abs(wz) > 1e-12:
+            v1, v2 = (-min_z - dz) / wz, (min_z - dz) / wz
+            v_hit = True
+            v_in, v_out = min(v1, v2), max(v1, v2)
+        else:
+            v_hit = abs(dz) < min_z
+            v_in, v_out = -math.inf, math.inf
+        t_in = max(h_in, v_in, 0.0)
+        t_out = min(h_out, v_out)
+        finite = math.isfinite(dx + dy + dz + wx + wy + wz)
+        conflict = finite and h_hit and v_hit and t_in < t_out and t_in <= lookahead
+        out[3, n] = t_in if conflict else math.inf
+        out[4, n] = t_out if conflict and t_out <= lookahead else math.inf
+        out[5, n] = 1.0 if conflict else 0.0
+
+
+def segment_conflicts(
+    a: np.ndarray, b: np.ndarray, dt: float, min_xy: float = SEPARATION_XY, min_z: float = SEPARATION_Z,
+) -> tuple[bool, float, float]:
+    """Loss of separation between two trajectories on one clock, straight between ticks.
+
+    a, b (T, 3) m at ticks dt apart (NaN where not airborne). Each interval between two ticks is
+    one `cpa` problem (the segment velocities, look-ahead dt). -> (conflict, seconds from the
+    first tick to the first loss (inf if none), closest horizontal distance among the segments
+    where both are within min_z at their CPA, m).
+    """
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if a.shape != b.shape or a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(f"need two (T, 3) trajectories of one clock, got {a.shape} and {b.shape}")
+    if a.shape[0] < 2:
+        lost = bool(a.shape[0] == 1 and np.hypot(*(a[0, :2] - b[0, :2])) < min_xy and abs(a[0, 2] - b[0, 2]) < min_z)
+        return lost, 0.0 if lost else np.inf, float(np.hypot(*(a[0, :2] - b[0, :2]))) if a.shape[0] else np.inf
+    va, vb = np.diff(a, axis=0) / dt, np.diff(b, axis=0) / dt
+    pred = cpa(a[:-1], va, b[:-1], vb, lookahead=dt, min_xy=min_xy, min_z=min_z)
+    hits = np.flatnonzero(pred.conflict)
+    close = pred.dz_cpa < min_z
+    closest = float(np.nanmin(np.where(close, pred.d_cpa, np.inf))) if close.any() else np.inf
+    if hits.size == 0:
+        return False, np.inf, closest
+    first = int(hits[0])
+    return True, float(first * dt + pred.t_in[first]), closest

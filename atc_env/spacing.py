@@ -1,0 +1,138 @@
+"""The spacing controllers kept: closest horizontal spacing of recorded pairs within 1,000 ft.
+
+For every pair of recorded arrivals airborne together, the closest horizontal distance over the
+times both are within the vertical minimum (1,000 ft, atc_env/units.py) of each other, on a
+common clock (`synchronize`, 5 s by default). Pairs that come no closer than `max_range` (30 km)
+never interact and are left out. Each pair is put in the flow phase of its closest moment:
+
+- final: within 25 km of the landing runway's threshold and heading within 30 deg of the
+  landing direction (the intercept and the final approach);
+- downwind: within 45 km of the threshold and heading within 45 deg of the reciprocal of the
+  landing direction (the downwind leg, flown opposite to the landing direction);
+- en route: everything else (arrival routes, base turns, intercept headings further out).
+
+A pair whose two aircraft are in different phases takes the phase of the one nearer its
+threshold (the later one in the sequence is the one the spacing constrains). `spacing_report`
+writes the per-phase table (JSON) and a PNG histogram with the learned J_o radius and the 3 NM
+minimum drawn on it, and says what share of the recorded pairs came inside the learned cylinder.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from atc_env.airports import get_airport
+from atc_env.atomic import atomic_write, atomic_write_text
+from atc_env.datasets import Flight, synchronize
+from atc_env.units import NM, SEPARATION_XY, SEPARATION_Z, wrap_angle
+
+PHASES = ("en route", "downwind", "final")
+FINAL_RANGE, FINAL_HEADING = 25_000.0, np.radians(30.0)  # m, rad
+DOWNWIND_RANGE, DOWNWIND_HEADING = 45_000.0, np.radians(45.0)
+
+
+def flow_phase(states: np.ndarray, threshold: tuple[float, float], landing_phi: float) -> np.ndarray:
+    """Phase index (into PHASES) of states (N, 4) flying to a runway threshold (x, y) landing along phi."""
+    s = np.asarray(states, dtype=np.float64)
+    dist = np.hypot(s[:, 0] - threshold[0], s[:, 1] - threshold[1])
+    off = np.abs(wrap_angle(s[:, 3] - landing_phi))
+    phase = np.zeros(s.shape[0], dtype=np.int64)
+    phase[(dist < DOWNWIND_RANGE) & (np.pi - off < DOWNWIND_HEADING)] = 1
+    phase[(dist < FINAL_RANGE) & (off < FINAL_HEADING)] = 2
+    return phase
+
+
+def recorded_spacing(flights: list[Flight], airport: str, dt: float = 5.0, min_z: float = SEPARATION_Z,
+                     max_range: float = 30_000.0) -> list[dict]:
+    """One record per interacting pair: callsigns, closest horizontal spacing (m) within `min_z`,
+    the vertical distance and UNIX time then, the phase, and whether 3 NM was lost."""
+    if len(flights) < 2:
+        return []
+    info = get_airport(airport)
+    traffic = synchronize(flights, dt=dt)
+    states = traffic.states  # (F, T, 4), NaN where not airborne
+    ends = [info.runway(f.runway) if f.runway is not None else None for f in flights]
+    phases = np.zeros(states.shape[:2], dtype=np.int64)
+    dist = np.full(states.shape[:2], np.inf)
+    for i, end in enumerate(ends):
+        on = traffic.airborne[i]
+        if end is not None and on.any():
+            phases[i, on] = flow_phase(states[i, on], (end.x, end.y), end.phi)
+            dist[i, on] = np.hypot(states[i, on, 0] - end.x, states[i, on, 1] - end.y)
+    out = []
+    for i in range(len(flights)):
+        for j in range(i + 1, len(flights)):
+            both = traffic.airborne[i] & traffic.airborne[j]
+            if not both.any():
+                continue
+            dz = np.abs(states[i, :, 2] - states[j, :, 2])
+            close = both & (dz < min_z)
+            if not close.any():
+                continue
+            dxy = np.where(close, np.hypot(states[i, :, 0] - states[j, :, 0], states[i, :, 1] - states[j, :, 1]), np.inf)
+            k = int(np.argmin(dxy))
+            if dxy[k] >= max_range:
+                continue
+            nearer = i if dist[i, k] <= dist[j, k] else j
+            out.append({
+                "pair": [flights[i].callsign, flights[j].callsign], "closest_xy_m": round(float(dxy[k]), 1),
+                "dz_m": round(float(dz[k]), 1), "time": float(traffic.clock[k]), "phase": PHASES[phases[nearer, k]],
+                "runways": [flights[i].runway, flights[j].runway], "lost_3nm": bool(dxy[k] < SEPARATION_XY),
+            })
+    return out
+
+
+def spacing_table(records: list[dict], v_xy: float | None = None) -> dict:
+    """Per phase (and all): pairs, closest spacing min / 10% / median (km), pairs under 3 NM, and
+    with a learned radius, the share of pairs that came inside it."""
+    table = {}
+    for phase in (*PHASES, "all"):
+        d = np.array([r["closest_xy_m"] for r in records if phase == "all" or r["phase"] == phase])
+        row = {"pairs": int(d.size)}
+        if d.size:
+            row.update(min_km=round(float(d.min()) / 1e3, 2), p10_km=round(float(np.percentile(d, 10)) / 1e3, 2),
+                       median_km=round(float(np.median(d)) / 1e3, 2), under_3nm=int((d < SEPARATION_XY).sum()))
+            if v_xy is not None:
+                row["inside_learned_v_xy"] = round(float((d < v_xy).mean()), 3)
+        table[phase] = row
+    return table
+
+
+def spacing_report(flights: list[Flight], airport: str, v_xy: float | None, v_z: float | None,
+                   out: str | Path) -> dict:
+    """Write spacing.json and spacing.png into `out`; returns the JSON dict."""
+    records = recorded_spacing(flights, airport)
+    table = spacing_table(records, v_xy)
+    report = {"airport": airport, "rule": "closest horizontal spacing of recorded pairs while within 1,000 ft",
+              "learned": {"v_xy_m": v_xy, "v_z_m": v_z}, "table": table, "pairs": records}
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "spacing.json", json.dumps(report, indent=2))
+    _plot(records, v_xy, airport, out / "spacing.png")
+    return report
+
+
+def _plot(records: list[dict], v_xy: float | None, airport: str, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    bins = np.arange(0.0, 30.5, 1.0)
+    data = [[r["closest_xy_m"] / 1e3 for r in records if r["phase"] == p] for p in PHASES]
+    ax.hist(data, bins=bins, stacked=True, label=list(PHASES))
+    ax.axvline(SEPARATION_XY / 1e3, color="k", ls="--", label=f"3 NM ({SEPARATION_XY / 1e3:.2f} km)")
+    if v_xy is not None:
+        ax.axvline(v_xy / 1e3, color="r", label=f"learned v_xy ({v_xy / 1e3:.2f} km)")
+    ax.set_xlabel("closest horizontal spacing while within 1,000 ft, km")
+    ax.set_ylabel("recorded pairs")
+    ax.set_title(f"{airport}: spacing the recorded traffic kept ({len(records)} pairs, {NM / 1e3 * 3:.1f} km = 3 NM)",
+                 fontsize=10)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=110))
+    plt.close(fig)

@@ -1,0 +1,45 @@
+"""Whole-window rollout: every arrival flown by planner agents, seconds per aircraft.
+
+Runs standalone: `python benchmarks/bench_rollout.py [--model DIR] [--duration S] [--airport ICAO]`.
+The baseline is the same window flown in the same process by routing-only agents (the same cost
+without any separation: no obstacles, no hard minima, no look-ahead), so the ratio is what keeping
+separation costs. The default is the whole 3-hour LFPG sample (48 arrivals, several minutes);
+`--duration 1800` times a shorter window. Plans are bounded by expansions (deterministic), the
+budget of training (150,000).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from planners.fly import fly
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--airport", default="LFPG")
+    parser.add_argument("--model", default=None, help="trained model folder (default: path length only)")
+    parser.add_argument("--duration", type=float, default=10_800.0, help="window length, s (default: the 3-hour sample)")
+    parser.add_argument("--max-expansions", type=int, default=150_000)
+    args = parser.parse_args()
+    cost = None
+    if args.model:
+        from irl import load_cost  # benchmarks sit above every package
+
+        cost = load_cost(args.model)
+    report = fly(airport=args.airport, cost=cost, duration=args.duration, n_agents=None, time_limit=120.0,
+                 max_expansions=args.max_expansions, out=None, baseline=True, progress=True)
+    mine, base = report, report["routing_only"]
+    n = len(mine["agents"])
+    print(f"\n{args.airport}, {n} arrivals, every one a planner agent ({args.max_expansions:,} expansions a plan)")
+    print(f"separated (hard minima + J_o, look-ahead) : {mine['seconds']:8.1f} s, {mine['seconds_per_aircraft']:6.2f} s/aircraft,"
+          f" {sum(a['plans'] for a in mine['agents'])} plans")
+    print(f"routing only (baseline, same run)         : {base['seconds']:8.1f} s, {base['seconds_per_aircraft']:6.2f} s/aircraft,"
+          f" {sum(a['plans'] for a in base['agents'])} plans")
+    print(f"ratio                                     : {mine['seconds'] / max(base['seconds'], 1e-9):8.2f}x")
+    print(f"pairs in loss of separation: separated {sum(mine['loss_counts'].values())}, routing only "
+          f"{sum(base['loss_counts'].values())}, recordings {sum(mine['recordings']['loss_counts'].values())}")
+
+
+if __name__ == "__main__":
+    main()
