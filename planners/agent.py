@@ -135,8 +135,10 @@ class PlannerAgent:
         base = self.cost or Cost()
         if not self.avoid_traffic:
             return base
-        clock = env.clock
-        tracks = [env.replay_states[:, :, :3]]
+        clock = obstacle_clock(env)
+        replay = np.full((env.replay_states.shape[0], clock.size, 3), np.nan)
+        replay[:, : env.clock.size] = env.replay_states[:, :, :3]
+        tracks = [replay]
         for other in others:
             if other is not self and other.plan is not None and other.agent in env.agents:
                 tracks.append(other.positions_on(clock)[None])
@@ -147,14 +149,14 @@ class PlannerAgent:
         else:
             shape = dict(v_xy=params.v_xy, v_z=params.v_z, u=params.u, unit_xy=params.unit_xy, unit_z=params.unit_z)
         if self.hard_xy is not None:
-            shape.update(hard_xy=self.hard_xy, hard_z=self.hard_z, hard_from=self._hard_from(env, positions))
-        cyl = SeparationCylinders(clock=np.asarray(clock, dtype=np.float64), positions=positions, **shape)
+            shape.update(hard_xy=self.hard_xy, hard_z=self.hard_z, hard_from=self._hard_from(env, clock, positions))
+        cyl = SeparationCylinders(clock=clock, positions=positions, **shape)
         return dataclasses.replace(base, separation=cyl)
 
-    def _hard_from(self, env, positions: np.ndarray) -> np.ndarray:
+    def _hard_from(self, env, clock: np.ndarray, positions: np.ndarray) -> np.ndarray:
         """(K,) UNIX s from which each known aircraft's minimum is hard: now, or now + grace
         for one the agent is already within the minima of (the start rule)."""
-        k = min(int(np.searchsorted(env.clock, env.time - 1e-6)), positions.shape[1] - 1)
+        k = min(int(np.searchsorted(clock, env.time - 1e-6)), positions.shape[1] - 1)
         here = env.agent_state(self.agent)[:3]
         with np.errstate(invalid="ignore"):
             inside = (np.hypot(positions[:, k, 0] - here[0], positions[:, k, 1] - here[1]) < self.hard_xy) & (
@@ -164,7 +166,7 @@ class PlannerAgent:
     def conflict_ahead(self, env, others: list["PlannerAgent"]) -> bool:
         """Whether the rest of the plan meets, within `lookahead`, the plan of another agent
         that this plan was not made against (closest point of approach per 30 s segment)."""
-        clock = env.clock
+        clock = obstacle_clock(env)
         now = int(np.searchsorted(clock, env.time - 1e-6))
         ticks = clock[now: now + int(self.lookahead // env.config.dt) + 1]
         if ticks.size < 2:
@@ -195,6 +197,17 @@ class PlannerAgent:
         for j in range(3):
             out[inside, j] = np.interp(clock[inside], times, states[:, j])
         return out
+
+
+def obstacle_clock(env) -> np.ndarray:
+    """(T,) UNIX s: the env's replay clock extended to the episode's last cycle. Agents may fly
+    on past the last recording (longer paths than recorded), and a position off the clock is no
+    obstacle (atc_env/costs.py), so plans are known on this longer clock."""
+    clock = np.asarray(env.clock, dtype=np.float64)
+    dt = env.config.dt
+    last = env.start + (env.config.max_cycles + 1) * dt
+    extra = max(int(np.ceil((last - clock[-1]) / dt)), 0)
+    return np.concatenate([clock, clock[-1] + dt * np.arange(1, extra + 1)]) if extra else clock
 
 
 def greedy_action(env, agent: str) -> int:

@@ -101,7 +101,7 @@ def fly(
                                 lookahead=lookahead, path_difference=path_difference, progress=progress,
                                 label="routing only")["report"]
         report["routing_only"] = {k: routing_only[k] for k in ("seconds", "seconds_per_aircraft", "path_difference",
-                                                              "loss_counts", "separation", "agents")}
+                                                              "loss_counts", "separation", "losses", "agents")}
         mine, theirs = report["path_difference"].get("mean_km"), routing_only["path_difference"].get("mean_km")
         if mine is not None and theirs:
             report["path_difference_ratio_to_routing_only"] = round(mine / theirs, 3)

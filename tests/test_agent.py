@@ -184,3 +184,48 @@ def test_agents_keep_the_minima_that_routing_only_agents_lose(lfpg_arrivals):
     assert rec["loss_counts"]["agent-agent"] == rec["loss_counts"]["agent-replay"] == 0
     assert report["separation"]["agent-replay"]["closest_approach_m"] is None or \
         report["separation"]["agent-replay"]["closest_approach_m"] >= 3 * 1852.0
+
+
+def test_plans_are_obstacles_past_the_last_recording(busy_two):
+    """Agents can fly on after the window's recordings end (longer paths than recorded): the
+    obstacle clock runs to the episode's last cycle, so their plans still count there."""
+    from planners.agent import obstacle_clock
+
+    env = arrivals.parallel_env(**busy_two)
+    env.reset(seed=0)
+    clock = obstacle_clock(env)
+    assert clock[-1] >= env.start + env.config.max_cycles * env.config.dt > env.clock[-1]
+    np.testing.assert_array_equal(clock[: env.clock.size], env.clock)
+    first, second = (PlannerAgent(name, time_limit=None, max_expansions=20_000) for name in env.possible_agents)
+    first.replan(env, [])
+    cost = second.planning_cost(env, [first])
+    assert cost.separation.positions.shape == (env.replay_states.shape[0] + 1, clock.size, 3)
+    end = first.plan.times[-1]
+    assert np.isfinite(first.positions_on(clock)[clock <= end]).all() or end > clock[-1]
+    assert cost.separation.hard_xy == second.hard_xy and np.all(np.isneginf(cost.separation.hard_from)
+                                                                   | (cost.separation.hard_from > env.time))
+
+
+@pytest.mark.parametrize("lookahead", [300.0, 0.0])
+def test_the_look_ahead_replans_around_a_plan_it_did_not_know(lfpg_arrivals, lookahead):
+    """EZY32GF and AFR96EU, recorded in trail to 26L: the later one flies by path length alone,
+    ignoring the earlier one, whose plan did not know it. With the look-ahead the earlier one
+    replans around it and nobody loses separation; without it (lookahead 0) they do."""
+    from planners.fly import SeparationTracker
+
+    pair = (16, 17)
+    assert [lfpg_arrivals[i].callsign for i in pair] == ["EZY32GF", "AFR96EU"]
+    env = arrivals.parallel_env(start=min(lfpg_arrivals[i].t0 for i in pair), duration=600.0, agents=pair,
+                                fixed_agents=False, replay_others=False, max_cycles=150)
+    env.reset(seed=0)
+    first = PlannerAgent(env.possible_agents[0], time_limit=None, max_expansions=30_000, lookahead=lookahead)
+    blind = PlannerAgent(env.possible_agents[1], time_limit=None, max_expansions=30_000, avoid_traffic=False)
+    tracker = SeparationTracker(env.config.separation_xy, env.config.separation_z)
+    while env.agents:
+        tracker.add(env.time, *env.airborne())
+        env.step(act_all(env, [first, blind]))
+    losses = tracker.summary()["loss_counts"]["agent-agent"]
+    if lookahead:
+        assert first.lookahead_replans >= 1 and losses == 0
+    else:
+        assert first.lookahead_replans == 0 and losses == 1
