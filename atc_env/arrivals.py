@@ -108,7 +108,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import BaseWrapper, parallel_to_aec, wrappers
 
 from atc_env.airspace import Airspace
-from atc_env.conflicts import LOOKAHEAD, cpa
+from atc_env.conflicts import LOOKAHEAD, cpa_pairs
 from atc_env.costs import Cost, SeparationCylinders
 from atc_env.dynamics import DubinsAirplane, arc_step
 from atc_env.rewards import PARTS, cost_to_go_bound, primitive_costs
@@ -717,8 +717,8 @@ class ArrivalsParallelEnv(ParallelEnv):
         losses: list[list[str]] = [[] for _ in keys]
         for m, j in zip(*np.nonzero(lost)):  # few pairs: cheaper than a search per agent
             losses[m].append(pool_names[j])
-        pred = cpa(own[:, None, :3], self._vel[idx][:, None, :], pool[None, :, :3], pool_vel[None, :, :],
-                   cfg.conflict_lookahead, cfg.separation_xy, cfg.separation_z)
+        pred = cpa_pairs(own[:, :3], self._vel[idx], pool[:, :3], pool_vel, cfg.conflict_lookahead,
+                         cfg.separation_xy, cfg.separation_z)
         conflicts: list[list[dict]] = [[] for _ in keys]
         for m, j in zip(*np.nonzero(pred.conflict & ~itself)):
             conflicts[m].append({

@@ -10,7 +10,8 @@ t_cpa = -d.w / |w|^2; the pair is *in conflict* when the time interval in which 
 [0, lookahead]. Both intervals have closed forms (a quadratic in t, a linear one), so nothing is
 sampled. The minima are those of `atc_env.units` (3 NM, 1,000 ft) unless given.
 
-`cpa` works on states (positions and velocities) and broadcasts; `segment_conflicts` applies the
+`cpa` works on states (positions and velocities) and broadcasts, `cpa_pairs` is the same for every
+pair of two sets (the env's infos); `segment_conflicts` applies the
 same closed form piecewise to trajectories known on a common clock (planned or recorded
 positions, straight between ticks), which is what a planner agent knows of the others.
 """
@@ -61,44 +62,71 @@ def cpa(
     return Prediction(out[0], out[1], out[2], out[3], out[4], out[5] != 0.0)
 
 
+def cpa_pairs(
+    p_a: np.ndarray, v_a: np.ndarray, p_b: np.ndarray, v_b: np.ndarray, lookahead: float = LOOKAHEAD,
+    min_xy: float = SEPARATION_XY, min_z: float = SEPARATION_Z,
+) -> Prediction:
+    """`cpa` of every a (M, 3) against every b (P, 3): (M, P) arrays, without broadcasting
+    copies (the env's infos call it every step)."""
+    if not lookahead >= 0:
+        raise ValueError(f"lookahead must be >= 0 seconds, got {lookahead}")
+    pa, va = np.asarray(p_a, dtype=np.float64), np.asarray(v_a, dtype=np.float64)
+    pb, vb = np.asarray(p_b, dtype=np.float64), np.asarray(v_b, dtype=np.float64)
+    out = np.empty((6, pa.shape[0], pb.shape[0]))
+    _cpa_grid(pa, va, pb, vb, float(lookahead), float(min_xy), float(min_z), out)
+    return Prediction(out[0], out[1], out[2], out[3], out[4], out[5] != 0.0)
+
+
 @numba.njit(cache=True)
 def _cpa_many(d, w, lookahead, min_xy, min_z, out):
     """The closed form per pair (rows of d, w); out (6, N): t_cpa, d_cpa, dz_cpa, t_in, t_out, conflict."""
-    r2 = min_xy * min_xy
     for n in range(d.shape[0]):
-        dx, dy, dz = d[n, 0], d[n, 1], d[n, 2]
-        wx, wy, wz = w[n, 0], w[n, 1], w[n, 2]
-        w2 = wx * wx + wy * wy
-        moving = w2 > 1e-12
-        t_min = -(dx * wx + dy * wy) / w2 if moving else 0.0  # unclipped
-        t_cpa = min(max(t_min, 0.0), lookahead)
-        out[0, n] = t_cpa
-        out[1, n] = math.sqrt((dx + wx * t_cpa) ** 2 + (dy + wy * t_cpa) ** 2)
-        out[2, n] = abs(dz + wz * t_cpa)
-        # Horizontal intrusion |d + w t| < min_xy: t_min -+ sqrt(min_xy^2 - d2_min) / |w|.
-        if moving:
-            d2_min = max((dx + wx * t_min) ** 2 + (dy + wy * t_min) ** 2, 0.0)
-            h_hit = d2_min < r2
-            half = math.sqrt(max(r2 - d2_min, 0.0) / w2)
-            h_in, h_out = t_min - half, t_min + half
-        else:
-            h_hit = dx * dx + dy * dy < r2
-            h_in, h_out = -math.inf, math.inf
-        # Vertical intrusion |dz + wz t| < min_z.
-        if abs(wz) > 1e-12:
-            v1, v2 = (-min_z - dz) / wz, (min_z - dz) / wz
-            v_hit = True
-            v_in, v_out = min(v1, v2), max(v1, v2)
-        else:
-            v_hit = abs(dz) < min_z
-            v_in, v_out = -math.inf, math.inf
-        t_in = max(h_in, v_in, 0.0)
-        t_out = min(h_out, v_out)
-        finite = math.isfinite(dx + dy + dz + wx + wy + wz)
-        conflict = finite and h_hit and v_hit and t_in < t_out and t_in <= lookahead
-        out[3, n] = t_in if conflict else math.inf
-        out[4, n] = t_out if conflict and t_out <= lookahead else math.inf
-        out[5, n] = 1.0 if conflict else 0.0
+        _cpa_one(d[n, 0], d[n, 1], d[n, 2], w[n, 0], w[n, 1], w[n, 2], lookahead, min_xy, min_z, out[:, n])
+
+
+@numba.njit(cache=True)
+def _cpa_grid(pa, va, pb, vb, lookahead, min_xy, min_z, out):
+    for m in range(pa.shape[0]):
+        for n in range(pb.shape[0]):
+            _cpa_one(pb[n, 0] - pa[m, 0], pb[n, 1] - pa[m, 1], pb[n, 2] - pa[m, 2], vb[n, 0] - va[m, 0],
+                     vb[n, 1] - va[m, 1], vb[n, 2] - va[m, 2], lookahead, min_xy, min_z, out[:, m, n])
+
+
+@numba.njit(cache=True, inline="always")
+def _cpa_one(dx, dy, dz, wx, wy, wz, lookahead, min_xy, min_z, res):
+    """One pair: relative position d, velocity w -> res[:] = t_cpa, d_cpa, dz_cpa, t_in, t_out, conflict."""
+    r2 = min_xy * min_xy
+    w2 = wx * wx + wy * wy
+    moving = w2 > 1e-12
+    t_min = -(dx * wx + dy * wy) / w2 if moving else 0.0  # unclipped
+    t_cpa = min(max(t_min, 0.0), lookahead)
+    res[0] = t_cpa
+    res[1] = math.sqrt((dx + wx * t_cpa) ** 2 + (dy + wy * t_cpa) ** 2)
+    res[2] = abs(dz + wz * t_cpa)
+    # Horizontal intrusion |d + w t| < min_xy: t_min -+ sqrt(min_xy^2 - d2_min) / |w|.
+    if moving:
+        d2_min = max((dx + wx * t_min) ** 2 + (dy + wy * t_min) ** 2, 0.0)
+        h_hit = d2_min < r2
+        half = math.sqrt(max(r2 - d2_min, 0.0) / w2)
+        h_in, h_out = t_min - half, t_min + half
+    else:
+        h_hit = dx * dx + dy * dy < r2
+        h_in, h_out = -math.inf, math.inf
+    # Vertical intrusion |dz + wz t| < min_z.
+    if abs(wz) > 1e-12:
+        v1, v2 = (-min_z - dz) / wz, (min_z - dz) / wz
+        v_hit = True
+        v_in, v_out = min(v1, v2), max(v1, v2)
+    else:
+        v_hit = abs(dz) < min_z
+        v_in, v_out = -math.inf, math.inf
+    t_in = max(h_in, v_in, 0.0)
+    t_out = min(h_out, v_out)
+    finite = math.isfinite(dx + dy + dz + wx + wy + wz)
+    conflict = finite and h_hit and v_hit and t_in < t_out and t_in <= lookahead
+    res[3] = t_in if conflict else math.inf
+    res[4] = t_out if conflict and t_out <= lookahead else math.inf
+    res[5] = 1.0 if conflict else 0.0
 
 
 def segment_conflicts(

@@ -90,3 +90,16 @@ def test_segments_agree_with_loss_at_ticks(lfpg_arrivals):
     met = a + [1_000.0, 0.0, 0.0]  # 1 km beside a the whole time: a conflict from the first tick
     assert segment_conflicts(a, met, 30.0)[:2] == (True, 0.0)
     assert closest >= 0.0
+
+
+def test_pairs_equal_the_broadcast_form():
+    from atc_env.conflicts import cpa_pairs
+
+    rng = np.random.default_rng(3)
+    pa, va = rng.normal(0, 8_000, (7, 3)), rng.normal(0, 100, (7, 3))
+    pb, vb = rng.normal(0, 8_000, (5, 3)), rng.normal(0, 100, (5, 3))
+    pb[2] = np.nan  # not airborne
+    grid, broad = cpa_pairs(pa, va, pb, vb), cpa(pa[:, None], va[:, None], pb[None], vb[None])
+    for a, b in zip(grid, broad):
+        np.testing.assert_array_equal(a, b)
+    assert not grid.conflict[:, 2].any()
