@@ -5,8 +5,8 @@ The folder receives: `cost.npz` + `cost.json` (the learned cost, `irl.load_cost(
 row per iteration: margin, time-out, path difference, thresholds), `epochs.csv` (per-epoch
 means), `checkpoint.npz` (after every epoch; `--resume` continues from it) and
 `training_curves.png`; `irl.model_folder` says in which order and how they vouch for each other.
-Last, outside the vouched files, `spacing.json` + `spacing.png`: the closest spacing recorded pairs
-kept, per flow phase, next to the learned thresholds (atc_env/spacing.py).
+Outside the vouched files, just before the manifest: `spacing.json` + `spacing.png`, the closest
+spacing recorded pairs kept, per flow phase, next to the learned thresholds (atc_env/spacing.py).
 """
 
 from __future__ import annotations
@@ -217,6 +217,10 @@ def train_command(
     write_csv(out / EPOCH_FILE, summary, list(summary[0].keys()) if summary else ["epoch"])
     if trainer.records:
         plot_training_curves(trainer.records, out / CURVES_FILE)
+    # Next to the learned thresholds, the spacing the recorded controllers kept (atc_env/spacing.py);
+    # before the manifest, which is written last.
+    sep = trainer.model.separation
+    spacing = spacing_report(flights, info.icao, sep.v_xy_m, sep.v_z_m, out)
     described = {k: v for k, v in settings.items() if k != "schema_version"}
     trainer.model.save(out, extra=_json_safe({  # last: cost.json is the manifest of the finished model
         **described, "n_train": len(trainer.train), "n_heldout": len(split.heldout),
@@ -225,9 +229,6 @@ def train_command(
                       "tolerance": cfg.stage_two_tolerance, "cap": cfg.stage_two_epochs},
         HASHES_FIELD: {name: file_sha256(out / name) for name in VOUCHED_FILES},
     }))
-    # Next to the learned thresholds, the spacing the recorded controllers kept (atc_env/spacing.py).
-    sep = trainer.model.separation
-    spacing = spacing_report(flights, info.icao, sep.v_xy_m, sep.v_z_m, out)
     if not quiet:
         last = summary[-1] if summary else {}
         print(
