@@ -245,6 +245,8 @@ def improve(
                     if sep_on:
                         j += separation_rate_nb(sx, sy, sz, t_node + dt * (k + 1) / n_samples, sep_params, clock, positions)
                     edge += step * (1.0 + j)
+                    if j == math.inf:
+                        break  # inside a hard separation minimum (atc_env/costs.py)
                 else:
                     edge += step
                 # bearing last: the position test rejects almost every sample cheaply
@@ -252,6 +254,8 @@ def improve(
                     if abs(wrap(phi + offsets[a, k, 3] - hp[H_GOAL + 3])) <= hp[H_TOL + 3]:
                         hit = k
                         break
+            if edge == math.inf:
+                continue  # pruned by a hard minimum: never a successor, never a solution
             if hit >= 0:
                 # Stopping at the region is never dearer than flying on, so no successor.
                 if g + edge < fctr[F_INCUMBENT]:
