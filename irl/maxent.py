@@ -59,8 +59,10 @@ class TrainConfig:
     # Stage two (J_o) runs until the thresholds settle: it stops after the first epoch over which
     # (v_xy, v_z) moved by less than `stage_two_tolerance` of their size (relative change of the
     # vector, |theta_e - theta_{e-1}| / |theta_{e-1}|), and after `stage_two_epochs` at most. One
-    # epoch moved them 7.5/3.0 -> 5.75/2.31 km, still moving (README, "Separation").
-    stage_two_epochs: int = 8  # cap on separation epochs after stage one
+    # epoch moved them 7.5/3.0 -> 5.75/2.31 km, still moving; run on, they fall below every
+    # recorded pair instead of settling (README, "Separation"), so the default cap stays at the
+    # one epoch the default model was trained with until stage two is fixed.
+    stage_two_epochs: int = 1  # cap on separation epochs after stage one
     stage_two_tolerance: float = 0.02  # relative change per epoch that counts as converged; 0: run the cap
     # Paper grid: 250 m, 250 m, 125 m, 0.125 rad. With 36 training flights (the paper had three
     # days of SEA traffic) held-out flights fly 0.5-2 km beside the training tracks and see the
