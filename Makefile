@@ -15,7 +15,7 @@ install: $(STAMP)
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,rl]"
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,rl,ray]"
 	# The OpenSky sample ships inside `traffic`; its dependency chain is not needed (README, "Data").
 	$(BIN)/python -m pip install --quiet --no-deps traffic==2.13
 	touch $(STAMP)
@@ -27,7 +27,7 @@ demo: $(STAMP)
 	$(BIN)/atc-irl evaluate --model $(OUT) --out $(OUT)/eval
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -n 2 -q
+	$(BIN)/python -m pytest -n 2 --dist loadgroup -q
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py

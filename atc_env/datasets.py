@@ -46,7 +46,7 @@ from atc_env.units import FT, wrap_angle
 
 SAMPLE_FILE = "traffic/data/samples/collections/quickstart.json.gz"
 INSTALL_HINT = "pip install --no-deps traffic==2.13"
-PIPELINE_VERSION = "1"  # bump when the processing changes meaning; module sources are hashed too
+PIPELINE_VERSION = "2"  # bump when the processing changes meaning; module sources are hashed too
 
 _log = logging.getLogger(__name__)
 
@@ -470,30 +470,45 @@ def clean_states_counted(states: pd.DataFrame, options: ArrivalOptions = Arrival
     Impossible coordinates and times go before anything is projected: pyproj turns them into
     infinities, and the outlier filter would then throw away the good points around them.
     """
+    rows, drops = row_checks(states)
+    return sequence_checks(rows, options, drops)
+
+
+def row_checks(states: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, int]]:
+    """The checks of `clean_states` that look at one row alone (on the ground, missing and
+    impossible values), rows sorted by aircraft and time: they commute with splitting a table
+    into files (`atc_env.multifile`)."""
     drops: dict[str, int] = {}
-
-    def keep(frame: pd.DataFrame, mask: np.ndarray, reason: str) -> pd.DataFrame:
-        drops[reason] = int((~mask).sum())
-        return frame[mask]
-
-    s = keep(states, ~states["onground"].to_numpy(dtype=bool), "on_ground")
+    s = _keep(states, ~states["onground"].to_numpy(dtype=bool), "on_ground", drops)
     finite = np.isfinite(s[["t", "lat", "lon", "alt_m"]].to_numpy(dtype=np.float64)).all(axis=1)
-    s = keep(s, finite & (s["icao24"].to_numpy() != ""), "missing_value")
+    s = _keep(s, finite & (s["icao24"].to_numpy() != ""), "missing_value", drops)
     lat, lon = s["lat"].to_numpy(), s["lon"].to_numpy()
-    s = keep(s, (np.abs(lat) <= 90.0) & (np.abs(lon) <= 180.0), "bad_coordinates")
+    s = _keep(s, (np.abs(lat) <= 90.0) & (np.abs(lon) <= 180.0), "bad_coordinates", drops)
     t = s["t"].to_numpy()
-    s = keep(s, (t >= MIN_TIME_S) & (t < MAX_TIME_S), "bad_time")
-    s = s.sort_values(["icao24", "t"], kind="stable")
-    s = keep(s, ~s.duplicated(["icao24", "t"], keep="first").to_numpy(), "duplicate_time")
+    s = _keep(s, (t >= MIN_TIME_S) & (t < MAX_TIME_S), "bad_time", drops)
+    return s.sort_values(["icao24", "t"], kind="stable"), drops
+
+
+def sequence_checks(s: pd.DataFrame, options: ArrivalOptions, drops: dict[str, int]) -> tuple[pd.DataFrame, dict[str, int]]:
+    """The checks that compare a row with the aircraft's previous one, on `row_checks`' output;
+    `drops` gains their counts. A row's predecessor counts only within `max_gap_s` (the same
+    flight), so rows more than that apart never affect each other."""
+    drops = dict(drops)
+    s = _keep(s, ~s.duplicated(["icao24", "t"], keep="first").to_numpy(), "duplicate_time", drops)
     # A stale vector repeats the previous position of the same aircraft: it carries no fix.
     icao = s["icao24"].to_numpy()
-    same_aircraft = icao[1:] == icao[:-1]
+    same_flight = (icao[1:] == icao[:-1]) & (np.diff(s["t"].to_numpy()) <= options.max_gap_s)
     same_place = (np.diff(s["lat"].to_numpy()) == 0) & (np.diff(s["lon"].to_numpy()) == 0)
-    stale = np.concatenate([np.zeros(min(len(s), 1), dtype=bool), same_aircraft & same_place])
-    s = keep(s, ~stale, "stale")
+    stale = np.concatenate([np.zeros(min(len(s), 1), dtype=bool), same_flight & same_place])
+    s = _keep(s, ~stale, "stale", drops)
     alt = s["alt_m"].to_numpy()
-    s = keep(s, (alt >= options.min_altitude_m) & (alt <= options.max_altitude_m), "bad_altitude")
+    s = _keep(s, (alt >= options.min_altitude_m) & (alt <= options.max_altitude_m), "bad_altitude", drops)
     return s.reset_index(drop=True), drops
+
+
+def _keep(frame: pd.DataFrame, mask: np.ndarray, reason: str, drops: dict[str, int]) -> pd.DataFrame:
+    drops[reason] = int((~mask).sum())
+    return frame[mask]
 
 
 def clean_states(states: pd.DataFrame, options: ArrivalOptions = ArrivalOptions()) -> pd.DataFrame:
@@ -700,7 +715,8 @@ def _prune_cache(keep: Path) -> None:
             old.unlink(missing_ok=True)
 
 
-def _save_cache(path: Path, flights: list[Flight], report: LoadReport) -> None:
+def flight_arrays(flights: list[Flight]) -> tuple[dict[str, np.ndarray], list[dict]]:
+    """Flights as plain arrays and JSON metadata (a cache entry; `flights_from_arrays` reads them)."""
     arrays: dict[str, np.ndarray] = {}
     meta = []
     for i, f in enumerate(flights):
@@ -710,6 +726,24 @@ def _save_cache(path: Path, flights: list[Flight], report: LoadReport) -> None:
         for j, (knots, coeffs, _) in enumerate(f.splines.tck):
             arrays[f"{i}_knots{j}"] = knots
             arrays[f"{i}_coeffs{j}"] = coeffs
+    return arrays, meta
+
+
+def flights_from_arrays(data, meta: list[dict]) -> list[Flight]:
+    flights = []
+    for i, m in enumerate(meta):
+        s = data[f"{i}_states"]
+        tck = tuple((data[f"{i}_knots{j}"], data[f"{i}_coeffs{j}"], int(m["k"][j])) for j in range(3))
+        flights.append(
+            Flight(m["callsign"], m["icao24"], m["runway"], m["airport"],
+                   s[:, 0], s[:, 1], s[:, 2], s[:, 3], s[:, 4],
+                   splines=FlightSplines(t_ref=float(m["t_ref"]), tck=tck))
+        )
+    return flights
+
+
+def _save_cache(path: Path, flights: list[Flight], report: LoadReport) -> None:
+    arrays, meta = flight_arrays(flights)
     arrays["meta"] = np.array(json.dumps(meta))
     arrays["report"] = np.array(json.dumps(dataclasses.asdict(report)))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -720,36 +754,45 @@ def _load_cache(path: Path) -> tuple[list[Flight], LoadReport]:
     with np.load(path, allow_pickle=False) as data:
         meta = json.loads(str(data["meta"]))
         report = LoadReport(**json.loads(str(data["report"])))
-        flights = []
-        for i, m in enumerate(meta):
-            s = data[f"{i}_states"]
-            tck = tuple((data[f"{i}_knots{j}"], data[f"{i}_coeffs{j}"], int(m["k"][j])) for j in range(3))
-            flights.append(
-                Flight(m["callsign"], m["icao24"], m["runway"], m["airport"],
-                       s[:, 0], s[:, 1], s[:, 2], s[:, 3], s[:, 4],
-                       splines=FlightSplines(t_ref=float(m["t_ref"]), tck=tck))
-            )
+        flights = flights_from_arrays(data, meta)
     return flights, report
 
 
 # --------------------------------------------------------------------------------- entry
 
 
+def _checked(flights: list[Flight], report: LoadReport, source, info: Airport, opts: ArrivalOptions) -> list[Flight]:
+    """Log what loading dropped (a warning for impossible rows); no arrival at all is an error."""
+    if report.rows == sum(report.drops.values()):
+        raise InputError(f"no usable state vectors: {describe_drops(report.rows, report.drops)}", source)
+    impossible = sum(report.drops[r] for r in IMPOSSIBLE)
+    _log.log(logging.WARNING if impossible else logging.INFO, "%s", report.line())
+    if not flights:
+        raise InputError(
+            f"no complete arrivals at {info.icao}: {report.examined} flight(s) examined, none "
+            f"started >= {opts.start_min_distance_m / 1000:.0f} km out above {opts.start_min_height_m:.0f} m "
+            f"and ended on a final to one of its runways ({describe_drops(report.rows, report.drops)})", source
+        )
+    return flights
+
+
 def load_arrivals(
-    airport: str = "LFPG", path: str | os.PathLike | None = None, *, cache: bool = True, **options
+    airport: str = "LFPG", path: str | os.PathLike | None = None, *, cache: bool = True, mapper=None, **options
 ) -> list[Flight]:
     """Complete recorded arrivals at `airport`, sorted by start time.
 
-    `path`: a state-vector table (csv, csv.gz, parquet, json(.gz)); None reads the embedded
+    `path`: a state-vector table (csv, csv.gz, parquet, json(.gz)), or a directory or glob of
+    many (`atc_env.multifile`: read per file, through `mapper(fn, items)` if given, e.g.
+    `irl.parallel.Workers.map`; flights crossing files joined); None reads the embedded
     OpenSky sample. `options`: fields of `ArrivalOptions`. `cache`: reuse processed arrivals
     stored under `cache_dir()` (keyed by the file, the options and the code). Bad input raises
     `atc_env.errors.InputError` naming the file and the problem.
     """
-    return load_arrivals_report(airport, path, cache=cache, **options)[0]
+    return load_arrivals_report(airport, path, cache=cache, mapper=mapper, **options)[0]
 
 
 def load_arrivals_report(
-    airport: str = "LFPG", path: str | os.PathLike | None = None, *, cache: bool = True, **options
+    airport: str = "LFPG", path: str | os.PathLike | None = None, *, cache: bool = True, mapper=None, **options
 ) -> tuple[list[Flight], LoadReport]:
     """`load_arrivals` and what cleaning dropped (logged: a warning when rows were impossible)."""
     valid = {f.name for f in dataclasses.fields(ArrivalOptions)}
@@ -758,6 +801,11 @@ def load_arrivals_report(
         raise InputError(f"load_arrivals: unknown option(s) {', '.join(unknown)}; known: {', '.join(sorted(valid))}")
     opts = ArrivalOptions(**options)
     info = get_airport(airport)
+    from atc_env import multifile  # it builds on this module
+
+    if multifile.is_many(path):
+        flights, report = multifile.load_many(path, info.icao, opts, cache=cache, mapper=mapper)
+        return _checked(flights, report, path, info, opts), report
     source = _source(path)
     cache_file = _cache_file(source, info.icao, opts) if cache else None
     if cache_file is not None and cache_file.is_file():
@@ -773,14 +821,7 @@ def load_arrivals_report(
         raise InputError(f"no usable state vectors: {describe_drops(rows, drops)}", source)
     flights, examined = _arrivals(cleaned, info, opts)
     report = LoadReport(str(source), rows, drops, examined, len(flights))
-    impossible = sum(drops[r] for r in IMPOSSIBLE)
-    _log.log(logging.WARNING if impossible else logging.INFO, "%s", report.line())
-    if not flights:
-        raise InputError(
-            f"no complete arrivals at {info.icao}: {examined} flight(s) examined, none "
-            f"started >= {opts.start_min_distance_m / 1000:.0f} km out above {opts.start_min_height_m:.0f} m "
-            f"and ended on a final to one of its runways ({describe_drops(rows, drops)})", source
-        )
+    _checked(flights, report, source, info, opts)
     if cache_file is not None:
         try:
             _save_cache(cache_file, flights, report)

@@ -120,10 +120,13 @@ def _matches(annotation: str, value: Any) -> bool:
 
 
 def dataclass_from_json(cls: type, data: Any, path: str | Path, where: str) -> Any:
-    """A frozen config dataclass from its JSON form (`dataclasses.asdict`): every field present,
-    none unknown, each of its declared type (lists become tuples), then the class's own checks."""
+    """A frozen config dataclass from its JSON form (`dataclasses.asdict`): every field present
+    (but those of the class's `JSON_ABSENT`), none unknown, each of its declared type (lists
+    become tuples), then the class's own checks."""
     data = require_mapping(data, path, f"field {where!r}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
+    # Fields added after files were written, with the value those files meant (`JSON_ABSENT`).
+    data = {**getattr(cls, "JSON_ABSENT", {}), **data}
     unknown, missing = sorted(set(data) - set(fields)), sorted(set(fields) - set(data))
     if unknown or missing:
         parts = ([f"unknown field(s) {', '.join(unknown)}"] if unknown else []) + (

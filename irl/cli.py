@@ -23,7 +23,8 @@ def _add_data_args(p: argparse.ArgumentParser) -> None:
         "--data",
         type=Path,
         default=None,
-        help="state-vector table (csv, csv.gz, parquet); default: the embedded OpenSky sample",
+        help="state-vector table (csv, csv.gz, parquet), or a directory or quoted glob of many (read per file, "
+             "flights crossing files joined); default: the embedded OpenSky sample",
     )
 
 
@@ -62,13 +63,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=int, default=None, help="training epochs (default: the config's)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.add_argument("--overwrite", action="store_true", help="replace the model or run already in --out")
+    p.add_argument("--batch-size", type=int, default=None,
+                   help="flights planned against one cost snapshot (default 1: per-flight SGD, the paper's)")
+    _add_worker_args(p)
 
     p = sub.add_parser("evaluate", help="baseline versus learned cost on the held-out flights")
     p.add_argument("--model", type=Path, required=True, help="folder written by `atc-irl train`")
     p.add_argument("--out", type=Path, required=True, help="folder for metrics.json and the figures")
     p.add_argument("--time-limit", type=float, default=None, help="planner wall-clock limit, seconds (default: 4x training's)")
     p.add_argument("--max-expansions", type=int, default=None, help="planner budget, expansions (default: 4x training's)")
+    _add_worker_args(p)
     return parser
+
+
+def _add_worker_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--workers", type=int, default=1,
+                   help="plans at once (default 1: in this process; more start a local Ray instance); results do not change")
+    p.add_argument("--ray-address", default=None,
+                   help="join a running Ray cluster (`ray start --head`; HOST:6379 or auto) instead of a local instance")
 
 
 def _load_cost(model: Path | None):
@@ -119,11 +131,13 @@ def _run(args: argparse.Namespace) -> None:
         train_command(
             airport=args.airport, path=args.data, out=args.out, seed=args.seed,
             iterations=args.iterations, resume=args.resume, overwrite=args.overwrite,
+            batch_size=args.batch_size, workers=args.workers, ray_address=args.ray_address,
         )
     elif args.command == "evaluate":
         from irl.evaluate import evaluate_command
 
-        evaluate_command(model=args.model, out=args.out, time_limit=args.time_limit, max_expansions=args.max_expansions)
+        evaluate_command(model=args.model, out=args.out, time_limit=args.time_limit, max_expansions=args.max_expansions,
+                         workers=args.workers, ray_address=args.ray_address)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -29,8 +29,9 @@ from irl.metrics import (
     separation_losses, summarize,
 )
 from irl.model_folder import CURVES_FILE, check_model_folder, file_sha256
+from irl.parallel import Workers, plan_item, plan_task, waves
 from irl.split import flight_id, flow_of, read_split
-from planners.arastar import PlanResult, plan
+from planners.arastar import PlanResult
 from planners.config import PlannerConfig
 
 
@@ -59,38 +60,55 @@ def _evaluate_plan(flight: Flight, result: PlanResult, routing_cost: Cost, spaci
 EVAL_BUDGET_FACTOR = 4
 
 
-def _plan(flight: Flight, cost: Cost, planner: PlannerConfig) -> PlanResult:
-    return plan(flight.states[0], flight.states[-1], cost, planner, t0=float(flight.t0))
+def plan_named(item: tuple, costs: dict[str, Cost]) -> PlanResult:
+    """A worker's plan under one of the shared costs: item = (cost name, `plan_item`)."""
+    name, planned = item
+    return plan_task(planned, costs[name])
 
 
-def plan_in_sequence(flights: list[Flight], cost: Cost, cfg: TrainConfig, planner: PlannerConfig) -> list[tuple[np.ndarray, np.ndarray]]:
+def plan_in_sequence(flights: list[Flight], cost: Cost, cfg: TrainConfig, planner: PlannerConfig,
+                     workers: Workers | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Plan flights in arrival order, each among the earlier ones as planned (recorded if timed out).
 
     `cost` carries the separation thresholds (`SeparationCylinders`, any traffic is replaced).
+    Flights whose other aircraft are all planned go out together (`irl.parallel.waves`), so the
+    plans equal the one-by-one order's.
     -> the flown trajectory of each flight [(states, times), ...].
     """
-    flown: list[tuple[np.ndarray, np.ndarray]] = []
-    for k, flight in enumerate(flights):
-        others = [flown[j] for j in range(k) if flights[j].t1 > flight.t0][-cfg.max_obstacles:]
-        this_cost = Cost(routing=cost.routing)
-        if others and cost.separation is not None:
-            clock, positions = obstacle_tracks(others, dt=cfg.obstacle_dt)
-            this_cost = with_traffic(cost, clock, positions)
-        result = _plan(flight, this_cost, planner)
-        flown.append(expert_trajectory(flight) if result.timed_out else learner_trajectory(result))
+    workers = workers if workers is not None else Workers(1)
+    others = [[j for j in range(k) if flights[j].t1 > flight.t0][-cfg.max_obstacles:] for k, flight in enumerate(flights)]
+    routing_only = Cost(routing=cost.routing)
+    flown: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(flights)
+    for wave in waves(others):
+        items = []
+        for k in wave:
+            cylinders = None
+            if others[k] and cost.separation is not None:
+                clock, positions = obstacle_tracks([flown[j] for j in others[k]], dt=cfg.obstacle_dt)
+                cylinders = with_traffic(cost, clock, positions).separation
+            items.append(plan_item(flights[k], planner, cylinders))
+        for k, result in zip(wave, workers.map(plan_task, items, shared=routing_only)):
+            flown[k] = expert_trajectory(flights[k]) if result.timed_out else learner_trajectory(result)
     return flown
 
 
 def evaluate_command(
     model: Path, out: Path, time_limit: float | None = None, separation: bool = True,
     max_flights: int | None = None, quiet: bool = False, max_expansions: int | None = None,
+    workers: int = 1, ray_address: str | None = None,
 ) -> dict:
     """Evaluate the model folder `model` on its held-out flights (the first `max_flights` by start
     time if given: notebook, tests); write into `out`; return the metrics.
 
     `max_expansions` is the planner budget of the baseline-versus-learned comparison (default:
-    EVAL_BUDGET_FACTOR times the training budget)."""
-    model, out = Path(model), Path(out)
+    EVAL_BUDGET_FACTOR times the training budget). `workers` and `ray_address` say where the
+    plans run (`irl.parallel.Workers`); the metrics do not depend on it."""
+    with Workers(workers, ray_address) as pool:
+        return _evaluate(Path(model), Path(out), time_limit, separation, max_flights, quiet, max_expansions, pool)
+
+
+def _evaluate(model: Path, out: Path, time_limit: float | None, separation: bool, max_flights: int | None, quiet: bool,
+              max_expansions: int | None, workers: Workers) -> dict:
     # cost, config and split must come from one training run (their content hashes agree)
     settings, cfg, meta = check_model_folder(model)
     trained = cfg.planner
@@ -104,19 +122,21 @@ def evaluate_command(
         raise InputError(str(err)) from None
     in_sequence = trained.replace(time_limit=limit)
     output_folder(out)
-    flights = load_arrivals(settings["airport"], settings["data"])
+    flights = load_arrivals(settings["airport"], settings["data"], mapper=workers.map)
     split = read_split(model, flights)  # drawn for this config.json: check_model_folder checked
     heldout = [flights[i] for i in split.heldout][:max_flights]
     learned = load_cost(model)
     routing_only = Cost(routing=learned.routing)
 
+    costs = {"baseline": Cost(), "learned": routing_only}
+    # every comparison plan in one fan-out (both costs shared once), then scored in order
+    jobs = [(name, flight) for flight in heldout for name in costs]
+    done = workers.map(plan_named, [(name, plan_item(flight, comparison)) for name, flight in jobs], shared=costs)
     results: dict[str, list[FlightResult]] = {"baseline": [], "learned": []}
     plans: dict[str, list[PlanResult]] = {"baseline": [], "learned": []}
-    for flight in heldout:
-        for name, cost in (("baseline", Cost()), ("learned", routing_only)):
-            result = _plan(flight, cost, comparison)
-            plans[name].append(result)
-            results[name].append(_evaluate_plan(flight, result, routing_only, cfg.spacing))
+    for (name, flight), result in zip(jobs, done):
+        plans[name].append(result)
+        results[name].append(_evaluate_plan(flight, result, routing_only, cfg.spacing))
 
     metrics = {
         "airport": settings["airport"],
@@ -144,8 +164,8 @@ def evaluate_command(
         seq = [heldout[i] for i in order]
         metrics["separation_losses"] = {
             "recorded": separation_losses([expert_trajectory(f) for f in seq]),
-            "learned_routing_only": separation_losses(plan_in_sequence(seq, routing_only, cfg, in_sequence)),
-            "learned_routing_and_separation": separation_losses(plan_in_sequence(seq, learned, cfg, in_sequence)),
+            "learned_routing_only": separation_losses(plan_in_sequence(seq, routing_only, cfg, in_sequence, workers)),
+            "learned_routing_and_separation": separation_losses(plan_in_sequence(seq, learned, cfg, in_sequence, workers)),
             "rule": "3 NM horizontal and 1,000 ft vertical at the same time, 10 s ticks, among held-out flights",
         }
     atomic_write_json(out / "metrics.json", _json_safe(metrics))

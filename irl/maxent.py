@@ -12,9 +12,15 @@ are planned in arrival order, each among the earlier training flights that overl
 (their planned trajectories this epoch, the recording where a plan timed out), and expert and
 learner separation features are both counted against those same aircraft.
 
+Mini-batches (`TrainConfig.batch_size`, 1 by default: the paper's per-flight SGD): the epoch's
+flight order is split into batches; a batch's flights are all planned against one cost snapshot
+(fanned out by `irl.parallel.Workers`), then their updates are applied one by one in that order.
+In stage two a batch's plans run in waves (`irl.parallel.waves`): a flight waits for the plans of
+the earlier flights it flies among, so the waves reproduce the serial order exactly.
+
 Runs are seeded: epoch e draws its flight order and noise from default_rng([seed, e]), and the
 planner's expansion budget (not its wall clock) is the binding limit, so a run resumed from a
-checkpoint ends where an uninterrupted one does.
+checkpoint ends where an uninterrupted one does, whatever the number of workers.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ from irl.features import (
     separation_distances, straight_line,
 )
 from irl.metrics import average_min_path_difference, cost_margin
+from irl.parallel import Workers, plan_item, plan_task, waves
 from planners.arastar import PlanResult, plan
 from planners.config import PlannerConfig
 
@@ -87,9 +94,15 @@ class TrainConfig:
     max_obstacles: int = 8  # other aircraft per stage-two plan (the nearest in start time)
     heldout_fraction: float = 0.25
     max_train_flights: int | None = None  # use only the first N training flights (tests, notebook)
+    # Flights planned against one cost snapshot (in parallel with --workers), their updates then
+    # applied in order. 1 is the paper's per-flight SGD; a larger batch plans with a cost up to
+    # batch_size - 1 updates old (README, "Scale out").
+    batch_size: int = 1
 
     # atc_env.errors.dataclass_from_json: fields whose JSON is a nested configuration
     JSON_NESTED = {"planner": lambda data: PlannerConfig.from_json(data, base=None, strict=True)}
+    # ... and fields a folder written before they existed may lack: the value it was trained with
+    JSON_ABSENT = {"batch_size": 1}
 
     def __post_init__(self) -> None:
         if self.epochs < 0 or self.warmup_epochs < 0 or self.stage_two_epochs < 0:
@@ -100,6 +113,8 @@ class TrainConfig:
             raise ValueError(f"planner must be a planners.config.PlannerConfig, got {type(self.planner).__name__}")
         if self.spread is not None and self.noise_std is not None:
             raise ValueError("give spread or noise_std, not both (features takes one of them)")
+        if isinstance(self.batch_size, bool) or not isinstance(self.batch_size, int) or self.batch_size < 1:
+            raise ValueError(f"batch_size must be a whole number >= 1, got {self.batch_size!r}")
 
     @property
     def total_epochs(self) -> int:
@@ -157,6 +172,7 @@ class MaxEntTrainer:
         seed: int = 0,
         checkpoint_dir: Path | None = None,
         progress: Callable[[StepRecord], None] | None = None,
+        workers: Workers | None = None,
     ) -> None:
         if not train_indices:
             raise ValueError("no training flights")
@@ -169,6 +185,7 @@ class MaxEntTrainer:
         self.seed = int(seed)
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         self.progress = progress
+        self.workers = workers if workers is not None else Workers(1)  # where plans run; results do not depend on it
         self.model = LearnedCost(
             RoutingCost(resolution=config.routing_resolution, default=config.default_weight),
             SeparationCost(v_xy_m=config.v_xy_m, v_z_m=config.v_z_m, u=config.u),
@@ -180,6 +197,10 @@ class MaxEntTrainer:
 
     def plan_flight(self, flight: Flight, cost: Cost) -> PlanResult:
         return plan(flight.states[0], flight.states[-1], cost, self.config.planner, t0=float(flight.t0))
+
+    def plan_flights(self, flights: list[Flight], cost: Cost) -> list[PlanResult]:
+        """Plan every flight against one cost snapshot, fanned out over the workers (input order)."""
+        return self.workers.map(plan_task, [plan_item(f, self.config.planner) for f in flights], shared=cost)
 
     def _features(self, states: np.ndarray, times: np.ndarray, rng: np.random.Generator | None) -> TrajectoryFeatures:
         c = self.config
@@ -252,34 +273,40 @@ class MaxEntTrainer:
         c = self.config
         rng = self._epoch_rng(epoch)
         warmup = epoch < c.warmup_epochs
-        for i in rng.permutation(self.train):
-            flight = self.flights[int(i)]
-            result = learner = learner_states = None
-            cost = None
+        order = [int(i) for i in rng.permutation(self.train)]
+        for batch in _batches(order, c.batch_size):
+            cost, results = None, [None] * len(batch)
             if not warmup or c.plan_during_warmup:
-                cost = self.model.snapshot()
-                result = self.plan_flight(flight, cost)
-            solved = result is not None and not result.timed_out
-            expert_only = warmup or not solved
-            # One feature set per trajectory: noise (if any) moves only the charged cells, while
-            # the margin (`feature_cost`) reads the resampled states and weights, noise-free.
-            expert = self._features(*expert_trajectory(flight), rng)
-            margin = float("nan")
-            if solved:
-                learner_states, learner_times = learner_trajectory(result)
-                learner = self._features(learner_states, learner_times, None if expert_only else rng)
-                margin = cost_margin(cost, learner, expert)
-                if expert_only:
-                    learner = None
-            path_diff = self._path_diff(flight, result, learner_states)
-            e_cost, l_cost = self.routing_update(expert, learner)
-            self._record(
-                epoch=epoch, stage=1, flight=int(i), icao24=flight.icao24,
-                timed_out=bool(result is not None and result.timed_out), expert_only=expert_only,
-                margin_m=margin, min_path_diff_m=path_diff, expert_cost=e_cost, learner_cost=l_cost,
-                expansions=int(result.expansions) if result is not None else 0,
-                plan_seconds=float(result.seconds) if result is not None else 0.0,
-            )
+                cost = self.model.snapshot()  # one snapshot per batch: every plan of the batch reads it
+                results = self.plan_flights([self.flights[i] for i in batch], cost)
+            for i, result in zip(batch, results):  # the updates, one by one in the epoch's order
+                self._stage_one_update(epoch, i, cost, result, warmup, rng)
+
+    def _stage_one_update(self, epoch: int, i: int, cost: Cost | None, result: PlanResult | None, warmup: bool,
+                          rng: np.random.Generator) -> None:
+        flight = self.flights[i]
+        learner = learner_states = None
+        solved = result is not None and not result.timed_out
+        expert_only = warmup or not solved
+        # One feature set per trajectory: noise (if any) moves only the charged cells, while
+        # the margin (`feature_cost`) reads the resampled states and weights, noise-free.
+        expert = self._features(*expert_trajectory(flight), rng)
+        margin = float("nan")
+        if solved:
+            learner_states, learner_times = learner_trajectory(result)
+            learner = self._features(learner_states, learner_times, None if expert_only else rng)
+            margin = cost_margin(cost, learner, expert)
+            if expert_only:
+                learner = None
+        path_diff = self._path_diff(flight, result, learner_states)
+        e_cost, l_cost = self.routing_update(expert, learner)
+        self._record(
+            epoch=epoch, stage=1, flight=int(i), icao24=flight.icao24,
+            timed_out=bool(result is not None and result.timed_out), expert_only=expert_only,
+            margin_m=margin, min_path_diff_m=path_diff, expert_cost=e_cost, learner_cost=l_cost,
+            expansions=int(result.expansions) if result is not None else 0,
+            plan_seconds=float(result.seconds) if result is not None else 0.0,
+        )
 
     def _others(self, position: int) -> list[int]:
         """Earlier training flights (arrival order) airborne during flight `train[position]`."""
@@ -292,35 +319,56 @@ class MaxEntTrainer:
         c = self.config
         routing_only = self.model.snapshot()  # J_a is frozen in stage two
         flown: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # flight -> trajectory others see
-        for position, i in enumerate(self.train):
-            flight = self.flights[i]
-            others = self._others(position)
-            clock, positions = obstacle_tracks([flown[j] for j in others], dt=c.obstacle_dt)
-            cost = routing_only
-            if others:  # the frozen J_a is reused; only the cylinders change from flight to flight
-                cost = Cost(routing=routing_only.routing, separation=self.model.separation.snapshot(clock, positions))
-            result = self.plan_flight(flight, cost)
-            expert = self._features(*expert_trajectory(flight), None)
-            e_terms = (expert.weights, *separation_distances(expert, clock, positions))
-            learner_states = None
-            l_terms = None
-            margin = float("nan")
-            if not result.timed_out:
-                learner_states, learner_times = learner_trajectory(result)
-                learner = self._features(learner_states, learner_times, None)
-                l_terms = (learner.weights, *separation_distances(learner, clock, positions))
-                margin = cost_margin(routing_only, learner, expert)
-                flown[i] = (learner_states, learner_times)
-            else:
-                flown[i] = expert_trajectory(flight)
-            e_cost, l_cost = self.separation_update(e_terms, l_terms)
-            self._record(
-                epoch=epoch, stage=2, flight=int(i), icao24=flight.icao24, timed_out=bool(result.timed_out),
-                expert_only=l_terms is None, margin_m=margin,
-                min_path_diff_m=self._path_diff(flight, result, learner_states),
-                expert_cost=e_cost, learner_cost=l_cost, expansions=int(result.expansions),
-                plan_seconds=float(result.seconds),
-            )
+        for batch in _batches(list(range(len(self.train))), c.batch_size):  # positions in arrival order
+            planned = self._plan_stage_two_batch(batch, routing_only, flown)
+            for position in batch:  # the updates, in arrival order
+                self._stage_two_update(epoch, self.train[position], *planned[position], routing_only)
+
+    def _plan_stage_two_batch(self, batch: list[int], routing_only: Cost, flown: dict) -> dict:
+        """Plan a batch of stage-two flights against the thresholds as they are (no update until
+        all are planned), in waves: a flight waits for the plans of the earlier flights it flies
+        among. Fills `flown`; -> {position: (clock, positions, result)}."""
+        c = self.config
+        others = {p: self._others(p) for p in batch}
+        local = {self.train[p]: k for k, p in enumerate(batch)}  # flight -> index within the batch
+        deps = [[local[j] for j in others[p] if j in local] for p in batch]
+        planned = {}
+        for wave in waves(deps):
+            items, tracks = [], []
+            for k in wave:
+                p = batch[k]
+                clock, positions = obstacle_tracks([flown[j] for j in others[p]], dt=c.obstacle_dt)
+                # the frozen J_a is shared; only the cylinders change from flight to flight
+                cylinders = self.model.separation.snapshot(clock, positions) if others[p] else None
+                items.append(plan_item(self.flights[self.train[p]], c.planner, cylinders))
+                tracks.append((clock, positions))
+            for k, (clock, positions), result in zip(wave, tracks, self.workers.map(plan_task, items, shared=routing_only)):
+                i = self.train[batch[k]]
+                flown[i] = expert_trajectory(self.flights[i]) if result.timed_out else learner_trajectory(result)
+                planned[batch[k]] = (clock, positions, result)
+        return planned
+
+    def _stage_two_update(self, epoch: int, i: int, clock: np.ndarray, positions: np.ndarray, result: PlanResult,
+                          routing_only: Cost) -> None:
+        flight = self.flights[i]
+        expert = self._features(*expert_trajectory(flight), None)
+        e_terms = (expert.weights, *separation_distances(expert, clock, positions))
+        learner_states = None
+        l_terms = None
+        margin = float("nan")
+        if not result.timed_out:
+            learner_states, learner_times = learner_trajectory(result)
+            learner = self._features(learner_states, learner_times, None)
+            l_terms = (learner.weights, *separation_distances(learner, clock, positions))
+            margin = cost_margin(routing_only, learner, expert)
+        e_cost, l_cost = self.separation_update(e_terms, l_terms)
+        self._record(
+            epoch=epoch, stage=2, flight=int(i), icao24=flight.icao24, timed_out=bool(result.timed_out),
+            expert_only=l_terms is None, margin_m=margin,
+            min_path_diff_m=self._path_diff(flight, result, learner_states),
+            expert_cost=e_cost, learner_cost=l_cost, expansions=int(result.expansions),
+            plan_seconds=float(result.seconds),
+        )
 
     def run(self, resume: bool = False, until_epoch: int | None = None) -> LearnedCost:
         """Train to the end (or to `until_epoch` epochs done), checkpointing after every epoch."""
@@ -386,6 +434,11 @@ class MaxEntTrainer:
         self.records = records
         self.epochs_done = int(meta["epochs_done"])
         return True
+
+
+def _batches(items: list[int], size: int) -> list[list[int]]:
+    """Consecutive runs of `size` items (the last may be shorter)."""
+    return [items[k:k + size] for k in range(0, len(items), size)]
 
 
 def _checkpoint_meta(raw: np.ndarray | None, path: Path) -> dict:

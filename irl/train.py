@@ -28,6 +28,7 @@ from irl.model_folder import (
     CONFIG_FILE, CURVES_FILE, EPOCH_FILE, LOG_FILE, SCHEMA_VERSION, VOUCHED_FILES, file_sha256, present_model_files,
     read_config, remove_model,
 )
+from irl.parallel import Workers
 from irl.split import SPLIT_FILE, read_split, split_flights, write_split
 LOG_FIELDS = [f.name for f in dataclasses.fields(StepRecord)]
 
@@ -127,7 +128,8 @@ def _data_path(path: Path | None) -> str | None:
     return None if path is None else str(Path(path).resolve())
 
 
-def _resumed_settings(config_path: Path, airport: str, data: str | None, seed: int, iterations: int | None):
+def _resumed_settings(config_path: Path, airport: str, data: str | None, seed: int, iterations: int | None,
+                      batch_size: int | None = None):
     """The saved settings and config of the run to continue; refused if the request differs."""
     saved, cfg = read_config(config_path.parent)
     if saved["airport"] != airport or int(saved["seed"]) != int(seed):
@@ -138,6 +140,9 @@ def _resumed_settings(config_path: Path, airport: str, data: str | None, seed: i
                          f"{data or '(the embedded sample)'}: --resume keeps the data", config_path)
     if iterations is not None and iterations != cfg.epochs:
         raise InputError(f"--iterations {iterations} differs from the folder's {cfg.epochs}: resume keeps the config",
+                         config_path)
+    if batch_size is not None and batch_size != cfg.batch_size:
+        raise InputError(f"--batch-size {batch_size} differs from the folder's {cfg.batch_size}: resume keeps the config",
                          config_path)
     return saved, cfg
 
@@ -152,6 +157,9 @@ def train_command(
     config: TrainConfig | None = None,
     quiet: bool = False,
     overwrite: bool = False,
+    batch_size: int | None = None,
+    workers: int = 1,
+    ray_address: str | None = None,
 ) -> Path:
     """Train, writing everything into `out`; returns `out`.
 
@@ -159,20 +167,32 @@ def train_command(
     model files is refused unless `resume` (reuse its config, seed, data and split and continue
     from the last checkpoint) or `overwrite` (remove them first). The write order is in
     `irl.model_folder`: cost.json comes last and vouches for the rest.
+
+    `batch_size` sets the config's mini-batch (`TrainConfig.batch_size`); `workers` and
+    `ray_address` say where plans run (`irl.parallel.Workers`), which changes no result.
     """
     out = Path(out)
     info = get_airport(airport)  # arguments first: --overwrite removes nothing for a typo
     if iterations is not None and iterations < 1:
         raise InputError(f"--iterations must be >= 1, got {iterations}")
+    if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1):
+        raise InputError(f"--batch-size must be a whole number >= 1, got {batch_size!r}")
+    with Workers(workers, ray_address) as pool:
+        return _train(info, path, out, seed, iterations, resume, config, quiet, overwrite, batch_size, pool)
+
+
+def _train(info, path, out, seed, iterations, resume, config, quiet, overwrite, batch_size, pool: Workers) -> Path:
     _prepare_folder(out, resume, overwrite)
     data = _data_path(path)
     config_path = out / CONFIG_FILE
     if resume and config_path.exists():
-        settings, cfg = _resumed_settings(config_path, info.icao, data, seed, iterations)
+        settings, cfg = _resumed_settings(config_path, info.icao, data, seed, iterations, batch_size)
     else:
         cfg = config if config is not None else TrainConfig()
         if iterations is not None:
             cfg = dataclasses.replace(cfg, epochs=iterations, warmup_epochs=min(cfg.warmup_epochs, iterations - 1))
+        if batch_size is not None:
+            cfg = dataclasses.replace(cfg, batch_size=batch_size)
         frame = {"lat0_deg": info.frame.lat0_deg, "lon0_deg": info.frame.lon0_deg, "h0_m": info.frame.h0_m}
         settings = {
             "schema_version": SCHEMA_VERSION, "airport": info.icao, "data": data, "seed": int(seed),
@@ -180,7 +200,7 @@ def train_command(
         }
         atomic_write_json(config_path, settings)
     config_sha = file_sha256(config_path)
-    flights = load_arrivals(info.icao, data)
+    flights = load_arrivals(info.icao, data, mapper=pool.map)  # many files: read in parallel
     if resume and (out / SPLIT_FILE).exists():
         split = read_split(out, flights, config_sha256=config_sha)
     else:
@@ -198,7 +218,7 @@ def train_command(
             bar.update(1)
             bar.set_postfix(epoch=rec.epoch, stage=rec.stage, out=int(rec.timed_out), diff_km=f"{rec.min_path_diff_m / 1e3:.1f}")
 
-    trainer = MaxEntTrainer(flights, split.train, cfg, seed=seed, checkpoint_dir=out, progress=progress)
+    trainer = MaxEntTrainer(flights, split.train, cfg, seed=seed, checkpoint_dir=out, progress=progress, workers=pool)
     if resume:
         trainer.load_checkpoint()
     # The log restarts from the checkpoint's rows: iterations of an interrupted epoch are redone.

@@ -1,0 +1,131 @@
+"""Fan-out of independent plans: in this process (one worker) or on Ray (a local instance or a cluster).
+
+`Workers(n, address)` is the one object the trainer and the evaluation hand their plans to;
+`map(fn, items, shared=...)` returns `[fn(item, shared) for item in items]` in input order,
+whichever worker finished first. On Ray, `shared` (the cost snapshot: routing arrays of
+megabytes once trained) goes into the object store once per call, not once per task, and each
+task carries only its own small item (a start, a goal, a time).
+
+Results do not depend on the backend or the number of workers: a plan is a pure function of its
+inputs when the expansion budget binds (`planners.config.PlannerConfig`), and every update that
+uses the results is applied by the caller, in order, in this process.
+
+`waves(deps)` orders plans that need earlier plans (stage two, the evaluation's separation
+sequences): each wave holds the plans whose inputs are all in earlier waves, so a wave can fan
+out and the results equal the serial order's.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Sequence
+
+from atc_env.errors import InputError
+
+RAY_HINT = "pip install -e '.[ray]'"
+
+
+def require_ray():
+    """The `ray` module, or an InputError saying how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise InputError(f"--workers > 1 and --ray-address need Ray, which is not installed: {RAY_HINT}") from None
+    return ray
+
+
+class Workers:
+    """Where plans run. `n=1` without an address: in this process, no Ray. Otherwise Ray: a local
+    instance with `n` CPUs started on first use (and stopped by `close`), or with `address` the
+    cluster there (`ray start --head`, then `--ray-address HOST:6379`; its CPUs set the fan-out)."""
+
+    def __init__(self, n: int = 1, address: str | None = None) -> None:
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise InputError(f"--workers must be a whole number >= 1, got {n!r}")
+        if address is not None and (not isinstance(address, str) or not address.strip()):
+            raise InputError(f"--ray-address must name a cluster (HOST:PORT or 'auto'), got {address!r}")
+        self.n = n
+        self.address = address
+        self._ray = None  # the ray module once started
+        self._owned = False  # True when this object started the instance (and so stops it)
+        self._remote: dict[Callable, Any] = {}
+        if self.uses_ray:
+            require_ray()  # fail before any work, not at the first batch
+
+    @property
+    def uses_ray(self) -> bool:
+        return self.n > 1 or self.address is not None
+
+    def __enter__(self) -> "Workers":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _start(self):
+        if self._ray is not None:
+            return self._ray
+        ray = require_ray()
+        if not ray.is_initialized():
+            # A local instance's workers inherit this process's environment (PYTHONPATH, a source
+            # checkout); a cluster's machines need the package installed (README, "Scale out").
+            if self.address is not None:
+                ray.init(address=self.address, log_to_driver=False)
+            else:
+                ray.init(num_cpus=self.n, include_dashboard=False, log_to_driver=False)
+            self._owned = True
+        self._ray = ray
+        return ray
+
+    def map(self, fn: Callable[[Any, Any], Any], items: Sequence[Any], shared: Any = None) -> list:
+        """[fn(item, shared) for item in items], in input order. `fn` must be a module-level
+        function (Ray ships it by reference)."""
+        items = list(items)
+        if not self.uses_ray or len(items) == 0:
+            return [fn(item, shared) for item in items]
+        ray = self._start()
+        remote = self._remote.get(fn)
+        if remote is None:
+            remote = self._remote[fn] = ray.remote(num_cpus=1)(fn)
+        ref = ray.put(shared)  # once per call: every task reads the same object
+        return ray.get([remote.remote(item, ref) for item in items])
+
+    def close(self) -> None:
+        if self._ray is not None and self._owned:
+            self._ray.shutdown()
+        self._ray = None
+        self._owned = False
+        self._remote.clear()
+
+
+def waves(deps: Sequence[Sequence[int]]) -> list[list[int]]:
+    """Group items by dependency depth: item k goes one wave after the latest of `deps[k]`
+    (indices of earlier items). Items within a wave keep their order. -> [[k, ...], ...]"""
+    depth: list[int] = []
+    for k, ds in enumerate(deps):
+        if any(d >= k or d < 0 for d in ds):
+            raise ValueError(f"item {k} depends on {list(ds)}: only earlier items can be inputs")
+        depth.append(1 + max((depth[d] for d in ds), default=-1))
+    out: list[list[int]] = [[] for _ in range(max(depth, default=-1) + 1)]
+    for k, level in enumerate(depth):
+        out[level].append(k)
+    return out
+
+
+def plan_task(item: tuple, cost) -> Any:
+    """One plan on a worker: item = (start (4,), goal (4,), t0, planner config, cylinders or None).
+
+    `cost` is the shared snapshot; an item's own separation cylinders (its other aircraft, a
+    few hundred kilobytes) replace the snapshot's separation part."""
+    import dataclasses
+
+    from planners.arastar import plan  # on a Ray worker: imported once per process
+
+    start, goal, t0, config, cylinders = item
+    if cylinders is not None:
+        cost = dataclasses.replace(cost, separation=cylinders)
+    return plan(start, goal, cost, config, t0=t0)
+
+
+def plan_item(flight, config, cylinders=None) -> tuple:
+    """The item `plan_task` takes for planning `flight` from its first to its last recorded state."""
+    return (flight.states[0], flight.states[-1], float(flight.t0), config, cylinders)

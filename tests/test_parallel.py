@@ -1,0 +1,172 @@
+"""irl.parallel on a local Ray instance (2 CPUs): training, resume and evaluation give the same
+results with 1 and 2 workers, on real LFPG arrivals; the fan-out helpers against plain loops.
+
+One Ray instance serves the module (started by the first `Workers(2)`, stopped at teardown);
+the module runs in one xdist group (`--dist loadgroup`, Makefile) so a CI run starts one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+
+import numpy as np
+import pytest
+
+from atc_env.datasets import load_arrivals
+from atc_env.errors import InputError
+from irl.cli import main
+from irl.evaluate import evaluate_command
+from irl.maxent import TRAINING_PLANNER, MaxEntTrainer, TrainConfig
+from irl.parallel import Workers, plan_item, plan_task, waves
+from irl.train import train_command
+
+pytestmark = pytest.mark.xdist_group("ray")
+
+# Stage one plans in batches of 3 against one snapshot; stage two's batches hold flights that
+# fly among each other (waves) and flights that do not (planned together).
+BATCHED = TrainConfig(
+    epochs=2, warmup_epochs=1, stage_two_epochs=1, batch_size=3, max_train_flights=6,
+    planner=TRAINING_PLANNER.replace(max_expansions=15_000, time_limit=600.0),
+)
+
+
+def _tail(flight, n=400):
+    """The last n seconds of a recorded arrival (about 30 km to the runway)."""
+    return dataclasses.replace(flight, t=flight.t[-n:], x=flight.x[-n:], y=flight.y[-n:], z=flight.z[-n:], phi=flight.phi[-n:])
+
+
+def _log(trainer):
+    """The log without wall-clock seconds, NaN made comparable."""
+    rows = []
+    for r in trainer.records:
+        row = dataclasses.asdict(r)
+        row.pop("plan_seconds")
+        rows.append({k: ("nan" if isinstance(v, float) and np.isnan(v) else v) for k, v in row.items()})
+    return rows
+
+
+def _same_model(a, b):
+    x, y = a.model.state_arrays(), b.model.state_arrays()
+    assert x.keys() == y.keys()
+    for name in x:
+        np.testing.assert_array_equal(x[name], y[name])
+    assert _log(a) == _log(b)
+
+
+@pytest.fixture(scope="module")
+def pool():
+    workers = Workers(2)
+    yield workers
+    workers.close()
+
+
+@pytest.fixture(scope="module")
+def extracts(lfpg_arrivals):
+    return [_tail(f) for f in lfpg_arrivals[12:20]]
+
+
+def test_map_keeps_input_order_and_shares_one_object(pool, lfpg_arrivals):
+    flights = lfpg_arrivals[14:18]
+    config = TRAINING_PLANNER.replace(max_expansions=3_000, time_limit=600.0)
+    items = [plan_item(_tail(f), config) for f in flights]
+    here = [plan_task(item, None) for item in items]
+    there = pool.map(plan_task, items, shared=None)
+    for a, b in zip(here, there):  # the same plans, in input order, from other processes
+        np.testing.assert_array_equal(a.actions, b.actions)
+        assert a.cost == b.cost and a.expansions == b.expansions
+
+
+def test_waves_against_a_plain_recursion():
+    deps = [[], [0], [], [1, 2], [], [0, 4]]
+    depth = {}
+    for k, ds in enumerate(deps):
+        depth[k] = 0 if not ds else 1 + max(depth[d] for d in ds)
+    got = waves(deps)
+    assert got == [[k for k in range(len(deps)) if depth[k] == level] for level in range(max(depth.values()) + 1)]
+    assert sorted(k for wave in got for k in wave) == list(range(len(deps)))
+    with pytest.raises(ValueError, match="earlier"):
+        waves([[1], []])
+
+
+def test_training_is_identical_with_one_and_two_workers_and_resumes(pool, extracts, tmp_path):
+    train = range(len(extracts))
+    one = MaxEntTrainer(extracts, train, BATCHED, seed=3)
+    one.run()
+    two = MaxEntTrainer(extracts, train, BATCHED, seed=3, workers=pool)
+    two.run()
+    _same_model(one, two)
+    # stage two had a wave of more than one flight (something ran in parallel), and a chain
+    c = BATCHED
+    batches = [list(range(len(two.train)))[k:k + c.batch_size] for k in range(0, len(two.train), c.batch_size)]
+    sizes = []
+    for batch in batches:
+        local = {two.train[p]: k for k, p in enumerate(batch)}
+        sizes += [len(w) for w in waves([[local[j] for j in two._others(p) if j in local] for p in batch])]
+    assert max(sizes) >= 2 and len(sizes) > len(batches)
+    # resumed from the stage-one checkpoint on one worker: the same end
+    part = MaxEntTrainer(extracts, train, BATCHED, seed=3, checkpoint_dir=tmp_path, workers=pool)
+    part.run(until_epoch=2)
+    resumed = MaxEntTrainer(extracts, train, BATCHED, seed=3, checkpoint_dir=tmp_path)
+    resumed.run(resume=True)
+    _same_model(one, resumed)
+    # the batch size is part of the algorithm (plans read a cost up to two updates old)
+    serial = MaxEntTrainer(extracts, train, dataclasses.replace(BATCHED, batch_size=1), seed=3)
+    serial.run()
+    assert not np.array_equal(serial.model.routing.weight.detach().numpy(), one.model.routing.weight.detach().numpy())
+
+
+CLOCK_FIELDS = ("seconds", "median_planner_seconds")  # wall time: the one thing workers may change
+
+
+def _without_clock(value):
+    if isinstance(value, dict):
+        return {k: _without_clock(v) for k, v in value.items() if k not in CLOCK_FIELDS}
+    if isinstance(value, list):
+        return [_without_clock(v) for v in value]
+    return value
+
+
+def test_train_and_evaluate_commands_identical_with_one_and_two_workers(pool, tmp_path):
+    tiny = TrainConfig(epochs=2, warmup_epochs=1, stage_two_epochs=1, max_train_flights=4,
+                       planner=TRAINING_PLANNER.replace(max_expansions=8_000, time_limit=600.0))
+    a = train_command("LFPG", None, tmp_path / "a", seed=0, config=tiny, quiet=True, batch_size=2)
+    b = train_command("LFPG", None, tmp_path / "b", seed=0, config=tiny, quiet=True, batch_size=2, workers=2)
+    for name in ("cost.npz", "split.json", "config.json"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    assert json.loads((a / "config.json").read_text())["train"]["batch_size"] == 2
+    one = evaluate_command(a, tmp_path / "e1", max_flights=3, quiet=True, max_expansions=8_000)
+    two = evaluate_command(a, tmp_path / "e2", max_flights=3, quiet=True, max_expansions=8_000, workers=2)
+    assert one["learned"]["n_flights"] == 3
+    assert _without_clock(one) == _without_clock(two)
+    written = [json.loads((tmp_path / e / "metrics.json").read_text()) for e in ("e1", "e2")]
+    assert _without_clock(written[0]) == _without_clock(written[1])
+
+
+def test_bad_worker_settings_name_the_fix(tmp_path, capsys, monkeypatch):
+    for bad in (0, -1, True, 1.5):
+        with pytest.raises(InputError, match="--workers"):
+            Workers(bad)
+    assert main(["train", "--out", str(tmp_path / "m"), "--workers", "0"]) == 2
+    assert "--workers must be a whole number >= 1" in capsys.readouterr().err
+    assert not (tmp_path / "m").exists()  # refused before anything was written
+    assert main(["train", "--out", str(tmp_path / "m"), "--batch-size", "0"]) == 2
+    assert "--batch-size" in capsys.readouterr().err
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if ray were not installed
+    with pytest.raises(InputError, match=r"pip install -e '\.\[ray\]'"):
+        Workers(2)
+    assert Workers(1).map(plan_task, []) == []  # one worker needs no Ray
+
+
+def test_many_files_through_the_workers_give_the_same_flights(pool, lfpg_arrivals, tmp_path, monkeypatch):
+    from atc_env import datasets
+
+    monkeypatch.setenv("ATC_IRL_CACHE_DIR", str(tmp_path / "cache"))
+    raw, _ = datasets._read_table(datasets.sample_path())
+    for hour, part in raw.groupby(raw["timestamp"] // 3_600_000):
+        part.to_parquet(tmp_path / f"states_{hour}.parquet")
+    flights = load_arrivals("LFPG", str(tmp_path / "states_*.parquet"), mapper=pool.map)
+    assert [(f.icao24, f.t0) for f in flights] == [(f.icao24, f.t0) for f in lfpg_arrivals]
+    for f, g in zip(flights, lfpg_arrivals):
+        np.testing.assert_array_equal(f.states, g.states)
