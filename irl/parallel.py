@@ -17,6 +17,7 @@ out and the results equal the serial order's.
 
 from __future__ import annotations
 
+import os
 from typing import Any, Callable, Sequence
 
 from atc_env.errors import InputError
@@ -71,6 +72,9 @@ class Workers:
             if self.address is not None:
                 ray.init(address=self.address, log_to_driver=False)
             else:
+                # Ray runs workers at nice 15; plans are this job's main work, and on a shared
+                # machine nice 15 made them yield the cores to everything else.
+                os.environ.setdefault("RAY_worker_niceness", "0")
                 ray.init(num_cpus=self.n, include_dashboard=False, log_to_driver=False)
             self._owned = True
         self._ray = ray

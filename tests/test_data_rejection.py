@@ -109,12 +109,13 @@ def test_no_row_survives_cleaning(extract, write):
         load_arrivals("LFPG", write(extract.assign(latitude=extract["latitude"] + 90.0)), cache=False)
 
 
-def test_directory_as_data(tmp_path, capsys):
-    with pytest.raises(InputError, match="is a directory; --data must name a state-vector file"):
+def test_directory_without_tables_as_data(tmp_path, capsys):
+    # a directory of tables is many files (tests/test_multifile.py); one without any says so
+    with pytest.raises(InputError, match="holds no state-vector files"):
         load_arrivals("LFPG", tmp_path, cache=False)
     assert main(["data", "--data", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
-    assert "is a directory" in err and err.count("\n") == 1
+    assert "holds no state-vector files" in err and err.count("\n") == 1
 
 
 def test_data_summary_reports_the_drops(capsys, tmp_path):
