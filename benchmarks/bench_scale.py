@@ -10,7 +10,7 @@ sequences).
 Part "scale" (a scale test, never learning data): the sample replayed as 1, 4 and 16 synthetic
 days (timestamps shifted by whole days, hourly parquet files): the multi-file loader cold and
 cached, and one planned epoch (small budget, 2 workers, batch 16), each in a fresh process
-whose peak memory (ru_maxrss of the driver) is recorded.
+whose peak memory (VmHWM of the driver; Ray workers not included) is recorded.
 
     python benchmarks/bench_scale.py [--part speed|scale|all] [--out runs/bench_scale]
 
@@ -78,7 +78,8 @@ def heldout_difference(trainer, flights, heldout, pool) -> float:
 def epoch_log(trainer) -> dict:
     rs = [r for r in trainer.records if r.epoch == 1]
     seconds = np.array([r.plan_seconds for r in rs])
-    return {"plans": len(rs), "timeouts": int(sum(r.timed_out for r in rs)),
+    return {"plans": len(rs), "timeouts": int(sum(r.timed_out for r in rs)), "load_after": os.getloadavg()[0],
+            "plan_seconds_sum": float(seconds.sum()),
             "mean_min_path_diff_m": float(np.nanmean([r.min_path_diff_m for r in rs])),
             "plan_seconds_mean": float(seconds.mean()), "plan_seconds_median": float(np.median(seconds))}
 
@@ -104,14 +105,17 @@ def speed(out: Path) -> dict:
         # evaluate: a model folder of one warm-up epoch (expert corridors; no plans to train it)
         model = out / "model"
         train_command("LFPG", None, model, seed=0, config=dataclasses.replace(EPOCH, epochs=1), quiet=True, overwrite=True)
-        timings, metrics = {}, {}
+        timings, metrics, load = {}, {}, {}
         for n in (1, 2):
             start = time.perf_counter()
             metrics[n] = evaluate_command(model, out / f"eval_w{n}", quiet=True, max_expansions=EPOCH.planner.max_expansions, workers=n)
             timings[n] = time.perf_counter() - start
+            load[n] = os.getloadavg()[0]  # the machine is shared: how busy it was
         figures["evaluate"] = {"workers1_s": timings[1], "workers2_s": timings[2], "speedup": timings[1] / timings[2],
                                "plans": 4 * len(metrics[1]["heldout"]), "identical_metrics": without_clock(metrics[1]) == without_clock(metrics[2]),
-                               "plan_seconds_median": metrics[1]["learned"]["median_planner_seconds"]}
+                               "plan_seconds_median": metrics[1]["learned"]["median_planner_seconds"],
+                               "load_after": load, "plan_seconds_sum": {n: sum(r["seconds"] for side in ("baseline", "learned")
+                                                                               for r in metrics[n]["per_flight"][side]) for n in (1, 2)}}
         print(f"evaluate (12 held-out flights, 150,000 expansions, with the separation sequences): 1 worker {timings[1]:.0f} s, "
               f"2 workers {timings[2]:.0f} s, speed-up {timings[1] / timings[2]:.2f}x; identical metrics: "
               f"{figures['evaluate']['identical_metrics']}", flush=True)
@@ -140,7 +144,7 @@ def speed(out: Path) -> dict:
 # ------------------------------------------------------------------------------------ scale
 
 CHILD = r"""
-import json, os, resource, sys, time
+import json, os, sys, time
 sys.path.insert(0, {root!r})
 task, folder, days = sys.argv[1], sys.argv[2], int(sys.argv[3])
 from atc_env.datasets import load_arrivals
@@ -149,6 +153,7 @@ if task == "load":
     workers = int(sys.argv[4])
     from irl.parallel import Workers
     with Workers(workers) as pool:
+        pool.ready()  # start the Ray workers outside the clock
         t = time.perf_counter(); flights = load_arrivals("LFPG", folder, mapper=pool.map); out["cold_s"] = time.perf_counter() - t
         t = time.perf_counter(); load_arrivals("LFPG", folder, mapper=pool.map); out["cached_s"] = time.perf_counter() - t
     out["arrivals"] = len(flights)
@@ -166,7 +171,8 @@ else:
         t = time.perf_counter(); trainer.run(); out["epoch_s"] = time.perf_counter() - t
     out["train_flights"] = len(trainer.train)
     out["cells"] = len(trainer.model.routing)
-out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+# VmHWM: this process's own peak (ru_maxrss would include the parent's memory at fork)
+out["peak_rss_mb"] = next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM")) / 1024
 print(json.dumps(out))
 """
 

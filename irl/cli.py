@@ -65,6 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace the model or run already in --out")
     p.add_argument("--batch-size", type=int, default=None,
                    help="flights planned against one cost snapshot (default 1: per-flight SGD, the paper's)")
+    p.add_argument("--stage-two-batch-size", type=int, default=None,
+                   help="stage two's batch (default: --batch-size); spanning quiet hours lets its plans run side by side")
     _add_worker_args(p)
 
     p = sub.add_parser("evaluate", help="baseline versus learned cost on the held-out flights")
@@ -131,7 +133,8 @@ def _run(args: argparse.Namespace) -> None:
         train_command(
             airport=args.airport, path=args.data, out=args.out, seed=args.seed,
             iterations=args.iterations, resume=args.resume, overwrite=args.overwrite,
-            batch_size=args.batch_size, workers=args.workers, ray_address=args.ray_address,
+            batch_size=args.batch_size, stage_two_batch_size=args.stage_two_batch_size, workers=args.workers,
+            ray_address=args.ray_address,
         )
     elif args.command == "evaluate":
         from irl.evaluate import evaluate_command

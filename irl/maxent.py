@@ -98,11 +98,15 @@ class TrainConfig:
     # applied in order. 1 is the paper's per-flight SGD; a larger batch plans with a cost up to
     # batch_size - 1 updates old (README, "Scale out").
     batch_size: int = 1
+    # Stage two's batch (None: batch_size). Its plans wait for the flights they fly among, so only
+    # a batch spanning quiet hours (nights) runs several side by side; the thresholds it plans
+    # with stay those of the batch's start.
+    stage_two_batch_size: int | None = None
 
     # atc_env.errors.dataclass_from_json: fields whose JSON is a nested configuration
     JSON_NESTED = {"planner": lambda data: PlannerConfig.from_json(data, base=None, strict=True)}
     # ... and fields a folder written before they existed may lack: the value it was trained with
-    JSON_ABSENT = {"batch_size": 1}
+    JSON_ABSENT = {"batch_size": 1, "stage_two_batch_size": None}
 
     def __post_init__(self) -> None:
         if self.epochs < 0 or self.warmup_epochs < 0 or self.stage_two_epochs < 0:
@@ -113,8 +117,10 @@ class TrainConfig:
             raise ValueError(f"planner must be a planners.config.PlannerConfig, got {type(self.planner).__name__}")
         if self.spread is not None and self.noise_std is not None:
             raise ValueError("give spread or noise_std, not both (features takes one of them)")
-        if isinstance(self.batch_size, bool) or not isinstance(self.batch_size, int) or self.batch_size < 1:
-            raise ValueError(f"batch_size must be a whole number >= 1, got {self.batch_size!r}")
+        for name in ("batch_size", "stage_two_batch_size"):
+            value = getattr(self, name)
+            if (value is not None or name == "batch_size") and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+                raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
 
     @property
     def total_epochs(self) -> int:
@@ -319,7 +325,8 @@ class MaxEntTrainer:
         c = self.config
         routing_only = self.model.snapshot()  # J_a is frozen in stage two
         flown: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # flight -> trajectory others see
-        for batch in _batches(list(range(len(self.train))), c.batch_size):  # positions in arrival order
+        size = c.batch_size if c.stage_two_batch_size is None else c.stage_two_batch_size
+        for batch in _batches(list(range(len(self.train))), size):  # positions in arrival order
             planned = self._plan_stage_two_batch(batch, routing_only, flown)
             for position in batch:  # the updates, in arrival order
                 self._stage_two_update(epoch, self.train[position], *planned[position], routing_only)

@@ -93,12 +93,25 @@ class Workers:
         ref = ray.put(shared)  # once per call: every task reads the same object
         return ray.get([remote.remote(item, ref) for item in items])
 
+    def ready(self) -> int:
+        """Start the workers now (Ray starts them on first use, a few seconds each) -> how many answered."""
+        if not self.uses_ray:
+            return 1
+        return len(set(self.map(_worker_pid, [0.5] * self.n)))
+
     def close(self) -> None:
         if self._ray is not None and self._owned:
             self._ray.shutdown()
         self._ray = None
         self._owned = False
         self._remote.clear()
+
+
+def _worker_pid(seconds: float, _shared=None) -> int:
+    import time
+
+    time.sleep(seconds)  # long enough that each task gets its own worker
+    return os.getpid()
 
 
 def waves(deps: Sequence[Sequence[int]]) -> list[list[int]]:

@@ -129,7 +129,7 @@ def _data_path(path: Path | None) -> str | None:
 
 
 def _resumed_settings(config_path: Path, airport: str, data: str | None, seed: int, iterations: int | None,
-                      batch_size: int | None = None):
+                      batches: dict | None = None):
     """The saved settings and config of the run to continue; refused if the request differs."""
     saved, cfg = read_config(config_path.parent)
     if saved["airport"] != airport or int(saved["seed"]) != int(seed):
@@ -141,9 +141,10 @@ def _resumed_settings(config_path: Path, airport: str, data: str | None, seed: i
     if iterations is not None and iterations != cfg.epochs:
         raise InputError(f"--iterations {iterations} differs from the folder's {cfg.epochs}: resume keeps the config",
                          config_path)
-    if batch_size is not None and batch_size != cfg.batch_size:
-        raise InputError(f"--batch-size {batch_size} differs from the folder's {cfg.batch_size}: resume keeps the config",
-                         config_path)
+    for name, value in (batches or {}).items():
+        if value != getattr(cfg, name):
+            raise InputError(f"--{name.replace('_', '-')} {value} differs from the folder's {getattr(cfg, name)}: "
+                             "resume keeps the config", config_path)
     return saved, cfg
 
 
@@ -158,6 +159,7 @@ def train_command(
     quiet: bool = False,
     overwrite: bool = False,
     batch_size: int | None = None,
+    stage_two_batch_size: int | None = None,
     workers: int = 1,
     ray_address: str | None = None,
 ) -> Path:
@@ -168,31 +170,32 @@ def train_command(
     from the last checkpoint) or `overwrite` (remove them first). The write order is in
     `irl.model_folder`: cost.json comes last and vouches for the rest.
 
-    `batch_size` sets the config's mini-batch (`TrainConfig.batch_size`); `workers` and
+    `batch_size` and `stage_two_batch_size` set the config's mini-batches (`TrainConfig`); `workers` and
     `ray_address` say where plans run (`irl.parallel.Workers`), which changes no result.
     """
     out = Path(out)
     info = get_airport(airport)  # arguments first: --overwrite removes nothing for a typo
     if iterations is not None and iterations < 1:
         raise InputError(f"--iterations must be >= 1, got {iterations}")
-    if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1):
-        raise InputError(f"--batch-size must be a whole number >= 1, got {batch_size!r}")
+    batches = {k: v for k, v in (("batch_size", batch_size), ("stage_two_batch_size", stage_two_batch_size)) if v is not None}
+    for name, value in batches.items():
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise InputError(f"--{name.replace('_', '-')} must be a whole number >= 1, got {value!r}")
     with Workers(workers, ray_address) as pool:
-        return _train(info, path, out, seed, iterations, resume, config, quiet, overwrite, batch_size, pool)
+        return _train(info, path, out, seed, iterations, resume, config, quiet, overwrite, batches, pool)
 
 
-def _train(info, path, out, seed, iterations, resume, config, quiet, overwrite, batch_size, pool: Workers) -> Path:
+def _train(info, path, out, seed, iterations, resume, config, quiet, overwrite, batches: dict, pool: Workers) -> Path:
     _prepare_folder(out, resume, overwrite)
     data = _data_path(path)
     config_path = out / CONFIG_FILE
     if resume and config_path.exists():
-        settings, cfg = _resumed_settings(config_path, info.icao, data, seed, iterations, batch_size)
+        settings, cfg = _resumed_settings(config_path, info.icao, data, seed, iterations, batches)
     else:
         cfg = config if config is not None else TrainConfig()
         if iterations is not None:
             cfg = dataclasses.replace(cfg, epochs=iterations, warmup_epochs=min(cfg.warmup_epochs, iterations - 1))
-        if batch_size is not None:
-            cfg = dataclasses.replace(cfg, batch_size=batch_size)
+        cfg = dataclasses.replace(cfg, **batches)
         frame = {"lat0_deg": info.frame.lat0_deg, "lon0_deg": info.frame.lon0_deg, "h0_m": info.frame.h0_m}
         settings = {
             "schema_version": SCHEMA_VERSION, "airport": info.icao, "data": data, "seed": int(seed),

@@ -24,10 +24,10 @@ from irl.train import train_command
 
 pytestmark = pytest.mark.xdist_group("ray")
 
-# Stage one plans in batches of 3 against one snapshot; stage two's batches hold flights that
+# Stage one plans in batches of 3 against one snapshot; stage two's one batch holds flights that
 # fly among each other (waves) and flights that do not (planned together).
 BATCHED = TrainConfig(
-    epochs=2, warmup_epochs=1, stage_two_epochs=1, batch_size=3, max_train_flights=6,
+    epochs=2, warmup_epochs=1, stage_two_epochs=1, batch_size=3, stage_two_batch_size=6, max_train_flights=6,
     planner=TRAINING_PLANNER.replace(max_expansions=15_000, time_limit=600.0),
 )
 
@@ -98,8 +98,8 @@ def test_training_is_identical_with_one_and_two_workers_and_resumes(pool, extrac
     two.run()
     _same_model(one, two)
     # stage two had a wave of more than one flight (something ran in parallel), and a chain
-    c = BATCHED
-    batches = [list(range(len(two.train)))[k:k + c.batch_size] for k in range(0, len(two.train), c.batch_size)]
+    size = BATCHED.stage_two_batch_size
+    batches = [list(range(len(two.train)))[k:k + size] for k in range(0, len(two.train), size)]
     sizes = []
     for batch in batches:
         local = {two.train[p]: k for k, p in enumerate(batch)}
@@ -153,6 +153,8 @@ def test_bad_worker_settings_name_the_fix(tmp_path, capsys, monkeypatch):
     assert not (tmp_path / "m").exists()  # refused before anything was written
     assert main(["train", "--out", str(tmp_path / "m"), "--batch-size", "0"]) == 2
     assert "--batch-size" in capsys.readouterr().err
+    assert main(["train", "--out", str(tmp_path / "m"), "--stage-two-batch-size", "-2"]) == 2
+    assert "--stage-two-batch-size must be" in capsys.readouterr().err
     monkeypatch.setitem(sys.modules, "ray", None)  # as if ray were not installed
     with pytest.raises(InputError, match=r"pip install -e '\.\[ray\]'"):
         Workers(2)
@@ -170,3 +172,14 @@ def test_many_files_through_the_workers_give_the_same_flights(pool, lfpg_arrival
     assert [(f.icao24, f.t0) for f in flights] == [(f.icao24, f.t0) for f in lfpg_arrivals]
     for f, g in zip(flights, lfpg_arrivals):
         np.testing.assert_array_equal(f.states, g.states)
+
+
+def test_a_config_written_before_batches_reads_as_per_flight_sgd():
+    from atc_env.errors import dataclass_from_json
+
+    data = json.loads(json.dumps(BATCHED.to_json()))  # as a config.json holds it
+    del data["batch_size"], data["stage_two_batch_size"]
+    old = dataclass_from_json(TrainConfig, data, "config.json", "train")
+    assert old == dataclasses.replace(BATCHED, batch_size=1, stage_two_batch_size=None)
+    with pytest.raises(ValueError, match="stage_two_batch_size"):
+        TrainConfig(stage_two_batch_size=0)
