@@ -57,10 +57,13 @@ def without_wall_clock(folder: Path) -> dict:
 
 
 def test_random_sigkills_then_resume_end_bit_identical(tmp_path):
-    from train_until_killed import run
-
     reference = tmp_path / "uninterrupted"
-    points = run(reference, 0)  # in this process, never killed: the result to reach, and its points
+    # never killed: the result to reach, and its points. In a fresh process like every life: this
+    # one may carry state of earlier tests (examples/train_ppo.py sets torch's threads to 1, which
+    # changes the summation order of the logged costs in the last bits)
+    done = life(reference, 0)
+    assert done.returncode == 0, done.stderr
+    points = int(done.stdout.split()[-1])
     out = tmp_path / "killed"
     rng = np.random.default_rng(SEED)
     kills = []
