@@ -120,8 +120,9 @@ def _matches(annotation: str, value: Any) -> bool:
 
 
 def dataclass_from_json(cls: type, data: Any, path: str | Path, where: str) -> Any:
-    """A frozen config dataclass from its JSON form (`dataclasses.asdict`): every field present,
-    none unknown, each of its declared type (lists become tuples), then the class's own checks."""
+    """A frozen config dataclass from its JSON form (`dataclasses.asdict`): every field present
+    (but those of the class's `JSON_ADDED`), none unknown, each of its declared type (lists
+    become tuples), then the class's own checks."""
     data = require_mapping(data, path, f"field {where!r}")
     # Fields the class added after older files were written: missing, they take the value that
     # reproduces the older behaviour (the class's JSON_ADDED), so saved models keep loading.
