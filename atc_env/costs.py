@@ -34,7 +34,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from atc_env.grid import EMPTY_KEY, Grid, KeyIndex, hash_key, lookup_rows, pack_cell
+from atc_env.grid import EMPTY_KEY, Grid, KeyIndex, find_slot, lookup_rows, pack_cell
 from atc_env.units import wrap
 
 ROUTING_RESOLUTION = (250.0, 250.0, 125.0, 0.125)  # m, m, m, rad (paper)
@@ -250,15 +250,8 @@ def routing_key_nb(x, y, z, phi, route_params) -> np.int64:
 @numba.njit(cache=True, inline="always")
 def routing_value_nb(key, route_params, cell_keys, cell_values) -> float:
     """J_a of one packed cell: its value in the table, or the default weight of unseen cells."""
-    mask = np.int64(cell_keys.shape[0] - 1)
-    slot = hash_key(key, mask)
-    while True:
-        k = cell_keys[slot]
-        if k == key:
-            return cell_values[slot]
-        if k == EMPTY_KEY:
-            return route_params[5]
-        slot = (slot + 1) & mask
+    slot = find_slot(cell_keys, key, np.int64(cell_keys.shape[0] - 1))
+    return cell_values[slot] if slot >= 0 else route_params[5]
 
 
 @numba.njit(cache=True, inline="always")

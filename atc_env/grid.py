@@ -58,16 +58,24 @@ def lookup_rows(table_keys: np.ndarray, table_rows: np.ndarray, keys: np.ndarray
 
 
 @numba.njit(cache=True, inline="always")
-def lookup_row(table_keys: np.ndarray, table_rows: np.ndarray, key: np.int64, mask: np.int64) -> np.int64:
-    """Row of one key, or -1. `mask` is capacity - 1 (capacity is a power of two)."""
+def find_slot(table_keys: np.ndarray, key: np.int64, mask: np.int64) -> np.int64:
+    """Slot of one key in an open-addressing table, or -1 (the one probe rule of every table
+    keyed by packed cells). `mask` is capacity - 1 (capacity is a power of two)."""
     slot = hash_key(key, mask)
     while True:
         k = table_keys[slot]
         if k == key:
-            return table_rows[slot]
+            return slot
         if k == EMPTY_KEY:
             return np.int64(-1)
         slot = (slot + 1) & mask
+
+
+@numba.njit(cache=True, inline="always")
+def lookup_row(table_keys: np.ndarray, table_rows: np.ndarray, key: np.int64, mask: np.int64) -> np.int64:
+    """Row of one key, or -1."""
+    slot = find_slot(table_keys, key, mask)
+    return table_rows[slot] if slot >= 0 else np.int64(-1)
 
 
 @numba.njit(cache=True)

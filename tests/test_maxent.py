@@ -14,6 +14,7 @@ import torch
 from irl.features import features
 from irl.maxent import TRAINING_PLANNER, MaxEntTrainer, TrainConfig
 from irl.split import flow_of, split_flights
+from training_logs import comparable_log, tail  # tests/ is on sys.path
 
 SMALL = TrainConfig(
     epochs=2, warmup_epochs=1, stage_two_epochs=1, planner=TRAINING_PLANNER.replace(max_expansions=15_000, time_limit=600.0),
@@ -21,25 +22,10 @@ SMALL = TrainConfig(
 )
 
 
-def _tail(flight, n=400):
-    """The last n seconds of a recorded arrival (about 30 km to the runway)."""
-    return dataclasses.replace(flight, t=flight.t[-n:], x=flight.x[-n:], y=flight.y[-n:], z=flight.z[-n:], phi=flight.phi[-n:])
-
-
-def _log(trainer):
-    """The log without wall-clock seconds, NaN made comparable."""
-    rows = []
-    for r in trainer.records:
-        row = dataclasses.asdict(r)
-        row.pop("plan_seconds")
-        rows.append({k: ("nan" if isinstance(v, float) and np.isnan(v) else v) for k, v in row.items()})
-    return rows
-
-
 @pytest.fixture(scope="module")
 def extracts(lfpg_arrivals):
     # flights 16-19 overlap in time, so stage two has other aircraft to count
-    return [_tail(f) for f in lfpg_arrivals[14:20]]
+    return [tail(f) for f in lfpg_arrivals[14:20]]
 
 
 def test_routing_update_lowers_expert_cost_relative_to_learner(lfpg_arrivals):
@@ -77,7 +63,7 @@ def test_resume_reaches_the_uninterrupted_result(tmp_path, extracts):
     a, b = whole.model.state_arrays(), resumed.model.state_arrays()
     for name in a:
         np.testing.assert_array_equal(a[name], b[name])
-    assert _log(whole) == _log(resumed)
+    assert comparable_log(whole) == comparable_log(resumed)
     # learning happened: some plans solved, thresholds moved, corridor cells below the default
     assert any(not r.timed_out for r in whole.records if r.expansions)
     assert whole.model.separation.v_xy_m != SMALL.v_xy_m or whole.model.separation.v_z_m != SMALL.v_z_m

@@ -21,6 +21,7 @@ from irl.evaluate import evaluate_command
 from irl.maxent import TRAINING_PLANNER, MaxEntTrainer, TrainConfig
 from irl.parallel import Workers, plan_item, plan_task, waves
 from irl.train import train_command
+from training_logs import comparable_log, tail  # tests/ is on sys.path
 
 pytestmark = pytest.mark.xdist_group("ray")
 
@@ -32,27 +33,12 @@ BATCHED = TrainConfig(
 )
 
 
-def _tail(flight, n=400):
-    """The last n seconds of a recorded arrival (about 30 km to the runway)."""
-    return dataclasses.replace(flight, t=flight.t[-n:], x=flight.x[-n:], y=flight.y[-n:], z=flight.z[-n:], phi=flight.phi[-n:])
-
-
-def _log(trainer):
-    """The log without wall-clock seconds, NaN made comparable."""
-    rows = []
-    for r in trainer.records:
-        row = dataclasses.asdict(r)
-        row.pop("plan_seconds")
-        rows.append({k: ("nan" if isinstance(v, float) and np.isnan(v) else v) for k, v in row.items()})
-    return rows
-
-
 def _same_model(a, b):
     x, y = a.model.state_arrays(), b.model.state_arrays()
     assert x.keys() == y.keys()
     for name in x:
         np.testing.assert_array_equal(x[name], y[name])
-    assert _log(a) == _log(b)
+    assert comparable_log(a) == comparable_log(b)
 
 
 @pytest.fixture(scope="module")
@@ -64,13 +50,13 @@ def pool():
 
 @pytest.fixture(scope="module")
 def extracts(lfpg_arrivals):
-    return [_tail(f) for f in lfpg_arrivals[12:20]]
+    return [tail(f) for f in lfpg_arrivals[12:20]]
 
 
 def test_map_keeps_input_order_and_shares_one_object(pool, lfpg_arrivals):
     flights = lfpg_arrivals[14:18]
     config = TRAINING_PLANNER.replace(max_expansions=3_000, time_limit=600.0)
-    items = [plan_item(_tail(f), config) for f in flights]
+    items = [plan_item(tail(f), config) for f in flights]
     here = [plan_task(item, None) for item in items]
     there = pool.map(plan_task, items, shared=None)
     for a, b in zip(here, there):  # the same plans, in input order, from other processes
