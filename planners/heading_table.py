@@ -44,7 +44,8 @@ from atc_env.airspace import Airspace
 from atc_env.costs import RoutingGrid
 from atc_env.dynamics import DubinsAirplane
 from atc_env.grid import EMPTY_KEY, KEY_OFFSET
-from planners.heuristics import TableCache, _pop, _push, multiple_of, routing_digest
+from atc_env.units import TWO_PI, wrap
+from planners.heuristics import TableCache, _pop, _push, routing_digest, square_cell_side
 
 
 @dataclass(frozen=True)
@@ -93,8 +94,7 @@ def heading_lookup_nb(x, y, phi, values, i0, j0, cell, bins):
     j = int(math.floor(y / cell)) - j0
     if i < 0 or j < 0 or i >= values.shape[0] or j >= values.shape[1]:
         return 0.0
-    wrapped = (phi + math.pi) % (2.0 * math.pi)
-    m = int(wrapped * bins / (2.0 * math.pi))
+    m = int((wrap(phi) + math.pi) * bins / TWO_PI)  # bin m: [-pi + m beta, -pi + (m + 1) beta)
     if m >= bins:
         m = bins - 1
     return values[i, j, m]
@@ -113,10 +113,7 @@ def heading_cost_to_go(
     `routing_digest(routing)` if the caller has it already)."""
     goal = np.asarray(goal, dtype=np.float64)
     tol = np.asarray(tolerance, dtype=np.float64)
-    rho = routing.grid.rho
-    if rho[0] != rho[1]:
-        raise ValueError("the heading cost-to-go needs a routing grid with square x-y cells")
-    a = multiple_of(config.cell_xy, float(rho[0]))
+    a = square_cell_side(routing, config.cell_xy, "heading cost-to-go")
     bins = int(config.bins)
     (xlo, xhi), (ylo, yhi), _ = airspace.box
     origin = np.array([math.floor(xlo / a), math.floor(ylo / a)], dtype=np.int64)

@@ -111,6 +111,15 @@ def _region_max(goal, tol, target, n_xy, n_z, n_phi, speed, turn, climb):
     return worst
 
 
+def square_cell_side(routing: RoutingGrid, cell_xy: float, table: str) -> float:
+    """A coarse table's horizontal cell side: `cell_xy` rounded to whole routing cells, which
+    must be square in x-y (each coarse cell then covers whole routing cells)."""
+    rho = routing.grid.rho
+    if rho[0] != rho[1]:
+        raise ValueError(f"the {table} needs a routing grid with square x-y cells")
+    return multiple_of(cell_xy, float(rho[0]))
+
+
 def multiple_of(value: float, unit: float) -> float:
     """`value` rounded to a whole number (>= 1) of `unit`s."""
     return max(1, round(value / unit)) * unit
@@ -132,9 +141,7 @@ def cost_to_go(
     start = np.asarray(start, dtype=np.float64)
     tol = np.asarray(tolerance, dtype=np.float64)
     rho = routing.grid.rho
-    if rho[0] != rho[1]:
-        raise ValueError("the cost-to-go grid needs a routing grid with square x-y cells")
-    a = multiple_of(config.cell_xy, rho[0])
+    a = square_cell_side(routing, config.cell_xy, "cost-to-go grid")
     b = multiple_of(config.cell_z, rho[2])
     key = (digest or routing_digest(routing), tuple(goal), tuple(tol), tuple(np.round(start[:3], -3)), model, airspace, config)
     hit = _CACHE.get(key)

@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from atc_env.grid import (
     EMPTY_KEY,
@@ -79,23 +76,6 @@ def test_key_index_with_wide_random_keys_and_from_keys():
     with pytest.raises(ValueError, match="EMPTY_KEY"):
         KeyIndex().add(np.array([EMPTY_KEY]))
     assert KeyIndex().find(keys[:10]).tolist() == [-1] * 10
-
-
-@settings(max_examples=300, deadline=None)
-@given(st.floats(-1e6, 1e6, allow_nan=False))
-def test_wrap_angle_lands_in_range_and_is_congruent(phi):
-    w = float(wrap_angle(phi))
-    assert -math.pi <= w < math.pi
-    assert abs(math.remainder(w - phi, 2 * math.pi)) < 1e-9 * max(1.0, abs(phi))
-    assert float(wrap_angle(w)) == w  # idempotent, bit for bit
-
-
-def test_wrap_angle_edges():
-    eps = np.array([0.0, 1e-17, 2e-16, 4e-16, 1e-15])
-    for x in (-np.pi - eps, np.pi + eps, np.pi - eps, -np.pi + eps):
-        w = wrap_angle(x)
-        assert np.all((w >= -np.pi) & (w < np.pi))
-    assert wrap_angle(np.pi) == -np.pi and wrap_angle(0.3) == 0.3
 
 
 def test_grid_cell_and_center_round_trip():

@@ -32,6 +32,7 @@ def test_wrap_is_the_same_in_numba_and_numpy(phi):
     assert -math.pi <= w < math.pi
     assert abs(math.remainder(w - phi, 2 * math.pi)) < 1e-9 * max(1.0, abs(phi))
     assert _wrap_in_numba(np.array([phi]))[0] == w == float(grid.wrap_angle(phi))
+    assert float(wrap_angle(w)) == w  # idempotent, bit for bit
 
 
 def test_wrap_edges_stay_in_range():
