@@ -28,7 +28,7 @@ cheapest); the planner takes the max of this table and the 3-D one, both lower b
 
 The table covers the whole airspace box and depends on the goal only through its source
 cells, so it is cached per (routing cost contents, source cells) and shared by every flight
-that lands on the same runway end.
+whose goal region has the same source cells.
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ from atc_env.airspace import Airspace
 from atc_env.costs import RoutingGrid
 from atc_env.dynamics import DubinsAirplane
 from atc_env.grid import EMPTY_KEY, KEY_OFFSET
-from atc_env.units import TWO_PI, wrap
+from atc_env.units import TWO_PI, wrap, wrap_angle
 from planners.heuristics import TableCache, _pop, _push, routing_digest, square_cell_side
 
 
@@ -241,13 +241,12 @@ def _pad(rows: list[np.ndarray]) -> np.ndarray:
 def _source_cells(goal, tol, a, radius, bins, origin, shape) -> np.ndarray:
     """(nx, ny, bins) bool: cells from which the goal region may be less than one piece away.
 
-    The region is widened to every goal in the goal's own cell and bearing bin: more sources
-    only lower h (still a bound), and flights landing on the same runway end, whose recorded
-    final states lie within a few hundred metres, then share one table."""
+    The goal's own region, not the goal's whole table cell: widened to the cell (so that goals
+    on one runway end share a table) the bound is looser near the goal, and the default model
+    trained with it imitated its held-out flights less well (README, "The planner")."""
     beta = 2.0 * math.pi / bins
-    ci, cj = math.floor(goal[0] / a), math.floor(goal[1] / a)
-    gx = np.array([ci * a - tol[0], (ci + 1) * a + tol[0]])
-    gy = np.array([cj * a - tol[1], (cj + 1) * a + tol[1]])
+    gx = np.array([goal[0] - tol[0], goal[0] + tol[0]])
+    gy = np.array([goal[1] - tol[1], goal[1] + tol[1]])
     xs = (origin[0] + np.arange(shape[0])) * a  # cell lower edges
     ys = (origin[1] + np.arange(shape[1])) * a
     # distance between each cell square and the goal box, per axis, then Euclidean
@@ -258,10 +257,7 @@ def _source_cells(goal, tol, a, radius, bins, origin, shape) -> np.ndarray:
     # bearing: a piece turns at most piece / R; the region's bearing band is goal phi +- tol
     reach = piece / radius + tol[3] + 1e-9
     centre = -math.pi + beta * (np.arange(bins) + 0.5)
-    goal_bin = min(int(((goal[3] + math.pi) % (2.0 * math.pi)) / beta), bins - 1)
-    goal_centre = -math.pi + beta * (goal_bin + 0.5)
-    # bins whose interval comes within `reach` of any bearing of the goal's bin
-    gap = np.abs((centre - goal_centre + math.pi) % (2.0 * math.pi) - math.pi) - beta
+    gap = np.abs(wrap_angle(centre - goal[3])) - beta / 2.0
     turnable = gap <= reach
     return near[:, :, None] & turnable[None, None, :]
 
