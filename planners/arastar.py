@@ -104,6 +104,16 @@ def heuristic(states: np.ndarray, start: np.ndarray, goal: np.ndarray, cost: Cos
     return np.array([full_heuristic(r[0], r[1], r[2], float(wrap_angle(r[3])), hp, grid3d, heading) for r in s])
 
 
+def guided_deadline(config: PlannerConfig, done: int, elapsed: float) -> tuple[int, float]:
+    """Where a guided pass entered after `done` expansions and `elapsed` seconds ends:
+    (expansions, seconds). With an expansion budget its share is counted in expansions alone,
+    so a plan does not depend on the machine's speed or load (the time limit still ends the
+    whole search); with the clock alone, in seconds."""
+    if config.max_expansions:
+        return max(done + int(config.guided_share * config.max_expansions), done + 1), math.inf
+    return np.iinfo(np.int64).max, elapsed + config.guided_share * config.time_limit
+
+
 class _AnytimeSearch:
     """One plan: build OPEN, improve the path pass by pass, reconstruct (SBPL's `Search`)."""
 
@@ -283,9 +293,7 @@ class _AnytimeSearch:
         self.greedy = self.in_guided = True
         self.guided_left = False
         self.hp[H_GUIDE_ON] = 1.0
-        expansions = done + int(cfg.guided_share * cfg.max_expansions) if cfg.max_expansions else np.iinfo(np.int64).max
-        seconds = self._elapsed() + cfg.guided_share * cfg.time_limit if cfg.time_limit else math.inf
-        self.guided_until = (max(expansions, done + 1), seconds)
+        self.guided_until = guided_deadline(cfg, done, self._elapsed())
 
     def _leave_greedy(self) -> None:
         """Greedy (and guided) passes over: guides off, no share left to watch."""

@@ -46,7 +46,8 @@ class PlannerConfig:
     # heuristic "heading" only: the guides are its tables). It starts with the first solution as incumbent, so it can only
     # improve on it; where the guides are too optimistic it spends the budget (README).
     guided_pass: bool = True
-    guided_share: float = 0.3  # of the budgets (expansions and seconds) the guided pass may use
+    # Of the budget the guided pass may use: of max_expansions when given (deterministic), else of time_limit.
+    guided_share: float = 0.3
     # ARA* inflation after the greedy pass: eps_{k+1} = max(eps_final, min(eps_k - eps_decrement,
     # eps_k x eps_factor)); SBPL's schedule is 5.0 / 0.2 / 1.0 with eps_factor 1.
     eps_initial: float = 5.0

@@ -305,6 +305,19 @@ def test_guided_pass_keeps_to_its_share_and_only_improves(lfpg_arrivals):
     assert all(p.expansions != guided.expansions for p in off.passes)
 
 
+def test_guided_share_has_no_clock_under_an_expansion_budget():
+    """With an expansion budget the guided pass ends at its share of expansions only (a plan
+    does not depend on the machine's load); with the clock alone it ends at its share of time."""
+    from planners.arastar import guided_deadline
+    from planners.config import PlannerConfig
+
+    both = PlannerConfig(time_limit=60.0, max_expansions=10_000, guided_share=0.3)
+    assert guided_deadline(both, 500, 2.0) == (3_500, math.inf)
+    assert guided_deadline(both.replace(guided_share=1e-6), 500, 2.0) == (501, math.inf)  # at least one
+    clock = PlannerConfig(time_limit=60.0, guided_share=0.3)
+    assert guided_deadline(clock, 500, 2.0) == (np.iinfo(np.int64).max, 2.0 + 18.0)
+
+
 def test_a_guided_pass_that_finds_nothing_hands_over_and_never_spins(lfpg_arrivals):
     """Guided from the start (no greedy pass) with a share too small to find anything: the
     search goes on with ARA* and ends at the expansion budget, as every budget must."""
