@@ -56,6 +56,9 @@ CHECKPOINT_VERSION = 1
 TRAINING_PLANNER = PlannerConfig(time_limit=60.0, max_expansions=150_000, eps_initial=30.0)
 
 
+STAGE_TWO_OBSTACLES = ("recorded", "planned")  # TrainConfig.stage_two_obstacles
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Training hyperparameters; paper values unless a comment says why not."""
@@ -65,12 +68,16 @@ class TrainConfig:
     warmup_epochs: int = 1
     # Stage two (J_o) runs until the thresholds settle: it stops after the first epoch over which
     # (v_xy, v_z) moved by less than `stage_two_tolerance` of their size (relative change of the
-    # vector, |theta_e - theta_{e-1}| / |theta_{e-1}|), and after `stage_two_epochs` at most. One
-    # epoch moved them 7.5/3.0 -> 5.75/2.31 km, still moving; run on, they fall below every
-    # recorded pair instead of settling (README, "Separation"), so the default cap stays at the
-    # one epoch the default model was trained with until stage two is fixed.
-    stage_two_epochs: int = 1  # cap on separation epochs after stage one
+    # vector, |theta_e - theta_{e-1}| / |theta_{e-1}|), and after `stage_two_epochs` at most.
+    # Among recorded traffic the default model's settle in three epochs (README, "Separation").
+    stage_two_epochs: int = 8  # cap on separation epochs after stage one
     stage_two_tolerance: float = 0.02  # relative change per epoch that counts as converged; 0: run the cap
+    # What the other aircraft of a stage-two plan fly. "recorded": the earlier arrivals' recorded
+    # tracks (the paper's "prior arrival ... with a known trajectory"), so the expert and the
+    # learner meet the same traffic and the loss compares like with like. "planned": the earlier
+    # flights' plans of this epoch, while the expert is still scored against those plans, which
+    # its recording never met (README, "Separation").
+    stage_two_obstacles: str = "recorded"
     # Paper grid: 250 m, 250 m, 125 m, 0.125 rad. With 36 training flights (the paper had three
     # days of SEA traffic) held-out flights fly 0.5-2 km beside the training tracks and see the
     # unseen-cell weight almost everywhere; twice as coarse, held-out expert paths find learned
@@ -115,13 +122,16 @@ class TrainConfig:
     # Fields added after models were saved, with the value that reproduces what those models did
     # (a config without `stage_two_tolerance` ran exactly `stage_two_epochs` separation epochs,
     # one without `batch_size` planned one flight per snapshot).
-    JSON_ADDED = {"stage_two_tolerance": 0.0, "batch_size": 1, "stage_two_batch_size": None}
+    JSON_ADDED = {"stage_two_tolerance": 0.0, "batch_size": 1, "stage_two_batch_size": None,
+                  "stage_two_obstacles": "planned"}
 
     def __post_init__(self) -> None:
         if self.epochs < 0 or self.warmup_epochs < 0 or self.stage_two_epochs < 0:
             raise ValueError("epoch counts must be >= 0")
         if not (isinstance(self.stage_two_tolerance, (int, float)) and 0.0 <= self.stage_two_tolerance < 1.0):
             raise ValueError(f"stage_two_tolerance must be a relative change in [0, 1), got {self.stage_two_tolerance!r}")
+        if self.stage_two_obstacles not in STAGE_TWO_OBSTACLES:
+            raise ValueError(f"stage_two_obstacles must be one of {STAGE_TWO_OBSTACLES}, got {self.stage_two_obstacles!r}")
         if self.routing_step <= 0 or self.separation_step <= 0 or self.grad_clip <= 0:
             raise ValueError("steps and grad_clip must be positive")
         if not isinstance(self.planner, PlannerConfig):
@@ -344,18 +354,22 @@ class MaxEntTrainer:
 
     def _plan_stage_two_batch(self, batch: list[int], routing_only: Cost, flown: dict) -> dict:
         """Plan a batch of stage-two flights against the thresholds as they are (no update until
-        all are planned), in waves: a flight waits for the plans of the earlier flights it flies
-        among. Fills `flown`; -> {position: (clock, positions, result)}."""
+        all are planned). Among recorded traffic the plans are independent; among planned traffic
+        they run in waves, a flight waiting for the plans of the earlier flights it flies among.
+        Fills `flown` (each flight's plan, or its recording on a time-out);
+        -> {position: (clock, positions, result)}."""
         c = self.config
         others = {p: self._others(p) for p in batch}
         local = {self.train[p]: k for k, p in enumerate(batch)}  # flight -> index within the batch
-        deps = [[local[j] for j in others[p] if j in local] for p in batch]
+        planned_traffic = c.stage_two_obstacles == "planned"
+        deps = [[local[j] for j in others[p] if j in local] if planned_traffic else [] for p in batch]
         planned = {}
         for wave in waves(deps):
             items, tracks = [], []
             for k in wave:
                 p = batch[k]
-                clock, positions = obstacle_tracks([flown[j] for j in others[p]], dt=c.obstacle_dt)
+                traffic = [flown[j] if planned_traffic else expert_trajectory(self.flights[j]) for j in others[p]]
+                clock, positions = obstacle_tracks(traffic, dt=c.obstacle_dt)
                 # the frozen J_a is shared; only the cylinders change from flight to flight
                 cylinders = self.model.separation.snapshot(clock, positions) if others[p] else None
                 items.append(plan_item(self.flights[self.train[p]], c.planner, cylinders))

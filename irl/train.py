@@ -233,6 +233,8 @@ def _train(info, path, out, seed, iterations, resume, config, quiet, overwrite, 
     bar = tqdm(total=total, initial=len(trainer.records), desc=f"train {info.icao}", unit="flight", disable=quiet)
     start = time.perf_counter()
     trainer.run()
+    bar.total = bar.n  # stage two may stop before its cap (thresholds settled)
+    bar.refresh()
     bar.close()
     seconds = time.perf_counter() - start
 

@@ -188,3 +188,38 @@ def test_configs_saved_before_the_stopping_rule_still_load(tmp_path):
     assert cfg.stage_two_tolerance == 0.0 and cfg.stage_two_epochs == 1  # exactly one epoch, as they ran
     assert TrainConfig.from_json(old) == cfg
     assert TrainConfig.from_json(TrainConfig().to_json()) == TrainConfig()
+
+
+@pytest.mark.parametrize("rule", ["recorded", "planned"])
+def test_stage_two_traffic_is_the_recordings_or_the_plans(extracts, rule):
+    """What the other aircraft of a stage-two plan fly: by default the earlier flights' recorded
+    tracks (so the expert and the learner meet the same traffic), or their plans of this epoch;
+    checked against obstacle tracks built here from the flights and the plans themselves."""
+    from irl.features import expert_trajectory, learner_trajectory, obstacle_tracks
+
+    cfg = dataclasses.replace(SMALL, epochs=1, warmup_epochs=1, stage_two_obstacles=rule)
+    trainer = MaxEntTrainer(extracts, range(len(extracts)), cfg, seed=0)
+    trainer.run(until_epoch=1)
+    flown: dict = {}
+    planned = trainer._plan_stage_two_batch(list(range(len(trainer.train))), trainer.model.snapshot(), flown)
+    with_traffic = [p for p in planned if trainer._others(p)]
+    assert with_traffic  # the extracts overlap in time
+    for p in with_traffic:
+        others = trainer._others(p)
+        traffic = [expert_trajectory(extracts[j]) if rule == "recorded" else flown[j] for j in others]
+        clock, positions = obstacle_tracks(traffic, dt=cfg.obstacle_dt)
+        np.testing.assert_array_equal(planned[p][0], clock)
+        np.testing.assert_array_equal(planned[p][1], positions)
+    if rule == "planned":  # the plans are not the recordings, so the two rules differ
+        j = trainer._others(with_traffic[0])[0]
+        assert not np.array_equal(flown[j][0], expert_trajectory(extracts[j])[0])
+        assert not np.array_equal(learner_trajectory(planned[trainer.train.index(j)][2])[0], extracts[j].states)
+    with pytest.raises(ValueError, match="stage_two_obstacles"):
+        TrainConfig(stage_two_obstacles="replayed")
+
+
+def test_models_saved_before_the_obstacle_rule_keep_planned_traffic():
+    old = TrainConfig().to_json()
+    del old["stage_two_obstacles"]
+    assert TrainConfig.from_json(old).stage_two_obstacles == "planned"
+    assert TrainConfig.from_json(TrainConfig().to_json()).stage_two_obstacles == "recorded"
