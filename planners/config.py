@@ -46,8 +46,11 @@ class PlannerConfig:
     # heuristic "heading" only: the guides are its tables). It starts with the first solution as incumbent, so it can only
     # improve on it; where the guides are too optimistic it spends the budget (README).
     guided_pass: bool = True
-    # Of the budget the guided pass may use: of max_expansions when given (deterministic), else of time_limit.
-    guided_share: float = 0.3
+    # Of the budget the guided pass may use: of max_expansions when given (deterministic), else of
+    # time_limit. All of it: on the default model's held-out flights two corridors took the guided
+    # pass 120-150k expansions to find, and at 600k a share of 1 and of 0.3 gave the same plans
+    # within 0.25 km (README, "The planner"); ARA* passes follow whenever the guided pass ends early.
+    guided_share: float = 1.0
     # ARA* inflation after the greedy pass: eps_{k+1} = max(eps_final, min(eps_k - eps_decrement,
     # eps_k x eps_factor)); SBPL's schedule is 5.0 / 0.2 / 1.0 with eps_factor 1.
     eps_initial: float = 5.0
