@@ -5,6 +5,7 @@
     python benchmarks/bench_planner.py --part arrivals --budgets 1 5 30
     python benchmarks/bench_planner.py --part anytime --full-budget 5
     python benchmarks/bench_planner.py --part heldout --model runs/lfpg --budgets 1 5 15
+    python benchmarks/bench_planner.py --part share --model runs/lfpg --expansions 150000 600000 --shares 0.3 1
     python benchmarks/bench_planner.py --part arrivals --budgets 1 5 --stride 4   # quick subset
 
 Parts:
@@ -22,6 +23,9 @@ Parts:
   as the baseline, then the greedy first pass (the default) with the cost-aware heuristic
   on and off (max_passes=1). `--stride k` keeps every k-th arrival.
 - anytime: a full anytime run at `--full-budget` s per arrival reports the final costs.
+- heldout: a trained model's held-out flights through the plain call at wall-clock budgets.
+- share: the same flights at fixed expansion budgets with the guided pass given each share
+  (not part of "all": a comparison of settings, not of speed).
 """
 
 from __future__ import annotations
@@ -153,25 +157,12 @@ def bench_heldout(model: str, budgets) -> None:
     no guided pass) and the default one, at each wall-clock budget, next to path length only:
     path differences, proven bounds, margins (learned cost of the plan minus that of the
     recording) and the heuristic's build time."""
-    import json
+    from irl.features import expert_trajectory, features, learner_trajectory
+    from irl.metrics import cost_margin
 
-    from atc_env.costs import Cost
-    from irl.costs import load_cost
-    from irl.features import expert_trajectory, features, learner_trajectory, straight_line
-    from irl.metrics import average_min_path_difference, cost_margin
-    from irl.split import read_split
-
-    meta = json.loads((Path(model) / "config.json").read_text())
-    flights = load_arrivals(meta["airport"], meta["data"])
-    held = [flights[i] for i in read_split(model, flights).heldout]
-    learned = load_cost(model)
-    routing = Cost(routing=learned.routing)
+    held, learned, routing = _heldout(model)
     print(f"{len(held)} held-out flights of {model} under its learned cost (plain plan(..., load_cost(DIR), time_limit=B))")
-
-    def difference(f, r):
-        states = learner_trajectory(r)[0] if not r.timed_out else straight_line(f.states[0], f.states[-1])
-        return average_min_path_difference(states, f.states, f.t)
-
+    difference = _difference
     _learned_speed(held, learned)
     for budget in budgets:
         base = np.mean([difference(f, plan(f.states[0], f.states[-1], None, time_limit=budget)) for f in held])
@@ -188,6 +179,51 @@ def bench_heldout(model: str, budgets) -> None:
                   f"max {d.max() / 1e3:.2f}); bound <= 2 on {(e <= 2).sum()}/{len(e)} (median {np.median(e):.2f}); "
                   f"no dearer than the recording on {(m <= 0).sum()}/{len(m)}; heuristic build {np.median(hs):.2f} s, "
                   f"{np.median(rate):,.0f} expansions/s median")
+
+
+def _heldout(model: str):
+    """A trained model's held-out flights, its learned cost and that cost's routing part alone."""
+    import json
+
+    from atc_env.costs import Cost
+    from irl.costs import load_cost
+    from irl.split import read_split
+
+    meta = json.loads((Path(model) / "config.json").read_text())
+    flights = load_arrivals(meta["airport"], meta["data"])
+    learned = load_cost(model)
+    return [flights[i] for i in read_split(model, flights).heldout], learned, Cost(routing=learned.routing)
+
+
+def _difference(flight, result) -> float:
+    """Average minimum path difference of a plan to the recording (a time-out: the straight line)."""
+    from irl.features import learner_trajectory, straight_line
+    from irl.metrics import average_min_path_difference
+
+    states = learner_trajectory(result)[0] if not result.timed_out else straight_line(flight.states[0], flight.states[-1])
+    return average_min_path_difference(states, flight.states, flight.t)
+
+
+def bench_guided_share(model: str, expansions, shares) -> None:
+    """The held-out flights at fixed expansion budgets (deterministic) with the guided pass given
+    each share of the budget: mean and median path difference, plans no dearer than the recording."""
+    from irl.features import expert_trajectory, features, learner_trajectory
+    from irl.metrics import cost_margin
+
+    held, learned, routing = _heldout(model)
+    print(f"{len(held)} held-out flights of {model}: guided pass share at fixed expansion budgets")
+    for budget in expansions:
+        for share in shares:
+            d, m = [], []
+            for f in held:
+                r = plan(f.states[0], f.states[-1], learned, t0=f.t0, time_limit=None, max_expansions=int(budget),
+                         guided_share=share)
+                d.append(_difference(f, r))
+                m.append(np.nan if r.timed_out else cost_margin(
+                    routing, features(*learner_trajectory(r)), features(*expert_trajectory(f))))
+            d, m = np.array(d), np.array(m)
+            print(f"  {int(budget):>9,} expansions, share {share:.2f}: path difference mean {d.mean() / 1e3:.2f} km, "
+                  f"median {np.median(d) / 1e3:.2f} km; no dearer than the recording on {(m <= 0).sum()}/{len(m)}")
 
 
 def _learned_speed(held, learned, expansions: int = 100_000) -> None:
@@ -215,13 +251,15 @@ def _learned_speed(held, learned, expansions: int = 100_000) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--part", choices=("speed", "arrivals", "anytime", "heldout", "all"), default="all")
+    parser.add_argument("--part", choices=("speed", "arrivals", "anytime", "heldout", "share", "all"), default="all")
     parser.add_argument("--model", default="runs/lfpg", help="a trained model folder (part heldout)")
     parser.add_argument("--budgets", type=float, nargs="+", default=[1.0, 5.0, 30.0])
     parser.add_argument("--full-budget", type=float, default=5.0)
     parser.add_argument("--python-expansions", type=int, default=20_000)
     parser.add_argument("--long-expansions", type=int, default=1_000_000)
     parser.add_argument("--stride", type=int, default=1, help="every k-th arrival only (a quicker subset)")
+    parser.add_argument("--expansions", type=int, nargs="+", default=[150_000, 600_000], help="part share")
+    parser.add_argument("--shares", type=float, nargs="+", default=[0.3, 1.0], help="part share")
     args = parser.parse_args()
     flights = load_arrivals("LFPG")[:: args.stride]
     if args.part in ("speed", "all"):
@@ -232,6 +270,8 @@ def main() -> None:
         bench_anytime(flights, args.full_budget)
     if args.part in ("heldout", "all") and (Path(args.model) / "cost.json").exists():
         bench_heldout(args.model, sorted(args.budgets))
+    if args.part == "share":
+        bench_guided_share(args.model, args.expansions, args.shares)
 
 
 if __name__ == "__main__":
