@@ -22,11 +22,14 @@ primitive; the environment's reward and drawing read the same values. Three piec
 It snapshots J_a into one open-addressing table whose rows hold a cell's key beside its value:
 a search looks up J_a at every sample of every primitive (150 lookups an expansion), and one
 cache line a lookup instead of three (key, row, weight) is what a learned-cost search runs at.
+A learner's snapshot (`RoutingGrid.frozen`) carries that table ready, built once for every plan
+that reads it.
 No torch here: `irl` produces these types from its parameters through a frozen snapshot.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -46,10 +49,12 @@ SEP_HARD_ON, SEP_HARD_XY, SEP_HARD_Z, SEP_HARD_FROM = 6, 7, 8, 9
 
 @dataclass(frozen=True)
 class RoutingGrid:
-    """J_a: sparse grid weights. Build it with `RoutingGrid.from_weights`.
+    """J_a: sparse grid weights. Build it with `RoutingGrid.from_weights` (or `frozen`).
 
     `weights` may be a zero-copy float64 view of a learner's parameter; values are read at
-    call time, so in-place updates show up in the next lookup.
+    call time, so in-place updates show up in the next lookup. A `frozen` grid (a learner's
+    snapshot) instead holds read-only arrays and carries what every plan would otherwise rebuild
+    from them: the planner's cell table and the content digest its heuristic tables are cached by.
     """
 
     table_keys: np.ndarray  # (C,) int64, KeyIndex open-addressing slots (EMPTY_KEY if free)
@@ -57,6 +62,9 @@ class RoutingGrid:
     weights: np.ndarray  # (R,) float64, one weight per row (values below 0 read as 0)
     grid: Grid = field(default_factory=lambda: Grid(ROUTING_RESOLUTION))
     default: float = 100.0  # weight of every cell without a row
+    # Set by `frozen` alone; not init fields, so `dataclasses.replace` (new arrays) drops them.
+    cell_table: np.ndarray | None = field(default=None, init=False, compare=False, repr=False)  # (C, 2), `_cell_table`
+    digest: str | None = field(default=None, init=False, compare=False, repr=False)  # `content_digest()`
 
     def __post_init__(self) -> None:
         keys = np.asarray(self.table_keys)
@@ -86,6 +94,34 @@ class RoutingGrid:
             raise ValueError("routing weights contain NaN or infinite values")
         index = KeyIndex.from_keys(keys)
         return cls(index.table_keys, index.table_rows, w, grid or Grid(ROUTING_RESOLUTION), float(default))
+
+    @classmethod
+    def frozen(
+        cls, table_keys: np.ndarray, table_rows: np.ndarray, weights: np.ndarray, grid: Grid | None = None,
+        default: float = 100.0,
+    ) -> "RoutingGrid":
+        """A grid over `KeyIndex` table arrays nobody else holds (a snapshot's copies), made
+        read-only, with its cell table and digest computed once here instead of in every plan
+        that reads it (both O(table); a batch's plans all read one snapshot).  (C,), (C,), (R,)"""
+        routing = cls(table_keys, table_rows, weights, grid or Grid(ROUTING_RESOLUTION), float(default))
+        if not np.all(np.isfinite(routing.weights)):
+            raise ValueError("routing weights contain NaN or infinite values")
+        for a in (routing.table_keys, routing.table_rows, routing.weights):
+            a.flags.writeable = False  # in-place edits would leave the table and digest stale
+        object.__setattr__(routing, "cell_table", _cell_table(routing.table_keys, routing.table_rows, routing.weights))
+        object.__setattr__(routing, "digest", routing.content_digest())
+        return routing
+
+    def content_digest(self) -> str:
+        """A digest of what this cost is (slots, rows, weights, default, grid): heuristic tables
+        are cached by it, not by the object, since a caller may reuse arrays it changed in place."""
+        if self.digest is not None:
+            return self.digest
+        digest = hashlib.blake2b(digest_size=16)
+        for arr in (self.table_keys, self.table_rows, self.weights):
+            digest.update(np.ascontiguousarray(arr).view(np.uint8))
+        digest.update(np.array([self.default, *self.grid.resolution]).view(np.uint8))
+        return digest.hexdigest()
 
     def rows(self, states: np.ndarray) -> np.ndarray:
         """Row of each state's cell, -1 where the cell has no weight.  (N, 4) -> (N,)"""
@@ -211,10 +247,12 @@ class Cost:
         r = self.routing
         if r is None:
             route = np.array([0.0, 1.0, 1.0, 1.0, 1.0, 0.0])
-            keys, values = _cell_table(np.full(16, EMPTY_KEY, dtype=np.int64), np.full(16, -1, dtype=np.int64), np.zeros(1))
+            table = _cell_table(np.full(16, EMPTY_KEY, dtype=np.int64), np.full(16, -1, dtype=np.int64), np.zeros(1))
+            keys, values = table[:, 0], table.view(np.float64)[:, 1]
         else:
             route = np.array([1.0, *r.grid.resolution, r.default])
-            keys, values = _cell_table(r.table_keys, r.table_rows, r.weights)
+            table = r.cell_table if r.cell_table is not None else _cell_table(r.table_keys, r.table_rows, r.weights)
+            keys, values = table[:, 0], table.view(np.float64)[:, 1]
         sep = self.separation
         if sep is None:
             sep_params = np.zeros(6)
@@ -225,15 +263,23 @@ class Cost:
         return CostArrays(route, keys, values, sep_params, clock, positions)
 
 
-def _cell_table(table_keys: np.ndarray, table_rows: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The `KeyIndex` slots with each key's value max(w, 0) beside it: views of one (C, 2) array."""
+def _cell_table(table_keys: np.ndarray, table_rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The `KeyIndex` slots with each key's value max(w, 0) beside it.  (C,), (C,), (R,) -> (C, 2)
+    int64: column 0 the slot's key, column 1 the float64 bits of its value (0 in free slots)."""
     table = np.empty((table_keys.shape[0], 2), dtype=np.int64)
-    table[:, 0] = table_keys
-    values = table.view(np.float64)[:, 1]
-    seen = table_rows >= 0
-    values[:] = 0.0
-    values[seen] = np.maximum(weights[table_rows[seen]], 0.0)
-    return table[:, 0], values
+    _fill_cell_table(table_keys, table_rows, np.ascontiguousarray(weights, dtype=np.float64), table, table.view(np.float64))
+    return table
+
+
+@numba.njit(cache=True)
+def _fill_cell_table(table_keys, table_rows, weights, table, values):
+    """One pass over the slots (`values` is `table` seen as float64); max(w, 0) as np.maximum
+    has it (NaN stays NaN)."""
+    for s in range(table_keys.shape[0]):
+        table[s, 0] = table_keys[s]
+        row = table_rows[s]
+        w = weights[row] if row >= 0 else 0.0
+        values[s, 1] = 0.0 if w < 0.0 else w
 
 
 @numba.njit(cache=True, inline="always")

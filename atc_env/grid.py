@@ -111,11 +111,20 @@ class KeyIndex:
         capacity = 1 << max(4, int(np.ceil(np.log2(max(capacity, 16)))))
         self.table_keys = np.full(capacity, EMPTY_KEY, dtype=np.int64)
         self.table_rows = np.full(capacity, -1, dtype=np.int64)
-        self.keys = np.empty(0, dtype=np.int64)  # (n,) key of each row
+        # Row keys with spare room at the end, doubled when full: adding a flight's few new cells
+        # to millions costs the new cells, not a copy of every key.
+        self._keys = np.empty(16, dtype=np.int64)
         self._n = 0
 
     def __len__(self) -> int:
         return self._n
+
+    @property
+    def keys(self) -> np.ndarray:
+        """(n,) int64 key of each row, a read-only view (rows never change, so it stays valid)."""
+        view = self._keys[: self._n]
+        view.flags.writeable = False
+        return view
 
     def _grow_to(self, needed: int) -> None:
         capacity = self.table_keys.shape[0]
@@ -123,7 +132,7 @@ class KeyIndex:
             return
         while needed * 2 > capacity:
             capacity *= 2
-        old_keys = self.keys
+        old_keys = self._keys[: self._n]
         self.table_keys = np.full(capacity, EMPTY_KEY, dtype=np.int64)
         self.table_rows = np.full(capacity, -1, dtype=np.int64)
         _, self._n = _insert(self.table_keys, self.table_rows, old_keys, 0)
@@ -133,13 +142,20 @@ class KeyIndex:
         keys = np.ascontiguousarray(keys, dtype=np.int64).ravel()
         if np.any(keys == EMPTY_KEY):
             raise ValueError("KeyIndex cannot store EMPTY_KEY: it marks empty slots")
-        self._grow_to(self._n + keys.shape[0])
+        needed = self._n + keys.shape[0]
+        if needed * 2 > self.table_keys.shape[0]:
+            # A flight's keys repeat and are mostly seen: size for the ones really missing, or
+            # the table would double for cells that are never added.
+            needed = self._n + np.unique(keys[self.find(keys) < 0]).shape[0]
+        self._grow_to(needed)
         rows, n_new = _insert(self.table_keys, self.table_rows, keys, self._n)
         if n_new > self._n:
-            fresh = np.empty(n_new, dtype=np.int64)
-            fresh[: self._n] = self.keys[: self._n]
-            fresh[rows] = keys  # later duplicates write the same key again
-            self.keys = fresh
+            if n_new > self._keys.shape[0]:  # double: amortised O(1) a key
+                grown = np.empty(max(int(n_new), 2 * self._keys.shape[0]), dtype=np.int64)
+                grown[: self._n] = self._keys[: self._n]
+                self._keys = grown
+            fresh = rows >= self._n
+            self._keys[rows[fresh]] = keys[fresh]  # later duplicates write the same key again
             self._n = int(n_new)
         return rows
 

@@ -12,7 +12,12 @@ days (timestamps shifted by whole days, hourly parquet files): the multi-file lo
 cached, and one planned epoch (small budget, 2 workers, batch 16), each in a fresh process
 whose peak memory (VmHWM of the driver; Ray workers not included) is recorded.
 
-    python benchmarks/bench_scale.py [--part speed|scale|all] [--out runs/bench_scale]
+Part "epoch-cpu": the same epoch at 1, 4 and 16 days in one process (1 worker, so the plans run
+in it too), in CPU time (user + sys: the machine is shared, wall clock would mislead), split
+into plans, snapshots and the rest (features and updates). `--code DIR` times another checkout's
+code with this script (e.g. the commit before a change, for the ratio on the same machine).
+
+    python benchmarks/bench_scale.py [--part speed|scale|epoch-cpu|all] [--out runs/bench_scale] [--code DIR]
 
 Prints the figures and writes them to OUT/bench_scale.json.
 """
@@ -177,6 +182,41 @@ print(json.dumps(out))
 """
 
 
+CHILD_CPU = r"""
+import json, sys, time
+sys.path.insert(0, {root!r})
+folder = sys.argv[1]
+from atc_env.datasets import load_arrivals
+import irl.maxent as maxent
+from irl.costs import LearnedCost
+from irl.split import split_flights
+flights = load_arrivals("LFPG", folder)
+split = split_flights(flights, 0.25, 0)
+base = maxent.TrainConfig()
+cfg = maxent.TrainConfig(epochs=1, warmup_epochs=0, stage_two_epochs=0, batch_size={batch}, planner=base.planner.replace(max_expansions={budget}))
+spent = {{"plans": 0.0, "snapshots": 0.0}}
+def timed(name, fn):
+    def wrapper(*args, **kw):
+        t = time.process_time()
+        try:
+            return fn(*args, **kw)
+        finally:
+            spent[name] += time.process_time() - t
+    return wrapper
+maxent.plan_task = timed("plans", maxent.plan_task)
+LearnedCost.snapshot = timed("snapshots", LearnedCost.snapshot)
+maxent.MaxEntTrainer(flights, split.train[:2], cfg, seed=0).run()  # compile and import outside the clock
+spent.update(plans=0.0, snapshots=0.0)
+trainer = maxent.MaxEntTrainer(flights, split.train, cfg, seed=0)
+t = time.process_time(); trainer.run(); total = time.process_time() - t
+out = {{"epoch_cpu_s": total, "plans_cpu_s": spent["plans"], "snapshots_cpu_s": spent["snapshots"],
+        "driver_cpu_s": total - spent["plans"] - spent["snapshots"], "train_flights": len(trainer.train),
+        "cells": len(trainer.model.routing)}}
+out["peak_rss_mb"] = next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM")) / 1024
+print(json.dumps(out))
+"""
+
+
 def write_days(folder: Path, days: int) -> None:
     """The sample's rows as `days` days of hourly parquet files, day d shifted by d x 24 h."""
     from atc_env import datasets
@@ -223,10 +263,35 @@ def scale(out: Path) -> dict:
     return figures
 
 
+def epoch_cpu(out: Path, code: Path) -> dict:
+    """One planned epoch (the scale part's settings, 1 worker) at each size, CPU time, fresh processes."""
+    figures: dict = {"code": str(code)}
+    script = CHILD_CPU.format(root=str(code), batch=SCALE_BATCH, budget=SCALE_EXPANSIONS)
+    with tempfile.TemporaryDirectory() as tmp:
+        for days in DAYS:
+            folder = Path(tmp) / f"days{days}"
+            write_days(folder, days)
+            env = {**os.environ, "ATC_IRL_CACHE_DIR": str(Path(tmp) / f"cache{days}")}
+            done = subprocess.run([sys.executable, "-c", script, str(folder)], env=env, capture_output=True, text=True,
+                                  check=True, cwd=code)
+            f = figures[days] = json.loads(done.stdout.strip().splitlines()[-1])
+            n = f["train_flights"]
+            print(f"{days:2d} day(s), {n} flights, {f['cells'] / 1e6:.2f} M cells: epoch {f['epoch_cpu_s']:.0f} s CPU "
+                  f"({f['epoch_cpu_s'] / n:.3f} s a flight: plans {f['plans_cpu_s'] / n:.3f}, snapshots "
+                  f"{f['snapshots_cpu_s'] / n:.3f}, the rest {f['driver_cpu_s'] / n:.3f}), peak {f['peak_rss_mb']:.0f} MB", flush=True)
+    for days in DAYS[1:]:
+        ratio = figures[days]["epoch_cpu_s"] / figures[DAYS[0]]["epoch_cpu_s"]
+        figures[days]["epoch_cpu_s_per_day_vs_1"] = ratio / days
+        print(f"epoch CPU: {days} days / 1 day = {ratio:.2f} ({ratio / days:.2f} per day)")
+    return figures
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--part", choices=("speed", "scale", "all"), default="all")
+    parser.add_argument("--part", choices=("speed", "scale", "epoch-cpu", "all"), default="all")
     parser.add_argument("--out", type=Path, default=Path("runs/bench_scale"))
+    parser.add_argument("--code", type=Path, default=Path(__file__).resolve().parents[1],
+                        help="checkout whose code part epoch-cpu times (default: this one)")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     figures = {"cpus": os.cpu_count()}
@@ -234,6 +299,8 @@ def main() -> None:
         figures["speed"] = speed(args.out)
     if args.part in ("scale", "all"):
         figures["scale"] = scale(args.out)
+    if args.part in ("epoch-cpu", "all"):
+        figures["epoch_cpu"] = epoch_cpu(args.out, args.code.resolve())
     (args.out / "bench_scale.json").write_text(json.dumps(figures, indent=1))
     print(f"-> {args.out / 'bench_scale.json'}")
 

@@ -230,15 +230,24 @@ class MaxEntTrainer:
     # --- updates ---------------------------------------------------------------------------
 
     def routing_update(self, expert: TrajectoryFeatures, learner: TrajectoryFeatures | None) -> tuple[float, float]:
-        """One projected SGD step on J_a with loss J_a(expert) - J_a(learner); returns both costs."""
+        """One projected SGD step on J_a with loss J_a(expert) - J_a(learner); returns both costs.
+
+        The gradient is zero outside the cells the two trajectories touch, so the step runs on
+        those rows alone: a leaf copy of them carries the loss, its gradient is clipped, stepped
+        and projected, and the rows are written back. Per flight that is work in the flight's
+        cells, not in every cell seen so far, and each row goes through the same element-wise
+        operations as in a step over the whole vector: the same parameters bit for bit
+        (tests/test_maxent.py checks it against the dense step).
+        """
         routing = self.model.routing
-        routing.register(expert.keys)
-        if learner is not None:
-            routing.register(learner.keys)
-        expert_cost = routing(expert)
-        learner_cost = routing(learner) if learner is not None else torch.zeros((), dtype=torch.float64)
-        self._step([routing.weight], expert_cost - learner_cost, self.config.routing_step)
-        routing.project_()
+        rows, local = routing.touch([expert] if learner is None else [expert, learner])
+        touched = torch.nn.Parameter(routing.weight.detach()[torch.from_numpy(rows)])  # (U,) leaf
+        expert_cost = routing.cost_on(expert, touched, local[0])
+        learner_cost = routing.cost_on(learner, touched, local[1]) if learner is not None else torch.zeros((), dtype=torch.float64)
+        self._step([touched], expert_cost - learner_cost, self.config.routing_step)
+        with torch.no_grad():
+            touched.clamp_(min=0.0)  # the projection: rows not touched did not move
+        routing.write_rows_(rows, touched.detach())
         return float(expert_cost.detach()), float(learner_cost.detach())
 
     def separation_update(self, expert: tuple[np.ndarray, np.ndarray, np.ndarray], learner: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> tuple[float, float]:
@@ -261,7 +270,7 @@ class MaxEntTrainer:
         loss.backward()
         torch.nn.utils.clip_grad_value_(params, self.config.grad_clip)
         # Plain SGD keeps no state, so a fresh optimiser per step is the paper's update exactly
-        # and survives the routing parameter growing between steps.
+        # and fits a parameter made for this step (the routing rows a flight touches).
         torch.optim.SGD(params, lr=lr).step()
 
     # --- epochs ----------------------------------------------------------------------------

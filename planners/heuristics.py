@@ -27,7 +27,6 @@ Both are computed once per (goal, cost) and cached.
 
 from __future__ import annotations
 
-import hashlib
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -208,12 +207,8 @@ _CACHE = TableCache(32)
 
 def routing_digest(routing: RoutingGrid) -> str:
     """A digest of a routing cost's contents: tables are cached by what the cost is, not by the
-    object (a caller may reuse arrays it changed in place)."""
-    digest = hashlib.blake2b(digest_size=16)
-    for arr in (routing.table_keys, routing.table_rows, routing.weights):
-        digest.update(np.ascontiguousarray(arr).view(np.uint8))
-    digest.update(np.array([routing.default, *routing.grid.resolution]).view(np.uint8))
-    return digest.hexdigest()
+    object (a caller may reuse arrays it changed in place). A frozen snapshot carries its own."""
+    return routing.content_digest()
 
 
 @numba.njit(cache=True)

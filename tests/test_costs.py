@@ -122,6 +122,31 @@ def test_path_cost_is_the_hand_integration(lfpg_arrivals):
     assert Cost().path_cost(f.states) == pytest.approx(length, rel=1e-12)
 
 
+def test_frozen_grid_carries_the_planner_table_and_digest_of_its_arrays():
+    """A frozen grid (a learner's snapshot) reads as the same grid built from the same arrays:
+    the cell table it carries and its digest equal those computed afresh; its arrays are
+    read-only, so they cannot drift from them, and `replace` (new arrays) drops both."""
+    import dataclasses
+
+    rng = np.random.default_rng(7)
+    states = _random_states(rng, 5_000)
+    plain, _ = _grid_from(rng, states, 3_000)
+    frozen = RoutingGrid.frozen(plain.table_keys.copy(), plain.table_rows.copy(), plain.weights.copy(), ROUTING)
+    assert frozen.content_digest() == plain.content_digest() and plain.digest is None
+    a, b = Cost(frozen).arrays(), Cost(plain).arrays()
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    assert np.shares_memory(a.cell_values, frozen.cell_table) and np.any(a.cell_values == 0.0)  # negatives read as 0
+    np.testing.assert_array_equal(frozen.values(states), plain.values(states))
+    with pytest.raises(ValueError, match="read-only"):
+        frozen.weights[:] = 7.0
+    moved = dataclasses.replace(frozen, weights=np.full(frozen.weights.shape, 7.0))
+    assert moved.cell_table is None and moved.digest is None
+    np.testing.assert_array_equal(Cost(moved).arrays().cell_values[frozen.table_rows >= 0], 7.0)
+    with pytest.raises(ValueError, match="NaN"):
+        RoutingGrid.frozen(plain.table_keys.copy(), plain.table_rows.copy(), np.full(plain.weights.shape, np.nan))
+
+
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match="weights"):
         RoutingGrid.from_weights(np.arange(3), np.ones(2))

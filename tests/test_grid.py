@@ -63,6 +63,26 @@ def test_key_index_matches_a_python_dict():
     assert np.count_nonzero(expected == -1) > 0 and np.count_nonzero(expected >= 0) > 0
 
 
+def test_key_index_grows_by_doubling_and_keeps_its_table_half_full():
+    """Adding a few keys to many costs those keys: the row keys are stored with room to spare
+    (a few reallocations in all, not one per add) and the table stays at most half full, sized
+    by the keys really added (not by repeats or keys already seen)."""
+    rng = np.random.default_rng(4)
+    index = KeyIndex(capacity=16)
+    moves, last = 0, None
+    seen = pack_cells(rng.integers(-60, 60, (200, 4)))
+    for _ in range(300):
+        batch = np.concatenate([rng.choice(seen, 5_000), pack_cells(rng.integers(-60, 60, (40, 4)))])  # mostly seen
+        index.add(batch)
+        moves, last = moves + (index._keys is not last), index._keys
+        assert 2 * len(index) <= index.table_keys.shape[0] < 4 * (len(index) + 40)  # 40: the new keys of a batch
+        assert np.count_nonzero(index.table_keys != EMPTY_KEY) == len(index)
+    assert len(index) > 10_000 and moves <= 12  # ~log2(n) reallocations
+    np.testing.assert_array_equal(index.find(index.keys), np.arange(len(index)))
+    with pytest.raises(ValueError, match="read-only"):
+        index.keys[0] = 7  # a view of the index's own storage
+
+
 def test_key_index_with_wide_random_keys_and_from_keys():
     rng = np.random.default_rng(2)
     keys = np.unique(pack_cells(random_cells(rng, 100_000)))

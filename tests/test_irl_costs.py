@@ -10,7 +10,7 @@ import torch
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from atc_env.costs import Cost
+from atc_env.costs import Cost, RoutingGrid
 from atc_env.dynamics import DubinsAirplane
 from atc_env.errors import InputError
 from atc_env.grid import unpack_keys
@@ -225,6 +225,56 @@ def test_snapshot_is_frozen():
     with torch.no_grad():
         routing.weight.fill_(5.0)
     assert np.all(snap.weights == 100.0)
+
+
+def test_snapshot_stays_frozen_while_cells_are_added_and_rows_stepped(lfpg_arrivals):
+    """The snapshot copies the index's table instead of rebuilding it: cells registered and rows
+    written afterwards (in place in the index and the parameter's buffer) do not reach it, and it
+    reads as a grid rebuilt from the keys and weights of its moment."""
+    routing = RoutingCost()
+    first = features(lfpg_arrivals[0].states, lfpg_arrivals[0].t)
+    rows, (local,) = routing.touch([first])
+    snap = routing.snapshot()
+    keys, weights = routing.index.keys.copy(), routing.weight.detach().numpy().copy()
+    table = [a.copy() for a in (snap.table_keys, snap.table_rows, snap.cell_table)]
+    for flight in lfpg_arrivals[1:6]:  # new cells: within the buffer and past it, the table rehashed
+        routing.register(features(flight.states, flight.t, noise_std=(250, 250, 125), rng=np.random.default_rng(0)).keys)
+    routing.write_rows_(rows, torch.zeros(rows.shape[0], dtype=torch.float64))
+    assert len(routing) > 2 * len(keys)
+    for a, b in zip(table, (snap.table_keys, snap.table_rows, snap.cell_table)):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(snap.weights, weights)
+    rebuilt = RoutingGrid.from_weights(keys, weights, grid=routing.grid, default=routing.default)
+    probe = np.vstack([f.states for f in lfpg_arrivals[:6]])
+    np.testing.assert_array_equal(snap.values(probe), rebuilt.values(probe))
+    assert snap.content_digest() != routing.snapshot().content_digest()
+
+
+def test_register_grows_by_doubling_and_touch_gathers_the_rows_a_loss_reads(lfpg_arrivals):
+    """Registering keeps the rows already there and their values, new rows at the default, in a
+    buffer that doubles (few reallocations); `touch` returns the distinct rows the trajectories
+    read, and `cost_on` over a copy of them equals the cost over the whole parameter."""
+    routing = RoutingCost(default=40.0)
+    moves, last = 0, None
+    feats = [features(f.states, f.t) for f in lfpg_arrivals[:12]]
+    for k, f in enumerate(feats):
+        before = routing.weight.detach().numpy().copy()
+        routing.register(f.keys)
+        w = routing.weight.detach().numpy()
+        np.testing.assert_array_equal(w[: before.size], before)
+        assert np.all(w[before.size:] == 40.0)
+        with torch.no_grad():
+            routing.weight[: before.size // 2] = float(k)  # rows written in place survive growth
+        moves, last = moves + (routing._buffer.data_ptr() != last), routing._buffer.data_ptr()
+    assert moves <= 6 < len(feats)
+    rows, local = routing.touch(feats[2:4])
+    expected = np.unique(np.concatenate([routing.index.find(f.keys) for f in feats[2:4]]))
+    np.testing.assert_array_equal(np.sort(rows), expected)
+    assert rows.size == expected.size  # distinct
+    touched = routing.weight.detach()[torch.from_numpy(rows)].clone()
+    for f, loc in zip(feats[2:4], local):
+        np.testing.assert_array_equal(rows[loc], routing.index.find(f.keys))
+        assert float(routing.cost_on(f, touched, loc)) == float(routing(f))
 
 
 def test_bad_input_raises():

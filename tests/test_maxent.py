@@ -10,8 +10,11 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from torch import nn
 
-from irl.features import features
+from atc_env.costs import RoutingGrid
+from irl.costs import RoutingCost
+from irl.features import expert_trajectory, features
 from irl.maxent import TRAINING_PLANNER, MaxEntTrainer, TrainConfig
 from irl.split import flow_of, split_flights
 from training_logs import comparable_log, tail  # tests/ is on sys.path
@@ -51,6 +54,95 @@ def test_expert_only_update_on_timeout(lfpg_arrivals):
     counts = expert.routing_counts()
     expected = np.array([max(100.0 - 10.0 * min(counts[k], 100.0), 0.0) for k in expert.keys.tolist()])
     np.testing.assert_allclose(values, expected)
+
+
+class _DenseRoutingCost(RoutingCost):
+    """J_a as it was before steps over the touched rows: the parameter regrown by concatenation
+    whenever cells are new, and each snapshot's table rebuilt from the keys (the oracle)."""
+
+    def register(self, keys):
+        n_old = len(self.index)
+        self.index.add(keys)
+        if len(self.index) > n_old:
+            extra = torch.full((len(self.index) - n_old,), self.default, dtype=torch.float64)
+            self.weight = nn.Parameter(torch.cat([self.weight.detach(), extra]))
+
+    def snapshot(self):
+        return RoutingGrid.from_weights(self.index.keys.copy(), self.weight.detach().numpy().copy(),
+                                        grid=self.grid, default=self.default)
+
+
+def _dense_routing_update(trainer, expert, learner):
+    """The step over the whole weight vector: dense loss and gradient, clip, SGD, project all."""
+    routing = trainer.model.routing
+    routing.register(expert.keys)
+    if learner is not None:
+        routing.register(learner.keys)
+    expert_cost = routing(expert)
+    learner_cost = routing(learner) if learner is not None else torch.zeros((), dtype=torch.float64)
+    routing.weight.grad = None
+    (expert_cost - learner_cost).backward()
+    torch.nn.utils.clip_grad_value_([routing.weight], trainer.config.grad_clip)
+    torch.optim.SGD([routing.weight], lr=trainer.config.routing_step).step()
+    routing.project_()
+    return float(expert_cost.detach()), float(learner_cost.detach())
+
+
+class _DenseTrainer(MaxEntTrainer):
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        c = self.config
+        self.model.routing = _DenseRoutingCost(resolution=c.routing_resolution, default=c.default_weight)
+
+    def routing_update(self, expert, learner):
+        return _dense_routing_update(self, expert, learner)
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("config", [
+    TrainConfig(),  # the default spread: ~400,000 keys on ~60,000 cells a flight
+    TrainConfig(routing_step=3000.0, grad_clip=0.2),  # clipping binds, weights reach 0 (and rise again)
+    TrainConfig(spread=None, noise_std=(250.0, 250.0, 125.0)),  # sampled noise
+], ids=["spread", "clip-and-zero", "noise"])
+def test_step_on_touched_rows_equals_the_dense_step_bit_for_bit(lfpg_arrivals, config):
+    """Real LFPG flights as experts and learners, expert-only steps among them: after every step
+    the weights (every row) and both logged costs equal the dense step's to the last bit."""
+    sparse = MaxEntTrainer(lfpg_arrivals, [0], config, seed=0)
+    dense = _DenseTrainer(lfpg_arrivals, [0], config, seed=0)
+    rng = np.random.default_rng(5)
+    feats = [sparse._features(*expert_trajectory(f), rng) for f in lfpg_arrivals[:6]]
+    at_zero = np.zeros(0, dtype=bool)  # rows the projection has held at 0 so far
+    rose = False
+    for k in range(12):
+        expert, learner = feats[k % 6], (feats[(5 * k + 1) % 6] if k % 4 else None)
+        assert sparse.routing_update(expert, learner) == _dense_routing_update(dense, expert, learner)
+        a, b = sparse.model.routing, dense.model.routing
+        np.testing.assert_array_equal(a.index.keys, b.index.keys)
+        w = a.weight.detach().numpy()
+        assert _same_bits(w, b.weight.detach().numpy()), f"step {k}"
+        rose |= bool(np.any(at_zero & (w[: at_zero.size] > 0)))
+        at_zero = np.concatenate([at_zero, np.zeros(w.size - at_zero.size, dtype=bool)]) | (w == 0.0)
+    assert len(sparse.model.routing) > 2_000
+    if config.grad_clip < 1.0:
+        assert at_zero.any() and rose
+
+
+def test_training_with_steps_on_touched_rows_is_bit_identical_to_dense_training(extracts):
+    """Four real flights, a warm-up and a planned epoch, one snapshot a flight: the parameters
+    and the log equal those of the trainer as it was (dense steps, rebuilt snapshots)."""
+    cfg = dataclasses.replace(SMALL, stage_two_epochs=0, batch_size=1)
+    sparse = MaxEntTrainer(extracts, range(len(extracts)), cfg, seed=3)
+    sparse.run()
+    dense = _DenseTrainer(extracts, range(len(extracts)), cfg, seed=3)
+    dense.run()
+    assert any(not r.expert_only for r in sparse.records)  # learner steps happened
+    a, b = sparse.model.state_arrays(), dense.model.state_arrays()
+    for name in a:
+        assert _same_bits(a[name], b[name]), name
+    assert comparable_log(sparse) == comparable_log(dense)
 
 
 def test_resume_reaches_the_uninterrupted_result(tmp_path, extracts):
