@@ -58,6 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--separation-nm", type=float, default=3.0, help="horizontal separation minimum, NM (e.g. 5 en route)")
     p.add_argument("--separation-ft", type=float, default=1000.0, help="vertical separation minimum, ft")
     p.add_argument("--soft-only", action="store_true", help="no hard separation minima (the learned J_o alone)")
+    p.add_argument("--soft-cylinders", choices=("learned", "minima"), default="learned",
+                   help="soft cost around traffic: the model's learned J_o, or cylinders of the separation minima")
     p.add_argument("--baseline", action="store_true",
                    help="also fly the window with routing-only agents (no separation) and compare path differences")
     p.add_argument("--frame-every", type=int, default=1, help="render every n-th step into fly.gif")
@@ -150,6 +152,7 @@ def _run(args: argparse.Namespace) -> None:
             duration=args.duration, n_agents=args.agents, time_limit=args.time_limit,
             seed=args.seed, out=args.out, max_expansions=args.max_expansions,
             separation_xy=args.separation_nm * NM, separation_z=args.separation_ft * FT, hard=not args.soft_only,
+            soft_cylinders=args.soft_cylinders,
             baseline=args.baseline, path_difference=average_min_path_difference, frame_every=args.frame_every,
             progress=True,
         )

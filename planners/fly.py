@@ -14,6 +14,8 @@ flights over the same ticks; and, with `baseline`, the same rollout with routing
 
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import math
 import time
@@ -35,6 +37,19 @@ KINDS = ("agent-agent", "agent-replay", "replay-replay")
 PathDifference = Callable[[np.ndarray, np.ndarray, np.ndarray], float]
 
 
+SOFT_CYLINDERS = ("learned", "minima")  # fly(soft_cylinders=...)
+
+
+def pilot_cost(cost, soft_cylinders: str, separation_xy: float, separation_z: float):
+    """The cost planner agents start from and their cylinder settings -> (cost, PlannerAgent
+    fields). "minima": the model's J_o dropped, so each agent charges cylinders of the minima
+    around the traffic it knows (`PlannerAgent.traffic_xy`, `traffic_z`)."""
+    if soft_cylinders == "learned":
+        return cost, {}
+    cost = None if cost is None else dataclasses.replace(cost, separation=None)
+    return cost, {"traffic_xy": separation_xy, "traffic_z": separation_z}
+
+
 def fly(
     airport: str = "LFPG",
     path: str | None = None,
@@ -53,6 +68,7 @@ def fly(
     separation_xy: float = SEPARATION_XY,
     separation_z: float = SEPARATION_Z,
     hard: bool = True,
+    soft_cylinders: str = "learned",
     lookahead: float = LOOKAHEAD,
     baseline: bool = False,
     path_difference: PathDifference | None = None,
@@ -65,6 +81,8 @@ def fly(
     `separation_xy`/`separation_z` are the minima counted and (with `hard`) kept as a hard
     constraint by the agents (e.g. 5 NM en route: 9260 m). `baseline` flies the window again
     with routing-only agents (the same cost without any separation part) for comparison.
+    `soft_cylinders` "learned" keeps the model's J_o as the soft cost around traffic, "minima"
+    replaces it by cylinders of the separation minima themselves (README, "Separation").
     """
     if time_limit is not None and time_limit <= 0:
         raise ValueError(f"time_limit must be positive seconds, got {time_limit}")
@@ -74,6 +92,9 @@ def fly(
         raise ValueError(f"frame_every must be >= 1, got {frame_every}")
     if not (separation_xy > 0 and separation_z > 0):
         raise ValueError(f"separation minima must be positive metres, got {separation_xy}, {separation_z}")
+    if soft_cylinders not in SOFT_CYLINDERS:
+        raise ValueError(f"soft_cylinders must be one of {SOFT_CYLINDERS}, got {soft_cylinders!r}")
+    cost, traffic = pilot_cost(cost, soft_cylinders, separation_xy, separation_z)
     probe = arrivals.parallel_env(airport=airport, path=path, start=start, duration=duration, agents=0, fixed_agents=False)
     n_window = len(probe.members)
     n = n_window if n_agents is None else int(n_agents)
@@ -87,12 +108,12 @@ def fly(
         fixed_agents=False,  # the window's first n arrivals, each appearing when its flight begins
     )
     pilot = dict(time_limit=time_limit, max_expansions=max_expansions, lookahead=lookahead,
-                 hard_xy=separation_xy if hard else None, hard_z=separation_z if hard else None)
+                 hard_xy=separation_xy if hard else None, hard_z=separation_z if hard else None, **traffic)
     run = _rollout(settings, cost, pilot, seed, frames=out is not None, frame_every=frame_every,
                    lookahead=lookahead, path_difference=path_difference, progress=progress, label="separated")
     report = {
         "airport": probe.config.airport, "start": probe.start, "duration_s": duration, "seed": seed,
-        "time_limit_s": time_limit, "max_expansions": max_expansions, "hard_minima": hard,
+        "time_limit_s": time_limit, "max_expansions": max_expansions, "hard_minima": hard, "soft_cylinders": soft_cylinders,
         "lookahead_s": lookahead, **run["report"],
         "recordings": recorded_separation(probe, run["clock"], separation_xy, separation_z, lookahead),
     }

@@ -229,3 +229,29 @@ def test_the_look_ahead_replans_around_a_plan_it_did_not_know(lfpg_arrivals, loo
         assert first.lookahead_replans >= 1 and losses == 0
     else:
         assert first.lookahead_replans == 0 and losses == 1
+
+
+def test_soft_cylinders_at_the_minima_replace_the_learned_ones(busy_two, lfpg_arrivals):
+    """fly(soft_cylinders="minima"): the agents plan under the model's J_a with cylinders of the
+    separation minima around the traffic they know, not the model's J_o."""
+    import dataclasses
+
+    from atc_env.costs import SeparationCylinders
+    from atc_env.units import SEPARATION_XY
+    from planners.fly import fly, pilot_cost
+    from planners.report import corridor_cost
+
+    learned_like = dataclasses.replace(corridor_cost(lfpg_arrivals[:6], seed=0), separation=SeparationCylinders(
+        clock=np.zeros(1), positions=np.zeros((0, 1, 3)), v_xy=6750.0, v_z=2810.0))
+    env = arrivals.parallel_env(**busy_two)
+    env.reset(seed=0)
+    name = env.agents[0]
+    for choice, v_xy, v_z in (("learned", 6750.0, 2810.0), ("minima", 9260.0, 600.0)):
+        cost, fields = pilot_cost(learned_like, choice, 9260.0, 600.0)
+        cyl = PlannerAgent(name, cost=cost, **fields).planning_cost(env).separation
+        assert (cyl.v_xy, cyl.v_z) == pytest.approx((v_xy, v_z))
+        assert cyl.positions.shape[0] >= 1 and cyl.hard_xy == pytest.approx(SEPARATION_XY)
+        assert cost.routing is learned_like.routing
+    assert pilot_cost(None, "minima", 9260.0, 600.0)[0] is None
+    with pytest.raises(ValueError, match="soft_cylinders"):
+        fly(start=busy_two["start"], duration=600.0, n_agents=1, out=None, soft_cylinders="none")
