@@ -47,9 +47,10 @@ class PlannerConfig:
     # improve on it; where the guides are too optimistic it spends the budget (README).
     guided_pass: bool = True
     # Of the budget the guided pass may use: of max_expansions when given (deterministic), else of
-    # time_limit. All of it: on the default model's held-out flights two corridors took the guided
-    # pass 120-150k expansions to find, and at 600k a share of 1 and of 0.3 gave the same plans
-    # within 0.25 km (README, "The planner"); ARA* passes follow whenever the guided pass ends early.
+    # time_limit. All of it: some held-out corridors took the guided pass 120-150k expansions to
+    # find; on the default model the held-out mean is 2.04 km with 1 against 3.44 with 0.3 at 150k
+    # expansions, 1.61 against 2.04 at 600k (README, "The planner"). ARA* passes follow whenever
+    # the guided pass ends early.
     guided_share: float = 1.0
     # ARA* inflation after the greedy pass: eps_{k+1} = max(eps_final, min(eps_k - eps_decrement,
     # eps_k x eps_factor)); SBPL's schedule is 5.0 / 0.2 / 1.0 with eps_factor 1.

@@ -15,7 +15,6 @@ flights over the same ticks; and, with `baseline`, the same rollout with routing
 from __future__ import annotations
 
 import dataclasses
-
 import json
 import math
 import time
