@@ -90,8 +90,7 @@ class RoutingGrid:
         w = np.ascontiguousarray(weights, dtype=np.float64).ravel()
         if keys.shape != w.shape:
             raise ValueError(f"{keys.shape[0]} keys but {w.shape[0]} weights")
-        if not np.all(np.isfinite(w)):
-            raise ValueError("routing weights contain NaN or infinite values")
+        _require_finite(w)
         index = KeyIndex.from_keys(keys)
         return cls(index.table_keys, index.table_rows, w, grid or Grid(ROUTING_RESOLUTION), float(default))
 
@@ -104,8 +103,7 @@ class RoutingGrid:
         read-only, with its cell table and digest computed once here instead of in every plan
         that reads it (both O(table); a batch's plans all read one snapshot).  (C,), (C,), (R,)"""
         routing = cls(table_keys, table_rows, weights, grid or Grid(ROUTING_RESOLUTION), float(default))
-        if not np.all(np.isfinite(routing.weights)):
-            raise ValueError("routing weights contain NaN or infinite values")
+        _require_finite(routing.weights)
         for a in (routing.table_keys, routing.table_rows, routing.weights):
             a.flags.writeable = False  # in-place edits would leave the table and digest stale
         object.__setattr__(routing, "cell_table", _cell_table(routing.table_keys, routing.table_rows, routing.weights))
@@ -248,11 +246,10 @@ class Cost:
         if r is None:
             route = np.array([0.0, 1.0, 1.0, 1.0, 1.0, 0.0])
             table = _cell_table(np.full(16, EMPTY_KEY, dtype=np.int64), np.full(16, -1, dtype=np.int64), np.zeros(1))
-            keys, values = table[:, 0], table.view(np.float64)[:, 1]
         else:
             route = np.array([1.0, *r.grid.resolution, r.default])
             table = r.cell_table if r.cell_table is not None else _cell_table(r.table_keys, r.table_rows, r.weights)
-            keys, values = table[:, 0], table.view(np.float64)[:, 1]
+        keys, values = table[:, 0], table.view(np.float64)[:, 1]
         sep = self.separation
         if sep is None:
             sep_params = np.zeros(6)
@@ -261,6 +258,11 @@ class Cost:
         else:
             sep_params, clock, positions = sep.params(), sep.clock, sep.positions
         return CostArrays(route, keys, values, sep_params, clock, positions)
+
+
+def _require_finite(weights: np.ndarray) -> None:
+    if not np.all(np.isfinite(weights)):
+        raise ValueError("routing weights contain NaN or infinite values")
 
 
 def _cell_table(table_keys: np.ndarray, table_rows: np.ndarray, weights: np.ndarray) -> np.ndarray:

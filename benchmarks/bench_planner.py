@@ -162,10 +162,9 @@ def bench_heldout(model: str, budgets) -> None:
 
     held, learned, routing = _heldout(model)
     print(f"{len(held)} held-out flights of {model} under its learned cost (plain plan(..., load_cost(DIR), time_limit=B))")
-    difference = _difference
     _learned_speed(held, learned)
     for budget in budgets:
-        base = np.mean([difference(f, plan(f.states[0], f.states[-1], None, time_limit=budget)) for f in held])
+        base = np.mean([_difference(f, plan(f.states[0], f.states[-1], None, time_limit=budget)) for f in held])
         print(f"  path length only {budget:>4g} s: path difference mean {base / 1e3:.2f} km")
         for name, settings in (("previous", dict(heuristic="cost3d", guided_pass=False)), ("default ", {})):
             rows = []
@@ -173,7 +172,7 @@ def bench_heldout(model: str, budgets) -> None:
                 r = plan(f.states[0], f.states[-1], learned, t0=f.t0, time_limit=budget, **settings)
                 margin = np.nan if r.timed_out else cost_margin(
                     routing, features(*learner_trajectory(r)), features(*expert_trajectory(f)))
-                rows.append((difference(f, r), r.epsilon, margin, r.heuristic_seconds, r.expansions / r.seconds))
+                rows.append((_difference(f, r), r.epsilon, margin, r.heuristic_seconds, r.expansions / r.seconds))
             d, e, m, hs, rate = (np.array(c, dtype=float) for c in zip(*rows))
             print(f"  {name} {budget:>4g} s: path difference mean {d.mean() / 1e3:.2f} km (ratio {d.mean() / base:.2f}, "
                   f"max {d.max() / 1e3:.2f}); bound <= 2 on {(e <= 2).sum()}/{len(e)} (median {np.median(e):.2f}); "

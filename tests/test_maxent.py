@@ -287,7 +287,7 @@ def test_stage_two_traffic_is_the_recordings_or_the_plans(extracts, rule):
     """What the other aircraft of a stage-two plan fly: by default the earlier flights' recorded
     tracks (so the expert and the learner meet the same traffic), or their plans of this epoch;
     checked against obstacle tracks built here from the flights and the plans themselves."""
-    from irl.features import expert_trajectory, learner_trajectory, obstacle_tracks
+    from irl.features import expert_trajectory, learner_trajectory, obstacle_tracks, positions_at
 
     cfg = dataclasses.replace(SMALL, epochs=1, warmup_epochs=1, stage_two_obstacles=rule)
     trainer = MaxEntTrainer(extracts, range(len(extracts)), cfg, seed=0)
@@ -302,10 +302,14 @@ def test_stage_two_traffic_is_the_recordings_or_the_plans(extracts, rule):
         clock, positions = obstacle_tracks(traffic, dt=cfg.obstacle_dt)
         np.testing.assert_array_equal(planned[p][0], clock)
         np.testing.assert_array_equal(planned[p][1], positions)
-    if rule == "planned":  # the plans are not the recordings, so the two rules differ
-        j = trainer._others(with_traffic[0])[0]
-        assert not np.array_equal(flown[j][0], expert_trajectory(extracts[j])[0])
-        assert not np.array_equal(learner_trajectory(planned[trainer.train.index(j)][2])[0], extracts[j].states)
+    if rule == "planned":  # the plans are not the recordings: the two rules put traffic elsewhere
+        p = with_traffic[0]
+        j = trainer._others(p)[0]
+        np.testing.assert_array_equal(flown[j][0], learner_trajectory(planned[trainer.train.index(j)][2])[0])
+        rec_clock, rec_positions = obstacle_tracks([expert_trajectory(extracts[j])], dt=cfg.obstacle_dt)
+        times = rec_clock[(rec_clock >= planned[p][0][0]) & (rec_clock <= planned[p][0][-1])]
+        gap = positions_at(planned[p][0], planned[p][1][:1], times) - positions_at(rec_clock, rec_positions, times)
+        assert times.size > 10 and np.nanmax(np.linalg.norm(gap, axis=-1)) > 100.0  # metres
     with pytest.raises(ValueError, match="stage_two_obstacles"):
         TrainConfig(stage_two_obstacles="replayed")
 
