@@ -3,7 +3,8 @@
 Runs standalone: `python benchmarks/bench_env.py`. The baseline is the same episodes stepped
 through PettingZoo's AEC wrapper (`arrivals.env()`, one agent per call), in the same process.
 The busy window lets 16 agents appear over an hour (`fixed_agents=False`); the defaults
-(3 agents airborne from reset) and the single-aircraft `Arrivals-v0` are measured too.
+(3 agents airborne from reset) and the single-aircraft `Arrivals-v0` are measured too, the
+latter also with planners/lookahead.py's observation features (the PPO example's).
 """
 
 from __future__ import annotations
@@ -49,13 +50,18 @@ def parallel_rate(seconds: float = 3.0, **window) -> float:
     return _rate(arrivals.parallel_env(**(window or WINDOW)), _parallel_episode, seconds)
 
 
-def single_rate(seconds: float = 3.0) -> float:
-    """Steps per second of the single-aircraft gymnasium env (one agent-step each)."""
+def single_rate(seconds: float = 3.0, lookahead: int = 0) -> float:
+    """Steps per second of the single-aircraft gymnasium env (one agent-step each); with
+    `lookahead`, wrapped in planners/lookahead.py's features of that depth."""
     import gymnasium
 
     import atc_env  # noqa: F401  (registers atc_env/Arrivals-v0)
 
     env = gymnasium.make("atc_env/Arrivals-v0")
+    if lookahead:
+        from planners.lookahead import CostToGoObservation
+
+        env = CostToGoObservation(env, depth=lookahead)
     rng = np.random.default_rng(0)
     steps, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
@@ -94,7 +100,11 @@ def main() -> None:
     print(f"ratio        : {par / aec:10.1f}x")
     defaults = parallel_rate(max_cycles=WINDOW["max_cycles"])
     print(f"defaults (3 fixed agents): {defaults:10,.0f} agent-steps/s")
-    print(f"Arrivals-v0 (1 agent)    : {single_rate():10,.0f} steps/s")
+    single = single_rate()
+    print(f"Arrivals-v0 (1 agent)    : {single:10,.0f} steps/s")
+    for depth in (1, 2):
+        rate = single_rate(lookahead=depth)
+        print(f"  + look-ahead features, depth {depth}: {rate:8,.0f} steps/s ({single / rate:.0f}x slower)")
     fps = frame_rate()
     print(f"render 600x600 rgb_array, step + frame: {fps:6.1f} frames/s  (target >= 25)")
 

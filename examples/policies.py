@@ -2,7 +2,8 @@
 
 The planner agent (planners/agent.py: ARA* to the goal under the env's cost), the two exit
 policies of issue 10 (dive: straight descent, action 6, every step; hold: straight and level,
-action 7), and uniform random actions. Under the reward of atc_env/rewards.py the planner agent
+action 7), uniform random actions, and greedy on planners/lookahead.py's two-primitive
+look-ahead (what the look-ahead features alone give, without learning). Under the reward of atc_env/rewards.py the planner agent
 should return more than every other one on every seed.
 
     python examples/policies.py                      # path length only
@@ -49,6 +50,28 @@ def uniform(env, obs, info, rng) -> int:
     return int(rng.integers(env.action_space.n))
 
 
+def greedy(cost=None, depth: int = 2):
+    """Greedy on planners/lookahead.py's look-ahead: the allowed first primitive of the cheapest
+    `depth`-primitive sequence (cost flown plus the planner's cost-to-go estimate at its end).
+    No learning: what the look-ahead features give a policy that reads them directly."""
+    from planners.lookahead import LookAhead
+
+    state = {}
+
+    def act(env, obs, info, rng) -> int:
+        core, agent = env.unwrapped.core, env.unwrapped.agent
+        key = (id(core), core.start, agent)
+        if state.get("key") != key:  # a new episode
+            state["key"] = key
+            state["look"] = LookAhead(core.agent_state(agent), core.goal(agent), cost, core.model, depth,
+                                      core.config.airspace)
+        q, _ = state["look"].actions(core.agent_state(agent))
+        q[~info["action_mask"].astype(bool)] = np.inf
+        return int(np.argmin(q))
+
+    return act
+
+
 def planner(cost=None, max_expansions: int = 100_000):
     """The planner agent as a policy: it plans once per episode (and again if its plan runs out)."""
     from planners.agent import PlannerAgent
@@ -71,7 +94,8 @@ def planner(cost=None, max_expansions: int = 100_000):
 def compare(cost=None, seeds=range(10), max_cycles: int = 240, max_expansions: int = 100_000) -> dict[str, list[dict]]:
     """Every reference policy on every seed: {policy name: [episode dicts]}."""
     env = gymnasium.make("atc_env/Arrivals-v0", config={"cost": cost, "max_cycles": max_cycles})
-    policies = {"planner": planner(cost, max_expansions), "dive": dive, "hold": hold, "random": uniform}
+    policies = {"planner": planner(cost, max_expansions), "dive": dive, "hold": hold, "random": uniform,
+                "greedy": greedy(cost)}
     out = {name: [episode(env, p, s) for s in seeds] for name, p in policies.items()}
     env.close()
     return out
@@ -98,9 +122,9 @@ def main() -> None:
     for s in range(len(results["planner"])):
         row = "".join(f"{r[s]['return']:>12.1f} {r[s]['outcome'][:8]:>9}" for r in results.values())
         print(f"{s:>4} {results['planner'][s]['callsign']:<9}{row}")
-    best = all(results["planner"][s]["return"] > max(results[p][s]["return"] for p in ("dive", "hold", "random"))
+    best = all(results["planner"][s]["return"] > max(results[p][s]["return"] for p in ("dive", "hold", "random", "greedy"))
                for s in range(len(results["planner"])))
-    print("planner return above dive, hold and random on every seed:", best)
+    print("planner return above dive, hold, random and greedy on every seed:", best)
 
 
 if __name__ == "__main__":

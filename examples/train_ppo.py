@@ -8,8 +8,14 @@ rate and mean return are logged; the random policy, the exit policies and the pl
 (examples/policies.py) fly the same seeds once. Writes OUT/ppo_curve.csv, OUT/ppo_summary.json
 and the figure OUT/ppo_arrivals.png.
 
-    python examples/train_ppo.py --model runs/lfpg --steps 200000 --out docs
+    python examples/train_ppo.py --model runs/lfpg --steps 80000 --gamma 0.999 --out runs/ppo
     python examples/train_ppo.py --corridor --steps 3000 --out /tmp/ppo   # no trained model needed
+
+The policy sees the env's observation plus planners/lookahead.py's look-ahead features (what
+each primitive leads to under the cost, `--lookahead 0` to leave them out). It starts from
+behaviour cloning of the planner agent (`--demos` episodes), then DAgger rounds (`dagger`:
+the planner labels the states the clone flies to), then PPO with the cloned actor frozen for
+the first `--critic-warmup` steps.
 
 The reward is atc_env/rewards.py's: minus the path cost, and on truncation the bound on the
 cost still to go. That charge stands for the rest of the arrival, so the learner must not
@@ -36,6 +42,7 @@ from policies import dive, episode, hold, planner, uniform  # noqa: E402
 
 import atc_env  # noqa: E402,F401  (registers atc_env/Arrivals-v0)
 from atc_env.rewards import max_rate  # noqa: E402
+from planners.lookahead import CostToGoObservation  # noqa: E402
 
 try:  # MaskablePPO where sb3-contrib is present
     from sb3_contrib import MaskablePPO as Algorithm
@@ -93,9 +100,15 @@ class ChargedEnd(gymnasium.Wrapper):
         return self.env.unwrapped.action_masks()
 
 
-def make_env(cost, max_cycles: int, factor: float = 1.0, shaping_gamma: float | None = None, midway: float = 0.0, seed: int = 0):
-    config = {"cost": cost, "max_cycles": max_cycles}
-    return ChargedEnd(gymnasium.make("atc_env/Arrivals-v0", config=config), factor, shaping_gamma, midway, seed)
+def observed_env(cost, max_cycles: int, lookahead: int = 0):
+    """`Arrivals-v0`, with planners/lookahead.py's features appended when `lookahead` > 0."""
+    env = gymnasium.make("atc_env/Arrivals-v0", config={"cost": cost, "max_cycles": max_cycles})
+    return CostToGoObservation(env, depth=lookahead) if lookahead else env
+
+
+def make_env(cost, max_cycles: int, factor: float = 1.0, shaping_gamma: float | None = None, midway: float = 0.0,
+             seed: int = 0, lookahead: int = 0):
+    return ChargedEnd(observed_env(cost, max_cycles, lookahead), factor, shaping_gamma, midway, seed)
 
 
 def policy_of(model):
@@ -109,10 +122,10 @@ def policy_of(model):
     return act
 
 
-def demonstrations(cost, episodes: int, max_cycles: int, seed: int, midway: float, expansions: int):
+def demonstrations(cost, episodes: int, max_cycles: int, seed: int, midway: float, expansions: int, lookahead: int = 0):
     """(obs (N, D), actions (N,)) of the planner agent flying `episodes` episodes (seeds from
     `seed` on, `midway` of them started midway), for behaviour cloning."""
-    env = make_env(cost, max_cycles, midway=midway, seed=seed)
+    env = make_env(cost, max_cycles, midway=midway, seed=seed, lookahead=lookahead)
     pilot, rng = planner(cost, expansions), np.random.default_rng(seed)
     observations, actions = [], []
     for e in range(episodes):
@@ -150,6 +163,51 @@ def clone(model, observations: np.ndarray, actions: np.ndarray, epochs: int = 15
     return float(np.mean(losses))
 
 
+def dagger(model, cost, observations: np.ndarray, actions: np.ndarray, rounds: int, episodes: int, horizon: int,
+           expansions: int, beta: float, seed: int, max_cycles: int, lookahead: int) -> list[dict]:
+    """DAgger (Ross, Gordon and Bagnell 2011): fly the cloned policy, label every state it
+    visits with the planner agent's action from there, clone again on everything so far.
+
+    Why: a clone of the planner drifts off the planned path and has never seen how to recover
+    (on the learned cost it misses the goal region and circles in the 100-weight cells beyond
+    it). The expert plans from the learner's state and keeps its plan while the learner follows
+    it, replanning only after a step where the learner chose differently. With probability
+    `beta` the expert's action is flown instead (the usual mixture, fewer replans). Episodes
+    from seed 2000 + seed on (neither the demonstrations' nor the evaluation's), at most
+    `horizon` steps. Returns one dict per round: labels, plans, nll."""
+    from planners.agent import PlannerAgent
+
+    env = observed_env(cost, max_cycles, lookahead)
+    rng = np.random.default_rng(seed)
+    avoid = cost is not None and cost.separation is not None
+    log = []
+    for r in range(rounds):
+        new_obs, new_act, plans = [], [], 0
+        for e in range(episodes):
+            obs, info = env.reset(seed=2000 + seed + r * episodes + e)
+            core = env.unwrapped.core
+            expert = PlannerAgent(env.unwrapped.agent, cost, time_limit=None, max_expansions=expansions, avoid_traffic=avoid)
+            for _ in range(horizon):
+                plans += expert.plan is None
+                label = expert.act(core)
+                kwargs = {"action_masks": info["action_mask"].astype(bool)} if MASKED else {}
+                action = label if rng.random() < beta else int(model.predict(obs, deterministic=True, **kwargs)[0])
+                new_obs.append(obs)
+                new_act.append(label)
+                if action != label:
+                    expert.plan = None  # off its plan: the next label is planned from there
+                obs, _, term, trunc, info = env.step(action)
+                if term or trunc:
+                    break
+        observations = np.concatenate([observations, np.array(new_obs)])
+        actions = np.concatenate([actions, np.array(new_act)])
+        nll = clone(model, observations, actions)
+        log.append({"round": r, "labels": len(new_act), "plans": plans, "nll": nll})
+        print(f"DAgger round {r}: {len(new_act)} labels, {plans} plans, nll {nll:.3f}", flush=True)
+    env.close()
+    return log
+
+
 def evaluate(env, policy, seeds) -> dict:
     runs = [episode(env, policy, s) for s in seeds]
     return {
@@ -162,7 +220,9 @@ def evaluate(env, policy, seeds) -> dict:
 def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_000, seeds=range(10),
           max_cycles: int = 240, references: bool = True, planner_expansions: int = 100_000, verbose: int = 0,
           shaping: bool = True, gamma: float = 0.995, n_envs: int = 4, midway: float = 0.5,
-          demos: int = 0, learning_rate: float = 3e-4) -> dict:
+          demos: int = 0, learning_rate: float = 3e-4, lookahead: int = 0, dagger_rounds: int = 0,
+          dagger_episodes: int = 10, dagger_horizon: int = 120, dagger_expansions: int = 30_000,
+          dagger_beta: float = 0.3, critic_warmup: int = 0) -> dict:
     """Train, evaluating every `eval_every` steps; returns the curve and the reference figures.
 
     With `shaping` the training env adds potential-based shaping at the learner's discount
@@ -175,9 +235,9 @@ def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_0
     factor = 1.0 / (1.0 + max_rate(cost))
     shaping_gamma = gamma if shaping else None
     train_env = DummyVecEnv(
-        [lambda i=i: make_env(cost, max_cycles, factor, shaping_gamma, midway, seed + i) for i in range(n_envs)]
+        [lambda i=i: make_env(cost, max_cycles, factor, shaping_gamma, midway, seed + i, lookahead) for i in range(n_envs)]
     )
-    eval_env = gymnasium.make("atc_env/Arrivals-v0", config={"cost": cost, "max_cycles": max_cycles})
+    eval_env = observed_env(cost, max_cycles, lookahead)
     model = Algorithm(
         "MlpPolicy", train_env, seed=seed, n_steps=512, batch_size=256, gamma=gamma, gae_lambda=0.95,
         ent_coef=0.01, learning_rate=learning_rate, verbose=verbose, device="cpu",
@@ -185,9 +245,12 @@ def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_0
     cloned = None
     if demos:
         # Demonstrations from seeds 1000 on: other episodes than the evaluation seeds.
-        obs, acts = demonstrations(cost, demos, max_cycles, 1000 + seed, midway, planner_expansions)
+        obs, acts = demonstrations(cost, demos, max_cycles, 1000 + seed, midway, planner_expansions, lookahead)
         cloned = {"episodes": demos, "pairs": int(len(acts)), "nll": clone(model, obs, acts)}
         print(f"behaviour cloning on {len(acts)} planner steps ({demos} episodes): nll {cloned['nll']:.3f}", flush=True)
+        if dagger_rounds:
+            cloned["dagger"] = dagger(model, cost, obs, acts, dagger_rounds, dagger_episodes, dagger_horizon,
+                                      dagger_expansions, dagger_beta, seed, max_cycles, lookahead)
     curve = []
 
     def log(step: int) -> None:
@@ -195,7 +258,19 @@ def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_0
         curve.append(row)
         print(f"{step:>8} steps: goal rate {row['goal_rate']:.2f}, mean return {row['mean_return']:.1f}", flush=True)
 
+    # Critic warm-up: PPO's advantages come from the value net, untrained after cloning; updating
+    # the cloned actor with them first undoes the cloning. So the actor is frozen for the first
+    # `critic_warmup` steps while the critic learns the cloned policy's returns.
+    actor = [*model.policy.mlp_extractor.policy_net.parameters(), *model.policy.action_net.parameters()]
+    for p in actor:
+        p.requires_grad_(critic_warmup <= 0)
+
     class Evaluate(BaseCallback):
+        def _on_rollout_end(self) -> None:
+            if self.num_timesteps >= critic_warmup:
+                for p in actor:
+                    p.requires_grad_(True)
+
         def _on_step(self) -> bool:
             if self.num_timesteps // eval_every > curve[-1]["steps"] // eval_every:
                 log(self.num_timesteps)
@@ -259,6 +334,11 @@ def main() -> None:
     parser.add_argument("--gamma", type=float, default=0.995)
     parser.add_argument("--demos", type=int, default=40, help="planner episodes to clone before PPO (0: none)")
     parser.add_argument("--learning-rate", type=float, default=1e-4)
+    parser.add_argument("--critic-warmup", type=int, default=20_000, help="steps of PPO with the cloned actor frozen")
+    parser.add_argument("--dagger-rounds", type=int, default=6, help="DAgger rounds after cloning (0: none)")
+    parser.add_argument("--dagger-episodes", type=int, default=10, help="episodes the expert labels per round")
+    parser.add_argument("--lookahead", type=int, default=2,
+                        help="primitives of planners/lookahead.py's look-ahead in the observation (0: the env's alone)")
     parser.add_argument("--out", default="runs/ppo")
     args = parser.parse_args()
     cost, kind = None, "path length only"
@@ -274,7 +354,9 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     result = train(cost, args.steps, args.seed, args.eval_every, shaping=not args.no_shaping, gamma=args.gamma,
-                   midway=args.midway, demos=args.demos, learning_rate=args.learning_rate)
+                   midway=args.midway, demos=args.demos, learning_rate=args.learning_rate, lookahead=args.lookahead,
+                   dagger_rounds=args.dagger_rounds if args.demos else 0, dagger_episodes=args.dagger_episodes,
+                   critic_warmup=args.critic_warmup if args.demos else 0)
     result["model"].save(out / "ppo_model.zip")
     with open(out / "ppo_curve.csv", "w", newline="") as fh:
         writer = csv.writer(fh)

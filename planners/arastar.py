@@ -72,7 +72,7 @@ def plan(
     a separation cost). Returns the best solution found within the budgets, or a result with
     `timed_out` and no states.
     """
-    cost = _check_cost(cost)
+    cost = check_cost(cost)
     config = planner_config(cost, config, **settings)
     start = _check_state("start", start, config.airspace)
     goal = _check_state("goal", goal, config.airspace)
@@ -96,7 +96,7 @@ def planner_config(cost: Cost | None, config: PlannerConfig | None = None, **set
 def heuristic(states: np.ndarray, start: np.ndarray, goal: np.ndarray, cost: Cost | None = None,
               config: PlannerConfig | None = None, **settings) -> np.ndarray:
     """The planner's heuristic (a lower bound of the cost to the region) at states.  (N, 4) -> (N,)"""
-    cost = _check_cost(cost)
+    cost = check_cost(cost)
     config = planner_config(cost, config, **settings)
     hp, grid3d, heading, _, _ = heuristic_params(np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64),
                                               cost, config)
@@ -455,7 +455,8 @@ class _SearchArrays:
         return records, actions[1:]  # the root has no action
 
 
-def _check_cost(cost) -> Cost:
+def check_cost(cost) -> Cost:
+    """`cost` as a Cost (None: path length only); anything else is an error naming irl.load_cost."""
     if cost is None:
         return Cost()
     if not isinstance(cost, Cost):

@@ -81,3 +81,33 @@ def test_ppo_example_runs_a_few_thousand_steps(tmp_path):
     result["references"] = {"random": {"goal_rate": 0.0, "mean_return": -300.0}}
     train_ppo.plot(result, tmp_path / "ppo.png", "test")
     assert (tmp_path / "ppo.png").stat().st_size > 10_000
+
+
+def test_ppo_example_with_lookahead_features_and_dagger_labels_the_states_it_flies():
+    import train_ppo
+
+    from atc_env.arrivals import observation_size
+
+    result = train_ppo.train(None, steps=1024, eval_every=1024, seeds=range(1), references=False, max_cycles=60,
+                             demos=2, lookahead=2, dagger_rounds=1, dagger_episodes=2, dagger_horizon=10)
+    model = result["model"]
+    assert model.observation_space.shape == (observation_size(4) + 31,)  # planners/lookahead.py's 31
+    (round0,) = result["cloned"]["dagger"]
+    assert 2 <= round0["labels"] <= 20 and 2 <= round0["plans"] <= round0["labels"]
+    # cloning on demonstrations plus labels still fits them better than a uniform policy
+    assert round0["nll"] < np.log(15) - 0.3
+
+
+def test_critic_warmup_leaves_the_actor_as_it_was_and_trains_the_critic():
+    import torch
+    import train_ppo
+
+    result = train_ppo.train(None, steps=2048, eval_every=4096, seeds=range(1), references=False, max_cycles=60,
+                             critic_warmup=10_000)
+    trained = result["model"].policy
+    # the same seed builds the same initial network (what train() started from)
+    fresh = train_ppo.Algorithm("MlpPolicy", result["model"].get_env(), seed=0, device="cpu").policy
+    actor = ("mlp_extractor.policy_net", "action_net")
+    changed = {name: not torch.equal(p, dict(fresh.named_parameters())[name]) for name, p in trained.named_parameters()}
+    assert not any(v for name, v in changed.items() if name.startswith(actor))
+    assert any(v for name, v in changed.items() if name.startswith(("mlp_extractor.value_net", "value_net")))

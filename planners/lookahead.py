@@ -1,0 +1,167 @@
+"""What each action leads to under the cost: per-primitive look-ahead features for RL observations.
+
+The observation of `atc_env/Arrivals-v0` (atc_env/arrivals.py) holds the aircraft, its goal and
+its neighbours, but not the routing cost: where the learned corridors run cannot be read from
+it, so a policy cannot predict which way the planner agent turns (examples/train_ppo.py's
+behaviour cloning fitted it at 1.86 nats a step). `CostToGoObservation` appends, for every
+primitive a of the Dubins airplane (15),
+
+- the look-ahead gap: q_a, the cheapest over sequences of `depth` primitives starting with a
+  (2 by default: 225 sequences) of their cost plus V at their end, with V the cost still to go
+  that the planner's greedy pass follows (`value`), and the feature log(1 + (q_a - min_b q_b) / L)
+  with L the cost of one straight primitive at the cheapest rate; 0 is the best action by this
+  estimate, masked actions get the largest gap of the allowed ones;
+- whether that cheapest sequence reaches the goal region (the env terminates at the first
+  sample inside it, so the arrival ends within `depth` steps);
+
+and log(1 + V(now) / L), the primitives' worth of cost still to go. The values are those of
+the planner (planners/heuristic_kernels.py): V is the larger of the heading-aware and 3-D
+tables' guides (estimates along the learned corridors) and (1 + the cheapest J_a) times the
+metres still to fly (the straight line, climb and turn bounds), so that near the goal, where
+the coarse tables are 0, the geometry still ranks the actions. Under path length alone V is
+those metres. The tables are built once per (cost, goal) and cached (planners/heuristics.py).
+
+Why a look-ahead of two: one primitive is 3 km and the turn radius 4 km, so V (a bound on
+2 km cells, blind to the approach geometry inside a cell) cannot tell which single step lines
+the aircraft up with the +-500 m, +-0.125 rad goal region: the greedy policy on one step
+circles the goal on all 10 evaluation seeds of examples/train_ppo.py, on two it reaches it.
+
+    env = CostToGoObservation(gymnasium.make("atc_env/Arrivals-v0", config={"cost": cost}))
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium
+import numba
+import numpy as np
+from gymnasium import spaces
+
+from atc_env.airspace import Airspace
+from atc_env.rewards import primitive_costs
+from atc_env.units import wrap_angle
+from planners.arastar import check_cost, planner_config
+from planners.heuristic_kernels import H_GUIDE_ON, H_LINE_SCALE, dubins_heuristic, greedy_guide, heuristic_params, length_bound
+
+GAP_CAP = 8.0  # log(1 + gap / L) above this (a gap of ~3,000 straight primitives) is clipped
+
+
+@numba.njit(cache=True)
+def values_nb(states, hp, guide, guide3d):
+    """V at each state (cost units): max(the tables' guides, cheapest rate x metres to fly).  (N, 4) -> (N,)"""
+    out = np.empty(states.shape[0])
+    for n in range(states.shape[0]):
+        x, y, z, phi = states[n, 0], states[n, 1], states[n, 2], states[n, 3]
+        v = max(length_bound(x, y, z, phi, hp) * hp[H_LINE_SCALE], dubins_heuristic(x, y, z, phi, hp))
+        if hp[H_GUIDE_ON] != 0.0:
+            v = max(v, greedy_guide(x, y, z, phi, hp, guide, guide3d))
+        out[n] = v
+    return out
+
+
+class LookAhead:
+    """V and the look-ahead over `depth` primitives for one goal under one cost (module docstring)."""
+
+    def __init__(self, start: np.ndarray, goal: np.ndarray, cost=None, model=None, depth: int = 2,
+                 airspace: Airspace | None = None) -> None:
+        if int(depth) != depth or not 1 <= depth <= 3:
+            raise ValueError(f"depth must be 1, 2 or 3 primitives (15^depth sequences a step), got {depth}")
+        self.cost = check_cost(cost)
+        config = planner_config(self.cost)
+        if model is not None or airspace is not None:
+            config = config.replace(model=model or config.model, airspace=airspace or config.airspace)
+        self.model, self.depth, self.airspace = config.model, int(depth), config.airspace
+        self.goal = np.asarray(goal, dtype=np.float64)
+        self.tolerance = np.asarray(config.goal_tolerance, dtype=np.float64)
+        hp, _, _, self.guide, self.guide3d = heuristic_params(np.asarray(start, dtype=np.float64), self.goal, self.cost, config)
+        hp = hp.copy()
+        hp[H_GUIDE_ON] = 1.0 if self.cost.routing is not None else 0.0
+        self.hp = hp
+        # L: one straight, level primitive at the cheapest rate, the unit of the features
+        self.unit = float(hp[H_LINE_SCALE] * self.model.speed * self.model.dt)
+
+    def value(self, states: np.ndarray) -> np.ndarray:
+        """V (cost units) at states.  (N, 4) -> (N,)"""
+        s = np.ascontiguousarray(np.atleast_2d(states), dtype=np.float64)
+        return values_nb(s, self.hp, self.guide, self.guide3d)
+
+    def actions(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For each first primitive a: q_a, the cheapest over continuations of `depth` - 1 more
+        primitives of (their cost + V at the end; no V once a sample reaches the goal region,
+        no cost after it; inf once it leaves the airspace), and whether that cheapest sequence finishes.
+        (4,) -> (15,) float, (15,) bool"""
+        n = self.model.n_actions
+        ends = np.asarray(state, dtype=np.float64)[None]  # (S, 4) ends of the sequences so far
+        flown, finished, first = np.zeros(1), np.zeros(1, dtype=bool), np.zeros(1, dtype=np.int64)
+        for level in range(self.depth):
+            before = np.repeat(ends, n, axis=0)  # sequence s continued by every primitive: s n + a
+            action = np.tile(np.arange(n), ends.shape[0])
+            samples = self.model.sample(before, action)  # (S n, k, 4)
+            parts = primitive_costs(before, samples, self.cost.routing)
+            gap = np.abs(samples - self.goal)
+            gap[..., 3] = np.abs(wrap_angle(samples[..., 3] - self.goal[3]))
+            reaches = np.all(gap <= self.tolerance, axis=2).any(axis=1)
+            was = np.repeat(finished, n)
+            # The env charges a finishing primitive whole and ends the arrival there: no more cost.
+            flown = np.repeat(flown, n) + np.where(was, 0.0, parts["length"] + parts["routing"])
+            finished = was | reaches
+            first = action if level == 0 else np.repeat(first, n)
+            ends = samples[:, -1]
+            flown[~finished & ~self.airspace.contains(ends)] = np.inf  # the env truncates there
+        q_seq = flown + np.where(finished, 0.0, self.value(ends))
+        order = np.lexsort((q_seq, first))  # by first action, cheapest first
+        head = order[np.r_[0, np.flatnonzero(np.diff(first[order])) + 1]]  # cheapest per first action
+        return q_seq[head], finished[head]
+
+
+class CostToGoObservation(gymnasium.ObservationWrapper):
+    """`atc_env/Arrivals-v0` with the look-ahead features appended (module docstring):
+    observation = env's (D,), 15 gaps, 15 finish flags, V(now); shape (D + 31,)."""
+
+    def __init__(self, env: gymnasium.Env, depth: int = 2) -> None:
+        super().__init__(env)
+        self.depth = depth
+        base = env.observation_space
+        n = env.action_space.n
+        low = np.concatenate([base.low, np.zeros(2 * n + 1, dtype=np.float32)])
+        high = np.concatenate([base.high, np.full(n, GAP_CAP, np.float32), np.ones(n, np.float32), [np.float32(GAP_CAP)]])
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self._lookahead: LookAhead | None = None
+        self._key = None
+
+    def lookahead(self) -> LookAhead:
+        """The current episode's `LookAhead` (built on the first call of an episode)."""
+        return self._current()[1]
+
+    def _current(self) -> tuple[np.ndarray, LookAhead]:
+        single = self.env.unwrapped
+        core, agent = single.core, single.agent
+        goal = core.goal(agent)
+        key = (id(core), core.start, agent)
+        if self._key != key:  # a new episode: the tables of its goal (cached across episodes)
+            self._key = key
+            self._lookahead = LookAhead(core.agent_state(agent), goal, core.config.cost, core.model, self.depth,
+                                        core.config.airspace)
+        return core.agent_state(agent), self._lookahead
+
+    def features(self) -> np.ndarray:
+        """(31,) float32: gaps, finish flags, V(now), for the current state."""
+        state, look = self._current()
+        q, finishes = look.actions(state)
+        allowed = self.env.unwrapped.action_masks().astype(bool)
+        best = q[allowed].min()
+        # inf: every sequence from there leaves the airspace (the largest gap, GAP_CAP)
+        gaps = np.where(np.isfinite(q), q - best, np.inf) if np.isfinite(best) else np.full(q.size, np.inf)
+        gaps[~allowed] = gaps[allowed].max()
+        out = np.empty(2 * q.size + 1)
+        out[: q.size] = np.log1p(np.maximum(gaps, 0.0) / look.unit)
+        out[q.size : 2 * q.size] = finishes & allowed
+        out[-1] = math.log1p(float(look.value(state)[0]) / look.unit)
+        return np.minimum(out, GAP_CAP).astype(np.float32)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        return np.concatenate([observation, self.features()])
+
+    def action_masks(self) -> np.ndarray:
+        return self.env.unwrapped.action_masks()
