@@ -208,6 +208,13 @@ def dagger(model, cost, observations: np.ndarray, actions: np.ndarray, rounds: i
     return log
 
 
+def annealed(rate: float):
+    """A learning rate falling linearly from `rate` to 0 over the run (SB3 calls it with the
+    fraction of the run left): the last updates move the policy least, so the policy the run
+    ends with is not one large step away from the one evaluated before it."""
+    return lambda remaining: rate * remaining
+
+
 def evaluate(env, policy, seeds) -> dict:
     runs = [episode(env, policy, s) for s in seeds]
     return {
@@ -222,7 +229,7 @@ def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_0
           shaping: bool = True, gamma: float = 0.995, n_envs: int = 4, midway: float = 0.5,
           demos: int = 0, learning_rate: float = 3e-4, lookahead: int = 0, dagger_rounds: int = 0,
           dagger_episodes: int = 10, dagger_horizon: int = 120, dagger_expansions: int = 30_000,
-          dagger_beta: float = 0.3, critic_warmup: int = 0) -> dict:
+          dagger_beta: float = 0.3, critic_warmup: int = 0, anneal: bool = False) -> dict:
     """Train, evaluating every `eval_every` steps; returns the curve and the reference figures.
 
     With `shaping` the training env adds potential-based shaping at the learner's discount
@@ -240,7 +247,7 @@ def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_0
     eval_env = observed_env(cost, max_cycles, lookahead)
     model = Algorithm(
         "MlpPolicy", train_env, seed=seed, n_steps=512, batch_size=256, gamma=gamma, gae_lambda=0.95,
-        ent_coef=0.01, learning_rate=learning_rate, verbose=verbose, device="cpu",
+        ent_coef=0.01, learning_rate=annealed(learning_rate) if anneal else learning_rate, verbose=verbose, device="cpu",
     )
     cloned = None
     if demos:
@@ -282,7 +289,8 @@ def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_0
     if curve[-1]["steps"] != model.num_timesteps:
         log(model.num_timesteps)
     result = {"algorithm": Algorithm.__name__, "steps": model.num_timesteps, "seed": seed, "seeds": list(seeds),
-              "shaping": shaping, "midway": midway, "gamma": gamma, "cloned": cloned,
+              "shaping": shaping, "midway": midway, "gamma": gamma, "cloned": cloned, "anneal": anneal,
+              "learning_rate": learning_rate, "critic_warmup": critic_warmup, "lookahead": lookahead,
               "train_seconds": time.perf_counter() - started, "curve": curve, "references": {}}
     if references:
         for name, p in (("random", uniform), ("dive", dive), ("hold", hold), ("planner", planner(cost, planner_expansions))):
@@ -334,6 +342,7 @@ def main() -> None:
     parser.add_argument("--gamma", type=float, default=0.995)
     parser.add_argument("--demos", type=int, default=40, help="planner episodes to clone before PPO (0: none)")
     parser.add_argument("--learning-rate", type=float, default=1e-4)
+    parser.add_argument("--no-anneal", action="store_true", help="keep the learning rate constant")
     parser.add_argument("--critic-warmup", type=int, default=20_000, help="steps of PPO with the cloned actor frozen")
     parser.add_argument("--dagger-rounds", type=int, default=6, help="DAgger rounds after cloning (0: none)")
     parser.add_argument("--dagger-episodes", type=int, default=10, help="episodes the expert labels per round")
@@ -356,7 +365,7 @@ def main() -> None:
     result = train(cost, args.steps, args.seed, args.eval_every, shaping=not args.no_shaping, gamma=args.gamma,
                    midway=args.midway, demos=args.demos, learning_rate=args.learning_rate, lookahead=args.lookahead,
                    dagger_rounds=args.dagger_rounds if args.demos else 0, dagger_episodes=args.dagger_episodes,
-                   critic_warmup=args.critic_warmup if args.demos else 0)
+                   critic_warmup=args.critic_warmup if args.demos else 0, anneal=not args.no_anneal)
     result["model"].save(out / "ppo_model.zip")
     with open(out / "ppo_curve.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
