@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from atc_env.units import wrap_angle
+
 
 @dataclass(frozen=True)
 class Airspace:
@@ -63,3 +65,12 @@ class Airspace:
     @classmethod
     def from_json(cls, data: dict) -> "Airspace":
         return cls(float(data["radius"]), float(data["floor"]), float(data["ceiling"]))
+
+
+def in_goal_region(states: np.ndarray, goal: np.ndarray, tolerance: np.ndarray) -> np.ndarray:
+    """Whether states lie in the goal region: every coordinate within its tolerance of the goal,
+    the bearing wrapped (where the envs end an arrival and the planner ends a plan).
+    (..., 4), (..., 4) broadcasting, (4,) -> (...) bool"""
+    diff = np.asarray(states, dtype=np.float64) - np.asarray(goal, dtype=np.float64)
+    diff[..., 3] = wrap_angle(diff[..., 3])
+    return np.all(np.abs(diff) <= np.asarray(tolerance, dtype=np.float64), axis=-1)

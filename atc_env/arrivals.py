@@ -107,7 +107,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import BaseWrapper, parallel_to_aec, wrappers
 
-from atc_env.airspace import Airspace
+from atc_env.airspace import Airspace, in_goal_region
 from atc_env.conflicts import LOOKAHEAD, cpa_pairs
 from atc_env.costs import Cost, SeparationCylinders
 from atc_env.dynamics import DubinsAirplane, arc_step
@@ -813,10 +813,7 @@ class ArrivalsParallelEnv(ParallelEnv):
 
     def _goal_hits(self, acting: np.ndarray, samples: np.ndarray) -> np.ndarray:
         """Which sample points of each primitive lie in the agent's goal region.  -> (A, n) bool"""
-        tol = np.asarray(self.config.goal_tolerance)
-        diff = samples - self.goals[acting][:, None, :]
-        diff[..., 3] = wrap_angle(diff[..., 3])
-        return np.all(np.abs(diff) <= tol, axis=2)
+        return in_goal_region(samples, self.goals[acting][:, None, :], self.config.goal_tolerance)
 
     def _record_trails(self) -> None:
         if self.render_mode is None:

@@ -8,7 +8,7 @@ rate and mean return are logged; the random policy, the exit policies and the pl
 (examples/policies.py) fly the same seeds once. Writes OUT/ppo_curve.csv, OUT/ppo_summary.json
 and the figure OUT/ppo_arrivals.png.
 
-    python examples/train_ppo.py --model runs/lfpg --steps 80000 --gamma 0.999 --out runs/ppo
+    python examples/train_ppo.py --model runs/lfpg --steps 200000 --gamma 0.999 --demos 40 --dagger-rounds 4 --out runs/ppo
     python examples/train_ppo.py --corridor --steps 3000 --out /tmp/ppo   # no trained model needed
 
 The policy sees the env's observation plus planners/lookahead.py's look-ahead features (what
@@ -179,6 +179,7 @@ def dagger(model, cost, observations: np.ndarray, actions: np.ndarray, rounds: i
 
     env = observed_env(cost, max_cycles, lookahead)
     rng = np.random.default_rng(seed)
+    clone_policy = policy_of(model)
     avoid = cost is not None and cost.separation is not None
     log = []
     for r in range(rounds):
@@ -190,8 +191,7 @@ def dagger(model, cost, observations: np.ndarray, actions: np.ndarray, rounds: i
             for _ in range(horizon):
                 plans += expert.plan is None
                 label = expert.act(core)
-                kwargs = {"action_masks": info["action_mask"].astype(bool)} if MASKED else {}
-                action = label if rng.random() < beta else int(model.predict(obs, deterministic=True, **kwargs)[0])
+                action = label if rng.random() < beta else clone_policy(env, obs, info, rng)
                 new_obs.append(obs)
                 new_act.append(label)
                 if action != label:
@@ -344,7 +344,7 @@ def main() -> None:
     parser.add_argument("--learning-rate", type=float, default=1e-4)
     parser.add_argument("--no-anneal", action="store_true", help="keep the learning rate constant")
     parser.add_argument("--critic-warmup", type=int, default=20_000, help="steps of PPO with the cloned actor frozen")
-    parser.add_argument("--dagger-rounds", type=int, default=6, help="DAgger rounds after cloning (0: none)")
+    parser.add_argument("--dagger-rounds", type=int, default=4, help="DAgger rounds after cloning (0: none)")
     parser.add_argument("--dagger-episodes", type=int, default=10, help="episodes the expert labels per round")
     parser.add_argument("--lookahead", type=int, default=2,
                         help="primitives of planners/lookahead.py's look-ahead in the observation (0: the env's alone)")

@@ -41,7 +41,7 @@ import time
 
 import numpy as np
 
-from atc_env.airspace import Airspace
+from atc_env.airspace import Airspace, in_goal_region
 from atc_env.costs import Cost
 from atc_env.grid import wrap_angle
 from planners import search_kernels as sk
@@ -478,9 +478,7 @@ def _check_state(name: str, value, airspace: Airspace) -> np.ndarray:
 
 
 def _inside(state: np.ndarray, goal: np.ndarray, tol: np.ndarray) -> bool:
-    d = np.abs(state - goal)
-    d[3] = abs(float(wrap_angle(state[3] - goal[3])))
-    return bool(np.all(d <= tol))
+    return bool(in_goal_region(state, goal, tol))
 
 
 _WARM = False

@@ -38,9 +38,8 @@ import numba
 import numpy as np
 from gymnasium import spaces
 
-from atc_env.airspace import Airspace
+from atc_env.airspace import Airspace, in_goal_region
 from atc_env.rewards import primitive_costs
-from atc_env.units import wrap_angle
 from planners.arastar import check_cost, planner_config
 from planners.heuristic_kernels import H_GUIDE_ON, H_LINE_SCALE, dubins_heuristic, greedy_guide, heuristic_params, length_bound
 
@@ -99,9 +98,7 @@ class LookAhead:
             action = np.tile(np.arange(n), ends.shape[0])
             samples = self.model.sample(before, action)  # (S n, k, 4)
             parts = primitive_costs(before, samples, self.cost.routing)
-            gap = np.abs(samples - self.goal)
-            gap[..., 3] = np.abs(wrap_angle(samples[..., 3] - self.goal[3]))
-            reaches = np.all(gap <= self.tolerance, axis=2).any(axis=1)
+            reaches = in_goal_region(samples, self.goal, self.tolerance).any(axis=1)
             was = np.repeat(finished, n)
             # The env charges a finishing primitive whole and ends the arrival there: no more cost.
             flown = np.repeat(flown, n) + np.where(was, 0.0, parts["length"] + parts["routing"])
