@@ -104,7 +104,7 @@ def main() -> None:
     print(f"Arrivals-v0 (1 agent)    : {single:10,.0f} steps/s")
     for depth in (1, 2):
         rate = single_rate(lookahead=depth)
-        print(f"  + look-ahead features, depth {depth}: {rate:8,.0f} steps/s ({single / rate:.0f}x slower)")
+        print(f"  + look-ahead features, depth {depth}: {rate:8,.0f} steps/s ({single / rate:.1f}x slower)")
     fps = frame_rate()
     print(f"render 600x600 rgb_array, step + frame: {fps:6.1f} frames/s  (target >= 25)")
 

@@ -50,22 +50,18 @@ def uniform(env, obs, info, rng) -> int:
     return int(rng.integers(env.action_space.n))
 
 
-def greedy(cost=None, depth: int = 2):
-    """Greedy on planners/lookahead.py's look-ahead: the allowed first primitive of the cheapest
-    `depth`-primitive sequence (cost flown plus the planner's cost-to-go estimate at its end).
-    No learning: what the look-ahead features give a policy that reads them directly."""
+def greedy(depth: int = 2):
+    """Greedy on planners/lookahead.py's look-ahead under the env's cost: the allowed first
+    primitive of the cheapest `depth`-primitive sequence (cost flown plus the planner's
+    cost-to-go estimate at its end). No learning: what the look-ahead features give a policy
+    that reads them directly."""
     from planners.lookahead import LookAhead
 
-    state = {}
+    state = {"look": None}
 
     def act(env, obs, info, rng) -> int:
-        core, agent = env.unwrapped.core, env.unwrapped.agent
-        key = (id(core), core.start, agent)
-        if state.get("key") != key:  # a new episode
-            state["key"] = key
-            state["look"] = LookAhead(core.agent_state(agent), core.goal(agent), cost, core.model, depth,
-                                      core.config.airspace)
-        q, _ = state["look"].actions(core.agent_state(agent))
+        state["look"] = LookAhead.for_episode(env, depth, state["look"])
+        q, _ = state["look"].actions(env.unwrapped.core.agent_state(env.unwrapped.agent))
         q[~info["action_mask"].astype(bool)] = np.inf
         return int(np.argmin(q))
 
@@ -95,7 +91,7 @@ def compare(cost=None, seeds=range(10), max_cycles: int = 240, max_expansions: i
     """Every reference policy on every seed: {policy name: [episode dicts]}."""
     env = gymnasium.make("atc_env/Arrivals-v0", config={"cost": cost, "max_cycles": max_cycles})
     policies = {"planner": planner(cost, max_expansions), "dive": dive, "hold": hold, "random": uniform,
-                "greedy": greedy(cost)}
+                "greedy": greedy()}
     out = {name: [episode(env, p, s) for s in seeds] for name, p in policies.items()}
     env.close()
     return out

@@ -79,6 +79,20 @@ class LookAhead:
         self.hp = hp
         # L: one straight, level primitive at the cheapest rate, the unit of the features
         self.unit = float(hp[H_LINE_SCALE] * self.model.speed * self.model.dt)
+        self.episode = None  # set by `for_episode`: which env episode this look-ahead is for
+
+    @classmethod
+    def for_episode(cls, env: gymnasium.Env, depth: int = 2, previous: "LookAhead | None" = None) -> "LookAhead":
+        """The look-ahead of an `Arrivals-v0` env's current episode (its ego's goal, the env's
+        cost, model and airspace): `previous` again while the episode is the same one."""
+        single = env.unwrapped
+        core, agent = single.core, single.agent
+        key = (id(core), core.start, agent, depth)
+        if previous is not None and previous.episode == key:
+            return previous
+        look = cls(core.agent_state(agent), core.goal(agent), core.config.cost, core.model, depth, core.config.airspace)
+        look.episode = key
+        return look
 
     def value(self, states: np.ndarray) -> np.ndarray:
         """V (cost units) at states.  (N, 4) -> (N,)"""
@@ -125,31 +139,23 @@ class CostToGoObservation(gymnasium.ObservationWrapper):
         high = np.concatenate([base.high, np.full(n, GAP_CAP, np.float32), np.ones(n, np.float32), [np.float32(GAP_CAP)]])
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self._lookahead: LookAhead | None = None
-        self._key = None
 
     def lookahead(self) -> LookAhead:
-        """The current episode's `LookAhead` (built on the first call of an episode)."""
-        return self._current()[1]
-
-    def _current(self) -> tuple[np.ndarray, LookAhead]:
-        single = self.env.unwrapped
-        core, agent = single.core, single.agent
-        goal = core.goal(agent)
-        key = (id(core), core.start, agent)
-        if self._key != key:  # a new episode: the tables of its goal (cached across episodes)
-            self._key = key
-            self._lookahead = LookAhead(core.agent_state(agent), goal, core.config.cost, core.model, self.depth,
-                                        core.config.airspace)
-        return core.agent_state(agent), self._lookahead
+        """The current episode's `LookAhead` (built on the first call of an episode; the tables
+        of its goal are cached across episodes)."""
+        self._lookahead = LookAhead.for_episode(self.env, self.depth, self._lookahead)
+        return self._lookahead
 
     def features(self) -> np.ndarray:
         """(31,) float32: gaps, finish flags, V(now), for the current state."""
-        state, look = self._current()
+        look = self.lookahead()
+        single = self.env.unwrapped
+        state = single.core.agent_state(single.agent)
         q, finishes = look.actions(state)
-        allowed = self.env.unwrapped.action_masks().astype(bool)
+        allowed = single.action_masks().astype(bool)
         best = q[allowed].min()
         # inf: every sequence from there leaves the airspace (the largest gap, GAP_CAP)
-        gaps = np.where(np.isfinite(q), q - best, np.inf) if np.isfinite(best) else np.full(q.size, np.inf)
+        gaps = q - best if np.isfinite(best) else np.full(q.size, np.inf)
         gaps[~allowed] = gaps[allowed].max()
         out = np.empty(2 * q.size + 1)
         out[: q.size] = np.log1p(np.maximum(gaps, 0.0) / look.unit)

@@ -111,15 +111,21 @@ def test_greedy_on_two_primitives_reaches_goals_that_one_primitive_circles():
     import policies
 
     env = gymnasium.make("atc_env/Arrivals-v0", config={"max_cycles": 240})
-    one = [policies.episode(env, policies.greedy(None, depth=1), s)["outcome"] for s in (1, 4)]
-    two = [policies.episode(env, policies.greedy(None, depth=2), s)["outcome"] for s in (1, 4)]
+    one = [policies.episode(env, policies.greedy(depth=1), s)["outcome"] for s in (1, 4)]
+    two = [policies.episode(env, policies.greedy(depth=2), s)["outcome"] for s in (1, 4)]
     assert one == ["cycles", "cycles"] and two == ["goal", "goal"]
 
 
 def test_features_use_the_env_model():
     model = DubinsAirplane(dt=20.0)
-    look = LookAhead(np.array([0.0, 0.0, 3000.0, 0.0]), np.array([50_000.0, 0.0, 0.0, 0.0]), None, model=model)
+    start = np.array([0.0, 0.0, 3000.0, 0.0])
+    look = LookAhead(start, np.array([50_000.0, 0.0, 0.0, 0.0]), None, model=model)
     assert look.model.dt == 20.0 and look.unit == pytest.approx(100.0 * 20.0)
+    # the sequences are flown with that model (20 s primitives), as the brute force flies them
+    q, finishes = look.actions(start)
+    q_ref, fin_ref = brute_force(look, look.cost, start)
+    np.testing.assert_allclose(q, q_ref, rtol=1e-9)
+    np.testing.assert_array_equal(finishes, fin_ref)
 
 
 def test_features_stay_finite_where_every_sequence_leaves_the_airspace():
