@@ -228,15 +228,14 @@ def bench_guided_share(model: str, expansions, shares) -> None:
 def _learned_speed(held, learned, expansions: int = 100_000) -> None:
     """Expansions/s (CPU) at a fixed expansion budget, and the heuristic tables' build time and
     memory, for the previous heuristic (3-D cost-to-go) and the default (3-D + heading tables)."""
-    from planners import heading_table, heuristics
+    from planners import heuristics
     from planners.heuristic_kernels import heuristic_params
 
     for name, settings in (("previous", dict(heuristic="cost3d", guided_pass=False)), ("default ", {})):
         config = planner_config(learned, None, **settings)
         sizes, builds, rates = [], [], []
         for f in held:
-            heuristics._CACHE.clear()  # cold: time the build, not a cache hit
-            heading_table._CACHE.clear()
+            heuristics.clear_table_caches()  # cold: time the build, not a cache hit
             t = time.perf_counter()
             tables = heuristic_params(f.states[0], f.states[-1], learned, config)
             builds.append(time.perf_counter() - t)

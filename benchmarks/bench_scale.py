@@ -17,7 +17,7 @@ in it too), in CPU time (user + sys: the machine is shared, wall clock would mis
 into plans, snapshots and the rest (features and updates). `--code DIR` times another checkout's
 code with this script (e.g. the commit before a change, for the ratio on the same machine).
 
-    python benchmarks/bench_scale.py [--part speed|scale|epoch-cpu|all] [--out runs/bench_scale] [--code DIR]
+    python benchmarks/bench_scale.py [--part speed|evaluate|scale|epoch-cpu|all] [--out runs/bench_scale] [--code DIR]
 
 Prints the figures and writes them to OUT/bench_scale.json.
 """
@@ -98,7 +98,8 @@ def without_clock(value):
     return value
 
 
-def speed(out: Path) -> dict:
+def speed(out: Path, epochs: bool = True) -> dict:
+    """`evaluate`, then (`epochs`) the planned epochs, with 1 and 2 workers."""
     from irl.evaluate import evaluate_command
     from irl.train import train_command
 
@@ -125,6 +126,8 @@ def speed(out: Path) -> dict:
               f"2 workers {timings[2]:.0f} s, speed-up {timings[1] / timings[2]:.2f}x; identical metrics: "
               f"{figures['evaluate']['identical_metrics']}", flush=True)
         (out / "speed.json").write_text(json.dumps(figures, indent=1))
+        if not epochs:
+            return figures
 
         one, t1 = planned_epoch(flights, split.train, EPOCH, None)
         two, t2 = planned_epoch(flights, split.train, EPOCH, pool)
@@ -288,15 +291,16 @@ def epoch_cpu(out: Path, code: Path) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--part", choices=("speed", "scale", "epoch-cpu", "all"), default="all")
+    parser.add_argument("--part", choices=("speed", "evaluate", "scale", "epoch-cpu", "all"), default="all",
+                        help="evaluate: the first figure of speed alone")
     parser.add_argument("--out", type=Path, default=Path("runs/bench_scale"))
     parser.add_argument("--code", type=Path, default=Path(__file__).resolve().parents[1],
                         help="checkout whose code part epoch-cpu times (default: this one)")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     figures = {"cpus": os.cpu_count()}
-    if args.part in ("speed", "all"):
-        figures["speed"] = speed(args.out)
+    if args.part in ("speed", "evaluate", "all"):
+        figures["speed"] = speed(args.out, epochs=args.part != "evaluate")
     if args.part in ("scale", "all"):
         figures["scale"] = scale(args.out)
     if args.part in ("epoch-cpu", "all"):

@@ -77,13 +77,15 @@ def plan_in_sequence(flights: list[Flight], cost: Cost, cfg: TrainConfig, planne
     """
     workers = workers if workers is not None else Workers(1)
     others = [[j for j in range(k) if flights[j].t1 > flight.t0][-cfg.max_obstacles:] for k, flight in enumerate(flights)]
-    routing_only = Cost(routing=cost.routing)
+    if cost.separation is None:  # nothing to fly among: every plan is independent, one wave
+        others = [[] for _ in flights]
+    routing_only = workers.share(Cost(routing=cost.routing))  # once for every wave
     flown: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(flights)
     for wave in waves(others):
         items = []
         for k in wave:
             cylinders = None
-            if others[k] and cost.separation is not None:
+            if others[k]:
                 clock, positions = obstacle_tracks([flown[j] for j in others[k]], dt=cfg.obstacle_dt)
                 cylinders = with_traffic(cost, clock, positions).separation
             items.append(plan_item(flights[k], planner, cylinders))
@@ -128,16 +130,6 @@ def _evaluate(model: Path, out: Path, time_limit: float | None, separation: bool
     learned = load_cost(model)
     routing_only = Cost(routing=learned.routing)
 
-    costs = {"baseline": Cost(), "learned": routing_only}
-    # every comparison plan in one fan-out (both costs shared once), then scored in order
-    jobs = [(name, flight) for flight in heldout for name in costs]
-    done = workers.map(plan_named, [(name, plan_item(flight, comparison)) for name, flight in jobs], shared=costs)
-    results: dict[str, list[FlightResult]] = {"baseline": [], "learned": []}
-    plans: dict[str, list[PlanResult]] = {"baseline": [], "learned": []}
-    for (name, flight), result in zip(jobs, done):
-        plans[name].append(result)
-        results[name].append(_evaluate_plan(flight, result, routing_only, cfg.spacing))
-
     metrics = {
         "airport": settings["airport"],
         "model": str(model),
@@ -148,11 +140,35 @@ def _evaluate(model: Path, out: Path, time_limit: float | None, separation: bool
         "training_max_expansions": trained.max_expansions,
         "planner": comparison.to_json(),
         "timeout_policy": TIMEOUT_POLICY,
-        "baseline": summarize(results["baseline"]),
-        "learned": summarize(results["learned"]),
-        "heldout": [flight_id(f) for f in heldout],
-        "per_flight": {name: [r.as_dict() for r in rs] for name, rs in results.items()},
     }
+
+    def compare() -> dict:
+        """The baseline-versus-learned plans (one fan-out, both costs shared once), scored, drawn."""
+        costs = {"baseline": Cost(), "learned": routing_only}
+        jobs = [(name, flight) for flight in heldout for name in costs]
+        # in the background of the sequences, whose waves are the longest chain
+        done = workers.map(plan_named, [(name, plan_item(flight, comparison)) for name, flight in jobs], shared=costs,
+                           background=True)
+        results: dict[str, list[FlightResult]] = {"baseline": [], "learned": []}
+        plans: dict[str, list[PlanResult]] = {"baseline": [], "learned": []}
+        for (name, flight), result in zip(jobs, done):
+            plans[name].append(result)
+            results[name].append(_evaluate_plan(flight, result, routing_only, cfg.spacing))
+        part = {"baseline": summarize(results["baseline"]), "learned": summarize(results["learned"]),
+                "heldout": [flight_id(f) for f in heldout],
+                "per_flight": {name: [r.as_dict() for r in rs] for name, rs in results.items()}}
+        _figures(model, out, heldout, plans, part, learned)
+        return part
+
+    seq = sorted(heldout, key=lambda f: f.t0)
+
+    def losses(cost: Cost) -> dict:
+        return separation_losses(plan_in_sequence(seq, cost, cfg, in_sequence, workers))
+
+    # The sequences' waves are nearly serial on dense traffic: the comparison plans and the other
+    # sequence fill the workers meanwhile (`Workers.together`; one worker: one after the other).
+    parts = workers.together(compare, *((lambda c=c: losses(c)) for c in ((routing_only, learned) if separation else ())))
+    metrics.update(parts[0])
     base, learn = metrics["baseline"]["mean_min_path_diff_m"], metrics["learned"]["mean_min_path_diff_m"]
     metrics["ratio_learned_to_baseline"] = learn / base if base > 0 else None
     metrics["separation_thresholds"] = {
@@ -160,17 +176,13 @@ def _evaluate(model: Path, out: Path, time_limit: float | None, separation: bool
         "initial_v_xy_m": cfg.v_xy_m, "initial_v_z_m": cfg.v_z_m,
     }
     if separation:
-        order = sorted(range(len(heldout)), key=lambda i: heldout[i].t0)
-        seq = [heldout[i] for i in order]
         metrics["separation_losses"] = {
             "recorded": separation_losses([expert_trajectory(f) for f in seq]),
-            "learned_routing_only": separation_losses(plan_in_sequence(seq, routing_only, cfg, in_sequence, workers)),
-            "learned_routing_and_separation": separation_losses(plan_in_sequence(seq, learned, cfg, in_sequence, workers)),
+            "learned_routing_only": parts[1],
+            "learned_routing_and_separation": parts[2],
             "rule": "3 NM horizontal and 1,000 ft vertical at the same time, 10 s ticks, among held-out flights",
         }
     atomic_write_json(out / "metrics.json", _json_safe(metrics))
-
-    _figures(model, out, heldout, plans, metrics, learned)
     if not quiet:
         print(format_table(metrics))
     return metrics
@@ -258,15 +270,18 @@ def _figures(model: Path, out: Path, heldout: list[Flight], plans: dict, metrics
     r = learned.routing
     from atc_env.grid import unpack_keys
 
-    cells = unpack_keys(r.table_keys[r.table_rows >= 0])
+    cells = unpack_keys(r.table_keys[r.table_rows >= 0])[:, :2]  # (N, 2) x-y cell indices
     weights = np.maximum(r.weights[r.table_rows[r.table_rows >= 0]], 0.0)
     fig, ax = plt.subplots(figsize=(6.5, 6))
     if cells.size:
-        order = np.argsort(-weights)  # draw the cheapest last, on top
-        res = r.grid.resolution
-        sc = ax.scatter((cells[order, 0] + 0.5) * res[0] / 1e3, (cells[order, 1] + 0.5) * res[1] / 1e3, c=weights[order],
-                        s=1.0, cmap="Greens_r", vmin=0, vmax=r.default, marker="s")
-        fig.colorbar(sc, ax=ax, label="J_a weight (unseen cells: %g)" % r.default)
+        lo = cells.min(axis=0)
+        cheapest = np.full(tuple(cells.max(axis=0) - lo + 1), np.nan)  # (nx, ny); NaN: no cell seen
+        np.fmin.at(cheapest, tuple((cells - lo).T), weights)
+        km = r.grid.rho[:2] / 1e3  # cell side, km
+        extent = (lo[0] * km[0], (lo[0] + cheapest.shape[0]) * km[0], lo[1] * km[1], (lo[1] + cheapest.shape[1]) * km[1])
+        cmap = matplotlib.colormaps["Greens_r"].with_extremes(bad="white")
+        image = ax.imshow(cheapest.T, origin="lower", extent=extent, cmap=cmap, vmin=0, vmax=r.default, interpolation="nearest")
+        fig.colorbar(image, ax=ax, label="J_a weight (unseen cells: %g)" % r.default)
     for f in heldout:
         ax.plot(f.x / 1e3, f.y / 1e3, "k-", lw=0.4, alpha=0.5)
     ax.set_aspect("equal")

@@ -43,7 +43,7 @@ from irl.features import (
     separation_distances, straight_line,
 )
 from irl.metrics import average_min_path_difference, cost_margin
-from irl.parallel import Workers, plan_item, plan_task, waves
+from irl.parallel import Shared, Workers, plan_item, plan_task, waves
 from planners.arastar import PlanResult, plan
 from planners.config import PlannerConfig
 
@@ -356,12 +356,13 @@ class MaxEntTrainer:
         routing_only = self.model.snapshot()  # J_a is frozen in stage two
         flown: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # flight -> trajectory others see
         size = c.batch_size if c.stage_two_batch_size is None else c.stage_two_batch_size
+        shared = self.workers.share(routing_only)  # into the store once for the epoch's waves
         for batch in _batches(list(range(len(self.train))), size):  # positions in arrival order
-            planned = self._plan_stage_two_batch(batch, routing_only, flown)
+            planned = self._plan_stage_two_batch(batch, shared, flown)
             for position in batch:  # the updates, in arrival order
                 self._stage_two_update(epoch, self.train[position], *planned[position], routing_only)
 
-    def _plan_stage_two_batch(self, batch: list[int], routing_only: Cost, flown: dict) -> dict:
+    def _plan_stage_two_batch(self, batch: list[int], routing_only: Shared, flown: dict) -> dict:
         """Plan a batch of stage-two flights against the thresholds as they are (no update until
         all are planned). Among recorded traffic the plans are independent; among planned traffic
         they run in waves, a flight waiting for the plans of the earlier flights it flies among.

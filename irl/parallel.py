@@ -13,11 +13,19 @@ uses the results is applied by the caller, in order, in this process.
 `waves(deps)` orders plans that need earlier plans (stage two, the evaluation's separation
 sequences): each wave holds the plans whose inputs are all in earlier waves, so a wave can fan
 out and the results equal the serial order's.
+
+`share(obj)` puts an object into the store once for several `map` calls (the waves of one
+sequence share one snapshot); `together(*calls)` runs independent parts of a command side by
+side on the workers (the evaluation's comparison and its two separation sequences), so one
+part's serial waves do not leave the other workers idle.
 """
 
 from __future__ import annotations
 
 import os
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Callable, Sequence
 
 from atc_env.errors import InputError
@@ -32,6 +40,15 @@ def require_ray():
     except ImportError:
         raise InputError(f"--workers > 1 and --ray-address need Ray, which is not installed: {RAY_HINT}") from None
     return ray
+
+
+class Shared:
+    """An object put into the store once (`Workers.share`); `map(..., shared=handle)` hands every
+    task the same copy. Without Ray it is the object itself."""
+
+    def __init__(self, value: Any, ref: Any = None) -> None:
+        self.value = value
+        self.ref = ref
 
 
 class Workers:
@@ -49,6 +66,8 @@ class Workers:
         self._ray = None  # the ray module once started
         self._owned = False  # True when this object started the instance (and so stops it)
         self._remote: dict[Callable, Any] = {}
+        self._lock = threading.Lock()  # `together` calls `map` from several threads
+        self._running = 0  # tasks of this object's `map` calls on the workers now
         if self.uses_ray:
             require_ray()  # fail before any work, not at the first batch
 
@@ -63,6 +82,10 @@ class Workers:
         self.close()
 
     def _start(self):
+        with self._lock:
+            return self._start_locked()
+
+    def _start_locked(self):
         if self._ray is not None:
             return self._ray
         ray = require_ray()
@@ -80,18 +103,73 @@ class Workers:
         self._ray = ray
         return ray
 
-    def map(self, fn: Callable[[Any, Any], Any], items: Sequence[Any], shared: Any = None) -> list:
+    def map(self, fn: Callable[[Any, Any], Any], items: Sequence[Any], shared: Any = None, background: bool = False) -> list:
         """[fn(item, shared) for item in items], in input order. `fn` must be a module-level
-        function (Ray ships it by reference)."""
+        function (Ray ships it by reference). `background`: these tasks only go to workers the
+        other calls running `together` with this one leave free (they go first)."""
         items = list(items)
         if not self.uses_ray or len(items) == 0:
-            return [fn(item, shared) for item in items]
+            return [fn(item, shared.value if isinstance(shared, Shared) else shared) for item in items]
         ray = self._start()
-        remote = self._remote.get(fn)
-        if remote is None:
-            remote = self._remote[fn] = ray.remote(num_cpus=1)(fn)
-        ref = ray.put(shared)  # once per call: every task reads the same object
-        return ray.get([remote.remote(item, ref) for item in items])
+        with self._lock:
+            remote = self._remote.get(fn)
+            if remote is None:
+                remote = self._remote[fn] = ray.remote(num_cpus=1)(fn)
+        ref = self.share(shared).ref  # once per call (or once per `share`): every task reads the same object
+        results: list = [None] * len(items)
+        running: dict = {}  # task -> its index
+        waiting = list(enumerate(items))[::-1]  # popped from the end: input order
+        slots = self.slots if background else None
+        try:
+            while waiting or running:
+                with self._lock:  # submit: everything, or (background) as many as there are free slots
+                    free = len(waiting) if slots is None else slots - self._running
+                    for _ in range(min(free, len(waiting))):
+                        k, item = waiting.pop()
+                        running[remote.remote(item, ref)] = k
+                        self._running += 1
+                if not running:
+                    time.sleep(0.05)  # every slot busy with the other calls' tasks
+                    continue
+                finished, _ = ray.wait(list(running), num_returns=1, timeout=None if slots is None else 0.1)
+                for task in finished:
+                    k = running.pop(task)
+                    with self._lock:
+                        self._running -= 1
+                    results[k] = ray.get(task)
+        finally:  # an error: what still runs no longer counts against the other calls
+            with self._lock:
+                self._running -= len(running)
+        return results
+
+    @property
+    def slots(self) -> int:
+        """How many plans can run at once: `n`, or the cluster's CPUs when joined to one."""
+        if self.address is None:
+            return self.n
+        return max(1, int(self._start().cluster_resources().get("CPU", 1)))
+
+    def share(self, value: Any) -> Shared:
+        """`value` in the store once, for several `map` calls (a handle passes through as it is)."""
+        if isinstance(value, Shared):
+            if value.ref is not None or not self.uses_ray:
+                return value
+            value = value.value  # made without Ray: put it now
+        if not self.uses_ray:
+            return Shared(value)
+        return Shared(value, self._start().put(value))
+
+    def together(self, *calls: Callable[[], Any]) -> list:
+        """[call() for call in calls], side by side when on Ray (each in a thread of this process
+        whose `map` calls share the workers), one after the other otherwise. Each call must be
+        independent of the others; results come back in the given order, and the first error
+        is raised."""
+        if not self.uses_ray or len(calls) < 2:
+            return [call() for call in calls]
+        self._start()
+        with ThreadPoolExecutor(max_workers=len(calls)) as threads:
+            futures = [threads.submit(call) for call in calls]
+            return [f.result() for f in futures]
 
     def ready(self) -> int:
         """Start the workers now (Ray starts them on first use, a few seconds each) -> how many answered."""

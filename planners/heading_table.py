@@ -121,12 +121,13 @@ def heading_cost_to_go(
     radius = model.min_turn_radius
     spread, ends, swept = _piece_geometry(a, radius, bins)
     sources = _source_cells(goal, tol, a, radius, bins, origin, shape)
-    key = (digest or routing_digest(routing), a, bins, radius, sources.tobytes(), airspace, model)
+    digest = digest or routing_digest(routing)
+    key = (digest, a, bins, radius, sources.tobytes(), airspace, model)
     hit = _CACHE.get(key)
     if hit is not None:
         return hit
 
-    cheapest = _cheapest_by_column_and_bin(routing, a, bins, origin, shape)  # (nx, ny, bins)
+    cheapest = _cheapest_by_column_and_bin(routing, a, bins, origin, shape, digest)  # (nx, ny, bins)
     spacing = model.speed * model.dt / model.samples
     charged = math.floor(PIECE_FRACTION * a / spacing) * _min_horizontal_chord(model)
     piece = _piece_lower_bounds(cheapest, swept, spread, charged)
@@ -138,6 +139,7 @@ def heading_cost_to_go(
 
 
 _CACHE = TableCache(16)
+_COLUMNS = TableCache(2)  # ~3 MB each: the current snapshot and the one before
 
 
 def _min_horizontal_chord(model: DubinsAirplane) -> float:
@@ -265,13 +267,21 @@ def _source_cells(goal, tol, a, radius, bins, origin, shape) -> np.ndarray:
 # --------------------------------------------------------------------------- costs and the search
 
 
-def _cheapest_by_column_and_bin(routing: RoutingGrid, a: float, bins: int, origin, shape) -> np.ndarray:
+def _cheapest_by_column_and_bin(routing: RoutingGrid, a: float, bins: int, origin, shape, digest: str) -> np.ndarray:
     """Cheapest J_a per (x-y cell, bearing bin) over every height; `default` wherever a routing
-    cell of the column may be unseen (always, in practice: columns span the whole airspace)."""
+    cell of the column may be unseen (always, in practice: columns span the whole airspace).
+    It does not depend on the goal: built once per routing cost (`digest`) for all its goals,
+    read-only."""
+    key = (digest, a, bins, tuple(origin), tuple(shape))
+    hit = _COLUMNS.get(key)
+    if hit is not None:
+        return hit
     out = np.full((shape[0], shape[1], bins), float(routing.default))
     rho = routing.grid.rho
     _scatter_min(out, routing.table_keys, routing.table_rows, routing.weights, int(round(a / rho[0])),
                  float(rho[3]), origin[0], origin[1])
+    out.flags.writeable = False
+    _COLUMNS.put(key, out)
     return out
 
 

@@ -156,15 +156,11 @@ def cost_to_go(
     origin = np.floor(lo / cell).astype(np.int64)
     shape = np.floor(hi / cell).astype(np.int64) - origin + 1
 
-    # Cheapest routing weight per coarse cell, over every bearing; unseen cells weigh `default`.
-    ratio = np.array([a / rho[0], a / rho[1], b / rho[2]]).round().astype(np.int64)
-    n_phi = int(math.floor(math.nextafter(math.pi, 0.0) / rho[3]) - math.floor(-math.pi / rho[3]) + 1)
-    per_cell = int(np.prod(ratio)) * n_phi
-    cheapest = np.full(tuple(shape), np.inf)
-    count = np.zeros(tuple(shape), dtype=np.int64)
-    _scatter_cheapest(routing.table_keys, routing.table_rows, routing.weights, ratio, origin, cheapest, count)
-    cheapest = np.where(count < per_cell, np.minimum(cheapest, routing.default), cheapest)
-    unit = 1.0 + cheapest  # (nx, ny, nz) cheapest (1 + J_a) inside each cell
+    # The region's part of the airspace-wide table (one per routing cost, shared by its plans)
+    whole, whole_origin = _airspace_cheapest(routing, cell, airspace, key[0])
+    at = origin - whole_origin
+    unit = 1.0 + whole[at[0]:at[0] + shape[0], at[1]:at[1] + shape[1], at[2]:at[2] + shape[2]]  # (nx, ny, nz)
+    assert unit.shape == tuple(shape), "the region lies inside the airspace box (lo and hi are clipped to it)"
 
     # 1.001: the charged polyline of chords climbs a hair faster per horizontal metre than the arc
     climb_per_piece = 1.001 * a * model.max_climb_rate / model.speed
@@ -180,12 +176,41 @@ def cost_to_go(
     return result
 
 
+def _airspace_cheapest(routing: RoutingGrid, cell: np.ndarray, airspace: Airspace, digest: str) -> tuple[np.ndarray, np.ndarray]:
+    """Cheapest routing weight per coarse cell of the whole airspace box, over every bearing and
+    the routing cells inside; `default` where one may be unseen. It depends on the routing cost
+    and the cell only, so it is built once per cost (one pass over the routing table) and every
+    plan's region is a slice of it.  -> ((nx, ny, nz) float64 read-only, (3,) int64 global index
+    of cell (0, 0, 0))"""
+    key = (digest, tuple(cell), airspace)
+    hit = _WHOLE.get(key)
+    if hit is not None:
+        return hit
+    rho = routing.grid.rho
+    lo, hi = np.array(airspace.box).T
+    origin = np.floor(lo / cell).astype(np.int64)
+    shape = tuple(np.floor(hi / cell).astype(np.int64) - origin + 1)
+    ratio = (cell / rho[:3]).round().astype(np.int64)
+    n_phi = int(math.floor(math.nextafter(math.pi, 0.0) / rho[3]) - math.floor(-math.pi / rho[3]) + 1)
+    per_cell = int(np.prod(ratio)) * n_phi
+    cheapest = np.full(shape, np.inf)
+    count = np.zeros(shape, dtype=np.int64)
+    _scatter_cheapest(routing.table_keys, routing.table_rows, routing.weights, ratio, origin, cheapest, count)
+    cheapest = np.where(count < per_cell, np.minimum(cheapest, routing.default), cheapest)
+    cheapest.flags.writeable = False
+    _WHOLE.put(key, (cheapest, origin))
+    return cheapest, origin
+
+
 class TableCache:
     """The most recently used tables, by key (a least-recently-used dict of bounded size)."""
+
+    every: list["TableCache"] = []  # all of the process's caches, for `clear_table_caches`
 
     def __init__(self, size: int) -> None:
         self.size = size
         self._items: OrderedDict = OrderedDict()
+        TableCache.every.append(self)
 
     def get(self, key):
         hit = self._items.get(key)
@@ -202,7 +227,14 @@ class TableCache:
         self._items.clear()
 
 
+def clear_table_caches() -> None:
+    """Forget every cached heuristic table (a benchmark timing cold builds)."""
+    for cache in TableCache.every:
+        cache.clear()
+
+
 _CACHE = TableCache(32)
+_WHOLE = TableCache(2)  # ~9 MB each: the current snapshot and the one before
 
 
 def routing_digest(routing: RoutingGrid) -> str:

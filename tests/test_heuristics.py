@@ -7,11 +7,14 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra as csgraph_dijkstra
 
+from atc_env.airspace import Airspace
 from atc_env.costs import Cost
 from atc_env.dynamics import DubinsAirplane
-from atc_env.grid import wrap_angle
+from atc_env.grid import unpack_keys, wrap_angle
+from planners import heuristics
 from planners.arastar import DEFAULT_TOLERANCE, heuristic
-from planners.heuristics import _backward_dijkstra, cost_to_go
+from planners.heading_table import heading_cost_to_go
+from planners.heuristics import _airspace_cheapest, _backward_dijkstra, cost_to_go, routing_digest
 from planners.report import corridor_cost
 
 MODEL = DubinsAirplane()
@@ -118,3 +121,57 @@ def test_climb_and_turn_bounds_are_tight_and_below_the_charge(kind):
         assert h <= charged * (1 + 1e-9), (kind, h, charged)
         # n x 180 m of height is n x 3000 horizontal m; n x 0.75 rad (< pi) is n x R x 0.75
         assert h >= 0.99 * charged, (kind, h, charged)
+
+
+def test_airspace_table_matches_a_numpy_scan_of_the_routing_cells(lfpg_arrivals):
+    """The coarse table every plan's region is sliced from, against np.minimum.at over the cells."""
+    routing = corridor_cost(lfpg_arrivals[:8], seed=4, low=(-0.5, 3.0)).routing  # negative weights count as 0
+    cell = np.array([2000.0, 2000.0, 250.0])
+    whole, origin = _airspace_cheapest(routing, cell, Airspace(), routing_digest(routing))
+    assert not whole.flags.writeable
+    assert _airspace_cheapest(routing, cell, Airspace(), routing_digest(routing))[0] is whole
+
+    used = routing.table_rows >= 0
+    cells = unpack_keys(routing.table_keys[used])
+    weights = np.maximum(routing.weights[routing.table_rows[used]], 0.0)
+    ratio = (cell / routing.grid.rho[:3]).round().astype(np.int64)
+    index = cells[:, :3] // ratio - origin
+    expected = np.full(whole.shape, np.inf)
+    count = np.zeros(whole.shape, dtype=np.int64)
+    np.minimum.at(expected, tuple(index.T), weights)
+    np.add.at(count, tuple(index.T), 1)
+    n_phi = np.unique(np.floor(np.linspace(-np.pi, np.pi, 100_001, endpoint=False) / routing.grid.rho[3])).size
+    expected = np.where(count < ratio.prod() * n_phi, np.minimum(expected, routing.default), expected)
+    np.testing.assert_array_equal(whole, expected)
+    assert (whole < routing.default).sum() > 100  # the flights' corridors are in it
+
+
+def test_tables_scan_the_routing_cost_once_for_every_start_and_goal(lfpg_arrivals, monkeypatch):
+    """Plans against one snapshot share the routing scans; changed weights are scanned again."""
+    from planners import heading_table
+
+    scans = {"cost3d": 0, "heading": 0}
+
+    def counted(name, fn):
+        def wrapper(*args):
+            scans[name] += 1
+            return fn(*args)
+        return wrapper
+
+    monkeypatch.setattr(heuristics, "_scatter_cheapest", counted("cost3d", heuristics._scatter_cheapest))
+    monkeypatch.setattr(heading_table, "_scatter_min", counted("heading", heading_table._scatter_min))
+    heuristics.clear_table_caches()
+    cost = corridor_cost(lfpg_arrivals[:6], seed=5)
+    runways = {}
+    for f in lfpg_arrivals:
+        runways.setdefault(f.runway, f)
+    assert len(runways) >= 2
+    for f in runways.values():  # different starts and goal regions
+        cost_to_go(cost.routing, f.states[-1], TOL, f.states[0])
+        heading_cost_to_go(cost.routing, f.states[-1], TOL)
+    assert scans == {"cost3d": 1, "heading": 1}
+    cost.routing.weights[:] += 1.0  # updated in place, as a learner does: a new digest
+    f = lfpg_arrivals[0]
+    cost_to_go(cost.routing, f.states[-1], TOL, f.states[0])
+    heading_cost_to_go(cost.routing, f.states[-1], TOL)
+    assert scans == {"cost3d": 2, "heading": 2}

@@ -10,10 +10,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import sys
+import threading
 
 import numpy as np
 import pytest
 
+from atc_env.costs import Cost
 from atc_env.datasets import load_arrivals
 from atc_env.errors import InputError
 from irl.cli import main
@@ -62,6 +64,27 @@ def test_map_keeps_input_order_and_shares_one_object(pool, lfpg_arrivals):
     for a, b in zip(here, there):  # the same plans, in input order, from other processes
         np.testing.assert_array_equal(a.actions, b.actions)
         assert a.cost == b.cost and a.expansions == b.expansions
+
+
+def test_shared_handles_and_side_by_side_calls(pool, lfpg_arrivals):
+    flight = tail(lfpg_arrivals[14])
+    config = TRAINING_PLANNER.replace(max_expansions=3_000, time_limit=600.0)
+    cost = Cost()
+    once = pool.share(cost)
+    assert pool.share(once) is once  # a handle passes through
+    plain = pool.map(plan_task, [plan_item(flight, config)], shared=cost)[0]
+    for handle in (once, Workers(1).share(cost)):  # one made without Ray is put when a Ray map needs it
+        again = pool.map(plan_task, [plan_item(flight, config)], shared=handle)[0]
+        np.testing.assert_array_equal(again.actions, plain.actions)
+    assert Workers(1).share(cost).value is cost
+
+    # side by side: the first call waits for the second, which a one-after-the-other run never starts in time
+    signal = threading.Event()
+    assert pool.together(lambda: signal.wait(20.0), lambda: signal.set() or "set", lambda: 3) == [True, "set", 3]
+    signal.clear()
+    assert Workers(1).together(lambda: signal.wait(0.1), signal.set) == [False, None]  # in order, without Ray
+    with pytest.raises(ZeroDivisionError):
+        pool.together(lambda: 1, lambda: 1 / 0)
 
 
 def test_waves_against_a_plain_recursion():
