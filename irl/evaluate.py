@@ -13,9 +13,11 @@ next to the same count for J_a-only plans and for the recordings.
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from atc_env.atomic import atomic_write, atomic_write_bytes, atomic_write_json
 from atc_env.costs import Cost
@@ -67,12 +69,13 @@ def plan_named(item: tuple, costs: dict[str, Cost]) -> PlanResult:
 
 
 def plan_in_sequence(flights: list[Flight], cost: Cost, cfg: TrainConfig, planner: PlannerConfig,
-                     workers: Workers | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
+                     workers: Workers | None = None, each=None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Plan flights in arrival order, each among the earlier ones as planned (recorded if timed out).
 
     `cost` carries the separation thresholds (`SeparationCylinders`, any traffic is replaced).
     Flights whose other aircraft are all planned go out together (`irl.parallel.waves`), so the
     plans equal the one-by-one order's.
+    `each`: called once per finished plan (a progress bar).
     -> the flown trajectory of each flight [(states, times), ...].
     """
     workers = workers if workers is not None else Workers(1)
@@ -89,7 +92,7 @@ def plan_in_sequence(flights: list[Flight], cost: Cost, cfg: TrainConfig, planne
                 clock, positions = obstacle_tracks([flown[j] for j in others[k]], dt=cfg.obstacle_dt)
                 cylinders = with_traffic(cost, clock, positions).separation
             items.append(plan_item(flights[k], planner, cylinders))
-        for k, result in zip(wave, workers.map(plan_task, items, shared=routing_only)):
+        for k, result in zip(wave, workers.map(plan_task, items, shared=routing_only, each=each)):
             flown[k] = expert_trajectory(flights[k]) if result.timed_out else learner_trajectory(result)
     return flown
 
@@ -142,13 +145,21 @@ def _evaluate(model: Path, out: Path, time_limit: float | None, separation: bool
         "timeout_policy": TIMEOUT_POLICY,
     }
 
+    sequences = (routing_only, learned) if separation else ()
+    bar = tqdm(total=len(heldout) * (2 + len(sequences)), desc=f"evaluate {settings['airport']}", unit="plan", disable=quiet)
+    lock = threading.Lock()  # the threads of `together` share the bar
+
+    def tick() -> None:
+        with lock:
+            bar.update(1)
+
     def compare() -> dict:
         """The baseline-versus-learned plans (one fan-out, both costs shared once), scored, drawn."""
         costs = {"baseline": Cost(), "learned": routing_only}
         jobs = [(name, flight) for flight in heldout for name in costs]
         # in the background of the sequences, whose waves are the longest chain
         done = workers.map(plan_named, [(name, plan_item(flight, comparison)) for name, flight in jobs], shared=costs,
-                           background=True)
+                           background=True, each=tick)
         results: dict[str, list[FlightResult]] = {"baseline": [], "learned": []}
         plans: dict[str, list[PlanResult]] = {"baseline": [], "learned": []}
         for (name, flight), result in zip(jobs, done):
@@ -163,11 +174,12 @@ def _evaluate(model: Path, out: Path, time_limit: float | None, separation: bool
     seq = sorted(heldout, key=lambda f: f.t0)
 
     def losses(cost: Cost) -> dict:
-        return separation_losses(plan_in_sequence(seq, cost, cfg, in_sequence, workers))
+        return separation_losses(plan_in_sequence(seq, cost, cfg, in_sequence, workers, each=tick))
 
     # The sequences' waves are nearly serial on dense traffic: the comparison plans and the other
     # sequence fill the workers meanwhile (`Workers.together`; one worker: one after the other).
-    parts = workers.together(compare, *((lambda c=c: losses(c)) for c in ((routing_only, learned) if separation else ())))
+    with bar:
+        parts = workers.together(compare, *((lambda c=c: losses(c)) for c in sequences))
     metrics.update(parts[0])
     base, learn = metrics["baseline"]["mean_min_path_diff_m"], metrics["learned"]["mean_min_path_diff_m"]
     metrics["ratio_learned_to_baseline"] = learn / base if base > 0 else None

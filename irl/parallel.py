@@ -103,33 +103,42 @@ class Workers:
         self._ray = ray
         return ray
 
-    def map(self, fn: Callable[[Any, Any], Any], items: Sequence[Any], shared: Any = None, background: bool = False) -> list:
+    def map(self, fn: Callable[[Any, Any], Any], items: Sequence[Any], shared: Any = None, background: bool = False,
+            each: Callable[[], Any] | None = None) -> list:
         """[fn(item, shared) for item in items], in input order. `fn` must be a module-level
         function (Ray ships it by reference). `background`: these tasks only go to workers the
-        other calls running `together` with this one leave free (they go first)."""
+        other calls running `together` with this one leave free (they go first). `each`: called
+        here once per finished task (a progress bar)."""
         items = list(items)
+        each = each or (lambda: None)
         if not self.uses_ray or len(items) == 0:
-            return [fn(item, shared.value if isinstance(shared, Shared) else shared) for item in items]
+            value = shared.value if isinstance(shared, Shared) else shared
+            return [(fn(item, value), each())[0] for item in items]
         ray = self._start()
         with self._lock:
             remote = self._remote.get(fn)
             if remote is None:
                 remote = self._remote[fn] = ray.remote(num_cpus=1)(fn)
         ref = self.share(shared).ref  # once per call (or once per `share`): every task reads the same object
+        return self._gather(remote, items, ref, self.slots if background else None, each)
+
+    def _gather(self, remote, items: list, ref, slots: int | None, each: Callable[[], Any]) -> list:
+        """Submit the tasks (all at once, or while fewer than `slots` of this object's tasks
+        run) and collect their results in input order."""
+        ray = self._ray
         results: list = [None] * len(items)
         running: dict = {}  # task -> its index
         waiting = list(enumerate(items))[::-1]  # popped from the end: input order
-        slots = self.slots if background else None
         try:
             while waiting or running:
-                with self._lock:  # submit: everything, or (background) as many as there are free slots
+                with self._lock:
                     free = len(waiting) if slots is None else slots - self._running
                     for _ in range(min(free, len(waiting))):
                         k, item = waiting.pop()
                         running[remote.remote(item, ref)] = k
                         self._running += 1
                 if not running:
-                    time.sleep(0.05)  # every slot busy with the other calls' tasks
+                    time.sleep(0.05)  # every worker busy with the other calls' tasks
                     continue
                 finished, _ = ray.wait(list(running), num_returns=1, timeout=None if slots is None else 0.1)
                 for task in finished:
@@ -137,7 +146,8 @@ class Workers:
                     with self._lock:
                         self._running -= 1
                     results[k] = ray.get(task)
-        finally:  # an error: what still runs no longer counts against the other calls
+                    each()
+        finally:  # on an error, what still runs no longer counts against the other calls
             with self._lock:
                 self._running -= len(running)
         return results

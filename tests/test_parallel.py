@@ -11,6 +11,8 @@ import dataclasses
 import json
 import sys
 import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -21,7 +23,7 @@ from atc_env.errors import InputError
 from irl.cli import main
 from irl.evaluate import evaluate_command
 from irl.maxent import TRAINING_PLANNER, MaxEntTrainer, TrainConfig
-from irl.parallel import Workers, plan_item, plan_task, waves
+from irl.parallel import Workers, _worker_pid, plan_item, plan_task, waves
 from irl.train import train_command
 from training_logs import comparable_log, tail  # tests/ is on sys.path
 
@@ -85,6 +87,22 @@ def test_shared_handles_and_side_by_side_calls(pool, lfpg_arrivals):
     assert Workers(1).together(lambda: signal.wait(0.1), signal.set) == [False, None]  # in order, without Ray
     with pytest.raises(ZeroDivisionError):
         pool.together(lambda: 1, lambda: 1 / 0)
+
+
+def test_background_tasks_go_out_only_to_free_workers(pool):
+    with pool._lock:
+        pool._running += pool.slots  # as if the other calls held every worker
+    with ThreadPoolExecutor(1) as thread:
+        waiting = thread.submit(pool.map, _worker_pid, [0.0, 0.0], None, True)
+        time.sleep(1.5)
+        assert not waiting.done()
+        with pool._lock:
+            pool._running -= pool.slots  # the workers are free again
+        assert len(waiting.result(timeout=120)) == 2
+    assert pool.map(_worker_pid, [0.0] * 3, background=True)  # alone: all of them, in order
+    with pytest.raises(Exception, match="division by zero"):
+        pool.map(lambda item, _: 1 / item, [1, 0, 2], background=True)
+    assert pool._running == 0  # an error leaves nothing counted
 
 
 def test_waves_against_a_plain_recursion():

@@ -48,8 +48,11 @@ def test_train_writes_cost_log_split_and_curves(trained, lfpg_arrivals):
     assert result.expansions > 0
 
 
-def test_evaluate_writes_metrics_and_figures(trained, tmp_path):
-    metrics = evaluate_command(trained, tmp_path, max_flights=2, quiet=True)
+def test_evaluate_writes_metrics_and_figures(trained, tmp_path, capsys):
+    metrics = evaluate_command(trained, tmp_path, max_flights=2)
+    printed = capsys.readouterr()
+    assert "mean min path difference" in printed.out
+    assert "evaluate LFPG" in printed.err and "8/8" in printed.err  # one bar: 2 x 2 comparison plans, 2 x 2 in sequence
     data = json.loads((tmp_path / "metrics.json").read_text())
     for side in ("baseline", "learned"):
         for key in ("mean_min_path_diff_m", "std_min_path_diff_m", "timeout_fraction", "n_flights"):
