@@ -1,9 +1,7 @@
 """`atc-irl evaluate`: the path-length-only planner versus the learned cost on held-out flights.
 
 Writes `metrics.json` ({"baseline", "learned", "learned_separation", "heldout", ...}), prints a
-table, and draws the figures in the spirit of the paper's: `path_difference.png` (Fig. 3 bars),
-`training_curves.png` (Fig. 4), `expert_vs_learner_3d.png` (Fig. 5) and `routing_cost_map.png`
-(the learned J_a seen from above).
+table, and draws the figures (`irl/evaluate_figures.py`).
 
 Every held-out flight counts: a time-out is a failure (see `irl.metrics.TIMEOUT_POLICY`).
 Separation is checked by planning the held-out flights in arrival order, each among the
@@ -19,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from atc_env.atomic import atomic_write, atomic_write_bytes, atomic_write_json
+from atc_env.atomic import atomic_write_json
 from atc_env.costs import Cost
 from atc_env.datasets import Flight, load_arrivals
 from atc_env.errors import InputError, output_folder
@@ -30,7 +28,8 @@ from irl.metrics import (
     TIMEOUT_POLICY, FlightResult, average_min_path_difference, cost_margin, final_state_error, path_length_ratio,
     separation_losses, summarize,
 )
-from irl.model_folder import CURVES_FILE, check_model_folder, file_sha256
+from irl.evaluate_figures import draw_figures
+from irl.model_folder import check_model_folder, file_sha256
 from irl.parallel import Workers, plan_item, plan_task, waves
 from irl.split import flight_id, flow_of, read_split
 from planners.arastar import PlanResult
@@ -116,71 +115,41 @@ def _evaluate(model: Path, out: Path, time_limit: float | None, separation: bool
               max_expansions: int | None, workers: Workers) -> dict:
     # cost, config and split must come from one training run (their content hashes agree)
     settings, cfg, meta = check_model_folder(model)
-    trained = cfg.planner
-    if max_expansions is None and trained.max_expansions is not None:
-        max_expansions = EVAL_BUDGET_FACTOR * trained.max_expansions
-    # the wall clock stays a safety net that scales with the budget
-    limit = trained.time_limit * EVAL_BUDGET_FACTOR if time_limit is None and trained.time_limit else time_limit
-    try:
-        comparison = trained.replace(time_limit=limit, max_expansions=max_expansions)  # validates both
-    except ValueError as err:
-        raise InputError(str(err)) from None
-    in_sequence = trained.replace(time_limit=limit)
+    comparison, in_sequence = _planners(cfg.planner, time_limit, max_expansions)
     output_folder(out)
     flights = load_arrivals(settings["airport"], settings["data"], mapper=workers.map)
     split = read_split(model, flights)  # drawn for this config.json: check_model_folder checked
     heldout = [flights[i] for i in split.heldout][:max_flights]
     learned = load_cost(model)
     routing_only = Cost(routing=learned.routing)
+    in_order = sorted(heldout, key=lambda f: f.t0)
+    sequences = (routing_only, learned) if separation else ()
+
+    def compare() -> dict:
+        part, plans = _compare(heldout, comparison, routing_only, cfg, workers, tick)
+        draw_figures(model, out, heldout, plans, part, learned)
+        return part
+
+    def losses(cost: Cost) -> dict:
+        return separation_losses(plan_in_sequence(in_order, cost, cfg, in_sequence, workers, each=tick))
+
+    # The sequences' waves are nearly serial on dense traffic: the comparison's plans and the other
+    # sequence fill the workers meanwhile (`Workers.together`; one worker: one after the other).
+    with _Progress(len(heldout) * (2 + len(sequences)), f"evaluate {settings['airport']}", quiet) as tick:
+        compared, *sequenced = workers.together(compare, *((lambda c=c: losses(c)) for c in sequences))
 
     metrics = {
         "airport": settings["airport"],
         "model": str(model),
         "model_cost_sha256": file_sha256(model / COST_META_FILE),  # which model, even if the folder is retrained
-        "time_limit_s": limit,
-        "max_expansions": max_expansions,
-        "separation_max_expansions": trained.max_expansions,
-        "training_max_expansions": trained.max_expansions,
+        "time_limit_s": comparison.time_limit,
+        "max_expansions": comparison.max_expansions,
+        "separation_max_expansions": in_sequence.max_expansions,
+        "training_max_expansions": cfg.planner.max_expansions,
         "planner": comparison.to_json(),
         "timeout_policy": TIMEOUT_POLICY,
+        **compared,
     }
-
-    sequences = (routing_only, learned) if separation else ()
-    bar = tqdm(total=len(heldout) * (2 + len(sequences)), desc=f"evaluate {settings['airport']}", unit="plan", disable=quiet)
-    lock = threading.Lock()  # the threads of `together` share the bar
-
-    def tick() -> None:
-        with lock:
-            bar.update(1)
-
-    def compare() -> dict:
-        """The baseline-versus-learned plans (one fan-out, both costs shared once), scored, drawn."""
-        costs = {"baseline": Cost(), "learned": routing_only}
-        jobs = [(name, flight) for flight in heldout for name in costs]
-        # in the background of the sequences, whose waves are the longest chain
-        done = workers.map(plan_named, [(name, plan_item(flight, comparison)) for name, flight in jobs], shared=costs,
-                           background=True, each=tick)
-        results: dict[str, list[FlightResult]] = {"baseline": [], "learned": []}
-        plans: dict[str, list[PlanResult]] = {"baseline": [], "learned": []}
-        for (name, flight), result in zip(jobs, done):
-            plans[name].append(result)
-            results[name].append(_evaluate_plan(flight, result, routing_only, cfg.spacing))
-        part = {"baseline": summarize(results["baseline"]), "learned": summarize(results["learned"]),
-                "heldout": [flight_id(f) for f in heldout],
-                "per_flight": {name: [r.as_dict() for r in rs] for name, rs in results.items()}}
-        _figures(model, out, heldout, plans, part, learned)
-        return part
-
-    seq = sorted(heldout, key=lambda f: f.t0)
-
-    def losses(cost: Cost) -> dict:
-        return separation_losses(plan_in_sequence(seq, cost, cfg, in_sequence, workers, each=tick))
-
-    # The sequences' waves are nearly serial on dense traffic: the comparison plans and the other
-    # sequence fill the workers meanwhile (`Workers.together`; one worker: one after the other).
-    with bar:
-        parts = workers.together(compare, *((lambda c=c: losses(c)) for c in sequences))
-    metrics.update(parts[0])
     base, learn = metrics["baseline"]["mean_min_path_diff_m"], metrics["learned"]["mean_min_path_diff_m"]
     metrics["ratio_learned_to_baseline"] = learn / base if base > 0 else None
     metrics["separation_thresholds"] = {
@@ -189,15 +158,66 @@ def _evaluate(model: Path, out: Path, time_limit: float | None, separation: bool
     }
     if separation:
         metrics["separation_losses"] = {
-            "recorded": separation_losses([expert_trajectory(f) for f in seq]),
-            "learned_routing_only": parts[1],
-            "learned_routing_and_separation": parts[2],
+            "recorded": separation_losses([expert_trajectory(f) for f in in_order]),
+            "learned_routing_only": sequenced[0],
+            "learned_routing_and_separation": sequenced[1],
             "rule": "3 NM horizontal and 1,000 ft vertical at the same time, 10 s ticks, among held-out flights",
         }
     atomic_write_json(out / "metrics.json", _json_safe(metrics))
     if not quiet:
         print(format_table(metrics))
     return metrics
+
+
+def _planners(trained: PlannerConfig, time_limit: float | None, max_expansions: int | None) -> tuple[PlannerConfig, PlannerConfig]:
+    """-> (the comparison's planner: EVAL_BUDGET_FACTOR times the training budget unless
+    `max_expansions` says otherwise; the separation sequences' planner: the training budget).
+    The wall clock stays a safety net that scales with the budget."""
+    if max_expansions is None and trained.max_expansions is not None:
+        max_expansions = EVAL_BUDGET_FACTOR * trained.max_expansions
+    limit = trained.time_limit * EVAL_BUDGET_FACTOR if time_limit is None and trained.time_limit else time_limit
+    try:
+        return trained.replace(time_limit=limit, max_expansions=max_expansions), trained.replace(time_limit=limit)
+    except ValueError as err:  # a bad budget or clock from the command line
+        raise InputError(str(err)) from None
+
+
+def _compare(heldout: list[Flight], planner: PlannerConfig, routing_only: Cost, cfg: TrainConfig, workers: Workers,
+             each) -> tuple[dict, dict[str, list[PlanResult]]]:
+    """The baseline-versus-learned plans of the held-out flights (one fan-out, in the background
+    of whatever runs `together` with it; both costs shared once), scored.
+    -> ({"baseline", "learned": summaries, "heldout", "per_flight"}, {side: [PlanResult per flight]})"""
+    costs = {"baseline": Cost(), "learned": routing_only}
+    jobs = [(name, flight) for flight in heldout for name in costs]
+    done = workers.map(plan_named, [(name, plan_item(flight, planner)) for name, flight in jobs], shared=costs,
+                       background=True, each=each)
+    results: dict[str, list[FlightResult]] = {"baseline": [], "learned": []}
+    plans: dict[str, list[PlanResult]] = {"baseline": [], "learned": []}
+    for (name, flight), result in zip(jobs, done):
+        plans[name].append(result)
+        results[name].append(_evaluate_plan(flight, result, routing_only, cfg.spacing))
+    part = {"baseline": summarize(results["baseline"]), "learned": summarize(results["learned"]),
+            "heldout": [flight_id(f) for f in heldout],
+            "per_flight": {name: [r.as_dict() for r in rs] for name, rs in results.items()}}
+    return part, plans
+
+
+class _Progress:
+    """One tqdm bar over plans; the context value is a thread-safe tick (`together`'s threads share it)."""
+
+    def __init__(self, total: int, label: str, quiet: bool) -> None:
+        self._bar = tqdm(total=total, desc=label, unit="plan", disable=quiet)
+        self._lock = threading.Lock()
+
+    def tick(self) -> None:
+        with self._lock:
+            self._bar.update(1)
+
+    def __enter__(self):
+        return self.tick
+
+    def __exit__(self, *exc) -> None:
+        self._bar.close()
 
 
 def format_table(metrics: dict) -> str:
@@ -224,82 +244,3 @@ def format_table(metrics: dict) -> str:
             s["recorded"]["pairs_losing_separation"], s["learned_routing_only"]["pairs_losing_separation"],
             s["learned_routing_and_separation"]["pairs_losing_separation"]))
     return "\n".join(lines)
-
-
-def _save_png(fig, path: Path) -> None:
-    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=110))
-
-
-def _figures(model: Path, out: Path, heldout: list[Flight], plans: dict, metrics: dict, learned: Cost) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    # Fig. 3: path difference bars
-    fig, ax = plt.subplots(figsize=(4.5, 4))
-    names = ["baseline", "learned"]
-    means = [metrics[n]["mean_min_path_diff_m"] / 1e3 for n in names]
-    stds = [metrics[n]["std_min_path_diff_m"] / 1e3 for n in names]
-    ax.bar(["path length only", "learned J_a"], means, yerr=stds, capsize=6, color=["0.6", "tab:green"])
-    ax.set_ylabel("average minimum path difference, km")
-    ax.set_title(f"{len(heldout)} held-out flights (time-outs counted)", fontsize=9)
-    fig.tight_layout()
-    _save_png(fig, out / "path_difference.png")
-    plt.close(fig)
-
-    # Fig. 4: training curves, drawn by `train` from its log
-    src = model / CURVES_FILE
-    if src.exists():
-        atomic_write_bytes(out / CURVES_FILE, src.read_bytes())
-
-    # Fig. 5: expert versus learner in 3-D, the two held-out flights where learning helps most
-    gain = [(metrics["per_flight"]["baseline"][i]["min_path_diff_m"] - metrics["per_flight"]["learned"][i]["min_path_diff_m"], i)
-            for i in range(len(heldout))]
-    picks = [i for _, i in sorted(gain, reverse=True)[:2]]
-    fig = plt.figure(figsize=(11, 5))
-    for n, i in enumerate(picks):
-        ax = fig.add_subplot(1, 2, n + 1, projection="3d")
-        f = heldout[i]
-        ax.plot(f.x / 1e3, f.y / 1e3, f.z / 1e3, "k-", lw=2, label="recorded (expert)")
-        for name, style in (("baseline", "tab:red"), ("learned", "tab:green")):
-            r = plans[name][i]
-            if not r.timed_out:
-                s, _ = learner_trajectory(r)
-                ax.plot(s[:, 0] / 1e3, s[:, 1] / 1e3, s[:, 2] / 1e3, color=style, label=f"{name} plan")
-            else:
-                ax.plot([], [], color=style, label=f"{name}: time-out")
-        ax.set_title(f"{f.callsign} ({f.runway})", fontsize=9)
-        ax.set_xlabel("x, km")
-        ax.set_ylabel("y, km")
-        ax.set_zlabel("z, km")
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    _save_png(fig, out / "expert_vs_learner_3d.png")
-    plt.close(fig)
-
-    # The learned J_a from above: the cheapest weight over heights and bearings per x-y cell
-    r = learned.routing
-    from atc_env.grid import unpack_keys
-
-    cells = unpack_keys(r.table_keys[r.table_rows >= 0])[:, :2]  # (N, 2) x-y cell indices
-    weights = np.maximum(r.weights[r.table_rows[r.table_rows >= 0]], 0.0)
-    fig, ax = plt.subplots(figsize=(6.5, 6))
-    if cells.size:
-        lo = cells.min(axis=0)
-        cheapest = np.full(tuple(cells.max(axis=0) - lo + 1), np.nan)  # (nx, ny); NaN: no cell seen
-        np.fmin.at(cheapest, tuple((cells - lo).T), weights)
-        km = r.grid.rho[:2] / 1e3  # cell side, km
-        extent = (lo[0] * km[0], (lo[0] + cheapest.shape[0]) * km[0], lo[1] * km[1], (lo[1] + cheapest.shape[1]) * km[1])
-        cmap = matplotlib.colormaps["Greens_r"].with_extremes(bad="white")
-        image = ax.imshow(cheapest.T, origin="lower", extent=extent, cmap=cmap, vmin=0, vmax=r.default, interpolation="nearest")
-        fig.colorbar(image, ax=ax, label="J_a weight (unseen cells: %g)" % r.default)
-    for f in heldout:
-        ax.plot(f.x / 1e3, f.y / 1e3, "k-", lw=0.4, alpha=0.5)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x east, km")
-    ax.set_ylabel("y north, km")
-    ax.set_title("learned routing cost J_a (min over height and bearing); held-out flights in black", fontsize=8)
-    fig.tight_layout()
-    _save_png(fig, out / "routing_cost_map.png")
-    plt.close(fig)
