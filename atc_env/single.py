@@ -51,6 +51,7 @@ class SingleArrivalEnv(gymnasium.Env):
         # The window's arrivals are the candidate egos; each episode re-tabulates the core for its ego.
         self.core = ArrivalsParallelEnv(replace(base, agents=0, fixed_agents=True), render_mode=render_mode)
         self.base = base
+        self.window = self.core.members.copy()  # the configured window's arrivals (an episode narrows the core's)
         self.candidates = self._egos(ego)
         self.core.config = replace(self.core.config, duration=base.max_cycles * base.dt)  # an episode's window
         self.render_mode = render_mode
@@ -60,8 +61,7 @@ class SingleArrivalEnv(gymnasium.Env):
 
     def _egos(self, ego) -> np.ndarray:
         """Flight indices an episode may fly: the window's arrivals, or the one named."""
-        window = self.core.members
-        return window if ego is None else resolve_flights(self.core.flights, window, (ego,))
+        return self.window if ego is None else resolve_flights(self.core.flights, self.window, (ego,))
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)

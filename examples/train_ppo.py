@@ -122,14 +122,24 @@ def policy_of(model):
     return act
 
 
+def nth_ego(env, n: int) -> dict:
+    """Reset options for the n-th of the env's candidate egos, cycling through all of them.
+
+    Why: a seed draws its ego at random among the window's arrivals (20 at the default
+    window), so 40 random demonstrations leave a few of them unseen, and a clone that never saw
+    an arrival flies it worst (EZY32GF under path length: 4x the planner's return)."""
+    candidates = env.unwrapped.candidates
+    return {"ego": int(candidates[n % candidates.size])}
+
+
 def demonstrations(cost, episodes: int, max_cycles: int, seed: int, midway: float, expansions: int, lookahead: int = 0):
     """(obs (N, D), actions (N,)) of the planner agent flying `episodes` episodes (seeds from
-    `seed` on, `midway` of them started midway), for behaviour cloning."""
+    `seed` on, the egos in turn: `nth_ego`; `midway` of them started midway), for behaviour cloning."""
     env = make_env(cost, max_cycles, midway=midway, seed=seed, lookahead=lookahead)
     pilot, rng = planner(cost, expansions), np.random.default_rng(seed)
     observations, actions = [], []
     for e in range(episodes):
-        obs, info = env.reset(seed=seed + e)
+        obs, info = env.reset(seed=seed + e, options=nth_ego(env, e))
         done = False
         while not done:
             action = pilot(env, obs, info, rng)
@@ -173,8 +183,8 @@ def dagger(model, cost, observations: np.ndarray, actions: np.ndarray, rounds: i
     it). The expert plans from the learner's state and keeps its plan while the learner follows
     it, replanning only after a step where the learner chose differently. With probability
     `beta` the expert's action is flown instead (the usual mixture, fewer replans). Episodes
-    from seed 2000 + seed on (neither the demonstrations' nor the evaluation's), at most
-    `horizon` steps. Returns one dict per round: labels, plans (the expert's plans from scratch:
+    from seed 2000 + seed on (neither the demonstrations' nor the evaluation's), the egos in
+    turn (`nth_ego`), at most `horizon` steps. Returns one dict per round: labels, plans (the expert's plans from scratch:
 at an episode's start and after each deviation), nll."""
     from planners.agent import PlannerAgent
 
@@ -186,7 +196,7 @@ at an episode's start and after each deviation), nll."""
     for r in range(rounds):
         new_obs, new_act, plans = [], [], 0
         for e in range(episodes):
-            obs, info = env.reset(seed=2000 + seed + r * episodes + e)
+            obs, info = env.reset(seed=2000 + seed + r * episodes + e, options=nth_ego(env, r * episodes + e))
             core = env.unwrapped.core
             expert = PlannerAgent(env.unwrapped.agent, cost, time_limit=None, max_expansions=expansions, avoid_traffic=avoid)
             for _ in range(horizon):

@@ -111,3 +111,19 @@ def test_critic_warmup_leaves_the_actor_as_it_was_and_trains_the_critic():
     changed = {name: not torch.equal(p, dict(fresh.named_parameters())[name]) for name, p in trained.named_parameters()}
     assert not any(v for name, v in changed.items() if name.startswith(actor))
     assert any(v for name, v in changed.items() if name.startswith(("mlp_extractor.value_net", "value_net")))
+
+
+def test_demonstrations_fly_every_candidate_ego_in_turn():
+    import collections
+
+    import train_ppo
+
+    env = train_ppo.make_env(None, max_cycles=5, midway=0.5, seed=3)
+    n = env.unwrapped.candidates.size
+    assert n >= 2
+    drawn = collections.Counter()
+    for e in range(2 * n):
+        env.reset(seed=e, options=train_ppo.nth_ego(env, e))
+        drawn[env.unwrapped.agent] += 1  # midway starts keep the ego
+    assert len(drawn) == n and set(drawn.values()) == {2}
+    env.close()

@@ -132,6 +132,13 @@ def test_reset_options_ego_and_start(lfpg_arrivals):
         _, info = env.reset(seed=seed, options={"start": mid})
         g = env.core.flight(env.agent)
         assert g.t0 <= mid <= g.t1 and info["time"] == pytest.approx(mid)
+    # Every arrival of the window can be asked for, whatever the previous episode flew
+    # (an episode narrows the core to its own window; the options read the env's).
+    for k in env.candidates[::-1]:
+        _, info = env.reset(seed=0, options={"ego": int(k)})
+        assert info["callsign"] == lfpg_arrivals[int(k)].callsign
+    assert env.candidates.size == env.window.size and env.reset(seed=0)[1]["callsign"] in {
+        lfpg_arrivals[int(k)].callsign for k in env.window}
     with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['egoo'\]"):
         env.reset(seed=0, options={"egoo": f.callsign})
     with pytest.raises(ValueError, match="no flight with callsign"):
