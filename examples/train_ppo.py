@@ -27,6 +27,7 @@ scale (km); the figure shows them in the env's units (reward_scale 1e-3: km-equi
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import json
 import sys
@@ -240,11 +241,17 @@ def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_0
           shaping: bool = True, gamma: float = 0.995, n_envs: int = 4, midway: float = 0.5,
           demos: int = 0, learning_rate: float = 3e-4, lookahead: int = 0, dagger_rounds: int = 0,
           dagger_episodes: int = 10, dagger_horizon: int = 120, dagger_expansions: int = 30_000,
-          dagger_beta: float = 0.3, critic_warmup: int = 0, anneal: bool = False) -> dict:
+          dagger_beta: float = 0.3, critic_warmup: int = 0, anneal: bool = False, keep: str = "best",
+          validation_seeds=range(100, 110)) -> dict:
     """Train, evaluating every `eval_every` steps; returns the curve and the reference figures.
 
     With `shaping` the training env adds potential-based shaping at the learner's discount
-    (`ChargedEnd`); evaluation never shapes."""
+    (`ChargedEnd`); evaluation never shapes. Every evaluation also flies `validation_seeds`
+    (neither the reported seeds nor the demonstrations'); `keep="best"` ends with the policy of
+    the evaluation whose validation return was highest (the first of equals), `"last"` with the
+    last one. `result["kept"]` is that policy's row of the curve."""
+    if keep not in ("best", "last"):
+        raise ValueError(f"keep must be 'best' or 'last', got {keep!r}")
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import DummyVecEnv
@@ -270,11 +277,17 @@ def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_0
             cloned["dagger"] = dagger(model, cost, obs, acts, dagger_rounds, dagger_episodes, dagger_horizon,
                                       dagger_expansions, dagger_beta, seed, max_cycles, lookahead)
     curve = []
+    kept: dict = {}  # the row and policy parameters `keep` ends with
 
     def log(step: int) -> None:
-        row = {"steps": step, **evaluate(eval_env, policy_of(model), seeds)}
+        validation = evaluate(eval_env, policy_of(model), validation_seeds)
+        row = {"steps": step, **evaluate(eval_env, policy_of(model), seeds),
+               "validation_goal_rate": validation["goal_rate"], "validation_return": validation["mean_return"]}
         curve.append(row)
-        print(f"{step:>8} steps: goal rate {row['goal_rate']:.2f}, mean return {row['mean_return']:.1f}", flush=True)
+        if keep == "last" or not kept or row["validation_return"] > kept["row"]["validation_return"]:
+            kept.update(row=row, parameters=copy.deepcopy(model.policy.state_dict()))
+        print(f"{step:>8} steps: goal rate {row['goal_rate']:.2f}, mean return {row['mean_return']:.1f} "
+              f"(validation {row['validation_goal_rate']:.2f}, {row['validation_return']:.1f})", flush=True)
 
     # Critic warm-up: PPO's advantages come from the value net, untrained after cloning; updating
     # the cloned actor with them first undoes the cloning. So the actor is frozen for the first
@@ -299,10 +312,14 @@ def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_0
     model.learn(total_timesteps=steps, callback=Evaluate())
     if curve[-1]["steps"] != model.num_timesteps:
         log(model.num_timesteps)
+    model.policy.load_state_dict(kept["parameters"])
+    print(f"kept the policy of step {kept['row']['steps']} ({keep} on validation): goal rate "
+          f"{kept['row']['goal_rate']:.2f}, mean return {kept['row']['mean_return']:.1f}", flush=True)
     result = {"algorithm": Algorithm.__name__, "steps": model.num_timesteps, "seed": seed, "seeds": list(seeds),
               "shaping": shaping, "midway": midway, "gamma": gamma, "cloned": cloned, "anneal": anneal,
               "learning_rate": learning_rate, "critic_warmup": critic_warmup, "lookahead": lookahead,
-              "train_seconds": time.perf_counter() - started, "curve": curve, "references": {}}
+              "train_seconds": time.perf_counter() - started, "curve": curve, "references": {},
+              "keep": keep, "validation_seeds": list(validation_seeds), "kept": kept["row"]}
     if references:
         for name, p in (("random", uniform), ("dive", dive), ("hold", hold), ("planner", planner(cost, planner_expansions))):
             result["references"][name] = evaluate(eval_env, p, seeds)
@@ -324,6 +341,9 @@ def plot(result: dict, png: Path, title: str) -> None:
     fig, (rate, ret) = plt.subplots(1, 2, figsize=(11, 4))
     rate.plot(steps, [r["goal_rate"] for r in result["curve"]], "o-", label=result["algorithm"])
     ret.plot(steps, [r["mean_return"] for r in result["curve"]], "o-", label=result["algorithm"])
+    kept = result["kept"]
+    rate.plot([kept["steps"]], [kept["goal_rate"]], "k*", ms=12, label=f"kept ({result['keep']} on validation)")
+    ret.plot([kept["steps"]], [kept["mean_return"]], "k*", ms=12, label=f"kept ({result['keep']} on validation)")
     styles = {"planner": ("tab:green", "-"), "random": ("0.4", "--"), "dive": ("tab:red", ":"), "hold": ("tab:purple", ":")}
     for name, ref in result["references"].items():
         colour, ls = styles[name]
@@ -359,6 +379,8 @@ def main() -> None:
     parser.add_argument("--dagger-episodes", type=int, default=10, help="episodes the expert labels per round")
     parser.add_argument("--lookahead", type=int, default=2,
                         help="primitives of planners/lookahead.py's look-ahead in the observation (0: the env's alone)")
+    parser.add_argument("--keep", choices=("best", "last"), default="best",
+                        help="end with the policy of the best evaluation on the validation seeds 100-109, or the last")
     parser.add_argument("--out", default="runs/ppo")
     args = parser.parse_args()
     cost, kind = None, "path length only"
@@ -376,12 +398,13 @@ def main() -> None:
     result = train(cost, args.steps, args.seed, args.eval_every, shaping=not args.no_shaping, gamma=args.gamma,
                    midway=args.midway, demos=args.demos, learning_rate=args.learning_rate, lookahead=args.lookahead,
                    dagger_rounds=args.dagger_rounds if args.demos else 0, dagger_episodes=args.dagger_episodes,
-                   critic_warmup=args.critic_warmup if args.demos else 0, anneal=not args.no_anneal)
+                   critic_warmup=args.critic_warmup if args.demos else 0, anneal=not args.no_anneal, keep=args.keep)
     result["model"].save(out / "ppo_model.zip")
     with open(out / "ppo_curve.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
-        writer.writerow(["steps", "goal_rate", "mean_return"])
-        writer.writerows([r["steps"], r["goal_rate"], r["mean_return"]] for r in result["curve"])
+        writer.writerow(["steps", "goal_rate", "mean_return", "validation_goal_rate", "validation_return"])
+        writer.writerows([r["steps"], r["goal_rate"], r["mean_return"], r["validation_goal_rate"], r["validation_return"]]
+                         for r in result["curve"])
     summary = {k: v for k, v in result.items() if k != "model"}
     summary["cost"] = kind
     (out / "ppo_summary.json").write_text(json.dumps(summary, indent=2))

@@ -62,8 +62,18 @@ def test_ppo_example_runs_a_few_thousand_steps(tmp_path):
     import train_ppo
     from sb3_contrib.common.maskable.utils import get_action_masks
 
-    result = train_ppo.train(None, steps=3000, eval_every=1500, seeds=range(2), references=False, max_cycles=60, demos=2)
+    result = train_ppo.train(None, steps=3000, eval_every=1500, seeds=range(2), references=False, max_cycles=60, demos=2,
+                             validation_seeds=range(100, 102))
     model = result["model"]
+    # The policy it ends with is the first evaluation with the highest validation return, and the
+    # model holds that policy's parameters (flying the validation seeds again gives its return).
+    curve = result["curve"]
+    best = max(range(len(curve)), key=lambda i: (curve[i]["validation_return"], -i))
+    assert result["kept"] is curve[best]
+    again = train_ppo.evaluate(train_ppo.observed_env(None, 60), train_ppo.policy_of(model), range(100, 102))
+    assert again["mean_return"] == result["kept"]["validation_return"]
+    with pytest.raises(ValueError, match="keep must be"):
+        train_ppo.train(None, steps=10, keep="worst")
     # Behaviour cloning fitted the planner's actions better than the untrained, near-uniform policy.
     assert result["cloned"]["pairs"] > 10 and result["cloned"]["nll"] < np.log(15) - 0.3
     assert result["algorithm"] == "MaskablePPO" and result["steps"] >= 3000
