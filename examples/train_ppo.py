@@ -351,7 +351,9 @@ def plot(result: dict, png: Path, title: str) -> None:
         rate.axhline(ref["goal_rate"], color=colour, ls=ls, label=label)
         ret.axhline(ref["mean_return"], color=colour, ls=ls, label=label)
     rate.set(xlabel="training steps", ylabel=f"goal-reach rate ({len(result['seeds'])} seeds)", ylim=(-0.05, 1.05))
-    ret.set(xlabel="training steps", ylabel="mean return (km-equivalent)", yscale="symlog")
+    shown = np.abs([r["mean_return"] for r in result["curve"]] + [r["mean_return"] for r in result["references"].values()])
+    wide = shown.max() > 20 * max(shown.min(), 1e-9)  # symlog only where the returns span decades
+    ret.set(xlabel="training steps", ylabel="mean return (km-equivalent)", yscale="symlog" if wide else "linear")
     for ax in (rate, ret):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)

@@ -113,7 +113,7 @@ def test_critic_warmup_leaves_the_actor_as_it_was_and_trains_the_critic():
     import train_ppo
 
     result = train_ppo.train(None, steps=2048, eval_every=4096, seeds=range(1), references=False, max_cycles=60,
-                             critic_warmup=10_000)
+                             critic_warmup=10_000, keep="last")  # the parameters after the steps, not a kept evaluation's
     trained = result["model"].policy
     # the same seed builds the same initial network (what train() started from)
     fresh = train_ppo.Algorithm("MlpPolicy", result["model"].get_env(), seed=0, device="cpu").policy
