@@ -142,7 +142,8 @@ def cost_to_go(
     rho = routing.grid.rho
     a = square_cell_side(routing, config.cell_xy, "cost-to-go grid")
     b = multiple_of(config.cell_z, rho[2])
-    key = (digest or routing_digest(routing), tuple(goal), tuple(tol), tuple(np.round(start[:3], -3)), model, airspace, config)
+    digest = digest or routing_digest(routing)
+    key = (digest, tuple(goal), tuple(tol), tuple(np.round(start[:3], -3)), model, airspace, config)
     hit = _CACHE.get(key)
     if hit is not None:
         return hit
@@ -157,7 +158,7 @@ def cost_to_go(
     shape = np.floor(hi / cell).astype(np.int64) - origin + 1
 
     # The region's part of the airspace-wide table (one per routing cost, shared by its plans)
-    whole, whole_origin = _airspace_cheapest(routing, cell, airspace, key[0])
+    whole, whole_origin = _airspace_cheapest(routing, cell, airspace, digest)
     at = origin - whole_origin
     unit = 1.0 + whole[at[0]:at[0] + shape[0], at[1]:at[1] + shape[1], at[2]:at[2] + shape[2]]  # (nx, ny, nz)
     assert unit.shape == tuple(shape), "the region lies inside the airspace box (lo and hi are clipped to it)"
