@@ -185,8 +185,8 @@ def dagger(model, cost, observations: np.ndarray, actions: np.ndarray, rounds: i
     it, replanning only after a step where the learner chose differently. With probability
     `beta` the expert's action is flown instead (the usual mixture, fewer replans). Episodes
     from seed 2000 + seed on (neither the demonstrations' nor the evaluation's), the egos in
-    turn (`nth_ego`), at most `horizon` steps. Returns one dict per round: labels, plans (the expert's plans from scratch:
-at an episode's start and after each deviation), nll."""
+    turn (`nth_ego`), at most `horizon` steps. Returns one dict per round: labels, plans (the
+    expert's plans from scratch: at an episode's start and after each deviation), nll."""
     from planners.agent import PlannerAgent
 
     env = observed_env(cost, max_cycles, lookahead)

@@ -78,9 +78,9 @@ def plan_in_sequence(flights: list[Flight], cost: Cost, cfg: TrainConfig, planne
     -> the flown trajectory of each flight [(states, times), ...].
     """
     workers = workers if workers is not None else Workers(1)
-    others = [[j for j in range(k) if flights[j].t1 > flight.t0][-cfg.max_obstacles:] for k, flight in enumerate(flights)]
-    if cost.separation is None:  # nothing to fly among: every plan is independent, one wave
-        others = [[] for _ in flights]
+    # the earlier flights each one flies among; without cylinders none: every plan independent, one wave
+    others = [[j for j in range(k) if flights[j].t1 > flight.t0][-cfg.max_obstacles:] if cost.separation is not None else []
+              for k, flight in enumerate(flights)]
     routing_only = workers.share(Cost(routing=cost.routing))  # once for every wave
     flown: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(flights)
     for wave in waves(others):

@@ -113,7 +113,11 @@ class Workers:
         each = each or (lambda: None)
         if not self.uses_ray or len(items) == 0:
             value = shared.value if isinstance(shared, Shared) else shared
-            return [(fn(item, value), each())[0] for item in items]
+            results = []
+            for item in items:
+                results.append(fn(item, value))
+                each()
+            return results
         ray = self._start()
         with self._lock:
             remote = self._remote.get(fn)

@@ -108,19 +108,26 @@ def test_ppo_example_with_lookahead_features_and_dagger_labels_the_states_it_fli
     assert round0["nll"] < np.log(15) - 0.3
 
 
-def test_critic_warmup_leaves_the_actor_as_it_was_and_trains_the_critic():
+@pytest.mark.parametrize("keep", ["last", "best"])
+def test_critic_warmup_leaves_the_actor_as_it_was_and_trains_the_critic(keep):
     import torch
     import train_ppo
 
     result = train_ppo.train(None, steps=2048, eval_every=4096, seeds=range(1), references=False, max_cycles=60,
-                             critic_warmup=10_000, keep="last")  # the parameters after the steps, not a kept evaluation's
+                             critic_warmup=10_000, keep=keep, validation_seeds=range(100, 102))
     trained = result["model"].policy
     # the same seed builds the same initial network (what train() started from)
     fresh = train_ppo.Algorithm("MlpPolicy", result["model"].get_env(), seed=0, device="cpu").policy
     actor = ("mlp_extractor.policy_net", "action_net")
     changed = {name: not torch.equal(p, dict(fresh.named_parameters())[name]) for name, p in trained.named_parameters()}
     assert not any(v for name, v in changed.items() if name.startswith(actor))
-    assert any(v for name, v in changed.items() if name.startswith(("mlp_extractor.value_net", "value_net")))
+    if keep == "last":  # the parameters after the steps
+        assert any(v for name, v in changed.items() if name.startswith(("mlp_extractor.value_net", "value_net")))
+    else:
+        # The frozen actor flies every evaluation alike, so the first of the equal validation
+        # returns is kept: the model is back at step 0's parameters, the critic's included.
+        assert result["kept"]["steps"] == 0 and result["kept"] is result["curve"][0]
+        assert not any(changed.values())
 
 
 def test_demonstrations_fly_every_candidate_ego_in_turn():
