@@ -136,6 +136,9 @@ class ArrivalsConfig:
     fixed_agents: bool = True  # every agent airborne from reset (False: agents appear as their flights begin)
     replay_others: bool = True  # replay the window's other flights from the recording
     dt: float = 30.0  # s per step (one motion primitive)
+    # m/s, speeds an agent may also fly below the model's 100 m/s (15 more actions each, after the
+    # first 15); () keeps the 15 constant-speed actions (atc_env/dynamics.py)
+    slow_speeds: tuple[float, ...] = ()
     max_cycles: int = 240  # steps per episode
     k_nearest: int = 4  # other aircraft in each observation
     cost: Cost | None = None  # None: path length only
@@ -174,6 +177,8 @@ class ArrivalsConfig:
             )
         if not (self.dt > 0 and self.duration > 0):
             raise ValueError(f"dt ({self.dt}) and duration ({self.duration}) must be positive")
+        object.__setattr__(self, "slow_speeds", tuple(self.slow_speeds))
+        DubinsAirplane(dt=self.dt, slow_speeds=self.slow_speeds)  # its errors name a bad speed
         if int(self.max_cycles) != self.max_cycles or self.max_cycles < 1:
             raise ValueError(f"max_cycles must be an integer >= 1, got {self.max_cycles}")
         if int(self.k_nearest) != self.k_nearest or self.k_nearest < 0:
@@ -269,8 +274,8 @@ class ArrivalsParallelEnv(ParallelEnv):
             raise ValueError(f"render_mode {render_mode!r} not in {self.metadata['render_modes']}")
         self.config = ArrivalsConfig.build(config, **overrides)
         self.render_mode = render_mode
-        self.model = DubinsAirplane(dt=self.config.dt)
-        self._controls = self.model.controls  # (15, 2) turn, climb
+        self.model = DubinsAirplane(dt=self.config.dt, slow_speeds=self.config.slow_speeds)
+        self._controls = self.model.controls  # (n_actions, 3) turn, climb, speed
         self._sample_times = self.model.dt * np.arange(1, self.model.samples + 1) / self.model.samples
         self.flights = cached_arrivals(self.config.airport, self.config.path)
         if not self.flights:
@@ -536,7 +541,7 @@ class ArrivalsParallelEnv(ParallelEnv):
         return names, states, is_agent
 
     def action_masks(self, states: np.ndarray) -> np.ndarray:
-        """int8 (M, 15): climbs ending above the ceiling and descents below the floor are off."""
+        """int8 (M, n_actions): climbs ending above the ceiling and descents below the floor are off."""
         space = self.config.airspace
         climb = self._controls[None, :, 1]
         end_z = states[:, None, 2] + climb * self.config.dt
@@ -792,7 +797,7 @@ class ArrivalsParallelEnv(ParallelEnv):
         rep = np.repeat(states, n, axis=0)
         ctrl = np.repeat(self._controls[actions], n, axis=0)
         t = np.tile(self._sample_times, states.shape[0])
-        return arc_step(rep, ctrl[:, 0], ctrl[:, 1], self.model.speed, t).reshape(states.shape[0], n, 4)
+        return arc_step(rep, ctrl[:, 0], ctrl[:, 1], ctrl[:, 2], t).reshape(states.shape[0], n, 4)
 
     def _separation_rate(self, acting: np.ndarray, samples: np.ndarray, sep: SeparationCylinders) -> np.ndarray:
         """J_o at each sample against every other aircraft in the env this step.  -> (A, n)

@@ -1,15 +1,23 @@
 """The Dubins airplane (paper eq. 1) and the planner's lattice.
 
 State s = (x, y, z, phi): metres east, north, up (above the airport) and the bearing in radians
-counter-clockwise from east. Horizontal speed v is constant; the controls are the turn rate
-u_phi and the climb rate u_z, held for one primitive of dt seconds:
+counter-clockwise from east. The controls are the turn rate u_phi and the climb rate u_z (and,
+with `slow_speeds`, the horizontal speed v), held for one primitive of dt seconds:
 
     x' = v cos(phi),  y' = v sin(phi),  z' = u_z,  phi' = u_phi
 
-A primitive is propagated in closed form (a constant-turn arc), so states stay continuous and
-exact; the lattice cell only serves duplicate detection, as in Hybrid A*. Primitive `a` is
-`turn_index * len(climb_rates) + climb_index`. `arc_step_nb` is the same step as a scalar numba
-kernel for search loops.
+v is `speed` unless the model also has slower speeds: an aircraft that must fall in behind
+another then slows down instead of flying a detour, as controllers have arrivals do (README,
+"Separation"). A primitive at a slow speed v flies the same manoeuvre as the one at `speed`,
+slower: its turn and climb rates are scaled by v / speed, so it draws the same arc and climbs
+at the same gradient and ends v / speed of the way along it. The geometric limits the
+planner's lower bounds rest on (the tightest radius, the steepest gradient) are those of the
+constant-speed model. A primitive is propagated in closed form (a constant-turn arc), so states stay
+continuous and exact; the lattice cell only serves duplicate detection, as in Hybrid A*.
+Primitive `a` is `(speed_index * len(turn_rates) + turn_index) * len(climb_rates) +
+climb_index`, speed index 0 being `speed`: without slow speeds, `turn_index *
+len(climb_rates) + climb_index`. `arc_step_nb` is the same step as a scalar numba kernel for
+search loops.
 
 What the lattice would round (tests/test_dynamics.py): an end state lies up to half a cell
 (62.5 m, 62.5 m, 25 m, 0.025 rad) from its cell centre; the gentle turn is 0.075 rad = 1.5
@@ -32,11 +40,12 @@ from atc_env.grid import Grid, wrap_angle
 class DubinsAirplane:
     """Dubins airplane parameters; the defaults are the paper's."""
 
-    speed: float = 100.0  # m/s, horizontal
+    speed: float = 100.0  # m/s, horizontal (the fastest, when there are slow speeds)
     dt: float = 30.0  # s, duration of one motion primitive
     turn_rates: tuple[float, ...] = (-0.025, -0.0025, 0.0, 0.0025, 0.025)  # rad/s
     climb_rates: tuple[float, ...] = (-6.0, 0.0, 6.0)  # m/s
     samples: int = 10  # points per primitive where costs are charged (300 m apart by default)
+    slow_speeds: tuple[float, ...] = ()  # m/s, further horizontal speeds below `speed`, each a set of primitives
 
     def __post_init__(self) -> None:
         # NaN compares False with everything, so test for the good case
@@ -49,20 +58,36 @@ class DubinsAirplane:
         # lists would make the frozen dataclass unhashable; store tuples of floats
         object.__setattr__(self, "turn_rates", tuple(float(w) for w in self.turn_rates))
         object.__setattr__(self, "climb_rates", tuple(float(c) for c in self.climb_rates))
+        object.__setattr__(self, "slow_speeds", tuple(float(v) for v in self.slow_speeds))
+        if not all(math.isfinite(v) and 0 < v < self.speed for v in self.slow_speeds):
+            raise ValueError(f"slow_speeds must lie strictly between 0 and speed ({self.speed} m/s), got {self.slow_speeds}")
+        if len(set(self.slow_speeds)) != len(self.slow_speeds):
+            raise ValueError(f"slow_speeds must differ from each other, got {self.slow_speeds}")
         if not self.turn_rates or not self.climb_rates:
             raise ValueError("need at least one turn rate and one climb rate")
         if not all(math.isfinite(w) for w in self.turn_rates + self.climb_rates):
             raise ValueError("turn and climb rates must be finite")
 
     @property
+    def speeds(self) -> tuple[float, ...]:
+        """Every horizontal speed of a primitive, m/s: `speed` first."""
+        return (self.speed,) + self.slow_speeds
+
+    @property
+    def min_speed(self) -> float:
+        return min(self.speeds)
+
+    @property
     def n_actions(self) -> int:
-        return len(self.turn_rates) * len(self.climb_rates)
+        return len(self.speeds) * len(self.turn_rates) * len(self.climb_rates)
 
     @property
     def controls(self) -> np.ndarray:
-        """(n_actions, 2) array of (turn_rate, climb_rate) per primitive."""
-        turn, climb = np.meshgrid(self.turn_rates, self.climb_rates, indexing="ij")
-        return np.stack([turn.ravel(), climb.ravel()], axis=1)
+        """(n_actions, 3) array of (turn_rate, climb_rate, speed) per primitive; at a slow speed
+        the turn and climb rates are scaled by speed / `speed` (the same arc, flown slower)."""
+        speed, turn, climb = np.meshgrid(self.speeds, self.turn_rates, self.climb_rates, indexing="ij")
+        scale = speed / self.speed
+        return np.stack([(turn * scale).ravel(), (climb * scale).ravel(), speed.ravel()], axis=1)
 
     @property
     def max_turn_rate(self) -> float:
@@ -74,21 +99,32 @@ class DubinsAirplane:
 
     @property
     def min_turn_radius(self) -> float:
-        """Turning radius at the largest turn rate, metres (the heuristic's Dubins car radius)."""
+        """Turning radius at the largest turn rate, metres (the heuristics' Dubins car radius; a
+        slow primitive turns on the same radius)."""
         return self.speed / self.max_turn_rate
 
-    def action_index(self, turn_rate: float, climb_rate: float) -> int:
-        """Index of the primitive with these controls."""
+    @property
+    def steepest_climb(self) -> float:
+        """Horizontal metres flown per metre of height change at the largest climb rate (a slow
+        primitive climbs at the same gradient)."""
+        return self.speed / self.max_climb_rate if self.max_climb_rate > 0 else math.inf
+
+    def action_index(self, turn_rate: float, climb_rate: float, speed: float | None = None) -> int:
+        """Index of the primitive of the manoeuvre with these rates at `speed` (the rates as
+        flown at the model's `speed`; by default at that speed)."""
         controls = self.controls
-        matches = np.flatnonzero(np.isclose(controls[:, 0], turn_rate) & np.isclose(controls[:, 1], climb_rate))
+        v = self.speed if speed is None else speed
+        scale = v / self.speed
+        matches = np.flatnonzero(np.isclose(controls[:, 0], turn_rate * scale) & np.isclose(controls[:, 1], climb_rate * scale)
+                                 & np.isclose(controls[:, 2], v))
         if matches.size == 0:
-            raise ValueError(f"no primitive with turn rate {turn_rate} and climb rate {climb_rate}")
+            raise ValueError(f"no primitive with turn rate {turn_rate}, climb rate {climb_rate} and speed {v}")
         return int(matches[0])
 
     def primitive_lengths(self) -> np.ndarray:
         """(n_actions,) exact 3-D path length of each primitive, metres."""
-        climb = self.controls[:, 1]
-        return np.hypot(self.speed * self.dt, climb * self.dt)
+        controls = self.controls
+        return np.hypot(controls[:, 2] * self.dt, controls[:, 1] * self.dt)
 
     def propagate(self, states: np.ndarray, actions: np.ndarray | int, duration: float | np.ndarray | None = None) -> np.ndarray:
         """Exact state after holding each primitive for `duration` seconds (default dt).
@@ -119,7 +155,7 @@ class DubinsAirplane:
         a = np.broadcast_to(a, n)
         t = np.broadcast_to(t, n)
         controls = self.controls[a]  # one meshgrid per call, not one per column
-        out = arc_step(s, controls[:, 0], controls[:, 1], self.speed, t)
+        out = arc_step(s, controls[:, 0], controls[:, 1], controls[:, 2], t)
         return out[0] if single else out
 
     def sample(self, states: np.ndarray, actions: np.ndarray | int, n: int | None = None) -> np.ndarray:
@@ -149,8 +185,9 @@ class DubinsAirplane:
         return np.concatenate([states[:1], dense.reshape(-1, 4)])
 
 
-def arc_step(states: np.ndarray, turn_rate: np.ndarray, climb_rate: np.ndarray, speed: float, t: np.ndarray) -> np.ndarray:
-    """Closed-form constant-turn motion.  (N, 4), (N,), (N,), scalar, (N,) -> (N, 4)
+def arc_step(states: np.ndarray, turn_rate: np.ndarray, climb_rate: np.ndarray, speed: float | np.ndarray,
+             t: np.ndarray) -> np.ndarray:
+    """Closed-form constant-turn motion.  (N, 4), (N,), (N,), scalar or (N,), (N,) -> (N, 4)
 
     Chord form: the displacement is v t sinc(w t / 2) along the mean bearing phi + w t / 2,
     which is exact for every w, including w = 0, without a division by w.

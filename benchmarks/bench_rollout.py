@@ -1,6 +1,7 @@
 """Whole-window rollout: every arrival flown by planner agents, seconds per aircraft.
 
-Runs standalone: `python benchmarks/bench_rollout.py [--model DIR] [--duration S] [--airport ICAO]`.
+Runs standalone: `python benchmarks/bench_rollout.py [--model DIR] [--duration S] [--airport ICAO]
+[--slow-speeds 80]` (the last gives every agent primitives at those speeds as well).
 The baseline is the same window flown in the same process by routing-only agents (the same cost
 without any separation: no obstacles, no hard minima, no look-ahead), so the ratio is what keeping
 separation costs. The default is the whole 3-hour LFPG sample (48 arrivals, several minutes);
@@ -21,6 +22,7 @@ def main() -> None:
     parser.add_argument("--model", default=None, help="trained model folder (default: path length only)")
     parser.add_argument("--duration", type=float, default=10_800.0, help="window length, s (default: the 3-hour sample)")
     parser.add_argument("--max-expansions", type=int, default=150_000)
+    parser.add_argument("--slow-speeds", type=float, nargs="+", default=(), help="m/s the agents may also fly, e.g. 80")
     args = parser.parse_args()
     cost = None
     if args.model:
@@ -28,10 +30,13 @@ def main() -> None:
 
         cost = load_cost(args.model)
     report = fly(airport=args.airport, cost=cost, duration=args.duration, n_agents=None, time_limit=120.0,
-                 max_expansions=args.max_expansions, out=None, baseline=True, progress=True)
+                 max_expansions=args.max_expansions, out=None, baseline=True, slow_speeds=tuple(args.slow_speeds),
+                 progress=True)
     mine, base = report, report["routing_only"]
     n = len(mine["agents"])
-    print(f"\n{args.airport}, {n} arrivals, every one a planner agent ({args.max_expansions:,} expansions a plan)")
+    speeds = ", ".join(f"{v:g}" for v in (100.0, *args.slow_speeds))
+    print(f"\n{args.airport}, {n} arrivals, every one a planner agent ({args.max_expansions:,} expansions a plan, "
+          f"speeds {speeds} m/s)")
     print(f"separated (hard minima + J_o, look-ahead) : {mine['seconds']:8.1f} s, {mine['seconds_per_aircraft']:6.2f} s/aircraft,"
           f" {sum(a['plans'] for a in mine['agents'])} plans")
     print(f"routing only (baseline, same run)         : {base['seconds']:8.1f} s, {base['seconds_per_aircraft']:6.2f} s/aircraft,"

@@ -62,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="soft cost around traffic: the model's learned J_o, or cylinders of the separation minima")
     p.add_argument("--baseline", action="store_true",
                    help="also fly the window with routing-only agents (no separation) and compare path differences")
+    p.add_argument("--slow-speeds", type=float, nargs="+", default=(), metavar="M_PER_S",
+                   help="speeds the agents may also fly below 100 m/s; with 50 (or 100 k/(k+1)) they slow down along their "
+                        "traffic-free plan to keep separation instead of flying a detour (planners/delays.py)")
     p.add_argument("--frame-every", type=int, default=1, help="render every n-th step into fly.gif")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("runs/fly"), help="folder for the animation and report")
@@ -152,7 +155,7 @@ def _run(args: argparse.Namespace) -> None:
             duration=args.duration, n_agents=args.agents, time_limit=args.time_limit,
             seed=args.seed, out=args.out, max_expansions=args.max_expansions,
             separation_xy=args.separation_nm * NM, separation_z=args.separation_ft * FT, hard=not args.soft_only,
-            soft_cylinders=args.soft_cylinders,
+            soft_cylinders=args.soft_cylinders, slow_speeds=tuple(args.slow_speeds),
             baseline=args.baseline, path_difference=average_min_path_difference, frame_every=args.frame_every,
             progress=True,
         )

@@ -13,6 +13,11 @@ Separation is kept two ways against every aircraft whose trajectory the agent kn
   agent already is within the minima of when it plans, the minimum becomes hard only `grace`
   seconds after the plan's start, so the plan can leave it; if no plan is found with the hard
   minima, the agent plans once more with the soft cost alone (counted in `unconstrained`).
+- speed control, when the env's model has a slow speed of speed k / (k + 1) (`slow_speeds`):
+  the agent also plans without traffic and tries that plan slowed down by delay units
+  (`planners.delays`: the same path, later), keeping whichever of it and the search among
+  traffic costs less under the cost with the minima (counted in `delayed`, `delay_units`);
+  the search itself keeps the constant-speed primitives.
 - a look-ahead check every step: the rest of its plan against the current plans of the other
   agents it did not plan against (new arrivals, agents that replanned since), segment by segment
   with the closest point of approach of `atc_env.conflicts`; a conflict within `lookahead`
@@ -68,6 +73,8 @@ class PlannerAgent:
     timeouts: int = field(default=0, init=False)  # plans that found no solution
     unconstrained: int = field(default=0, init=False)  # plans made with the soft cost alone (start rule)
     lookahead_replans: int = field(default=0, init=False)  # replans the look-ahead check asked for
+    delayed: int = field(default=0, init=False)  # plans flown as a traffic-free plan slowed down (speed control)
+    delay_units: int = field(default=0, init=False)  # their delay units (30 s each)
     version: int = field(default=0, init=False)  # bumped at every new plan (others see it changed)
     _known: dict = field(default_factory=dict, init=False)  # agent -> plan version planned against
     _cursor: int = field(default=0, init=False)
@@ -103,22 +110,36 @@ class PlannerAgent:
         With hard minima, a search that finds nothing is retried once with the soft cost alone."""
         from planners.arastar import plan, planner_config  # the search (numba) loads on first use
 
+        from planners.delays import slow_down
+
         cost = self.planning_cost(env, others)
-        # The env's own model, goal region and airspace: a plan the env truncates is no plan.
+        # The env's own goal region and airspace and its constant-speed primitives (the first 15
+        # of its model's; slow ones only through speed control): a plan the env truncates is no plan.
+        search_model = dataclasses.replace(env.model, slow_speeds=())
         config = planner_config(
-            cost, self.config, time_limit=self.time_limit, max_expansions=self.max_expansions, model=env.model,
+            cost, self.config, time_limit=self.time_limit, max_expansions=self.max_expansions, model=search_model,
             goal_tolerance=tuple(env.config.goal_tolerance), airspace=env.config.airspace,
         )
         start, goal = env.agent_state(self.agent), env.goal(self.agent)
         result = plan(start, goal, cost, config, t0=env.time)
         self.plans += 1
         hard = cost.separation is not None and cost.separation.hard_xy is not None
+        soft_only = False
         if hard and (result.timed_out or len(result.actions) == 0):
             soft = dataclasses.replace(cost, separation=dataclasses.replace(cost.separation, hard_xy=None, hard_z=None,
                                                                             hard_from=None))
             result = plan(start, goal, soft, config, t0=env.time)
             self.plans += 1
             self.unconstrained += 1
+            soft_only = True
+        if hard and env.model.slow_speeds:  # speed control: the traffic-free plan, slowed down
+            free = plan(start, goal, dataclasses.replace(cost, separation=None), config, t0=env.time)
+            self.plans += 1
+            slowed = slow_down(free, env.model, cost, env.time)
+            if slowed is not None and (soft_only or result.timed_out or slowed[0].cost < result.cost):
+                result, units = slowed
+                self.delayed += 1
+                self.delay_units += units
         self._known = {o.agent: o.version for o in others if o is not self and o.plan is not None}
         if result.timed_out or len(result.actions) == 0:
             self.timeouts += int(result.timed_out)

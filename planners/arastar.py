@@ -20,6 +20,9 @@ holds every setting. The search, in the manner of Hybrid A*:
   pricing the metres to go at that rate finds a first solution like the path-length planner
   does. It proves only cost / min over OPEN and INCONS of (g + h) (recorded as that pass's
   epsilon).
+- Guided passes (`guided_eps`, one pass per weight): keyed g + w max(h, guide), the guide the
+  cost-to-go tables' estimate along the learned corridors; each starts with the best solution
+  so far as its incumbent, so it can only improve on it.
 - ARA* passes from eps_initial down to eps_final; states improved after their expansion wait
   in INCONS and join OPEN at the next pass. The last pass (eps = 1) re-opens them instead, so
   it is plain A* with re-expansions, optimal with the cell-wise (not consistent) bounds.
@@ -132,7 +135,7 @@ class _AnytimeSearch:
         self.lat[sk.L_RADIUS], self.lat[sk.L_FLOOR], self.lat[sk.L_CEILING] = air.radius, air.floor, air.ceiling
         self.greedy = config.greedy_first_pass and cost.routing is not None
         # the guided pass is still to come (its guides come from the cost-to-go tables)
-        self.guided_left = config.guided_pass and cost.routing is not None
+        self.guided_todo = list(config.guided_eps) if config.guided_pass and cost.routing is not None else []
         self.in_guided = False
         self.guided_until = (np.iinfo(np.int64).max, math.inf)  # expansions, seconds: its share ends there
         self.passes: list[PassRecord] = []
@@ -197,7 +200,7 @@ class _AnytimeSearch:
         s.rg[0], s.rparent[0], s.raction[0], s.rdepth[0] = 0.0, -1, -1, 0
         s.rh[0] = full_heuristic(*start, self.hp, self.grid3d, self.heading)
         s.rlen[0] = max(length_bound(*start, self.hp), dubins_heuristic(*start, self.hp) / self.hp[H_DUBINS_SCALE])
-        if self.guided_left and not self.greedy:  # no metre-priced pass first: guide from the start
+        if self.guided_todo and not self.greedy:  # no metre-priced pass first: guide from the start
             self._enter_guided()
             s.rlen[0] = greedy_guide(*start, self.hp, self.guide, self.guide3d)
         if not math.isfinite(s.rh[0]):
@@ -210,7 +213,7 @@ class _AnytimeSearch:
         s.ctr[sk.N_REC] = 1
         s.ctr[sk.HEAP_N] = 1
         s.ctr[sk.GOAL_PARENT] = -1
-        eps = cfg.greedy_eps if self.greedy else cfg.eps_initial
+        eps = (self.guided_eps if self.in_guided else cfg.greedy_eps) if self.greedy else cfg.eps_initial
         weight = 0.0
         if self.greedy:  # the guide is in cost units already; metres are priced at 1 + default
             weight = 1.0 if self.hp[H_GUIDE_ON] else 1.0 + self.cost.routing.default
@@ -252,7 +255,7 @@ class _AnytimeSearch:
                 return "exhausted"
             if cfg.max_passes is not None and len(self.passes) >= cfg.max_passes:
                 return "passes"
-            if self.guided_left:
+            if self.guided_todo:
                 self._start_guided_pass()
                 return ""
             self._leave_greedy()
@@ -278,7 +281,7 @@ class _AnytimeSearch:
         self._enter_guided()
         sk.refresh_guides(s.rs, s.rlen, s.rflag, s.heap, s.incons, s.ctr, self.hp, self.guide, self.guide3d)
         sk.next_pass(s.rg, s.rh, s.rlen, s.rflag, s.rclosed, s.heap, s.incons, s.ctr, s.fctr,
-                     self.config.greedy_eps, 1.0, False)
+                     self.guided_eps, 1.0, False)
 
     def _end_guided_pass(self) -> None:
         """Leave a guided pass that found no solution: OPEN re-keyed for the first ARA* pass."""
@@ -291,7 +294,7 @@ class _AnytimeSearch:
         """Guides on, and the pass's share of the budgets from now."""
         cfg, done = self.config, int(self.search.ctr[sk.EXPANSIONS])
         self.greedy = self.in_guided = True
-        self.guided_left = False
+        self.guided_eps = self.guided_todo.pop(0)
         self.hp[H_GUIDE_ON] = 1.0
         self.guided_until = guided_deadline(cfg, done, self._elapsed())
 

@@ -52,6 +52,10 @@ class PlannerConfig:
     # expansions, 1.61 against 2.04 at 600k (README, "The planner"). ARA* passes follow whenever
     # the guided pass ends early.
     guided_share: float = 1.0
+    # The guided passes' weights, one pass each, in turn: each starts with the best solution so
+    # far as incumbent and may use guided_share of the budget from where it starts. A greedier pass
+    # first finds a corridor sooner, the next one straightens it (README, "The planner").
+    guided_eps: tuple[float, ...] = (5.0,)
     # ARA* inflation after the greedy pass: eps_{k+1} = max(eps_final, min(eps_k - eps_decrement,
     # eps_k x eps_factor)); SBPL's schedule is 5.0 / 0.2 / 1.0 with eps_factor 1.
     eps_initial: float = 5.0
@@ -88,6 +92,9 @@ class PlannerConfig:
             raise ValueError(f"guided_pass must be true or false, got {self.guided_pass!r}")
         if not (_is_number(self.guided_share) and 0.0 < self.guided_share <= 1.0):
             raise ValueError(f"guided_share must be in (0, 1], got {self.guided_share!r}")
+        if not (isinstance(self.guided_eps, tuple) and self.guided_eps
+                and all(_is_number(e) and math.isfinite(e) and e >= 1.0 for e in self.guided_eps)):
+            raise ValueError(f"guided_eps must be a non-empty tuple of finite numbers >= 1, got {self.guided_eps!r}")
         if not isinstance(self.greedy_first_pass, bool):
             raise ValueError(f"greedy_first_pass must be true or false, got {self.greedy_first_pass!r}")
         if not (_is_number(self.greedy_eps) and math.isfinite(self.greedy_eps) and self.greedy_eps >= 1.0):
@@ -132,6 +139,8 @@ class PlannerConfig:
         or are an error when `strict` (a saved model names every field)."""
         if not isinstance(data, dict):
             raise ValueError(f"planner settings must be a JSON object, got {type(data).__name__}")
+        data = {**{name: older(data) for name, older in _ADDED_FIELDS.items() if name not in data and older(data) is not None},
+                **data}
         missing = sorted({f.name for f in dataclasses.fields(cls)} - set(data))
         if strict and missing:
             raise ValueError(f"planner settings lack field(s) {', '.join(missing)}")
@@ -145,11 +154,18 @@ class PlannerConfig:
                     changes[name] = kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in changes[name].items()})
             if "airspace" in changes:
                 changes["airspace"] = Airspace.from_json(changes["airspace"])
-            if "goal_tolerance" in changes:
-                changes["goal_tolerance"] = tuple(changes["goal_tolerance"])
+            for name in ("goal_tolerance", "guided_eps"):
+                if name in changes:
+                    changes[name] = tuple(changes[name])
             return base.replace(**changes)
         except (TypeError, KeyError, AttributeError) as err:
             raise ValueError(f"planner settings do not fit planners.config.PlannerConfig: {err}") from None
+
+
+# Fields added after models were saved: what a saved model that lacks one searched with.
+_ADDED_FIELDS = {
+    "guided_eps": lambda data: [data["greedy_eps"]] if "greedy_eps" in data else None,  # one guided pass at greedy_eps
+}
 
 
 def _is_number(value: Any) -> bool:

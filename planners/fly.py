@@ -70,6 +70,7 @@ def fly(
     soft_cylinders: str = "learned",
     lookahead: float = LOOKAHEAD,
     baseline: bool = False,
+    slow_speeds: tuple[float, ...] = (),
     path_difference: PathDifference | None = None,
     progress: bool = False,
 ) -> dict:
@@ -82,6 +83,8 @@ def fly(
     with routing-only agents (the same cost without any separation part) for comparison.
     `soft_cylinders` "learned" keeps the model's J_o as the soft cost around traffic, "minima"
     replaces it by cylinders of the separation minima themselves (README, "Separation").
+    `slow_speeds` (m/s) gives every agent, of both runs, primitives at those speeds as well
+    (`atc_env.dynamics.DubinsAirplane`), so it can slow down to fall in behind another.
     """
     if time_limit is not None and time_limit <= 0:
         raise ValueError(f"time_limit must be positive seconds, got {time_limit}")
@@ -103,7 +106,7 @@ def fly(
     settings = dict(
         airport=airport, path=path, start=probe.start, duration=duration, agents=n, cost=cost,
         max_cycles=max_cycles or int(math.ceil(duration / dt)) + 120, render_size=render_size,
-        separation_xy=separation_xy, separation_z=separation_z,
+        separation_xy=separation_xy, separation_z=separation_z, slow_speeds=tuple(slow_speeds),
         fixed_agents=False,  # the window's first n arrivals, each appearing when its flight begins
     )
     pilot = dict(time_limit=time_limit, max_expansions=max_expansions, lookahead=lookahead,
@@ -113,7 +116,7 @@ def fly(
     report = {
         "airport": probe.config.airport, "start": probe.start, "duration_s": duration, "seed": seed,
         "time_limit_s": time_limit, "max_expansions": max_expansions, "hard_minima": hard, "soft_cylinders": soft_cylinders,
-        "lookahead_s": lookahead, **run["report"],
+        "lookahead_s": lookahead, "slow_speeds_m_s": list(slow_speeds), **run["report"],
         "recordings": recorded_separation(probe, run["clock"], separation_xy, separation_z, lookahead),
     }
     if baseline:
@@ -145,6 +148,7 @@ def _rollout(settings: dict, cost, pilot: dict, seed: int, *, frames: bool, fram
     tracker = SeparationTracker(env.config.separation_xy, env.config.separation_z, lookahead)
     outcome: dict[str, dict] = {}
     flown = {name: [] for name in env.possible_agents}
+    slow_steps = {name: 0 for name in env.possible_agents}  # steps flown below the model's speed
     ticks = []
     step = 0
     clock0 = time.perf_counter()
@@ -168,6 +172,7 @@ def _rollout(settings: dict, cost, pilot: dict, seed: int, *, frames: bool, fram
             # a primitive that reached the goal stops at its first sample inside (the env's state)
             k = int(np.argmin(np.linalg.norm(samples[:, :3] - end[:3], axis=1)))
             flown[a].append(samples[: k + 1])
+            slow_steps[a] += int(env.model.controls[u, 2] < env.model.speed)
             if term[a] or trunc[a]:
                 bar.update(1)
                 outcome[a] = {
@@ -194,7 +199,8 @@ def _rollout(settings: dict, cost, pilot: dict, seed: int, *, frames: bool, fram
             "agent": name, **info, "icao24": flight.icao24, "planned_path_km": round(length / 1000, 3),
             "recorded_path_km": round(float(np.sum(np.linalg.norm(np.diff(flight.states[:, :3], axis=0), axis=1))) / 1000, 3),
             "plans": p.plans, "planner_timeouts": p.timeouts, "unconstrained_plans": p.unconstrained,
-            "lookahead_replans": p.lookahead_replans,
+            "lookahead_replans": p.lookahead_replans, "slow_steps": slow_steps[name],
+            "delayed_plans": p.delayed, "delay_units": p.delay_units,
         }
         if path_difference is not None and len(states) > 1:
             entry["path_difference_km"] = round(path_difference(states, flight.states, flight.t) / 1000, 3)
@@ -310,13 +316,14 @@ class SeparationTracker:
 def print_report(report: dict) -> None:
     print(f"{report['airport']}: {len(report['agents'])} planner agents, {report['replayed']} replayed, "
           f"{report['steps']} steps, {report['seconds']:.0f} s ({report['seconds_per_aircraft']:.1f} s per aircraft)")
-    print(f"{'agent':<14}{'callsign':<10}{'goal':<6}{'path km':>9}{'recorded':>10}{'diff km':>9}{'plans':>7}{'timeouts':>10}")
+    print(f"{'agent':<14}{'callsign':<10}{'goal':<6}{'path km':>9}{'recorded':>10}{'diff km':>9}{'plans':>7}{'timeouts':>10}"
+          f"{'delay s':>9}")
     for a in report["agents"]:
         diff = a.get("path_difference_km")
         print(
             f"{a['agent']:<14}{a['callsign']:<10}{'yes' if a['reached_goal'] else 'no':<6}"
             f"{a['planned_path_km']:>9.1f}{a['recorded_path_km']:>10.1f}{'' if diff is None else f'{diff:.2f}':>9}"
-            f"{a['plans']:>7}{a['planner_timeouts']:>10}"
+            f"{a['plans']:>7}{a['planner_timeouts']:>10}{30 * a['delay_units']:>9}"
         )
     rows = [("planner agents", report)]
     if "routing_only" in report:

@@ -6,20 +6,19 @@ looks as cheap to it as the corridor the aircraft must fly. This table keeps the
 the Dubins-airplane turn limit, and it is still a lower bound of what the planner charges.
 
 The argument (each step is a test in tests/test_heading_table.py):
-- Cut any flown path into pieces of horizontal arc length `piece` (= the cell side a); the
-  aircraft flies `speed` horizontally, so a piece lasts piece / speed seconds whatever it does.
+- Cut any flown path into pieces of horizontal arc length `piece` (= the cell side a).
 - A piece that starts in cell (i, j) with bearing in bin m (width beta) turns at most
-  piece / R (R the minimum turn radius): its bearing stays in the bins m - k .. m + k,
+  piece / R (R the minimum turn radius, slow primitives' too): its bearing stays in the bins m - k .. m + k,
   k = ceil(piece / (R beta)).
 - Its displacement is piece times an average of unit vectors with bearings in that range,
   so it lies in piece x conv(arc); the end state lies in the cell square plus that set and the
   samples charged on the way in the cell square plus conv({0}, piece x arc). Both sets are
   convex polygons (the arc circumscribed by a polygon); the cells they touch are the piece's
   successors and its footprint (`_piece_geometry`, exact separating-axis tests).
-- The planner charges samples `spacing` metres of horizontal arc apart, each at least
-  `chord` x (1 + J) (J >= the routing weight of the sample's cell, the separation part >= 0),
-  so a piece is charged at least floor(piece / spacing) x chord x (1 + the cheapest routing
-  weight in its footprint over its bearing bins and every height).
+- The planner charges samples at most `spacing` metres of horizontal arc apart (the fastest
+  primitive's), each charging its chord x (1 + J) (J >= the routing weight of the sample's
+  cell, the separation part >= 0), so a piece is charged at least `_charged_metres` x (1 + the
+  cheapest routing weight in its footprint over its bearing bins and every height).
 - From a cell within `piece` (plus the bearing a piece can turn) of the goal region the rest
   may be shorter than a piece: those cells are the sources (h = 0).
 So h(i, j, m) = min over successor chains of the pieces' lower bounds is admissible, by
@@ -128,8 +127,7 @@ def heading_cost_to_go(
         return hit
 
     cheapest = _cheapest_by_column_and_bin(routing, a, bins, origin, shape, digest)  # (nx, ny, bins)
-    spacing = model.speed * model.dt / model.samples
-    charged = math.floor(PIECE_FRACTION * a / spacing) * _min_horizontal_chord(model)
+    charged = _charged_metres(PIECE_FRACTION * a, model)
     piece = _piece_lower_bounds(cheapest, swept, spread, charged)
     values = _backward_dijkstra(piece, ends, spread, sources)
     guide = _backward_dijkstra(PIECE_FRACTION * a * (1.0 + cheapest), ends, spread, sources)
@@ -142,12 +140,22 @@ _CACHE = TableCache(16)
 _COLUMNS = TableCache(2)  # ~3 MB each: the current snapshot and the one before
 
 
-def _min_horizontal_chord(model: DubinsAirplane) -> float:
-    """The shortest horizontal chord between consecutive charged samples, over every primitive."""
+def _charged_metres(piece: float, model: DubinsAirplane) -> float:
+    """The fewest horizontal chord metres the planner charges along a piece of `piece` metres
+    of horizontal arc, the larger of two bounds:
+    - at least floor(piece / spacing) sample points lie on it (consecutive points are at most
+      `spacing`, the fastest primitive's, apart), each charging its chord, at least the shortest
+      chord of any primitive;
+    - the chords of the points on it span the arc from the point before the first one, at least
+      piece - spacing metres, each chord at least its arc times the smallest chord-to-arc ratio.
+    With one speed the first is the larger (and the one the default tables use)."""
+    spacing = model.speed * model.dt / model.samples
     t = model.dt / model.samples
-    w = np.abs(model.controls[:, 0]) * t
-    sinc = np.where(w > 1e-12, np.sin(w / 2) / np.maximum(w / 2, 1e-300), 1.0)
-    return float(np.min(model.speed * t * sinc))
+    controls = model.controls
+    w = np.abs(controls[:, 0]) * t
+    ratio = np.where(w > 1e-12, np.sin(w / 2) / np.maximum(w / 2, 1e-300), 1.0)  # chord / arc
+    by_count = math.floor(piece / spacing) * float(np.min(controls[:, 2] * t * ratio))
+    return max(by_count, max(piece - spacing, 0.0) * float(np.min(ratio)))
 
 
 # --------------------------------------------------------------------------- geometry of a piece

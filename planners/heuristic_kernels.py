@@ -150,9 +150,10 @@ def heuristic_params(start: np.ndarray, goal: np.ndarray, cost: Cost, config) ->
     hp = np.zeros(N_HP)
     hp[H_GOAL:H_GOAL + 4], hp[H_TOL:H_TOL + 4] = goal, tol
     hp[H_TARGET:H_TARGET + 4], hp[H_REGION_C] = target, region_c
+    # a slow primitive flies the same arc and gradient (atc_env/dynamics.py): the same bounds
     hp[H_SPEED], hp[H_TURN], hp[H_CLIMB] = model.speed, model.max_turn_rate, model.max_climb_rate
-    hp[H_M_PER_M_Z] = model.speed / model.max_climb_rate if model.max_climb_rate > 0 else math.inf
-    hp[H_M_PER_RAD] = model.speed / model.max_turn_rate if model.max_turn_rate > 0 else math.inf
+    hp[H_M_PER_M_Z] = model.steepest_climb
+    hp[H_M_PER_RAD] = model.min_turn_radius if model.max_turn_rate > 0 else math.inf
     # Every charged metre costs at least (1 + the cheapest J_a anywhere): scale the length
     # bounds by it (101x for an untrained cost where every cell weighs the default 100).
     floor = 1.0
@@ -162,7 +163,7 @@ def heuristic_params(start: np.ndarray, goal: np.ndarray, cost: Cost, config) ->
     hp[H_LINE_SCALE] = floor  # the straight line is never longer than the chords
     # v t horizontal metres are flown as horizontal chords, shorter than the arcs by this ratio
     hchord = np.linalg.norm(offsets[:, 0, :2], axis=1)
-    hp[H_HCHORD_SCALE] = floor * float(np.min(hchord * model.samples / (model.speed * model.dt)))
+    hp[H_HCHORD_SCALE] = floor * float(np.min(hchord * model.samples / (model.controls[:, 2] * model.dt)))
     grid3d = np.zeros((1, 1, 1))
     heading = guide = guide3d = np.zeros((1, 1, 1))
     tables = cost.routing is not None and (config.heuristic != "geometric" or config.guided_pass)

@@ -164,9 +164,9 @@ def cost_to_go(
     assert unit.shape == tuple(shape), "the region lies inside the airspace box (lo and hi are clipped to it)"
 
     # 1.001: the charged polyline of chords climbs a hair faster per horizontal metre than the arc
-    climb_per_piece = 1.001 * a * model.max_climb_rate / model.speed
+    climb_per_piece = 1.001 * a * model.max_climb_rate / model.speed  # slow primitives: the same gradient
     kz = int(math.ceil(climb_per_piece / b - 1e-12))
-    spacing = model.speed * model.dt / model.samples  # horizontal metres between charged samples
+    spacing = model.speed * model.dt / model.samples  # horizontal metres between charged samples (at most)
     piece = max(a - spacing, 0.0)
     goal_lo = np.floor((goal[:3] - tol[:3]) / cell).astype(np.int64) - origin
     goal_hi = np.floor((goal[:3] + tol[:3]) / cell).astype(np.int64) - origin

@@ -28,12 +28,12 @@ def _in_region(state, goal, tol=TOL):
     return bool(np.all(d <= tol[:3]) and abs(wrap_angle(state[3] - goal[3])) <= tol[3])
 
 
-def _small_problem(seed):
+def _small_problem(seed, model=MODEL):
     """A goal 3 primitives away (plus an offset), and a routing cost with weights in [0, 1]
     on the cells around, default 1: the optimum bends, and the oracle stays small."""
     rng = np.random.default_rng(seed)
     start = np.array([0.0, 0.0, 1000.0, rng.uniform(-np.pi, np.pi)])
-    ends = MODEL.rollout(start, rng.integers(0, MODEL.n_actions, 3))
+    ends = model.rollout(start, rng.integers(0, model.n_actions, 3))
     goal = ends[-1] + np.array([*rng.uniform(-200, 200, 2), rng.uniform(-10, 10), rng.uniform(-0.05, 0.05)])
     grid = Grid((250.0, 250.0, 125.0, 0.125))
     near = np.column_stack([
@@ -58,14 +58,17 @@ def _check_against_oracle(start, goal, cost, optimum, t0=0.0, **options):
     return result
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_routing_optimum_matches_plain_dijkstra(seed):
-    start, goal, cost = _small_problem(seed)
-    optimum = dijkstra(start, goal, cost, MODEL, TOL, SMALL)
+@pytest.mark.parametrize("seed, model", [(0, MODEL), (1, MODEL), (2, MODEL), (5, DubinsAirplane(slow_speeds=(70.0,)))],
+                         ids=["seed 0", "seed 1", "seed 2", "two speeds"])
+def test_routing_optimum_matches_plain_dijkstra(seed, model):
+    """ARA* down to eps 1 finds the oracle's optimum: its heuristic never overestimates, with
+    slow primitives too."""
+    start, goal, cost = _small_problem(seed, model)
+    optimum = dijkstra(start, goal, cost, model, TOL, SMALL)
     assert math.isfinite(optimum)
-    _check_against_oracle(start, goal, cost, optimum)
+    _check_against_oracle(start, goal, cost, optimum, model=model)
     # Path length only, same problem.
-    _check_against_oracle(start, goal, Cost(), dijkstra(start, goal, Cost(), MODEL, TOL, SMALL))
+    _check_against_oracle(start, goal, Cost(), dijkstra(start, goal, Cost(), model, TOL, SMALL), model=model)
 
 
 def test_greedy_first_pass_keeps_the_bounds_honest():
@@ -316,6 +319,35 @@ def test_guided_share_has_no_clock_under_an_expansion_budget():
     assert guided_deadline(both.replace(guided_share=1e-6), 500, 2.0) == (501, math.inf)  # at least one
     clock = PlannerConfig(time_limit=60.0, guided_share=0.3)
     assert guided_deadline(clock, 500, 2.0) == (np.iinfo(np.int64).max, 2.0 + 18.0)
+
+
+def test_guided_passes_run_in_turn_each_from_the_best_solution(lfpg_arrivals):
+    """guided_eps=(w1, w2): the w1 pass is the one a lone (w1,) schedule runs, the w2 pass follows
+    from its solution and can only improve on it; every pass is a real plan."""
+    cost = corridor_cost(lfpg_arrivals, seed=0, default=5.0)  # corridors the guided passes find in 30k
+    f = lfpg_arrivals[1]
+    settings = dict(time_limit=None, max_expansions=30_000, t0=f.t0)
+    one = plan(f.states[0], f.states[-1], cost, guided_eps=(10.0,), **settings)
+    two = plan(f.states[0], f.states[-1], cost, guided_eps=(10.0, 5.0), **settings)
+    first = [(p.cost, p.expansions) for p in one.passes[:2]]
+    assert [(p.cost, p.expansions) for p in two.passes[:2]] == first  # greedy pass, then the w1 pass
+    costs = [p.cost for p in two.passes]
+    assert all(b <= a for a, b in zip(costs, costs[1:])) and two.cost < one.passes[1].cost  # w2 improved here
+    _check_plan(two, f.states[0], f.states[-1], cost, f.t0)
+    assert plan(f.states[0], f.states[-1], cost, guided_eps=(5.0,), **settings).cost == plan(
+        f.states[0], f.states[-1], cost, **settings).cost  # the default schedule
+
+
+def test_guided_eps_validated_and_models_saved_before_it_keep_their_search():
+    from planners.config import PlannerConfig
+
+    for bad in ((), (0.5,), (5.0, math.inf), [5.0], (5.0, "7")):
+        with pytest.raises(ValueError, match="guided_eps"):
+            PlannerConfig(guided_eps=bad)
+    saved = PlannerConfig(greedy_eps=3.0, guided_eps=(10.0, 3.0)).to_json()
+    assert PlannerConfig.from_json(saved, strict=True).guided_eps == (10.0, 3.0)  # a JSON list reads back
+    del saved["guided_eps"]  # what a model saved before guided_eps holds: one guided pass at greedy_eps
+    assert PlannerConfig.from_json(saved, strict=True).guided_eps == (3.0,)
 
 
 def test_a_guided_pass_that_finds_nothing_hands_over_and_never_spins(lfpg_arrivals):

@@ -226,18 +226,21 @@ def test_truncated_below_the_floor_and_out_of_the_airspace():
     assert not env.config.airspace.contains(env.agent_state(name))
 
 
-def test_reward_is_minus_path_length_by_default():
-    env = arrivals.parallel_env(agents=3, max_cycles=30)
+@pytest.mark.parametrize("slow_speeds", [(), (80.0, 60.0)], ids=["one speed", "three speeds"])
+def test_reward_is_minus_path_length_by_default(slow_speeds):
+    env = arrivals.parallel_env(agents=3, max_cycles=30, slow_speeds=slow_speeds)
     env.reset(seed=0)
-    m = DubinsAirplane()
+    m = DubinsAirplane(slow_speeds=slow_speeds)
+    assert env.action_space(env.agents[0]).n == 15 * (1 + len(slow_speeds))
     turn, climb = m.controls[:, 0], m.controls[:, 1]
+    speed = np.repeat([100.0, *slow_speeds], 15)  # 15 primitives per speed, the fastest first
     # Closed form of what the env charges: 10 equal chords of each primitive's helix.
     step = m.dt / m.samples
-    chords = m.samples * np.hypot(m.speed * step * np.sinc(turn * step / 2 / np.pi), climb * step)
+    chords = m.samples * np.hypot(speed * step * np.sinc(turn * step / 2 / np.pi), climb * step)
     assert np.all(chords <= m.primitive_lengths() + 1e-9)
     rng = np.random.default_rng(1)
     while env.agents:
-        actions = {a: int(rng.integers(15)) for a in env.agents}
+        actions = {a: int(rng.integers(m.n_actions)) for a in env.agents}
         _, rew, term, trunc, _ = env.step(actions)
         for a, act in actions.items():
             if not (term[a] or trunc[a]):  # the last step stops at the goal or adds the terminal charge
@@ -289,6 +292,8 @@ def test_bad_input_is_named():
         arrivals.parallel_env(agents=("NOSUCH1",))
     with pytest.raises(ValueError, match="max_cycles"):
         arrivals.parallel_env(max_cycles=0)
+    with pytest.raises(ValueError, match="slow_speeds must lie strictly between 0 and speed"):
+        arrivals.parallel_env(slow_speeds=(120.0,))
     with pytest.raises(ValueError, match="ISO 8601"):
         arrivals.parallel_env(start="yesterday")
     with pytest.raises(ValueError, match="no arrival is airborne"):

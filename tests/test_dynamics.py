@@ -13,6 +13,7 @@ from atc_env.dynamics import DubinsAirplane, Lattice, arc_step, arc_step_nb
 from atc_env.grid import wrap_angle
 
 MODEL = DubinsAirplane()
+SLOW = DubinsAirplane(slow_speeds=(80.0, 65.0))  # 45 primitives: 15 at each speed
 
 
 def random_states(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -22,19 +23,20 @@ def random_states(rng: np.random.Generator, n: int) -> np.ndarray:
     ])
 
 
-def integrate(state: np.ndarray, controls: list[tuple[float, float, float]], speed: float, t_eval=None):
+def integrate(state: np.ndarray, controls: list[tuple[float, float, float, float]], t_eval=None):
     """Fine numerical integration of x' = v cos phi, y' = v sin phi, z' = u_z, phi' = u_phi.
 
-    controls: (turn_rate, climb_rate, duration) pieces flown in turn; t_eval: times in seconds
-    from the start, inside the first piece. Returns (end state with phi wrapped, (len(t_eval), 4)).
+    controls: (turn_rate, climb_rate, speed, duration) pieces flown in turn; t_eval: times in
+    seconds from the start, inside the first piece. Returns (end state with phi wrapped,
+    (len(t_eval), 4)).
     """
-    def rhs(_t, s, w, c):
-        return [speed * math.cos(s[3]), speed * math.sin(s[3]), c, w]
+    def rhs(_t, s, w, c, v):
+        return [v * math.cos(s[3]), v * math.sin(s[3]), c, w]
 
     s = np.asarray(state, dtype=np.float64)
     points = None
-    for w, c, duration in controls:
-        sol = solve_ivp(rhs, (0.0, duration), s, args=(w, c), method="DOP853", rtol=1e-12, atol=1e-9,
+    for w, c, v, duration in controls:
+        sol = solve_ivp(rhs, (0.0, duration), s, args=(w, c, v), method="DOP853", rtol=1e-12, atol=1e-9,
                         dense_output=t_eval is not None and points is None)
         if sol.sol is not None:
             points = sol.sol(np.asarray(t_eval)).T
@@ -48,14 +50,15 @@ def angle_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.abs(wrap_angle(np.asarray(a) - np.asarray(b)))
 
 
-def test_primitives_match_numerical_integration_to_centimetres():
+@pytest.mark.parametrize("model", [MODEL, SLOW], ids=["one speed", "three speeds"])
+def test_primitives_match_numerical_integration_to_centimetres(model):
     rng = np.random.default_rng(0)
     starts = random_states(rng, 8)
-    for a in range(MODEL.n_actions):
-        w, c = MODEL.controls[a]
-        ends = MODEL.propagate(starts, np.full(len(starts), a))
+    for a in range(model.n_actions):
+        w, c, v = model.controls[a]
+        ends = model.propagate(starts, np.full(len(starts), a))
         for s, e in zip(starts, ends):
-            ref, _ = integrate(s, [(w, c, MODEL.dt)], MODEL.speed)
+            ref, _ = integrate(s, [(w, c, v, model.dt)])
             assert np.max(np.abs(e[:3] - ref[:3])) < 0.01  # m
             assert angle_error(e[3], ref[3]) < 1e-9
 
@@ -75,51 +78,55 @@ def test_straight_primitive_moves_3000_m_and_a_climb_180_m():
     np.testing.assert_allclose(angle_error(MODEL.propagate(starts, descend_turning)[:, 3], starts[:, 3] + 0.75), 0, atol=1e-12)
 
 
-def test_primitive_lengths_are_the_flown_3d_lengths():
+@pytest.mark.parametrize("model", [MODEL, SLOW], ids=["one speed", "three speeds"])
+def test_primitive_lengths_are_the_flown_3d_lengths(model):
     # the sum of chords between very dense samples converges to the exact arc length
     start = np.array([1000.0, -2000.0, 3000.0, 0.4])
-    dense = MODEL.sample(np.tile(start, (MODEL.n_actions, 1)), np.arange(MODEL.n_actions), n=20_000)
-    dense = np.concatenate([np.tile(start, (MODEL.n_actions, 1, 1)), dense], axis=1)
+    dense = model.sample(np.tile(start, (model.n_actions, 1)), np.arange(model.n_actions), n=20_000)
+    dense = np.concatenate([np.tile(start, (model.n_actions, 1, 1)), dense], axis=1)
     chords = np.linalg.norm(np.diff(dense[..., :3], axis=1), axis=2).sum(axis=1)
-    np.testing.assert_allclose(MODEL.primitive_lengths(), chords, rtol=1e-8)
-    assert MODEL.primitive_lengths()[MODEL.action_index(0, 0)] == 3000.0
-    assert MODEL.primitive_lengths()[MODEL.action_index(0, 6)] == pytest.approx(math.hypot(3000, 180), rel=1e-15)
+    np.testing.assert_allclose(model.primitive_lengths(), chords, rtol=1e-8)
+    assert model.primitive_lengths()[model.action_index(0, 0)] == 3000.0
+    assert model.primitive_lengths()[model.action_index(0, 6)] == pytest.approx(math.hypot(3000, 180), rel=1e-15)
+    if model.slow_speeds:  # the same climb gradient, 80% of the way
+        assert model.primitive_lengths()[model.action_index(0, 6, 80.0)] == pytest.approx(math.hypot(2400, 144), rel=1e-15)
 
 
-def test_sample_is_consistent_with_propagate_and_the_ode():
+@pytest.mark.parametrize("model", [MODEL, SLOW], ids=["one speed", "three speeds"])
+def test_sample_is_consistent_with_propagate_and_the_ode(model):
     rng = np.random.default_rng(2)
     starts = random_states(rng, 30)
-    actions = rng.integers(0, MODEL.n_actions, 30)
-    samples = MODEL.sample(starts, actions)  # (30, 10, 4)
-    assert samples.shape == (30, MODEL.samples, 4)
-    np.testing.assert_array_equal(samples[:, -1], MODEL.propagate(starts, actions))
-    times = MODEL.dt * np.arange(1, MODEL.samples + 1) / MODEL.samples
+    actions = rng.integers(0, model.n_actions, 30)
+    samples = model.sample(starts, actions)  # (30, 10, 4)
+    assert samples.shape == (30, model.samples, 4)
+    np.testing.assert_array_equal(samples[:, -1], model.propagate(starts, actions))
+    times = model.dt * np.arange(1, model.samples + 1) / model.samples
     for k, t in enumerate(times):
-        np.testing.assert_allclose(samples[:, k], MODEL.propagate(starts, actions, t), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(samples[:, k], model.propagate(starts, actions, t), rtol=0, atol=1e-9)
     # and against the integrator at the sample times, for a few
     for i in range(5):
-        w, c = MODEL.controls[actions[i]]
-        _, ref = integrate(starts[i], [(w, c, MODEL.dt)], MODEL.speed, t_eval=list(times))
+        _, ref = integrate(starts[i], [(*model.controls[actions[i]], model.dt)], t_eval=list(times))
         assert np.max(np.abs(samples[i, :, :3] - ref[:, :3])) < 0.01
-    assert MODEL.sample(starts[0], actions[0], n=3).shape == (1, 3, 4)
-    np.testing.assert_array_equal(MODEL.sample(starts[0], actions[0], n=3)[0, -1], MODEL.propagate(starts[0], actions[0]))
+    assert model.sample(starts[0], actions[0], n=3).shape == (1, 3, 4)
+    np.testing.assert_array_equal(model.sample(starts[0], actions[0], n=3)[0, -1], model.propagate(starts[0], actions[0]))
 
 
-def test_rollout_is_consistent_with_propagate_and_the_ode():
+@pytest.mark.parametrize("model", [MODEL, SLOW], ids=["one speed", "three speeds"])
+def test_rollout_is_consistent_with_propagate_and_the_ode(model):
     rng = np.random.default_rng(3)
     start = random_states(rng, 1)[0]
-    actions = rng.integers(0, MODEL.n_actions, 12)
-    states = MODEL.rollout(start, actions)
+    actions = rng.integers(0, model.n_actions, 12)
+    states = model.rollout(start, actions)
     assert states.shape == (13, 4)
     np.testing.assert_array_equal(states[0], start)
     for k, a in enumerate(actions):
-        np.testing.assert_array_equal(states[k + 1], MODEL.propagate(states[k], a))
-    ref, _ = integrate(start, [(*MODEL.controls[a], MODEL.dt) for a in actions], MODEL.speed)
+        np.testing.assert_array_equal(states[k + 1], model.propagate(states[k], a))
+    ref, _ = integrate(start, [(*model.controls[a], model.dt) for a in actions])
     assert np.max(np.abs(states[-1, :3] - ref[:3])) < 0.05  # 12 primitives, 36 km
-    dense = MODEL.rollout_samples(start, actions)
-    assert dense.shape == (12 * MODEL.samples + 1, 4)
-    np.testing.assert_array_equal(dense[MODEL.samples :: MODEL.samples], states[1:])
-    assert MODEL.rollout(start, []).shape == (1, 4)
+    dense = model.rollout_samples(start, actions)
+    assert dense.shape == (12 * model.samples + 1, 4)
+    np.testing.assert_array_equal(dense[model.samples :: model.samples], states[1:])
+    assert model.rollout(start, []).shape == (1, 4)
 
 
 def test_numba_step_matches_the_vectorised_step():
@@ -148,11 +155,31 @@ def test_propagate_broadcasts_and_keeps_bearing_wrapped():
     assert angle_error(many[-1, 3], one[3] + 40 * 0.75) < 1e-12
 
 
-def test_action_index_round_trip_and_controls_layout():
-    for a, (w, c) in enumerate(MODEL.controls):
-        assert MODEL.action_index(w, c) == a
-        assert a == MODEL.turn_rates.index(w) * len(MODEL.climb_rates) + MODEL.climb_rates.index(c)
-    assert MODEL.n_actions == 15 and MODEL.min_turn_radius == 4000.0 and MODEL.max_climb_rate == 6.0
+@pytest.mark.parametrize("model", [MODEL, SLOW], ids=["one speed", "three speeds"])
+def test_action_index_round_trip_and_controls_layout(model):
+    """Primitive (i T + j) C + k is turn j and climb k at speed i, its rates scaled by the speed
+    (the same arc and gradient, flown slower); the first 15 are the constant-speed model's."""
+    T, C = len(model.turn_rates), len(model.climb_rates)
+    for i, v in enumerate(model.speeds):
+        for j, w in enumerate(model.turn_rates):
+            for k, c in enumerate(model.climb_rates):
+                a = model.action_index(w, c, v)
+                assert a == (i * T + j) * C + k
+                np.testing.assert_allclose(model.controls[a], [w * v / 100.0, c * v / 100.0, v], rtol=1e-15)
+    np.testing.assert_array_equal(model.controls[:15], MODEL.controls)
+    assert model.n_actions == 15 * len(model.speeds) and model.max_climb_rate == 6.0
+    # every primitive turns on a radius of at least 4 km and climbs at most 6 m per 100 m
+    radius = model.controls[:, 2] / np.maximum(np.abs(model.controls[:, 0]), 1e-300)
+    gradient = np.abs(model.controls[:, 1]) / model.controls[:, 2]
+    assert radius.min() == pytest.approx(model.min_turn_radius) and model.min_turn_radius == 4000.0
+    assert 1.0 / gradient.max() == pytest.approx(model.steepest_climb) and model.steepest_climb == pytest.approx(100.0 / 6.0)
+
+
+def test_slow_speeds_must_lie_below_the_speed():
+    for bad in ((100.0,), (120.0,), (0.0,), (-5.0,), (float("nan"),), (80.0, 80.0)):
+        with pytest.raises(ValueError, match="slow_speeds"):
+            DubinsAirplane(slow_speeds=bad)
+    assert DubinsAirplane(slow_speeds=[80]).slow_speeds == (80.0,)  # a list (JSON) reads as a tuple
 
 
 def test_bad_parameters_and_inputs_raise():

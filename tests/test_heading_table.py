@@ -65,21 +65,23 @@ def _random_routing(rng, default=3.0):
     return RoutingGrid.from_weights(keys, rng.uniform(0.0, default, keys.size), grid=grid, default=default)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_table_and_full_heuristic_stay_below_the_exact_optimum(seed):
+@pytest.mark.parametrize("seed, model", [(0, MODEL), (1, MODEL), (2, MODEL), (3, DubinsAirplane(slow_speeds=(70.0,)))],
+                         ids=["seed 0", "seed 1", "seed 2", "two speeds"])
+def test_table_and_full_heuristic_stay_below_the_exact_optimum(seed, model):
     """The exact optimum (plain Dijkstra over primitive sequences, tests/reference_search.py)
-    from starts 3-4 primitives from the goal bounds the table and the whole heuristic."""
+    from starts 3-4 primitives from the goal bounds the table and the whole heuristic (with slow
+    primitives too: tighter turns, steeper climbs, shorter chords)."""
     rng = np.random.default_rng(seed)
     cost = Cost(routing=_random_routing(rng))
     config = HeadingTableConfig(cell_xy=500.0, bins=24)  # small cells: the table is not 0 here
     for _ in range(2):
         start = np.array([0.0, 0.0, 1000.0, rng.uniform(-np.pi, np.pi)])
-        ends = MODEL.rollout(start, rng.integers(0, MODEL.n_actions, int(rng.integers(3, 5))))
+        ends = model.rollout(start, rng.integers(0, model.n_actions, int(rng.integers(3, 5))))
         goal = ends[-1] + np.array([*rng.uniform(-200, 200, 2), rng.uniform(-10, 10), rng.uniform(-0.05, 0.05)])
-        optimum = dijkstra(start, goal, cost, MODEL, TOL, SMALL)
-        table = heading_cost_to_go(cost.routing, goal, TOL, MODEL, SMALL, config)
+        optimum = dijkstra(start, goal, cost, model, TOL, SMALL)
+        table = heading_cost_to_go(cost.routing, goal, TOL, model, SMALL, config)
         h_table = table.lookup(start[None])[0]
-        h_full = heuristic(start[None], start, goal, cost, airspace=SMALL, heading_table=config)[0]
+        h_full = heuristic(start[None], start, goal, cost, airspace=SMALL, heading_table=config, model=model)[0]
         assert 0.0 < h_table <= optimum * (1 + 1e-9), (h_table, optimum)
         assert h_table <= h_full <= optimum * (1 + 1e-9), (h_full, optimum)
 

@@ -18,13 +18,14 @@ from planners.heuristics import _airspace_cheapest, _backward_dijkstra, cost_to_
 from planners.report import corridor_cost
 
 MODEL = DubinsAirplane()
+SLOW = DubinsAirplane(slow_speeds=(70.0,))  # tighter turns and steeper climbs than MODEL's
 TOL = np.array(DEFAULT_TOLERANCE)
 
 
-def _charged_until_region(start, actions, goal, cost):
+def _charged_until_region(start, actions, goal, cost, model=MODEL):
     """What the planner charges for flying `actions` from start until a sample enters the
     goal region (chord x (1 + J) per sample), or None if no sample does."""
-    pts = MODEL.sample(MODEL.rollout(start, actions)[:-1], actions).reshape(-1, 4)
+    pts = model.sample(model.rollout(start, actions)[:-1], actions).reshape(-1, 4)
     pts = np.vstack([start[None], pts])
     inside = np.all(np.abs(pts[:, :3] - goal[:3]) <= TOL[:3], axis=1) & (np.abs(wrap_angle(pts[:, 3] - goal[3])) <= TOL[3])
     hits = np.flatnonzero(inside[1:])
@@ -34,23 +35,25 @@ def _charged_until_region(start, actions, goal, cost):
     return cost.path_cost(upto)
 
 
+@pytest.mark.parametrize("model", [MODEL, SLOW], ids=["one speed", "two speeds"])
 @pytest.mark.parametrize("with_routing", [False, True])
-def test_heuristic_never_exceeds_a_flown_path(lfpg_arrivals, with_routing):
+def test_heuristic_never_exceeds_a_flown_path(lfpg_arrivals, with_routing, model):
     """Random primitive sequences from recorded states; the goal is put around one of the
-    path's sample points, so the path reaches the region: h(start) must not exceed its charge."""
+    path's sample points, so the path reaches the region: h(start) must not exceed its charge
+    (with slow primitives too, which turn tighter and climb steeper)."""
     rng = np.random.default_rng(7 if with_routing else 8)
     cost = corridor_cost(lfpg_arrivals, seed=0) if with_routing else Cost()
     checked = 0
     for _ in range(60):
         f = lfpg_arrivals[rng.integers(len(lfpg_arrivals))]
         start = f.states[rng.integers(len(f.t) // 2)]
-        actions = rng.integers(0, MODEL.n_actions, rng.integers(1, 9))
-        pts = MODEL.sample(MODEL.rollout(start, actions)[:-1], actions).reshape(-1, 4)
+        actions = rng.integers(0, model.n_actions, rng.integers(1, 9))
+        pts = model.sample(model.rollout(start, actions)[:-1], actions).reshape(-1, 4)
         target = pts[rng.integers(pts.shape[0])]
         goal = target + rng.uniform(-0.95, 0.95, 4) * TOL
-        charged = _charged_until_region(start, actions, goal, cost)
+        charged = _charged_until_region(start, actions, goal, cost, model)
         assert charged is not None
-        h = heuristic(start[None], start, goal, cost)[0]
+        h = heuristic(start[None], start, goal, cost, model=model)[0]
         assert h <= charged * (1 + 1e-9), (h, charged)
         checked += 1
     assert checked == 60
