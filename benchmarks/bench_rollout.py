@@ -1,7 +1,7 @@
 """Whole-window rollout: every arrival flown by planner agents, seconds per aircraft.
 
 Runs standalone: `python benchmarks/bench_rollout.py [--model DIR] [--duration S] [--airport ICAO]
-[--slow-speeds 80]` (the last gives every agent primitives at those speeds as well).
+[--constant-speed]` (speed control is on by default, as in `atc-irl fly`; the last turns it off).
 The baseline is the same window flown in the same process by routing-only agents (the same cost
 without any separation: no obstacles, no hard minima, no look-ahead), so the ratio is what keeping
 separation costs. The default is the whole 3-hour LFPG sample (48 arrivals, several minutes);
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import argparse
 
-from planners.fly import fly
+from planners.fly import SPEED_CONTROL, fly
 
 
 def main() -> None:
@@ -22,19 +22,20 @@ def main() -> None:
     parser.add_argument("--model", default=None, help="trained model folder (default: path length only)")
     parser.add_argument("--duration", type=float, default=10_800.0, help="window length, s (default: the 3-hour sample)")
     parser.add_argument("--max-expansions", type=int, default=150_000)
-    parser.add_argument("--slow-speeds", type=float, nargs="+", default=(), help="m/s the agents may also fly, e.g. 80")
+    parser.add_argument("--constant-speed", action="store_true", help="no slow speeds (no speed control)")
     args = parser.parse_args()
+    slow = () if args.constant_speed else SPEED_CONTROL
     cost = None
     if args.model:
         from irl import load_cost  # benchmarks sit above every package
 
         cost = load_cost(args.model)
     report = fly(airport=args.airport, cost=cost, duration=args.duration, n_agents=None, time_limit=120.0,
-                 max_expansions=args.max_expansions, out=None, baseline=True, slow_speeds=tuple(args.slow_speeds),
+                 max_expansions=args.max_expansions, out=None, baseline=True, slow_speeds=slow,
                  progress=True)
     mine, base = report, report["routing_only"]
     n = len(mine["agents"])
-    speeds = ", ".join(f"{v:g}" for v in (100.0, *args.slow_speeds))
+    speeds = ", ".join(f"{v:g}" for v in (100.0, *slow))
     print(f"\n{args.airport}, {n} arrivals, every one a planner agent ({args.max_expansions:,} expansions a plan, "
           f"speeds {speeds} m/s)")
     print(f"separated (hard minima + J_o, look-ahead) : {mine['seconds']:8.1f} s, {mine['seconds_per_aircraft']:6.2f} s/aircraft,"

@@ -62,9 +62,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="soft cost around traffic: the model's learned J_o, or cylinders of the separation minima")
     p.add_argument("--baseline", action="store_true",
                    help="also fly the window with routing-only agents (no separation) and compare path differences")
-    p.add_argument("--slow-speeds", type=float, nargs="+", default=(), metavar="M_PER_S",
-                   help="speeds the agents may also fly below 100 m/s; with 50 (or 100 k/(k+1)) they slow down along their "
-                        "traffic-free plan to keep separation instead of flying a detour (planners/delays.py)")
+    p.add_argument("--slow-speeds", type=float, nargs="+", default=None, metavar="M_PER_S",
+                   help="speeds the agents may also fly below 100 m/s (default 50: speed control, they slow down along "
+                        "their traffic-free plan instead of flying a detour, planners/delays.py; 100 k/(k+1) works too)")
+    p.add_argument("--constant-speed", action="store_true", help="no slow speeds: separation by detours and height alone")
     p.add_argument("--frame-every", type=int, default=1, help="render every n-th step into fly.gif")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("runs/fly"), help="folder for the animation and report")
@@ -155,7 +156,7 @@ def _run(args: argparse.Namespace) -> None:
             duration=args.duration, n_agents=args.agents, time_limit=args.time_limit,
             seed=args.seed, out=args.out, max_expansions=args.max_expansions,
             separation_xy=args.separation_nm * NM, separation_z=args.separation_ft * FT, hard=not args.soft_only,
-            soft_cylinders=args.soft_cylinders, slow_speeds=tuple(args.slow_speeds),
+            soft_cylinders=args.soft_cylinders, slow_speeds=_slow_speeds(args),
             baseline=args.baseline, path_difference=average_min_path_difference, frame_every=args.frame_every,
             progress=True,
         )
@@ -173,6 +174,17 @@ def _run(args: argparse.Namespace) -> None:
 
         evaluate_command(model=args.model, out=args.out, time_limit=args.time_limit, max_expansions=args.max_expansions,
                          workers=args.workers, ray_address=args.ray_address)
+
+
+def _slow_speeds(args) -> tuple[float, ...]:
+    """`fly`'s slow speeds: none with --constant-speed, else --slow-speeds or speed control's default."""
+    from planners.fly import SPEED_CONTROL
+
+    if args.constant_speed:
+        if args.slow_speeds:
+            raise SystemExit("atc-irl fly: --constant-speed and --slow-speeds exclude each other")
+        return ()
+    return tuple(args.slow_speeds) if args.slow_speeds else SPEED_CONTROL
 
 
 def main(argv: list[str] | None = None) -> int:

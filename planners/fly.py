@@ -37,6 +37,9 @@ PathDifference = Callable[[np.ndarray, np.ndarray, np.ndarray], float]
 
 
 SOFT_CYLINDERS = ("learned", "minima")  # fly(soft_cylinders=...)
+# fly(slow_speeds=...) by default: speed control, delay units of one primitive flown as two at
+# half speed (planners/delays.py; README, "Separation")
+SPEED_CONTROL = (50.0,)
 
 
 def pilot_cost(cost, soft_cylinders: str, separation_xy: float, separation_z: float):
@@ -70,7 +73,7 @@ def fly(
     soft_cylinders: str = "learned",
     lookahead: float = LOOKAHEAD,
     baseline: bool = False,
-    slow_speeds: tuple[float, ...] = (),
+    slow_speeds: tuple[float, ...] = SPEED_CONTROL,
     path_difference: PathDifference | None = None,
     progress: bool = False,
 ) -> dict:
@@ -84,7 +87,8 @@ def fly(
     `soft_cylinders` "learned" keeps the model's J_o as the soft cost around traffic, "minima"
     replaces it by cylinders of the separation minima themselves (README, "Separation").
     `slow_speeds` (m/s) gives every agent, of both runs, primitives at those speeds as well
-    (`atc_env.dynamics.DubinsAirplane`), so it can slow down to fall in behind another.
+    (`atc_env.dynamics.DubinsAirplane`); with half the speed (the default) the separated agents
+    slow down to fall in behind another (`planners.delays`), () flies at constant speed.
     """
     if time_limit is not None and time_limit <= 0:
         raise ValueError(f"time_limit must be positive seconds, got {time_limit}")

@@ -290,3 +290,15 @@ def test_soft_cylinders_at_the_minima_replace_the_learned_ones(busy_two, lfpg_ar
     assert pilot_cost(None, "minima", 9260.0, 600.0)[0] is None
     with pytest.raises(ValueError, match="soft_cylinders"):
         fly(start=busy_two["start"], duration=600.0, n_agents=1, out=None, soft_cylinders="none")
+
+
+def test_fly_command_flies_with_speed_control_unless_told_otherwise():
+    from argparse import Namespace
+
+    from irl.cli import _slow_speeds
+
+    assert _slow_speeds(Namespace(constant_speed=False, slow_speeds=None)) == (50.0,)
+    assert _slow_speeds(Namespace(constant_speed=True, slow_speeds=None)) == ()
+    assert _slow_speeds(Namespace(constant_speed=False, slow_speeds=[75.0])) == (75.0,)
+    with pytest.raises(SystemExit, match="exclude each other"):
+        _slow_speeds(Namespace(constant_speed=True, slow_speeds=[50.0]))
