@@ -168,36 +168,6 @@ def test_a_plan_never_enters_a_hard_minimum(lfpg_arrivals):
     assert np.isfinite(hard.cost) and hard.cost == pytest.approx(cost.path_cost(s2, t2))
 
 
-def test_a_slower_speed_falls_in_behind_instead_of_a_detour():
-    """An aircraft 7 km ahead on the same line at 80 m/s, in a height band too thin to pass above
-    or below: at one speed the hard minimum forces a detour of kilometres, with an 80 m/s speed
-    the plan stays on the line behind it, cheaper; neither comes within the minima."""
-    from atc_env.airspace import Airspace
-    from atc_env.costs import Cost, SeparationCylinders
-    from atc_env.dynamics import DubinsAirplane
-    from atc_env.units import SEPARATION_XY, SEPARATION_Z, separation_lost
-
-    band = Airspace(radius=80_000.0, floor=2_850.0, ceiling=3_150.0)
-    start, goal = np.array([-30_000.0, 0.0, 3_000.0, 0.0]), np.array([30_000.0, 0.0, 3_000.0, 0.0])
-    clock = np.arange(0.0, 1_500.0, 10.0)
-    ahead = np.column_stack([-23_000.0 + 80.0 * clock, np.zeros_like(clock), np.full_like(clock, 3_000.0)])
-    ahead[ahead[:, 0] > 31_000.0] = np.nan  # it has landed
-    cost = Cost(separation=SeparationCylinders(clock, ahead[None].copy(), u=0.0, hard_xy=SEPARATION_XY, hard_z=SEPARATION_Z))
-    plans = {}
-    for model in (DubinsAirplane(), DubinsAirplane(slow_speeds=(80.0,))):
-        r = plan(start, goal, cost, model=model, airspace=band, max_expansions=40_000, time_limit=None)
-        assert not r.timed_out
-        s, t = r.dense()
-        other = np.stack([np.interp(t, clock, ahead[:, j]) for j in range(3)], axis=-1)
-        assert not separation_lost(s[:, :3], other).any()
-        assert r.cost == pytest.approx(Cost().path_cost(s), rel=1e-9)  # no soft part: the cost is the length
-        plans[len(model.speeds)] = (r, s, model)
-    (one, s1, _), (two, s2, slow) = plans[1], plans[2]
-    assert np.abs(s1[:, 1]).max() > SEPARATION_XY  # around it
-    assert np.abs(s2[:, 1]).max() < 1_000.0 and two.cost < 0.9 * one.cost  # behind it
-    assert np.any(slow.controls[two.actions, 2] == 80.0)
-
-
 @pytest.mark.parametrize("slow_speeds", [(), (50.0,)], ids=["one speed", "speed control"])
 def test_agents_keep_the_minima_that_routing_only_agents_lose(lfpg_arrivals, slow_speeds):
     """The README's 15-minute window from 12:10 UTC with two agents: flown by path length alone

@@ -43,9 +43,9 @@ def test_delay_units_keep_the_path_and_add_30_s_each(lfpg_arrivals, units):
     assert delayed_actions(free.actions, HALF, free.actions.size) is None  # not that many primitives apart
 
 
-def test_slowing_down_keeps_the_minima_behind_a_slower_aircraft():
-    """An aircraft 7 km ahead on the same line at 80 m/s, no room above or below: the free plan
-    loses separation, the slowed-down plan flies the same path without, with the fewest units."""
+def _in_trail():
+    """An aircraft 7 km ahead on the line y = 0 at 80 m/s, in a height band too thin to pass
+    above or below: (airspace, start, goal, cost with its hard minimum, losses(plan) -> ticks)."""
     band = Airspace(radius=80_000.0, floor=2_850.0, ceiling=3_150.0)
     start, goal = np.array([-30_000.0, 0.0, 3_000.0, 0.0]), np.array([30_000.0, 0.0, 3_000.0, 0.0])
     clock = np.arange(0.0, 1_500.0, 10.0)
@@ -58,6 +58,13 @@ def test_slowing_down_keeps_the_minima_behind_a_slower_aircraft():
         other = np.stack([np.interp(t, clock, ahead[:, j]) for j in range(3)], axis=-1)
         return int(separation_lost(s[:, :3], other).sum())
 
+    return band, start, goal, cost, losses
+
+
+def test_slowing_down_keeps_the_minima_behind_a_slower_aircraft():
+    """In trail of a slower aircraft: the free plan loses separation, the slowed-down plan flies
+    the same path without, with the fewest units that do."""
+    band, start, goal, cost, losses = _in_trail()
     free = plan(start, goal, None, airspace=band, max_expansions=40_000, time_limit=None)
     assert losses(free) > 0
     slowed, units = slow_down(free, HALF, cost, 0.0)
@@ -66,3 +73,22 @@ def test_slowing_down_keeps_the_minima_behind_a_slower_aircraft():
     fewer = _rolled_out(free, delayed_actions(free.actions, HALF, units - 1), HALF, 0.0)
     assert losses(fewer) > 0  # one unit less would not do
     assert slow_down(free, HALF, cost, 0.0, max_units=units - 1) is None
+
+
+def test_a_search_with_slow_primitives_falls_in_behind_instead_of_a_detour():
+    """The same encounter searched directly: at one speed the hard minimum forces a detour of
+    kilometres; with primitives at 80 m/s as well the plan stays on the line behind it, cheaper;
+    neither comes within the minima (the planner supports slow primitives; the agents use them
+    through `slow_down`, README "Separation")."""
+    band, start, goal, cost, losses = _in_trail()
+    plans = {}
+    for model in (DubinsAirplane(), DubinsAirplane(slow_speeds=(80.0,))):
+        r = plan(start, goal, cost, model=model, airspace=band, max_expansions=40_000, time_limit=None)
+        assert not r.timed_out and losses(r) == 0
+        s, _ = r.dense()
+        assert r.cost == pytest.approx(Cost().path_cost(s), rel=1e-9)  # no soft part: the cost is the length
+        plans[len(model.speeds)] = (r, s, model)
+    (one, s1, _), (two, s2, slow) = plans[1], plans[2]
+    assert np.abs(s1[:, 1]).max() > SEPARATION_XY  # around it
+    assert np.abs(s2[:, 1]).max() < 1_000.0 and two.cost < 0.9 * one.cost  # behind it
+    assert np.any(slow.controls[two.actions, 2] == 80.0)
