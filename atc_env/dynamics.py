@@ -74,10 +74,6 @@ class DubinsAirplane:
         return (self.speed,) + self.slow_speeds
 
     @property
-    def min_speed(self) -> float:
-        return min(self.speeds)
-
-    @property
     def n_actions(self) -> int:
         return len(self.speeds) * len(self.turn_rates) * len(self.climb_rates)
 

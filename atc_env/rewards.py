@@ -50,7 +50,7 @@ def path_length_bound(states: np.ndarray, goals: np.ndarray, model: DubinsAirpla
     # Horizontal metres needed to change height at the maximum climb rate. The Dubins car path
     # (length L in [d, d + kappa pi r]) plus ceil((needed - L) / 2 pi r) circles covers them;
     # counting circles from d instead of L never needs fewer, so the sum bounds that path.
-    needed = dz * model.speed / model.max_climb_rate  # slow primitives climb at the same gradient
+    needed = dz * model.steepest_climb
     circles = np.ceil(np.maximum(needed - d, 0.0) / (2.0 * math.pi * r))
     horizontal = d + DUBINS_KAPPA * math.pi * r + circles * 2.0 * math.pi * r
     return np.hypot(horizontal, dz)

@@ -109,7 +109,6 @@ class PlannerAgent:
 
         With hard minima, a search that finds nothing is retried once with the soft cost alone."""
         from planners.arastar import plan, planner_config  # the search (numba) loads on first use
-
         from planners.delays import slow_down
 
         cost = self.planning_cost(env, others)

@@ -137,6 +137,7 @@ class _AnytimeSearch:
         # the guided pass is still to come (its guides come from the cost-to-go tables)
         self.guided_todo = list(config.guided_eps) if config.guided_pass and cost.routing is not None else []
         self.in_guided = False
+        self.guided_eps = config.greedy_eps  # the weight of the guided pass under way
         self.guided_until = (np.iinfo(np.int64).max, math.inf)  # expansions, seconds: its share ends there
         self.passes: list[PassRecord] = []
         self.finished_eps = math.inf  # inflation of the last finished pass

@@ -53,8 +53,9 @@ class PlannerConfig:
     # the guided pass ends early.
     guided_share: float = 1.0
     # The guided passes' weights, one pass each, in turn: each starts with the best solution so
-    # far as incumbent and may use guided_share of the budget from where it starts. A greedier pass
-    # first finds a corridor sooner, the next one straightens it (README, "The planner").
+    # far as incumbent and may use guided_share of the budget from where it starts. (10, 5), a
+    # greedier pass first, found one held-out corridor sooner but tied on the training flights and
+    # trained a worse model, so the default is one pass (README, "The planner").
     guided_eps: tuple[float, ...] = (5.0,)
     # ARA* inflation after the greedy pass: eps_{k+1} = max(eps_final, min(eps_k - eps_decrement,
     # eps_k x eps_factor)); SBPL's schedule is 5.0 / 0.2 / 1.0 with eps_factor 1.
@@ -139,8 +140,9 @@ class PlannerConfig:
         or are an error when `strict` (a saved model names every field)."""
         if not isinstance(data, dict):
             raise ValueError(f"planner settings must be a JSON object, got {type(data).__name__}")
-        data = {**{name: older(data) for name, older in _ADDED_FIELDS.items() if name not in data and older(data) is not None},
-                **data}
+        for name, older in _ADDED_FIELDS.items():
+            if name not in data and older(data) is not None:
+                data = {**data, name: older(data)}
         missing = sorted({f.name for f in dataclasses.fields(cls)} - set(data))
         if strict and missing:
             raise ValueError(f"planner settings lack field(s) {', '.join(missing)}")

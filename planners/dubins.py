@@ -228,7 +228,7 @@ def _check_params(params: DubinsAirplane) -> tuple[float, float, float]:
         raise ValueError(f"params must be a DubinsAirplane, got {type(params).__name__}")
     if params.max_turn_rate <= 0.0:
         raise ValueError("the Dubins airplane heuristic needs a non-zero turn rate")
-    return params.speed, params.max_turn_rate, params.max_climb_rate  # slow primitives: the same radius and gradient
+    return params.speed, params.max_turn_rate, params.max_climb_rate
 
 
 def dubins_car_lengths(starts: np.ndarray, goals: np.ndarray, radius: float) -> np.ndarray:

@@ -164,7 +164,7 @@ def cost_to_go(
     assert unit.shape == tuple(shape), "the region lies inside the airspace box (lo and hi are clipped to it)"
 
     # 1.001: the charged polyline of chords climbs a hair faster per horizontal metre than the arc
-    climb_per_piece = 1.001 * a * model.max_climb_rate / model.speed  # slow primitives: the same gradient
+    climb_per_piece = 1.001 * a / model.steepest_climb
     kz = int(math.ceil(climb_per_piece / b - 1e-12))
     spacing = model.speed * model.dt / model.samples  # horizontal metres between charged samples (at most)
     piece = max(a - spacing, 0.0)
