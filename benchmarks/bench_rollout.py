@@ -24,6 +24,8 @@ def main() -> None:
     parser.add_argument("--max-expansions", type=int, default=150_000)
     parser.add_argument("--constant-speed", action="store_true", help="no slow speeds (no speed control)")
     args = parser.parse_args()
+    from irl.metrics import average_min_path_difference  # benchmarks sit above every package
+
     slow = () if args.constant_speed else SPEED_CONTROL
     cost = None
     if args.model:
@@ -32,19 +34,21 @@ def main() -> None:
         cost = load_cost(args.model)
     report = fly(airport=args.airport, cost=cost, duration=args.duration, n_agents=None, time_limit=120.0,
                  max_expansions=args.max_expansions, out=None, baseline=True, slow_speeds=slow,
+                 path_difference=average_min_path_difference,
                  progress=True)
     mine, base = report, report["routing_only"]
     n = len(mine["agents"])
     speeds = ", ".join(f"{v:g}" for v in (100.0, *slow))
     print(f"\n{args.airport}, {n} arrivals, every one a planner agent ({args.max_expansions:,} expansions a plan, "
           f"speeds {speeds} m/s)")
-    print(f"separated (hard minima + J_o, look-ahead) : {mine['seconds']:8.1f} s, {mine['seconds_per_aircraft']:6.2f} s/aircraft,"
+    print(f"separated (minima, J_o, look-ahead{', speeds' if slow else ''}): {mine['seconds']:8.1f} s, {mine['seconds_per_aircraft']:6.2f} s/aircraft,"
           f" {sum(a['plans'] for a in mine['agents'])} plans")
     print(f"routing only (baseline, same run)         : {base['seconds']:8.1f} s, {base['seconds_per_aircraft']:6.2f} s/aircraft,"
           f" {sum(a['plans'] for a in base['agents'])} plans")
     print(f"ratio                                     : {mine['seconds'] / max(base['seconds'], 1e-9):8.2f}x")
     print(f"pairs in loss of separation: separated {sum(mine['loss_counts'].values())}, routing only "
           f"{sum(base['loss_counts'].values())}, recordings {sum(mine['recordings']['loss_counts'].values())}")
+    print(f"path difference to the recordings: separated / routing only = {mine['path_difference_ratio_to_routing_only']:.3f}")
 
 
 if __name__ == "__main__":
