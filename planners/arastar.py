@@ -23,7 +23,8 @@ holds every setting. The search, in the manner of Hybrid A*:
 - Guided passes (`guided_eps`, one pass per weight): keyed g + w max(h, guide), the guide the
   cost-to-go tables' estimate along the learned corridors; each starts with the best solution
   so far as its incumbent, so it can only improve on it.
-- ARA* passes from eps_initial down to eps_final; states improved after their expansion wait
+- ARA* passes from eps_initial down to eps_final (with `eps_below_bound`, each starting no
+  higher than one step below the bound proven so far); states improved after their expansion wait
   in INCONS and join OPEN at the next pass. The last pass (eps = 1) re-opens them instead, so
   it is plain A* with re-expansions, optimal with the cell-wise (not consistent) bounds.
 - Budgets: the compiled loop runs chunks of expansions; Python checks the wall clock between
@@ -261,6 +262,8 @@ class _AnytimeSearch:
                 return ""
             self._leave_greedy()
             next_eps = cfg.eps_initial
+            if cfg.eps_below_bound:
+                next_eps = max(cfg.eps_final, min(next_eps, proven - cfg.eps_decrement))
         else:
             self.passes.append(self._pass_record(eps))
             self.finished_eps = eps
@@ -270,6 +273,10 @@ class _AnytimeSearch:
             if eps <= cfg.eps_final:
                 return "optimal"
             next_eps = max(cfg.eps_final, min(eps - cfg.eps_decrement, eps * cfg.eps_factor))
+            if cfg.eps_below_bound:
+                lower = self._lower_bound()
+                if lower > 0:
+                    next_eps = max(cfg.eps_final, min(next_eps, s.fctr[sk.F_INCUMBENT] / lower - cfg.eps_decrement))
         if cfg.max_passes is not None and len(self.passes) >= cfg.max_passes:
             return "passes"
         sk.next_pass(s.rg, s.rh, s.rlen, s.rflag, s.rclosed, s.heap, s.incons, s.ctr, s.fctr,

@@ -63,6 +63,10 @@ class PlannerConfig:
     eps_decrement: float = 0.2
     eps_factor: float = 1.0
     eps_final: float = 1.0
+    # Start each ARA* pass at most eps_decrement below the bound proven so far (cost / min over
+    # OPEN and INCONS of g + h) instead of walking the schedule down to it: a pass inflated above
+    # the proven bound cannot prove a better one.
+    eps_below_bound: bool = True
     max_passes: int | None = None  # stop after this many finished passes (1: the first solution)
     chunk: int = 4096  # expansions between two looks at the clock
     max_records: int = 1 << 22  # search records (~150 bytes each); the search stops there ("memory")
@@ -96,6 +100,8 @@ class PlannerConfig:
         if not (isinstance(self.guided_eps, tuple) and self.guided_eps
                 and all(_is_number(e) and math.isfinite(e) and e >= 1.0 for e in self.guided_eps)):
             raise ValueError(f"guided_eps must be a non-empty tuple of finite numbers >= 1, got {self.guided_eps!r}")
+        if not isinstance(self.eps_below_bound, bool):
+            raise ValueError(f"eps_below_bound must be true or false, got {self.eps_below_bound!r}")
         if not isinstance(self.greedy_first_pass, bool):
             raise ValueError(f"greedy_first_pass must be true or false, got {self.greedy_first_pass!r}")
         if not (_is_number(self.greedy_eps) and math.isfinite(self.greedy_eps) and self.greedy_eps >= 1.0):
@@ -167,6 +173,7 @@ class PlannerConfig:
 # Fields added after models were saved: what a saved model that lacks one searched with.
 _ADDED_FIELDS = {
     "guided_eps": lambda data: [data["greedy_eps"]] if "greedy_eps" in data else None,  # one guided pass at greedy_eps
+    "eps_below_bound": lambda data: False,  # the schedule walked down from eps_initial
 }
 
 

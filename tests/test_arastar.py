@@ -73,13 +73,33 @@ def test_routing_optimum_matches_plain_dijkstra(seed, model):
 
 def test_greedy_first_pass_keeps_the_bounds_honest():
     """A greedy first pass (every metre to go priced at 1 + default) or none, then ARA* to
-    eps 1: still the oracle's optimum, and each pass's cost within its proven bound, under
-    each heuristic."""
+    eps 1, its passes starting below the proven bound or walking the schedule: still the
+    oracle's optimum, and each pass's cost within its proven bound, under each heuristic."""
     start, goal, cost = _small_problem(4)
     optimum = dijkstra(start, goal, cost, MODEL, TOL, SMALL)
     for greedy in (True, False):
         for kind in ("geometric", "cost3d", "heading"):
-            _check_against_oracle(start, goal, cost, optimum, greedy_first_pass=greedy, greedy_eps=3.0, heuristic=kind)
+            for below in (True, False):
+                _check_against_oracle(start, goal, cost, optimum, greedy_first_pass=greedy, greedy_eps=3.0, heuristic=kind,
+                                      eps_below_bound=below)
+
+
+def test_ara_passes_start_below_the_bound_already_proven(lfpg_arrivals):
+    """After the greedy and guided passes (whose bound is cost / min(g + h)) the first ARA* pass
+    starts eps_decrement below that bound, not at eps_initial; walking the schedule instead, the
+    passes above the bound come first. Both end with the same kind of honest bound."""
+    cost = corridor_cost(lfpg_arrivals, seed=0, default=5.0)
+    f = lfpg_arrivals[1]
+    settings = dict(time_limit=None, max_expansions=30_000, t0=f.t0, eps_initial=30.0)
+    below = plan(f.states[0], f.states[-1], cost, **settings)
+    walk = plan(f.states[0], f.states[-1], cost, eps_below_bound=False, **settings)
+    proven = below.passes[1].epsilon  # the guided pass's cost / min(g + h)
+    assert proven < 29.8
+    assert below.passes[2].epsilon == pytest.approx(max(proven - 0.2, 1.0))
+    assert walk.passes[2].epsilon == 30.0 and len(walk.passes) > len(below.passes)
+    for r in (below, walk):
+        assert all(b.cost <= a.cost for a, b in zip(r.passes, r.passes[1:]))
+        _check_plan(r, f.states[0], f.states[-1], cost, f.t0)
 
 
 def test_greedy_first_pass_solves_arrivals_that_flood_without_it(lfpg_arrivals):
@@ -348,6 +368,9 @@ def test_guided_eps_validated_and_models_saved_before_it_keep_their_search():
     assert PlannerConfig.from_json(saved, strict=True).guided_eps == (10.0, 3.0)  # a JSON list reads back
     del saved["guided_eps"]  # what a model saved before guided_eps holds: one guided pass at greedy_eps
     assert PlannerConfig.from_json(saved, strict=True).guided_eps == (3.0,)
+    del saved["eps_below_bound"]  # ... and before eps_below_bound: the schedule walked from eps_initial
+    assert PlannerConfig.from_json(saved, strict=True).eps_below_bound is False
+    assert PlannerConfig().eps_below_bound is True
 
 
 def test_a_guided_pass_that_finds_nothing_hands_over_and_never_spins(lfpg_arrivals):
