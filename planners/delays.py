@@ -43,7 +43,7 @@ def delay_speed(model: DubinsAirplane) -> tuple[int, int] | None:
 def delayed_actions(actions: np.ndarray, model: DubinsAirplane, units: int, spacing: int = 4) -> np.ndarray | None:
     """`actions` with `units` delay units in the earliest runs of k equal constant-speed
     primitives at least `spacing` primitives apart (the last primitive, which may stop early in
-    the goal region, excluded); None when the plan has too few runs.  (K,) -> (K + k units,)"""
+    the goal region, excluded); None when the plan has too few runs.  (K,) -> (K + units,)"""
     found = delay_speed(model)
     if found is None:
         raise ValueError(f"the model has no slow speed of speed x k / (k + 1) to delay with, got {model.speeds}")
