@@ -74,8 +74,13 @@ class DubinsAirplane:
         return (self.speed,) + self.slow_speeds
 
     @property
+    def per_speed(self) -> int:
+        """Primitives at each speed (indices i per_speed .. (i + 1) per_speed - 1 fly speed i)."""
+        return len(self.turn_rates) * len(self.climb_rates)
+
+    @property
     def n_actions(self) -> int:
-        return len(self.speeds) * len(self.turn_rates) * len(self.climb_rates)
+        return len(self.speeds) * self.per_speed
 
     @property
     def controls(self) -> np.ndarray:

@@ -154,8 +154,9 @@ def bench_anytime(flights, full_budget: float) -> None:
 def bench_heldout(model: str, budgets) -> None:
     """The held-out flights of a trained model under its learned cost, through the plain call
     `plan(start, goal, load_cost(DIR), time_limit=B)`, with the previous search (3-D cost-to-go,
-    no guided pass), one guided pass at eps 5 (the default before `guided_eps` = (10, 5)) and
-    the model's own, at each wall-clock budget, next to path length only:
+    no guided pass) and the model's own, the latter twice (a wall-clock budget does not repeat:
+    the second run shows how far one run's figures move), at each wall-clock budget, next to path
+    length only:
     path differences, proven bounds, margins (learned cost of the plan minus that of the
     recording) and the heuristic's build time."""
     from irl.features import expert_trajectory, features, learner_trajectory
@@ -167,8 +168,8 @@ def bench_heldout(model: str, budgets) -> None:
     for budget in budgets:
         base = np.mean([_difference(f, plan(f.states[0], f.states[-1], None, time_limit=budget)) for f in held])
         print(f"  path length only {budget:>4g} s: path difference mean {base / 1e3:.2f} km")
-        for name, settings in (("previous", dict(heuristic="cost3d", guided_pass=False)),
-                               ("1 guided", dict(guided_eps=(5.0,))), ("default ", {})):
+        for name, settings in (("previous", dict(heuristic="cost3d", guided_pass=False)), ("default ", {}),
+                               ("again   ", {})):
             rows = []
             for f in held:
                 r = plan(f.states[0], f.states[-1], learned, t0=f.t0, time_limit=budget, **settings)

@@ -147,8 +147,8 @@ class PlannerConfig:
         if not isinstance(data, dict):
             raise ValueError(f"planner settings must be a JSON object, got {type(data).__name__}")
         for name, older in _ADDED_FIELDS.items():
-            if name not in data and older(data) is not None:
-                data = {**data, name: older(data)}
+            if name not in data and (value := older(data)) is not None:
+                data = {**data, name: value}
         missing = sorted({f.name for f in dataclasses.fields(cls)} - set(data))
         if strict and missing:
             raise ValueError(f"planner settings lack field(s) {', '.join(missing)}")

@@ -27,28 +27,32 @@ from atc_env.costs import Cost
 from atc_env.dynamics import DubinsAirplane
 from planners.result import PlanResult
 
+SPACING = 4  # primitives between delay units: a slowed stretch averages speed x 4/5 at half speed
+
 
 def delay_speed(model: DubinsAirplane) -> tuple[int, int] | None:
     """(k, index offset of its primitives) of the slow speed that delays: the fastest slow
     speed equal to speed k / (k + 1) for a whole k; None when the model has none."""
-    per_speed = len(model.turn_rates) * len(model.climb_rates)
     best = None
     for i, v in enumerate(model.speeds[1:], start=1):
         k = v / (model.speed - v)
         if abs(k - round(k)) < 1e-9 and (best is None or round(k) > best[0]):
-            best = (int(round(k)), i * per_speed)
+            best = (int(round(k)), i * model.per_speed)
     return best
 
 
-def delayed_actions(actions: np.ndarray, model: DubinsAirplane, units: int, spacing: int = 4) -> np.ndarray | None:
+def delayed_actions(actions: np.ndarray, model: DubinsAirplane, units: int, spacing: int = SPACING) -> np.ndarray | None:
     """`actions` with `units` delay units in the earliest runs of k equal constant-speed
     primitives at least `spacing` primitives apart (the last primitive, which may stop early in
     the goal region, excluded); None when the plan has too few runs.  (K,) -> (K + units,)"""
     found = delay_speed(model)
     if found is None:
         raise ValueError(f"the model has no slow speed of speed x k / (k + 1) to delay with, got {model.speeds}")
-    k, offset = found
-    per_speed = len(model.turn_rates) * len(model.climb_rates)
+    return _with_units(actions, *found, model.per_speed, units, spacing)
+
+
+def _with_units(actions: np.ndarray, k: int, offset: int, per_speed: int, units: int, spacing: int) -> np.ndarray | None:
+    """`delayed_actions` for a known delaying speed (k, offset of its primitives)."""
     out, i, done, free_from = [], 0, 0, 0
     body = len(actions) - 1
     while i < len(actions):
@@ -70,11 +74,12 @@ def slow_down(result: PlanResult, model: DubinsAirplane, cost: Cost, t0: float,
     minima, +inf inside them) and its units, or None when none has a finite cost. Its `epsilon`
     is inf: no bound is proven for it. `model` is the env's (with the slow speed); `result` a
     plan made with its constant-speed primitives, starting at `t0`."""
-    if result.timed_out or len(result.actions) == 0 or delay_speed(model) is None:
+    found = delay_speed(model)
+    if result.timed_out or len(result.actions) == 0 or found is None:
         return None
     best, best_cost, best_units = None, math.inf, 0
     for units in range(0, max_units + 1):
-        actions = delayed_actions(result.actions, model, units)
+        actions = _with_units(result.actions, *found, model.per_speed, units, SPACING)
         if actions is None:
             break
         candidate = _rolled_out(result, actions, model, t0)

@@ -176,7 +176,7 @@ def _rollout(settings: dict, cost, pilot: dict, seed: int, *, frames: bool, fram
             # a primitive that reached the goal stops at its first sample inside (the env's state)
             k = int(np.argmin(np.linalg.norm(samples[:, :3] - end[:3], axis=1)))
             flown[a].append(samples[: k + 1])
-            slow_steps[a] += int(env.model.controls[u, 2] < env.model.speed)
+            slow_steps[a] += int(u >= env.model.per_speed)  # primitives past the first speed's are slower
             if term[a] or trunc[a]:
                 bar.update(1)
                 outcome[a] = {

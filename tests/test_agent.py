@@ -180,8 +180,9 @@ def test_agents_keep_the_minima_that_routing_only_agents_lose(lfpg_arrivals, slo
     assert report["slow_speeds_m_s"] == list(slow_speeds)
     for a in report["agents"]:  # every slow step is half of a delay unit (k = 1 at 50 m/s)
         assert a["slow_steps"] <= 2 * a["delay_units"] and (slow_speeds or a["delayed_plans"] == a["slow_steps"] == 0)
-    if not slow_speeds:  # the encounter this window is known for (slower routing-only agents may miss it)
-        assert report["routing_only"]["loss_counts"]["agent-replay"] >= 1
+    if slow_speeds:  # here the agent that meets the replayed aircraft waits for it instead
+        assert any(a["delay_units"] >= 1 and a["slow_steps"] >= 2 for a in report["agents"])
+    assert report["routing_only"]["loss_counts"]["agent-replay"] >= 1  # routing-only agents never slow down
     assert report["loss_counts"]["agent-agent"] == report["loss_counts"]["agent-replay"] == 0
     assert all(a["reached_goal"] for a in report["agents"])
     rec = report["recordings"]
