@@ -20,6 +20,7 @@ from atc_env.units import wrap
 from planners.heuristic_kernels import (
     H_DUBINS_SCALE, H_GOAL, H_GUIDE_ON, H_TOL, cheap_heuristic, dubins_heuristic, greedy_guide,
 )
+from planners.memory_hints import borrowed, prefetch_row
 
 # Status codes of `improve`.
 PASS_DONE, CHUNK_DONE, EXHAUSTED, FULL = 0, 1, 2, 3
@@ -30,6 +31,8 @@ N_CTR = 9
 F_INCUMBENT, F_EPS, F_WEIGHT = 0, 1, 2  # best solution's cost, the pass's inflation, greedy weight
 # Record flag bits.
 SUPERSEDED, IN_INCONS, H_FULL = 1, 2, 4
+# What a primitive of one expansion leads to.
+SUCCESSOR, AT_GOAL, PRUNED = 0, 1, 2
 # Slots of the float64 array `lat`: the lattice resolution and the airspace.
 L_RES = 0  # 4: x, y, z, phi cell sides
 L_RADIUS, L_FLOOR, L_CEILING = 4, 5, 6
@@ -80,6 +83,12 @@ def sift_down(heap, size, pos):
         first = 4 * pos + 1
         if first >= size:
             break
+        grandchild = 4 * first + 1
+        if grandchild + 15 < size:
+            prefetch_row(heap, grandchild)
+            prefetch_row(heap, grandchild + 4)
+            prefetch_row(heap, grandchild + 8)
+            prefetch_row(heap, grandchild + 12)
         child = first
         for k in range(first + 1, min(first + 4, size)):
             if _before(heap[k, 0], heap[k, 1], heap[child, 0], heap[child, 1]):
@@ -113,6 +122,13 @@ def open_key(g, h, length, eps, weight):
 # --------------------------------------------------------------------------- the cell table
 
 
+@numba.njit(cache=True, inline="always")
+def home_slot(key, depth, timed, mask):
+    """The slot where the probe for (key, depth) starts."""
+    mixed = key ^ (np.int64(depth) * DEPTH_MIX) if timed else key
+    return hash_key(mixed, mask)
+
+
 @numba.njit(cache=True)
 def table_slot(table, rdepth, key, depth, timed, mask):
     """Slot of (key, depth) in the cell table: its record there, or the empty slot to use.
@@ -121,8 +137,7 @@ def table_slot(table, rdepth, key, depth, timed, mask):
     be lazily zeroed memory (`np.zeros`: the kernel maps pages in as probes first touch them);
     the key sits beside the record so a probe reads one cache line, and only a time-dependent
     search looks up the record's depth."""
-    mixed = key ^ (np.int64(depth) * DEPTH_MIX) if timed else key
-    slot = hash_key(mixed, mask)
+    slot = home_slot(key, depth, timed, mask)
     while True:
         r = table[slot, 1] - 1
         if r < 0:
@@ -130,7 +145,6 @@ def table_slot(table, rdepth, key, depth, timed, mask):
         if table[slot, 0] == key and (not timed or rdepth[r] == depth):
             return slot
         slot = (slot + 1) & mask
-
 
 
 # --------------------------------------------------------------------------- expansions
@@ -145,6 +159,35 @@ def memo_slot(cell):
 
 
 
+@numba.njit(cache=True, inline="always")
+def sample_cells(x, y, z, phi, c, s, first, offsets, route_params, memo_keys, cell_keys, cells):
+    """Sweep 0 of an expansion: cells[a, k] <- the routing cell of primitive a's sample k from
+    (x, y, z, phi) (c, s its bearing's cosine and sine), and a prefetch of the weight table's
+    slot of every cell the memo does not hold."""
+    mask = np.int64(cell_keys.shape[0] - 1)
+    for a in range(offsets.shape[0]):
+        for k in range(first, offsets.shape[1]):
+            bx = offsets[a, k, 0]
+            by = offsets[a, k, 1]
+            cell = routing_key_nb(x + (c * bx - s * by), y + (s * bx + c * by), z + offsets[a, k, 2],
+                                  wrap(phi + offsets[a, k, 3]), route_params)
+            cells[a, k] = cell
+            if memo_keys[memo_slot(cell)] != cell:
+                prefetch_row(cell_keys, hash_key(cell, mask))
+
+
+@numba.njit(cache=True, inline="always")
+def prefetch_held_records(kinds, homes, table, rs, rflag):
+    """Sweep 2: a prefetch of the record at each successor's home slot in the cell table (most
+    often the cell's current record, whose g the successor is compared with)."""
+    for a in range(kinds.shape[0]):
+        if kinds[a] == SUCCESSOR:
+            held = table[homes[a], 1] - 1
+            if held >= 0:
+                prefetch_row(rs, held)
+                prefetch_row(rflag, held)
+
+
 @numba.njit(cache=True)
 def improve(
     rs, rg, rh, rlen, rparent, raction, rdepth, rflag, rclosed, table, heap, incons,
@@ -152,7 +195,28 @@ def improve(
     offsets, seg, lat, hp, grid3d, heading, guide, guide3d, t0, dt, timed, cost_on,
     route_params, cell_keys, cell_values, sep_params, clock, positions,
 ):
-    """Expand until the pass ends, `chunk` expansions are done, or the record arrays fill up."""
+    """Expand until the pass ends, `chunk` expansions are done, or the record arrays fill up.
+    The expansion loop runs on borrowed views of the arrays, which this call keeps alive
+    (planners/memory_hints.py: no atomic reference counting in the loop)."""
+    return _improve(
+        borrowed(rs), borrowed(rg), borrowed(rh), borrowed(rlen), borrowed(rparent), borrowed(raction),
+        borrowed(rdepth), borrowed(rflag), borrowed(rclosed), borrowed(table), borrowed(heap), borrowed(incons),
+        borrowed(ctr), borrowed(fctr), chunk,
+        borrowed(offsets), borrowed(seg), borrowed(lat), borrowed(hp), borrowed(grid3d), borrowed(heading),
+        borrowed(guide), borrowed(guide3d), t0, dt, timed, cost_on,
+        borrowed(route_params), borrowed(cell_keys), borrowed(cell_values), borrowed(sep_params),
+        borrowed(clock), borrowed(positions),
+    )
+
+
+@numba.njit(cache=True)
+def _improve(
+    rs, rg, rh, rlen, rparent, raction, rdepth, rflag, rclosed, table, heap, incons,
+    ctr, fctr, chunk,
+    offsets, seg, lat, hp, grid3d, heading, guide, guide3d, t0, dt, timed, cost_on,
+    route_params, cell_keys, cell_values, sep_params, clock, positions,
+):
+    """`improve`'s loop."""
     n_actions = offsets.shape[0]
     n_samples = offsets.shape[1]
     mask = np.int64(table.shape[0] - 1)
@@ -179,6 +243,14 @@ def improve(
     # cell table; every entry is exact, the table does not change during a search)
     memo_keys = np.full(MEMO_SIZE, EMPTY_KEY, dtype=np.int64)
     memo_j = np.zeros(MEMO_SIZE)
+    # the successors of one expansion: end state, edge cost, cell, where its probe starts
+    succ_state = np.empty((n_actions, 4))  # x, y, z, phi
+    succ_edge = np.empty(n_actions)
+    succ_kind = np.empty(n_actions, dtype=np.int64)
+    succ_hit = np.empty(n_actions, dtype=np.int64)  # sample index in the goal region
+    succ_key = np.empty(n_actions, dtype=np.int64)
+    succ_home = np.empty(n_actions, dtype=np.int64)
+    succ_cells = np.empty((n_actions, n_samples), dtype=np.int64)  # routing cell of each sample
     done = 0
     while True:
         size = ctr[HEAP_N]
@@ -208,6 +280,9 @@ def improve(
         if ctr[N_REC] + n_actions + 1 > cap:
             return FULL
         ctr[HEAP_N] = heap_pop(heap, size)
+        if ctr[HEAP_N] > 0:  # most often the next top: its record, read after this expansion
+            prefetch_row(rflag, np.int64(heap[0, 2]))
+            prefetch_row(rs, np.int64(heap[0, 2]))
         rclosed[top] = pass_id
         done += 1
         ctr[EXPANSIONS] += 1
@@ -221,6 +296,14 @@ def improve(
         # Far from the region and with J = 0, only the end point of a primitive matters.
         near = abs(x - gx) <= tx + reach_xy and abs(y - gy) <= ty + reach_xy and abs(z - gz) <= tz + reach_z
         first = 0 if (near or cost_on) else n_samples - 1
+        # The successors in sweeps, each in action order: 0 (under a routing cost) the routing
+        # cell of every sample; 1 samples, edge and cell of each successor; 2 the record its
+        # cell holds; 3 the goal test and the cell, as one sweep over the actions would do them.
+        # Sweeps 0-2 prefetch what the next one reads: the weight table (tens of MB), the cell
+        # table and the records (100s of MB) are read at random, and an expansion's misses
+        # issued together overlap instead of following one another (planners/memory_hints.py).
+        if route_on:
+            sample_cells(x, y, z, phi, c, s, first, offsets, route_params, memo_keys, cell_keys, succ_cells)
         for a in range(n_actions):
             edge = first * seg[a]
             hit = -1
@@ -236,7 +319,7 @@ def improve(
                     j = 0.0
                     if route_on:
                         # samples 300 m apart often share a routing cell: one lookup per cell
-                        cell = routing_key_nb(sx, sy, sz, wrap(phi + offsets[a, k, 3]), route_params)
+                        cell = succ_cells[a, k]
                         m = memo_slot(cell)
                         if memo_keys[m] != cell:
                             memo_keys[m] = cell
@@ -254,25 +337,44 @@ def improve(
                     if abs(wrap(phi + offsets[a, k, 3] - hp[H_GOAL + 3])) <= hp[H_TOL + 3]:
                         hit = k
                         break
+            succ_edge[a] = edge
+            succ_hit[a] = hit
             if edge == math.inf:
-                continue  # pruned by a hard minimum: never a successor, never a solution
-            if hit >= 0:
+                succ_kind[a] = PRUNED  # by a hard minimum: never a successor, never a solution
+            elif hit >= 0:
+                succ_kind[a] = AT_GOAL
+            elif sx * sx + sy * sy > radius2 or sz < lat[L_FLOOR] or sz > lat[L_CEILING]:
+                # The airspace (atc_env.airspace): the environments truncate an aircraft outside it.
+                succ_kind[a] = PRUNED
+            else:
+                succ_kind[a] = SUCCESSOR
+                sphi = wrap(phi + offsets[a, n_samples - 1, 3])
+                succ_state[a, 0] = sx
+                succ_state[a, 1] = sy
+                succ_state[a, 2] = sz
+                succ_state[a, 3] = sphi
+                key = pack_cell(
+                    int(math.floor(sx / lat[L_RES])), int(math.floor(sy / lat[L_RES + 1])),
+                    int(math.floor(sz / lat[L_RES + 2])), int(math.floor(sphi / lat[L_RES + 3])),
+                )
+                succ_key[a] = key
+                succ_home[a] = home_slot(key, depth + 1, timed, mask)
+                prefetch_row(table, succ_home[a])
+        prefetch_held_records(succ_kind, succ_home, table, rs, rflag)
+        for a in range(n_actions):
+            if succ_kind[a] == PRUNED:
+                continue
+            new_g = g + succ_edge[a]
+            if succ_kind[a] == AT_GOAL:
                 # Stopping at the region is never dearer than flying on, so no successor.
-                if g + edge < fctr[F_INCUMBENT]:
-                    fctr[F_INCUMBENT] = g + edge
+                if new_g < fctr[F_INCUMBENT]:
+                    fctr[F_INCUMBENT] = new_g
                     ctr[GOAL_PARENT] = top
                     ctr[GOAL_ACTION] = a
-                    ctr[GOAL_K] = hit + 1
+                    ctr[GOAL_K] = succ_hit[a] + 1
                 continue
-            # The airspace (atc_env.airspace): the environments truncate an aircraft outside it.
-            if sx * sx + sy * sy > radius2 or sz < lat[L_FLOOR] or sz > lat[L_CEILING]:
-                continue
-            sphi = wrap(phi + offsets[a, n_samples - 1, 3])
-            new_g = g + edge
-            key = pack_cell(
-                int(math.floor(sx / lat[L_RES])), int(math.floor(sy / lat[L_RES + 1])),
-                int(math.floor(sz / lat[L_RES + 2])), int(math.floor(sphi / lat[L_RES + 3])),
-            )
+            sx, sy, sz, sphi = succ_state[a, 0], succ_state[a, 1], succ_state[a, 2], succ_state[a, 3]
+            key = succ_key[a]
             slot = table_slot(table, rdepth, key, depth + 1, timed, mask)
             cur = table[slot, 1] - 1
             if cur >= 0 and new_g >= rg[cur]:
