@@ -51,7 +51,7 @@ def _evaluate_plan(flight: Flight, result: PlanResult, routing_cost: Cost, spaci
         icao24=flight.icao24, callsign=flight.callsign, t0=float(flight.t0), flow=flow_of(flight),
         timed_out=bool(result.timed_out), min_path_diff_m=float(diff), final_error_m=final,
         final_bearing_error_rad=bearing, length_ratio=ratio, margin_m=margin, seconds=float(result.seconds),
-        expansions=int(result.expansions),
+        expansions=int(result.expansions), bound=np.nan if result.timed_out else float(result.epsilon),
     )
 
 
@@ -171,13 +171,17 @@ def _evaluate(model: Path, out: Path, time_limit: float | None, separation: bool
 
 def _planners(trained: PlannerConfig, time_limit: float | None, max_expansions: int | None) -> tuple[PlannerConfig, PlannerConfig]:
     """-> (the comparison's planner: EVAL_BUDGET_FACTOR times the training budget unless
-    `max_expansions` says otherwise; the separation sequences' planner: the training budget).
+    `max_expansions` says otherwise, the last share of it proving the bound as the plain
+    `plan(s, g, load_cost(DIR))` call does (`PlannerConfig.proof_share`, a caller's setting);
+    the separation sequences' planner: the training budget, as trained).
     The wall clock stays a safety net that scales with the budget."""
     if max_expansions is None and trained.max_expansions is not None:
         max_expansions = EVAL_BUDGET_FACTOR * trained.max_expansions
     limit = trained.time_limit * EVAL_BUDGET_FACTOR if time_limit is None and trained.time_limit else time_limit
     try:
-        return trained.replace(time_limit=limit, max_expansions=max_expansions), trained.replace(time_limit=limit)
+        comparison = trained.replace(time_limit=limit, max_expansions=max_expansions,
+                                     proof_share=PlannerConfig().proof_share)
+        return comparison, trained.replace(time_limit=limit)
     except ValueError as err:  # a bad budget or clock from the command line
         raise InputError(str(err)) from None
 
@@ -233,6 +237,13 @@ def format_table(metrics: dict) -> str:
     rows.append(("time-outs", f"{b['n_timeouts']}/{b['n_flights']}", f"{l['n_timeouts']}/{l['n_flights']}"))
     rows.append(("final-state error", km(b["mean_final_error_m"]), km(l["mean_final_error_m"])))
     rows.append(("path length / recorded", f"{b['mean_length_ratio'] or float('nan'):.2f}", f"{l['mean_length_ratio'] or float('nan'):.2f}"))
+    if "n_bound_at_most_2" in l:  # metrics written before the field have no bounds
+
+        def bounds(side):
+            median = "-" if side["median_bound"] is None else f"{side['median_bound']:.2f}"
+            return f"<= 2 on {side['n_bound_at_most_2']}/{side['n_flights']} (median {median})"
+
+        rows.append(("proven bound", bounds(b), bounds(l)))
     width = [max(len(r[i]) for r in rows) for i in range(3)]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, width)) for r in rows]
     t = metrics["separation_thresholds"]

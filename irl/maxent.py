@@ -53,7 +53,8 @@ CHECKPOINT_VERSION = 1
 # Training plans: a deterministic budget (about 4 s a plan here; the clock is a safety net far
 # above it, so a busy machine does not change a run) and the inflation that trained
 # the README's model: with unseen cells at 100x, ARA* passes below ~30 flood (README, "The planner").
-TRAINING_PLANNER = PlannerConfig(time_limit=60.0, max_expansions=150_000, eps_initial=30.0)
+# Training plans feed the gradient, not a proof: no share of their budget goes to proving bounds.
+TRAINING_PLANNER = PlannerConfig(time_limit=60.0, max_expansions=150_000, eps_initial=30.0, proof_share=0.0)
 
 
 STAGE_TWO_OBSTACLES = ("recorded", "planned")  # TrainConfig.stage_two_obstacles

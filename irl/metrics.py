@@ -130,6 +130,7 @@ class FlightResult:
     margin_m: float  # under J_a; nan for a time-out
     seconds: float  # planner wall time
     expansions: int
+    bound: float = float("nan")  # the plan's proven bound (PlanResult.epsilon); nan for a time-out
 
     def as_dict(self) -> dict:
         return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in self.__dict__.items()}
@@ -159,5 +160,7 @@ def summarize(results: list[FlightResult]) -> dict:
         "mean_length_ratio": stat(np.array([r.length_ratio for r in results]), np.mean),
         "mean_margin_m": stat(np.array([r.margin_m for r in results]), np.mean),
         "median_planner_seconds": float(np.median([r.seconds for r in results])),
+        "median_bound": stat(np.array([r.bound for r in results]), np.median),
+        "n_bound_at_most_2": int(np.sum(np.array([r.bound for r in results]) <= 2.0)),
         "timeout_policy": TIMEOUT_POLICY,
     }

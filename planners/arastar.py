@@ -108,6 +108,18 @@ def heuristic(states: np.ndarray, start: np.ndarray, goal: np.ndarray, cost: Cos
     return np.array([full_heuristic(r[0], r[1], r[2], float(wrap_angle(r[3])), hp, grid3d, heading) for r in s])
 
 
+def proof_start(config: PlannerConfig) -> tuple[int, float]:
+    """Where the proof pass (`PlannerConfig.proof_share`) starts: (expansions, seconds), counted
+    in expansions alone whenever an expansion budget is given (a plan then does not depend on
+    the machine's speed or load), else in seconds of the time limit."""
+    never = (np.iinfo(np.int64).max, math.inf)
+    if config.proof_share == 0.0:
+        return never
+    if config.max_expansions is not None:
+        return max(int((1.0 - config.proof_share) * config.max_expansions), 1), math.inf
+    return never[0], (1.0 - config.proof_share) * config.time_limit
+
+
 def guided_deadline(config: PlannerConfig, done: int, elapsed: float) -> tuple[int, float]:
     """Where a guided pass entered after `done` expansions and `elapsed` seconds ends:
     (expansions, seconds). With an expansion budget its share is counted in expansions alone,
@@ -140,6 +152,8 @@ class _AnytimeSearch:
         self.in_guided = False
         self.guided_eps = config.greedy_eps  # the weight of the guided pass under way
         self.guided_until = (np.iinfo(np.int64).max, math.inf)  # expansions, seconds: its share ends there
+        self.proof_from = proof_start(config)  # expansions, seconds: the proof pass starts there
+        self.proving = False  # the proof pass (at eps_final) is under way
         self.passes: list[PassRecord] = []
         self.finished_eps = math.inf  # inflation of the last finished pass
         self.heuristic_seconds = 0.0
@@ -164,8 +178,13 @@ class _AnytimeSearch:
         cfg, s = self.config, self.search
         budget = cfg.max_expansions if cfg.max_expansions is not None else np.iinfo(np.int64).max
         while True:
-            step = int(min(cfg.chunk, budget - s.ctr[sk.EXPANSIONS], self.guided_until[0] - s.ctr[sk.EXPANSIONS]))
+            to_proof = self.proof_from[0] - s.ctr[sk.EXPANSIONS]  # stop there once, to start the proof
+            step = int(min(cfg.chunk, budget - s.ctr[sk.EXPANSIONS], self.guided_until[0] - s.ctr[sk.EXPANSIONS],
+                           to_proof if to_proof > 0 else cfg.chunk))
             code = self._improve_path(max(step, 0))
+            if code == sk.CHUNK_DONE and self._proof_due() and not self.greedy:
+                self._start_proof_pass()  # an inflated pass cut short: its solution stays the incumbent
+                continue
             solved = code == sk.PASS_DONE or (code == sk.EXHAUSTED and math.isfinite(s.fctr[sk.F_INCUMBENT]))
             # the guided pass ends at its share of the budget, keeping what it improved
             share_spent = s.ctr[sk.EXPANSIONS] >= self.guided_until[0] or self._elapsed() >= self.guided_until[1]
@@ -257,7 +276,7 @@ class _AnytimeSearch:
                 return "exhausted"
             if cfg.max_passes is not None and len(self.passes) >= cfg.max_passes:
                 return "passes"
-            if self.guided_todo:
+            if self.guided_todo and not self._proof_due():
                 self._start_guided_pass()
                 return ""
             self._leave_greedy()
@@ -279,9 +298,28 @@ class _AnytimeSearch:
                     next_eps = max(cfg.eps_final, min(next_eps, s.fctr[sk.F_INCUMBENT] / lower - cfg.eps_decrement))
         if cfg.max_passes is not None and len(self.passes) >= cfg.max_passes:
             return "passes"
+        if self._proof_due():
+            next_eps = cfg.eps_final
+            self.proving = True
         sk.next_pass(s.rg, s.rh, s.rlen, s.rflag, s.rclosed, s.heap, s.incons, s.ctr, s.fctr,
                      next_eps, 0.0, next_eps <= cfg.eps_final)
         return ""
+
+    def _proof_due(self) -> bool:
+        """The budget's proof share is reached, a solution is there to prove, and no pass at
+        eps_final is under way (nor about to start)."""
+        s = self.search
+        reached = s.ctr[sk.EXPANSIONS] >= self.proof_from[0] or self._elapsed() >= self.proof_from[1]
+        inflated = self.greedy or s.fctr[sk.F_EPS] > self.config.eps_final
+        return reached and inflated and not self.proving and math.isfinite(s.fctr[sk.F_INCUMBENT])
+
+    def _start_proof_pass(self) -> None:
+        """OPEN and INCONS re-keyed for one pass at eps_final (A*), which raises min(g + h) over
+        OPEN, the plan's proven bound, fastest; its improvements stay the incumbent."""
+        s, cfg = self.search, self.config
+        self.proving = True
+        sk.next_pass(s.rg, s.rh, s.rlen, s.rflag, s.rclosed, s.heap, s.incons, s.ctr, s.fctr,
+                     cfg.eps_final, 0.0, True)
 
     def _start_guided_pass(self) -> None:
         """OPEN and INCONS re-keyed g + greedy_eps max(h, guide) (the guide in cost units)."""
@@ -304,7 +342,8 @@ class _AnytimeSearch:
         self.greedy = self.in_guided = True
         self.guided_eps = self.guided_todo.pop(0)
         self.hp[H_GUIDE_ON] = 1.0
-        self.guided_until = guided_deadline(cfg, done, self._elapsed())
+        until = guided_deadline(cfg, done, self._elapsed())
+        self.guided_until = (min(until[0], self.proof_from[0]), min(until[1], self.proof_from[1]))
 
     def _leave_greedy(self) -> None:
         """Greedy (and guided) passes over: guides off, no share left to watch."""

@@ -22,7 +22,9 @@ from planners.heuristic_kernels import HEURISTICS
 from planners.heuristics import CostToGoConfig
 
 DEFAULT_TOLERANCE = (500.0, 500.0, 25.0, 0.125)  # m, m, m, rad: the paper's goal region
-BUDGET_FIELDS = ("time_limit", "max_expansions")  # the caller's, not part of a model's search settings
+# The caller's, not part of a model's search settings: the budgets and how much of them goes
+# to proving the plan's bound.
+BUDGET_FIELDS = ("time_limit", "max_expansions", "proof_share")
 
 
 @dataclass(frozen=True)
@@ -67,6 +69,14 @@ class PlannerConfig:
     # OPEN and INCONS of g + h) instead of walking the schedule down to it: a pass inflated above
     # the proven bound cannot prove a better one.
     eps_below_bound: bool = True
+    # The last share of the budget (of max_expansions when given, else of time_limit) goes to one
+    # pass at eps_final (A* at the default 1), which proves the bound: every inflated pass and the
+    # guided pass stop there. Under a learned cost the admissible heuristic sees ~0.3 of the cost
+    # to go, so passes inflated to eps 3-5 raise min(g + h) over OPEN slowly and the bound of a 5 s
+    # plan stayed at 2-5; A* raises it fastest (README, "The planner": through the plain 5 s call,
+    # bound <= 2 on 11 of 12 held-out flights with 0.1 against 6 with 0, the same plans). 0: no
+    # proof pass (training, whose plans need no bound). A budget setting: the caller's, not a model's.
+    proof_share: float = 0.1
     max_passes: int | None = None  # stop after this many finished passes (1: the first solution)
     chunk: int = 4096  # expansions between two looks at the clock
     max_records: int = 1 << 22  # search records (~150 bytes each); the search stops there ("memory")
@@ -97,6 +107,8 @@ class PlannerConfig:
             raise ValueError(f"guided_pass must be true or false, got {self.guided_pass!r}")
         if not (_is_number(self.guided_share) and 0.0 < self.guided_share <= 1.0):
             raise ValueError(f"guided_share must be in (0, 1], got {self.guided_share!r}")
+        if not (_is_number(self.proof_share) and 0.0 <= self.proof_share < 1.0):
+            raise ValueError(f"proof_share must be in [0, 1), got {self.proof_share!r}")
         if not (isinstance(self.guided_eps, tuple) and self.guided_eps
                 and all(_is_number(e) and math.isfinite(e) and e >= 1.0 for e in self.guided_eps)):
             raise ValueError(f"guided_eps must be a non-empty tuple of finite numbers >= 1, got {self.guided_eps!r}")
@@ -147,7 +159,8 @@ class PlannerConfig:
         if not isinstance(data, dict):
             raise ValueError(f"planner settings must be a JSON object, got {type(data).__name__}")
         for name, older in _ADDED_FIELDS.items():
-            if name not in data and (value := older(data)) is not None:
+            # a model's search settings never hold the budget fields: those are the caller's
+            if name not in data and (strict or name not in BUDGET_FIELDS) and (value := older(data)) is not None:
                 data = {**data, name: value}
         missing = sorted({f.name for f in dataclasses.fields(cls)} - set(data))
         if strict and missing:
@@ -174,6 +187,7 @@ class PlannerConfig:
 _ADDED_FIELDS = {
     "guided_eps": lambda data: [data["greedy_eps"]] if "greedy_eps" in data else None,  # one guided pass at greedy_eps
     "eps_below_bound": lambda data: False,  # the schedule walked down from eps_initial
+    "proof_share": lambda data: 0.0,  # no proof pass
 }
 
 

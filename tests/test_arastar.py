@@ -408,3 +408,57 @@ def test_search_memory_reused_between_plans_changes_no_plan(lfpg_arrivals):
     fresh = _SearchArrays(500, timed=False)
     assert not np.shares_memory(fresh.rs, held.rs)
     fresh.release()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_proof_pass_bounds_are_honest_and_tighter(seed):
+    """The last proof_share of an expansion budget is one pass at eps 1 (A*): where the budget
+    ends before the optimum is proven, the reported bound is still honest (cost <= bound x the
+    exact optimum of the Dijkstra oracle), and no looser than the same search without it."""
+    start, goal, cost = _small_problem(seed)
+    optimum = dijkstra(start, goal, cost, MODEL, TOL, SMALL)
+    settings = dict(time_limit=None, lattice=FINE, airspace=SMALL, eps_initial=5.0, max_expansions=60)
+    without = plan(start, goal, cost, proof_share=0.0, **settings)
+    proven = plan(start, goal, cost, proof_share=0.5, **settings)
+    for result in (without, proven):
+        assert result.cost <= result.epsilon * optimum * (1 + 1e-9)
+        assert result.expansions <= 60
+    assert proven.epsilon <= without.epsilon * (1 + 1e-9) or proven.cost < without.cost
+    full = plan(start, goal, cost, proof_share=0.5, **{**settings, "max_expansions": 300_000})
+    assert full.status == "optimal" and full.cost == pytest.approx(optimum, rel=1e-9)  # ends as ARA* does
+
+
+def test_proof_pass_starts_at_its_share_of_the_budget(lfpg_arrivals):
+    """Under a learned-like cost the proof pass starts at (1 - proof_share) of the expansion
+    budget, after the guided pass, and proves a tighter bound on a plan no dearer."""
+    from planners.arastar import proof_start
+    from planners.config import PlannerConfig
+
+    assert proof_start(PlannerConfig(time_limit=60.0, max_expansions=10_000, proof_share=0.1)) == (9_000, math.inf)
+    assert proof_start(PlannerConfig(time_limit=20.0, proof_share=0.25)) == (np.iinfo(np.int64).max, 15.0)
+    assert proof_start(PlannerConfig(proof_share=0.0)) == (np.iinfo(np.int64).max, math.inf)
+    for bad in (-0.1, 1.0, math.nan, "0.1", True):
+        with pytest.raises(ValueError, match="proof_share"):
+            PlannerConfig(proof_share=bad)
+    cost = corridor_cost(lfpg_arrivals, seed=0, default=5.0)
+    f = lfpg_arrivals[1]
+    settings = dict(time_limit=None, max_expansions=30_000, t0=f.t0)
+    without = plan(f.states[0], f.states[-1], cost, proof_share=0.0, **settings)
+    proven = plan(f.states[0], f.states[-1], cost, proof_share=0.2, **settings)
+    assert proven.expansions == 30_000 and without.expansions == 30_000
+    before = [p for p in proven.passes if p.expansions <= 24_000]
+    assert [(p.cost, p.expansions) for p in before] == [(p.cost, p.expansions) for p in without.passes[:len(before)]]
+    assert proven.cost <= without.cost * (1 + 1e-9) or proven.epsilon < without.epsilon
+    assert proven.epsilon < without.epsilon
+    _check_plan(proven, f.states[0], f.states[-1], cost, f.t0)
+
+
+def test_saved_models_keep_no_proof_share_but_their_callers_get_one():
+    from planners.config import PlannerConfig
+
+    saved = PlannerConfig().to_json()
+    del saved["proof_share"]  # a model saved before proof_share trained without a proof pass
+    assert PlannerConfig.from_json(saved, strict=True).proof_share == 0.0
+    settings = PlannerConfig(proof_share=0.0).search_settings()  # what load_cost hands the planner
+    assert "proof_share" not in settings
+    assert PlannerConfig.from_json(settings).proof_share == PlannerConfig().proof_share  # the caller's default

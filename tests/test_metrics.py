@@ -99,6 +99,11 @@ def test_summary_counts_timeouts_as_failures():
     assert s["std_min_path_diff_m"] == pytest.approx(np.std([1000.0, 3000.0, 9000.0]))
     assert s["solved_mean_min_path_diff_m"] == pytest.approx(2000.0)
     assert s["timeout_fraction"] == pytest.approx(1 / 3) and s["n_flights"] == 3
+    assert s["n_bound_at_most_2"] == 0 and s["median_bound"] is None  # no bounds given
+    bounded = [FlightResult("abc", "X", 0.0, "west", out, 1.0, np.nan, np.nan, np.nan, np.nan, 1.0, 10, bound)
+               for out, bound in ((False, 1.5), (False, 2.0), (False, 3.25), (True, np.nan))]
+    s = summarize(bounded)
+    assert s["n_bound_at_most_2"] == 2 and s["median_bound"] == pytest.approx(2.0)  # time-outs prove nothing
     with pytest.raises(ValueError):
         summarize([])
     with pytest.raises(ValueError, match="recorded"):

@@ -86,14 +86,18 @@ def test_a_saved_model_plans_as_it_was_trained(trained, lfpg_arrivals, tmp_path)
     `plan(start, goal, load_cost(DIR), budget)` searches exactly as with the trained config."""
     from irl import trained_planner
     from planners.arastar import plan
+    from planners.config import PlannerConfig
 
     assert trained_planner(trained) == TINY.planner
     cost = load_cost(trained)
     assert cost.planner_settings == TINY.planner.search_settings()
-    assert "time_limit" not in cost.planner_settings and "max_expansions" not in cost.planner_settings
+    assert not {"time_limit", "max_expansions", "proof_share"} & set(cost.planner_settings)  # the caller's
     f = lfpg_arrivals[2]
     plain = plan(f.states[0], f.states[-1], cost, time_limit=None, max_expansions=6_000, t0=f.t0)
-    explicit = plan(f.states[0], f.states[-1], cost, TINY.planner.replace(time_limit=None, max_expansions=6_000), t0=f.t0)
+    # as `atc-irl evaluate` plans: the trained search, the caller's budget and proof share
+    evaluation = TINY.planner.replace(time_limit=None, max_expansions=6_000, proof_share=PlannerConfig().proof_share)
+    assert TINY.planner.proof_share == 0.0 and evaluation.proof_share > 0.0  # training proves nothing
+    explicit = plan(f.states[0], f.states[-1], cost, evaluation, t0=f.t0)
     default = plan(f.states[0], f.states[-1], cost, TINY.planner.replace(heuristic="geometric", time_limit=None,
                                                                           max_expansions=6_000), t0=f.t0)
     np.testing.assert_array_equal(plain.actions, explicit.actions)
