@@ -53,6 +53,9 @@ class PlannerAgent:
     cost: Cost | None = None  # None: path length only (plus traffic cylinders if avoid_traffic)
     time_limit: float = 5.0  # s of wall clock per plan
     max_expansions: int | None = None  # with time to spare, this makes plans deterministic
+    # Of each plan's budget, what proves its bound (PlannerConfig.proof_share): none, an agent
+    # flies its plan and needs no proof (as training).
+    proof_share: float = 0.0
     avoid_traffic: bool = True  # charge separation cylinders around known traffic
     # Cylinders used when `cost` has no separation part: the separation minima (3 NM, 1,000 ft).
     # The paper's initial 7.5 km x 3 km with u = 1 made every plan here time out at 5 s.
@@ -116,7 +119,8 @@ class PlannerAgent:
         # of its model's; slow ones only through speed control): a plan the env truncates is no plan.
         search_model = dataclasses.replace(env.model, slow_speeds=())
         config = planner_config(
-            cost, self.config, time_limit=self.time_limit, max_expansions=self.max_expansions, model=search_model,
+            cost, self.config, time_limit=self.time_limit, max_expansions=self.max_expansions,
+            proof_share=self.proof_share, model=search_model,
             goal_tolerance=tuple(env.config.goal_tolerance), airspace=env.config.airspace,
         )
         start, goal = env.agent_state(self.agent), env.goal(self.agent)

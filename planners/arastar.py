@@ -111,7 +111,8 @@ def heuristic(states: np.ndarray, start: np.ndarray, goal: np.ndarray, cost: Cos
 def proof_start(config: PlannerConfig) -> tuple[int, float]:
     """Where the proof pass (`PlannerConfig.proof_share`) starts: (expansions, seconds), counted
     in expansions alone whenever an expansion budget is given (a plan then does not depend on
-    the machine's speed or load), else in seconds of the time limit."""
+    the machine's speed or load), else in seconds of the time limit; or earlier, when the same
+    share of the search's record arrays is all that is left (`_AnytimeSearch._proof_due`)."""
     never = (np.iinfo(np.int64).max, math.inf)
     if config.proof_share == 0.0:
         return never
@@ -309,7 +310,9 @@ class _AnytimeSearch:
         """The budget's proof share is reached, a solution is there to prove, and no pass at
         eps_final is under way (nor about to start)."""
         s = self.search
-        reached = s.ctr[sk.EXPANSIONS] >= self.proof_from[0] or self._elapsed() >= self.proof_from[1]
+        # the record arrays count too: a long clocked plan fills them before its clock ends
+        full = self.config.proof_share > 0.0 and s.ctr[sk.N_REC] >= (1.0 - self.config.proof_share) * s.capacity
+        reached = s.ctr[sk.EXPANSIONS] >= self.proof_from[0] or self._elapsed() >= self.proof_from[1] or full
         inflated = self.greedy or s.fctr[sk.F_EPS] > self.config.eps_final
         return reached and inflated and not self.proving and math.isfinite(s.fctr[sk.F_INCUMBENT])
 

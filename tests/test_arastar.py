@@ -451,6 +451,12 @@ def test_proof_pass_starts_at_its_share_of_the_budget(lfpg_arrivals):
     assert proven.cost <= without.cost * (1 + 1e-9) or proven.epsilon < without.epsilon
     assert proven.epsilon < without.epsilon
     _check_plan(proven, f.states[0], f.states[-1], cost, f.t0)
+    # a clocked plan that fills its record arrays first starts the proof at that share of them
+    memory = dict(time_limit=600.0, max_records=200_000, t0=f.t0)
+    unproven = plan(f.states[0], f.states[-1], cost, proof_share=0.0, **memory)
+    proven = plan(f.states[0], f.states[-1], cost, proof_share=0.2, **memory)
+    assert unproven.status == proven.status == "memory"
+    assert proven.epsilon < unproven.epsilon
 
 
 def test_saved_models_keep_no_proof_share_but_their_callers_get_one():
