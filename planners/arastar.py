@@ -183,8 +183,13 @@ class _AnytimeSearch:
             step = int(min(cfg.chunk, budget - s.ctr[sk.EXPANSIONS], self.guided_until[0] - s.ctr[sk.EXPANSIONS],
                            to_proof if to_proof > 0 else cfg.chunk))
             code = self._improve_path(max(step, 0))
-            if code == sk.CHUNK_DONE and self._proof_due() and not self.greedy:
-                self._start_proof_pass()  # an inflated pass cut short: its solution stays the incumbent
+            if code == sk.CHUNK_DONE and self._proof_due():
+                # every pass stops at the proof share, its solution the incumbent: a greedy or guided
+                # pass is recorded with the bound it proved, then the proof pass starts
+                if not self.greedy:
+                    self._start_proof_pass()
+                elif done := self._finish_pass(exhausted=False):
+                    return done
                 continue
             solved = code == sk.PASS_DONE or (code == sk.EXHAUSTED and math.isfinite(s.fctr[sk.F_INCUMBENT]))
             # the guided pass ends at its share of the budget, keeping what it improved
@@ -345,8 +350,7 @@ class _AnytimeSearch:
         self.greedy = self.in_guided = True
         self.guided_eps = self.guided_todo.pop(0)
         self.hp[H_GUIDE_ON] = 1.0
-        until = guided_deadline(cfg, done, self._elapsed())
-        self.guided_until = (min(until[0], self.proof_from[0]), min(until[1], self.proof_from[1]))
+        self.guided_until = guided_deadline(cfg, done, self._elapsed())
 
     def _leave_greedy(self) -> None:
         """Greedy (and guided) passes over: guides off, no share left to watch."""
