@@ -305,8 +305,8 @@ class _AnytimeSearch:
         if cfg.max_passes is not None and len(self.passes) >= cfg.max_passes:
             return "passes"
         if self._proof_due():
-            next_eps = cfg.eps_final
-            self.proving = True
+            self._start_proof_pass()
+            return ""
         sk.next_pass(s.rg, s.rh, s.rlen, s.rflag, s.rclosed, s.heap, s.incons, s.ctr, s.fctr,
                      next_eps, 0.0, next_eps <= cfg.eps_final)
         return ""

@@ -69,7 +69,8 @@ class PlannerConfig:
     # OPEN and INCONS of g + h) instead of walking the schedule down to it: a pass inflated above
     # the proven bound cannot prove a better one.
     eps_below_bound: bool = True
-    # The last share of the budget (of max_expansions when given, else of time_limit) goes to one
+    # The last share of the budget (of max_expansions when given, else of time_limit, or of the
+    # record arrays, max_records, when they fill first) goes to one
     # pass at eps_final (A* at the default 1), which proves the bound: every inflated pass and the
     # guided pass stop there. Under a learned cost the admissible heuristic sees ~0.3 of the cost
     # to go, so passes inflated to eps 3-5 raise min(g + h) over OPEN slowly and the bound of a 5 s

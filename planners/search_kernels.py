@@ -137,7 +137,12 @@ def table_slot(table, rdepth, key, depth, timed, mask):
     be lazily zeroed memory (`np.zeros`: the kernel maps pages in as probes first touch them);
     the key sits beside the record so a probe reads one cache line, and only a time-dependent
     search looks up the record's depth."""
-    slot = home_slot(key, depth, timed, mask)
+    return probe_from(table, rdepth, key, depth, timed, mask, home_slot(key, depth, timed, mask))
+
+
+@numba.njit(cache=True, inline="always")
+def probe_from(table, rdepth, key, depth, timed, mask, slot):
+    """`table_slot` from its home slot `slot` (`home_slot`, computed once by the expansion)."""
     while True:
         r = table[slot, 1] - 1
         if r < 0:
@@ -375,7 +380,7 @@ def _improve(
                 continue
             sx, sy, sz, sphi = succ_state[a, 0], succ_state[a, 1], succ_state[a, 2], succ_state[a, 3]
             key = succ_key[a]
-            slot = table_slot(table, rdepth, key, depth + 1, timed, mask)
+            slot = probe_from(table, rdepth, key, depth + 1, timed, mask, succ_home[a])
             cur = table[slot, 1] - 1
             if cur >= 0 and new_g >= rg[cur]:
                 continue

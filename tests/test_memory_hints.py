@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numba
 import numpy as np
 import pytest
@@ -59,6 +61,10 @@ def test_prefetch_changes_no_result_on_any_layout():
         assert _gather(table, rows, ahead) == pytest.approx(expected, rel=1e-12)
     column = table[:, 1]  # a strided 1-D view, as the weight table's key column (cell_keys)
     assert _gather_column(column, rows) == pytest.approx(table[rows, 1].sum(), rel=1e-12)
+    # and the hint is really there: a read prefetch, kept in every cache level, of data
+    for kernel in (_gather, _gather_column):
+        llvm = kernel.inspect_llvm(kernel.signatures[0])
+        assert re.search(r"call void @llvm\.prefetch\.p0\(ptr [^,]+, i32 0, i32 3, i32 1\)", llvm), kernel
 
 
 def test_prefetch_out_of_range_is_only_a_wasted_hint():
