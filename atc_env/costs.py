@@ -11,7 +11,7 @@ primitive; the environment's reward and drawing read the same values. Three piec
   lattice cells as the paper's thresholds are (60 cells each at the initial 7.5 km / 3 km).
   Other aircraft move on a clock; their positions are interpolated linearly in time, and an
   aircraft contributes nothing where either bracketing sample is NaN or outside the clock.
-  Optional hard minima (`hard_xy`, `hard_z`, e.g. the 3 NM / 1,000 ft of atc_env/units.py): a
+  Optional hard minima (`hard_xy`, `hard_z`, e.g. the 3 NM / 1,000 ft of atc_env/separation.py): a
   position closer than both to aircraft k at a time >= `hard_from[k]` costs +inf, so the planner
   never expands it (a hard constraint under the soft cylinder). `hard_from` lets a plan leave a
   minimum it starts in (planners/agent.py sets it); -inf (the default) makes it hard throughout.
@@ -25,6 +25,8 @@ cache line a lookup instead of three (key, row, weight) is what a learned-cost s
 A learner's snapshot (`RoutingGrid.frozen`) carries that table ready, built once for every plan
 that reads it.
 No torch here: `irl` produces these types from its parameters through a frozen snapshot.
+The paper's numbers (grid, unseen-cell weight, cylinder) are defined once below; every default
+that spells them (`irl`'s costs and training, the planner's corridor cost) imports them.
 """
 
 from __future__ import annotations
@@ -40,7 +42,13 @@ import numpy as np
 from atc_env.grid import EMPTY_KEY, Grid, KeyIndex, find_slot, lookup_rows, pack_cell
 from atc_env.units import wrap
 
-ROUTING_RESOLUTION = (250.0, 250.0, 125.0, 0.125)  # m, m, m, rad (paper)
+PAPER_ROUTING_RESOLUTION = (250.0, 250.0, 125.0, 0.125)  # m, m, m, rad: the routing grid's cell (paper)
+DEFAULT_WEIGHT = 100.0  # J_a of a cell without a weight (dimensionless; the paper's initial value)
+V_XY = 7500.0  # m, horizontal radius of the J_o cylinder (paper: 60 cells of UNIT_XY)
+V_Z = 3000.0  # m, half-height of the J_o cylinder (paper: 60 cells of UNIT_Z)
+UNIT_XY = 125.0  # m per horizontal distance unit of J_o (the lattice cell)
+UNIT_Z = 50.0  # m per vertical distance unit of J_o (the lattice cell)
+U = 1.0  # scale of J_o (dimensionless; a hyper-parameter in the paper)
 # Slots of `sep_params`, the flat parameter array of `separation_rate_nb`. The hard-minimum
 # slots exist only when hard minima are on; SEP_HARD_FROM is followed by one time per aircraft.
 SEP_ON, SEP_V_XY, SEP_V_Z, SEP_U, SEP_UNIT_XY, SEP_UNIT_Z = range(6)
@@ -60,8 +68,8 @@ class RoutingGrid:
     table_keys: np.ndarray  # (C,) int64, KeyIndex open-addressing slots (EMPTY_KEY if free)
     table_rows: np.ndarray  # (C,) int64, row of the key in each slot
     weights: np.ndarray  # (R,) float64, one weight per row (values below 0 read as 0)
-    grid: Grid = field(default_factory=lambda: Grid(ROUTING_RESOLUTION))
-    default: float = 100.0  # weight of every cell without a row
+    grid: Grid = field(default_factory=lambda: Grid(PAPER_ROUTING_RESOLUTION))
+    default: float = DEFAULT_WEIGHT  # weight of every cell without a row
     # Set by `frozen` alone; not init fields, so `dataclasses.replace` (new arrays) drops them.
     cell_table: np.ndarray | None = field(default=None, init=False, compare=False, repr=False)  # (C, 2), `_cell_table`
     digest: str | None = field(default=None, init=False, compare=False, repr=False)  # `content_digest()`
@@ -83,7 +91,7 @@ class RoutingGrid:
 
     @classmethod
     def from_weights(
-        cls, keys: np.ndarray, weights: np.ndarray, grid: Grid | None = None, default: float = 100.0
+        cls, keys: np.ndarray, weights: np.ndarray, grid: Grid | None = None, default: float = DEFAULT_WEIGHT
     ) -> "RoutingGrid":
         """A grid whose cell `keys[i]` (packed with `grid.key`) weighs `weights[i]`.  (R,), (R,)"""
         keys = np.ascontiguousarray(keys, dtype=np.int64).ravel()
@@ -92,17 +100,17 @@ class RoutingGrid:
             raise ValueError(f"{keys.shape[0]} keys but {w.shape[0]} weights")
         _require_finite(w)
         index = KeyIndex.from_keys(keys)
-        return cls(index.table_keys, index.table_rows, w, grid or Grid(ROUTING_RESOLUTION), float(default))
+        return cls(index.table_keys, index.table_rows, w, grid or Grid(PAPER_ROUTING_RESOLUTION), float(default))
 
     @classmethod
     def frozen(
         cls, table_keys: np.ndarray, table_rows: np.ndarray, weights: np.ndarray, grid: Grid | None = None,
-        default: float = 100.0,
+        default: float = DEFAULT_WEIGHT,
     ) -> "RoutingGrid":
         """A grid over `KeyIndex` table arrays nobody else holds (a snapshot's copies), made
         read-only, with its cell table and digest computed once here instead of in every plan
         that reads it (both O(table); a batch's plans all read one snapshot).  (C,), (C,), (R,)"""
-        routing = cls(table_keys, table_rows, weights, grid or Grid(ROUTING_RESOLUTION), float(default))
+        routing = cls(table_keys, table_rows, weights, grid or Grid(PAPER_ROUTING_RESOLUTION), float(default))
         _require_finite(routing.weights)
         for a in (routing.table_keys, routing.table_rows, routing.weights):
             a.flags.writeable = False  # in-place edits would leave the table and digest stale
@@ -141,11 +149,11 @@ class SeparationCylinders:
 
     clock: np.ndarray  # (T,) UNIX s, strictly increasing
     positions: np.ndarray  # (K, T, 3) m, x y z of each other aircraft; NaN where not airborne
-    v_xy: float = 7500.0  # m, horizontal radius of the cylinder
-    v_z: float = 3000.0  # m, half-height of the cylinder
-    u: float = 1.0  # scale (a hyper-parameter in the paper)
-    unit_xy: float = 125.0  # m per horizontal distance unit (the lattice cell)
-    unit_z: float = 50.0  # m per vertical distance unit (the lattice cell)
+    v_xy: float = V_XY  # m, horizontal radius of the cylinder
+    v_z: float = V_Z  # m, half-height of the cylinder
+    u: float = U  # scale (a hyper-parameter in the paper)
+    unit_xy: float = UNIT_XY  # m per horizontal distance unit (the lattice cell)
+    unit_z: float = UNIT_Z  # m per vertical distance unit (the lattice cell)
     hard_xy: float | None = None  # m, hard horizontal minimum (None: no hard minima)
     hard_z: float | None = None  # m, hard vertical minimum
     hard_from: np.ndarray | None = None  # (K,) UNIX s from which each minimum is hard; None: always

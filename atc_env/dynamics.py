@@ -19,7 +19,7 @@ climb_index`, speed index 0 being `speed`: without slow speeds, `turn_index *
 len(climb_rates) + climb_index`. `arc_step_nb` is the same step as a scalar numba kernel for
 search loops.
 
-What the lattice would round (tests/test_dynamics.py): an end state lies up to half a cell
+What the lattice would round (tests/envs/test_dynamics.py): an end state lies up to half a cell
 (62.5 m, 62.5 m, 25 m, 0.025 rad) from its cell centre; the gentle turn is 0.075 rad = 1.5
 bearing cells and a climb 180 m = 3.6 altitude cells, so a pure lattice would fly 0.05 or
 0.10 rad and 150 or 200 m instead. The continuous states keep them exact.

@@ -13,9 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from atc_env.airports import Airport, get_airport
 from atc_env.atomic import atomic_write
-from atc_env.datasets import Flight, describe_drops, load_arrivals_report
+from atc_env.data.airports import Airport, get_airport
+from atc_env.data.cleaning import describe_drops
+from atc_env.data.flight import Flight
+from atc_env.data.load import load_arrivals_report
 
 
 def max_airborne(flights: list[Flight]) -> tuple[int, float]:
@@ -123,7 +125,7 @@ def plot_arrivals(flights: list[Flight], airport: Airport, path: Path) -> None:
 def data_report(airport: str = "LFPG", path: str | os.PathLike | None = None, out: str | os.PathLike = "runs/data") -> dict:
     """Print a summary of the arrivals at `airport` and write out/<airport>_arrivals.png."""
     info = get_airport(airport)
-    flights, report = load_arrivals_report(info.icao, path)
+    flights, report = load_arrivals_report(info, path)
     summary = summarize(flights, info)
     summary["rows"], summary["dropped"] = report.rows, report.drops
     png = Path(out) / f"{info.icao}_arrivals.png"

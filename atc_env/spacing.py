@@ -1,8 +1,8 @@
 """The spacing controllers kept: closest horizontal spacing of recorded pairs within 1,000 ft.
 
 For every pair of recorded arrivals airborne together, the closest horizontal distance over the
-times both are within the vertical minimum (1,000 ft, atc_env/units.py) of each other, on a
-common clock (`synchronize`, 5 s by default). Pairs that come no closer than `max_range` (30 km)
+times both are within the vertical minimum (1,000 ft) of each other (`closest_approach`,
+atc_env/separation.py), on a common clock (`synchronize`, 5 s by default). Pairs that come no closer than `max_range` (30 km)
 never interact and are left out. Each pair is put in the flow phase of its closest moment:
 
 - final: within 25 km of the landing runway's threshold and heading within 30 deg of the
@@ -24,10 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from atc_env.airports import get_airport
 from atc_env.atomic import atomic_write, atomic_write_text
-from atc_env.datasets import Flight, synchronize
-from atc_env.units import NM, SEPARATION_XY, SEPARATION_Z, wrap_angle
+from atc_env.data.airports import get_airport
+from atc_env.data.flight import Flight, synchronize
+from atc_env.separation import SEPARATION_XY, SEPARATION_Z, closest_approach
+from atc_env.units import NM, wrap_angle
 
 PHASES = ("en route", "downwind", "final")
 FINAL_RANGE, FINAL_HEADING = 25_000.0, np.radians(30.0)  # m, rad
@@ -68,19 +69,15 @@ def recorded_spacing(flights: list[Flight], airport: str, dt: float = 5.0, min_z
             both = traffic.airborne[i] & traffic.airborne[j]
             if not both.any():
                 continue
-            dz = np.abs(states[i, :, 2] - states[j, :, 2])
-            close = both & (dz < min_z)
-            if not close.any():
-                continue
-            dxy = np.where(close, np.hypot(states[i, :, 0] - states[j, :, 0], states[i, :, 1] - states[j, :, 1]), np.inf)
-            k = int(np.argmin(dxy))
-            if dxy[k] >= max_range:
+            closest, k = closest_approach(states[i], states[j], min_z, among=both)
+            if k < 0 or closest >= max_range:
                 continue
             nearer = i if dist[i, k] <= dist[j, k] else j
             out.append({
-                "pair": [flights[i].callsign, flights[j].callsign], "closest_xy_m": round(float(dxy[k]), 1),
-                "dz_m": round(float(dz[k]), 1), "time": float(traffic.clock[k]), "phase": PHASES[phases[nearer, k]],
-                "runways": [flights[i].runway, flights[j].runway], "lost_3nm": bool(dxy[k] < SEPARATION_XY),
+                "pair": [flights[i].callsign, flights[j].callsign], "closest_xy_m": round(closest, 1),
+                "dz_m": round(float(np.abs(states[i, k, 2] - states[j, k, 2])), 1), "time": float(traffic.clock[k]),
+                "phase": PHASES[phases[nearer, k]], "runways": [flights[i].runway, flights[j].runway],
+                "lost_3nm": bool(closest < SEPARATION_XY),
             })
     return out
 

@@ -1,9 +1,8 @@
-"""Air-traffic rules in one place: units, separation minima, loss of separation, angle wrap.
+"""Units and the angle wrap in one place.
 
 SI inside the code (metres, seconds, radians); feet, knots and nautical miles only at the
-edges (recorded altitudes, runway tables, labels). The separation minima are the terminal-area
-radar minima used throughout (3 NM horizontally, 1,000 ft vertically): two aircraft lose
-separation when they are closer than both at once. The bearing wrap keeps [-pi, pi) (DESIGN.md
+edges (recorded altitudes, runway tables, labels). The separation minima and the rules built on
+them live in atc_env/separation.py. The bearing wrap keeps [-pi, pi) (DESIGN.md
 "Units and conventions") and is compiled, so numba kernels and numpy code share it.
 """
 
@@ -17,8 +16,6 @@ import numpy as np
 NM = 1852.0  # m per nautical mile
 FT = 0.3048  # m per foot
 KT = NM / 3600.0  # m/s per knot
-SEPARATION_XY = 3.0 * NM  # m, horizontal separation minimum
-SEPARATION_Z = 1000.0 * FT  # m, vertical separation minimum
 TWO_PI = 2.0 * math.pi
 
 
@@ -53,12 +50,3 @@ def wrap_angle(phi: np.ndarray | float) -> np.ndarray | float:
     """Radians wrapped to [-pi, pi), elementwise (the same rule as `wrap` in numba code)."""
     return _wrap_ufunc(np.asarray(phi, dtype=np.float64))
 
-
-def separation_lost(a: np.ndarray, b: np.ndarray, min_xy: float = SEPARATION_XY, min_z: float = SEPARATION_Z) -> np.ndarray:
-    """Whether positions a and b are closer than `min_xy` horizontally and `min_z` vertically.
-
-    Broadcasts like numpy: (..., >=3), (..., >=3) -> (...) bool. NaN (not airborne) is never a loss.
-    """
-    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    dxy = np.hypot(a[..., 0] - b[..., 0], a[..., 1] - b[..., 1])
-    return (dxy < min_xy) & (np.abs(a[..., 2] - b[..., 2]) < min_z)

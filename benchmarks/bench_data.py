@@ -20,17 +20,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from atc_env.airports import get_airport  # noqa: E402
-from atc_env.datasets import (  # noqa: E402
-    ArrivalOptions,
-    _fit_flight,
-    _is_arrival,
-    assign_runway,
-    clean_states,
-    load_arrivals,
-    read_states,
-    segment_flights,
-)
+from atc_env.data.airports import get_airport  # noqa: E402
+from atc_env.data.cleaning import ArrivalOptions, clean_states  # noqa: E402
+from atc_env.data.detect import assign_runway, fit_flight, is_arrival, segment_flights  # noqa: E402
+from atc_env.data.load import load_arrivals  # noqa: E402
+from atc_env.data.readers import read_states  # noqa: E402
 
 
 def best_of(fn, repeat=3):
@@ -65,11 +59,11 @@ def main() -> None:
     t_seg, segments = best_of(lambda: segment_flights(cleaned, airport, opts))
 
     def detect():
-        return [(s, assign_runway(s, airport, opts)) for s in segments if _is_arrival(s, opts)]
+        return [(s, assign_runway(s, airport, opts)) for s in segments if is_arrival(s, opts)]
 
     t_detect, found = best_of(detect)
     found = [(s, r) for s, r in found if r is not None]
-    t_fit, flights = best_of(lambda: [_fit_flight(s, r, airport, opts) for s, r in found])
+    t_fit, flights = best_of(lambda: [fit_flight(s, r, airport, opts) for s, r in found])
     points = sum(len(s.t) for s, _ in found)
 
     with tempfile.TemporaryDirectory() as cache:

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from atc_env import arrivals
+from atc_env.envs import arrivals
 
 WINDOW = dict(start="2021-10-07T12:00:00", duration=3600.0, agents=16, max_cycles=120, fixed_agents=False)
 

@@ -42,7 +42,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from atc_env.datasets import load_arrivals  # noqa: E402
+from atc_env.data.load import load_arrivals  # noqa: E402
 from planners.arastar import plan, planner_config  # noqa: E402
 from planners.report import corridor_cost  # noqa: E402
 

@@ -39,7 +39,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from atc_env.costs import Cost  # noqa: E402
-from atc_env.datasets import load_arrivals  # noqa: E402
+from atc_env.data.load import load_arrivals  # noqa: E402
 from irl.features import learner_trajectory, straight_line  # noqa: E402
 from irl.maxent import MaxEntTrainer, TrainConfig  # noqa: E402
 from irl.metrics import average_min_path_difference  # noqa: E402
@@ -155,7 +155,7 @@ CHILD = r"""
 import json, os, sys, time
 sys.path.insert(0, {root!r})
 task, folder, days = sys.argv[1], sys.argv[2], int(sys.argv[3])
-from atc_env.datasets import load_arrivals
+from atc_env.data.load import load_arrivals
 out = {{}}
 if task == "load":
     workers = int(sys.argv[4])
@@ -189,7 +189,7 @@ CHILD_CPU = r"""
 import json, sys, time
 sys.path.insert(0, {root!r})
 folder = sys.argv[1]
-from atc_env.datasets import load_arrivals
+from atc_env.data.load import load_arrivals
 import irl.maxent as maxent
 from irl.costs import LearnedCost
 from irl.split import split_flights
@@ -222,9 +222,9 @@ print(json.dumps(out))
 
 def write_days(folder: Path, days: int) -> None:
     """The sample's rows as `days` days of hourly parquet files, day d shifted by d x 24 h."""
-    from atc_env import datasets
+    from atc_env.data import readers
 
-    raw = datasets._read_table(datasets.sample_path())[0]
+    raw = readers.read_table(readers.sample_path())[0]
     folder.mkdir(parents=True, exist_ok=True)
     hour_ms = 3_600_000
     for d in range(days):

@@ -4,7 +4,7 @@ The planner agent (planners/agent.py: ARA* to the goal under the env's cost), th
 policies of issue 10 (dive: straight descent, action 6, every step; hold: straight and level,
 action 7), uniform random actions, and greedy on planners/lookahead.py's two-primitive
 look-ahead (what the look-ahead features alone give, without learning). Under the reward of
-atc_env/rewards.py the planner agent should return more than every other one on every seed.
+atc_env/envs/rewards.py the planner agent should return more than every other one on every seed.
 
     python examples/policies.py                      # path length only
     python examples/policies.py --model runs/lfpg    # under a learned cost
@@ -109,7 +109,7 @@ def main() -> None:
 
         cost = irl.load_cost(args.model)
     elif args.corridor:
-        from atc_env.datasets import load_arrivals
+        from atc_env.data.load import load_arrivals
         from planners.report import corridor_cost
 
         cost = corridor_cost(load_arrivals("LFPG"))

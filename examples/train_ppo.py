@@ -17,7 +17,7 @@ behaviour cloning of the planner agent (`--demos` episodes), then DAgger rounds 
 the planner labels the states the clone flies to), then PPO with the cloned actor frozen for
 the first `--critic-warmup` steps.
 
-The reward is atc_env/rewards.py's: minus the path cost, and on truncation the bound on the
+The reward is atc_env/envs/rewards.py's: minus the path cost, and on truncation the bound on the
 cost still to go. That charge stands for the rest of the arrival, so the learner must not
 bootstrap a value after it: `ChargedEnd` reports such truncations to SB3 as terminations.
 The reward is divided by (1 + the cost's largest rate) so returns stay near the path-length
@@ -42,7 +42,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # examples/policies.py
 from policies import dive, episode, hold, planner, uniform  # noqa: E402
 
 import atc_env  # noqa: E402,F401  (registers atc_env/Arrivals-v0)
-from atc_env.rewards import max_rate  # noqa: E402
+from atc_env.envs.rewards import max_rate  # noqa: E402
 from planners.lookahead import CostToGoObservation  # noqa: E402
 
 try:  # MaskablePPO where sb3-contrib is present
@@ -391,7 +391,7 @@ def main() -> None:
 
         cost, kind = irl.load_cost(args.model), f"learned cost {Path(args.model).name}"
     elif args.corridor:
-        from atc_env.datasets import load_arrivals
+        from atc_env.data.load import load_arrivals
         from planners.report import corridor_cost
 
         cost, kind = corridor_cost(load_arrivals("LFPG")), "corridor cost"

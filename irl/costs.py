@@ -22,7 +22,7 @@ import torch
 from torch import nn
 
 from atc_env.atomic import atomic_savez, atomic_write_json
-from atc_env.costs import Cost, RoutingGrid, SeparationCylinders
+from atc_env.costs import DEFAULT_WEIGHT, U, UNIT_XY, UNIT_Z, V_XY, V_Z, Cost, RoutingGrid, SeparationCylinders
 from atc_env.errors import InputError, dataclass_from_json, read_json, read_npz, require_mapping, require_number
 from atc_env.grid import EMPTY_KEY, Grid, KeyIndex
 from irl.features import ROUTING_RESOLUTION, TrajectoryFeatures
@@ -48,7 +48,7 @@ class RoutingCost(nn.Module):
     `cost_on` let a training step run on the rows a flight touches alone (irl/maxent.py).
     """
 
-    def __init__(self, resolution: tuple[float, float, float, float] = ROUTING_RESOLUTION, default: float = 100.0) -> None:
+    def __init__(self, resolution: tuple[float, float, float, float] = ROUTING_RESOLUTION, default: float = DEFAULT_WEIGHT) -> None:
         super().__init__()
         if default < 0:
             raise ValueError(f"the default routing weight must be >= 0, got {default}")
@@ -187,7 +187,7 @@ class SeparationCost(nn.Module):
     60 cells (7.5 km, 3 km). v_xy and v_z are parameters (cells); u is a hyperparameter.
     """
 
-    def __init__(self, v_xy_m: float = 7500.0, v_z_m: float = 3000.0, u: float = 1.0, unit_xy: float = 125.0, unit_z: float = 50.0) -> None:
+    def __init__(self, v_xy_m: float = V_XY, v_z_m: float = V_Z, u: float = U, unit_xy: float = UNIT_XY, unit_z: float = UNIT_Z) -> None:
         super().__init__()
         if min(v_xy_m, v_z_m) < 0 or min(unit_xy, unit_z) <= 0 or u < 0:
             raise ValueError("thresholds and u must be >= 0 and units > 0")

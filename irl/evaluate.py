@@ -19,7 +19,8 @@ from tqdm import tqdm
 
 from atc_env.atomic import atomic_write_json
 from atc_env.costs import Cost
-from atc_env.datasets import Flight, load_arrivals
+from atc_env.data.flight import Flight
+from atc_env.data.load import load_arrivals
 from atc_env.errors import InputError, output_folder
 from irl.costs import COST_META_FILE, load_cost, with_traffic
 from irl.features import expert_trajectory, features, learner_trajectory, obstacle_tracks, straight_line

@@ -10,7 +10,7 @@ import numpy as np
 
 from atc_env.atomic import atomic_write, atomic_write_bytes
 from atc_env.costs import Cost
-from atc_env.datasets import Flight
+from atc_env.data.flight import Flight
 from atc_env.grid import unpack_keys
 from irl.features import learner_trajectory
 from irl.model_folder import CURVES_FILE

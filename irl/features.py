@@ -19,9 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from atc_env.costs import PAPER_ROUTING_RESOLUTION
 from atc_env.grid import Grid, pack_cells, wrap_angle
 
-ROUTING_RESOLUTION = (250.0, 250.0, 125.0, 0.125)  # m, m, m, rad (paper: 0.25 km, 0.125 km, 0.125 rad)
+ROUTING_RESOLUTION = PAPER_ROUTING_RESOLUTION  # m, m, m, rad (paper: 0.25 km, 0.125 km, 0.125 rad)
 ROUTING_GRID = Grid(ROUTING_RESOLUTION)
 DEFAULT_SPACING = 300.0  # m: 3,000 m primitive / 10 samples, what the planner charges
 PAPER_NOISE_STD = (250.0, 250.0, 125.0)  # m, x y z (paper Sigma = [0.25, 0.25, 0.125] I, km)
@@ -189,7 +190,7 @@ def learner_trajectory(result) -> tuple[np.ndarray, np.ndarray]:
 
 
 def expert_trajectory(flight) -> tuple[np.ndarray, np.ndarray]:
-    """The recorded states and times of an `atc_env.datasets.Flight`.  -> (N, 4), (N,)"""
+    """The recorded states and times of an `atc_env.data.flight.Flight`.  -> (N, 4), (N,)"""
     return flight.states, np.asarray(flight.t, dtype=np.float64)
 
 

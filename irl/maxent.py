@@ -33,8 +33,8 @@ from typing import Callable
 import numpy as np
 import torch
 
-from atc_env.costs import Cost
-from atc_env.datasets import Flight
+from atc_env.costs import DEFAULT_WEIGHT, U, V_XY, V_Z, Cost
+from atc_env.data.flight import Flight
 from atc_env.atomic import atomic_savez
 from atc_env.errors import InputError, dataclass_from_json, read_npz, require_mapping, require_number
 from irl.costs import LearnedCost, RoutingCost, SeparationCost
@@ -96,10 +96,10 @@ class TrainConfig:
     noise_std: tuple[float, float, float] | None = None  # m, x y z: sampled noise instead of `spread`
     noise_draws: int = 1  # noisy copies per sample
     spacing: float = 300.0  # m, arc length between charged samples (the planner's)
-    default_weight: float = 100.0  # J_a of unseen cells (paper)
-    v_xy_m: float = 7500.0  # initial horizontal threshold (paper: 60 cells)
-    v_z_m: float = 3000.0  # initial vertical threshold (paper: 60 cells)
-    u: float = 1.0  # J_o slope (paper)
+    default_weight: float = DEFAULT_WEIGHT  # J_a of unseen cells (paper)
+    v_xy_m: float = V_XY  # initial horizontal threshold (paper: 60 cells)
+    v_z_m: float = V_Z  # initial vertical threshold (paper: 60 cells)
+    u: float = U  # J_o slope (paper)
     # The planner of every training plan; its expansion budget (not its wall clock, a safety
     # net) binds, so runs are deterministic. Saved with the model: planning under the learned
     # cost later searches the same way (planners.config).

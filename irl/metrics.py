@@ -18,10 +18,11 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from atc_env.costs import Cost
-from atc_env.units import SEPARATION_XY, SEPARATION_Z, separation_lost, wrap_angle
+from atc_env.separation import SEPARATION_XY, SEPARATION_Z, closest_approach, separation_lost
+from atc_env.units import wrap_angle
 from irl.features import TrajectoryFeatures, resample_by_arc_length
 
-SEPARATION_XY_M = SEPARATION_XY  # 3 NM, m (atc_env.units)
+SEPARATION_XY_M = SEPARATION_XY  # 3 NM, m (atc_env.separation)
 SEPARATION_Z_M = SEPARATION_Z  # 1,000 ft, m
 TIMEOUT_POLICY = (
     "a time-out counts as a failure: its path is the straight line from the recorded start to the "
@@ -103,10 +104,7 @@ def separation_losses(tracks: list[tuple[np.ndarray, np.ndarray]], dt: float = 1
             clock = np.arange(lo, hi + 1e-9, dt)
             a = np.stack([np.interp(clock, ti, np.asarray(si)[:, k]) for k in range(3)], axis=1)
             b = np.stack([np.interp(clock, tj, np.asarray(sj)[:, k]) for k in range(3)], axis=1)
-            d_xy = np.hypot(a[:, 0] - b[:, 0], a[:, 1] - b[:, 1])
-            close_z = np.abs(a[:, 2] - b[:, 2]) < z_m
-            if np.any(close_z):
-                closest = min(closest, float(np.min(d_xy[close_z])))
+            closest = min(closest, closest_approach(a, b, z_m)[0])
             lost = separation_lost(a, b, xy_m, z_m)
             if np.any(lost):
                 pairs += 1

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from atc_env.atomic import atomic_write_json
-from atc_env.datasets import Flight
+from atc_env.data.flight import Flight
 from atc_env.errors import InputError, read_json, require_mapping, require_number
 
 SPLIT_FILE = "split.json"

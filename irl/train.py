@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from atc_env.airports import get_airport
+from atc_env.data.airports import get_airport
 from atc_env.atomic import atomic_write, atomic_write_json, atomic_write_text
-from atc_env.datasets import load_arrivals
+from atc_env.data.load import load_arrivals
 from atc_env.errors import InputError, output_folder
 from atc_env.spacing import spacing_report
 from irl.costs import HASHES_FIELD

@@ -1,4 +1,4 @@
-"""A planner agent: flies one aircraft of `atc_env.arrivals` by planning with ARA*.
+"""A planner agent: flies one aircraft of `atc_env.envs.arrivals` by planning with ARA*.
 
 The agent plans from its current state to its goal (the recorded final state) under a cost,
 and returns the plan's primitives one per step. As in the paper's second stage, aircraft are
@@ -7,7 +7,7 @@ other agents enter the cost as moving obstacles, so later arrivals give way to e
 
 Separation is kept two ways against every aircraft whose trajectory the agent knows:
 - a hard constraint: a state closer than the minima (`hard_xy`, `hard_z`; 3 NM / 1,000 ft by
-  default, atc_env/units.py) to a known aircraft at that time is never expanded
+  default, atc_env/separation.py) to a known aircraft at that time is never expanded
   (`SeparationCylinders.hard_xy`, atc_env/costs.py); the learned J_o (or, without one, cylinders
   of the minima's size) stays the soft preference on top. Start rule: against an aircraft the
   agent already is within the minima of when it plans, the minimum becomes hard only `grace`
@@ -20,7 +20,7 @@ Separation is kept two ways against every aircraft whose trajectory the agent kn
   the search itself keeps the constant-speed primitives.
 - a look-ahead check every step: the rest of its plan against the current plans of the other
   agents it did not plan against (new arrivals, agents that replanned since), segment by segment
-  with the closest point of approach of `atc_env.conflicts`; a conflict within `lookahead`
+  with the closest point of approach of `atc_env.separation`; a conflict within `lookahead`
   seconds makes it replan with those trajectories as obstacles.
 When the plan runs out (or the planner found nothing) the agent flies a few greedy primitives
 toward the goal and plans again.
@@ -38,9 +38,8 @@ from typing import Any
 
 import numpy as np
 
-from atc_env.conflicts import LOOKAHEAD, segment_conflicts
 from atc_env.costs import Cost, SeparationCylinders
-from atc_env.units import SEPARATION_XY, SEPARATION_Z
+from atc_env.separation import LOOKAHEAD, SEPARATION_XY, SEPARATION_Z, segment_conflicts
 from planners.config import PlannerConfig
 from planners.dubins import dubins_airplane_heuristics
 

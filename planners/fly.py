@@ -7,7 +7,7 @@ every other arrival is replayed from the recording. Writes an animated GIF of th
 separation report (`separation.json`): per pair class (agent-agent, agent-replay, replay-replay)
 the pairs in loss of separation (3 NM / 1,000 ft at the 30 s ticks), seconds in loss, the closest
 approach within 1,000 ft, and the pairs and ticks with a conflict predicted within the look-ahead
-(closest point of approach, atc_env/conflicts.py); the same for the recordings of the same
+(closest point of approach, atc_env/separation.py); the same for the recordings of the same
 flights over the same ticks; and, with `baseline`, the same rollout with routing-only planning
 (no separation at all), whose path difference to the recordings is the yardstick.
 """
@@ -24,10 +24,9 @@ from typing import Callable
 import numpy as np
 from tqdm import tqdm
 
-from atc_env import arrivals
 from atc_env.atomic import atomic_write, atomic_write_text
-from atc_env.conflicts import LOOKAHEAD, cpa
-from atc_env.units import SEPARATION_XY, SEPARATION_Z, separation_lost
+from atc_env.envs import arrivals
+from atc_env.separation import LOOKAHEAD, SEPARATION_XY, SEPARATION_Z, closest_approach, cpa, separation_lost
 from planners.agent import PlannerAgent, act_all
 
 KINDS = ("agent-agent", "agent-replay", "replay-replay")
@@ -246,7 +245,7 @@ class SeparationTracker:
     """Pairs of aircraft within the separation minima, and predicted conflicts, over ticks.
 
     A pair is in loss at a tick when `separation_lost` says so; a conflict is predicted at a tick
-    when `atc_env.conflicts.cpa` on the current positions and velocities (the displacement since
+    when `atc_env.separation.cpa` on the current positions and velocities (the displacement since
     the previous tick, BlueSky's state-based rule) finds one within `lookahead`.
     """
 
@@ -271,10 +270,9 @@ class SeparationTracker:
         kind_of = np.add.outer(is_agent.astype(int), is_agent.astype(int))  # 0 replay-replay .. 2 agent-agent
         iu, ju = np.triu_indices(len(names), k=1)
         for kind in range(3):
-            sel = (kind_of[iu, ju] == kind) & (dz[iu, ju] < self.min_z)
-            if sel.any():
-                name = KINDS[2 - kind]
-                self.closest[name] = min(self.closest[name], float(dxy[iu, ju][sel].min()))
+            name = KINDS[2 - kind]
+            closest, _ = closest_approach(pos[iu], pos[ju], self.min_z, among=kind_of[iu, ju] == kind)
+            self.closest[name] = min(self.closest[name], closest)
         vel = np.full(pos.shape, np.nan)
         for m, n in enumerate(names):
             if n in last and time > last[n][0]:

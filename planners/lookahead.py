@@ -1,6 +1,6 @@
 """What each action leads to under the cost: per-primitive look-ahead features for RL observations.
 
-The observation of `atc_env/Arrivals-v0` (atc_env/arrivals.py) holds the aircraft, its goal and
+The observation of `atc_env/Arrivals-v0` (atc_env/envs/arrivals.py) holds the aircraft, its goal and
 its neighbours, but not the routing cost: where the learned corridors run cannot be read from
 it, so a policy cannot predict which way the planner agent turns (examples/train_ppo.py's
 behaviour cloning fitted it at 1.86 nats a step). `CostToGoObservation` appends, for every
@@ -39,7 +39,7 @@ import numpy as np
 from gymnasium import spaces
 
 from atc_env.airspace import Airspace, in_goal_region
-from atc_env.rewards import primitive_costs
+from atc_env.envs.rewards import primitive_costs
 from planners.arastar import check_cost, planner_config
 from planners.heuristic_kernels import H_GUIDE_ON, H_LINE_SCALE, dubins_heuristic, greedy_guide, heuristic_params, length_bound
 

@@ -12,17 +12,17 @@ from pathlib import Path
 import numpy as np
 
 from atc_env.atomic import atomic_write
-from atc_env.costs import Cost, RoutingGrid
+from atc_env.costs import DEFAULT_WEIGHT, PAPER_ROUTING_RESOLUTION, Cost, RoutingGrid
 from atc_env.grid import Grid
 from planners.arastar import PlanResult, plan
 
 
-def corridor_cost(flights, seed: int = 0, low: tuple[float, float] = (0.0, 1.0), default: float = 100.0) -> Cost:
+def corridor_cost(flights, seed: int = 0, low: tuple[float, float] = (0.0, 1.0), default: float = DEFAULT_WEIGHT) -> Cost:
     """Routing cost with a weight drawn uniformly from `low` in every cell the flights' states
     pass (4-D cells of the routing grid, bearing included) and `default` elsewhere."""
     if not flights:
         raise ValueError("corridor_cost needs at least one flight")
-    grid = Grid((250.0, 250.0, 125.0, 0.125))
+    grid = Grid(PAPER_ROUTING_RESOLUTION)
     keys = np.unique(np.concatenate([grid.key(f.states) for f in flights]))
     weights = np.random.default_rng(seed).uniform(low[0], low[1], size=keys.shape[0])
     return Cost(routing=RoutingGrid.from_weights(keys, weights, grid=grid, default=default))
@@ -40,7 +40,7 @@ def plan_report(
     out/plan_<airport>_<flight>.png (top-down in km, altitude against time).
 
     A trained model's cost (`irl.load_cost`) carries the search settings it was trained with."""
-    from atc_env.datasets import load_arrivals
+    from atc_env.data.load import load_arrivals
 
     flights = load_arrivals(airport, path)
     if not 0 <= flight < len(flights):

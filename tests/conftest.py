@@ -1,6 +1,6 @@
 """Shared fixtures: the real recorded arrivals of the embedded OpenSky sample.
 
-The processed arrivals are cached under the user cache directory (atc_env.datasets.cache_dir),
+The processed arrivals are cached under the user cache directory (atc_env.data.cache.cache_dir),
 so after the first run these fixtures cost a few tens of milliseconds per session.
 """
 
@@ -9,7 +9,7 @@ from __future__ import annotations
 import pytest
 from hypothesis import settings
 
-from atc_env.datasets import load_arrivals
+from atc_env.data.load import load_arrivals
 
 # Property tests draw the same cases on every run (seeds everywhere): a CI failure can be
 # replayed, and a green run is not luck. `--hypothesis-profile=explore` draws fresh cases.

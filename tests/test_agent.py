@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from atc_env import arrivals
+from atc_env.envs import arrivals
 from planners.agent import PlannerAgent, act_all, greedy_action
 from planners.arastar import plan
 
@@ -143,7 +143,7 @@ def test_a_plan_never_enters_a_hard_minimum(lfpg_arrivals):
     """An aircraft flying the free plan's own path backwards (head-on, same heights) loses
     separation with the free plan; with its minimum hard, the plan found never comes within it."""
     from atc_env.costs import Cost, SeparationCylinders
-    from atc_env.units import SEPARATION_XY, SEPARATION_Z, separation_lost
+    from atc_env.separation import SEPARATION_XY, SEPARATION_Z, separation_lost
 
     f = lfpg_arrivals[3]
     t0 = float(f.t0)
@@ -243,7 +243,7 @@ def test_soft_cylinders_at_the_minima_replace_the_learned_ones(busy_two, lfpg_ar
     import dataclasses
 
     from atc_env.costs import SeparationCylinders
-    from atc_env.units import SEPARATION_XY
+    from atc_env.separation import SEPARATION_XY
     from planners.fly import fly, pilot_cost
     from planners.report import corridor_cost
 

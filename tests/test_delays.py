@@ -8,7 +8,7 @@ import pytest
 from atc_env.airspace import Airspace
 from atc_env.costs import Cost, SeparationCylinders
 from atc_env.dynamics import DubinsAirplane
-from atc_env.units import SEPARATION_XY, SEPARATION_Z, separation_lost
+from atc_env.separation import SEPARATION_XY, SEPARATION_Z, separation_lost
 from planners.arastar import plan
 from planners.delays import _rolled_out, delay_speed, delayed_actions, slow_down
 

@@ -24,7 +24,7 @@ def corridor(lfpg_arrivals):
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", ["path length", "corridor"])
 def test_the_planner_agent_returns_more_than_exits_and_random_on_seeds_0_to_9(kind, corridor):
-    """Issue 10's criterion: under the reward of atc_env/rewards.py completing the arrival pays."""
+    """Issue 10's criterion: under the reward of atc_env/envs/rewards.py completing the arrival pays."""
     results = policies.compare(None if kind == "path length" else corridor, seeds=range(10))
     for s in range(10):
         plan = results["planner"][s]
@@ -96,7 +96,7 @@ def test_ppo_example_runs_a_few_thousand_steps(tmp_path):
 def test_ppo_example_with_lookahead_features_and_dagger_labels_the_states_it_flies():
     import train_ppo
 
-    from atc_env.arrivals import observation_size
+    from atc_env.envs.observation import observation_size
 
     result = train_ppo.train(None, steps=1024, eval_every=1024, seeds=range(1), references=False, max_cycles=60,
                              demos=2, lookahead=2, dagger_rounds=1, dagger_episodes=2, dagger_horizon=10)

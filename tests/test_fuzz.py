@@ -34,7 +34,9 @@ from conftest import fuzz_examples
 from hypothesis import HealthCheck, event, example, given, reject, settings
 from hypothesis import strategies as st
 
-from atc_env.datasets import Flight, load_arrivals, sample_path
+from atc_env.data.flight import Flight
+from atc_env.data.load import load_arrivals
+from atc_env.data.readers import sample_path
 from atc_env.errors import InputError
 from irl.costs import COST_META_FILE, COST_WEIGHTS_FILE, HASHES_FIELD, LearnedCost, load_cost
 from irl.maxent import CHECKPOINT_FILE, MaxEntTrainer

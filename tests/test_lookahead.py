@@ -132,6 +132,6 @@ def test_features_stay_finite_where_every_sequence_leaves_the_airspace():
     env = CostToGoObservation(gymnasium.make("atc_env/Arrivals-v0", config={"max_cycles": 30}))
     env.reset(seed=0)
     core, agent = env.unwrapped.core, env.unwrapped.agent
-    core._state[core._index[agent]] = [129_500.0, 0.0, 3000.0, 0.0]  # heading out at the edge (130 km)
+    core.world.states[core.world.index[agent]] = [129_500.0, 0.0, 3000.0, 0.0]  # heading out at the edge (130 km)
     features = env.features()
     assert np.isfinite(features).all() and (features[:15] == GAP_CAP).all()

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from atc_env.costs import Cost
-from atc_env.datasets import load_arrivals
+from atc_env.data.load import load_arrivals
 from atc_env.errors import InputError
 from irl.cli import main
 from irl.evaluate import evaluate_command
@@ -189,10 +189,10 @@ def test_bad_worker_settings_name_the_fix(tmp_path, capsys, monkeypatch):
 
 
 def test_many_files_through_the_workers_give_the_same_flights(pool, lfpg_arrivals, tmp_path, monkeypatch):
-    from atc_env import datasets
+    from atc_env.data import readers
 
     monkeypatch.setenv("ATC_IRL_CACHE_DIR", str(tmp_path / "cache"))
-    raw, _ = datasets._read_table(datasets.sample_path())
+    raw, _ = readers.read_table(readers.sample_path())
     for hour, part in raw.groupby(raw["timestamp"] // 3_600_000):
         part.to_parquet(tmp_path / f"states_{hour}.parquet")
     flights = load_arrivals("LFPG", str(tmp_path / "states_*.parquet"), mapper=pool.map)

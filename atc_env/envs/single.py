@@ -4,8 +4,8 @@ Each episode flies one recorded arrival (the ego) from its first recorded state 
 while every other flight airborne meanwhile is replayed from the recording. The ego is drawn
 from the arrivals of the configured time window with the reset seed (same seed, same ego and
 episode), or fixed with `ego=` (a callsign, icao24 or flight index). Observations, actions,
-reward and infos are those of `atc_env.arrivals` for that aircraft (atc_env/rewards.py for the
-reward); `action_masks()` gives the int8 mask of allowed primitives (sb3-contrib's MaskablePPO
+reward and infos are those of `atc_env.envs.arrivals` for that aircraft (atc_env/envs/rewards.py
+for the reward); `action_masks()` gives the int8 mask of allowed primitives (sb3-contrib's MaskablePPO
 calls it), also in `info["action_mask"]`.
 
 Reset options: `ego` (this episode's ego) and `start` (UNIX s or ISO 8601: the episode starts
@@ -25,7 +25,10 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from atc_env.arrivals import OBS_BOUND, ArrivalsConfig, ArrivalsParallelEnv, observation_size, resolve_flights, start_seconds
+from atc_env.envs.arrivals import ArrivalsParallelEnv
+from atc_env.envs.config import ArrivalsConfig, start_seconds
+from atc_env.envs.observation import OBS_BOUND, observation_size
+from atc_env.envs.world import resolve_flights
 
 RESET_OPTIONS = ("ego", "start")
 
@@ -53,7 +56,7 @@ class SingleArrivalEnv(gymnasium.Env):
         self.base = base
         self.window = self.core.members.copy()  # the configured window's arrivals (an episode narrows the core's)
         self.candidates = self._egos(ego)
-        self.core.config = replace(self.core.config, duration=base.max_cycles * base.dt)  # an episode's window
+        self.episode_duration = base.max_cycles * base.dt  # s, an episode's window
         self.render_mode = render_mode
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(observation_size(base.k_nearest),), dtype=np.float32)
         self.action_space = spaces.Discrete(self.core.model.n_actions)
@@ -73,7 +76,7 @@ class SingleArrivalEnv(gymnasium.Env):
         start = start_seconds(options.get("start"))
         pool = self.candidates if options.get("ego") is None else self._egos(options["ego"])
         if start is not None:
-            airborne = pool[(core._t0[pool] <= start) & (core._t1[pool] >= start + self.base.dt)]
+            airborne = pool[(core.flight_t0[pool] <= start) & (core.flight_t1[pool] >= start + self.base.dt)]
             if airborne.size == 0:
                 names = [core.flights[i].callsign for i in pool[:5]]
                 raise ValueError(f"start {options['start']!r}: none of the candidate egos {names}... is airborne then")
@@ -81,7 +84,7 @@ class SingleArrivalEnv(gymnasium.Env):
         ego = int(pool[self.np_random.integers(pool.size)])
         begin = core.flights[ego].t0 if start is None else start
         # The ego's recording from `begin` is the episode; every flight airborne meanwhile is replayed.
-        core._configure(begin, (ego,))
+        core.set_window(begin, (ego,), duration=self.episode_duration)
         self.agent = core.possible_agents[0]
         obs, infos = core.reset(seed=int(self.np_random.integers(2**31)))
         return obs[self.agent], infos[self.agent]

@@ -9,7 +9,7 @@ import matplotlib.image
 import numpy as np
 import pytest
 
-from atc_env.airports import get_airport
+from atc_env.data.airports import get_airport
 from atc_env.report import data_report, distance_to_go, max_airborne
 
 

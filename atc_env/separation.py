@@ -1,14 +1,22 @@
-"""Conflict prediction: closest point of approach (CPA) of two aircraft flying straight lines.
+"""Separation in one place: the minima, loss of separation, closest approach, conflict prediction.
 
-The one place the project predicts a loss of separation before it happens; the env infos
-(atc_env/arrivals.py), the planner agents' look-ahead (planners/agent.py) and the separation
+The separation minima are the terminal-area radar minima used throughout (3 NM horizontally,
+1,000 ft vertically): two aircraft lose separation when they are closer than both at once
+(`separation_lost`). `closest_approach` is the one rule for "how close did two aircraft come":
+the closest horizontal distance over the samples where they are within the vertical minimum;
+the recorded spacing (atc_env/spacing.py), the separation metrics (irl/metrics.py) and the fly
+reports (planners/fly.py) all call it.
+
+Conflict prediction: closest point of approach (CPA) of two aircraft flying straight lines,
+the one place the project predicts a loss of separation before it happens; the env infos
+(atc_env/envs/arrivals.py), the planner agents' look-ahead (planners/agent.py) and the separation
 reports (planners/fly.py) all call it. The rule is BlueSky's state-based detection
 (`bluesky/traffic/asas/statebased.py`): extrapolate both aircraft along their current velocity;
 the horizontal distance |d + w t| (d relative position, w relative velocity) is smallest at
 t_cpa = -d.w / |w|^2; the pair is *in conflict* when the time interval in which it is closer than
 `min_xy` horizontally overlaps the interval in which it is closer than `min_z` vertically, within
 [0, lookahead]. Both intervals have closed forms (a quadratic in t, a linear one), so nothing is
-sampled. The minima are those of `atc_env.units` (3 NM, 1,000 ft) unless given.
+sampled. The minima are `SEPARATION_XY` and `SEPARATION_Z` (3 NM, 1,000 ft) unless given.
 
 `cpa` works on states (positions and velocities) and broadcasts, `cpa_pairs` is the same for every
 pair of two sets (the env's infos); `segment_conflicts` applies the
@@ -24,9 +32,39 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from atc_env.units import SEPARATION_XY, SEPARATION_Z
+from atc_env.units import FT, NM
 
+SEPARATION_XY = 3.0 * NM  # m, horizontal separation minimum
+SEPARATION_Z = 1000.0 * FT  # m, vertical separation minimum
 LOOKAHEAD = 300.0  # s, BlueSky's default look-ahead time (dtlookahead)
+
+
+def separation_lost(a: np.ndarray, b: np.ndarray, min_xy: float = SEPARATION_XY, min_z: float = SEPARATION_Z) -> np.ndarray:
+    """Whether positions a and b are closer than `min_xy` horizontally and `min_z` vertically.
+
+    Broadcasts like numpy: (..., >=3), (..., >=3) -> (...) bool. NaN (not airborne) is never a loss.
+    """
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    dxy = np.hypot(a[..., 0] - b[..., 0], a[..., 1] - b[..., 1])
+    return (dxy < min_xy) & (np.abs(a[..., 2] - b[..., 2]) < min_z)
+
+
+def closest_approach(a: np.ndarray, b: np.ndarray, min_z: float = SEPARATION_Z, among: np.ndarray | None = None) -> tuple[float, int]:
+    """The closest horizontal distance of positions a and b over the samples where they are
+    within `min_z` vertically (and `among` is True, if given).
+
+    a, b (N, >=3) m, sample by sample (NaN, not airborne, is never within). -> (distance m, the
+    first sample at that distance), or (inf, -1) when no sample is within `min_z`.
+    """
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    within = np.abs(a[..., 2] - b[..., 2]) < min_z
+    if among is not None:
+        within = among & within
+    if not within.any():
+        return math.inf, -1
+    dxy = np.where(within, np.hypot(a[..., 0] - b[..., 0], a[..., 1] - b[..., 1]), np.inf)
+    k = int(np.argmin(dxy))
+    return float(dxy[k]), k
 
 
 class Prediction(NamedTuple):

@@ -10,7 +10,7 @@ by the hour), provided no two files overlap in time; if two do, every row is an 
 same result, without the per-file saving).
 
 A file's part (its interior arrivals, its edge rows and its counts) is cached under
-`atc_env.datasets.cache_dir()`, keyed by the file's path, size and modification time, the
+`atc_env.data.cache.cache_dir()`, keyed by the file's path, size and modification time, the
 airport, the options and the code: adding a day reads and fits only that day's files, and a file
 that changes is read again.
 """
@@ -18,7 +18,6 @@ that changes is read again.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import glob
 import hashlib
 import json
@@ -29,9 +28,12 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
-from atc_env import datasets
-from atc_env.airports import get_airport
 from atc_env.atomic import atomic_write
+from atc_env.data import readers
+from atc_env.data.airports import Airport, get_airport
+from atc_env.data.cache import cache_dir, cached, code_version, flight_arrays, flights_from_arrays
+from atc_env.data.cleaning import DROP_REASONS, ArrivalOptions, LoadReport, row_checks, sequence_checks
+from atc_env.data.detect import arrivals_of
 from atc_env.errors import InputError
 
 TABLE_SUFFIXES = (".csv", ".csv.gz", ".parquet", ".pq", ".json", ".json.gz")
@@ -66,8 +68,8 @@ class FilePart:
     rows: int  # rows read, a row cut off at the end included
     drops: dict[str, int]  # rows dropped by reason, interior rows' sequence checks included
     examined: int  # interior flights examined
-    flights: list  # interior arrivals (datasets.Flight)
-    edge: pd.DataFrame  # checked rows of the edge runs (datasets.row_checks' output)
+    flights: list  # interior arrivals (atc_env.data.flight.Flight)
+    edge: pd.DataFrame  # checked rows of the edge runs (atc_env.data.cleaning.row_checks' output)
     t_range: tuple[float, float] | None  # first and last time after the row checks
 
 
@@ -87,52 +89,45 @@ def split_edges(rows: pd.DataFrame, gap: float, everything: bool) -> np.ndarray:
 
 
 def file_part(item: tuple, _shared=None) -> FilePart:
-    """One file's part (cached): item = (path, airport, options as a dict, cache, every row an edge)."""
+    """One file's part (cached): item = (path, airport ICAO code, options as a dict, cache, every
+    row an edge); plain values, as a worker receives them (`load_many`'s `mapper`)."""
     path, airport, options, cache, everything = item
     source = Path(path)
-    opts = datasets.ArrivalOptions(**options)
+    opts = ArrivalOptions(**options)
     info = get_airport(airport)
-    entry = _part_file(source, info.icao, opts, everything) if cache else None
-    if entry is not None and entry.is_file():
-        try:
-            return _load_part(entry)
-        except Exception:  # corrupt or from an incompatible writer: rebuild below
-            entry.unlink(missing_ok=True)
-    states, cut = datasets._read_states(source)
-    rows, drops = datasets.row_checks(states)
-    t_range = (float(rows["t"].min()), float(rows["t"].max())) if len(rows) else None
-    edge = split_edges(rows, opts.max_gap_s, everything)
-    interior, drops = datasets.sequence_checks(rows[~edge], opts, drops)
-    flights, examined = datasets._arrivals(interior, info, opts)
-    part = FilePart(str(source), len(states) + cut, {"truncated_last_row": cut, **drops}, examined, flights,
-                    rows[edge].reset_index(drop=True), t_range)
-    if entry is not None:
-        try:
-            _save_part(entry, part)
-        except OSError:
-            pass  # a read-only cache location only costs speed
-    return part
+
+    def build() -> FilePart:
+        states, cut = readers.read_source(source)
+        rows, drops = row_checks(states)
+        t_range = (float(rows["t"].min()), float(rows["t"].max())) if len(rows) else None
+        edge = split_edges(rows, opts.max_gap_s, everything)
+        interior, drops = sequence_checks(rows[~edge], opts, drops)
+        flights, examined = arrivals_of(interior, info, opts)
+        return FilePart(str(source), len(states) + cut, {"truncated_last_row": cut, **drops}, examined, flights,
+                        rows[edge].reset_index(drop=True), t_range)
+
+    return cached(_part_file(source, info, opts, everything) if cache else None, _load_part, build, _save_part)
 
 
-def load_many(path, airport: str, opts: datasets.ArrivalOptions, cache: bool = True,
-              mapper: Mapper | None = None) -> tuple[list, datasets.LoadReport]:
+def load_many(path, airport: Airport, opts: ArrivalOptions, cache: bool = True,
+              mapper: Mapper | None = None) -> tuple[list, LoadReport]:
     """(arrivals sorted by start time, report) of every file of a directory or glob."""
     files = table_files(path)
     run = mapper if mapper is not None else (lambda fn, items: [fn(item, None) for item in items])
     options = dataclasses.asdict(opts)
-    parts = run(file_part, [(str(f), airport, options, cache, False) for f in files])
+    parts = run(file_part, [(str(f), airport.icao, options, cache, False) for f in files])
     if _overlapping([p.t_range for p in parts]):  # neighbours' rows could interleave: join every row
-        parts = run(file_part, [(str(f), airport, options, cache, True) for f in files])
+        parts = run(file_part, [(str(f), airport.icao, options, cache, True) for f in files])
     edge = pd.concat([p.edge for p in parts], ignore_index=True).sort_values(["icao24", "t"], kind="stable")
-    drops = {reason: sum(p.drops.get(reason, 0) for p in parts) for reason in datasets.DROP_REASONS}
-    joined, seq_drops = datasets.sequence_checks(edge, opts, {})
+    drops = {reason: sum(p.drops.get(reason, 0) for p in parts) for reason in DROP_REASONS}
+    joined, seq_drops = sequence_checks(edge, opts, {})
     for reason, n in seq_drops.items():
         drops[reason] += n
-    flights, examined = datasets._arrivals(joined, get_airport(airport), opts)
+    flights, examined = arrivals_of(joined, airport, opts)
     flights = sorted([f for p in parts for f in p.flights] + flights, key=lambda f: (f.t0, f.icao24))
     rows = sum(p.rows for p in parts)
-    report = datasets.LoadReport(f"{path} ({len(files)} files)", rows, drops, examined + sum(p.examined for p in parts),
-                                 len(flights))
+    report = LoadReport(f"{path} ({len(files)} files)", rows, drops, examined + sum(p.examined for p in parts),
+                        len(flights))
     return flights, report
 
 
@@ -146,23 +141,16 @@ def _overlapping(ranges: list[tuple[float, float] | None]) -> bool:
 EDGE_TEXT = ("icao24", "callsign")
 
 
-@functools.lru_cache(maxsize=1)
-def _code_version() -> str:
-    h = hashlib.sha256(datasets._code_version().encode())
-    h.update(Path(__file__).read_bytes())
-    return h.hexdigest()[:16]
-
-
-def _part_file(source: Path, airport: str, opts: datasets.ArrivalOptions, everything: bool) -> Path:
+def _part_file(source: Path, airport: Airport, opts: ArrivalOptions, everything: bool) -> Path:
     stat = source.stat()
     key = json.dumps({"source": str(source.resolve()), "size": stat.st_size, "mtime_ns": stat.st_mtime_ns,
-                      "airport": airport, "options": dataclasses.asdict(opts), "everything": everything}, sort_keys=True)
-    return datasets.cache_dir() / "parts" / f"part-{airport}-{_code_version()}-{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
+                      "airport": airport.icao, "options": dataclasses.asdict(opts), "everything": everything}, sort_keys=True)
+    return cache_dir() / "parts" / f"part-{airport.icao}-{code_version()}-{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
 
 
 def _save_part(entry: Path, part: FilePart) -> None:
-    arrays, meta = datasets.flight_arrays(part.flights)
-    for name in datasets.STATE_COLUMNS:
+    arrays, meta = flight_arrays(part.flights)
+    for name in readers.STATE_COLUMNS:
         column = part.edge[name].to_numpy()
         arrays[f"edge_{name}"] = column.astype(str) if name in EDGE_TEXT else column
     info = {"source": part.source, "rows": part.rows, "drops": part.drops, "examined": part.examined,
@@ -171,7 +159,7 @@ def _save_part(entry: Path, part: FilePart) -> None:
     entry.parent.mkdir(parents=True, exist_ok=True)
     atomic_write(entry, lambda fh: np.savez(fh, **arrays))
     for old in entry.parent.glob("part-*.npz"):  # entries of other code versions can never be read again
-        if old.stem.split("-")[2:3] != [_code_version()]:
+        if old.stem.split("-")[2:3] != [code_version()]:
             old.unlink(missing_ok=True)
 
 
@@ -179,7 +167,7 @@ def _load_part(entry: Path) -> FilePart:
     with np.load(entry, allow_pickle=False) as data:
         info = json.loads(str(data["meta"]))
         edge = pd.DataFrame({name: (data[f"edge_{name}"].astype(object) if name in EDGE_TEXT else data[f"edge_{name}"])
-                             for name in datasets.STATE_COLUMNS})
-        flights = datasets.flights_from_arrays(data, info["flights"])
+                             for name in readers.STATE_COLUMNS})
+        flights = flights_from_arrays(data, info["flights"])
     t_range = tuple(info["t_range"]) if info["t_range"] is not None else None
     return FilePart(info["source"], info["rows"], info["drops"], info["examined"], flights, edge, t_range)

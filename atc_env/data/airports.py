@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from atc_env.geo import ENUFrame
+from atc_env.data.geo import ENUFrame
 from atc_env.units import FT, wrap_angle
 
 

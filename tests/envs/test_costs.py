@@ -166,7 +166,7 @@ def test_bad_input_is_named():
 
 def test_hard_minima_cost_infinity_inside_only_from_their_time():
     from atc_env.costs import SeparationCylinders
-    from atc_env.units import SEPARATION_XY, SEPARATION_Z
+    from atc_env.separation import SEPARATION_XY, SEPARATION_Z
 
     clock = np.array([0.0, 100.0])
     other = np.array([[[0.0, 0.0, 1000.0], [10_000.0, 0.0, 1000.0]]])  # flies east at 100 m/s

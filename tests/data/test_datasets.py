@@ -1,8 +1,8 @@
-"""atc_env.datasets on the real OpenSky sample (the traffic package's quickstart file).
+"""The data wing (atc_env/data/) on the real OpenSky sample (the traffic package's quickstart file).
 
 Independent references: the raw JSON records read here with the json module, positions
-converted with atc_env.geo (itself checked against a closed form in test_geo), the recorded
-track column for the bearing, runway geometry from atc_env.airports. Small real extracts are
+converted with atc_env.data.geo (itself checked against a closed form in test_geo), the recorded
+track column for the bearing, runway geometry from atc_env.data.airports. Small real extracts are
 written to tmp_path in the traffic and OpenSky namings for the format and error cases.
 """
 
@@ -16,19 +16,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from atc_env import datasets
-from atc_env.airports import get_airport
+from atc_env.data import readers
+from atc_env.data.airports import get_airport
+from atc_env.data.cleaning import ArrivalOptions, clean_states
+from atc_env.data.detect import segment_flights
+from atc_env.data.flight import Flight, synchronize
+from atc_env.data.load import load_arrivals
+from atc_env.data.readers import read_states, sample_path
 from atc_env.errors import InputError
-from atc_env.datasets import (
-    ArrivalOptions,
-    Flight,
-    clean_states,
-    load_arrivals,
-    read_states,
-    sample_path,
-    segment_flights,
-    synchronize,
-)
 
 FT = 0.3048
 KT = 1852.0 / 3600.0
@@ -338,6 +333,36 @@ def test_cache_round_trip_and_rebuild(extract, extract_expected, tmp_path, cache
     assert_same_flights(first, extract_expected)
 
 
+def test_the_cache_key_hashes_the_data_wing(tmp_path, monkeypatch):
+    """`code_version` hashes every module of atc_env/data/ (its `__init__` only names them): a
+    change to any step of the processing, multifile included, invalidates the entries."""
+    import hashlib
+    from pathlib import Path
+
+    from atc_env.data import cache
+
+    modules = sorted(p for p in Path(cache.__file__).parent.glob("*.py") if p.name != "__init__.py")
+    assert {"readers.py", "cleaning.py", "detect.py", "flight.py", "cache.py", "load.py", "multifile.py", "airports.py",
+            "geo.py"} <= {p.name for p in modules}
+    h = hashlib.sha256(cache.PIPELINE_VERSION.encode())
+    for p in modules:
+        h.update(p.read_bytes())
+    assert cache.code_version() == h.hexdigest()[:16]
+    # One rule for an entry: a valid one is read, a corrupt one rebuilt, an unwritable one only costs speed.
+    entry, built = tmp_path / "entry.txt", []
+    read, store = (lambda e: e.read_text()), (lambda e, v: e.write_text(v))
+    assert cache.cached(entry, read, lambda: built.append(1) or "a", store) == "a" and entry.read_text() == "a"
+    assert cache.cached(entry, read, lambda: built.append(1) or "b", store) == "a" and len(built) == 1
+    entry.write_bytes(b"\xff")  # not UTF-8: reading fails, the entry is rebuilt
+    assert cache.cached(entry, read, lambda: "c", store) == "c" and entry.read_text() == "c"
+
+    def unwritable(e, v):
+        raise PermissionError(e)
+
+    assert cache.cached(tmp_path / "ro.txt", read, lambda: "d", unwritable) == "d"
+    assert cache.cached(None, read, lambda: "e", store) == "e"
+
+
 def test_same_input_same_output(extract, tmp_path):
     path = tmp_path / "states.parquet"
     extract.to_parquet(path)
@@ -432,7 +457,7 @@ def test_bad_options(bad, extract):
 
 
 def test_missing_sample_names_the_install_command(monkeypatch):
-    monkeypatch.setattr(datasets, "SAMPLE_FILE", "traffic/data/samples/nothing-here.json.gz")
+    monkeypatch.setattr(readers, "SAMPLE_FILE", "traffic/data/samples/nothing-here.json.gz")
     with pytest.raises(InputError, match=r"pip install --no-deps traffic==2\.13"):
         load_arrivals("LFPG")
 

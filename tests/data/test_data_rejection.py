@@ -11,7 +11,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from atc_env.datasets import load_arrivals, load_arrivals_report, sample_path
+from atc_env.data.load import load_arrivals, load_arrivals_report
+from atc_env.data.readers import sample_path
 from atc_env.errors import InputError
 from irl.cli import main
 
@@ -46,7 +47,7 @@ def test_out_of_range_latitudes_are_dropped_before_projecting(extract, write, ca
     every50 = np.arange(len(extract)) % 50 == 7
     clean = load_arrivals("LFPG", write(extract, "clean.csv"), cache=False)
     assert len(clean) == 3
-    with caplog.at_level(logging.INFO, logger="atc_env.datasets"):
+    with caplog.at_level(logging.INFO, logger="atc_env.data.load"):
         flights, report = load_arrivals_report("LFPG", write(extract.assign(
             latitude=np.where(every50, 95.0, extract["latitude"])), "lat95.csv"), cache=False)
     as_nan, nan_report = load_arrivals_report("LFPG", write(extract.assign(
@@ -110,7 +111,7 @@ def test_no_row_survives_cleaning(extract, write):
 
 
 def test_directory_without_tables_as_data(tmp_path, capsys):
-    # a directory of tables is many files (tests/test_multifile.py); one without any says so
+    # a directory of tables is many files (tests/data/test_multifile.py); one without any says so
     with pytest.raises(InputError, match="holds no state-vector files"):
         load_arrivals("LFPG", tmp_path, cache=False)
     assert main(["data", "--data", str(tmp_path), "--out", str(tmp_path / "out")]) == 2

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parallel_seed_test, seed_test
 
-from atc_env import arrivals
 from atc_env.airspace import Airspace
 from atc_env.dynamics import DubinsAirplane
+from atc_env.envs import arrivals_v0
+from atc_env.envs.observation import GOAL_SCALE, OBS_BOUND
 
 STRAIGHT_LEVEL = DubinsAirplane().action_index(0.0, 0.0)
 DESCEND = DubinsAirplane().action_index(0.0, -6.0)
@@ -44,37 +45,59 @@ def random_episode(env, seed: int, steps: int = 10_000):
     return history
 
 
+def test_package_names_are_lazy_and_the_versioned_import_is_the_env():
+    import subprocess
+    import sys
+
+    import atc_env
+    import atc_env.data
+    import atc_env.envs
+    from atc_env.envs import arrivals
+
+    code = "import sys, atc_env; print(sorted(m for m in sys.modules if m.startswith(('atc_env.', 'pandas', 'scipy', 'numba'))))"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split() == ["[]"]
+    for package in (atc_env, atc_env.data, atc_env.envs):
+        assert all(getattr(package, name) is not None for name in package.__all__)
+        assert set(package.__all__) <= set(dir(package))
+        with pytest.raises(AttributeError):
+            package.no_such_name  # noqa: B018
+    assert atc_env.arrivals_v0 is arrivals_v0 and arrivals_v0.parallel_env is arrivals.parallel_env
+    assert atc_env.ArrivalsConfig is arrivals_v0.ArrivalsConfig and atc_env.load_arrivals is atc_env.data.load_arrivals
+    env = arrivals_v0.parallel_env(agents=1)
+    assert isinstance(env, atc_env.ArrivalsParallelEnv) and env.flight_t0.shape == env.flight_t1.shape == (len(env.flights),)
+
+
 # -- PettingZoo's own checks ----------------------------------------------------------------
 
 
 def test_api_test_aec():
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=r"reset option\(s\) \['options'\]")  # the API test's probe
-        api_test(arrivals.env(), num_cycles=100)
-        api_test(arrivals.env(max_cycles=60, fixed_agents=False), num_cycles=100)
+        api_test(arrivals_v0.env(), num_cycles=100)
+        api_test(arrivals_v0.env(max_cycles=60, fixed_agents=False), num_cycles=100)
 
 
 def test_parallel_api_test():
     for kwargs in ({}, {"max_cycles": 80, "fixed_agents": False}):
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            parallel_api_test(arrivals.parallel_env(**kwargs), num_cycles=1000)
+            parallel_api_test(arrivals_v0.parallel_env(**kwargs), num_cycles=1000)
         # A key-set warning would mean an agent got the wrong dicts; only the probe's option is expected.
         assert [str(w.message) for w in caught if "unknown to the arrivals env" not in str(w.message)] == []
 
 
 def test_seed_tests():
-    noisy = functools.partial(arrivals.env, max_cycles=40, start_noise=(200.0, 200.0, 20.0, 0.02))
+    noisy = functools.partial(arrivals_v0.env, max_cycles=40, start_noise=(200.0, 200.0, 20.0, 0.02))
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=r"reset option")
         seed_test(noisy, num_cycles=60)
-    parallel_seed_test(functools.partial(arrivals.parallel_env, max_cycles=40, start_noise=(200.0, 200.0, 20.0, 0.02)))
+    parallel_seed_test(functools.partial(arrivals_v0.parallel_env, max_cycles=40, start_noise=(200.0, 200.0, 20.0, 0.02)))
 
 
 def test_max_cycles_test_on_the_defaults(busy):
-    max_cycles_test(arrivals)  # the module itself: env() and parallel_env() with default arguments
+    max_cycles_test(arrivals_v0)  # the module itself: env() and parallel_env() with default arguments
     mod = types.SimpleNamespace(
-        env=functools.partial(arrivals.env, **busy), parallel_env=functools.partial(arrivals.parallel_env, **busy)
+        env=functools.partial(arrivals_v0.env, **busy), parallel_env=functools.partial(arrivals_v0.parallel_env, **busy)
     )
     max_cycles_test(mod)
 
@@ -82,16 +105,16 @@ def test_max_cycles_test_on_the_defaults(busy):
 def test_supersuit_vector_env_on_the_defaults():
     import supersuit as ss
 
-    vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(ss.black_death_v3(arrivals.parallel_env())), 2, num_cpus=0)
+    vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(ss.black_death_v3(arrivals_v0.parallel_env())), 2, num_cpus=0)
     n = vec.num_envs
-    assert n == 2 * len(arrivals.parallel_env().possible_agents)
+    assert n == 2 * len(arrivals_v0.parallel_env().possible_agents)
     obs, infos = vec.reset(seed=0)
     assert obs.shape == (n, 38) and obs.dtype == np.float32
     rng = np.random.default_rng(0)
     finished, rewards = 0, []
     for _ in range(600):
         obs, rew, term, trunc, infos = vec.step(rng.integers(0, 15, size=n))
-        assert obs.shape == (n, 38) and np.all(np.isfinite(obs)) and np.all(np.abs(obs) <= arrivals.OBS_BOUND)
+        assert obs.shape == (n, 38) and np.all(np.isfinite(obs)) and np.all(np.abs(obs) <= OBS_BOUND)
         finished += int(np.sum(term | trunc))
         rewards.append(rew)
     # Episodes ended (random flight leaves the airspace or runs out of cycles) and restarted.
@@ -100,7 +123,7 @@ def test_supersuit_vector_env_on_the_defaults():
 
 
 def test_fixed_agents_are_all_there_at_reset(lfpg_arrivals):
-    env = arrivals.parallel_env()
+    env = arrivals_v0.parallel_env()
     obs, infos = env.reset(seed=0)
     assert env.agents == env.possible_agents and len(env.agents) == env.config.agents == 3
     for a in env.agents:
@@ -126,7 +149,7 @@ def test_fixed_agents_are_all_there_at_reset(lfpg_arrivals):
 
 def test_whole_episode_determinism():
     for fixed in (True, False):
-        make = functools.partial(arrivals.parallel_env, max_cycles=60, start_noise=(300.0, 300.0, 30.0, 0.05), fixed_agents=fixed)
+        make = functools.partial(arrivals_v0.parallel_env, max_cycles=60, start_noise=(300.0, 300.0, 30.0, 0.05), fixed_agents=fixed)
         check_determinism(make)
 
 
@@ -143,7 +166,7 @@ def check_determinism(make):
 
 
 def test_replay_without_agents_follows_the_recording(lfpg_arrivals):
-    env = arrivals.parallel_env(agents=0, duration=1800.0, max_cycles=80)
+    env = arrivals_v0.parallel_env(agents=0, duration=1800.0, max_cycles=80)
     env.reset(seed=0)
     assert env.agents == []
     checked = 0
@@ -165,7 +188,7 @@ def test_replay_without_agents_follows_the_recording(lfpg_arrivals):
 
 
 def test_agents_appear_at_their_recorded_start(lfpg_arrivals):
-    env = arrivals.parallel_env(agents=3, max_cycles=200, fixed_agents=False)
+    env = arrivals_v0.parallel_env(agents=3, max_cycles=200, fixed_agents=False)
     _, infos = env.reset(seed=0)
     seen = set(env.agents)
     for name in env.agents:
@@ -184,14 +207,14 @@ def test_agents_appear_at_their_recorded_start(lfpg_arrivals):
 
 
 def test_goal_is_tested_along_the_primitive():
-    env = arrivals.parallel_env(agents=1, max_cycles=10)
+    env = arrivals_v0.parallel_env(agents=1, max_cycles=10)
     env.reset(seed=0)
     (name,) = env.agents
     goal = env.goal(name)
     # Place the aircraft so the goal lies at the primitive's midpoint and the end is 1.5 km past it.
     back = 0.5 * env.model.speed * env.model.dt
-    env._state[0] = [goal[0] - back * np.cos(goal[3]), goal[1] - back * np.sin(goal[3]), goal[2], goal[3]]
-    start = env._state[0].copy()
+    env.world.states[0] = [goal[0] - back * np.cos(goal[3]), goal[1] - back * np.sin(goal[3]), goal[2], goal[3]]
+    start = env.world.states[0].copy()
     end = env.model.propagate(start, STRAIGHT_LEVEL)
     assert np.hypot(*(end[:2] - goal[:2])) > env.config.goal_tolerance[0]
     _, _, term, trunc, infos = env.step({name: STRAIGHT_LEVEL})
@@ -205,7 +228,7 @@ def test_goal_is_tested_along_the_primitive():
 
 
 def test_truncated_below_the_floor_and_out_of_the_airspace():
-    env = arrivals.parallel_env(agents=1, max_cycles=200)
+    env = arrivals_v0.parallel_env(agents=1, max_cycles=200)
     env.reset(seed=0)
     (name,) = env.agents
     while env.agents:
@@ -214,11 +237,11 @@ def test_truncated_below_the_floor_and_out_of_the_airspace():
     assert env.agent_state(name)[2] < env.config.airspace.floor and infos[name]["outcome"] == "airspace"
     assert infos[name]["action_mask"][DESCEND] == 0 and infos[name]["action_mask"][STRAIGHT_LEVEL] == 1
 
-    env = arrivals.parallel_env(config={"agents": 1, "max_cycles": 200, "airspace": {"radius": 120_000.0}})
+    env = arrivals_v0.parallel_env(config={"agents": 1, "max_cycles": 200, "airspace": {"radius": 120_000.0}})
     assert env.config.airspace == Airspace(radius=120_000.0)
     env.reset(seed=0)
     x, y = env.agent_state(name)[:2]
-    env._state[0, 3] = np.arctan2(y, x)  # point it away from the airport
+    env.world.states[0, 3] = np.arctan2(y, x)  # point it away from the airport
     while env.agents:
         _, _, term, trunc, _ = env.step({name: STRAIGHT_LEVEL})
     assert trunc[name] and not term[name]
@@ -228,7 +251,7 @@ def test_truncated_below_the_floor_and_out_of_the_airspace():
 
 @pytest.mark.parametrize("slow_speeds", [(), (80.0, 60.0)], ids=["one speed", "three speeds"])
 def test_reward_is_minus_path_length_by_default(slow_speeds):
-    env = arrivals.parallel_env(agents=3, max_cycles=30, slow_speeds=slow_speeds)
+    env = arrivals_v0.parallel_env(agents=3, max_cycles=30, slow_speeds=slow_speeds)
     env.reset(seed=0)
     m = DubinsAirplane(slow_speeds=slow_speeds)
     assert env.action_space(env.agents[0]).n == 15 * (1 + len(slow_speeds))
@@ -248,7 +271,7 @@ def test_reward_is_minus_path_length_by_default(slow_speeds):
 
 
 def test_observations_decode_to_the_world_state():
-    env = arrivals.parallel_env(agents=4, max_cycles=60, k_nearest=3, fixed_agents=False)
+    env = arrivals_v0.parallel_env(agents=4, max_cycles=60, k_nearest=3, fixed_agents=False)
     obs, infos = env.reset(seed=0)
     rng = np.random.default_rng(2)
     cfg = env.config
@@ -263,7 +286,7 @@ def test_observations_decode_to_the_world_state():
             world = [fwd * np.cos(s[3]) - lft * np.sin(s[3]), fwd * np.sin(s[3]) + lft * np.cos(s[3])]
             np.testing.assert_allclose(world, g[:2] - s[:2], atol=5.0)
             # The approach-scale copy of the goal offset, clipped into the box.
-            near = np.clip(np.array([fwd, lft, o[7] * ceiling]) / arrivals.GOAL_SCALE, -2.5, 2.5)
+            near = np.clip(np.array([fwd, lft, o[7] * ceiling]) / GOAL_SCALE, -2.5, 2.5)
             np.testing.assert_allclose(o[10:13], near, atol=1e-3)
             assert infos[a]["distance_to_goal"] == pytest.approx(np.linalg.norm(g[:3] - s[:3]))
             # The nearest neighbour in the observation is the brute-force nearest.
@@ -285,30 +308,30 @@ def test_observations_decode_to_the_world_state():
 
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match="unknown arrivals option"):
-        arrivals.parallel_env(max_cycle=3)
+        arrivals_v0.parallel_env(max_cycle=3)
     with pytest.raises(ValueError, match="unknown arrivals option"):
-        arrivals.parallel_env(config={"max_cycle": 3})
+        arrivals_v0.parallel_env(config={"max_cycle": 3})
     with pytest.raises(ValueError, match="no flight with callsign"):
-        arrivals.parallel_env(agents=("NOSUCH1",))
+        arrivals_v0.parallel_env(agents=("NOSUCH1",))
     with pytest.raises(ValueError, match="max_cycles"):
-        arrivals.parallel_env(max_cycles=0)
+        arrivals_v0.parallel_env(max_cycles=0)
     with pytest.raises(ValueError, match="slow_speeds must lie strictly between 0 and speed"):
-        arrivals.parallel_env(slow_speeds=(120.0,))
+        arrivals_v0.parallel_env(slow_speeds=(120.0,))
     with pytest.raises(ValueError, match="ISO 8601"):
-        arrivals.parallel_env(start="yesterday")
+        arrivals_v0.parallel_env(start="yesterday")
     with pytest.raises(ValueError, match="no arrival is airborne"):
-        arrivals.parallel_env(start=0.0, duration=60.0)
+        arrivals_v0.parallel_env(start=0.0, duration=60.0)
     with pytest.raises(TypeError, match=r"irl.load_cost\('runs/lfpg'\)"):
-        arrivals.parallel_env(cost="runs/lfpg")
+        arrivals_v0.parallel_env(cost="runs/lfpg")
     with pytest.raises(TypeError, match="irl.load_cost"):
-        arrivals.parallel_env(cost=42)
+        arrivals_v0.parallel_env(cost=42)
     with pytest.raises(TypeError, match="Airspace"):
-        arrivals.parallel_env(airspace=130_000.0)
+        arrivals_v0.parallel_env(airspace=130_000.0)
     with pytest.raises(TypeError, match="agents"):
-        arrivals.parallel_env(agents=True)
+        arrivals_v0.parallel_env(agents=True)
     with pytest.raises(ValueError, match="shaping_gamma"):
-        arrivals.parallel_env(shaping_gamma=1.5)
-    env = arrivals.parallel_env(agents=1)
+        arrivals_v0.parallel_env(shaping_gamma=1.5)
+    env = arrivals_v0.parallel_env(agents=1)
     env.reset(seed=0)
     with pytest.raises(ValueError, match="no action for live agent"):
         env.step({})
@@ -327,38 +350,38 @@ def test_bad_input_is_named():
 
 
 def test_config_as_dict_dataclass_or_keywords():
-    cfg = arrivals.ArrivalsConfig(agents=2, max_cycles=50, airspace=Airspace(radius=125_000.0))
-    by_object = arrivals.parallel_env(config=cfg)
-    by_dict = arrivals.parallel_env(config={"agents": 2, "max_cycles": 50, "airspace": {"radius": 125_000.0}})
-    by_keywords = arrivals.parallel_env(agents=2, max_cycles=50, airspace=Airspace(radius=125_000.0))
+    cfg = arrivals_v0.ArrivalsConfig(agents=2, max_cycles=50, airspace=Airspace(radius=125_000.0))
+    by_object = arrivals_v0.parallel_env(config=cfg)
+    by_dict = arrivals_v0.parallel_env(config={"agents": 2, "max_cycles": 50, "airspace": {"radius": 125_000.0}})
+    by_keywords = arrivals_v0.parallel_env(agents=2, max_cycles=50, airspace=Airspace(radius=125_000.0))
     assert by_object.config == by_dict.config == by_keywords.config == cfg
-    assert arrivals.parallel_env(config=cfg, max_cycles=7).config.max_cycles == 7  # keywords override
-    assert arrivals.ArrivalsConfig.build(cfg.to_dict()) == cfg  # round trip
+    assert arrivals_v0.parallel_env(config=cfg, max_cycles=7).config.max_cycles == 7  # keywords override
+    assert arrivals_v0.ArrivalsConfig.build(cfg.to_dict()) == cfg  # round trip
     with pytest.raises(TypeError, match="config must be"):
-        arrivals.parallel_env(config=[("agents", 2)])
+        arrivals_v0.parallel_env(config=[("agents", 2)])
 
 
 def test_agents_one_callsign_string_and_too_many(lfpg_arrivals):
-    env = arrivals.parallel_env()
+    env = arrivals_v0.parallel_env()
     env.reset(seed=0)
     callsign = env.flight(env.agents[1]).callsign
-    one = arrivals.parallel_env(agents=callsign, start=env.start)
+    one = arrivals_v0.parallel_env(agents=callsign, start=env.start)
     assert one.config.agents == (callsign,) and one.possible_agents == [env.agents[1]]
     # How many arrivals are airborne together at most, by brute force over the recording.
     t0, t1 = np.array([f.t0 for f in lfpg_arrivals]), np.array([f.t1 for f in lfpg_arrivals])
     most = max(int(np.sum((t0 <= t) & (t1 >= t + 30.0))) for t in t0)
-    arrivals.parallel_env(agents=most)
+    arrivals_v0.parallel_env(agents=most)
     with pytest.raises(ValueError, match=f"at most {most} arrivals"):
-        arrivals.parallel_env(agents=most + 1)
+        arrivals_v0.parallel_env(agents=most + 1)
     with pytest.raises(ValueError, match=f"only {len(env.members)} arrivals are in the time window"):
-        arrivals.parallel_env(agents=1000, fixed_agents=False, start=env.start)
+        arrivals_v0.parallel_env(agents=1000, fixed_agents=False, start=env.start)
     airborne = int(np.sum((t0 <= env.start) & (t1 >= env.start + 30.0)))
     with pytest.raises(ValueError, match=f"only {airborne} arrivals are airborne at the window start"):
-        arrivals.parallel_env(agents=airborne + 1, start=env.start)
+        arrivals_v0.parallel_env(agents=airborne + 1, start=env.start)
 
 
 def test_finished_agents_cannot_act():
-    env = arrivals.parallel_env(agents=2, max_cycles=200)
+    env = arrivals_v0.parallel_env(agents=2, max_cycles=200)
     env.reset(seed=0)
     first, second = env.agents
     while first in env.agents:
@@ -368,7 +391,7 @@ def test_finished_agents_cannot_act():
         env.step({first: STRAIGHT_LEVEL, second: STRAIGHT_LEVEL})
     env.step({first: None, second: STRAIGHT_LEVEL})  # None for a finished agent is the AEC protocol
     # AEC: a finished agent's last turn takes None; an action then is named.
-    aec = arrivals.env(agents=2, max_cycles=200)
+    aec = arrivals_v0.env(agents=2, max_cycles=200)
     aec.reset(seed=0)
     for agent in aec.agent_iter():
         if aec.terminations[agent] or aec.truncations[agent]:
@@ -379,7 +402,7 @@ def test_finished_agents_cannot_act():
 
 
 def test_reset_option_start_is_honoured_and_unknown_ones_warned():
-    env = arrivals.parallel_env()
+    env = arrivals_v0.parallel_env()
     env.reset(seed=0)
     default = env.start
     later = default + 1800.0
@@ -399,7 +422,7 @@ def test_agents_by_callsign_and_iso_start(lfpg_arrivals):
     from datetime import datetime, timezone
 
     iso = datetime.fromtimestamp(f.t0 - 120, tz=timezone.utc).strftime("%Y-%m-%dT%H:%M:%S")
-    env = arrivals.parallel_env(start=iso, agents=(f.callsign,), fixed_agents=False)
+    env = arrivals_v0.parallel_env(start=iso, agents=(f.callsign,), fixed_agents=False)
     assert env.possible_agents == ["aircraft_5"]
     _, infos = env.reset(seed=0)
     while "aircraft_5" not in infos:
@@ -411,7 +434,7 @@ def test_reward_under_a_routing_and_separation_cost():
     from atc_env.costs import Cost, RoutingGrid, SeparationCylinders
     from atc_env.grid import Grid
 
-    probe = arrivals.parallel_env(agents=4, start="2021-10-07T12:10:00", max_cycles=20, fixed_agents=False)
+    probe = arrivals_v0.parallel_env(agents=4, start="2021-10-07T12:10:00", max_cycles=20, fixed_agents=False)
     probe.reset(seed=0)
     rng = np.random.default_rng(4)
     # Random weights on the routing cells around the agents' next 20 primitives.
@@ -421,7 +444,7 @@ def test_reward_under_a_routing_and_separation_cost():
     grid_keys = np.unique(Grid((250.0, 250.0, 125.0, 0.125)).key(pts))
     routing = RoutingGrid.from_weights(grid_keys, rng.uniform(-5, 50, grid_keys.size))
     sep = SeparationCylinders(np.array([0.0, 1.0]), np.zeros((0, 2, 3)), v_xy=20_000.0, v_z=2_000.0, u=0.5)
-    env = arrivals.parallel_env(agents=4, start="2021-10-07T12:10:00", max_cycles=20, cost=Cost(routing, sep), fixed_agents=False)
+    env = arrivals_v0.parallel_env(agents=4, start="2021-10-07T12:10:00", max_cycles=20, cost=Cost(routing, sep), fixed_agents=False)
     env.reset(seed=0)
     n = env.model.samples
     for _ in range(5):
@@ -433,7 +456,7 @@ def test_reward_under_a_routing_and_separation_cost():
         tracks = []
         for a in env.agents:
             tracks.append((a, np.vstack([before[a], env.model.sample(before[a], acts[a])[0]])[:, :3]))
-        k = env._k
+        k = env.world.k
         for r, name in enumerate(env.replay_names):
             p0, p1 = env.replay_states[r, k, :3], env.replay_states[r, k + 1, :3]
             tracks.append((name, p0 + (p1 - p0) * (times[:, None] - t0) / env.model.dt))
@@ -449,11 +472,11 @@ def test_reward_under_a_routing_and_separation_cost():
 
 
 def test_infos_predict_conflicts_by_closest_point_of_approach():
-    """`predicted_conflicts` is atc_env.conflicts.cpa on the env's own positions and last-step
+    """`predicted_conflicts` is atc_env.separation.cpa on the env's own positions and last-step
     velocities; every loss of separation now is among them with time_to_loss 0."""
-    from atc_env.conflicts import cpa
+    from atc_env.separation import cpa
 
-    env = arrivals.parallel_env(start="2021-10-07T12:00:00", duration=3600.0, agents=16, max_cycles=120, fixed_agents=False)
+    env = arrivals_v0.parallel_env(start="2021-10-07T12:00:00", duration=3600.0, agents=16, max_cycles=120, fixed_agents=False)
     env.reset(seed=0)
     seen = losses = 0
     while env.agents:

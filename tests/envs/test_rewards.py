@@ -1,15 +1,15 @@
-"""The reward's terminal bound and parts (atc_env/rewards.py), and that landing is optimal under it."""
+"""The reward's terminal bound and parts (atc_env/envs/rewards.py), and that landing is optimal under it."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from atc_env import arrivals
 from atc_env.costs import Cost, RoutingGrid
 from atc_env.dynamics import DubinsAirplane
+from atc_env.envs import arrivals
+from atc_env.envs.rewards import cost_to_go_bound, max_rate, path_length_bound
 from atc_env.grid import Grid
-from atc_env.rewards import cost_to_go_bound, max_rate, path_length_bound
 from planners.dubins import dubins_airplane_heuristics, dubins_car_lengths
 
 MODEL = DubinsAirplane()

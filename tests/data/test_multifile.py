@@ -1,4 +1,4 @@
-"""atc_env.multifile: the real OpenSky sample split into many files gives the flights of the one table.
+"""atc_env.data.multifile: the real OpenSky sample split into many files gives the flights of the one table.
 
 The reference is the single-table loader on the sample itself (`lfpg_arrivals`) and on the
 same rows written as one file; the splits are by the hour (flights cross the boundaries), by
@@ -14,8 +14,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from atc_env import datasets, multifile
-from atc_env.datasets import ArrivalOptions, load_arrivals, load_arrivals_report
+from atc_env.data import multifile, readers
+from atc_env.data.cleaning import ArrivalOptions, clean_states_counted
+from atc_env.data.load import load_arrivals, load_arrivals_report
 from atc_env.errors import InputError
 
 HOUR_MS = 3_600_000
@@ -24,7 +25,7 @@ HOUR_MS = 3_600_000
 @pytest.fixture(scope="module")
 def raw():
     """The sample's records as read (traffic column names, epoch-ms timestamps)."""
-    return datasets._read_table(datasets.sample_path())[0]
+    return readers.read_table(readers.sample_path())[0]
 
 
 @pytest.fixture
@@ -80,8 +81,8 @@ def test_the_cache_rereads_only_new_and_changed_files(raw, tmp_path, cache, monk
     hours = _write(raw.groupby(raw["timestamp"] // HOUR_MS), tmp_path / "hours")
     first = load_arrivals("LFPG", hours)
     read = []
-    real = datasets._read_states
-    monkeypatch.setattr(datasets, "_read_states", lambda source: (read.append(source.name), real(source))[1])
+    real = readers.read_source
+    monkeypatch.setattr(readers, "read_source", lambda source: (read.append(source.name), real(source))[1])
     _same(load_arrivals("LFPG", hours), first)
     assert read == []  # every part came from the cache
     # a synthetic next day (timestamps shifted by a whole day): only that file is read
@@ -105,7 +106,7 @@ def test_a_repeat_after_a_silence_is_not_stale():
     t = np.array([0.0, 1.0, 1201.0, 1202.0]) + 1.6e9
     states = pd.DataFrame({"t": t, "icao24": "abc123", "callsign": "X", "lat": [48.0, 48.1, 48.1, 48.1],
                            "lon": [2.0, 2.1, 2.1, 2.1], "alt_m": 3000.0, "track_deg": 0.0, "onground": False})
-    cleaned, drops = datasets.clean_states_counted(states)
+    cleaned, drops = clean_states_counted(states)
     assert cleaned["t"].tolist() == [t[0], t[1], t[2]] and drops["stale"] == 1  # only the 1 s repeat goes
 
 

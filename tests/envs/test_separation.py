@@ -1,12 +1,60 @@
-"""Conflict prediction (atc_env/conflicts.py) against closed forms and a brute-force sampled minimum."""
+"""Separation (atc_env/separation.py): loss of separation and the closest approach against brute force,
+conflict prediction against closed forms and a brute-force sampled minimum."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
 
-from atc_env.conflicts import cpa, segment_conflicts
-from atc_env.units import SEPARATION_XY, SEPARATION_Z, separation_lost
+from atc_env.separation import SEPARATION_XY, SEPARATION_Z, closest_approach, cpa, segment_conflicts, separation_lost
+from atc_env.units import FT, NM
+
+
+def test_separation_lost_against_brute_force():
+    rng = np.random.default_rng(0)
+    a = np.column_stack([rng.uniform(-20_000, 20_000, (300, 2)), rng.uniform(0, 2_000, 300)])
+    b = np.column_stack([rng.uniform(-20_000, 20_000, (200, 2)), rng.uniform(0, 2_000, 200)])
+    b[0] = np.nan
+    got = separation_lost(a[:, None], b[None, :])
+    assert got.shape == (300, 200) and got.any() and not got.all()
+    for i in range(0, 300, 7):
+        for j in range(200):
+            dxy, dz = math.hypot(*(a[i, :2] - b[j, :2])), abs(a[i, 2] - b[j, 2])
+            assert got[i, j] == (dxy < 3 * 1852.0 and dz < 1000 * 0.3048)
+    assert SEPARATION_XY == 3 * NM and SEPARATION_Z == 1000 * FT
+    # The minima are strict: exactly 3 NM apart is separated.
+    assert not separation_lost([0.0, 0.0, 0.0], [SEPARATION_XY, 0.0, 0.0])
+    assert separation_lost([0.0, 0.0, 0.0], [SEPARATION_XY - 1.0, 0.0, SEPARATION_Z - 1.0])
+
+
+def test_closest_approach_against_brute_force(lfpg_arrivals):
+    """The closest horizontal distance over the samples within the vertical minimum, on real tracks
+    on one clock (NaN where not airborne), against a loop over the samples."""
+    from atc_env.data.flight import synchronize
+
+    traffic = synchronize(lfpg_arrivals[:12], dt=20.0)
+    checked = 0
+    for i in range(12):
+        for j in range(i + 1, 12):
+            a, b = traffic.states[i], traffic.states[j]
+            for min_z in (SEPARATION_Z, 1_000.0):
+                want, first = math.inf, -1
+                for k in range(a.shape[0]):
+                    if abs(a[k, 2] - b[k, 2]) < min_z:
+                        d = float(np.hypot(a[k, 0] - b[k, 0], a[k, 1] - b[k, 1]))
+                        if d < want:
+                            want, first = d, k
+                got = closest_approach(a, b, min_z)
+                assert got == (want, first)
+                checked += first >= 0
+                # `among` narrows the samples: only the second half of the clock
+                half = np.arange(a.shape[0]) >= a.shape[0] // 2
+                d, k = closest_approach(a, b, min_z, among=half)
+                assert k < 0 or (k >= a.shape[0] // 2 and d >= want)
+    assert checked > 5
+    assert closest_approach(np.zeros((0, 3)), np.zeros((0, 3))) == (math.inf, -1)
 
 
 def test_head_on_closed_form():
@@ -93,7 +141,7 @@ def test_segments_agree_with_loss_at_ticks(lfpg_arrivals):
 
 
 def test_pairs_equal_the_broadcast_form():
-    from atc_env.conflicts import cpa_pairs
+    from atc_env.separation import cpa_pairs
 
     rng = np.random.default_rng(3)
     pa, va = rng.normal(0, 8_000, (7, 3)), rng.normal(0, 100, (7, 3))

@@ -1,11 +1,11 @@
-"""atc_env.geo.ENUFrame against a closed-form WGS-84 -> ECEF -> ENU rotation, and round trips."""
+"""atc_env.data.geo.ENUFrame against a closed-form WGS-84 -> ECEF -> ENU rotation, and round trips."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from atc_env.geo import ENUFrame
+from atc_env.data.geo import ENUFrame
 
 A = 6378137.0  # WGS-84 semi-major axis, m
 F = 1.0 / 298.257223563

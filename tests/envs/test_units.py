@@ -1,4 +1,4 @@
-"""One home for the air-traffic rules (atc_env/units.py): the angle wrap, loss of separation, units."""
+"""One home for the units and the angle wrap (atc_env/units.py)."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from atc_env import grid
-from atc_env.units import FT, NM, SEPARATION_XY, SEPARATION_Z, separation_lost, wrap, wrap_angle
+from atc_env.units import wrap, wrap_angle
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @numba.njit(cache=True)
@@ -44,25 +44,8 @@ def test_wrap_edges_stay_in_range():
     assert wrap_angle(np.zeros((2, 3))).shape == (2, 3)
 
 
-def test_separation_lost_against_brute_force():
-    rng = np.random.default_rng(0)
-    a = np.column_stack([rng.uniform(-20_000, 20_000, (300, 2)), rng.uniform(0, 2_000, 300)])
-    b = np.column_stack([rng.uniform(-20_000, 20_000, (200, 2)), rng.uniform(0, 2_000, 200)])
-    b[0] = np.nan
-    got = separation_lost(a[:, None], b[None, :])
-    assert got.shape == (300, 200) and got.any() and not got.all()
-    for i in range(0, 300, 7):
-        for j in range(200):
-            dxy, dz = math.hypot(*(a[i, :2] - b[j, :2])), abs(a[i, 2] - b[j, 2])
-            assert got[i, j] == (dxy < 3 * 1852.0 and dz < 1000 * 0.3048)
-    assert SEPARATION_XY == 3 * NM and SEPARATION_Z == 1000 * FT
-    # The minima are strict: exactly 3 NM apart is separated.
-    assert not separation_lost([0.0, 0.0, 0.0], [SEPARATION_XY, 0.0, 0.0])
-    assert separation_lost([0.0, 0.0, 0.0], [SEPARATION_XY - 1.0, 0.0, SEPARATION_Z - 1.0])
-
-
 def test_the_constants_live_in_one_place():
-    """No module but atc_env/units.py spells out the foot, the nautical mile or the minima."""
+    """No module but atc_env/units.py spells out the foot or the nautical mile (the minima are built on them)."""
     pattern = re.compile(r"\b1852(\.0)?\b|\b0\.3048\b")
     offenders = []
     for package in ("atc_env", "planners", "irl", "examples", "benchmarks"):

@@ -8,9 +8,9 @@ import numpy as np
 import pygame
 from pettingzoo.test import render_test
 
-from atc_env import arrivals
 from atc_env.costs import Cost, RoutingGrid
-from atc_env.render import AGENT, GOAL, REPLAY, RING_LABEL, TEXT, Renderer, routing_shade
+from atc_env.envs import arrivals
+from atc_env.envs.render import AGENT, GOAL, REPLAY, RING_LABEL, TEXT, Renderer, routing_shade
 
 
 def test_pettingzoo_render_test():
@@ -126,6 +126,6 @@ def test_the_renderer_does_not_import_the_env():
     import subprocess
     import sys
 
-    code = "import sys, atc_env.render; print('atc_env.arrivals' in sys.modules, 'atc_env.single' in sys.modules)"
+    code = "import sys, atc_env.envs.render; print('atc_env.envs.arrivals' in sys.modules, 'atc_env.envs.single' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["False", "False"]

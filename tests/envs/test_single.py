@@ -8,7 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import atc_env  # noqa: F401  (registers atc_env/Arrivals-v0)
-from atc_env.single import SingleArrivalEnv
+from atc_env.envs.single import SingleArrivalEnv
 
 
 def test_check_env():
@@ -81,7 +81,7 @@ def test_ego_starts_at_its_first_recorded_state(lfpg_arrivals):
 
 
 def test_config_dict_or_dataclass_through_make():
-    from atc_env.arrivals import ArrivalsConfig
+    from atc_env.envs.config import ArrivalsConfig
 
     by_dict = gymnasium.make("atc_env/Arrivals-v0", config={"max_cycles": 25, "airspace": {"radius": 125_000.0}})
     by_object = gymnasium.make("atc_env/Arrivals-v0", config=ArrivalsConfig(max_cycles=25), airspace={"radius": 125_000.0})

@@ -1,0 +1,145 @@
+"""Cleaning state vectors: the options of the whole pipeline, the checks that drop rows, and
+what loading kept and dropped (`LoadReport`).
+
+`clean_states` drops on-ground rows, stale repeated positions (the receiver repeats the last
+position, ~19% of the sample), NaN and impossible values; it is `row_checks` (one row at a time)
+followed by `sequence_checks` (a row against the aircraft's previous one).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from atc_env.data.readers import MAX_TIME_S, MIN_TIME_S
+from atc_env.errors import InputError
+
+
+@dataclass(frozen=True)
+class ArrivalOptions:
+    """Every threshold of the pipeline; distances relative to the airport, never to one airport."""
+
+    max_gap_s: float = 600.0  # a silence longer than this splits one icao24 into two flights
+    min_points: int = 60  # cleaned positions a flight needs to be considered
+    min_altitude_m: float = -1000.0  # absolute altitude bounds: outside is a corrupt vector
+    max_altitude_m: float = 20_000.0
+    filter_window: int = 31  # samples in the rolling median of the outlier filter
+    altitude_tolerance_m: float = 150.0  # max deviation from the rolling median
+    position_tolerance_m: float = 1_000.0
+    start_min_distance_m: float = 100_000.0  # complete: first point this far from the airport
+    start_min_height_m: float = 3_000.0  # ... and this high above it
+    end_max_distance_m: float = 12_000.0  # last point at most this far before a threshold
+    end_max_height_m: float = 800.0  # ... and this low above the airport
+    final_window_s: float = 90.0  # the last seconds of track used to pick the runway
+    runway_max_angle_deg: float = 20.0  # final track vs landing direction
+    runway_max_offset_m: float = 600.0  # final track's median distance to the centreline
+    smoothing_xy_m: float = 25.0  # spline residual scale (s = N * sigma^2), horizontal
+    smoothing_z_m: float = 15.0  # ... vertical
+    sample_dt: float = 1.0  # s, spacing of the Flight arrays (splines resample anywhere)
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not np.isfinite(value):
+                raise InputError(f"arrival option {f.name}={value!r} is not finite")
+        for name in ("max_gap_s", "filter_window", "sample_dt", "final_window_s", "smoothing_xy_m", "smoothing_z_m"):
+            if getattr(self, name) <= 0:
+                raise InputError(f"arrival option {name} must be positive, got {getattr(self, name)!r}")
+        if self.min_points < 4:
+            raise InputError(f"arrival option min_points must be >= 4 (cubic splines), got {self.min_points}")
+        if self.min_altitude_m >= self.max_altitude_m:
+            raise InputError("arrival options: min_altitude_m must be below max_altitude_m")
+
+
+
+# Why `clean_states` drops a row, in the order the checks run (each row counts once).
+DROP_REASONS = {
+    "truncated_last_row": "cut off mid-row at the end of the file",
+    "on_ground": "on the ground",
+    "missing_value": "without time, position, altitude or icao24",
+    "bad_coordinates": "with latitude outside [-90, 90] or longitude outside [-180, 180]",
+    "bad_time": "with a time before 1990 or after 2100",
+    "duplicate_time": "repeating an aircraft's time",
+    "stale": "repeating the previous position (stale vectors)",
+    "bad_altitude": "with an altitude outside the options' bounds",
+}
+IMPOSSIBLE = ("truncated_last_row", "bad_coordinates", "bad_time")  # corrupt input, not routine filtering
+
+
+def clean_states_counted(states: pd.DataFrame, options: ArrivalOptions = ArrivalOptions()) -> tuple[pd.DataFrame, dict[str, int]]:
+    """`clean_states`, plus how many rows each check dropped ({reason: rows}, `DROP_REASONS`).
+
+    Impossible coordinates and times go before anything is projected: pyproj turns them into
+    infinities, and the outlier filter would then throw away the good points around them.
+    """
+    rows, drops = row_checks(states)
+    return sequence_checks(rows, options, drops)
+
+
+def row_checks(states: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, int]]:
+    """The checks of `clean_states` that look at one row alone (on the ground, missing and
+    impossible values), rows sorted by aircraft and time: they commute with splitting a table
+    into files (`atc_env.data.multifile`)."""
+    drops: dict[str, int] = {}
+    s = _keep(states, ~states["onground"].to_numpy(dtype=bool), "on_ground", drops)
+    finite = np.isfinite(s[["t", "lat", "lon", "alt_m"]].to_numpy(dtype=np.float64)).all(axis=1)
+    s = _keep(s, finite & (s["icao24"].to_numpy() != ""), "missing_value", drops)
+    lat, lon = s["lat"].to_numpy(), s["lon"].to_numpy()
+    s = _keep(s, (np.abs(lat) <= 90.0) & (np.abs(lon) <= 180.0), "bad_coordinates", drops)
+    t = s["t"].to_numpy()
+    s = _keep(s, (t >= MIN_TIME_S) & (t < MAX_TIME_S), "bad_time", drops)
+    return s.sort_values(["icao24", "t"], kind="stable"), drops
+
+
+def sequence_checks(s: pd.DataFrame, options: ArrivalOptions, drops: dict[str, int]) -> tuple[pd.DataFrame, dict[str, int]]:
+    """The checks that compare a row with the aircraft's previous one, on `row_checks`' output;
+    `drops` gains their counts. A row's predecessor counts only within `max_gap_s` (the same
+    flight), so rows more than that apart never affect each other."""
+    drops = dict(drops)
+    s = _keep(s, ~s.duplicated(["icao24", "t"], keep="first").to_numpy(), "duplicate_time", drops)
+    # A stale vector repeats the previous position of the same aircraft: it carries no fix.
+    icao = s["icao24"].to_numpy()
+    same_flight = (icao[1:] == icao[:-1]) & (np.diff(s["t"].to_numpy()) <= options.max_gap_s)
+    same_place = (np.diff(s["lat"].to_numpy()) == 0) & (np.diff(s["lon"].to_numpy()) == 0)
+    stale = np.concatenate([np.zeros(min(len(s), 1), dtype=bool), same_flight & same_place])
+    s = _keep(s, ~stale, "stale", drops)
+    alt = s["alt_m"].to_numpy()
+    s = _keep(s, (alt >= options.min_altitude_m) & (alt <= options.max_altitude_m), "bad_altitude", drops)
+    return s.reset_index(drop=True), drops
+
+
+def _keep(frame: pd.DataFrame, mask: np.ndarray, reason: str, drops: dict[str, int]) -> pd.DataFrame:
+    drops[reason] = int((~mask).sum())
+    return frame[mask]
+
+
+def clean_states(states: pd.DataFrame, options: ArrivalOptions = ArrivalOptions()) -> pd.DataFrame:
+    """Drop on-ground rows, missing and impossible values, duplicates and stale repeated positions."""
+    return clean_states_counted(states, options)[0]
+
+
+def describe_drops(rows: int, drops: dict[str, int]) -> str:
+    """'of 1,000 rows, 300 dropped: 200 on the ground, 100 ...' (reasons with no rows left out)."""
+    parts = [f"{n:,} {DROP_REASONS[r]}" for r, n in drops.items() if n]
+    total = sum(drops.values())
+    return f"of {rows:,} rows, {total:,} dropped" + (f": {'; '.join(parts)}" if parts else "")
+
+
+
+@dataclass(frozen=True)
+class LoadReport:
+    """What loading a table kept and dropped: the `data` summary prints it, the log says it."""
+
+    source: str
+    rows: int  # rows read (a row cut off at the end of the file included)
+    drops: dict[str, int]  # rows dropped by `clean_states`, by reason (`DROP_REASONS`)
+    examined: int  # flights (icao24 and time gaps) examined
+    arrivals: int
+
+    def line(self) -> str:
+        return (f"{self.source}: {describe_drops(self.rows, self.drops)}; {self.examined} flight(s) examined, "
+                f"{self.arrivals} complete arrival(s)")
+

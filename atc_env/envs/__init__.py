@@ -1,0 +1,34 @@
+"""The environment wing: recorded arrivals as PettingZoo and gymnasium environments.
+
+`arrivals` holds the multi-agent `ArrivalsParallelEnv` and its card (the module docstring),
+`arrivals_v0` the versioned import PettingZoo users write (`from atc_env.envs import arrivals_v0`),
+`single` the one-aircraft gymnasium view `SingleArrivalEnv`. Below them: `config`
+(`ArrivalsConfig`), `world` (the replay and the agents' motion), `observation` and `infos` (what
+an agent sees and is told), `rewards` (the reward's parts and terminal bound) and `render` (the
+pictures, which import nothing of the env). Names are imported on first use, so importing the
+package loads none of them (`atc_env.envs.render` stays free of the env).
+"""
+
+from __future__ import annotations
+
+import importlib
+
+_NAMES = {
+    "arrivals": ("ArrivalsParallelEnv",),
+    "config": ("ArrivalsConfig", "start_seconds"),
+    "observation": ("OBS_BOUND", "GOAL_SCALE", "observation_size"),
+    "single": ("SingleArrivalEnv",),
+    "world": ("World",),
+}
+_HOME = {name: module for module, names in _NAMES.items() for name in names}
+__all__ = sorted(_HOME)
+
+
+def __getattr__(name: str):
+    if name not in _HOME:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{_HOME[name]}"), name)
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -1,0 +1,448 @@
+"""
+# Arrivals
+
+| Import             | `from atc_env.envs import arrivals_v0`                 |
+|--------------------|--------------------------------------------------------|
+| Actions            | Discrete(15)                                           |
+| Parallel API       | Yes                                                    |
+| Manual control     | No                                                     |
+| Agents             | `agents = ['aircraft_<n>', ...]` (n = flight index)    |
+| Agents count       | `ArrivalsConfig.agents` (default 3)                    |
+| Action shape       | (1,)                                                   |
+| Action values      | Discrete(15), mask in `infos[agent]["action_mask"]`    |
+| Observation shape  | (14 + 6 k,) with k = `k_nearest` (default 4: (38,))    |
+| Observation values | float32 in [-2.5, 2.5]                                 |
+
+Real arrivals at an airport (default: the OpenSky sample's Paris-CDG arrivals) replayed on their
+recorded clock, some of them flown instead by agents with the paper's Dubins airplane. Every
+step is one motion primitive (30 s by default); the whole world moves together, so the core is a
+`ParallelEnv`, and `env()` gives the AEC version through `parallel_to_aec`.
+
+Every agent must reach its recorded final state: it **terminates** when any of the primitive's
+sample points lies in the goal region (+-500 m, +-500 m, +-25 m, +-0.125 rad by default) and
+stops at the first such point (where `planners.arastar.plan` ends a plan). It is **truncated**
+when it leaves the `Airspace` (atc_env/airspace.py: radius, floor, ceiling) or the episode runs
+out of cycles. Replayed aircraft follow their recording and vanish when it ends.
+
+Two agent sets (`fixed_agents`):
+- `True` (default, what MARL tooling such as SuperSuit's vector envs needs): every agent is
+  there from `reset`, at its recorded state at the window start. The agents are chosen among
+  the arrivals airborne then (with at least one step of recording left); with `start=None` the
+  window starts at the first moment that many are airborne at once.
+- `False`: agents appear when their recorded flight begins (the window's n earliest arrivals);
+  when no agent is airborne but some are still to come, the clock skips ahead to the next one.
+
+### Arguments
+
+``` python
+arrivals_v0.parallel_env(airport="LFPG", path=None, start=None, duration=3600.0, agents=3,
+                         fixed_agents=True, replay_others=True, dt=30.0, max_cycles=240,
+                         k_nearest=4, cost=None, reward_scale=1e-3, shaping_gamma=None,
+                         airspace=Airspace(), render_mode=None, ...)
+```
+
+Every field of `ArrivalsConfig` (atc_env/envs/config.py) is a keyword; or pass `config=` an
+`ArrivalsConfig` or a dict of its fields (keywords then override it). `airport`, `path`
+(OpenSky-style state vectors; None: the embedded sample), `start` (UNIX s or ISO 8601 UTC) and `duration` (s) choose the time window:
+every flight airborne in it takes part. `agents`: an int n, one callsign, or a tuple of
+callsigns, icao24 codes or flight indices; asking for more than the window holds is an error
+that says how many it holds. `replay_others`: replay the other flights of the window. `cost`:
+an `atc_env.costs.Cost` (load a trained one with `irl.load_cost(DIR)`) or None for path length
+only. `airspace`: an `atc_env.airspace.Airspace` or a dict of its fields.
+
+Reset options: `start` (a window start for this episode); unknown keys are ignored with a
+warning, as PettingZoo's API test passes `{"options": 1}`. `set_window(start, agents)` chooses
+the window the next reset flies (the single-aircraft env flies each episode's ego so).
+
+### Observation space
+
+All float32 (atc_env/envs/observation.py), positions divided by the airspace radius (x, y) and
+ceiling (z), relative vectors in the aircraft's body frame (forward, left, up):
+own `x, y, z, cos phi, sin phi`; goal `forward, left, up, cos dphi, sin dphi`; the goal's
+`forward, left, up` again on the scale of the final approach (divided by `GOAL_SCALE`, 10 km,
+10 km, 1 km, so the +-500 m, +-25 m goal region is resolved; clipped); then for each of the k
+nearest other airborne aircraft (agents and replayed, by horizontal distance)
+`forward, left, up, cos dphi, sin dphi, present`; last the fraction of cycles left.
+
+### Action space
+
+Primitive `a` of `atc_env.dynamics.DubinsAirplane`: turn rate index `a // 3` over
+(-0.025, -0.0025, 0, 0.0025, 0.025) rad/s and climb index `a % 3` over (-6, 0, 6) m/s (so 6 is
+straight descent, 7 straight and level). Actions must be integers (Python or numpy); an action
+for an agent not in `env.agents` is an error (the AEC env takes None for a finished agent's
+last turn, PettingZoo's protocol). The action mask (int8, in the infos) forbids climbs that
+would end above the ceiling and descents that would end below the floor.
+
+### Rewards and infos
+
+Reward: minus `reward_scale` times the IRL path cost (atc_env/envs/rewards.py): each primitive's
+chord lengths between sample points times (1 + J), and on truncation a bound on the cost still
+to go (the cost of a flyable path to the goal), so an episode's return is minus (cost flown +
+cost left) and reaching the goal is optimal. `shaping_gamma` adds potential-based shaping
+with that bound (off by default). A learned separation cost is charged against the aircraft
+actually in the env. Infos: `callsign`, `icao24`, `distance_to_goal` (m, 3-D), `goal_reached`,
+`outcome` (None while flying, then "goal", "airspace" or "cycles"), `rewards` (the reward's
+parts: length, routing, separation, terminal, shaping), `separation_losses` (names of aircraft
+within 3 NM and 1,000 ft), `predicted_conflicts` (one dict per aircraft with which a loss of
+separation is predicted within `conflict_lookahead` seconds, soonest first: `with` its name,
+`time_to_loss` s, `time_to_cpa` s, `distance_at_cpa` m horizontal, `dz_at_cpa` m; closest point
+of approach of straight-line extrapolations, atc_env/separation.py; velocities are each aircraft's
+displacement over the last step), `action_mask`, `time` (the simulation clock, UNIX s).
+
+### Version history
+* v0: first version.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+from pettingzoo.utils import BaseWrapper, parallel_to_aec, wrappers
+
+from atc_env.data.airports import get_airport
+from atc_env.envs.config import ArrivalsConfig, start_seconds
+from atc_env.envs.infos import agent_infos
+from atc_env.envs.observation import OBS_BOUND, observation_size, observations
+from atc_env.envs.rewards import PARTS, cost_to_go_bound, primitive_costs
+from atc_env.envs.world import World
+from atc_env.separation import separation_lost
+
+
+def _from_world(name: str, doc: str) -> property:
+    """A read-only attribute of the env that is the world's `name`."""
+    return property(lambda self: getattr(self.world, name), doc=doc)
+
+
+class ArrivalsParallelEnv(ParallelEnv):
+    """The arrivals world as a PettingZoo ParallelEnv (see the module docstring)."""
+
+    metadata = {
+        "name": "atc_arrivals_v0",
+        "render_modes": ["human", "rgb_array"],
+        "is_parallelizable": True,
+        "render_fps": 10,
+    }
+
+    def __init__(self, config: ArrivalsConfig | dict | None = None, render_mode: str | None = None, **overrides: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r} not in {self.metadata['render_modes']}")
+        self.config = ArrivalsConfig.build(config, **overrides)
+        self.render_mode = render_mode
+        self.world = World(self.config)
+        self._space_cache: dict[str, tuple[spaces.Box, spaces.Discrete]] = {}
+        self._renderer = None
+        self.np_random = np.random.default_rng()
+        self._configured_start = start_seconds(self.config.start)
+        self._window_from_option = False
+        self.set_window(self._configured_start, self.config.agents)
+
+    # The world's names, for planners, renderers and tests.
+    model = _from_world("model", "The `DubinsAirplane` the agents fly.")
+    flights = _from_world("flights", "Every recorded arrival (a tuple of `Flight`), by start time.")
+    flight_t0 = _from_world("t0", "(F,) UNIX s: each flight's first recorded time.")
+    flight_t1 = _from_world("t1", "(F,) UNIX s: each flight's last recorded time.")
+    start = _from_world("start", "UNIX s: the window start.")
+    members = _from_world("members", "Flight indices of the window, by start time.")
+    agent_flights = _from_world("agent_flights", "Flight index of each agent (possible_agents order).")
+    replay_flights = _from_world("replay_flights", "Flight index of each replayed aircraft.")
+    possible_agents = _from_world("possible_agents", "Agent names, aircraft_<flight index>.")
+    replay_names = _from_world("replay_names", "Names of the replayed aircraft.")
+    goals = _from_world("goals", "(A, 4) each agent's goal, its recorded final state.")
+    replay_states = _from_world("replay_states", "(R, T, 4) replayed aircraft on `clock`, NaN where not airborne.")
+    clock = _from_world("clock", "(T,) UNIX s: the ticks on which replayed aircraft are tabulated (`replay_states`).")
+    cycles = _from_world("cycles", "Steps flown this episode.")
+    time = _from_world("time", "The simulation clock now, UNIX s.")
+
+    # -- set-up -------------------------------------------------------------------------
+
+    def set_window(self, start: float | None, agents, duration: float | None = None) -> None:
+        """The window the next `reset` flies: the flights airborne in [start, start + duration]
+        (`duration` replaces the config's), `agents` flown (an int, or callsigns, icao24 codes or
+        flight indices) and the rest replayed; start None: the default start (module docstring)."""
+        if duration is not None and duration != self.config.duration:
+            self.config = replace(self.config, duration=duration)
+        self.world.configure(start, agents, self.config.duration)
+        # Spaces are built once per agent name and kept (PettingZoo's tests compare them by identity).
+        n_obs = observation_size(self.config.k_nearest)
+        for name in self.possible_agents:
+            if name not in self._space_cache:
+                box = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(n_obs,), dtype=np.float32)
+                self._space_cache[name] = (box, spaces.Discrete(self.model.n_actions))
+        self.agents = []
+        self._trails: dict[str, list[np.ndarray]] = {}
+
+    # -- PettingZoo API -------------------------------------------------------------------
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._space_cache[agent][0]
+
+    def action_space(self, agent: str) -> spaces.Discrete:
+        return self._space_cache[agent][1]
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        options = dict(options or {})
+        start = start_seconds(options.pop("start", None))
+        if options:
+            warnings.warn(f"reset option(s) {sorted(options)} unknown to the arrivals env, ignored; it takes: start", stacklevel=2)
+        if start is not None:  # this episode's window; the next reset without it returns to the configured one
+            self.set_window(start, self.config.agents)
+            self._window_from_option = True
+        elif self._window_from_option:
+            self.set_window(self._configured_start, self.config.agents)
+            self._window_from_option = False
+        if seed is not None:
+            self.np_random = np.random.default_rng(seed)
+            for a, name in enumerate(self.possible_agents):
+                self.action_space(name).seed(seed + a)
+                self.observation_space(name).seed(seed + a)
+        self._trails = {}
+        self.world.restart(self.np_random, np.asarray(self.config.start_noise, dtype=np.float64))
+        self.agents = [self.possible_agents[a] for a in np.flatnonzero(self.world.alive)]
+        pool = self.world.pool()
+        observations = self._observations(self.agents, pool)
+        infos = agent_infos(self.world, self.config, self.agents, {}, pool)
+        self._record_trails()
+        return observations, infos
+
+    def step(self, actions: dict[str, Any]):
+        acting, act = self._check_actions(actions)
+        before = self.world.states[acting].copy()
+        samples, reached = self.world.fly(acting, act)
+        terminated = self._terminations(acting, reached)
+        truncated = self._truncations(acting, terminated)
+        parts = self._rewards(acting, before, samples, terminated, truncated)
+        self.world.finish(acting[terminated | truncated])
+        new = self._advance()
+        results = self._results(acting, new, parts, terminated, truncated)
+        self.agents = [self.possible_agents[a] for a in np.flatnonzero(self.world.alive)]
+        self._record_trails()
+        if self.render_mode == "human":
+            self.render()
+        return results
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        from atc_env.envs.render import Renderer  # pygame is loaded on first render only
+
+        if self._renderer is None:
+            self._renderer = Renderer(**self.static_scene())
+        return self._renderer.render(self.scene(), self.render_mode)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def state(self) -> np.ndarray:
+        """Global state: every agent's (x, y, z, phi) in possible_agents order, NaN if absent.  (A, 4)"""
+        out = np.full((len(self.possible_agents), 4), np.nan)
+        out[self.world.alive] = self.world.states[self.world.alive]
+        return out
+
+    # -- what a planner and a renderer need ---------------------------------------------
+
+    def agent_state(self, agent: str) -> np.ndarray:
+        """(4,) current state of an agent."""
+        return self.world.states[self.world.index[agent]].copy()
+
+    def goal(self, agent: str) -> np.ndarray:
+        """(4,) the agent's goal: its recorded final state."""
+        return self.goals[self.world.index[agent]].copy()
+
+    def flight(self, name: str):
+        """The recorded Flight behind an agent or replayed aircraft name."""
+        return self.flights[int(name.rsplit("_", 1)[1])]
+
+    def appear_time(self, agent: str) -> float:
+        """UNIX s at which the agent enters the episode."""
+        return float(self.start + self.world.appear[self.world.index[agent]] * self.config.dt)
+
+    def airborne(self) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """Everything flying now: names, (M, 4) states, (M,) True for agents."""
+        return self.world.airborne()
+
+    def action_masks(self, states: np.ndarray) -> np.ndarray:
+        """int8 (M, n_actions): climbs ending above the ceiling and descents below the floor are off."""
+        return self.world.action_masks(states, self.config.airspace)
+
+    def cost_to_go(self, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """The terminal charge (m): a flyable path's cost to the goal (atc_env/envs/rewards.py).  (N, 4), (N, 4) -> (N,)"""
+        return cost_to_go_bound(states, goals, self.model, self.config.cost)
+
+    def static_scene(self) -> dict:
+        """What does not change over an episode, as `atc_env.envs.render.Renderer` keywords."""
+        cfg = self.config
+        airport = get_airport(cfg.airport)
+        runways = [
+            ((r.x, r.y), (r.x + r.length_m * np.cos(r.phi), r.y + r.length_m * np.sin(r.phi))) for r in airport.runways
+        ]
+        separation = getattr(cfg.cost, "separation", None)
+        return {
+            "runways": runways, "size": cfg.render_size, "radius": cfg.render_radius,
+            "routing": getattr(cfg.cost, "routing", None),
+            "separation_radius": separation.v_xy if separation is not None else cfg.separation_xy,
+            "airspace_radius": cfg.airspace.radius, "title": airport.icao,
+        }
+
+    def scene(self):
+        """What a frame shows now, as an `atc_env.envs.render.Scene`."""
+        from atc_env.envs.render import Scene  # pygame is loaded on first render only
+
+        names, states, is_agent = self.airborne()
+        lost = separation_lost(states[:, None, :3], states[None, :, :3], self.config.separation_xy, self.config.separation_z)
+        np.fill_diagonal(lost, False)
+        live = np.flatnonzero(self.world.alive)
+        return Scene(
+            time=self.time,
+            names=tuple(names),
+            callsigns=tuple(self.flight(n).callsign for n in names),
+            states=states,
+            is_agent=is_agent,
+            losses=lost.any(axis=1),
+            trails=tuple(np.asarray(self._trails.get(n, np.zeros((0, 3)))) for n in names),
+            goals=self.goals[live],
+            goal_owners=tuple(self.possible_agents[a] for a in live),
+        )
+
+    # -- one step, in the shape of highway-env's AbstractEnv.step -------------------------
+
+    def _check_actions(self, actions: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        """Live agents' indices and integer actions; anything else named clearly.  -> (A,), (A,)"""
+        if not isinstance(actions, dict):
+            raise TypeError(f"actions must be a dict agent -> primitive index, got {type(actions).__name__}")
+        world = self.world
+        alive = world.alive.tolist()
+        for name, a in actions.items():
+            idx = world.index.get(name)
+            if idx is None:
+                raise ValueError(f"action for unknown agent {name!r}; agents now: {self.agents}")
+            if not alive[idx] and a is not None:
+                why = f"has finished ({world.outcomes[idx]})" if world.done[idx] else "has not appeared yet"
+                raise ValueError(f"action for {name}, which {why}: step only the agents in env.agents")
+        acting = np.flatnonzero(world.alive)
+        names = [self.possible_agents[a] for a in acting.tolist()]
+        chosen = [actions.get(name) for name in names]
+        if any(a is None for a in chosen):
+            raise ValueError(f"no action for live agent(s) {[n for n, a in zip(names, chosen) if a is None]}")
+        act = np.array([a if type(a) is int else _integer_action(n, a) for n, a in zip(names, chosen)], dtype=np.int64)
+        if np.any((act < 0) | (act >= self.model.n_actions)):
+            raise ValueError(f"actions must lie in 0..{self.model.n_actions - 1}, got {act.tolist()}")
+        return acting, act
+
+    def _terminations(self, acting: np.ndarray, reached: np.ndarray) -> np.ndarray:
+        """(A,) bool: reached the goal."""
+        for a in acting[reached]:
+            self.world.outcomes[a] = "goal"
+        return reached
+
+    def _truncations(self, acting: np.ndarray, terminated: np.ndarray) -> np.ndarray:
+        """(A,) bool: out of the airspace or out of cycles, without reaching the goal."""
+        outside = ~self.config.airspace.contains(self.world.states[acting])
+        out_of_time = self.cycles >= self.config.max_cycles
+        truncated = ~terminated & (outside | out_of_time)
+        for a, out in zip(acting[truncated], outside[truncated]):
+            self.world.outcomes[a] = "airspace" if out else "cycles"
+        return truncated
+
+    def _rewards(self, acting, before, samples, terminated, truncated) -> dict[str, np.ndarray]:
+        """The reward's parts for each acting agent (atc_env/envs/rewards.py).  -> {part: (A,)}"""
+        cfg = self.config
+        cost = cfg.cost
+        sep = None if cost is None or cost.separation is None or acting.size == 0 else self.world.separation_rate(acting, samples, cost.separation)
+        metres = primitive_costs(before, samples, getattr(cost, "routing", None), sep)
+        parts = {name: -cfg.reward_scale * value for name, value in metres.items()}
+        after, goals = self.world.states[acting], self.goals[acting]
+        parts["terminal"] = np.zeros(acting.size)
+        if truncated.any():
+            parts["terminal"][truncated] = -cfg.reward_scale * self.cost_to_go(after[truncated], goals[truncated])
+        parts["shaping"] = np.zeros(acting.size)
+        if cfg.shaping_gamma is not None:
+            # Phi = -scale * bound, and 0 once the arrival is over (Ng et al. 1999).
+            phi_before = -cfg.reward_scale * self.cost_to_go(before, goals)
+            phi_after = np.where(terminated | truncated, 0.0, -cfg.reward_scale * self.cost_to_go(after, goals))
+            parts["shaping"] = cfg.shaping_gamma * phi_after - phi_before
+        return parts
+
+    def _advance(self) -> np.ndarray:
+        """After a step: end the episode on its last cycle, else bring in agents due now.  -> (A,) new"""
+        if self.cycles >= self.config.max_cycles:
+            self.world.alive[:] = False
+            return np.zeros(len(self.possible_agents), dtype=bool)
+        return self.world.bring_in()
+
+    def _results(self, acting, new, parts, terminated, truncated) -> tuple[dict, dict, dict, dict, dict]:
+        """step()'s five dicts: the acting agents' results and the new agents' first ones."""
+        names = [self.possible_agents[a] for a in acting]
+        keys = names + [self.possible_agents[a] for a in np.flatnonzero(new)]
+        pool = self.world.pool()
+        observations = self._observations(keys, pool)
+        table = np.stack([parts[p] for p in PARTS], axis=1)  # (A, parts)
+        infos = agent_infos(self.world, self.config, keys, {name: dict(zip(PARTS, row)) for name, row in zip(names, table.tolist())}, pool)
+        rewards = dict(zip(names, table.sum(axis=1).tolist()))
+        term_d = dict(zip(names, terminated.tolist()))
+        trunc_d = dict(zip(names, truncated.tolist()))
+        for a in np.flatnonzero(new):
+            name = self.possible_agents[a]
+            rewards[name], term_d[name], trunc_d[name] = 0.0, False, False
+        return observations, rewards, term_d, trunc_d, infos
+
+    def _observations(self, keys: list[str], pool: tuple) -> dict[str, np.ndarray]:
+        """float32 observations of the named agents (atc_env/envs/observation.py); `pool` is `World.pool()`."""
+        if not keys:
+            return {}
+        cfg = self.config
+        idx = np.array([self.world.index[name] for name in keys])
+        obs = observations(self.world.states[idx], self.goals[idx], idx, pool[0], pool[1], cfg.airspace, cfg.k_nearest,
+                           self.cycles, cfg.max_cycles)
+        return {name: obs[m] for m, name in enumerate(keys)}
+
+    def _record_trails(self) -> None:
+        if self.render_mode is None:
+            return
+        names, states, _ = self.airborne()
+        for name, s in zip(names, states):
+            trail = self._trails.setdefault(name, [])
+            trail.append(s[:3].copy())
+            del trail[: -self.config.trail_length]
+
+
+def _integer_action(name: str, action: Any) -> int:
+    """A primitive index from a Python or numpy integer (a 0-d or one-element integer array too)."""
+    if isinstance(action, np.ndarray) and action.size == 1 and np.issubdtype(action.dtype, np.integer):
+        return int(action.reshape(-1)[0])
+    if isinstance(action, (int, np.integer)) and not isinstance(action, (bool, np.bool_)):
+        return int(action)
+    raise ValueError(f"action for {name} must be an integer primitive index, got {action!r} ({type(action).__name__})")
+
+
+class _FinishedAgentsTakeNone(BaseWrapper):
+    """AEC: a finished agent's last turn takes None (PettingZoo's protocol); anything else is named."""
+
+    def step(self, action) -> None:
+        agent = self.agent_selection
+        if (self.terminations[agent] or self.truncations[agent]) and action is not None:
+            raise ValueError(f"{agent} has finished: step it with None (PettingZoo's AEC protocol), got {action!r}")
+        super().step(action)
+
+
+def parallel_env(config: ArrivalsConfig | dict | None = None, render_mode: str | None = None, **kwargs: Any) -> ArrivalsParallelEnv:
+    """The arrivals ParallelEnv; keywords are ArrivalsConfig fields."""
+    return ArrivalsParallelEnv(config, render_mode=render_mode, **kwargs)
+
+
+def raw_env(config: ArrivalsConfig | dict | None = None, render_mode: str | None = None, **kwargs: Any):
+    """The AEC version, converted from the ParallelEnv."""
+    return parallel_to_aec(parallel_env(config, render_mode=render_mode, **kwargs))
+
+
+def env(config: ArrivalsConfig | dict | None = None, render_mode: str | None = None, **kwargs: Any):
+    """The AEC version with PettingZoo's standard wrappers (order enforcing, bounds checks)."""
+    aec = _FinishedAgentsTakeNone(raw_env(config, render_mode=render_mode, **kwargs))
+    aec = wrappers.AssertOutOfBoundsWrapper(aec)
+    return wrappers.OrderEnforcingWrapper(aec)

@@ -1,0 +1,130 @@
+"""What an arrivals episode replays and how agents fly in it: `ArrivalsConfig`, and window starts
+as UNIX seconds (`start_seconds`) or text (`iso_utc`).
+
+The fields are documented in atc_env/envs/arrivals.py's docstring (the env card) and beside them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from atc_env.airspace import Airspace
+from atc_env.costs import Cost
+from atc_env.dynamics import DubinsAirplane
+from atc_env.separation import LOOKAHEAD, SEPARATION_XY, SEPARATION_Z
+
+
+@dataclass(frozen=True)
+class ArrivalsConfig:
+    """What an arrivals episode replays and how agents fly in it."""
+
+    airport: str = "LFPG"  # ICAO code
+    path: str | None = None  # OpenSky-style state vectors (csv, csv.gz, parquet); None: embedded sample
+    start: float | str | None = None  # window start, UNIX s or ISO 8601 UTC; None: see atc_env/envs/arrivals.py
+    duration: float = 3600.0  # s, window length: flights airborne in [start, start + duration] take part
+    agents: int | str | tuple[int | str, ...] = 3  # n arrivals of the window, or callsigns/icao24/indices
+    fixed_agents: bool = True  # every agent airborne from reset (False: agents appear as their flights begin)
+    replay_others: bool = True  # replay the window's other flights from the recording
+    dt: float = 30.0  # s per step (one motion primitive)
+    # m/s, speeds an agent may also fly below the model's 100 m/s (15 more actions each, after the
+    # first 15); () keeps the 15 constant-speed actions (atc_env/dynamics.py)
+    slow_speeds: tuple[float, ...] = ()
+    max_cycles: int = 240  # steps per episode
+    k_nearest: int = 4  # other aircraft in each observation
+    cost: Cost | None = None  # None: path length only
+    reward_scale: float = 1e-3  # reward per metre of cost-weighted path (1e-3: per km)
+    shaping_gamma: float | None = None  # potential-based shaping with this discount; None: off
+    goal_tolerance: tuple[float, float, float, float] = (500.0, 500.0, 25.0, 0.125)  # m, m, m, rad
+    airspace: Airspace = Airspace()  # leaving it truncates; also the observation scale
+    start_noise: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # std of agents' start states
+    separation_xy: float = SEPARATION_XY  # m, horizontal separation minimum (3 NM)
+    separation_z: float = SEPARATION_Z  # m, vertical separation minimum (1,000 ft)
+    conflict_lookahead: float = LOOKAHEAD  # s, horizon of the predicted conflicts in the infos
+    render_size: int = 600  # px, square frame
+    render_radius: float = 110_000.0  # m from the airport to the frame's edge (the data crop is 60 NM)
+    trail_length: int = 20  # past positions drawn per aircraft
+
+    def __post_init__(self) -> None:
+        if isinstance(self.airspace, dict):
+            object.__setattr__(self, "airspace", Airspace(**self.airspace))
+        if not isinstance(self.airspace, Airspace):
+            raise TypeError(f"airspace must be an atc_env.airspace.Airspace or a dict of its fields, got {self.airspace!r}")
+        if isinstance(self.agents, str):
+            object.__setattr__(self, "agents", (self.agents,))  # one callsign, not its letters
+        elif isinstance(self.agents, list):
+            object.__setattr__(self, "agents", tuple(self.agents))
+        if isinstance(self.agents, bool) or not isinstance(self.agents, (int, np.integer, tuple)):
+            raise TypeError(f"agents must be an int, a callsign or a tuple of callsigns/icao24/indices, got {self.agents!r}")
+        if isinstance(self.agents, tuple) and not all(isinstance(a, (str, int, np.integer)) and not isinstance(a, bool) for a in self.agents):
+            raise TypeError(f"agents tuple entries must be callsigns, icao24 codes or flight indices, got {self.agents!r}")
+        if not isinstance(self.agents, tuple) and self.agents < 0:
+            raise ValueError(f"agents must be >= 0, got {self.agents}")
+        if self.cost is not None and not isinstance(self.cost, Cost):
+            hint = f"irl.load_cost({str(self.cost)!r})" if isinstance(self.cost, (str, Path)) else "irl.load_cost(DIR)"
+            raise TypeError(
+                f"cost must be an atc_env.costs.Cost or None (path length only), got {type(self.cost).__name__} "
+                f"{self.cost!r}; load a trained model with {hint}"
+            )
+        if not (self.dt > 0 and self.duration > 0):
+            raise ValueError(f"dt ({self.dt}) and duration ({self.duration}) must be positive")
+        object.__setattr__(self, "slow_speeds", tuple(self.slow_speeds))
+        DubinsAirplane(dt=self.dt, slow_speeds=self.slow_speeds)  # its errors name a bad speed
+        if int(self.max_cycles) != self.max_cycles or self.max_cycles < 1:
+            raise ValueError(f"max_cycles must be an integer >= 1, got {self.max_cycles}")
+        if int(self.k_nearest) != self.k_nearest or self.k_nearest < 0:
+            raise ValueError(f"k_nearest must be an integer >= 0, got {self.k_nearest}")
+        if len(self.goal_tolerance) != 4 or min(self.goal_tolerance) <= 0:
+            raise ValueError(f"goal_tolerance must be 4 positive numbers, got {self.goal_tolerance}")
+        if not (math.isfinite(self.reward_scale) and self.reward_scale > 0):
+            raise ValueError(f"reward_scale must be positive and finite, got {self.reward_scale}")
+        if not (math.isfinite(self.conflict_lookahead) and self.conflict_lookahead >= 0):
+            raise ValueError(f"conflict_lookahead must be finite seconds >= 0, got {self.conflict_lookahead}")
+        if self.shaping_gamma is not None and not 0 < self.shaping_gamma <= 1:
+            raise ValueError(f"shaping_gamma must lie in (0, 1] (the learner's discount) or be None, got {self.shaping_gamma}")
+
+    @classmethod
+    def build(cls, config: "ArrivalsConfig | dict | None" = None, **overrides: Any) -> "ArrivalsConfig":
+        """A config from an ArrivalsConfig, a dict of fields (highway-env's `config=`) or None,
+        with keyword overrides; unknown names are an error listing the known ones."""
+        if config is None:
+            config = {}
+        if isinstance(config, ArrivalsConfig):
+            config = {f.name: getattr(config, f.name) for f in fields(cls)}
+        if not isinstance(config, dict):
+            raise TypeError(f"config must be an ArrivalsConfig or a dict of its fields, got {type(config).__name__}")
+        merged = {**config, **overrides}
+        known = {f.name for f in fields(cls)}
+        unknown = set(merged) - known
+        if unknown:
+            raise ValueError(f"unknown arrivals option(s) {sorted(unknown)}; known: {sorted(known)}")
+        return cls(**merged)
+
+    def to_dict(self) -> dict:
+        """The fields as a plain dict (the airspace as its own dict; the cost object as is)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["airspace"] = asdict(self.airspace)
+        return out
+
+
+def start_seconds(start: float | str | None) -> float | None:
+    """A window start as UNIX seconds (ISO strings without a zone are UTC)."""
+    if start is None or isinstance(start, (int, float, np.floating, np.integer)):
+        return None if start is None else float(start)
+    try:
+        moment = datetime.fromisoformat(str(start))
+    except ValueError as err:
+        raise ValueError(f"start {start!r} is neither UNIX seconds nor an ISO 8601 time") from err
+    if moment.tzinfo is None:
+        moment = moment.replace(tzinfo=timezone.utc)
+    return moment.timestamp()
+
+
+def iso_utc(t: float) -> str:
+    """UNIX s as ISO 8601 UTC text (error messages name window starts so)."""
+    return datetime.fromtimestamp(t, tz=timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
