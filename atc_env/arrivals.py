@@ -20,7 +20,7 @@ step is one motion primitive (30 s by default); the whole world moves together, 
 
 Every agent must reach its recorded final state: it **terminates** when any of the primitive's
 sample points lies in the goal region (+-500 m, +-500 m, +-25 m, +-0.125 rad by default) and
-stops at the first such point (where `planners.arastar.plan` ends a plan). It is **truncated**
+stops at the first such point (where `planners.search.arastar.plan` ends a plan). It is **truncated**
 when it leaves the `Airspace` (atc_env/airspace.py: radius, floor, ceiling) or the episode runs
 out of cycles. Replayed aircraft follow their recording and vanish when it ends.
 

@@ -1,7 +1,7 @@
 """Conflict prediction: closest point of approach (CPA) of two aircraft flying straight lines.
 
 The one place the project predicts a loss of separation before it happens; the env infos
-(atc_env/arrivals.py), the planner agents' look-ahead (planners/agent.py) and the separation
+(atc_env/arrivals.py), the planner agents' look-ahead (planners/agents/agent.py) and the separation
 reports (planners/fly.py) all call it. The rule is BlueSky's state-based detection
 (`bluesky/traffic/asas/statebased.py`): extrapolate both aircraft along their current velocity;
 the horizontal distance |d + w t| (d relative position, w relative velocity) is smallest at

@@ -14,7 +14,7 @@ primitive; the environment's reward and drawing read the same values. Three piec
   Optional hard minima (`hard_xy`, `hard_z`, e.g. the 3 NM / 1,000 ft of atc_env/units.py): a
   position closer than both to aircraft k at a time >= `hard_from[k]` costs +inf, so the planner
   never expands it (a hard constraint under the soft cylinder). `hard_from` lets a plan leave a
-  minimum it starts in (planners/agent.py sets it); -inf (the default) makes it hard throughout.
+  minimum it starts in (planners/agents/agent.py sets it); -inf (the default) makes it hard throughout.
 - `Cost(routing=None, separation=None)`: the composition; `Cost()` is path length only.
 
 `Cost.arrays()` flattens a cost into the tuple of arrays that `cost_rate_nb(x, y, z, phi, t,
@@ -206,8 +206,8 @@ class Cost:
     """J = J_a + J_o; either part may be None. `Cost()` charges path length only.
 
     `planner_settings`: how the model that learned this cost searched (a JSON dict of
-    `planners.config.PlannerConfig` fields, budgets excluded; `irl.load_cost` fills it), so
-    planning under the cost searches as its training did. Plain data: atc_env knows no planner.
+    `planners.search.config.PlannerConfig` fields, budgets excluded; `irl.load_cost` fills it),
+    so planning under the cost searches as its training did. Plain data: atc_env knows no planner.
     """
 
     routing: RoutingGrid | None = None

@@ -19,7 +19,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from atc_env.dynamics import DubinsAirplane  # noqa: E402
-from planners.dubins import (  # noqa: E402
+from planners.heuristics.dubins import (  # noqa: E402
     dubins_airplane_heuristic,
     dubins_airplane_heuristic_nb,
     dubins_airplane_heuristics,

@@ -4,7 +4,7 @@ Runs standalone: `python benchmarks/bench_env.py`. The baseline is the same epis
 through PettingZoo's AEC wrapper (`arrivals.env()`, one agent per call), in the same process.
 The busy window lets 16 agents appear over an hour (`fixed_agents=False`); the defaults
 (3 agents airborne from reset) and the single-aircraft `Arrivals-v0` are measured too, the
-latter also with planners/lookahead.py's observation features (the PPO example's).
+latter also with planners/agents/lookahead.py's observation features (the PPO example's).
 """
 
 from __future__ import annotations
@@ -52,14 +52,14 @@ def parallel_rate(seconds: float = 3.0, **window) -> float:
 
 def single_rate(seconds: float = 3.0, lookahead: int = 0) -> float:
     """Steps per second of the single-aircraft gymnasium env (one agent-step each); with
-    `lookahead`, wrapped in planners/lookahead.py's features of that depth."""
+    `lookahead`, wrapped in planners/agents/lookahead.py's features of that depth."""
     import gymnasium
 
     import atc_env  # noqa: F401  (registers atc_env/Arrivals-v0)
 
     env = gymnasium.make("atc_env/Arrivals-v0")
     if lookahead:
-        from planners.lookahead import CostToGoObservation
+        from planners.agents.lookahead import CostToGoObservation
 
         env = CostToGoObservation(env, depth=lookahead)
     rng = np.random.default_rng(0)

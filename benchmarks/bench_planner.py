@@ -43,7 +43,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from atc_env.datasets import load_arrivals  # noqa: E402
-from planners.arastar import plan, planner_config  # noqa: E402
+from planners import plan, planner_config  # noqa: E402
 from planners.report import corridor_cost  # noqa: E402
 
 
@@ -78,7 +78,7 @@ def bench_speed(flights, n_python: int, n_long: int) -> None:
           f"{(r.expansions / nb_cpu) / (py_exp / py_cpu):.1f}x CPU")
     # 1M expansions: eps 1 on the same problem runs that far (about 8 records an expansion,
     # so max_records above the default). The first run maps fresh pages, the second reuses the
-    # thread's search memory (planners.arastar._Buffers), as every plan after the first does.
+    # thread's search memory (planners.search.memory._Buffers), as every plan after the first does.
     for run in ("first", "second"):
         t = time.perf_counter()
         c = time.process_time()
@@ -231,14 +231,14 @@ def bench_guided_share(model: str, expansions, shares) -> None:
 def _learned_speed(held, learned, expansions: int = 100_000) -> None:
     """Expansions/s (CPU) at a fixed expansion budget, and the heuristic tables' build time and
     memory, for the previous heuristic (3-D cost-to-go) and the default (3-D + heading tables)."""
-    from planners import heuristics
-    from planners.heuristic_kernels import heuristic_params
+    from planners.heuristics.kernels import heuristic_params
+    from planners.heuristics.tables import clear_table_caches
 
     for name, settings in (("previous", dict(heuristic="cost3d", guided_pass=False)), ("default ", {})):
         config = planner_config(learned, None, **settings)
         sizes, builds, rates = [], [], []
         for f in held:
-            heuristics.clear_table_caches()  # cold: time the build, not a cache hit
+            clear_table_caches()  # cold: time the build, not a cache hit
             t = time.perf_counter()
             tables = heuristic_params(f.states[0], f.states[-1], learned, config)
             builds.append(time.perf_counter() - t)

@@ -1,8 +1,8 @@
 """Reference policies on `atc_env/Arrivals-v0`, and their returns on seeds 0-9.
 
-The planner agent (planners/agent.py: ARA* to the goal under the env's cost), the two exit
+The planner agent (planners/agents/agent.py: ARA* to the goal under the env's cost), the two exit
 policies of issue 10 (dive: straight descent, action 6, every step; hold: straight and level,
-action 7), uniform random actions, and greedy on planners/lookahead.py's two-primitive
+action 7), uniform random actions, and greedy on planners/agents/lookahead.py's two-primitive
 look-ahead (what the look-ahead features alone give, without learning). Under the reward of
 atc_env/rewards.py the planner agent should return more than every other one on every seed.
 
@@ -51,11 +51,11 @@ def uniform(env, obs, info, rng) -> int:
 
 
 def greedy(depth: int = 2):
-    """Greedy on planners/lookahead.py's look-ahead under the env's cost: the allowed first
+    """Greedy on planners/agents/lookahead.py's look-ahead under the env's cost: the allowed first
     primitive of the cheapest `depth`-primitive sequence (cost flown plus the planner's
     cost-to-go estimate at its end). No learning: what the look-ahead features give a policy
     that reads them directly."""
-    from planners.lookahead import LookAhead
+    from planners.agents.lookahead import LookAhead
 
     state = {"look": None}
 
@@ -70,7 +70,7 @@ def greedy(depth: int = 2):
 
 def planner(cost=None, max_expansions: int = 100_000):
     """The planner agent as a policy: it plans once per episode (and again if its plan runs out)."""
-    from planners.agent import PlannerAgent
+    from planners import PlannerAgent
 
     state = {}
 

@@ -11,7 +11,7 @@ and the figure OUT/ppo_arrivals.png.
     python examples/train_ppo.py --model runs/lfpg --steps 200000 --gamma 0.999 --demos 40 --dagger-rounds 4 --out runs/ppo
     python examples/train_ppo.py --corridor --steps 3000 --out /tmp/ppo   # no trained model needed
 
-The policy sees the env's observation plus planners/lookahead.py's look-ahead features (what
+The policy sees the env's observation plus planners/agents/lookahead.py's look-ahead features (what
 each primitive leads to under the cost, `--lookahead 0` to leave them out). It starts from
 behaviour cloning of the planner agent (`--demos` episodes), then DAgger rounds (`dagger`:
 the planner labels the states the clone flies to), then PPO with the cloned actor frozen for
@@ -43,7 +43,7 @@ from policies import dive, episode, hold, planner, uniform  # noqa: E402
 
 import atc_env  # noqa: E402,F401  (registers atc_env/Arrivals-v0)
 from atc_env.rewards import max_rate  # noqa: E402
-from planners.lookahead import CostToGoObservation  # noqa: E402
+from planners.agents.lookahead import CostToGoObservation  # noqa: E402
 
 try:  # MaskablePPO where sb3-contrib is present
     from sb3_contrib import MaskablePPO as Algorithm
@@ -59,7 +59,7 @@ class ChargedEnd(gymnasium.Wrapper):
     """What the learner sees: truncations carry the cost-to-go charge already, so they are
     reported as terminal; rewards are scaled by `factor`; with `gamma`, potential-based shaping
     gamma Phi(s') - Phi(s) (Ng et al. 1999, Phi = 0 at the end) with Phi = minus the paper's
-    Dubins-airplane distance to the goal (planners/dubins.py, Algorithm 1), which also counts
+    Dubins-airplane distance to the goal (planners/heuristics/dubins.py, Algorithm 1), which also counts
     the heading and height still to change. Shaping of this form leaves the optimal policies as
     they are; evaluation uses the plain env. With `midway` > 0, that fraction of episodes starts
     the ego at its recorded state at a random time of its recording (the env's `start` reset
@@ -72,7 +72,7 @@ class ChargedEnd(gymnasium.Wrapper):
         self._phi = 0.0
 
     def _potential(self) -> float:
-        from planners.dubins import dubins_airplane_heuristics
+        from planners.heuristics.dubins import dubins_airplane_heuristics
 
         core, agent = self.env.unwrapped.core, self.env.unwrapped.agent
         start, goal = core.agent_state(agent)[None], core.goal(agent)[None]
@@ -102,7 +102,7 @@ class ChargedEnd(gymnasium.Wrapper):
 
 
 def observed_env(cost, max_cycles: int, lookahead: int = 0):
-    """`Arrivals-v0`, with planners/lookahead.py's features appended when `lookahead` > 0."""
+    """`Arrivals-v0`, with planners/agents/lookahead.py's features appended when `lookahead` > 0."""
     env = gymnasium.make("atc_env/Arrivals-v0", config={"cost": cost, "max_cycles": max_cycles})
     return CostToGoObservation(env, depth=lookahead) if lookahead else env
 
@@ -187,7 +187,7 @@ def dagger(model, cost, observations: np.ndarray, actions: np.ndarray, rounds: i
     from seed 2000 + seed on (neither the demonstrations' nor the evaluation's), the egos in
     turn (`nth_ego`), at most `horizon` steps. Returns one dict per round: labels, plans (the
     expert's plans from scratch: at an episode's start and after each deviation), nll."""
-    from planners.agent import PlannerAgent
+    from planners import PlannerAgent
 
     env = observed_env(cost, max_cycles, lookahead)
     rng = np.random.default_rng(seed)
@@ -380,7 +380,7 @@ def main() -> None:
     parser.add_argument("--dagger-rounds", type=int, default=4, help="DAgger rounds after cloning (0: none)")
     parser.add_argument("--dagger-episodes", type=int, default=10, help="episodes the expert labels per round")
     parser.add_argument("--lookahead", type=int, default=2,
-                        help="primitives of planners/lookahead.py's look-ahead in the observation (0: the env's alone)")
+                        help="primitives of planners/agents/lookahead.py's look-ahead in the observation (0: the env's alone)")
     parser.add_argument("--keep", choices=("best", "last"), default="best",
                         help="end with the policy of the best evaluation on the validation seeds 100-109, or the last")
     parser.add_argument("--out", default="runs/ppo")

@@ -64,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also fly the window with routing-only agents (no separation) and compare path differences")
     p.add_argument("--slow-speeds", type=float, nargs="+", default=None, metavar="M_PER_S",
                    help="speeds the agents may also fly below 100 m/s (default 50: speed control, they slow down along "
-                        "their traffic-free plan instead of flying a detour, planners/delays.py; 100 k/(k+1) works too)")
+                        "their traffic-free plan instead of flying a detour, planners/agents/delays.py; 100 k/(k+1) works too)")
     p.add_argument("--constant-speed", action="store_true", help="no slow speeds: separation by detours and height alone")
     p.add_argument("--frame-every", type=int, default=1, help="render every n-th step into fly.gif")
     p.add_argument("--seed", type=int, default=0)

@@ -417,7 +417,7 @@ def load_metadata(folder: str | Path) -> dict[str, Any]:
 
 
 def trained_planner(folder: str | Path):
-    """The `planners.config.PlannerConfig` a model was trained with (budgets included)."""
+    """The `planners.search.config.PlannerConfig` a model was trained with (budgets included)."""
     return _planner_from_metadata(load_metadata(folder), Path(folder) / COST_META_FILE)
 
 
@@ -428,7 +428,7 @@ def _planner_from_metadata(meta: dict, path: Path):
 
 
 def load_cost(folder: str | Path) -> Cost:
-    """The planner-ready cost of a trained model: `planners.arastar.plan(start, goal, load_cost(DIR))`.
+    """The planner-ready cost of a trained model: `planners.plan(start, goal, load_cost(DIR))`.
 
     J_a as a `RoutingGrid`; the learned separation thresholds ride along as `SeparationCylinders`
     with no other aircraft yet (K = 0): put other aircraft in with `with_traffic`.

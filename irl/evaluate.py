@@ -32,8 +32,7 @@ from irl.evaluate_figures import draw_figures
 from irl.model_folder import check_model_folder, file_sha256
 from irl.parallel import Workers, plan_item, plan_task, waves
 from irl.split import flight_id, flow_of, read_split
-from planners.arastar import PlanResult
-from planners.config import PlannerConfig
+from planners import PlannerConfig, PlanResult
 
 
 def _evaluate_plan(flight: Flight, result: PlanResult, routing_cost: Cost, spacing: float) -> FlightResult:

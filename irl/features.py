@@ -180,7 +180,7 @@ def gaussian_spread(
 
 
 def learner_trajectory(result) -> tuple[np.ndarray, np.ndarray]:
-    """The states a planner agent flies: start plus a `planners.arastar.PlanResult`'s dense samples.  -> (M, 4), (M,)"""
+    """The states a planner agent flies: start plus a `planners.search.result.PlanResult`'s dense samples.  -> (M, 4), (M,)"""
     states, times = result.dense()
     if states.shape[0] == 0 or not np.allclose(states[0], result.states[0]):
         states = np.vstack([result.states[:1], states])

@@ -44,8 +44,7 @@ from irl.features import (
 )
 from irl.metrics import average_min_path_difference, cost_margin
 from irl.parallel import Shared, Workers, plan_item, plan_task, waves
-from planners.arastar import PlanResult, plan
-from planners.config import PlannerConfig
+from planners import PlannerConfig, PlanResult, plan
 
 CHECKPOINT_FILE = "checkpoint.npz"  # parameters plus a JSON 'meta' entry: one file, one atomic write
 LEGACY_CHECKPOINT_META = "checkpoint.json"  # the second file of checkpoints before CHECKPOINT_VERSION 1
@@ -102,7 +101,7 @@ class TrainConfig:
     u: float = 1.0  # J_o slope (paper)
     # The planner of every training plan; its expansion budget (not its wall clock, a safety
     # net) binds, so runs are deterministic. Saved with the model: planning under the learned
-    # cost later searches the same way (planners.config).
+    # cost later searches the same way (planners.search.config).
     planner: PlannerConfig = field(default_factory=lambda: TRAINING_PLANNER)
     plan_during_warmup: bool = False  # planning an untrained cost only logs time-outs; it costs minutes
     obstacle_dt: float = 10.0  # s, clock of other aircraft's positions in stage two
@@ -136,7 +135,7 @@ class TrainConfig:
         if self.routing_step <= 0 or self.separation_step <= 0 or self.grad_clip <= 0:
             raise ValueError("steps and grad_clip must be positive")
         if not isinstance(self.planner, PlannerConfig):
-            raise ValueError(f"planner must be a planners.config.PlannerConfig, got {type(self.planner).__name__}")
+            raise ValueError(f"planner must be a planners.search.config.PlannerConfig, got {type(self.planner).__name__}")
         if self.spread is not None and self.noise_std is not None:
             raise ValueError("give spread or noise_std, not both (features takes one of them)")
         for name in ("batch_size", "stage_two_batch_size"):

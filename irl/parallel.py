@@ -7,8 +7,8 @@ megabytes once trained) goes into the object store once per call, not once per t
 task carries only its own small item (a start, a goal, a time).
 
 Results do not depend on the backend or the number of workers: a plan is a pure function of its
-inputs when the expansion budget binds (`planners.config.PlannerConfig`), and every update that
-uses the results is applied by the caller, in order, in this process.
+inputs when the expansion budget binds (`planners.search.config.PlannerConfig`), and every
+update that uses the results is applied by the caller, in order, in this process.
 
 `waves(deps)` orders plans that need earlier plans (stage two, the evaluation's separation
 sequences): each wave holds the plans whose inputs are all in earlier waves, so a wave can fan
@@ -227,7 +227,7 @@ def plan_task(item: tuple, cost) -> Any:
     few hundred kilobytes) replace the snapshot's separation part."""
     import dataclasses
 
-    from planners.arastar import plan  # on a Ray worker: imported once per process
+    from planners import plan  # on a Ray worker: imported once per process
 
     start, goal, t0, config, cylinders = item
     if cylinders is not None:

@@ -1,0 +1,47 @@
+"""Search for the arrivals: ARA* over the Dubins airplane primitives, its heuristics, and agents
+that fly the environments by planning.
+
+    from planners import plan, PlannerConfig
+    result = plan(start, goal, cost, PlannerConfig(time_limit=5.0))
+
+- `planners.search`: the anytime search (`arastar.plan`), its settings (`config`), its result
+  (`result`), the compiled expansion loop (`kernels`, `heap`, `cells`) and its memory.
+- `planners.heuristics`: lower bounds of the cost to the goal region (Dubins airplane, the 3-D
+  and heading-aware cost-to-go tables) and their compiled lookups (`kernels`).
+- `planners.agents`: `PlannerAgent` (flies an aircraft of the environments), speed control
+  (`delays`) and the RL look-ahead features (`lookahead`).
+
+The names below load on first use (module `__getattr__`), so `import planners` stays light.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+# public name -> the module that owns it
+_OWNERS = {
+    "plan": "planners.search.arastar",
+    "planner_config": "planners.search.arastar",
+    "heuristic": "planners.search.arastar",
+    "PlannerConfig": "planners.search.config",
+    "DEFAULT_TOLERANCE": "planners.search.config",
+    "PlanResult": "planners.search.result",
+    "PassRecord": "planners.search.result",
+    "release_search_memory": "planners.search.memory",
+    "PlannerAgent": "planners.agents.agent",
+}
+
+__all__ = sorted(_OWNERS)
+
+
+def __getattr__(name: str):
+    owner = _OWNERS.get(name)
+    if owner is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(owner), name)
+    globals()[name] = value  # found once; later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

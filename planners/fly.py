@@ -2,8 +2,8 @@
 
 The first `n_agents` arrivals of the window (every one with `n_agents=None`, `--agents all`)
 are flown by `PlannerAgent`s, planned in arrival order with the replayed aircraft and the other
-agents' plans as moving obstacles (hard separation minima plus the soft J_o, planners/agent.py);
-every other arrival is replayed from the recording. Writes an animated GIF of the frames and a
+agents' plans as moving obstacles (hard separation minima plus the soft J_o,
+planners/agents/agent.py); every other arrival is replayed from the recording. Writes an animated GIF of the frames and a
 separation report (`separation.json`): per pair class (agent-agent, agent-replay, replay-replay)
 the pairs in loss of separation (3 NM / 1,000 ft at the 30 s ticks), seconds in loss, the closest
 approach within 1,000 ft, and the pairs and ticks with a conflict predicted within the look-ahead
@@ -28,7 +28,7 @@ from atc_env import arrivals
 from atc_env.atomic import atomic_write, atomic_write_text
 from atc_env.conflicts import LOOKAHEAD, cpa
 from atc_env.units import SEPARATION_XY, SEPARATION_Z, separation_lost
-from planners.agent import PlannerAgent, act_all
+from planners.agents.agent import PlannerAgent, act_all
 
 KINDS = ("agent-agent", "agent-replay", "replay-replay")
 # (planned states (M, 4), recorded states (N, 4), recorded times (N,)) -> m; irl.metrics'
@@ -38,7 +38,7 @@ PathDifference = Callable[[np.ndarray, np.ndarray, np.ndarray], float]
 
 SOFT_CYLINDERS = ("learned", "minima")  # fly(soft_cylinders=...)
 # fly(slow_speeds=...) by default: speed control, delay units of one primitive flown as two at
-# half speed (planners/delays.py; README, "Separation")
+# half speed (planners/agents/delays.py; README, "Separation")
 SPEED_CONTROL = (50.0,)
 
 
@@ -88,7 +88,7 @@ def fly(
     replaces it by cylinders of the separation minima themselves (README, "Separation").
     `slow_speeds` (m/s) gives every agent, of both runs, primitives at those speeds as well
     (`atc_env.dynamics.DubinsAirplane`); with half the speed (the default) the separated agents
-    slow down to fall in behind another (`planners.delays`), () flies at constant speed.
+    slow down to fall in behind another (`planners.agents.delays`), () flies at constant speed.
     """
     if time_limit is not None and time_limit <= 0:
         raise ValueError(f"time_limit must be positive seconds, got {time_limit}")

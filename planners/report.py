@@ -14,7 +14,8 @@ import numpy as np
 from atc_env.atomic import atomic_write
 from atc_env.costs import Cost, RoutingGrid
 from atc_env.grid import Grid
-from planners.arastar import PlanResult, plan
+from planners.search.arastar import plan
+from planners.search.result import PlanResult
 
 
 def corridor_cost(flights, seed: int = 0, low: tuple[float, float] = (0.0, 1.0), default: float = 100.0) -> Cost:

@@ -1,7 +1,7 @@
 """Plain-Python searches over the Dubins airplane primitives: the planner's oracle and baseline.
 
 - `dijkstra`: an exact Dijkstra over primitive sequences, written independently of
-  planners.arastar (numpy `DubinsAirplane.sample` for the motion, `Cost.rate` for J, Python
+  planners.search.arastar (numpy `DubinsAirplane.sample` for the motion, `Cost.rate` for J, Python
   dicts keyed by the exact state, heapq). It knows no lattice: two paths merge only when they
   reach the same state. On small problems it gives the optimal cost the planner must match.
 - `python_astar`: the compiled search's algorithm (one weighted-A* pass, lattice-cell
@@ -102,9 +102,9 @@ def python_astar(
     """One weighted-A* pass of the compiled search (path length only) in plain Python.
 
     Returns (cost of the solution or inf, expansions done)."""
-    from planners.dubins import dubins_airplane_lower_bound_nb
-    from planners.heuristics import region_target
-    from planners.primitives import primitive_offsets, sample_chords
+    from planners.heuristics.dubins import dubins_airplane_lower_bound_nb
+    from planners.heuristics.region import region_target
+    from planners.search.primitives import primitive_offsets, sample_chords
 
     goal = np.asarray(goal, dtype=float)
     tol = [float(v) for v in tolerance]

@@ -101,7 +101,7 @@ def test_ppo_example_with_lookahead_features_and_dagger_labels_the_states_it_fli
     result = train_ppo.train(None, steps=1024, eval_every=1024, seeds=range(1), references=False, max_cycles=60,
                              demos=2, lookahead=2, dagger_rounds=1, dagger_episodes=2, dagger_horizon=10)
     model = result["model"]
-    assert model.observation_space.shape == (observation_size(4) + 31,)  # planners/lookahead.py's 31
+    assert model.observation_space.shape == (observation_size(4) + 31,)  # planners/agents/lookahead.py's 31
     (round0,) = result["cloned"]["dagger"]
     assert 2 <= round0["labels"] <= 20 and 2 <= round0["plans"] <= round0["labels"]
     # cloning on demonstrations plus labels still fits them better than a uniform policy

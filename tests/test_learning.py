@@ -7,7 +7,7 @@ import numpy as np
 from irl.maxent import TRAINING_PLANNER, MaxEntTrainer, TrainConfig
 from irl.metrics import average_min_path_difference
 from irl.split import flow_of
-from planners.arastar import plan
+from planners import plan
 
 BUDGET = 150_000  # expansions: deterministic plans
 

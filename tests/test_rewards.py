@@ -10,7 +10,7 @@ from atc_env.costs import Cost, RoutingGrid
 from atc_env.dynamics import DubinsAirplane
 from atc_env.grid import Grid
 from atc_env.rewards import cost_to_go_bound, max_rate, path_length_bound
-from planners.dubins import dubins_airplane_heuristics, dubins_car_lengths
+from planners.heuristics.dubins import dubins_airplane_heuristics, dubins_car_lengths
 
 MODEL = DubinsAirplane()
 

@@ -13,7 +13,7 @@ from irl.cli import main
 from irl.evaluate import evaluate_command
 from irl.maxent import TRAINING_PLANNER, TrainConfig
 from irl.train import train_command
-from planners.arastar import plan
+from planners import plan
 
 TINY = TrainConfig(epochs=2, warmup_epochs=1, stage_two_epochs=1, max_train_flights=4,
                    planner=TRAINING_PLANNER.replace(max_expansions=8_000, time_limit=600.0))
@@ -85,8 +85,7 @@ def test_a_saved_model_plans_as_it_was_trained(trained, lfpg_arrivals, tmp_path)
     """The planner configuration round-trips through the model folder, and the plain call
     `plan(start, goal, load_cost(DIR), budget)` searches exactly as with the trained config."""
     from irl import trained_planner
-    from planners.arastar import plan
-    from planners.config import PlannerConfig
+    from planners import PlannerConfig, plan
 
     assert trained_planner(trained) == TINY.planner
     cost = load_cost(trained)

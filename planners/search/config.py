@@ -17,9 +17,9 @@ from typing import Any
 
 from atc_env.airspace import Airspace
 from atc_env.dynamics import DubinsAirplane, Lattice
-from planners.heading_table import HeadingTableConfig
-from planners.heuristic_kernels import HEURISTICS
-from planners.heuristics import CostToGoConfig
+from planners.heuristics.cost3d import CostToGoConfig
+from planners.heuristics.heading import HeadingTableConfig
+from planners.heuristics.kernels import HEURISTICS
 
 DEFAULT_TOLERANCE = (500.0, 500.0, 25.0, 0.125)  # m, m, m, rad: the paper's goal region
 # The caller's, not part of a model's search settings: the budgets and how much of them goes
@@ -35,7 +35,7 @@ class PlannerConfig:
     time_limit: float | None = 5.0  # s of wall clock, the heuristic's tables included
     max_expansions: int | None = None  # expansions over all passes
     goal_tolerance: tuple[float, float, float, float] = DEFAULT_TOLERANCE  # m, m, m, rad half-widths
-    # Lower bounds combined by max (planners.heuristic_kernels): "geometric" (straight line, climb,
+    # Lower bounds combined by max (planners.heuristics.kernels): "geometric" (straight line, climb,
     # turn, Dubins airplane), "cost3d" (+ the 3-D cost-to-go under a routing cost), "heading"
     # (+ the heading-aware (x, y, bearing) cost-to-go, whose guides the guided pass follows).
     heuristic: str = "heading"
@@ -135,7 +135,7 @@ class PlannerConfig:
         """A copy with some fields changed (unknown names are an error)."""
         unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
         if unknown:
-            raise ValueError(f"unknown planner setting(s) {unknown}; see planners.config.PlannerConfig")
+            raise ValueError(f"unknown planner setting(s) {unknown}; see planners.search.config.PlannerConfig")
         return dataclasses.replace(self, **changes)
 
     def search_settings(self) -> dict[str, Any]:
@@ -181,7 +181,7 @@ class PlannerConfig:
                     changes[name] = tuple(changes[name])
             return base.replace(**changes)
         except (TypeError, KeyError, AttributeError) as err:
-            raise ValueError(f"planner settings do not fit planners.config.PlannerConfig: {err}") from None
+            raise ValueError(f"planner settings do not fit planners.search.config.PlannerConfig: {err}") from None
 
 
 # Fields added after models were saved: what a saved model that lacks one searched with.

@@ -15,7 +15,7 @@ Separation is kept two ways against every aircraft whose trajectory the agent kn
   minima, the agent plans once more with the soft cost alone (counted in `unconstrained`).
 - speed control, when the env's model has a slow speed of speed k / (k + 1) (`slow_speeds`):
   the agent also plans without traffic and tries that plan slowed down by delay units
-  (`planners.delays`: the same path, later), keeping whichever of it and the search among
+  (`planners.agents.delays`: the same path, later), keeping whichever of it and the search among
   traffic costs less under the cost with the minima (counted in `delayed`, `delay_units`);
   the search itself keeps the constant-speed primitives.
 - a look-ahead check every step: the rest of its plan against the current plans of the other
@@ -41,8 +41,8 @@ import numpy as np
 from atc_env.conflicts import LOOKAHEAD, segment_conflicts
 from atc_env.costs import Cost, SeparationCylinders
 from atc_env.units import SEPARATION_XY, SEPARATION_Z
-from planners.config import PlannerConfig
-from planners.dubins import dubins_airplane_heuristics
+from planners.heuristics.dubins import dubins_airplane_heuristics
+from planners.search.config import PlannerConfig
 
 
 @dataclass
@@ -111,8 +111,8 @@ class PlannerAgent:
         """Plan from the agent's state now to its goal; `self.plan` is None on a time-out.
 
         With hard minima, a search that finds nothing is retried once with the soft cost alone."""
-        from planners.arastar import plan, planner_config  # the search (numba) loads on first use
-        from planners.delays import slow_down
+        from planners.agents.delays import slow_down
+        from planners.search.arastar import plan, planner_config  # the search (numba) loads on first use
 
         cost = self.planning_cost(env, others)
         # The env's own goal region and airspace and its constant-speed primitives (the first 15

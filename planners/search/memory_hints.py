@@ -1,4 +1,4 @@
-"""Two memory hints for the search kernels (planners/search_kernels.py), neither of which
+"""Two memory hints for the search kernels (planners/search/kernels.py), neither of which
 changes what a kernel computes.
 
 - `prefetch_row(array, i)` asks the CPU to start loading the cache line of `array[i, 0, ...]`
@@ -10,7 +10,7 @@ changes what a kernel computes.
   of every array handed to a function with an atomic add and subtract (NRT_incref/decref);
   in the expansion loop, where every successor's heuristic and every routing lookup is such a
   call, those atomics took 28% of a search under a learned cost. A kernel whose caller keeps
-  the arrays alive for the whole call (`search_kernels.improve`) runs on borrowed views, whose
+  the arrays alive for the whole call (`planners.search.kernels.improve`) runs on borrowed views, whose
   count updates do nothing. A borrowed view must not outlive the call: never return or store one.
 """
 

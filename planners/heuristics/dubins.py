@@ -3,7 +3,8 @@
 The Dubins car length is the shortest planar path between two poses (x, y, phi) for a car that
 only moves forward with a minimum turning radius: the best of the six words LSL, RSR, LSR, RSL,
 RLR and LRL (Dubins 1957; formulas as in Shkel & Lumelsky 2001 and A. Walker's `dubins.c`).
-It agrees with OMPL's `DubinsStateSpace(r).distance` to 1e-9 relative (tests/test_dubins.py).
+It agrees with OMPL's `DubinsStateSpace(r).distance` to 1e-9 relative
+(tests/planners/test_dubins.py).
 
 The Dubins airplane heuristic (paper Algorithm 1) turns that planar length into a 3-D one:
 
@@ -20,7 +21,7 @@ minimum radius is 0.63 m shorter than the 3 km arc flown, so t_z = 30 s exceeds 
 hair and Algorithm 1 adds a 25 km loop to a 3 km edge. Every other single primitive (the
 straight and hard-turn climbs included) stays a lower bound; over primitive sequences it
 overestimates only when the climb time exceeds the planar Dubins time. The planner should use
-the lower bound below (planners.arastar does). `dubins_airplane_lower_bound`
+the lower bound below (planners.heuristics.kernels does). `dubins_airplane_lower_bound`
 replaces the loop by the admissible bound
 
     d = sqrt(max(d_xy, v t_z)^2 + dz^2)

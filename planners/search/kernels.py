@@ -1,5 +1,6 @@
-"""The compiled pieces of the ARA* search: OPEN (a 4-ary heap), the cell table, one expansion
-loop and the step between passes. `planners.arastar` drives them; everything here is numba.
+"""The compiled expansion loop of the ARA* search and the steps between passes (numba).
+`planners.search.arastar` drives them; OPEN (a 4-ary heap) is `planners.search.heap`, the cell
+table `planners.search.cells`.
 
 Records are immutable arrivals in a cell (state, g, parent record, action); the cell table
 maps a lattice cell (and the step depth when the cost depends on time) to the cell's current
@@ -17,10 +18,12 @@ import numpy as np
 from atc_env.costs import routing_key_nb, routing_value_nb, separation_rate_nb
 from atc_env.grid import EMPTY_KEY, hash_key, pack_cell
 from atc_env.units import wrap
-from planners.heuristic_kernels import (
+from planners.heuristics.kernels import (
     H_DUBINS_SCALE, H_GOAL, H_GUIDE_ON, H_TOL, cheap_heuristic, dubins_heuristic, greedy_guide,
 )
-from planners.memory_hints import borrowed, prefetch_row
+from planners.search.cells import MEMO_SIZE, home_slot, memo_slot, probe_from
+from planners.search.heap import heap_pop, heap_push, open_key, sift_down
+from planners.search.memory_hints import borrowed, prefetch_row
 
 # Status codes of `improve`.
 PASS_DONE, CHUNK_DONE, EXHAUSTED, FULL = 0, 1, 2, 3
@@ -37,131 +40,9 @@ SUCCESSOR, AT_GOAL, PRUNED = 0, 1, 2
 L_RES = 0  # 4: x, y, z, phi cell sides
 L_RADIUS, L_FLOOR, L_CEILING = 4, 5, 6
 N_LAT = 7
-DEPTH_MIX = np.int64(-7046029254386353131)  # 0x9E3779B97F4A7C15 as int64: spreads depths over keys
-
-
-# --------------------------------------------------------------------------- OPEN
-
-
-@numba.njit(cache=True, inline="always")
-def _before(f1, g1, f2, g2):
-    """Heap order: smaller f first, ties to the larger g (deeper)."""
-    return f1 < f2 or (f1 == f2 and g1 > g2)
-
-
-@numba.njit(cache=True, inline="always")
-def _move(heap, dst, src):
-    """Copy heap row src (f, g, record) to row dst."""
-    heap[dst, 0] = heap[src, 0]
-    heap[dst, 1] = heap[src, 1]
-    heap[dst, 2] = heap[src, 2]
-
-
-@numba.njit(cache=True)
-def heap_push(heap, size, f, g, r):
-    """Push record r with key f. Rows of `heap` are (f, g, record): a comparison reads one
-    cache line instead of chasing the record index into the record arrays. The heap is 4-ary
-    (children of i at 4i+1..4i+4): half the levels of a binary heap, and the children of a
-    node share cache lines, which is what a sift through a million rows pays for."""
-    pos = size
-    while pos > 0:
-        parent = (pos - 1) >> 2
-        if not _before(f, g, heap[parent, 0], heap[parent, 1]):
-            break
-        _move(heap, pos, parent)
-        pos = parent
-    heap[pos, 0] = f
-    heap[pos, 1] = g
-    heap[pos, 2] = r
-    return size + 1
-
-
-@numba.njit(cache=True)
-def sift_down(heap, size, pos):
-    f, g, r = heap[pos, 0], heap[pos, 1], heap[pos, 2]
-    while True:
-        first = 4 * pos + 1
-        if first >= size:
-            break
-        grandchild = 4 * first + 1
-        if grandchild + 15 < size:
-            prefetch_row(heap, grandchild)
-            prefetch_row(heap, grandchild + 4)
-            prefetch_row(heap, grandchild + 8)
-            prefetch_row(heap, grandchild + 12)
-        child = first
-        for k in range(first + 1, min(first + 4, size)):
-            if _before(heap[k, 0], heap[k, 1], heap[child, 0], heap[child, 1]):
-                child = k
-        if not _before(heap[child, 0], heap[child, 1], f, g):
-            break
-        _move(heap, pos, child)
-        pos = child
-    heap[pos, 0] = f
-    heap[pos, 1] = g
-    heap[pos, 2] = r
-
-
-@numba.njit(cache=True)
-def heap_pop(heap, size):
-    """Remove the top; returns the new size (read the top before calling)."""
-    size -= 1
-    if size > 0:
-        _move(heap, 0, size)
-        sift_down(heap, size, 0)
-    return size
-
-
-@numba.njit(cache=True, inline="always")
-def open_key(g, h, length, eps, weight):
-    """OPEN key: g + eps max(h, weight x metres to go). weight 0: plain ARA*; weight > 0 (the
-    greedy first pass) prices every remaining metre at `weight`, not a lower bound."""
-    return g + eps * max(h, weight * length)
-
-
-# --------------------------------------------------------------------------- the cell table
-
-
-@numba.njit(cache=True, inline="always")
-def home_slot(key, depth, timed, mask):
-    """The slot where the probe for (key, depth) starts."""
-    mixed = key ^ (np.int64(depth) * DEPTH_MIX) if timed else key
-    return hash_key(mixed, mask)
-
-
-@numba.njit(cache=True)
-def table_slot(table, rdepth, key, depth, timed, mask):
-    """Slot of (key, depth) in the cell table: its record there, or the empty slot to use.
-
-    Rows of `table` are (cell key, record + 1), 0 marking an empty slot so that the table can
-    be lazily zeroed memory (`np.zeros`: the kernel maps pages in as probes first touch them);
-    the key sits beside the record so a probe reads one cache line, and only a time-dependent
-    search looks up the record's depth."""
-    return probe_from(table, rdepth, key, depth, timed, mask, home_slot(key, depth, timed, mask))
-
-
-@numba.njit(cache=True, inline="always")
-def probe_from(table, rdepth, key, depth, timed, mask, slot):
-    """`table_slot` from its home slot `slot` (`home_slot`, computed once by the expansion)."""
-    while True:
-        r = table[slot, 1] - 1
-        if r < 0:
-            return slot
-        if table[slot, 0] == key and (not timed or rdepth[r] == depth):
-            return slot
-        slot = (slot + 1) & mask
 
 
 # --------------------------------------------------------------------------- expansions
-
-MEMO_SIZE = 1024  # entries of the routing-cell memo of `improve` (16 KB)
-
-
-@numba.njit(cache=True, inline="always")
-def memo_slot(cell):
-    """Memo entry of a packed routing cell: the low bits of its four indices, mixed."""
-    return np.int64((cell ^ (cell >> 13) ^ (cell >> 29) ^ (cell >> 45)) & (MEMO_SIZE - 1))
-
 
 
 @numba.njit(cache=True, inline="always")
@@ -202,7 +83,7 @@ def improve(
 ):
     """Expand until the pass ends, `chunk` expansions are done, or the record arrays fill up.
     The expansion loop runs on borrowed views of the arrays, which this call keeps alive
-    (planners/memory_hints.py: no atomic reference counting in the loop)."""
+    (planners/search/memory_hints.py: no atomic reference counting in the loop)."""
     return _improve(
         borrowed(rs), borrowed(rg), borrowed(rh), borrowed(rlen), borrowed(rparent), borrowed(raction),
         borrowed(rdepth), borrowed(rflag), borrowed(rclosed), borrowed(table), borrowed(heap), borrowed(incons),
@@ -306,7 +187,7 @@ def _improve(
         # cell holds; 3 the goal test and the cell, as one sweep over the actions would do them.
         # Sweeps 0-2 prefetch what the next one reads: the weight table (tens of MB), the cell
         # table and the records (100s of MB) are read at random, and an expansion's misses
-        # issued together overlap instead of following one another (planners/memory_hints.py).
+        # issued together overlap instead of following one another (planners/search/memory_hints.py).
         if route_on:
             sample_cells(x, y, z, phi, c, s, first, offsets, route_params, memo_keys, cell_keys, succ_cells)
         for a in range(n_actions):

@@ -1,11 +1,11 @@
 """A cost-to-go lower bound that knows bearing: backward Dijkstra over (x, y, bearing) cells.
 
-Why: the 3-D cost-to-go (`planners.heuristics.cost_to_go`) takes the cheapest routing cell over
-every bearing, so a corridor flown the other way (a downwind leg beside the final approach)
-looks as cheap to it as the corridor the aircraft must fly. This table keeps the bearing and
+Why: the 3-D cost-to-go (`planners.heuristics.cost3d.cost_to_go`) takes the cheapest routing
+cell over every bearing, so a corridor flown the other way (a downwind leg beside the final
+approach) looks as cheap to it as the corridor the aircraft must fly. This table keeps the bearing and
 the Dubins-airplane turn limit, and it is still a lower bound of what the planner charges.
 
-The argument (each step is a test in tests/test_heading_table.py):
+The argument (each step is a test in tests/planners/test_heading_table.py):
 - Cut any flown path into pieces of horizontal arc length `piece` (= the cell side a).
 - A piece that starts in cell (i, j) with bearing in bin m (width beta) turns at most
   piece / R (R the minimum turn radius, slow primitives' too): its bearing stays in the bins m - k .. m + k,
@@ -44,7 +44,8 @@ from atc_env.costs import RoutingGrid
 from atc_env.dynamics import DubinsAirplane
 from atc_env.grid import EMPTY_KEY, KEY_OFFSET
 from atc_env.units import TWO_PI, wrap, wrap_angle
-from planners.heuristics import TableCache, _pop, _push, routing_digest, square_cell_side
+from planners.heuristics.region import goal_box
+from planners.heuristics.tables import TableCache, dijkstra_pop, dijkstra_push, routing_digest, square_cell_side
 
 
 @dataclass(frozen=True)
@@ -255,8 +256,9 @@ def _source_cells(goal, tol, a, radius, bins, origin, shape) -> np.ndarray:
     on one runway end share a table) the bound is looser near the goal, and the default model
     trained with it imitated its held-out flights less well (README, "The planner")."""
     beta = 2.0 * math.pi / bins
-    gx = np.array([goal[0] - tol[0], goal[0] + tol[0]])
-    gy = np.array([goal[1] - tol[1], goal[1] + tol[1]])
+    box_lo, box_hi = goal_box(goal, tol)
+    gx = np.array([box_lo[0], box_hi[0]])
+    gy = np.array([box_lo[1], box_hi[1]])
     xs = (origin[0] + np.arange(shape[0])) * a  # cell lower edges
     ys = (origin[1] + np.arange(shape[1])) * a
     # distance between each cell square and the goal box, per axis, then Euclidean
@@ -363,11 +365,11 @@ def _backward_dijkstra(piece, ends, spread, sources):
             for m in range(nb):
                 if sources[i, j, m]:
                     h[i, j, m] = 0.0
-                    size = _push(heap_v, heap_i, size, 0.0, (i * ny + j) * nb + m)
+                    size = dijkstra_push(heap_v, heap_i, size, 0.0, (i * ny + j) * nb + m)
     while size > 0:
         v = heap_v[0]
         c = heap_i[0]
-        size = _pop(heap_v, heap_i, size)
+        size = dijkstra_pop(heap_v, heap_i, size)
         i2 = c // (ny * nb)
         j2 = (c // nb) % ny
         m2 = c % nb
@@ -383,5 +385,5 @@ def _backward_dijkstra(piece, ends, spread, sources):
                 if i < 0 or j < 0 or i >= nx or j >= ny or h[i, j, m] != np.inf:
                     continue
                 h[i, j, m] = v + piece[i, j, m]
-                size = _push(heap_v, heap_i, size, h[i, j, m], (i * ny + j) * nb + m)
+                size = dijkstra_push(heap_v, heap_i, size, h[i, j, m], (i * ny + j) * nb + m)
     return h

@@ -1,4 +1,4 @@
-"""planners.arastar: optimality against a plain Dijkstra, exact plans, real arrivals, bad input."""
+"""planners.search.arastar: optimality against a plain Dijkstra, exact plans, real arrivals, bad input."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from atc_env.airspace import Airspace
 from atc_env.costs import Cost, RoutingGrid, SeparationCylinders
 from atc_env.dynamics import DubinsAirplane, Lattice
 from atc_env.grid import Grid, wrap_angle
-from planners.arastar import DEFAULT_TOLERANCE, plan
+from planners import DEFAULT_TOLERANCE, plan
 from planners.report import corridor_cost
 from reference_search import dijkstra  # tests/ is on sys.path (pytest rootdir-relative import)
 
@@ -331,8 +331,8 @@ def test_guided_pass_keeps_to_its_share_and_only_improves(lfpg_arrivals):
 def test_guided_share_has_no_clock_under_an_expansion_budget():
     """With an expansion budget the guided pass ends at its share of expansions only (a plan
     does not depend on the machine's load); with the clock alone it ends at its share of time."""
-    from planners.arastar import guided_deadline
-    from planners.config import PlannerConfig
+    from planners import PlannerConfig
+    from planners.search.budgets import guided_deadline
 
     both = PlannerConfig(time_limit=60.0, max_expansions=10_000, guided_share=0.3)
     assert guided_deadline(both, 500, 2.0) == (3_500, math.inf)
@@ -359,7 +359,7 @@ def test_guided_passes_run_in_turn_each_from_the_best_solution(lfpg_arrivals):
 
 
 def test_guided_eps_validated_and_models_saved_before_it_keep_their_search():
-    from planners.config import PlannerConfig
+    from planners import PlannerConfig
 
     for bad in ((), (0.5,), (5.0, math.inf), [5.0], (5.0, "7")):
         with pytest.raises(ValueError, match="guided_eps"):
@@ -385,8 +385,9 @@ def test_a_guided_pass_that_finds_nothing_hands_over_and_never_spins(lfpg_arriva
 
 def test_search_memory_reused_between_plans_changes_no_plan(lfpg_arrivals):
     """A plan's result does not depend on what the thread's previous searches left in memory
-    (planners.arastar._Buffers), and a search started while another holds it gets its own."""
-    from planners.arastar import _SearchArrays, release_search_memory
+    (planners.search.memory._Buffers), and a search started while another holds it gets its own."""
+    from planners import release_search_memory
+    from planners.search.memory import SearchArrays
 
     f, g = lfpg_arrivals[5], lfpg_arrivals[11]
     cost = corridor_cost(lfpg_arrivals[:10], seed=1)
@@ -396,16 +397,16 @@ def test_search_memory_reused_between_plans_changes_no_plan(lfpg_arrivals):
     again = plan(f.states[0], f.states[-1], cost, max_expansions=4_000, **settings)
     np.testing.assert_array_equal(first.states, again.states)
     assert (first.cost, first.expansions, first.epsilon) == (again.cost, again.expansions, again.epsilon)
-    held = _SearchArrays(1_000, timed=False)
-    other = _SearchArrays(1_000, timed=False)
+    held = SearchArrays(1_000, timed=False)
+    other = SearchArrays(1_000, timed=False)
     assert not np.shares_memory(held.rs, other.rs) and not np.shares_memory(held.table, other.table)
     held.release()
     other.release()
-    reused = _SearchArrays(500, timed=False)
+    reused = SearchArrays(500, timed=False)
     assert np.shares_memory(reused.rs, held.rs) and not reused.table.any()  # same pages, table emptied
     reused.release()
     release_search_memory()
-    fresh = _SearchArrays(500, timed=False)
+    fresh = SearchArrays(500, timed=False)
     assert not np.shares_memory(fresh.rs, held.rs)
     fresh.release()
 
@@ -431,8 +432,8 @@ def test_proof_pass_bounds_are_honest_and_tighter(seed):
 def test_proof_pass_starts_at_its_share_of_the_budget(lfpg_arrivals):
     """Under a learned-like cost the proof pass starts at (1 - proof_share) of the expansion
     budget, after the guided pass, and proves a tighter bound on a plan no dearer."""
-    from planners.arastar import proof_start
-    from planners.config import PlannerConfig
+    from planners import PlannerConfig
+    from planners.search.budgets import proof_start
 
     assert proof_start(PlannerConfig(time_limit=60.0, max_expansions=10_000, proof_share=0.1)) == (9_000, math.inf)
     assert proof_start(PlannerConfig(time_limit=20.0, proof_share=0.25)) == (np.iinfo(np.int64).max, 15.0)
@@ -460,7 +461,7 @@ def test_proof_pass_starts_at_its_share_of_the_budget(lfpg_arrivals):
 
 
 def test_saved_models_keep_no_proof_share_but_their_callers_get_one():
-    from planners.config import PlannerConfig
+    from planners import PlannerConfig
 
     saved = PlannerConfig().to_json()
     del saved["proof_share"]  # a model saved before proof_share trained without a proof pass

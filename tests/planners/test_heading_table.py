@@ -1,4 +1,4 @@
-"""planners.heading_table: the heading-aware cost-to-go is a lower bound, and it knows bearing."""
+"""planners.heuristics.heading: the heading-aware cost-to-go is a lower bound, and it knows bearing."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ from atc_env.airspace import Airspace
 from atc_env.costs import Cost, RoutingGrid
 from atc_env.dynamics import DubinsAirplane
 from atc_env.grid import Grid, wrap_angle
-from planners.arastar import DEFAULT_TOLERANCE, heuristic
-from planners.heading_table import PIECE_FRACTION, HeadingTableConfig, _piece_geometry, heading_cost_to_go
-from planners.heuristics import cost_to_go
+from planners import DEFAULT_TOLERANCE, heuristic
+from planners.heuristics.cost3d import cost_to_go
+from planners.heuristics.heading import PIECE_FRACTION, HeadingTableConfig, _piece_geometry, heading_cost_to_go
 from reference_search import dijkstra
 
 MODEL = DubinsAirplane()

@@ -15,11 +15,11 @@ primitive a of the Dubins airplane (15),
   sample inside it, so the arrival ends within `depth` steps);
 
 and log(1 + V(now) / L), the primitives' worth of cost still to go. The values are those of
-the planner (planners/heuristic_kernels.py): V is the larger of the heading-aware and 3-D
+the planner (planners/heuristics/kernels.py): V is the larger of the heading-aware and 3-D
 tables' guides (estimates along the learned corridors) and (1 + the cheapest J_a) times the
 metres still to fly (the straight line, climb and turn bounds), so that near the goal, where
 the coarse tables are 0, the geometry still ranks the actions. Under path length alone V is
-those metres. The tables are built once per (cost, goal) and cached (planners/heuristics.py).
+those metres. The tables are built once per (cost, goal) and cached (planners/heuristics/).
 
 Why a look-ahead of two: one primitive is 3 km and the turn radius 4 km, so V (a bound on
 2 km cells, blind to the approach geometry inside a cell) cannot tell which single step lines
@@ -40,8 +40,8 @@ from gymnasium import spaces
 
 from atc_env.airspace import Airspace, in_goal_region
 from atc_env.rewards import primitive_costs
-from planners.arastar import check_cost, planner_config
-from planners.heuristic_kernels import H_GUIDE_ON, H_LINE_SCALE, dubins_heuristic, greedy_guide, heuristic_params, length_bound
+from planners.heuristics.kernels import H_GUIDE_ON, H_LINE_SCALE, dubins_heuristic, greedy_guide, heuristic_params, length_bound
+from planners.search.arastar import check_cost, planner_config
 
 GAP_CAP = 8.0  # log(1 + gap / L) above this (a gap of ~3,000 straight primitives) is clipped
 

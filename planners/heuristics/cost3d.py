@@ -1,44 +1,33 @@
-"""Heuristics for the ARA* planner that stay lower bounds on the cost to a goal *region*.
+"""The 3-D cost-to-go: a lower bound of the cost to a goal *region* that knows the routing cost.
 
-Two pieces, combined by the planner with the straight-line distance to the goal box by max:
+`cost_to_go` is the cost-aware bound (Hybrid A*'s "holonomic with obstacles" idea, in 3-D with
+the climb limit): a backward Dijkstra from the goal over a coarse x-y-z grid. Any path is cut
+into pieces of horizontal length a (the coarse cell side) minus one sample spacing; a piece
+that starts in cell C stays inside C's neighbour block (+-1 cell in x and y, +-k in z where k
+cells cover the climb over a), and the planner charges each of its samples at least (1 + J) of
+the cheapest routing cell in that block over every bearing. So
+h(C) = min over neighbour chains of sum (a - spacing) * min_block(1 + J_a), with h = 0 on the
+goal cells (the cells `planners.heuristics.region.goal_box` touches) dilated by one block, is
+a lower bound on the planner's charge. The separation cost is >= 0 and is left out (still a
+bound). The planner combines it by max with the other bounds (`planners.heuristics.kernels`).
 
-1. `region_target`: the Dubins airplane distance to the goal *state* is not a lower bound on
-   the distance to the goal *region* (an aircraft already 400 m abeam the goal, same heading,
-   is inside the region, yet needs a 25 km loop to reach the exact goal state). By the
-   triangle inequality of the true shortest-path length D, for any state g' in the region and
-   any target t, D(s, g') >= D(s, t) - D(g', t). Put t a distance L = 2 R ahead of the goal
-   along its heading: every g' reaches t on a gentle S-curve whose exact length (the climb of
-   at most the region's height fits) is sqrt(d_car^2 + dz^2). So
-   h(s) = LB(s, t) - C with C = max over the region of D(g', t), taken over a dense sample of
-   the region plus a margin for the spacing (Dubins length moves at most ~1 m per metre of
-   position and ~R m per radian of heading), and LB the admissible Dubins airplane bound.
-2. `cost_to_go`: the cost-aware bound (Hybrid A*'s "holonomic with obstacles" idea, in 3-D
-   with the climb limit): a backward Dijkstra from the goal over a coarse x-y-z grid. Any path
-   is cut into pieces of horizontal length a (the coarse cell side) minus one sample spacing;
-   a piece that starts in cell C stays inside C's neighbour block (+-1 cell in x and y, +-k in
-   z where k cells cover the climb over a), and the planner charges each of its samples at
-   least (1 + J) of the cheapest routing cell in that block over every bearing. So
-   h(C) = min over neighbour chains of sum (a - spacing) * min_block(1 + J_a), with
-   h = 0 on the goal cells dilated by one block, is a lower bound on the planner's charge.
-   The separation cost is >= 0 and is left out (still a bound).
-
-Both are computed once per (goal, cost) and cached.
+It is computed once per (goal, cost) and cached.
 """
 
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 
-from atc_env.costs import RoutingGrid
 from atc_env.airspace import Airspace
+from atc_env.costs import RoutingGrid
 from atc_env.dynamics import DubinsAirplane
 from atc_env.grid import EMPTY_KEY, KEY_OFFSET
-from planners.dubins import dubins_airplane_lower_bound_nb
+from planners.heuristics.region import goal_box
+from planners.heuristics.tables import TableCache, dijkstra_pop, dijkstra_push, multiple_of, routing_digest, square_cell_side
 
 
 @dataclass(frozen=True)
@@ -72,56 +61,6 @@ class CostToGo:
         i = idx[inside]
         out[inside] = self.values[i[:, 0], i[:, 1], i[:, 2]]
         return out
-
-
-def region_target(goal: np.ndarray, tolerance: np.ndarray, model: DubinsAirplane) -> tuple[np.ndarray, float]:
-    """The virtual target t ahead of the goal and C = max_region D(g', t) (m).  (4,), (4,)"""
-    goal = np.asarray(goal, dtype=np.float64)
-    tol = np.asarray(tolerance, dtype=np.float64)
-    radius = model.min_turn_radius
-    lead = 2.0 * radius
-    target = goal.copy()
-    target[0] += lead * math.cos(goal[3])
-    target[1] += lead * math.sin(goal[3])
-    n_xy, n_z, n_phi = 21, 3, 17
-    worst = _region_max(goal, tol, target, n_xy, n_z, n_phi, model.speed, model.max_turn_rate, model.max_climb_rate)
-    # Between samples the length can exceed the sampled maximum by the spacing times its slope.
-    spacing_xy = 2.0 * max(tol[0], tol[1]) / (n_xy - 1)
-    spacing_phi = 2.0 * tol[3] / (n_phi - 1)
-    margin = math.sqrt(2.0) * spacing_xy / 2.0 + radius * spacing_phi / 2.0 + tol[2] / (n_z - 1)
-    return target, worst + margin
-
-
-@numba.njit(cache=True)
-def _region_max(goal, tol, target, n_xy, n_z, n_phi, speed, turn, climb):
-    worst = 0.0
-    for i in range(n_xy):
-        x = goal[0] - tol[0] + 2.0 * tol[0] * i / (n_xy - 1)
-        for j in range(n_xy):
-            y = goal[1] - tol[1] + 2.0 * tol[1] * j / (n_xy - 1)
-            for k in range(n_z):
-                z = goal[2] - tol[2] + 2.0 * tol[2] * k / (n_z - 1)
-                for m in range(n_phi):
-                    phi = goal[3] - tol[3] + 2.0 * tol[3] * m / (n_phi - 1)
-                    d = dubins_airplane_lower_bound_nb(
-                        x, y, z, phi, target[0], target[1], target[2], target[3], speed, turn, climb
-                    )
-                    worst = max(worst, d)
-    return worst
-
-
-def square_cell_side(routing: RoutingGrid, cell_xy: float, table: str) -> float:
-    """A coarse table's horizontal cell side: `cell_xy` rounded to whole routing cells, which
-    must be square in x-y (each coarse cell then covers whole routing cells)."""
-    rho = routing.grid.rho
-    if rho[0] != rho[1]:
-        raise ValueError(f"the {table} needs a routing grid with square x-y cells")
-    return multiple_of(cell_xy, float(rho[0]))
-
-
-def multiple_of(value: float, unit: float) -> float:
-    """`value` rounded to a whole number (>= 1) of `unit`s."""
-    return max(1, round(value / unit)) * unit
 
 
 def cost_to_go(
@@ -158,7 +97,7 @@ def cost_to_go(
     shape = np.floor(hi / cell).astype(np.int64) - origin + 1
 
     # The region's part of the airspace-wide table (one per routing cost, shared by its plans)
-    whole, whole_origin = _airspace_cheapest(routing, cell, airspace, digest)
+    whole, whole_origin = airspace_cheapest(routing, cell, airspace, digest)
     at = origin - whole_origin
     unit = 1.0 + whole[at[0]:at[0] + shape[0], at[1]:at[1] + shape[1], at[2]:at[2] + shape[2]]  # (nx, ny, nz)
     assert unit.shape == tuple(shape), "the region lies inside the airspace box (lo and hi are clipped to it)"
@@ -168,8 +107,9 @@ def cost_to_go(
     kz = int(math.ceil(climb_per_piece / b - 1e-12))
     spacing = model.speed * model.dt / model.samples  # horizontal metres between charged samples (at most)
     piece = max(a - spacing, 0.0)
-    goal_lo = np.floor((goal[:3] - tol[:3]) / cell).astype(np.int64) - origin
-    goal_hi = np.floor((goal[:3] + tol[:3]) / cell).astype(np.int64) - origin
+    box_lo, box_hi = goal_box(goal, tol)
+    goal_lo = np.floor(box_lo / cell).astype(np.int64) - origin
+    goal_hi = np.floor(box_hi / cell).astype(np.int64) - origin
     values = _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece)
     guide = _backward_dijkstra(unit, goal_lo, goal_hi, kz, a, False)
     result = CostToGo(values, origin, cell, guide)
@@ -177,7 +117,7 @@ def cost_to_go(
     return result
 
 
-def _airspace_cheapest(routing: RoutingGrid, cell: np.ndarray, airspace: Airspace, digest: str) -> tuple[np.ndarray, np.ndarray]:
+def airspace_cheapest(routing: RoutingGrid, cell: np.ndarray, airspace: Airspace, digest: str) -> tuple[np.ndarray, np.ndarray]:
     """Cheapest routing weight per coarse cell of the whole airspace box, over every bearing and
     the routing cells inside; `default` where one may be unseen. It depends on the routing cost
     and the cell only, so it is built once per cost (one pass over the routing table) and every
@@ -203,45 +143,8 @@ def _airspace_cheapest(routing: RoutingGrid, cell: np.ndarray, airspace: Airspac
     return cheapest, origin
 
 
-class TableCache:
-    """The most recently used tables, by key (a least-recently-used dict of bounded size)."""
-
-    every: list["TableCache"] = []  # all of the process's caches, for `clear_table_caches`
-
-    def __init__(self, size: int) -> None:
-        self.size = size
-        self._items: OrderedDict = OrderedDict()
-        TableCache.every.append(self)
-
-    def get(self, key):
-        hit = self._items.get(key)
-        if hit is not None:
-            self._items.move_to_end(key)
-        return hit
-
-    def put(self, key, value) -> None:
-        self._items[key] = value
-        while len(self._items) > self.size:
-            self._items.popitem(last=False)
-
-    def clear(self) -> None:
-        self._items.clear()
-
-
-def clear_table_caches() -> None:
-    """Forget every cached heuristic table (a benchmark timing cold builds)."""
-    for cache in TableCache.every:
-        cache.clear()
-
-
 _CACHE = TableCache(32)
 _WHOLE = TableCache(2)  # ~9 MB each: the current snapshot and the one before
-
-
-def routing_digest(routing: RoutingGrid) -> str:
-    """A digest of a routing cost's contents: tables are cached by what the cost is, not by the
-    object (a caller may reuse arrays it changed in place). A frozen snapshot carries its own."""
-    return routing.content_digest()
 
 
 @numba.njit(cache=True)
@@ -295,11 +198,11 @@ def _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece, dilate=True):
         for j in range(max(goal_lo[1] - 1, 0), min(goal_hi[1] + 2, ny)):
             for k in range(max(goal_lo[2] - kz, 0), min(goal_hi[2] + kz + 1, nz)):
                 h[i, j, k] = 0.0
-                size = _push(heap_v, heap_i, size, 0.0, (i * ny + j) * nz + k)
+                size = dijkstra_push(heap_v, heap_i, size, 0.0, (i * ny + j) * nz + k)
     while size > 0:
         v = heap_v[0]
         c = heap_i[0]
-        size = _pop(heap_v, heap_i, size)
+        size = dijkstra_pop(heap_v, heap_i, size)
         i = c // (ny * nz)
         j = (c // nz) % ny
         k = c % nz
@@ -308,43 +211,5 @@ def _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece, dilate=True):
                 for dk in range(max(k - kz, 0), min(k + kz + 1, nz)):
                     if h[di, dj, dk] == np.inf:
                         h[di, dj, dk] = v + piece * block[di, dj, dk]
-                        size = _push(heap_v, heap_i, size, h[di, dj, dk], (di * ny + dj) * nz + dk)
+                        size = dijkstra_push(heap_v, heap_i, size, h[di, dj, dk], (di * ny + dj) * nz + dk)
     return h
-
-
-@numba.njit(cache=True, inline="always")
-def _push(heap_v, heap_i, size, value, item):
-    pos = size
-    while pos > 0:
-        parent = (pos - 1) >> 1
-        if heap_v[parent] <= value:
-            break
-        heap_v[pos] = heap_v[parent]
-        heap_i[pos] = heap_i[parent]
-        pos = parent
-    heap_v[pos] = value
-    heap_i[pos] = item
-    return size + 1
-
-
-@numba.njit(cache=True, inline="always")
-def _pop(heap_v, heap_i, size):
-    size -= 1
-    value = heap_v[size]
-    item = heap_i[size]
-    pos = 0
-    while True:
-        child = 2 * pos + 1
-        if child >= size:
-            break
-        if child + 1 < size and heap_v[child + 1] < heap_v[child]:
-            child += 1
-        if heap_v[child] >= value:
-            break
-        heap_v[pos] = heap_v[child]
-        heap_i[pos] = heap_i[child]
-        pos = child
-    if size > 0:
-        heap_v[pos] = value
-        heap_i[pos] = item
-    return size

@@ -11,9 +11,10 @@ turns by dphi has chord v T sinc(dphi / 2), so v = chord / (T sinc(dphi / 2)) re
 model speed exactly on primitive plans and a sensible speed on any other sequence (a recorded
 flight, say). The bearing of the dense trajectory is the direction of the spline's velocity.
 On rollouts of random primitives the refined path stays within a few metres horizontally and
-27 m vertically of the exact primitive samples (tests/test_refine.py); the vertical error is
-where the climb rate switches between primitives, which a C1 spline must round off (a knot
-slope 6 m/s off bends a 30 s leg by up to 6 * 30 * 4/27 = 26.7 m, half a 50 m lattice cell).
+27 m vertically of the exact primitive samples (tests/planners/test_refine.py); the vertical
+error is where the climb rate switches between primitives, which a C1 spline must round off (a
+knot slope 6 m/s off bends a 30 s leg by up to 6 * 30 * 4/27 = 26.7 m, half a 50 m lattice
+cell). `PlanResult.refined(dt)` (planners/search/result.py) refines a plan.
 """
 
 from __future__ import annotations

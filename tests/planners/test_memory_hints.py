@@ -1,4 +1,4 @@
-"""planners.memory_hints: hints that must not change what a kernel computes."""
+"""planners.search.memory_hints: hints that must not change what a kernel computes."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numba
 import numpy as np
 import pytest
 
-from planners.memory_hints import borrowed, prefetch_row
+from planners.search.memory_hints import borrowed, prefetch_row
 
 
 @numba.njit

@@ -8,7 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from atc_env.dynamics import DubinsAirplane
-from planners.primitives import primitive_offsets, rotate_offsets
+from planners.search.primitives import primitive_offsets, rotate_offsets
+from planners.search.refine import refine
 
 
 @dataclass
@@ -76,3 +77,12 @@ class PlanResult:
             out.append(pts)
             times.append(ts)
         return np.vstack(out), np.concatenate(times)
+
+    def refined(self, dt: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """The plan as a smooth dense trajectory: cubic Hermite splines through its states
+        (`planners.search.refine.refine`), sampled every `dt` s with every planned time
+        included.  -> (M, 4), (M,)"""
+        if self.states.shape[0] < 2:
+            raise ValueError(f"a plan needs two states or more to refine, this one has {self.states.shape[0]} "
+                             f"({'timed out' if self.timed_out else 'the start is inside the goal region'})")
+        return refine(self.states, self.times, dt)

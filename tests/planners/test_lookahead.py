@@ -1,4 +1,4 @@
-"""planners/lookahead.py: the look-ahead against brute-force rollouts, and the observation wrapper."""
+"""planners/agents/lookahead.py: the look-ahead against brute-force rollouts, and the observation wrapper."""
 
 from __future__ import annotations
 
@@ -14,10 +14,10 @@ import atc_env  # noqa: F401  (registers atc_env/Arrivals-v0)
 from atc_env.airspace import Airspace
 from atc_env.dynamics import DubinsAirplane
 from atc_env.units import wrap_angle
-from planners.lookahead import GAP_CAP, CostToGoObservation, LookAhead
+from planners.agents.lookahead import GAP_CAP, CostToGoObservation, LookAhead
 from planners.report import corridor_cost
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
 
 
 def _inside(states: np.ndarray, goal: np.ndarray, tol: np.ndarray) -> np.ndarray:

@@ -9,7 +9,7 @@ import pytest
 
 from atc_env.dynamics import DubinsAirplane
 from atc_env.grid import wrap_angle
-from planners.refine import refine
+from planners.search.refine import refine
 
 MODEL = DubinsAirplane()
 
@@ -106,3 +106,23 @@ def test_refining_real_flights_recovers_the_recorded_path(lfpg_arrivals):
         assert err.mean() < 0.5 * err_straight.mean()
         assert err.max() < 0.5 * err_straight.max()
         assert np.abs(dense[:, 2] - recorded[:, 2]).max() < 50.0  # one altitude cell
+
+
+def test_a_plan_refines_itself(lfpg_arrivals):
+    """`PlanResult.refined(dt)` is `refine` on the plan's states and times; a plan without two
+    states (timed out) says so."""
+    from planners import plan
+
+    f = lfpg_arrivals[0]
+    result = plan(f.states[0], f.states[-1], time_limit=None, max_expansions=10_000, t0=f.t0)
+    assert not result.timed_out
+    dense, dense_t = result.refined(dt=5.0)
+    expected, expected_t = refine(result.states, result.times, dt=5.0)
+    np.testing.assert_array_equal(dense, expected)
+    np.testing.assert_array_equal(dense_t, expected_t)
+    knots = np.searchsorted(dense_t, result.times)
+    np.testing.assert_allclose(dense[knots, :3], result.states[:, :3], rtol=0, atol=1e-6)
+    failed = plan(f.states[0], f.states[-1], time_limit=None, max_expansions=1, t0=f.t0)
+    assert failed.timed_out
+    with pytest.raises(ValueError, match="timed out"):
+        failed.refined()

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from atc_env import arrivals
-from planners.agent import PlannerAgent, act_all, greedy_action
-from planners.arastar import plan
+from planners import plan
+from planners.agents.agent import PlannerAgent, act_all, greedy_action
 
 
 
@@ -195,7 +195,7 @@ def test_agents_keep_the_minima_that_routing_only_agents_lose(lfpg_arrivals, slo
 def test_plans_are_obstacles_past_the_last_recording(busy_two):
     """Agents can fly on after the window's recordings end (longer paths than recorded): the
     obstacle clock runs to the episode's last cycle, so their plans still count there."""
-    from planners.agent import obstacle_clock
+    from planners.agents.agent import obstacle_clock
 
     env = arrivals.parallel_env(**busy_two)
     env.reset(seed=0)

@@ -1,4 +1,4 @@
-"""planners.delays: speed control keeps a plan's path exactly and only delays it."""
+"""planners.agents.delays: speed control keeps a plan's path exactly and only delays it."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ from atc_env.airspace import Airspace
 from atc_env.costs import Cost, SeparationCylinders
 from atc_env.dynamics import DubinsAirplane
 from atc_env.units import SEPARATION_XY, SEPARATION_Z, separation_lost
-from planners.arastar import plan
-from planners.delays import _rolled_out, delay_speed, delayed_actions, slow_down
+from planners import plan
+from planners.agents.delays import _rolled_out, delay_speed, delayed_actions, slow_down
 
 HALF = DubinsAirplane(slow_speeds=(50.0,))
 

@@ -5,11 +5,11 @@ h(s) is the max of
   |dz| / climb rate seconds of flight) and the turn bound (R per radian still to turn), each
   times (1 + the cheapest J_a anywhere);
 - the Dubins airplane lower bound to a virtual target ahead of the region
-  (`planners.heuristics.region_target`), likewise scaled; evaluated lazily by the search, when
-  a record reaches the top of OPEN (most generated records never do);
+  (`planners.heuristics.region.region_target`), likewise scaled; evaluated lazily by the
+  search, when a record reaches the top of OPEN (most generated records never do);
 - with a routing cost, the coarse cost-to-go tables: the 3-D (x, y, z) one
-  (`planners.heuristics.cost_to_go`) and the heading-aware (x, y, bearing) one
-  (`planners.heading_table`), as `PlannerConfig.heuristic` selects.
+  (`planners.heuristics.cost3d`) and the heading-aware (x, y, bearing) one
+  (`planners.heuristics.heading`), as `PlannerConfig.heuristic` selects.
 
 Every piece is a lower bound, so their max is one. The parameters travel to the compiled search
 as one flat float64 array; `H_*` names its slots.
@@ -24,10 +24,12 @@ import numpy as np
 
 from atc_env.costs import Cost
 from atc_env.units import wrap
-from planners.dubins import dubins_airplane_lower_bound_nb
-from planners.heading_table import heading_cost_to_go, heading_lookup_nb
-from planners.heuristics import cost_to_go, region_target, routing_digest
-from planners.primitives import primitive_offsets, sample_chords
+from planners.heuristics.cost3d import cost_to_go
+from planners.heuristics.dubins import dubins_airplane_lower_bound_nb
+from planners.heuristics.heading import heading_cost_to_go, heading_lookup_nb
+from planners.heuristics.region import region_target
+from planners.heuristics.tables import routing_digest
+from planners.search.primitives import primitive_offsets, sample_chords
 
 # Slots of the flat heuristic parameter array `hp`.
 H_GOAL = 0  # 4: goal x, y, z, phi
@@ -92,7 +94,7 @@ def cheap_heuristic(x, y, z, phi, hp, grid3d, heading):
 
 @numba.njit(cache=True, inline="always")
 def dubins_heuristic(x, y, z, phi, hp):
-    """The Dubins airplane bound to the region (see planners.heuristics.region_target)."""
+    """The Dubins airplane bound to the region (see planners.heuristics.region.region_target)."""
     d = dubins_airplane_lower_bound_nb(
         x, y, z, phi, hp[H_TARGET], hp[H_TARGET + 1], hp[H_TARGET + 2], hp[H_TARGET + 3],
         hp[H_SPEED], hp[H_TURN], hp[H_CLIMB],
@@ -141,7 +143,7 @@ def length_bound(x, y, z, phi, hp):
 
 def heuristic_params(start: np.ndarray, goal: np.ndarray, cost: Cost, config) -> tuple[np.ndarray, ...]:
     """The flat parameters the compiled heuristic reads, the 3-D table, the heading table and
-    its guide ((1, 1, 1) arrays when off).  `config` is a `planners.config.PlannerConfig`."""
+    its guide ((1, 1, 1) arrays when off).  `config` is a `planners.search.config.PlannerConfig`."""
     model = config.model
     tol = np.asarray(config.goal_tolerance, dtype=np.float64)
     target, region_c = region_target(goal, tol, model)

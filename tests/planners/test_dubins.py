@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from atc_env.dynamics import DubinsAirplane
-from planners.dubins import (
+from planners.heuristics.dubins import (
     dubins_airplane_heuristic,
     dubins_airplane_heuristic_nb,
     dubins_airplane_heuristics,

@@ -11,10 +11,12 @@ from atc_env.airspace import Airspace
 from atc_env.costs import Cost
 from atc_env.dynamics import DubinsAirplane
 from atc_env.grid import unpack_keys, wrap_angle
-from planners import heuristics
-from planners.arastar import DEFAULT_TOLERANCE, heuristic
-from planners.heading_table import heading_cost_to_go
-from planners.heuristics import _airspace_cheapest, _backward_dijkstra, cost_to_go, routing_digest
+from planners import DEFAULT_TOLERANCE, heuristic
+from planners.heuristics import cost3d, heading
+from planners.heuristics.cost3d import _backward_dijkstra, airspace_cheapest, cost_to_go
+from planners.heuristics.heading import heading_cost_to_go
+from planners.heuristics.region import goal_box
+from planners.heuristics.tables import clear_table_caches, routing_digest
 from planners.report import corridor_cost
 
 MODEL = DubinsAirplane()
@@ -130,9 +132,9 @@ def test_airspace_table_matches_a_numpy_scan_of_the_routing_cells(lfpg_arrivals)
     """The coarse table every plan's region is sliced from, against np.minimum.at over the cells."""
     routing = corridor_cost(lfpg_arrivals[:8], seed=4, low=(-0.5, 3.0)).routing  # negative weights count as 0
     cell = np.array([2000.0, 2000.0, 250.0])
-    whole, origin = _airspace_cheapest(routing, cell, Airspace(), routing_digest(routing))
+    whole, origin = airspace_cheapest(routing, cell, Airspace(), routing_digest(routing))
     assert not whole.flags.writeable
-    assert _airspace_cheapest(routing, cell, Airspace(), routing_digest(routing))[0] is whole
+    assert airspace_cheapest(routing, cell, Airspace(), routing_digest(routing))[0] is whole
 
     used = routing.table_rows >= 0
     cells = unpack_keys(routing.table_keys[used])
@@ -151,8 +153,6 @@ def test_airspace_table_matches_a_numpy_scan_of_the_routing_cells(lfpg_arrivals)
 
 def test_tables_scan_the_routing_cost_once_for_every_start_and_goal(lfpg_arrivals, monkeypatch):
     """Plans against one snapshot share the routing scans; changed weights are scanned again."""
-    from planners import heading_table
-
     scans = {"cost3d": 0, "heading": 0}
 
     def counted(name, fn):
@@ -161,9 +161,9 @@ def test_tables_scan_the_routing_cost_once_for_every_start_and_goal(lfpg_arrival
             return fn(*args)
         return wrapper
 
-    monkeypatch.setattr(heuristics, "_scatter_cheapest", counted("cost3d", heuristics._scatter_cheapest))
-    monkeypatch.setattr(heading_table, "_scatter_min", counted("heading", heading_table._scatter_min))
-    heuristics.clear_table_caches()
+    monkeypatch.setattr(cost3d, "_scatter_cheapest", counted("cost3d", cost3d._scatter_cheapest))
+    monkeypatch.setattr(heading, "_scatter_min", counted("heading", heading._scatter_min))
+    clear_table_caches()
     cost = corridor_cost(lfpg_arrivals[:6], seed=5)
     runways = {}
     for f in lfpg_arrivals:
@@ -178,3 +178,20 @@ def test_tables_scan_the_routing_cost_once_for_every_start_and_goal(lfpg_arrival
     cost_to_go(cost.routing, f.states[-1], TOL, f.states[0])
     heading_cost_to_go(cost.routing, f.states[-1], TOL)
     assert scans == {"cost3d": 2, "heading": 2}
+
+
+def test_both_tables_are_zero_on_the_goal_box(lfpg_arrivals):
+    """The goal region's box (`goal_box`, shared by both tables' source cells) is where both
+    cost-to-go tables are 0: the 3-D one at its corners, the heading one there at the goal's bearing."""
+    f = lfpg_arrivals[3]
+    cost = corridor_cost(lfpg_arrivals)
+    goal = f.states[-1]
+    lo, hi = goal_box(goal, TOL)
+    np.testing.assert_array_equal(lo, goal[:3] - TOL[:3])
+    np.testing.assert_array_equal(hi, goal[:3] + TOL[:3])
+    corners = np.array([[x, y, z, goal[3]] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    ctg = cost_to_go(cost.routing, goal, TOL, f.states[0])
+    table = heading_cost_to_go(cost.routing, goal, TOL)
+    for lookup in (ctg.lookup, table.lookup):
+        assert np.all(lookup(corners) == 0.0)
+        assert lookup(f.states[:1])[0] > 0.0  # the start, far from the region, is not a source

@@ -25,7 +25,7 @@ import numpy as np
 
 from atc_env.costs import Cost
 from atc_env.dynamics import DubinsAirplane
-from planners.result import PlanResult
+from planners.search.result import PlanResult
 
 SPACING = 4  # primitives between delay units: a slowed stretch averages speed x 4/5 at half speed
 

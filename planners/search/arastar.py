@@ -1,10 +1,10 @@
 """ARA* (Likhachev, Gordon & Thrun 2004) over the Dubins airplane primitives, compiled with numba.
 
-`plan(start, goal, cost, config)` is the whole public surface; `planners.config.PlannerConfig`
+`plan(start, goal, cost, config)` is the whole public surface; `planners.search.config.PlannerConfig`
 holds every setting. The search, in the manner of Hybrid A*:
 - States are continuous and propagated exactly; the lattice cell (`atc_env.dynamics.Lattice`,
   125 m, 125 m, 50 m, 0.05 rad), plus the step depth when the cost depends on time, only
-  detects duplicates (`planners.search_kernels`).
+  detects duplicates (`planners.search.cells`).
 - Edge cost: the sum over the primitive's `samples` sample intervals of the exact 3-D chord
   between consecutive sample points times (1 + J) at the interval's end, exactly the rule of
   `Cost.path_cost` on `PlanResult.dense()`.
@@ -12,7 +12,7 @@ holds every setting. The search, in the manner of Hybrid A*:
   the path ends at the first sample inside (the last action of a plan is flown for
   `final_samples` of its `samples` sample intervals). Successors outside the airspace
   (`atc_env.airspace`) are dropped, so every plan is one the environments let an agent fly.
-- Heuristic: `planners.heuristic_kernels` (admissible lower bounds combined by max, with the
+- Heuristic: `planners.heuristics.kernels` (admissible lower bounds combined by max, with the
   heading-aware cost-to-go under a routing cost by default). Ties in f = g + eps h go to the
   larger g.
 - Greedy first pass (under a routing cost, by default): keyed g + greedy_eps max(h, (1 +
@@ -40,7 +40,6 @@ plain Dijkstra).
 from __future__ import annotations
 
 import math
-import threading
 import time
 
 import numpy as np
@@ -48,15 +47,19 @@ import numpy as np
 from atc_env.airspace import Airspace, in_goal_region
 from atc_env.costs import Cost
 from atc_env.grid import wrap_angle
-from planners import search_kernels as sk
-from planners.config import DEFAULT_TOLERANCE, PlannerConfig
-from planners.heuristic_kernels import (
+from planners.heuristics.kernels import (
     H_DUBINS_SCALE, H_GUIDE_ON, dubins_heuristic, full_heuristic, greedy_guide, heuristic_params, length_bound,
 )
-from planners.primitives import primitive_offsets, rotate_offsets, sample_chords
-from planners.result import PassRecord, PlanResult
+from planners.search import kernels as sk
+from planners.search.budgets import guided_deadline, proof_start
+from planners.search.cells import table_slot
+from planners.search.config import PlannerConfig
+from planners.search.heap import open_key
+from planners.search.memory import SearchArrays
+from planners.search.primitives import primitive_offsets, rotate_offsets, sample_chords
+from planners.search.result import PassRecord, PlanResult
 
-__all__ = ["DEFAULT_TOLERANCE", "PassRecord", "PlanResult", "PlannerConfig", "heuristic", "plan", "planner_config"]
+__all__ = ["check_cost", "heuristic", "plan", "planner_config"]
 
 
 def plan(
@@ -93,7 +96,7 @@ def planner_config(cost: Cost | None, config: PlannerConfig | None = None, **set
         carried = getattr(cost, "planner_settings", None) if cost is not None else None
         config = PlannerConfig.from_json(dict(carried)) if carried else PlannerConfig()
     elif not isinstance(config, PlannerConfig):
-        raise ValueError(f"config must be a planners.config.PlannerConfig, got {type(config).__name__}")
+        raise ValueError(f"config must be a planners.search.config.PlannerConfig, got {type(config).__name__}")
     return config.replace(**settings) if settings else config
 
 
@@ -107,28 +110,6 @@ def heuristic(states: np.ndarray, start: np.ndarray, goal: np.ndarray, cost: Cos
     s = np.atleast_2d(np.asarray(states, dtype=np.float64))
     return np.array([full_heuristic(r[0], r[1], r[2], float(wrap_angle(r[3])), hp, grid3d, heading) for r in s])
 
-
-def proof_start(config: PlannerConfig) -> tuple[int, float]:
-    """Where the proof pass (`PlannerConfig.proof_share`) starts: (expansions, seconds), counted
-    in expansions alone whenever an expansion budget is given (a plan then does not depend on
-    the machine's speed or load), else in seconds of the time limit; or earlier, when the same
-    share of the search's record arrays is all that is left (`_AnytimeSearch._proof_due`)."""
-    never = (np.iinfo(np.int64).max, math.inf)
-    if config.proof_share == 0.0:
-        return never
-    if config.max_expansions is not None:
-        return max(int((1.0 - config.proof_share) * config.max_expansions), 1), math.inf
-    return never[0], (1.0 - config.proof_share) * config.time_limit
-
-
-def guided_deadline(config: PlannerConfig, done: int, elapsed: float) -> tuple[int, float]:
-    """Where a guided pass entered after `done` expansions and `elapsed` seconds ends:
-    (expansions, seconds). With an expansion budget its share is counted in expansions alone,
-    so a plan does not depend on the machine's speed or load (the time limit still ends the
-    whole search); with the clock alone, in seconds."""
-    if config.max_expansions:
-        return max(done + int(config.guided_share * config.max_expansions), done + 1), math.inf
-    return np.iinfo(np.int64).max, elapsed + config.guided_share * config.time_limit
 
 
 class _AnytimeSearch:
@@ -222,7 +203,7 @@ class _AnytimeSearch:
     def _build_open(self) -> bool:
         """OPEN holds the start; False when the start's bound is infinite (unreachable)."""
         cfg, start = self.config, self.start
-        s = self.search = _SearchArrays(self._capacity(), self.timed)
+        s = self.search = SearchArrays(self._capacity(), self.timed)
         s.rs[0] = start
         s.rg[0], s.rparent[0], s.raction[0], s.rdepth[0] = 0.0, -1, -1, 0
         s.rh[0] = full_heuristic(*start, self.hp, self.grid3d, self.heading)
@@ -236,7 +217,7 @@ class _AnytimeSearch:
         s.rclosed[0] = -1
         mask = np.int64(s.table.shape[0] - 1)
         key = cfg.lattice.key(start[None])[0]
-        s.table[sk.table_slot(s.table, s.rdepth, key, 0, self.timed, mask)] = (key, 1)  # record 0, + 1
+        s.table[table_slot(s.table, s.rdepth, key, 0, self.timed, mask)] = (key, 1)  # record 0, + 1
         s.ctr[sk.N_REC] = 1
         s.ctr[sk.HEAP_N] = 1
         s.ctr[sk.GOAL_PARENT] = -1
@@ -245,14 +226,14 @@ class _AnytimeSearch:
         if self.greedy:  # the guide is in cost units already; metres are priced at 1 + default
             weight = 1.0 if self.hp[H_GUIDE_ON] else 1.0 + self.cost.routing.default
         s.fctr[sk.F_EPS], s.fctr[sk.F_WEIGHT] = eps, weight
-        s.heap[0] = (sk.open_key(0.0, s.rh[0], s.rlen[0], eps, weight), 0.0, 0.0)
+        s.heap[0] = (open_key(0.0, s.rh[0], s.rlen[0], eps, weight), 0.0, 0.0)
         s.ctr[sk.REOPEN] = 1 if (eps <= cfg.eps_final and not self.greedy) else 0
         return True
 
     def _capacity(self) -> int:
         """Records to allocate: an expansion adds at most one per primitive, so an expansion
         budget bounds them; never more than `max_records`. Allocated once, untouched pages
-        cost nothing (`_SearchArrays`), and a search that never grows never copies."""
+        cost nothing (`SearchArrays`), and a search that never grows never copies."""
         cfg = self.config
         if cfg.max_expansions is None:
             return cfg.max_records
@@ -410,106 +391,6 @@ class _AnytimeSearch:
         times[-1] = self.t0 + model.dt * (n - 1 + k / model.samples)
         return np.stack(states), times
 
-
-def _aligned_rows(raw: np.ndarray, n: int, width: int, dtype) -> np.ndarray:
-    """(n, width) rows of `dtype` inside a byte buffer, starting on a 64-byte cache line."""
-    itemsize = np.dtype(dtype).itemsize
-    start = -raw.ctypes.data % 64
-    return raw[start:start + n * width * itemsize].view(dtype).reshape(n, width)
-
-
-class _Buffers:
-    """The memory of the last search of this thread, kept for the next one: pages a search
-    has touched stay mapped, and mapping fresh ones is a quarter of a 1M-expansion search's
-    time (kernel time; benchmarks/bench_planner.py). Grows to the largest search seen."""
-
-    def __init__(self) -> None:
-        self.floats = self.ints = np.empty(0, dtype=np.uint8)
-        self.heap = np.empty((0, 3))
-        self.incons = np.empty(0, dtype=np.int64)
-        self.table = np.zeros((0, 2), dtype=np.int64)
-        self.in_use = False
-
-    def take(self, capacity: int, table_rows: int) -> "_Buffers":
-        """These buffers, large enough; a fresh set while a search in this thread holds them."""
-        if self.in_use:
-            return _Buffers().take(capacity, table_rows)
-        row_bytes = 8 * 8 * capacity + 64
-        if self.floats.shape[0] < row_bytes:
-            self.floats = np.empty(row_bytes, dtype=np.uint8)
-            self.ints = np.empty(8 * 4 * capacity + 64, dtype=np.uint8)
-            self.heap = np.empty((capacity, 3))
-            self.incons = np.empty(capacity, dtype=np.int64)
-        if self.table.shape[0] < table_rows:
-            self.table = np.zeros((table_rows, 2), dtype=np.int64)  # lazily zeroed pages
-        else:
-            self.table[:table_rows] = 0
-        self.in_use = True
-        return self
-
-
-_BUFFERS = threading.local()
-
-
-def release_search_memory() -> None:
-    """Drop this thread's kept search memory (up to ~160 bytes per record of the largest search
-    it ran, `PlannerConfig.max_records` at most); the next plan allocates afresh."""
-    if hasattr(_BUFFERS, "buffers") and not _BUFFERS.buffers.in_use:
-        del _BUFFERS.buffers
-
-
-class _SearchArrays:
-    """Flat record arrays of one search, at their full capacity from the start: a search never
-    grows, copies or rehashes (growing by doubling took a quarter of a 1M-expansion search).
-    Pages are mapped in as the search first writes them, so a short search stays cheap, and
-    the next search in the thread reuses them (`_Buffers`); `release()` hands them back."""
-
-    def __init__(self, capacity: int, timed: bool) -> None:
-        self.timed = timed
-        # (key, record + 1), 0: empty; a power of two at most half full (the probe masks)
-        table_rows = 1 << (2 * capacity - 1).bit_length()
-        if not hasattr(_BUFFERS, "buffers"):
-            _BUFFERS.buffers = _Buffers()
-        self.buffers = _BUFFERS.buffers.take(capacity, table_rows)
-        b = self.buffers
-        # What an expansion reads of one record sits in one 64-byte row of floats and one of
-        # ints: the top of OPEN and a cell's current record are random accesses, and separate
-        # arrays would cost a cache miss per field.
-        floats = _aligned_rows(b.floats, capacity, 8, np.float64)
-        self.rs = floats[:, 0:4]  # x, y, z, phi
-        self.rg = floats[:, 4]  # g
-        self.rh = floats[:, 5]  # h, a lower bound of the cost to go
-        self.rlen = floats[:, 6]  # metres still to fly, a lower bound (greedy pass only)
-        ints = _aligned_rows(b.ints, capacity, 8, np.int32)
-        self.rparent = ints[:, 0]
-        self.raction = ints[:, 1]
-        self.rdepth = ints[:, 2]
-        self.rflag = ints[:, 3]
-        self.rclosed = ints[:, 4]
-        self.heap = b.heap[:capacity]  # OPEN: 4-ary heap rows (f, g, record), lazy deletion
-        self.incons = b.incons[:capacity]
-        self.table = b.table[:table_rows]
-        self.ctr = np.zeros(sk.N_CTR, dtype=np.int64)
-        self.fctr = np.array([np.inf, 1.0, 0.0])  # F_INCUMBENT, F_EPS, F_WEIGHT
-
-    def release(self) -> None:
-        self.buffers.in_use = False
-
-    @property
-    def capacity(self) -> int:
-        return self.rs.shape[0]
-
-
-    def path(self, goal_parent: int) -> tuple[list[int], list[int]]:
-        records, actions = [], []
-        r = goal_parent
-        while r >= 0:
-            records.append(r)
-            actions.append(int(self.raction[r]))
-            r = int(self.rparent[r])
-        records.reverse()
-        actions.reverse()
-        return records, actions[1:]  # the root has no action
 
 
 def check_cost(cost) -> Cost:

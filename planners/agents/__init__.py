@@ -1,0 +1,6 @@
+"""Agents that fly the environments by planning, and what they and RL policies build on.
+
+`agent` (`PlannerAgent`, `act_all`, `greedy_action`, `obstacle_clock`), `delays` (speed
+control: a plan flown later by slowing down), `lookahead` (`LookAhead`, `CostToGoObservation`:
+per-primitive look-ahead features for RL observations). Nothing is imported here.
+"""
