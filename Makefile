@@ -8,7 +8,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= runs/lfpg
 
-.PHONY: demo test bench notebooks install clean
+.PHONY: demo figures test bench notebooks install clean
 
 install: $(STAMP)
 
@@ -25,6 +25,11 @@ demo: $(STAMP)
 	# --resume: a second `make demo` (or one after a crash) continues or reuses the run in $(OUT)
 	$(BIN)/atc-irl train --airport LFPG --out $(OUT) --resume
 	$(BIN)/atc-irl evaluate --model $(OUT) --out $(OUT)/eval
+
+# The trained model's figures (evaluation, routing-cost map, training curves, an env frame), drawn
+# again from the model folder and its evaluation after `make demo`.
+figures: $(STAMP)
+	$(BIN)/atc-irl figures --model $(OUT) --eval $(OUT)/eval --out $(OUT)/figures
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 --dist loadgroup -q

@@ -61,8 +61,19 @@ def atomic_write_text(path: str | Path, text: str) -> None:
 
 
 def atomic_write_json(path: str | Path, value: Any) -> None:
-    """Strict JSON (NaN and inf are refused: turn them into null first)."""
+    """Strict JSON (NaN and inf are refused: turn them into null first, `json_safe`)."""
     atomic_write_text(path, json.dumps(value, indent=2, allow_nan=False) + "\n")
+
+
+def json_safe(value):
+    """NaN and inf become null (strict JSON)."""
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value
 
 
 def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:

@@ -42,8 +42,8 @@ class DubinsAirplane:
 
     speed: float = 100.0  # m/s, horizontal (the fastest, when there are slow speeds)
     dt: float = 30.0  # s, duration of one motion primitive
-    turn_rates: tuple[float, ...] = (-0.025, -0.0025, 0.0, 0.0025, 0.025)  # rad/s
-    climb_rates: tuple[float, ...] = (-6.0, 0.0, 6.0)  # m/s
+    turn_rates: tuple[float, ...] = (-0.025, -0.0025, 0.0, 0.0025, 0.025)  # rad/s, the primitives' turn rates
+    climb_rates: tuple[float, ...] = (-6.0, 0.0, 6.0)  # m/s, the primitives' climb rates
     samples: int = 10  # points per primitive where costs are charged (300 m apart by default)
     slow_speeds: tuple[float, ...] = ()  # m/s, further horizontal speeds below `speed`, each a set of primitives
 
@@ -209,7 +209,7 @@ class Lattice(Grid):
     """The planner's lattice (paper resolution): it only detects duplicate states. Where the
     planner may search is the airspace (`atc_env.airspace.Airspace`)."""
 
-    resolution: tuple[float, float, float, float] = (125.0, 125.0, 50.0, 0.05)
+    resolution: tuple[float, float, float, float] = (125.0, 125.0, 50.0, 0.05)  # m, m, m, rad: cells of duplicate detection
 
 
 @numba.njit(cache=True, inline="always")

@@ -5,12 +5,12 @@ The separation minima are the terminal-area radar minima used throughout (3 NM h
 (`separation_lost`). `closest_approach` is the one rule for "how close did two aircraft come":
 the closest horizontal distance over the samples where they are within the vertical minimum;
 the recorded spacing (atc_env/spacing.py), the separation metrics (irl/metrics.py) and the fly
-reports (planners/fly.py) all call it.
+reports (`SeparationTracker` below) all call it.
 
 Conflict prediction: closest point of approach (CPA) of two aircraft flying straight lines,
 the one place the project predicts a loss of separation before it happens; the env infos
 (atc_env/envs/arrivals.py), the planner agents' look-ahead (planners/agents/agent.py) and the separation
-reports (planners/fly.py) all call it. The rule is BlueSky's state-based detection
+reports (`SeparationTracker`) all call it. The rule is BlueSky's state-based detection
 (`bluesky/traffic/asas/statebased.py`): extrapolate both aircraft along their current velocity;
 the horizontal distance |d + w t| (d relative position, w relative velocity) is smallest at
 t_cpa = -d.w / |w|^2; the pair is *in conflict* when the time interval in which it is closer than
@@ -22,6 +22,11 @@ sampled. The minima are `SEPARATION_XY` and `SEPARATION_Z` (3 NM, 1,000 ft) unle
 pair of two sets (the env's infos); `segment_conflicts` applies the
 same closed form piecewise to trajectories known on a common clock (planned or recorded
 positions, straight between ticks), which is what a planner agent knows of the others.
+
+`SeparationTracker` counts, over the ticks of a rollout, the pairs in loss of separation, the
+seconds in loss, the closest approach and the predicted conflicts per pair class (`KINDS`);
+`recorded_separation` counts the same for the recordings of a window over the same ticks
+(planners/agents/rollout.py reports both).
 """
 
 from __future__ import annotations
@@ -192,3 +197,98 @@ def segment_conflicts(
         return False, np.inf, closest
     first = int(hits[0])
     return True, float(first * dt + pred.t_in[first]), closest
+
+
+KINDS = ("agent-agent", "agent-replay", "replay-replay")  # pair classes of `SeparationTracker`
+
+
+class SeparationTracker:
+    """Pairs of aircraft within the separation minima, and predicted conflicts, over ticks.
+
+    A pair is in loss at a tick when `separation_lost` says so; a conflict is predicted at a tick
+    when `cpa` on the current positions and velocities (the displacement since the previous
+    tick, BlueSky's state-based rule) finds one within `lookahead`.
+    """
+
+    def __init__(self, min_xy: float, min_z: float, lookahead: float = LOOKAHEAD) -> None:
+        self.min_xy, self.min_z, self.lookahead = min_xy, min_z, lookahead
+        self.pairs: dict[tuple[str, str], dict] = {}
+        self.predicted: dict[tuple[str, str], dict] = {}
+        self.closest = dict.fromkeys(KINDS, math.inf)  # m, horizontal, among pairs within min_z
+        self._times: list[float] = []
+        self._last: dict[str, tuple[float, np.ndarray]] = {}
+
+    def add(self, time: float, names: list[str], states: np.ndarray, is_agent: np.ndarray) -> None:
+        """One tick: states (M, 4) of everything airborne."""
+        last, self._last = self._last, {n: (time, s[:3].copy()) for n, s in zip(names, states)}
+        self._times.append(time)
+        if len(names) < 2:
+            return
+        pos = states[:, :3]
+        dxy = np.hypot(pos[:, None, 0] - pos[None, :, 0], pos[:, None, 1] - pos[None, :, 1])
+        dz = np.abs(pos[:, None, 2] - pos[None, :, 2])
+        lost = separation_lost(pos[:, None, :], pos[None, :, :], self.min_xy, self.min_z)
+        kind_of = np.add.outer(is_agent.astype(int), is_agent.astype(int))  # 0 replay-replay .. 2 agent-agent
+        iu, ju = np.triu_indices(len(names), k=1)
+        for kind in range(3):
+            name = KINDS[2 - kind]
+            closest, _ = closest_approach(pos[iu], pos[ju], self.min_z, among=kind_of[iu, ju] == kind)
+            self.closest[name] = min(self.closest[name], closest)
+        vel = np.full(pos.shape, np.nan)
+        for m, n in enumerate(names):
+            if n in last and time > last[n][0]:
+                vel[m] = (pos[m] - last[n][1]) / (time - last[n][0])
+        pred = cpa(pos[:, None, :], vel[:, None, :], pos[None, :, :], vel[None, :, :], self.lookahead, self.min_xy, self.min_z)
+        for a, b in zip(*np.nonzero(np.triu(pred.conflict, k=1))):
+            key = tuple(sorted((names[a], names[b])))
+            rec = self.predicted.setdefault(key, {"kind": KINDS[2 - kind_of[a, b]], "ticks": 0, "first_time": time,
+                                                  "lead_s": float(pred.t_in[a, b])})
+            rec["ticks"] += 1
+        for a, b in zip(*np.nonzero(np.triu(lost, k=1))):
+            key = tuple(sorted((names[a], names[b])))
+            kind = KINDS[2 - kind_of[a, b]]
+            rec = self.pairs.setdefault(
+                key, {"pair": list(key), "kind": kind, "first_time": time, "ticks": 0, "min_xy_m": math.inf, "min_z_m": math.inf}
+            )
+            rec["ticks"] += 1
+            rec["min_xy_m"] = round(min(rec["min_xy_m"], float(dxy[a, b])), 1)
+            rec["min_z_m"] = round(min(rec["min_z_m"], float(dz[a, b])), 1)
+
+    def summary(self) -> dict:
+        losses = sorted(self.pairs.values(), key=lambda r: r["first_time"])
+        ticks = np.diff(self._times)
+        dt = float(np.median(ticks)) if ticks.size else 0.0
+        for rec in losses:
+            rec["seconds"] = rec["ticks"] * dt
+            rec["predicted"] = tuple(rec["pair"]) in self.predicted
+        counts = {kind: sum(r["kind"] == kind for r in losses) for kind in KINDS}
+        table = {}
+        for kind in KINDS:
+            mine = [r for r in losses if r["kind"] == kind]
+            pred = [r for r in self.predicted.values() if r["kind"] == kind]
+            closest = self.closest[kind]
+            table[kind] = {
+                "pairs_in_loss": len(mine), "seconds_in_loss": sum(r["seconds"] for r in mine),
+                "closest_approach_m": round(closest, 1) if math.isfinite(closest) else None,
+                "pairs_with_predicted_conflict": len(pred), "predicted_conflict_ticks": sum(r["ticks"] for r in pred),
+            }
+        return {"separation_minima": {"xy_m": self.min_xy, "z_m": self.min_z}, "tick_s": dt,
+                "loss_counts": counts, "separation": table, "losses": losses}
+
+
+def recorded_separation(env, ticks: np.ndarray, min_xy: float, min_z: float, lookahead: float) -> dict:
+    """The tracker's summary for the recordings of the window's flights over the same ticks
+    (`env` an `atc_env.envs.arrivals.ArrivalsParallelEnv`: its flights, members and callsigns)."""
+    tracker = SeparationTracker(min_xy, min_z, lookahead)
+    flights = [env.flights[i] for i in env.members]
+    names = [f"aircraft_{i}" for i in env.members]
+    for t in ticks:
+        on = [m for m, f in enumerate(flights) if f.t0 <= t <= f.t1]
+        if not on:
+            continue
+        states = np.vstack([flights[m].state_at(np.array([t])) for m in on])
+        tracker.add(float(t), [names[m] for m in on], states, np.zeros(len(on), dtype=bool))
+    out = tracker.summary()
+    for rec in out["losses"]:
+        rec["callsigns"] = [env.flight(n).callsign for n in rec["pair"]]
+    return out

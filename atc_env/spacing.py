@@ -12,23 +12,20 @@ never interact and are left out. Each pair is put in the flow phase of its close
 - en route: everything else (arrival routes, base turns, intercept headings further out).
 
 A pair whose two aircraft are in different phases takes the phase of the one nearer its
-threshold (the later one in the sequence is the one the spacing constrains). `spacing_report`
-writes the per-phase table (JSON) and a PNG histogram with the learned J_o radius and the 3 NM
-minimum drawn on it, and says what share of the recorded pairs came inside the learned cylinder.
+threshold (the later one in the sequence is the one the spacing constrains). `spacing_table`
+sums the pairs up per phase and says what share came inside a learned cylinder; the
+`atc-irl spacing` command (irl/commands/spacing.py) writes the table (JSON) and a PNG histogram
+with the learned J_o radius and the 3 NM minimum drawn on it.
 """
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import numpy as np
 
-from atc_env.atomic import atomic_write, atomic_write_text
-from atc_env.data.airports import get_airport
+from atc_env.data.airports import Airport
 from atc_env.data.flight import Flight, synchronize
 from atc_env.separation import SEPARATION_XY, SEPARATION_Z, closest_approach
-from atc_env.units import NM, wrap_angle
+from atc_env.units import wrap_angle
 
 PHASES = ("en route", "downwind", "final")
 FINAL_RANGE, FINAL_HEADING = 25_000.0, np.radians(30.0)  # m, rad
@@ -46,16 +43,15 @@ def flow_phase(states: np.ndarray, threshold: tuple[float, float], landing_phi: 
     return phase
 
 
-def recorded_spacing(flights: list[Flight], airport: str, dt: float = 5.0, min_z: float = SEPARATION_Z,
+def recorded_spacing(flights: list[Flight], airport: Airport, dt: float = 5.0, min_z: float = SEPARATION_Z,
                      max_range: float = 30_000.0) -> list[dict]:
     """One record per interacting pair: callsigns, closest horizontal spacing (m) within `min_z`,
     the vertical distance and UNIX time then, the phase, and whether 3 NM was lost."""
     if len(flights) < 2:
         return []
-    info = get_airport(airport)
     traffic = synchronize(flights, dt=dt)
     states = traffic.states  # (F, T, 4), NaN where not airborne
-    ends = [info.runway(f.runway) if f.runway is not None else None for f in flights]
+    ends = [airport.runway(f.runway) if f.runway is not None else None for f in flights]
     phases = np.zeros(states.shape[:2], dtype=np.int64)
     dist = np.full(states.shape[:2], np.inf)
     for i, end in enumerate(ends):
@@ -96,40 +92,3 @@ def spacing_table(records: list[dict], v_xy: float | None = None) -> dict:
                 row["inside_learned_v_xy"] = round(float((d < v_xy).mean()), 3)
         table[phase] = row
     return table
-
-
-def spacing_report(flights: list[Flight], airport: str, v_xy: float | None, v_z: float | None,
-                   out: str | Path) -> dict:
-    """Write spacing.json and spacing.png into `out`; returns the JSON dict."""
-    records = recorded_spacing(flights, airport)
-    table = spacing_table(records, v_xy)
-    report = {"airport": airport, "rule": "closest horizontal spacing of recorded pairs while within 1,000 ft",
-              "learned": {"v_xy_m": v_xy, "v_z_m": v_z}, "table": table, "pairs": records}
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "spacing.json", json.dumps(report, indent=2))
-    _plot(records, v_xy, airport, out / "spacing.png")
-    return report
-
-
-def _plot(records: list[dict], v_xy: float | None, airport: str, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 3.8))
-    bins = np.arange(0.0, 30.5, 1.0)
-    data = [[r["closest_xy_m"] / 1e3 for r in records if r["phase"] == p] for p in PHASES]
-    ax.hist(data, bins=bins, stacked=True, label=list(PHASES))
-    ax.axvline(SEPARATION_XY / 1e3, color="k", ls="--", label=f"3 NM ({SEPARATION_XY / 1e3:.2f} km)")
-    if v_xy is not None:
-        ax.axvline(v_xy / 1e3, color="r", label=f"learned v_xy ({v_xy / 1e3:.2f} km)")
-    ax.set_xlabel("closest horizontal spacing while within 1,000 ft, km")
-    ax.set_ylabel("recorded pairs")
-    ax.set_title(f"{airport}: spacing the recorded traffic kept ({len(records)} pairs, {NM / 1e3 * 3:.1f} km = 3 NM)",
-                 fontsize=10)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=110))
-    plt.close(fig)

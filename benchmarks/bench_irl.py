@@ -13,7 +13,8 @@ import numpy as np
 from atc_env.data.load import load_arrivals
 from atc_env.grid import Grid
 from irl.features import PAPER_NOISE_STD, ROUTING_GRID, features, resample_by_arc_length
-from irl.maxent import MaxEntTrainer, TrainConfig
+from irl.config import TrainConfig
+from irl.maxent import MaxEntTrainer
 
 
 def python_counts(states, times):

@@ -18,7 +18,7 @@ Parts:
   B; the first pass does not depend on the budget, so one run per arrival, stopped at its
   first solution (or the largest budget), gives every budget's figure. Configurations: path
   length only (eps 5), and a routing cost shaped like a learned one
-  (planners.report.corridor_cost: weights U(0, 1) in the 4-D cells the recorded arrivals
+  (planners.corridor.corridor_cost: weights U(0, 1) in the 4-D cells the recorded arrivals
   pass, 100 elsewhere): the previous default (one ARA* pass at eps 151.5, no greedy pass)
   as the baseline, then the greedy first pass (the default) with the cost-aware heuristic
   on and off (max_passes=1). `--stride k` keeps every k-th arrival.
@@ -44,7 +44,7 @@ sys.path.insert(0, str(ROOT))
 
 from atc_env.data.load import load_arrivals  # noqa: E402
 from planners import plan, planner_config  # noqa: E402
-from planners.report import corridor_cost  # noqa: E402
+from planners.corridor import corridor_cost  # noqa: E402
 
 
 def _reference():
@@ -188,7 +188,7 @@ def _heldout(model: str):
     import json
 
     from atc_env.costs import Cost
-    from irl.costs import load_cost
+    from irl.model_folder import load_cost
     from irl.split import read_split
 
     meta = json.loads((Path(model) / "config.json").read_text())

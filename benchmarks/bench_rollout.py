@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import argparse
 
-from planners.fly import SPEED_CONTROL, fly
+from atc_env.data.airports import get_airport
+from planners.agents.rollout import SPEED_CONTROL, fly
 
 
 def main() -> None:
@@ -32,10 +33,12 @@ def main() -> None:
         from irl import load_cost  # benchmarks sit above every package
 
         cost = load_cost(args.model)
-    report = fly(airport=args.airport, cost=cost, duration=args.duration, n_agents=None, time_limit=120.0,
-                 max_expansions=args.max_expansions, out=None, baseline=True, slow_speeds=slow,
+    from tqdm import tqdm
+
+    report = fly(get_airport(args.airport), cost=cost, duration=args.duration, n_agents=None, time_limit=120.0,
+                 max_expansions=args.max_expansions, baseline=True, slow_speeds=slow,
                  path_difference=average_min_path_difference,
-                 progress=True)
+                 progress=lambda label, total: tqdm(total=total, desc=f"fly {label}", unit="aircraft"))
     mine, base = report, report["routing_only"]
     n = len(mine["agents"])
     speeds = ", ".join(f"{v:g}" for v in (100.0, *slow))

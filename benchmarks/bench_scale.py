@@ -41,7 +41,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from atc_env.costs import Cost  # noqa: E402
 from atc_env.data.load import load_arrivals  # noqa: E402
 from irl.features import learner_trajectory, straight_line  # noqa: E402
-from irl.maxent import MaxEntTrainer, TrainConfig  # noqa: E402
+from irl.config import TrainConfig  # noqa: E402
+from irl.maxent import MaxEntTrainer  # noqa: E402
 from irl.metrics import average_min_path_difference  # noqa: E402
 from irl.parallel import Workers, plan_item, plan_task  # noqa: E402
 from irl.split import split_flights  # noqa: E402
@@ -100,8 +101,9 @@ def without_clock(value):
 
 def speed(out: Path, epochs: bool = True) -> dict:
     """`evaluate`, then (`epochs`) the planned epochs, with 1 and 2 workers."""
-    from irl.evaluate import evaluate_command
-    from irl.train import train_command
+    from irl.commands.evaluate import run as evaluate
+    from irl.commands.options import EvaluateCommand, TrainCommand
+    from irl.commands.train import run as train
 
     flights = load_arrivals("LFPG")
     split = split_flights(flights, EPOCH.heldout_fraction, 0)
@@ -110,11 +112,11 @@ def speed(out: Path, epochs: bool = True) -> dict:
         figures["ray_start_and_warm_s"] = warm(pool, flights[0])
         # evaluate: a model folder of one warm-up epoch (expert corridors; no plans to train it)
         model = out / "model"
-        train_command("LFPG", None, model, seed=0, config=dataclasses.replace(EPOCH, epochs=1), quiet=True, overwrite=True)
+        train(TrainCommand(out=model, train=dataclasses.replace(EPOCH, epochs=1), overwrite=True), quiet=True)
         timings, metrics, load = {}, {}, {}
         for n in (1, 2):
             start = time.perf_counter()
-            metrics[n] = evaluate_command(model, out / f"eval_w{n}", quiet=True, max_expansions=EPOCH.planner.max_expansions, workers=n)
+            metrics[n] = evaluate(EvaluateCommand(model=model, out=out / f"eval_w{n}", max_expansions=EPOCH.planner.max_expansions, workers=n), quiet=True)
             timings[n] = time.perf_counter() - start
             load[n] = os.getloadavg()[0]  # the machine is shared: how busy it was
         figures["evaluate"] = {"workers1_s": timings[1], "workers2_s": timings[2], "speedup": timings[1] / timings[2],
@@ -166,7 +168,8 @@ if task == "load":
         t = time.perf_counter(); load_arrivals("LFPG", folder, mapper=pool.map); out["cached_s"] = time.perf_counter() - t
     out["arrivals"] = len(flights)
 else:
-    from irl.maxent import MaxEntTrainer, TrainConfig
+    from irl.config import TrainConfig
+    from irl.maxent import MaxEntTrainer
     from irl.parallel import Workers, plan_item, plan_task
     from irl.split import split_flights
     flights = load_arrivals("LFPG", folder)
@@ -191,12 +194,13 @@ sys.path.insert(0, {root!r})
 folder = sys.argv[1]
 from atc_env.data.load import load_arrivals
 import irl.maxent as maxent
+from irl.config import TrainConfig
 from irl.costs import LearnedCost
 from irl.split import split_flights
 flights = load_arrivals("LFPG", folder)
 split = split_flights(flights, 0.25, 0)
-base = maxent.TrainConfig()
-cfg = maxent.TrainConfig(epochs=1, warmup_epochs=0, stage_two_epochs=0, batch_size={batch}, planner=base.planner.replace(max_expansions={budget}))
+base = TrainConfig()
+cfg = TrainConfig(epochs=1, warmup_epochs=0, stage_two_epochs=0, batch_size={batch}, planner=base.planner.replace(max_expansions={budget}))
 spent = {{"plans": 0.0, "snapshots": 0.0}}
 def timed(name, fn):
     def wrapper(*args, **kw):

@@ -8,7 +8,7 @@ atc_env/envs/rewards.py the planner agent should return more than every other on
 
     python examples/policies.py                      # path length only
     python examples/policies.py --model runs/lfpg    # under a learned cost
-    python examples/policies.py --corridor           # under planners.report.corridor_cost
+    python examples/policies.py --corridor           # under planners.corridor.corridor_cost
 """
 
 from __future__ import annotations
@@ -100,7 +100,7 @@ def compare(cost=None, seeds=range(10), max_cycles: int = 240, max_expansions: i
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--model", help="a trained model directory (irl.load_cost)")
-    parser.add_argument("--corridor", action="store_true", help="planners.report.corridor_cost of the recorded arrivals")
+    parser.add_argument("--corridor", action="store_true", help="planners.corridor.corridor_cost of the recorded arrivals")
     parser.add_argument("--max-expansions", type=int, default=100_000)
     args = parser.parse_args()
     cost = None
@@ -110,7 +110,7 @@ def main() -> None:
         cost = irl.load_cost(args.model)
     elif args.corridor:
         from atc_env.data.load import load_arrivals
-        from planners.report import corridor_cost
+        from planners.corridor import corridor_cost
 
         cost = corridor_cost(load_arrivals("LFPG"))
     results = compare(cost, max_expansions=args.max_expansions)

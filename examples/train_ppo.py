@@ -366,7 +366,7 @@ def plot(result: dict, png: Path, title: str) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--model", help="trained model directory (irl.load_cost); the reward's cost")
-    parser.add_argument("--corridor", action="store_true", help="use planners.report.corridor_cost instead")
+    parser.add_argument("--corridor", action="store_true", help="use planners.corridor.corridor_cost instead")
     parser.add_argument("--steps", type=int, default=200_000)
     parser.add_argument("--eval-every", type=int, default=10_000)
     parser.add_argument("--seed", type=int, default=0)
@@ -392,7 +392,7 @@ def main() -> None:
         cost, kind = irl.load_cost(args.model), f"learned cost {Path(args.model).name}"
     elif args.corridor:
         from atc_env.data.load import load_arrivals
-        from planners.report import corridor_cost
+        from planners.corridor import corridor_cost
 
         cost, kind = corridor_cost(load_arrivals("LFPG")), "corridor cost"
     out = Path(args.out)

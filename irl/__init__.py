@@ -1,7 +1,43 @@
-"""Learned costs (torch) and the MaxEnt IRL trainer; `load_cost(DIR)` gives a trained model's
-planner-ready `atc_env.costs.Cost`, which carries the search settings it was trained with, and
-`trained_planner(DIR)` that whole planner configuration."""
+"""Learning (MaxEnt IRL in torch) and, on top, the commands of `atc-irl` (irl/commands/).
 
-from irl.costs import load_cost, trained_planner
+`load_cost(DIR)` gives a trained model's planner-ready `atc_env.costs.Cost`, which carries the
+search settings it was trained with, and `trained_planner(DIR)` that whole planner
+configuration; `TrainConfig`, `MaxEntTrainer` and `LearnedCost` train one in Python.
 
-__all__ = ["load_cost", "trained_planner"]
+- `irl.config`: `TrainConfig`, `TRAINING_PLANNER`; `irl.features` (trajectories to feature
+  counts), `irl.costs` (the torch costs), `irl.maxent` (the trainer), `irl.checkpoint` (its log
+  and checkpoint), `irl.model_folder` (the files of a trained model), `irl.split`,
+  `irl.metrics`, `irl.parallel` (where plans run), `irl.evaluate` (the held-out comparison),
+  `irl.figures`.
+- `irl.commands`: `atc-irl data | plan | fly | train | evaluate | spacing | figures`.
+
+The names below load on first use (module `__getattr__`), so `import irl` stays light (no torch).
+"""
+
+from __future__ import annotations
+
+import importlib
+
+# public name -> the module that owns it
+_OWNERS = {
+    "load_cost": "irl.model_folder",
+    "trained_planner": "irl.model_folder",
+    "TrainConfig": "irl.config",
+    "MaxEntTrainer": "irl.maxent",
+    "LearnedCost": "irl.costs",
+}
+
+__all__ = sorted(_OWNERS)
+
+
+def __getattr__(name: str):
+    owner = _OWNERS.get(name)
+    if owner is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(owner), name)
+    globals()[name] = value  # found once; later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -5,33 +5,26 @@ cost is its feature counts and `loss = cost(expert) - cost(learner)` differentia
 minus learner counts: a descent step is the paper's ascent step on the likelihood.
 
 The planner never touches torch: `snapshot()` freezes the parameters into the array-backed
-`atc_env.costs` types. `save` / `load_cost` keep a trained model as npz (cell keys, weights)
-plus JSON (grid, frame, thresholds, config), both open formats.
+`atc_env.costs` types. `state_arrays` / `load_arrays` are the parameters as arrays (checked by
+`validate_arrays`), what a checkpoint and a model folder's cost.npz hold; irl/model_folder.py
+saves and loads a trained model (npz plus JSON, both open formats) and gives its planner-ready
+cost (`load_cost`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 from pathlib import Path
-from typing import Any
 
 import numba
 import numpy as np
 import torch
 from torch import nn
 
-from atc_env.atomic import atomic_savez, atomic_write_json
 from atc_env.costs import DEFAULT_WEIGHT, U, UNIT_XY, UNIT_Z, V_XY, V_Z, Cost, RoutingGrid, SeparationCylinders
-from atc_env.errors import InputError, dataclass_from_json, read_json, read_npz, require_mapping, require_number
+from atc_env.errors import InputError
 from atc_env.grid import EMPTY_KEY, Grid, KeyIndex
 from irl.features import ROUTING_RESOLUTION, TrajectoryFeatures
-
-COST_WEIGHTS_FILE = "cost.npz"
-COST_META_FILE = "cost.json"
-FORMAT_VERSION = 2  # 2: cost.json names the SHA-256 of cost.npz and of the files it belongs with
-OLD_FORMATS = (1,)
-HASHES_FIELD = "sha256"  # cost.json: {file name: SHA-256 of its bytes}, the files this cost belongs with
 
 
 class RoutingCost(nn.Module):
@@ -272,73 +265,6 @@ class LearnedCost(nn.Module):
             self.separation.v_xy.copy_(torch.tensor(thresholds[0]))
             self.separation.v_z.copy_(torch.tensor(thresholds[1]))
 
-    def metadata(self) -> dict[str, Any]:
-        r, s = self.routing, self.separation
-        return {
-            "format_version": FORMAT_VERSION,
-            "routing": {
-                "grid_resolution": list(r.grid.resolution),  # m, m, m, rad
-                "grid_origin": [0.0, 0.0, 0.0, 0.0],  # cell = floor((s - origin) / resolution), ENU of the airport
-                "default_weight": r.default,
-                "n_cells": len(r),
-            },
-            "separation": {
-                "v_xy_m": s.v_xy_m,
-                "v_z_m": s.v_z_m,
-                "v_xy_cells": float(s.v_xy.detach()),
-                "v_z_cells": float(s.v_z.detach()),
-                "u": s.u,
-                "unit_xy_m": s.unit_xy,
-                "unit_z_m": s.unit_z,
-            },
-        }
-
-    def save(self, folder: str | Path, extra: dict[str, Any] | None = None) -> Path:
-        """Write cost.npz, then cost.json (each atomically); `extra` goes into the JSON (airport,
-        ENU frame, training config, and `sha256`: the content hashes of other files it vouches for).
-
-        cost.json is written last and names the SHA-256 of the cost.npz it belongs to, so a kill
-        between the two writes leaves a pair `load_cost` refuses instead of one it mixes.
-        """
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        data = atomic_savez(folder / COST_WEIGHTS_FILE, self.state_arrays())
-        meta = self.metadata()
-        extra = dict(extra or {})
-        hashes = {**extra.pop(HASHES_FIELD, {}), COST_WEIGHTS_FILE: hashlib.sha256(data).hexdigest()}
-        meta.update(extra)
-        meta[HASHES_FIELD] = hashes
-        atomic_write_json(folder / COST_META_FILE, meta)
-        return folder
-
-    @classmethod
-    def load(cls, folder: str | Path) -> "LearnedCost":
-        """The saved model, every field and array validated; InputError naming the file otherwise."""
-        folder = Path(folder)
-        npz_path, json_path = folder / COST_WEIGHTS_FILE, folder / COST_META_FILE
-        meta = load_metadata(folder)
-        r, s = meta["routing"], meta["separation"]
-        model = cls(
-            RoutingCost(resolution=tuple(r["grid_resolution"]), default=r["default_weight"]),
-            SeparationCost(v_xy_m=s["v_xy_m"], v_z_m=s["v_z_m"], u=s["u"], unit_xy=s["unit_xy_m"], unit_z=s["unit_z_m"]),
-        )
-        if not npz_path.is_file():
-            raise InputError(f"{COST_WEIGHTS_FILE} not found next to {json_path.name}: {NOT_A_MODEL_HINT}", folder)
-        data = npz_path.read_bytes()
-        if hashlib.sha256(data).hexdigest() != meta[HASHES_FIELD][COST_WEIGHTS_FILE]:
-            raise InputError(
-                f"content differs from the one {COST_META_FILE} was saved with (SHA-256): the pair was "
-                "interrupted mid-write or edited; `atc-irl train --resume` rewrites both", npz_path,
-            )
-        arrays = read_npz(npz_path, "cost weights")
-        model.load_arrays(arrays, npz_path)
-        if len(model.routing) != r["n_cells"]:
-            raise InputError(f"holds {len(model.routing)} cells, {COST_META_FILE} says {r['n_cells']}", npz_path)
-        return model
-
-
-NOT_A_MODEL_HINT = "is this a folder written (to the end) by `atc-irl train`?"
-
 
 def validate_arrays(arrays: dict[str, np.ndarray], source: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(keys int64 (R,), weights float64 (R,), thresholds_cells (2,)) of saved parameters, checked."""
@@ -366,80 +292,6 @@ def validate_arrays(arrays: dict[str, np.ndarray], source: str | Path) -> tuple[
     if np.any(keys == EMPTY_KEY) or np.unique(keys).shape != keys.shape:
         raise InputError("keys must be distinct routing-grid cells", source)
     return keys, weights, thresholds
-
-
-def _validate_metadata(meta: Any, path: Path) -> dict[str, Any]:
-    meta = require_mapping(meta, path, "cost.json")
-    version = meta.get("format_version")
-    if version != FORMAT_VERSION:
-        if version in OLD_FORMATS:
-            raise InputError(f"format_version {version} was written by an older atc-irl without content hashes; "
-                             "retrain the model (`atc-irl train --overwrite`)", path)
-        raise InputError(f"unsupported format_version {version!r} (this atc-irl reads {FORMAT_VERSION})", path)
-    routing = require_mapping(meta.get("routing"), path, "field 'routing'")
-    resolution = routing.get("grid_resolution")
-    if not (isinstance(resolution, list) and len(resolution) == 4):
-        raise InputError(f"routing.grid_resolution must be a list of 4 numbers (m, m, m, rad), found {resolution!r}", path)
-    for i, value in enumerate(resolution):
-        name = f"routing.grid_resolution[{i}]"
-        require_number({name: value}, name, path, positive=True)
-    require_number(routing, "default_weight", path, minimum=0, where="routing.")
-    require_number(routing, "n_cells", path, minimum=0, integer=True, where="routing.")
-    separation = require_mapping(meta.get("separation"), path, "field 'separation'")
-    for key in ("v_xy_m", "v_z_m", "u"):
-        require_number(separation, key, path, minimum=0, where="separation.")
-    for key in ("unit_xy_m", "unit_z_m"):
-        require_number(separation, key, path, positive=True, where="separation.")
-    hashes = require_mapping(meta.get(HASHES_FIELD), path, f"field {HASHES_FIELD!r}")
-    for name, digest in hashes.items():
-        if not (isinstance(digest, str) and len(digest) == 64 and all(c in "0123456789abcdef" for c in digest)):
-            raise InputError(f"{HASHES_FIELD}.{name} must be a SHA-256 hex digest, found {digest!r}", path)
-    if COST_WEIGHTS_FILE not in hashes:
-        raise InputError(f"{HASHES_FIELD} does not name {COST_WEIGHTS_FILE}", path)
-    if "train" in meta:  # the training config rides along: `planner_options` replans with it
-        from irl.maxent import TrainConfig  # imported here: irl.maxent imports this module
-
-        dataclass_from_json(TrainConfig, meta["train"], path, "train")
-    return meta
-
-
-def load_metadata(folder: str | Path) -> dict[str, Any]:
-    """The JSON side of a saved model (grid, thresholds, airport, frame, config), validated."""
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise InputError(f"model folder not found: {NOT_A_MODEL_HINT}" if not folder.exists() else
-                         "is a file, expected a model folder written by `atc-irl train`", folder)
-    path = folder / COST_META_FILE
-    if not path.exists():
-        raise InputError(f"{COST_META_FILE} not found: {NOT_A_MODEL_HINT} (an unfinished training run "
-                         "continues with `atc-irl train --resume`)", folder)
-    return _validate_metadata(read_json(path, COST_META_FILE), path)
-
-
-def trained_planner(folder: str | Path):
-    """The `planners.search.config.PlannerConfig` a model was trained with (budgets included)."""
-    return _planner_from_metadata(load_metadata(folder), Path(folder) / COST_META_FILE)
-
-
-def _planner_from_metadata(meta: dict, path: Path):
-    from irl.maxent import TrainConfig  # irl.maxent imports this module
-
-    return dataclass_from_json(TrainConfig, require_mapping(meta, path, "cost.json").get("train"), path, "train").planner
-
-
-def load_cost(folder: str | Path) -> Cost:
-    """The planner-ready cost of a trained model: `planners.plan(start, goal, load_cost(DIR))`.
-
-    J_a as a `RoutingGrid`; the learned separation thresholds ride along as `SeparationCylinders`
-    with no other aircraft yet (K = 0): put other aircraft in with `with_traffic`.
-    """
-    model = LearnedCost.load(folder)
-    cost = model.snapshot()
-    # The learned cost is shaped by the planner that trained it: it plans the same way.
-    meta = load_metadata(folder)
-    settings = _planner_from_metadata(meta, Path(folder) / COST_META_FILE).search_settings() if "train" in meta else None
-    return Cost(routing=cost.routing, separation=model.separation.snapshot(np.zeros(1), np.zeros((0, 1, 3))),
-                planner_settings=settings)
 
 
 def with_traffic(cost: Cost, clock: np.ndarray, positions: np.ndarray) -> Cost:

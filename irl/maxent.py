@@ -25,18 +25,16 @@ checkpoint ends where an uninterrupted one does, whatever the number of workers.
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 import torch
 
-from atc_env.costs import DEFAULT_WEIGHT, U, V_XY, V_Z, Cost
+from atc_env.costs import Cost
 from atc_env.data.flight import Flight
-from atc_env.atomic import atomic_savez
-from atc_env.errors import InputError, dataclass_from_json, read_npz, require_mapping, require_number
+from irl.checkpoint import CHECKPOINT_FILE, StepRecord, load_checkpoint, save_checkpoint
+from irl.config import TrainConfig
 from irl.costs import LearnedCost, RoutingCost, SeparationCost
 from irl.features import (
     TrajectoryFeatures, expert_trajectory, features, learner_trajectory, obstacle_tracks,
@@ -44,148 +42,7 @@ from irl.features import (
 )
 from irl.metrics import average_min_path_difference, cost_margin
 from irl.parallel import Shared, Workers, plan_item, plan_task, waves
-from planners import PlannerConfig, PlanResult, plan
-
-CHECKPOINT_FILE = "checkpoint.npz"  # parameters plus a JSON 'meta' entry: one file, one atomic write
-LEGACY_CHECKPOINT_META = "checkpoint.json"  # the second file of checkpoints before CHECKPOINT_VERSION 1
-CHECKPOINT_VERSION = 1
-# Training plans: a deterministic budget (about 4 s a plan here; the clock is a safety net far
-# above it, so a busy machine does not change a run) and the inflation that trained
-# the README's model: with unseen cells at 100x, ARA* passes below ~30 flood (README, "The planner").
-# Training plans feed the gradient, not a proof: no share of their budget goes to proving bounds.
-TRAINING_PLANNER = PlannerConfig(time_limit=60.0, max_expansions=150_000, eps_initial=30.0, proof_share=0.0)
-
-
-STAGE_TWO_OBSTACLES = ("recorded", "planned")  # TrainConfig.stage_two_obstacles
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Training hyperparameters; paper values unless a comment says why not."""
-
-    epochs: int = 4  # stage-one epochs over the training flights, warm-up included
-    # Expert-only epochs (paper: first 1000 iterations, while time-outs dominate).
-    warmup_epochs: int = 1
-    # Stage two (J_o) runs until the thresholds settle: it stops after the first epoch over which
-    # (v_xy, v_z) moved by less than `stage_two_tolerance` of their size (relative change of the
-    # vector, |theta_e - theta_{e-1}| / |theta_{e-1}|), and after `stage_two_epochs` at most.
-    # Among recorded traffic the default model's settle in three epochs (README, "Separation").
-    stage_two_epochs: int = 8  # cap on separation epochs after stage one
-    stage_two_tolerance: float = 0.02  # relative change per epoch that counts as converged; 0: run the cap
-    # What the other aircraft of a stage-two plan fly. "recorded": the earlier arrivals' recorded
-    # tracks (the paper's "prior arrival ... with a known trajectory"), so the expert and the
-    # learner meet the same traffic and the loss compares like with like. "planned": the earlier
-    # flights' plans of this epoch, while the expert is still scored against those plans, which
-    # its recording never met (README, "Separation").
-    stage_two_obstacles: str = "recorded"
-    # Paper grid: 250 m, 250 m, 125 m, 0.125 rad. With 36 training flights (the paper had three
-    # days of SEA traffic) held-out flights fly 0.5-2 km beside the training tracks and see the
-    # unseen-cell weight almost everywhere; twice as coarse, held-out expert paths find learned
-    # cells and the planner solves 9 of 12 at 5 s instead of 7 (README, "Learning").
-    routing_resolution: tuple[float, float, float, float] = (500.0, 500.0, 250.0, 0.25)  # m, m, m, rad
-    # Each sample shared over the +-1 cell block by Gaussian weights of one cell's standard
-    # deviation: the exact expectation of the paper's state noise (no sampling variance), which
-    # closes the holes single-cell deposits leave in a corridor.
-    spread: tuple[float, float, float, float] | None = (500.0, 500.0, 250.0, 0.25)  # m, m, m, rad
-    # Paper: 10 per sample landing in a cell. Spread over 81 cells, a sample's own cell gets
-    # about 4% of it, so the step is larger to open a corridor in a few epochs.
-    routing_step: float = 300.0
-    separation_step: float = 0.01  # paper
-    grad_clip: float = 100.0  # paper: gradients larger than 100 clipped (element-wise)
-    noise_std: tuple[float, float, float] | None = None  # m, x y z: sampled noise instead of `spread`
-    noise_draws: int = 1  # noisy copies per sample
-    spacing: float = 300.0  # m, arc length between charged samples (the planner's)
-    default_weight: float = DEFAULT_WEIGHT  # J_a of unseen cells (paper)
-    v_xy_m: float = V_XY  # initial horizontal threshold (paper: 60 cells)
-    v_z_m: float = V_Z  # initial vertical threshold (paper: 60 cells)
-    u: float = U  # J_o slope (paper)
-    # The planner of every training plan; its expansion budget (not its wall clock, a safety
-    # net) binds, so runs are deterministic. Saved with the model: planning under the learned
-    # cost later searches the same way (planners.search.config).
-    planner: PlannerConfig = field(default_factory=lambda: TRAINING_PLANNER)
-    plan_during_warmup: bool = False  # planning an untrained cost only logs time-outs; it costs minutes
-    obstacle_dt: float = 10.0  # s, clock of other aircraft's positions in stage two
-    max_obstacles: int = 8  # other aircraft per stage-two plan (the nearest in start time)
-    heldout_fraction: float = 0.25
-    max_train_flights: int | None = None  # use only the first N training flights (tests, notebook)
-    # Flights planned against one cost snapshot (in parallel with --workers), their updates then
-    # applied in order. 1 is the paper's per-flight SGD; a larger batch plans with a cost up to
-    # batch_size - 1 updates old (README, "Scale out").
-    batch_size: int = 1
-    # Stage two's batch (None: batch_size). Its plans wait for the flights they fly among, so only
-    # a batch spanning quiet hours (nights) runs several side by side; the thresholds it plans
-    # with stay those of the batch's start.
-    stage_two_batch_size: int | None = None
-
-    # atc_env.errors.dataclass_from_json: fields whose JSON is a nested configuration
-    JSON_NESTED = {"planner": lambda data: PlannerConfig.from_json(data, base=None, strict=True)}
-    # Fields added after models were saved, with the value that reproduces what those models did
-    # (a config without `stage_two_tolerance` ran exactly `stage_two_epochs` separation epochs,
-    # one without `batch_size` planned one flight per snapshot).
-    JSON_ADDED = {"stage_two_tolerance": 0.0, "batch_size": 1, "stage_two_batch_size": None,
-                  "stage_two_obstacles": "planned"}
-
-    def __post_init__(self) -> None:
-        if self.epochs < 0 or self.warmup_epochs < 0 or self.stage_two_epochs < 0:
-            raise ValueError("epoch counts must be >= 0")
-        if not (isinstance(self.stage_two_tolerance, (int, float)) and 0.0 <= self.stage_two_tolerance < 1.0):
-            raise ValueError(f"stage_two_tolerance must be a relative change in [0, 1), got {self.stage_two_tolerance!r}")
-        if self.stage_two_obstacles not in STAGE_TWO_OBSTACLES:
-            raise ValueError(f"stage_two_obstacles must be one of {STAGE_TWO_OBSTACLES}, got {self.stage_two_obstacles!r}")
-        if self.routing_step <= 0 or self.separation_step <= 0 or self.grad_clip <= 0:
-            raise ValueError("steps and grad_clip must be positive")
-        if not isinstance(self.planner, PlannerConfig):
-            raise ValueError(f"planner must be a planners.search.config.PlannerConfig, got {type(self.planner).__name__}")
-        if self.spread is not None and self.noise_std is not None:
-            raise ValueError("give spread or noise_std, not both (features takes one of them)")
-        for name in ("batch_size", "stage_two_batch_size"):
-            value = getattr(self, name)
-            if (value is not None or name == "batch_size") and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
-                raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
-
-    @property
-    def total_epochs(self) -> int:
-        return self.epochs + self.stage_two_epochs
-
-    def to_json(self) -> dict:
-        data = {f.name: getattr(self, f.name) for f in fields(self)}
-        data["planner"] = self.planner.to_json()
-        return data
-
-    @classmethod
-    def from_json(cls, data: dict) -> "TrainConfig":
-        data = {**cls.JSON_ADDED, **dict(data)}
-        for name in ("noise_std", "spread", "routing_resolution"):
-            if data.get(name) is not None:
-                data[name] = tuple(data[name])
-        if "planner" in data:
-            data["planner"] = PlannerConfig.from_json(data["planner"])
-        return cls(**data)
-
-
-@dataclass
-class StepRecord:
-    """One training iteration (one flight), a row of the CSV log."""
-
-    epoch: int
-    stage: int
-    iteration: int
-    flight: int  # index in the flight list
-    icao24: str
-    timed_out: bool
-    expert_only: bool
-    margin_m: float  # learner minus expert cost under J_a (nan on time-out)
-    min_path_diff_m: float  # straight line for a time-out
-    expert_cost: float  # loss terms, sample units
-    learner_cost: float
-    v_xy_m: float
-    v_z_m: float
-    n_cells: int
-    expansions: int
-    plan_seconds: float
-
-
-_RECORD_FIELDS = {f.name: str(f.type) for f in fields(StepRecord)}
+from planners import PlanResult, plan
 
 
 class MaxEntTrainer:
@@ -247,7 +104,7 @@ class MaxEntTrainer:
         and projected, and the rows are written back. Per flight that is work in the flight's
         cells, not in every cell seen so far, and each row goes through the same element-wise
         operations as in a step over the whole vector: the same parameters bit for bit
-        (tests/test_maxent.py checks it against the dense step).
+        (tests/irl/test_maxent.py checks it against the dense step).
         """
         routing = self.model.routing
         rows, local = routing.touch([expert] if learner is None else [expert, learner])
@@ -451,21 +308,11 @@ class MaxEntTrainer:
     # --- checkpoints ----------------------------------------------------------------------------
 
     def save_checkpoint(self) -> None:
-        """One file, replaced atomically after every epoch: parameters and the JSON of progress,
-        log, seed and config together, so a kill leaves the previous checkpoint or this one."""
+        """The checkpoint after an epoch (irl/checkpoint.py), when the trainer has a folder."""
         if self.checkpoint_dir is None:
             return
-        self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
-        meta = {
-            "checkpoint_version": CHECKPOINT_VERSION,
-            "epochs_done": self.epochs_done,
-            "seed": self.seed,
-            "config": self.config.to_json(),
-            "train": [int(i) for i in self.train],
-            "records": [asdict(r) for r in self.records],
-        }
-        arrays = {**self.model.state_arrays(), "meta": np.array(json.dumps(_json_safe(meta), allow_nan=False))}
-        atomic_savez(self.checkpoint_dir / CHECKPOINT_FILE, arrays)
+        save_checkpoint(self.checkpoint_dir, self.model.state_arrays(), self.epochs_done, self.seed, self.config,
+                        self.train, self.records)
 
     def load_checkpoint(self) -> bool:
         """Restore parameters, log and progress; False (and a fresh start) if there is none.
@@ -474,71 +321,16 @@ class MaxEntTrainer:
         """
         if self.checkpoint_dir is None:
             raise ValueError("resume needs a checkpoint_dir")
-        path = self.checkpoint_dir / CHECKPOINT_FILE
-        if (self.checkpoint_dir / LEGACY_CHECKPOINT_META).exists():
-            raise InputError(f"{LEGACY_CHECKPOINT_META} was written by an older atc-irl (two-file checkpoints); "
-                             "start a new --out folder or pass --overwrite", self.checkpoint_dir)
-        if not path.exists():
+        found = load_checkpoint(self.checkpoint_dir, self.seed, self.config, self.train)
+        if found is None:
             return False
-        arrays = read_npz(path, "checkpoint")
-        meta = _checkpoint_meta(arrays.pop("meta", None), path)
-        config = dataclass_from_json(TrainConfig, meta["config"], path, "config")
-        if meta["seed"] != self.seed or config != self.config:
-            raise InputError("was written with another seed or config: start a new --out folder", path)
-        if meta["train"] != [int(i) for i in self.train]:
-            raise InputError("was written for other training flights", path)
-        if not 0 <= meta["epochs_done"] <= self.config.total_epochs:  # a converged run stops earlier
-            raise InputError(f"epochs_done {meta['epochs_done']} is outside 0..{self.config.total_epochs}", path)
-        if len(meta["records"]) != meta["epochs_done"] * len(self.train):
-            raise InputError(f"holds {len(meta['records'])} log rows for {meta['epochs_done']} epochs of "
-                             f"{len(self.train)} flights", path)
-        records = [_step_record(r, path) for r in meta["records"]]
-        self.model.load_arrays(arrays, path)
+        arrays, records, epochs_done = found
+        self.model.load_arrays(arrays, self.checkpoint_dir / CHECKPOINT_FILE)
         self.records = records
-        self.epochs_done = int(meta["epochs_done"])
+        self.epochs_done = epochs_done
         return True
 
 
 def _batches(items: list[int], size: int) -> list[list[int]]:
     """Consecutive runs of `size` items (the last may be shorter)."""
     return [items[k:k + size] for k in range(0, len(items), size)]
-
-
-def _checkpoint_meta(raw: np.ndarray | None, path: Path) -> dict:
-    if raw is None or raw.dtype.kind != "U" or raw.ndim != 0:
-        raise InputError("has no JSON 'meta' entry (not a checkpoint of this atc-irl)", path)
-    try:
-        meta = json.loads(str(raw))
-    except (json.JSONDecodeError, RecursionError) as err:
-        raise InputError(f"its 'meta' entry is not valid JSON ({err})", path) from err
-    meta = require_mapping(meta, path, "checkpoint meta")
-    if meta.get("checkpoint_version") != CHECKPOINT_VERSION:
-        raise InputError(f"checkpoint_version {meta.get('checkpoint_version')!r}, this atc-irl reads "
-                         f"{CHECKPOINT_VERSION}", path)
-    for key in ("epochs_done", "seed"):
-        require_number(meta, key, path, integer=True)
-    train = meta.get("train")
-    if not (isinstance(train, list) and all(isinstance(i, int) and not isinstance(i, bool) for i in train)):
-        raise InputError("'train' must be a list of flight indices", path)
-    if not isinstance(meta.get("records"), list):
-        raise InputError("'records' must be a list", path)
-    return meta
-
-
-def _step_record(row, path: Path) -> StepRecord:
-    """A logged iteration from JSON, validated; NaN was stored as null (strict JSON)."""
-    row = require_mapping(row, path, "a log record")
-    probe = {k: (0.0 if v is None and _RECORD_FIELDS.get(k) == "float" else v) for k, v in row.items()}
-    dataclass_from_json(StepRecord, probe, path, "records[]")
-    return StepRecord(**{k: (float("nan") if v is None else v) for k, v in row.items()})
-
-
-def _json_safe(value):
-    """NaN and inf become null (strict JSON)."""
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    return value

@@ -1,5 +1,6 @@
 """The model folder `atc-irl train` writes: which files it holds, how they vouch for each other,
-and the checks that refuse a folder mixing two training runs.
+the checks that refuse a folder mixing two training runs, and the learned cost's files
+(`save_cost`, `load_learned_cost`; `load_cost` and `trained_planner` give what the planner reads).
 
 Write order (each file atomic, `atc_env.atomic`): config.json, split.json (names the SHA-256 of
 config.json), train_log.csv (rewritten from the checkpoint, then appended row by row),
@@ -7,17 +8,39 @@ checkpoint.npz after every epoch, then at the end epochs.csv, training_curves.pn
 last cost.json, the manifest: it names the SHA-256 of cost.npz, config.json and split.json
 (`VOUCHED_FILES`). A folder without cost.json is an unfinished run (`--resume` continues it);
 one whose hashes disagree mixes two runs and is refused.
+
+The learned cost is npz (cell keys, weights, thresholds: `LearnedCost.state_arrays`) plus JSON
+(grid, frame, thresholds, config), both open formats; cost.json names the SHA-256 of the cost.npz
+it belongs with.
 """
 
 from __future__ import annotations
 
+import csv
+import dataclasses
 import hashlib
+import io
 from pathlib import Path
+from typing import Any
 
-from atc_env.errors import InputError, dataclass_from_json, read_json, require_mapping, require_number
-from irl.costs import COST_META_FILE, COST_WEIGHTS_FILE, HASHES_FIELD, load_metadata
-from irl.maxent import CHECKPOINT_FILE, LEGACY_CHECKPOINT_META, TrainConfig
+import numpy as np
+
+from atc_env.atomic import atomic_savez, atomic_write_json, atomic_write_text
+from atc_env.costs import Cost
+from atc_env.data.cleaning import ArrivalOptions
+from atc_env.errors import InputError, dataclass_from_json, read_json, read_npz, require_mapping, require_number
+from irl.checkpoint import CHECKPOINT_FILE, LEGACY_CHECKPOINT_META, StepRecord
+from irl.config import TrainConfig
+from irl.costs import LearnedCost, RoutingCost, SeparationCost
 from irl.split import SPLIT_FILE
+from planners import PlannerConfig
+
+COST_WEIGHTS_FILE = "cost.npz"
+COST_META_FILE = "cost.json"
+FORMAT_VERSION = 2  # of cost.json; 2: it names the SHA-256 of cost.npz and of the files it belongs with
+OLD_FORMATS = (1,)
+HASHES_FIELD = "sha256"  # cost.json: {file name: SHA-256 of its bytes}, the files this cost belongs with
+NOT_A_MODEL_HINT = "is this a folder written (to the end) by `atc-irl train`?"
 
 CONFIG_FILE = "config.json"
 LOG_FILE = "train_log.csv"
@@ -26,7 +49,7 @@ CURVES_FILE = "training_curves.png"
 SCHEMA_VERSION = 2  # of config.json; 2: split.json and cost.json carry content hashes
 
 # Files whose exact bytes a finished model's cost.json vouches for (cost.npz is vouched for by
-# `LearnedCost.save` itself). A further file of the model (a planner configuration, say) joins
+# `save_cost` itself). A further file of the model (a planner configuration, say) joins
 # by being written before cost.json and listed here.
 VOUCHED_FILES = (CONFIG_FILE, SPLIT_FILE)
 
@@ -72,7 +95,16 @@ def read_config(folder: Path) -> tuple[dict, TrainConfig]:
     frame = require_mapping(settings.get("enu_frame"), path, "field 'enu_frame'")
     for key in ("lat0_deg", "lon0_deg", "h0_m"):
         require_number(frame, key, path, where="enu_frame.")
+    read_data_options(settings, path)
     return settings, dataclass_from_json(TrainConfig, settings.get("train"), path, "train")
+
+
+def read_data_options(settings: dict, path: Path) -> ArrivalOptions:
+    """The arrival options a model folder's flights were loaded with (config.json's
+    `data_options`; a folder written before the field was trained with the defaults)."""
+    if "data_options" not in settings:
+        return ArrivalOptions()
+    return dataclass_from_json(ArrivalOptions, settings["data_options"], path, "data_options")
 
 
 # --------------------------------------------------------------------------------- consistency
@@ -102,3 +134,176 @@ def check_model_folder(folder: Path) -> tuple[dict, TrainConfig, dict]:
         raise InputError(f"{SPLIT_FILE} was drawn for another config.json (its config_sha256 differs): the folder "
                          "mixes two training runs; train again (`atc-irl train --overwrite`)", folder)
     return settings, cfg, meta
+
+
+# --------------------------------------------------------------------------------- the logs
+
+
+def write_csv(path: Path, rows: list[dict], fields: list[str]) -> None:
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=fields)
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, text.getvalue())
+
+
+def read_log(folder: Path) -> list[dict]:
+    """The per-iteration log of a model folder as dicts of floats/ints/str."""
+    path = Path(folder) / LOG_FILE
+    if not path.is_file():
+        raise InputError("training log not found", path)
+    with path.open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def read_records(folder: Path) -> list[StepRecord]:
+    """The per-iteration log of a model folder as `StepRecord`s (InputError for a malformed row)."""
+    kinds = {f.name: f.type for f in dataclasses.fields(StepRecord)}
+    parse = {"int": int, "float": float, "str": str, "bool": lambda v: {"True": True, "False": False}[v]}
+    records = []
+    for k, row in enumerate(read_log(folder)):
+        try:
+            records.append(StepRecord(**{name: parse[kinds[name]](row[name]) for name in kinds}))
+        except (KeyError, TypeError, ValueError) as err:
+            raise InputError(f"row {k + 1} is not a log row of this atc-irl ({err!r})", Path(folder) / LOG_FILE) from err
+    return records
+
+
+# --------------------------------------------------------------------------------- the learned cost
+
+
+def cost_metadata(model: LearnedCost) -> dict[str, Any]:
+    """cost.json's description of a learned cost: grid, default weight, thresholds (the format above)."""
+    r, s = model.routing, model.separation
+    return {
+        "format_version": FORMAT_VERSION,
+        "routing": {
+            "grid_resolution": list(r.grid.resolution),  # m, m, m, rad
+            "grid_origin": [0.0, 0.0, 0.0, 0.0],  # cell = floor((s - origin) / resolution), ENU of the airport
+            "default_weight": r.default,
+            "n_cells": len(r),
+        },
+        "separation": {
+            "v_xy_m": s.v_xy_m,
+            "v_z_m": s.v_z_m,
+            "v_xy_cells": float(s.v_xy.detach()),
+            "v_z_cells": float(s.v_z.detach()),
+            "u": s.u,
+            "unit_xy_m": s.unit_xy,
+            "unit_z_m": s.unit_z,
+        },
+    }
+
+
+def save_cost(model: LearnedCost, folder: str | Path, extra: dict[str, Any] | None = None) -> Path:
+    """Write a learned cost as cost.npz, then cost.json (each atomically); `extra` goes into the JSON (airport,
+    ENU frame, training config, and `sha256`: the content hashes of other files it vouches for).
+
+    cost.json is written last and names the SHA-256 of the cost.npz it belongs to, so a kill
+    between the two writes leaves a pair `load_cost` refuses instead of one it mixes.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    data = atomic_savez(folder / COST_WEIGHTS_FILE, model.state_arrays())
+    meta = cost_metadata(model)
+    extra = dict(extra or {})
+    hashes = {**extra.pop(HASHES_FIELD, {}), COST_WEIGHTS_FILE: hashlib.sha256(data).hexdigest()}
+    meta.update(extra)
+    meta[HASHES_FIELD] = hashes
+    atomic_write_json(folder / COST_META_FILE, meta)
+    return folder
+
+
+def load_learned_cost(folder: str | Path) -> LearnedCost:
+    """The saved learned cost (torch), every field and array validated; InputError naming the file otherwise."""
+    folder = Path(folder)
+    npz_path, json_path = folder / COST_WEIGHTS_FILE, folder / COST_META_FILE
+    meta = load_metadata(folder)
+    r, s = meta["routing"], meta["separation"]
+    model = LearnedCost(
+        RoutingCost(resolution=tuple(r["grid_resolution"]), default=r["default_weight"]),
+        SeparationCost(v_xy_m=s["v_xy_m"], v_z_m=s["v_z_m"], u=s["u"], unit_xy=s["unit_xy_m"], unit_z=s["unit_z_m"]),
+    )
+    if not npz_path.is_file():
+        raise InputError(f"{COST_WEIGHTS_FILE} not found next to {json_path.name}: {NOT_A_MODEL_HINT}", folder)
+    data = npz_path.read_bytes()
+    if hashlib.sha256(data).hexdigest() != meta[HASHES_FIELD][COST_WEIGHTS_FILE]:
+        raise InputError(
+            f"content differs from the one {COST_META_FILE} was saved with (SHA-256): the pair was "
+            "interrupted mid-write or edited; `atc-irl train --resume` rewrites both", npz_path,
+        )
+    arrays = read_npz(npz_path, "cost weights")
+    model.load_arrays(arrays, npz_path)
+    if len(model.routing) != r["n_cells"]:
+        raise InputError(f"holds {len(model.routing)} cells, {COST_META_FILE} says {r['n_cells']}", npz_path)
+    return model
+
+
+def _validate_metadata(meta: Any, path: Path) -> dict[str, Any]:
+    meta = require_mapping(meta, path, "cost.json")
+    version = meta.get("format_version")
+    if version != FORMAT_VERSION:
+        if version in OLD_FORMATS:
+            raise InputError(f"format_version {version} was written by an older atc-irl without content hashes; "
+                             "retrain the model (`atc-irl train --overwrite`)", path)
+        raise InputError(f"unsupported format_version {version!r} (this atc-irl reads {FORMAT_VERSION})", path)
+    routing = require_mapping(meta.get("routing"), path, "field 'routing'")
+    resolution = routing.get("grid_resolution")
+    if not (isinstance(resolution, list) and len(resolution) == 4):
+        raise InputError(f"routing.grid_resolution must be a list of 4 numbers (m, m, m, rad), found {resolution!r}", path)
+    for i, value in enumerate(resolution):
+        name = f"routing.grid_resolution[{i}]"
+        require_number({name: value}, name, path, positive=True)
+    require_number(routing, "default_weight", path, minimum=0, where="routing.")
+    require_number(routing, "n_cells", path, minimum=0, integer=True, where="routing.")
+    separation = require_mapping(meta.get("separation"), path, "field 'separation'")
+    for key in ("v_xy_m", "v_z_m", "u"):
+        require_number(separation, key, path, minimum=0, where="separation.")
+    for key in ("unit_xy_m", "unit_z_m"):
+        require_number(separation, key, path, positive=True, where="separation.")
+    hashes = require_mapping(meta.get(HASHES_FIELD), path, f"field {HASHES_FIELD!r}")
+    for name, digest in hashes.items():
+        if not (isinstance(digest, str) and len(digest) == 64 and all(c in "0123456789abcdef" for c in digest)):
+            raise InputError(f"{HASHES_FIELD}.{name} must be a SHA-256 hex digest, found {digest!r}", path)
+    if COST_WEIGHTS_FILE not in hashes:
+        raise InputError(f"{HASHES_FIELD} does not name {COST_WEIGHTS_FILE}", path)
+    if "train" in meta:  # the training config rides along: `trained_planner` replans with it
+        dataclass_from_json(TrainConfig, meta["train"], path, "train")
+    return meta
+
+
+def load_metadata(folder: str | Path) -> dict[str, Any]:
+    """The JSON side of a saved model (grid, thresholds, airport, frame, config), validated."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(f"model folder not found: {NOT_A_MODEL_HINT}" if not folder.exists() else
+                         "is a file, expected a model folder written by `atc-irl train`", folder)
+    path = folder / COST_META_FILE
+    if not path.exists():
+        raise InputError(f"{COST_META_FILE} not found: {NOT_A_MODEL_HINT} (an unfinished training run "
+                         "continues with `atc-irl train --resume`)", folder)
+    return _validate_metadata(read_json(path, COST_META_FILE), path)
+
+
+def trained_planner(folder: str | Path) -> PlannerConfig:
+    """The `planners.search.config.PlannerConfig` a model was trained with (budgets included)."""
+    return _planner_from_metadata(load_metadata(folder), Path(folder) / COST_META_FILE)
+
+
+def _planner_from_metadata(meta: dict, path: Path) -> PlannerConfig:
+    return dataclass_from_json(TrainConfig, require_mapping(meta, path, "cost.json").get("train"), path, "train").planner
+
+
+def load_cost(folder: str | Path) -> Cost:
+    """The planner-ready cost of a trained model: `planners.plan(start, goal, load_cost(DIR))`.
+
+    J_a as a `RoutingGrid`; the learned separation thresholds ride along as `SeparationCylinders`
+    with no other aircraft yet (K = 0): put other aircraft in with `with_traffic`.
+    """
+    model = load_learned_cost(folder)
+    cost = model.snapshot()
+    # The learned cost is shaped by the planner that trained it: it plans the same way.
+    meta = load_metadata(folder)
+    settings = _planner_from_metadata(meta, Path(folder) / COST_META_FILE).search_settings() if "train" in meta else None
+    return Cost(routing=cost.routing, separation=model.separation.snapshot(np.zeros(1), np.zeros((0, 1, 3))),
+                planner_settings=settings)

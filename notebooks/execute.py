@@ -1,7 +1,7 @@
 """Run every notebook here top to bottom and save it with its outputs (`make notebooks`).
 
 The notebooks are kept executed, so their figures show without running them; the tests
-(tests/test_notebooks.py) execute them again and check the stored copies have outputs.
+(tests/irl/test_notebooks.py) execute them again and check the stored copies have outputs.
 """
 
 from __future__ import annotations

@@ -9,7 +9,9 @@ that fly the environments by planning.
 - `planners.heuristics`: lower bounds of the cost to the goal region (Dubins airplane, the 3-D
   and heading-aware cost-to-go tables) and their compiled lookups (`kernels`).
 - `planners.agents`: `PlannerAgent` (flies an aircraft of the environments), speed control
-  (`delays`) and the RL look-ahead features (`lookahead`).
+  (`delays`), the RL look-ahead features (`lookahead`) and the rollout of a window of
+  arrivals by planner agents (`rollout`, behind `atc-irl fly`).
+- `planners.corridor`: `corridor_cost`, a learned-like routing cost for tests and benchmarks.
 
 The names below load on first use (module `__getattr__`), so `import planners` stays light.
 """

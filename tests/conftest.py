@@ -17,7 +17,7 @@ settings.register_profile("ci", derandomize=True, print_blob=True)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile("ci")
 
-# Cases per fuzz test (tests/test_fuzz.py) under each profile: a few hundred in all in CI,
+# Cases per fuzz test (tests/irl/test_fuzz.py) under each profile: a few hundred in all in CI,
 # thousands with `--hypothesis-profile=explore`.
 FUZZ_EXAMPLES = {"ci": 150, "explore": 2500}
 
@@ -36,3 +36,11 @@ def lfpg_arrivals():
 def lfpo_arrivals():
     """The complete arrivals at Paris-Orly in the sample."""
     return load_arrivals("LFPO")
+
+
+@pytest.fixture(scope="session")
+def busy_two(lfpg_arrivals):
+    """Two LFPG arrivals airborne together (the second appears later), others replayed: env settings."""
+    f0 = lfpg_arrivals[1]
+    overlap = [i for i, f in enumerate(lfpg_arrivals) if f0.t0 < f.t0 < f0.t1 - 300]
+    return {"start": f0.t0, "agents": (1, overlap[0]), "duration": 1800.0, "max_cycles": 200, "fixed_agents": False}

@@ -1,4 +1,4 @@
-"""A small real training run that SIGKILLs itself at a chosen point (tests/test_kill.py drives it).
+"""A small real training run that SIGKILLs itself at a chosen point (tests/irl/test_kill.py drives it).
 
     python tests/train_until_killed.py OUT KILL_AT
 
@@ -15,8 +15,10 @@ import signal
 import sys
 from pathlib import Path
 
-from irl.maxent import TRAINING_PLANNER, MaxEntTrainer, TrainConfig
-from irl.train import train_command
+from irl.commands.options import TrainCommand
+from irl.commands.train import run as train
+from irl.config import TRAINING_PLANNER, TrainConfig
+from irl.maxent import MaxEntTrainer
 
 # Stage one (one warm-up epoch, one planned) and stage two on three flights, small budgets.
 TINY = TrainConfig(epochs=2, warmup_epochs=1, stage_two_epochs=1, max_train_flights=3,
@@ -48,7 +50,7 @@ def run(out: Path, kill_at: int) -> int:
 
     os.replace, MaxEntTrainer._record = replace, record
     try:
-        train_command("LFPG", None, out, seed=0, config=TINY, resume=True, quiet=True)
+        train(TrainCommand(out=out, train=TINY, resume=True), quiet=True)
     finally:
         os.replace, MaxEntTrainer._record = real_replace, real_record
     return passed[0]

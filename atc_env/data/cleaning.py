@@ -22,22 +22,22 @@ from atc_env.errors import InputError
 class ArrivalOptions:
     """Every threshold of the pipeline; distances relative to the airport, never to one airport."""
 
-    max_gap_s: float = 600.0  # a silence longer than this splits one icao24 into two flights
+    max_gap_s: float = 600.0  # s, a silence longer than this splits one icao24 into two flights
     min_points: int = 60  # cleaned positions a flight needs to be considered
-    min_altitude_m: float = -1000.0  # absolute altitude bounds: outside is a corrupt vector
-    max_altitude_m: float = 20_000.0
+    min_altitude_m: float = -1000.0  # m, absolute altitude below which a vector is corrupt
+    max_altitude_m: float = 20_000.0  # m, absolute altitude above which a vector is corrupt
     filter_window: int = 31  # samples in the rolling median of the outlier filter
-    altitude_tolerance_m: float = 150.0  # max deviation from the rolling median
-    position_tolerance_m: float = 1_000.0
-    start_min_distance_m: float = 100_000.0  # complete: first point this far from the airport
-    start_min_height_m: float = 3_000.0  # ... and this high above it
-    end_max_distance_m: float = 12_000.0  # last point at most this far before a threshold
-    end_max_height_m: float = 800.0  # ... and this low above the airport
-    final_window_s: float = 90.0  # the last seconds of track used to pick the runway
-    runway_max_angle_deg: float = 20.0  # final track vs landing direction
-    runway_max_offset_m: float = 600.0  # final track's median distance to the centreline
-    smoothing_xy_m: float = 25.0  # spline residual scale (s = N * sigma^2), horizontal
-    smoothing_z_m: float = 15.0  # ... vertical
+    altitude_tolerance_m: float = 150.0  # m, max vertical deviation from the rolling median (outlier filter)
+    position_tolerance_m: float = 1_000.0  # m, max horizontal deviation from the rolling median (outlier filter)
+    start_min_distance_m: float = 100_000.0  # m, a complete arrival's first point is this far from the airport
+    start_min_height_m: float = 3_000.0  # m, ... and this high above it
+    end_max_distance_m: float = 12_000.0  # m, its last point at most this far before a threshold
+    end_max_height_m: float = 800.0  # m, ... and this low above the airport
+    final_window_s: float = 90.0  # s, the last seconds of track used to pick the runway
+    runway_max_angle_deg: float = 20.0  # deg, largest angle of the final track to the landing direction
+    runway_max_offset_m: float = 600.0  # m, largest median distance of the final track to the centreline
+    smoothing_xy_m: float = 25.0  # m, spline residual scale (s = N * sigma^2), horizontal
+    smoothing_z_m: float = 15.0  # m, spline residual scale (s = N * sigma^2), vertical
     sample_dt: float = 1.0  # s, spacing of the Flight arrays (splines resample anywhere)
 
     def __post_init__(self) -> None:

@@ -2,5 +2,6 @@
 
 `agent` (`PlannerAgent`, `act_all`, `greedy_action`, `obstacle_clock`), `delays` (speed
 control: a plan flown later by slowing down), `lookahead` (`LookAhead`, `CostToGoObservation`:
-per-primitive look-ahead features for RL observations). Nothing is imported here.
+per-primitive look-ahead features for RL observations), `rollout` (`fly`: planner agents fly a
+window of recorded arrivals, the report of its separation). Nothing is imported here.
 """

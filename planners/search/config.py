@@ -42,7 +42,7 @@ class PlannerConfig:
     # Under a routing cost, a first pass keyed g + greedy_eps max(h, (1 + default) x metres to
     # go): a first solution fast whatever the heuristic (README, "The planner").
     greedy_first_pass: bool = True
-    greedy_eps: float = 5.0
+    greedy_eps: float = 5.0  # weight of the greedy first pass's key (>= 1)
     # After the greedy pass, a second one keyed g + greedy_eps max(h, guide), the guide the
     # larger of the heading and 3-D tables' estimates along the learned corridors (with
     # heuristic "heading" only: the guides are its tables). It starts with the first solution as incumbent, so it can only
@@ -61,10 +61,10 @@ class PlannerConfig:
     guided_eps: tuple[float, ...] = (5.0,)
     # ARA* inflation after the greedy pass: eps_{k+1} = max(eps_final, min(eps_k - eps_decrement,
     # eps_k x eps_factor)); SBPL's schedule is 5.0 / 0.2 / 1.0 with eps_factor 1.
-    eps_initial: float = 5.0
-    eps_decrement: float = 0.2
-    eps_factor: float = 1.0
-    eps_final: float = 1.0
+    eps_initial: float = 5.0  # inflation of the first ARA* pass; the next: max(eps_final, min(eps - eps_decrement, eps x eps_factor))
+    eps_decrement: float = 0.2  # step of the ARA* inflation down from pass to pass
+    eps_factor: float = 1.0  # factor of the ARA* inflation from pass to pass, in (0, 1]
+    eps_final: float = 1.0  # inflation of the last ARA* pass (1: A*, the plan then proven optimal)
     # Start each ARA* pass at most eps_decrement below the bound proven so far (cost / min over
     # OPEN and INCONS of g + h) instead of walking the schedule down to it: a pass inflated above
     # the proven bound cannot prove a better one.
@@ -78,7 +78,7 @@ class PlannerConfig:
     # bound <= 2 on 11 of 12 held-out flights with 0.1 against 6 with 0, the same plans). 0: no
     # proof pass (training, whose plans need no bound). A budget setting: the caller's, not a model's.
     proof_share: float = 0.1
-    max_passes: int | None = None  # stop after this many finished passes (1: the first solution)
+    max_passes: int | None = None  # stop after this many finished passes (1: the first solution; None: no limit)
     chunk: int = 4096  # expansions between two looks at the clock
     max_records: int = 1 << 22  # search records (~150 bytes each); the search stops there ("memory")
     cost_to_go: CostToGoConfig = field(default_factory=CostToGoConfig)

@@ -14,7 +14,6 @@ import pytest
 from atc_env.data.load import load_arrivals, load_arrivals_report
 from atc_env.data.readers import sample_path
 from atc_env.errors import InputError
-from irl.cli import main
 
 ICAO = ("398564", "0101de", "44039e")
 
@@ -110,16 +109,7 @@ def test_no_row_survives_cleaning(extract, write):
         load_arrivals("LFPG", write(extract.assign(latitude=extract["latitude"] + 90.0)), cache=False)
 
 
-def test_directory_without_tables_as_data(tmp_path, capsys):
+def test_directory_without_tables_as_data(tmp_path):
     # a directory of tables is many files (tests/data/test_multifile.py); one without any says so
     with pytest.raises(InputError, match="holds no state-vector files"):
         load_arrivals("LFPG", tmp_path, cache=False)
-    assert main(["data", "--data", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
-    err = capsys.readouterr().err
-    assert "holds no state-vector files" in err and err.count("\n") == 1
-
-
-def test_data_summary_reports_the_drops(capsys, tmp_path):
-    assert main(["data", "--airport", "LFPG", "--out", str(tmp_path)]) == 0
-    out = capsys.readouterr().out
-    assert "state vectors: of 284,505 rows" in out and "on the ground" in out and "stale" in out

@@ -8,7 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from atc_env.separation import SEPARATION_XY, SEPARATION_Z, closest_approach, cpa, segment_conflicts, separation_lost
+from atc_env.separation import (
+    SEPARATION_XY, SEPARATION_Z, SeparationTracker, closest_approach, cpa, segment_conflicts, separation_lost,
+)
 from atc_env.units import FT, NM
 
 
@@ -151,3 +153,16 @@ def test_pairs_equal_the_broadcast_form():
     for a, b in zip(grid, broad):
         np.testing.assert_array_equal(a, b)
     assert not grid.conflict[:, 2].any()
+
+
+def test_tracker_counts_a_pair_that_closes_in_and_separates_again():
+    """The tracker against a brute-force count on a synthetic pair (agent and replayed aircraft)."""
+    tracker = SeparationTracker(5556.0, 304.8)
+    for k, gap in enumerate([9000.0, 5000.0, 3000.0, 7000.0]):
+        states = np.array([[0.0, 0.0, 3000.0, 0.0], [gap, 0.0, 3100.0, np.pi]])
+        tracker.add(float(k), ["a", "b"], states, np.array([True, False]))
+    summary = tracker.summary()
+    (loss,) = summary["losses"]
+    assert loss["ticks"] == 2 and loss["first_time"] == 1.0 and loss["min_xy_m"] == 3000.0 and loss["kind"] == "agent-replay"
+    assert loss["seconds"] == 2.0 and summary["separation"]["agent-replay"]["closest_approach_m"] == 3000.0
+    assert summary["loss_counts"] == {"agent-agent": 0, "agent-replay": 1, "replay-replay": 0}

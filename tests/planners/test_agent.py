@@ -10,15 +10,6 @@ from planners import plan
 from planners.agents.agent import PlannerAgent, act_all, greedy_action
 
 
-
-@pytest.fixture(scope="module")
-def busy_two(lfpg_arrivals):
-    """Two arrivals airborne together (the second appears later), others replayed."""
-    f0 = lfpg_arrivals[1]
-    overlap = [i for i, f in enumerate(lfpg_arrivals) if f0.t0 < f.t0 < f0.t1 - 300]
-    return {"start": f0.t0, "agents": (1, overlap[0]), "duration": 1800.0, "max_cycles": 200, "fixed_agents": False}
-
-
 def test_primitive_sequences_end_where_the_model_says():
     env = arrivals.parallel_env(agents=1, max_cycles=40)
     env.reset(seed=0)
@@ -88,39 +79,12 @@ def test_greedy_action_heads_for_the_goal():
     assert np.linalg.norm(env.goal(name)[:2] - env.agent_state(name)[:2]) < start - 20 * 2500.0
 
 
-def test_fly_writes_an_animation_and_a_separation_report(tmp_path, busy_two):
-    import json
-
-    from PIL import Image
-
-    from planners.fly import SeparationTracker, fly
-
-    report = fly(
-        start=busy_two["start"], duration=600.0, n_agents=2, time_limit=None, max_expansions=20_000,
-        out=tmp_path, frame_every=4, render_size=300,
-    )
-    saved = json.loads((tmp_path / "separation.json").read_text())
-    assert saved["loss_counts"] == report["loss_counts"] and len(saved["agents"]) == 2
-    assert all(a["reached_goal"] for a in report["agents"])
-    with Image.open(tmp_path / "fly.gif") as gif:
-        assert gif.n_frames == report["steps"] // 4 + 2 - (report["steps"] % 4 == 0) and gif.size == (300, 300)
-    # The tracker against a brute-force count on a synthetic pair that closes in and separates again.
-    tracker = SeparationTracker(5556.0, 304.8)
-    for k, gap in enumerate([9000.0, 5000.0, 3000.0, 7000.0]):
-        states = np.array([[0.0, 0.0, 3000.0, 0.0], [gap, 0.0, 3100.0, np.pi]])
-        tracker.add(float(k), ["a", "b"], states, np.array([True, False]))
-    (loss,) = tracker.summary()["losses"]
-    assert loss["ticks"] == 2 and loss["first_time"] == 1.0 and loss["min_xy_m"] == 3000.0 and loss["kind"] == "agent-replay"
-    with pytest.raises(ValueError, match="n_agents"):
-        fly(start=busy_two["start"], duration=600.0, n_agents=99, out=None)
-
-
 @pytest.mark.parametrize("cost_kind", ["length", "corridor"])
 def test_every_plan_is_flyable_to_its_goal_in_the_env(lfpg_arrivals, cost_kind):
     """One airspace for planner and env: every embedded LFPG arrival, planned from where the env
     places it, flies the plan's primitives to its goal without the env truncating it (no exit,
     no dip below the floor), under path length and under a learned-like routing cost."""
-    from planners.report import corridor_cost
+    from planners.corridor import corridor_cost
 
     cost = corridor_cost(lfpg_arrivals, seed=0) if cost_kind == "corridor" else None
     for f in lfpg_arrivals:
@@ -168,30 +132,6 @@ def test_a_plan_never_enters_a_hard_minimum(lfpg_arrivals):
     assert np.isfinite(hard.cost) and hard.cost == pytest.approx(cost.path_cost(s2, t2))
 
 
-@pytest.mark.parametrize("slow_speeds", [(), (50.0,)], ids=["one speed", "speed control"])
-def test_agents_keep_the_minima_that_routing_only_agents_lose(lfpg_arrivals, slow_speeds):
-    """The README's 15-minute window from 12:10 UTC with two agents: flown by path length alone
-    an agent loses separation with a replayed aircraft; with the hard minima nobody does, and
-    the report counts the recordings' own pairs over the same ticks (with a slower speed too)."""
-    from planners.fly import fly
-
-    report = fly(start="2021-10-07T12:10:00", duration=900.0, n_agents=2, time_limit=None, max_expansions=30_000,
-                 out=None, baseline=True, slow_speeds=slow_speeds)
-    assert report["slow_speeds_m_s"] == list(slow_speeds)
-    for a in report["agents"]:  # every slow step is half of a delay unit (k = 1 at 50 m/s)
-        assert a["slow_steps"] <= 2 * a["delay_units"] and (slow_speeds or a["delayed_plans"] == a["slow_steps"] == 0)
-    if slow_speeds:  # here the agent that meets the replayed aircraft waits for it instead
-        assert any(a["delay_units"] >= 1 and a["slow_steps"] >= 2 for a in report["agents"])
-    assert report["routing_only"]["loss_counts"]["agent-replay"] >= 1  # routing-only agents never slow down
-    assert report["loss_counts"]["agent-agent"] == report["loss_counts"]["agent-replay"] == 0
-    assert all(a["reached_goal"] for a in report["agents"])
-    rec = report["recordings"]
-    assert set(rec["separation"]) == {"agent-agent", "agent-replay", "replay-replay"}
-    assert rec["loss_counts"]["agent-agent"] == rec["loss_counts"]["agent-replay"] == 0
-    assert report["separation"]["agent-replay"]["closest_approach_m"] is None or \
-        report["separation"]["agent-replay"]["closest_approach_m"] >= 3 * 1852.0
-
-
 def test_plans_are_obstacles_past_the_last_recording(busy_two):
     """Agents can fly on after the window's recordings end (longer paths than recorded): the
     obstacle clock runs to the episode's last cycle, so their plans still count there."""
@@ -217,7 +157,7 @@ def test_the_look_ahead_replans_around_a_plan_it_did_not_know(lfpg_arrivals, loo
     """EZY32GF and AFR96EU, recorded in trail to 26L: the later one flies by path length alone,
     ignoring the earlier one, whose plan did not know it. With the look-ahead the earlier one
     replans around it and nobody loses separation; without it (lookahead 0) they do."""
-    from planners.fly import SeparationTracker
+    from atc_env.separation import SeparationTracker
 
     pair = (16, 17)
     assert [lfpg_arrivals[i].callsign for i in pair] == ["EZY32GF", "AFR96EU"]
@@ -235,41 +175,3 @@ def test_the_look_ahead_replans_around_a_plan_it_did_not_know(lfpg_arrivals, loo
         assert first.lookahead_replans >= 1 and losses == 0
     else:
         assert first.lookahead_replans == 0 and losses == 1
-
-
-def test_soft_cylinders_at_the_minima_replace_the_learned_ones(busy_two, lfpg_arrivals):
-    """fly(soft_cylinders="minima"): the agents plan under the model's J_a with cylinders of the
-    separation minima around the traffic they know, not the model's J_o."""
-    import dataclasses
-
-    from atc_env.costs import SeparationCylinders
-    from atc_env.separation import SEPARATION_XY
-    from planners.fly import fly, pilot_cost
-    from planners.report import corridor_cost
-
-    learned_like = dataclasses.replace(corridor_cost(lfpg_arrivals[:6], seed=0), separation=SeparationCylinders(
-        clock=np.zeros(1), positions=np.zeros((0, 1, 3)), v_xy=6750.0, v_z=2810.0))
-    env = arrivals.parallel_env(**busy_two)
-    env.reset(seed=0)
-    name = env.agents[0]
-    for choice, v_xy, v_z in (("learned", 6750.0, 2810.0), ("minima", 9260.0, 600.0)):
-        cost, fields = pilot_cost(learned_like, choice, 9260.0, 600.0)
-        cyl = PlannerAgent(name, cost=cost, **fields).planning_cost(env).separation
-        assert (cyl.v_xy, cyl.v_z) == pytest.approx((v_xy, v_z))
-        assert cyl.positions.shape[0] >= 1 and cyl.hard_xy == pytest.approx(SEPARATION_XY)
-        assert cost.routing is learned_like.routing
-    assert pilot_cost(None, "minima", 9260.0, 600.0)[0] is None
-    with pytest.raises(ValueError, match="soft_cylinders"):
-        fly(start=busy_two["start"], duration=600.0, n_agents=1, out=None, soft_cylinders="none")
-
-
-def test_fly_command_flies_with_speed_control_unless_told_otherwise():
-    from argparse import Namespace
-
-    from irl.cli import _slow_speeds
-
-    assert _slow_speeds(Namespace(constant_speed=False, slow_speeds=None)) == (50.0,)
-    assert _slow_speeds(Namespace(constant_speed=True, slow_speeds=None)) == ()
-    assert _slow_speeds(Namespace(constant_speed=False, slow_speeds=[75.0])) == (75.0,)
-    with pytest.raises(SystemExit, match="exclude each other"):
-        _slow_speeds(Namespace(constant_speed=True, slow_speeds=[50.0]))

@@ -12,7 +12,7 @@ from atc_env.costs import Cost, RoutingGrid, SeparationCylinders
 from atc_env.dynamics import DubinsAirplane, Lattice
 from atc_env.grid import Grid, wrap_angle
 from planners import DEFAULT_TOLERANCE, plan
-from planners.report import corridor_cost
+from planners.corridor import corridor_cost
 from reference_search import dijkstra  # tests/ is on sys.path (pytest rootdir-relative import)
 
 MODEL = DubinsAirplane()
@@ -296,15 +296,7 @@ def test_start_inside_the_goal_region():
     np.testing.assert_array_equal(result.dense()[0], start[None])
 
 
-def test_plan_report_draws_plan_against_recording(tmp_path, lfpg_arrivals):
-    from planners.report import plan_report
-
-    result = plan_report("LFPG", None, 1, None, 2.0, tmp_path)
-    png = tmp_path / "plan_LFPG_1.png"
-    assert png.exists() and png.stat().st_size > 10_000
-    assert not result.timed_out and _in_region(result.states[-1], lfpg_arrivals[1].states[-1])
-    with pytest.raises(ValueError, match="out of range"):
-        plan_report("LFPG", None, len(lfpg_arrivals), None, 1.0, tmp_path)
+def test_corridor_cost_needs_flights():
     with pytest.raises(ValueError, match="at least one flight"):
         corridor_cost([])
 

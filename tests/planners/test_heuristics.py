@@ -17,7 +17,7 @@ from planners.heuristics.cost3d import _backward_dijkstra, airspace_cheapest, co
 from planners.heuristics.heading import heading_cost_to_go
 from planners.heuristics.region import goal_box
 from planners.heuristics.tables import clear_table_caches, routing_digest
-from planners.report import corridor_cost
+from planners.corridor import corridor_cost
 
 MODEL = DubinsAirplane()
 SLOW = DubinsAirplane(slow_speeds=(70.0,))  # tighter turns and steeper climbs than MODEL's

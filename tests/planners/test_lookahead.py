@@ -15,7 +15,7 @@ from atc_env.airspace import Airspace
 from atc_env.dynamics import DubinsAirplane
 from atc_env.units import wrap_angle
 from planners.agents.lookahead import GAP_CAP, CostToGoObservation, LookAhead
-from planners.report import corridor_cost
+from planners.corridor import corridor_cost
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 sys.path.insert(0, str(EXAMPLES))
 
 import policies  # noqa: E402
@@ -16,7 +16,7 @@ import policies  # noqa: E402
 
 @pytest.fixture(scope="module")
 def corridor(lfpg_arrivals):
-    from planners.report import corridor_cost
+    from planners.corridor import corridor_cost
 
     return corridor_cost(lfpg_arrivals)
 

@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 
 from irl import load_cost
-from irl.cli import main
-from irl.evaluate import evaluate_command
-from irl.maxent import TRAINING_PLANNER, TrainConfig
-from irl.train import train_command
+from irl.commands.cli import main
+from irl.commands.evaluate import run as evaluate
+from irl.commands.options import EvaluateCommand, TrainCommand
+from irl.commands.train import run as train
+from irl.config import TRAINING_PLANNER, TrainConfig
 from planners import plan
 
 TINY = TrainConfig(epochs=2, warmup_epochs=1, stage_two_epochs=1, max_train_flights=4,
@@ -22,7 +24,7 @@ TINY = TrainConfig(epochs=2, warmup_epochs=1, stage_two_epochs=1, max_train_flig
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     out = tmp_path_factory.mktemp("model")
-    train_command("LFPG", None, out, seed=0, config=TINY, quiet=True)
+    train(TrainCommand(out=out, train=TINY), quiet=True)
     return out
 
 
@@ -49,7 +51,7 @@ def test_train_writes_cost_log_split_and_curves(trained, lfpg_arrivals):
 
 
 def test_evaluate_writes_metrics_and_figures(trained, tmp_path, capsys):
-    metrics = evaluate_command(trained, tmp_path, max_flights=2)
+    metrics = evaluate(EvaluateCommand(model=trained, out=tmp_path, max_flights=2))
     printed = capsys.readouterr()
     assert "mean min path difference" in printed.out
     assert "evaluate LFPG" in printed.err and "8/8" in printed.err  # one bar: 2 x 2 comparison plans, 2 x 2 in sequence
@@ -67,11 +69,20 @@ def test_evaluate_writes_metrics_and_figures(trained, tmp_path, capsys):
         assert (tmp_path / name).stat().st_size > 1000, name
 
 
-def test_resume_keeps_config_and_refuses_changes(trained):
-    with pytest.raises(ValueError, match="iterations"):
-        train_command("LFPG", None, trained, seed=0, iterations=9, resume=True, quiet=True)
+def test_resume_keeps_config_and_refuses_changes(trained, capsys):
+    with pytest.raises(ValueError, match="--train.epochs 9 differs from the folder's 2: --resume keeps the folder's config"):
+        train(TrainCommand(out=trained, train=dataclasses.replace(TINY, epochs=9), resume=True), quiet=True)
     with pytest.raises(ValueError, match="seed"):
-        train_command("LFPG", None, trained, seed=5, resume=True, quiet=True)
+        train(TrainCommand(out=trained, seed=5, resume=True), quiet=True)
+    # the same from the command line, a nested setting and a data option among them
+    for flag, value in (("--train.planner.max-expansions", "9000"), ("--data-options.max-gap-s", "300")):
+        assert main(["train", "--out", str(trained), "--resume", flag, value]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("atc-irl train: error: ") and f"{flag} {value}" in err and "keeps the folder's config" in err
+    # a setting left at its default, or given as the folder has it, is no change
+    before = (trained / "cost.npz").read_bytes()
+    assert main(["train", "--out", str(trained), "--resume", "--train.max-train-flights", "4"]) == 0
+    assert (trained / "cost.npz").read_bytes() == before
 
 
 def test_cli_reports_bad_input(tmp_path, capsys):
@@ -106,3 +117,28 @@ def test_a_saved_model_plans_as_it_was_trained(trained, lfpg_arrivals, tmp_path)
                  "--time-limit", "2", "--out", str(tmp_path)])
     assert code == 0
     assert (tmp_path / "plan_LFPG_2.png").stat().st_size > 10_000
+
+
+def test_figures_command_draws_the_model_and_its_evaluation(trained, tmp_path, capsys):
+    evaluation = tmp_path / "eval"
+    metrics = evaluate(EvaluateCommand(model=trained, out=evaluation, max_flights=2, separation=False), quiet=True)
+    assert main(["figures", "--model", str(trained), "--eval", str(evaluation), "--out", str(tmp_path / "figures")]) == 0
+    printed = capsys.readouterr().out
+    for name in ("path_difference.png", "training_curves.png", "expert_vs_learner_3d.png", "routing_cost_map.png",
+                 "env_frame.png"):
+        assert (tmp_path / "figures" / name).stat().st_size > 1000, name
+        assert name in printed
+    # the evaluation's figures it redraws are the evaluation's own (its plans are planned again alike)
+    for name in ("path_difference.png", "expert_vs_learner_3d.png", "routing_cost_map.png"):
+        assert (tmp_path / "figures" / name).read_bytes() == (evaluation / name).read_bytes(), name
+    assert metrics["learned"]["n_flights"] == 2
+    assert main(["figures", "--model", str(trained), "--eval", str(tmp_path / "none"), "--out", str(tmp_path / "f")]) == 2
+    assert "metrics.json" in capsys.readouterr().err
+
+
+def test_spacing_command_draws_a_models_thresholds(trained, tmp_path):
+    assert main(["spacing", "--model", str(trained), "--out", str(tmp_path)]) == 0
+    saved = json.loads((tmp_path / "spacing.json").read_text())
+    learned = json.loads((trained / "cost.json").read_text())["separation"]
+    assert saved["learned"] == {"v_xy_m": learned["v_xy_m"], "v_z_m": learned["v_z_m"]}
+    assert saved == json.loads((trained / "spacing.json").read_text())  # what training wrote beside the model

@@ -10,7 +10,7 @@ into the wrong schema (with their content hashes re-stamped, so the validators, 
 must catch it).
 
 `hypothesis.event` records each outcome; the README's counts come from
-    pytest tests/test_fuzz.py --hypothesis-profile=explore --hypothesis-show-statistics
+    pytest tests/irl/test_fuzz.py --hypothesis-profile=explore --hypothesis-show-statistics
 """
 
 from __future__ import annotations
@@ -38,9 +38,12 @@ from atc_env.data.flight import Flight
 from atc_env.data.load import load_arrivals
 from atc_env.data.readers import sample_path
 from atc_env.errors import InputError
-from irl.costs import COST_META_FILE, COST_WEIGHTS_FILE, HASHES_FIELD, LearnedCost, load_cost
-from irl.maxent import CHECKPOINT_FILE, MaxEntTrainer
-from irl.model_folder import CONFIG_FILE, VOUCHED_FILES, check_model_folder, read_config
+from irl.checkpoint import CHECKPOINT_FILE
+from irl.maxent import MaxEntTrainer
+from irl.model_folder import (
+    CONFIG_FILE, COST_META_FILE, COST_WEIGHTS_FILE, HASHES_FIELD, VOUCHED_FILES, check_model_folder, load_cost,
+    load_learned_cost, read_config,
+)
 from irl.split import SPLIT_FILE, read_split
 
 FUZZ = settings(max_examples=fuzz_examples(), deadline=None, suppress_health_check=list(HealthCheck))
@@ -248,12 +251,13 @@ def test_corrupt_state_vector_tables(rows, tmp_path_factory, ops, suffix, damage
 @pytest.fixture(scope="module")
 def model(tmp_path_factory, lfpg_arrivals):
     """A real, finished, small model folder (expert-only epochs: no planning, seconds)."""
-    from irl.maxent import TrainConfig
-    from irl.train import train_command
+    from irl.commands.options import TrainCommand
+    from irl.commands.train import run as train
+    from irl.config import TrainConfig
 
     out = tmp_path_factory.mktemp("model")
     cfg = TrainConfig(epochs=2, warmup_epochs=2, stage_two_epochs=0, max_train_flights=3, spread=None)
-    train_command("LFPG", None, out, seed=0, config=cfg, quiet=True)
+    train(TrainCommand(out=out, train=cfg), quiet=True)
     return out
 
 
@@ -394,8 +398,6 @@ def edit_npz_meta(path: Path, pick: int, value) -> None:
 
 def check_everything(folder: Path, flights) -> list[str]:
     """Run every reader of a model folder; return what each read validly (or raise InputError)."""
-    from irl.maxent import TrainConfig  # noqa: F401  (the checkpoint's config is read back into it)
-
     ok = []
     cost = load_cost(folder)
     assert np.all(np.isfinite(cost.routing.weights)) and np.all(cost.routing.weights >= 0)
@@ -440,4 +442,4 @@ def test_an_undamaged_model_reads_back(model, lfpg_arrivals):
     settings_, cfg = read_config(model)
     assert cfg.max_train_flights == 3 and settings_["airport"] == "LFPG"
     assert re.fullmatch("[0-9a-f]{64}", json.loads((model / COST_META_FILE).read_text())[HASHES_FIELD][CONFIG_FILE])
-    assert LearnedCost.load(model).routing.weight.shape[0] > 0
+    assert load_learned_cost(model).routing.weight.shape[0] > 0

@@ -1,4 +1,4 @@
-"""atc_env.report: the `atc-irl data` summary and figure, on the real arrivals."""
+"""irl/commands/data.py: the `atc-irl data` summary and figure, on the real arrivals."""
 
 from __future__ import annotations
 
@@ -10,11 +10,15 @@ import numpy as np
 import pytest
 
 from atc_env.data.airports import get_airport
-from atc_env.report import data_report, distance_to_go, max_airborne
+from atc_env.data.cleaning import ArrivalOptions
+from atc_env.errors import InputError
+from irl.commands.cli import main
+from irl.commands.data import distance_to_go, max_airborne, run
+from irl.commands.options import DataCommand
 
 
 def test_data_report_lfpg(lfpg_arrivals, tmp_path, capsys):
-    summary = data_report("LFPG", None, tmp_path / "out")
+    summary = run(DataCommand(airport="LFPG", out=tmp_path / "out"))
     assert summary["arrivals"] == len(lfpg_arrivals)
     assert summary["runways"] == dict(sorted(Counter(f.runway for f in lfpg_arrivals).items()))
     # Most airborne at once, counted second by second independently.
@@ -35,13 +39,11 @@ def test_data_report_lfpg(lfpg_arrivals, tmp_path, capsys):
 
 def test_data_report_unknown_airport(tmp_path):
     with pytest.raises(ValueError, match="QQQQ"):
-        data_report("QQQQ", None, tmp_path)
-    assert not tmp_path.joinpath("QQQQ_arrivals.png").exists()
+        run(DataCommand(airport="QQQQ", out=tmp_path / "out"))
+    assert not (tmp_path / "out").exists()  # the airport is checked before anything is written
 
 
 def test_cli_data_command(tmp_path, capsys):
-    from irl.cli import main
-
     assert main(["data", "--airport", "LFPO", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "LFPO_arrivals.png").is_file()
     assert "LFPO" in capsys.readouterr().out
@@ -75,23 +77,20 @@ def test_distance_to_go(lfpg_arrivals):
         assert d[0] >= np.hypot(f.x[0] - end.x, f.y[0] - end.y) - 1e-6  # never shorter than straight
 
 
-def test_recorded_spacing_per_flow_phase(lfpg_arrivals, lfpo_arrivals, tmp_path):
-    """The four LFPG pairs under 3 NM within 1,000 ft (none at LFPO), phases as documented."""
-    import json
+def test_cli_data_from_a_folder_without_tables(tmp_path, capsys):
+    # a directory of tables is many files (tests/data/test_multifile.py); one without any says so
+    assert main(["data", "--data", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "holds no state-vector files" in err and err.count("\n") == 1
 
-    from atc_env.spacing import PHASES, flow_phase, recorded_spacing, spacing_report
 
-    pairs = recorded_spacing(lfpg_arrivals, "LFPG")
-    lost = sorted((p for p in pairs if p["lost_3nm"]), key=lambda p: p["closest_xy_m"])
-    assert len(lost) == 4 and 3_000.0 < lost[0]["closest_xy_m"] < 4_000.0
-    assert all(p["phase"] in PHASES and abs(p["dz_m"]) < 304.8 and p["closest_xy_m"] < 30_000.0 for p in pairs)
-    assert not [p for p in recorded_spacing(lfpo_arrivals, "LFPO") if p["lost_3nm"]]
-    # phases: 10 km before a threshold landing east, heading east is final, west downwind, north en route
-    states = np.array([[-10_000.0, 0.0, 500.0, 0.0], [-10_000.0, 3_000.0, 900.0, np.pi], [-10_000.0, 0.0, 900.0, np.pi / 2],
-                       [-60_000.0, 0.0, 3000.0, np.pi]])
-    assert flow_phase(states, (0.0, 0.0), 0.0).tolist() == [2, 1, 0, 0]
-    report = spacing_report(lfpg_arrivals, "LFPG", 5750.0, 2300.0, tmp_path)
-    saved = json.loads((tmp_path / "spacing.json").read_text())
-    assert saved["table"] == report["table"] and saved["table"]["all"]["under_3nm"] == 4
-    assert sum(saved["table"][p]["pairs"] for p in PHASES) == saved["table"]["all"]["pairs"] == len(pairs)
-    assert (tmp_path / "spacing.png").read_bytes()[:4] == b"\x89PNG"
+def test_data_summary_reports_the_drops(capsys, tmp_path):
+    assert main(["data", "--airport", "LFPG", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "state vectors: of 284,505 rows" in out and "on the ground" in out and "stale" in out
+
+
+def test_data_options_reach_the_loader(tmp_path):
+    """--data-options.* are ArrivalOptions: a threshold no recorded arrival meets leaves none."""
+    with pytest.raises(InputError, match="no complete arrivals"):
+        run(DataCommand(airport="LFPG", out=tmp_path, data_options=ArrivalOptions(start_min_distance_m=500_000.0)))

@@ -20,11 +20,13 @@ import pytest
 from atc_env.costs import Cost
 from atc_env.data.load import load_arrivals
 from atc_env.errors import InputError
-from irl.cli import main
-from irl.evaluate import evaluate_command
-from irl.maxent import TRAINING_PLANNER, MaxEntTrainer, TrainConfig
+from irl.commands.cli import main
+from irl.commands.evaluate import run as evaluate
+from irl.commands.options import EvaluateCommand, TrainCommand
+from irl.commands.train import run as train
+from irl.config import TRAINING_PLANNER, TrainConfig
+from irl.maxent import MaxEntTrainer
 from irl.parallel import Workers, _worker_pid, plan_item, plan_task, waves
-from irl.train import train_command
 from training_logs import comparable_log, tail  # tests/ is on sys.path
 
 pytestmark = pytest.mark.xdist_group("ray")
@@ -158,13 +160,14 @@ def _without_clock(value):
 def test_train_and_evaluate_commands_identical_with_one_and_two_workers(pool, tmp_path):
     tiny = TrainConfig(epochs=2, warmup_epochs=1, stage_two_epochs=1, max_train_flights=4,
                        planner=TRAINING_PLANNER.replace(max_expansions=8_000, time_limit=600.0))
-    a = train_command("LFPG", None, tmp_path / "a", seed=0, config=tiny, quiet=True, batch_size=2)
-    b = train_command("LFPG", None, tmp_path / "b", seed=0, config=tiny, quiet=True, batch_size=2, workers=2)
+    batched = dataclasses.replace(tiny, batch_size=2)
+    a = train(TrainCommand(out=tmp_path / "a", train=batched), quiet=True)
+    b = train(TrainCommand(out=tmp_path / "b", train=batched, workers=2), quiet=True)
     for name in ("cost.npz", "split.json", "config.json"):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
     assert json.loads((a / "config.json").read_text())["train"]["batch_size"] == 2
-    one = evaluate_command(a, tmp_path / "e1", max_flights=3, quiet=True, max_expansions=8_000)
-    two = evaluate_command(a, tmp_path / "e2", max_flights=3, quiet=True, max_expansions=8_000, workers=2)
+    one = evaluate(EvaluateCommand(model=a, out=tmp_path / "e1", max_flights=3, max_expansions=8_000), quiet=True)
+    two = evaluate(EvaluateCommand(model=a, out=tmp_path / "e2", max_flights=3, max_expansions=8_000, workers=2), quiet=True)
     assert one["learned"]["n_flights"] == 3
     assert _without_clock(one) == _without_clock(two)
     written = [json.loads((tmp_path / e / "metrics.json").read_text()) for e in ("e1", "e2")]
@@ -178,10 +181,12 @@ def test_bad_worker_settings_name_the_fix(tmp_path, capsys, monkeypatch):
     assert main(["train", "--out", str(tmp_path / "m"), "--workers", "0"]) == 2
     assert "--workers must be a whole number >= 1" in capsys.readouterr().err
     assert not (tmp_path / "m").exists()  # refused before anything was written
-    assert main(["train", "--out", str(tmp_path / "m"), "--batch-size", "0"]) == 2
-    assert "--batch-size" in capsys.readouterr().err
-    assert main(["train", "--out", str(tmp_path / "m"), "--stage-two-batch-size", "-2"]) == 2
-    assert "--stage-two-batch-size must be" in capsys.readouterr().err
+    # a training setting the config's own checks refuse: the parser says so (exit 2), nothing written
+    assert main(["train", "--out", str(tmp_path / "m"), "--train.batch-size", "0"]) == 2
+    assert "batch_size must be a whole number >= 1" in capsys.readouterr().err
+    assert main(["train", "--out", str(tmp_path / "m"), "--train.stage-two-batch-size", "-2"]) == 2
+    assert "stage_two_batch_size must be" in capsys.readouterr().err
+    assert not (tmp_path / "m").exists()
     monkeypatch.setitem(sys.modules, "ray", None)  # as if ray were not installed
     with pytest.raises(InputError, match=r"pip install -e '\.\[ray\]'"):
         Workers(2)

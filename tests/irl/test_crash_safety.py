@@ -16,13 +16,17 @@ import pytest
 from atc_env import atomic
 from atc_env.errors import InputError
 from irl import load_cost
-from irl.cli import main
-from irl.costs import COST_META_FILE, COST_WEIGHTS_FILE, HASHES_FIELD, LearnedCost
-from irl.evaluate import evaluate_command
-from irl.maxent import CHECKPOINT_FILE, MaxEntTrainer, TrainConfig
-from irl.model_folder import CONFIG_FILE, check_model_folder
+from irl.checkpoint import CHECKPOINT_FILE
+from irl.commands.cli import main
+from irl.commands.evaluate import run as evaluate
+from irl.commands.options import EvaluateCommand, TrainCommand
+from irl.commands.train import run as train
+from irl.config import TrainConfig
+from irl.maxent import MaxEntTrainer
+from irl.model_folder import (
+    CONFIG_FILE, COST_META_FILE, COST_WEIGHTS_FILE, HASHES_FIELD, check_model_folder, load_learned_cost, save_cost,
+)
 from irl.split import SPLIT_FILE
-from irl.train import train_command
 
 # Expert-only epochs: no planning, so a run takes seconds and still learns (every epoch moves weights).
 QUICK = TrainConfig(epochs=2, warmup_epochs=2, stage_two_epochs=0, max_train_flights=3)
@@ -55,7 +59,7 @@ def arrays_equal(a: dict, b: dict) -> None:
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory):
     out = tmp_path_factory.mktemp("finished") / "model"
-    train_command("LFPG", None, out, seed=0, config=QUICK, quiet=True)
+    train(TrainCommand(out=out, train=QUICK), quiet=True)
     return out
 
 
@@ -88,17 +92,17 @@ def test_kill_between_checkpoint_files_resumes_to_the_uninterrupted_result(tmp_p
 def test_kill_between_cost_files_is_refused_not_mixed(tmp_path, lfpg_arrivals, monkeypatch):
     first = MaxEntTrainer(lfpg_arrivals, range(5), dataclasses.replace(QUICK, epochs=1, warmup_epochs=1), seed=0)
     first.run()
-    first.model.save(tmp_path)
+    save_cost(first.model, tmp_path)
     second = MaxEntTrainer(lfpg_arrivals, range(5), QUICK, seed=0)
     second.run()
     die_after_replaces(monkeypatch, 1)  # cost.npz of the second model in place, cost.json not yet
     with pytest.raises(Killed):
-        second.model.save(tmp_path)
+        save_cost(second.model, tmp_path)
     monkeypatch.undo()
     with pytest.raises(InputError, match="SHA-256"):
         load_cost(tmp_path)
-    second.model.save(tmp_path)  # writing again (as --resume does) makes the pair whole
-    arrays_equal(LearnedCost.load(tmp_path).state_arrays(), second.model.state_arrays())
+    save_cost(second.model, tmp_path)  # writing again (as --resume does) makes the pair whole
+    arrays_equal(load_learned_cost(tmp_path).state_arrays(), second.model.state_arrays())
 
 
 def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path):
@@ -120,9 +124,9 @@ def test_every_model_and_evaluation_file_is_written_atomically(tmp_path, monkeyp
     real = os.replace
     monkeypatch.setattr(os, "replace", lambda src, dst: (renamed.append(os.path.basename(dst)), real(src, dst))[1])
     model = tmp_path / "model"
-    train_command("LFPG", None, model, seed=0, config=dataclasses.replace(QUICK, epochs=1, warmup_epochs=1), quiet=True)
+    train(TrainCommand(out=model, train=dataclasses.replace(QUICK, epochs=1, warmup_epochs=1)), quiet=True)
     assert renamed[-1] == COST_META_FILE  # the manifest comes last
-    evaluate_command(model, tmp_path / "eval", max_flights=1, separation=False, quiet=True, max_expansions=3_000)
+    evaluate(EvaluateCommand(model=model, out=tmp_path / "eval", max_flights=1, separation=False, max_expansions=3_000), quiet=True)
     written = {p.name for p in model.iterdir()} | {p.name for p in (tmp_path / "eval").iterdir()}
     # the log is appended row by row between checkpoints; every other file is only ever replaced whole
     assert written - set(renamed) <= {"train_log.csv"}
@@ -135,10 +139,10 @@ def test_every_model_and_evaluation_file_is_written_atomically(tmp_path, monkeyp
 def test_training_into_a_used_folder_needs_resume_or_overwrite(copy):
     before = (copy / COST_WEIGHTS_FILE).read_bytes()
     with pytest.raises(InputError, match="--resume to continue it, --overwrite to replace it"):
-        train_command("LFPG", None, copy, seed=1, config=QUICK, quiet=True)
+        train(TrainCommand(out=copy, seed=1, train=QUICK), quiet=True)
     assert (copy / COST_WEIGHTS_FILE).read_bytes() == before  # nothing touched
     with pytest.raises(InputError, match="not both"):
-        train_command("LFPG", None, copy, seed=1, config=QUICK, quiet=True, resume=True, overwrite=True)
+        train(TrainCommand(out=copy, seed=1, train=QUICK, resume=True, overwrite=True), quiet=True)
 
 
 def test_overwrite_interrupted_leaves_no_model_to_evaluate(copy, tmp_path, monkeypatch):
@@ -147,46 +151,46 @@ def test_overwrite_interrupted_leaves_no_model_to_evaluate(copy, tmp_path, monke
 
     monkeypatch.setattr(MaxEntTrainer, "save_checkpoint", interrupt)
     with pytest.raises(KeyboardInterrupt):
-        train_command("LFPG", None, copy, seed=1, config=QUICK, quiet=True, overwrite=True)
+        train(TrainCommand(out=copy, seed=1, train=QUICK, overwrite=True), quiet=True)
     monkeypatch.undo()
     assert json.loads((copy / CONFIG_FILE).read_text())["seed"] == 1
     # the old seed-0 cost is gone with its manifest; evaluate does not run a seed-1 split on it
     with pytest.raises(InputError, match="cost.json not found.*--resume"):
-        evaluate_command(copy, tmp_path / "eval", quiet=True)
-    train_command("LFPG", None, copy, seed=1, config=QUICK, quiet=True, resume=True)
+        evaluate(EvaluateCommand(model=copy, out=tmp_path / "eval"), quiet=True)
+    train(TrainCommand(out=copy, seed=1, train=QUICK, resume=True), quiet=True)
     settings, _, meta = check_model_folder(copy)
     assert settings["seed"] == 1 and meta["seed"] == 1
 
 
 def test_evaluate_refuses_a_folder_mixing_two_runs(finished, copy, tmp_path):
     other = tmp_path / "other"
-    train_command("LFPG", None, other, seed=3, config=QUICK, quiet=True)
+    train(TrainCommand(out=other, seed=3, train=QUICK), quiet=True)
     for name in (SPLIT_FILE, CONFIG_FILE, COST_WEIGHTS_FILE):
         mixed = tmp_path / f"mixed-{name}"
         shutil.copytree(finished, mixed)
         shutil.copyfile(other / name, mixed / name)
         with pytest.raises(InputError, match="SHA-256|mixes two"):
-            evaluate_command(mixed, tmp_path / "eval", quiet=True)
+            evaluate(EvaluateCommand(model=mixed, out=tmp_path / "eval"), quiet=True)
     # a hand-edited config is another run too
     settings = json.loads((copy / CONFIG_FILE).read_text())
     settings["train"]["routing_step"] = 1.0
     (copy / CONFIG_FILE).write_text(json.dumps(settings, indent=2))
     with pytest.raises(InputError, match="config.json is not the one"):
-        evaluate_command(copy, tmp_path / "eval", quiet=True)
+        evaluate(EvaluateCommand(model=copy, out=tmp_path / "eval"), quiet=True)
 
 
 def test_resume_refuses_other_data(copy, tmp_path, capsys):
     table = tmp_path / "other.csv"
     table.write_text("timestamp,icao24,latitude,longitude,altitude\n")
     with pytest.raises(InputError, match="trained on --data .*embedded sample.*resume keeps the data"):
-        train_command("LFPG", table, copy, seed=0, quiet=True, resume=True)
+        train(TrainCommand(out=copy, data=table, resume=True), quiet=True)
     assert main(["train", "--out", str(copy), "--resume", "--data", str(table)]) == 2
     assert "resume keeps the data" in capsys.readouterr().err
 
 
 def test_resume_of_a_finished_run_changes_nothing(copy):
     before = {name: (copy / name).read_bytes() for name in (COST_WEIGHTS_FILE, CHECKPOINT_FILE, SPLIT_FILE, CONFIG_FILE)}
-    train_command("LFPG", None, copy, seed=0, quiet=True, resume=True)
+    train(TrainCommand(out=copy, resume=True), quiet=True)
     for name, data in before.items():
         assert (copy / name).read_bytes() == data, name
 
@@ -281,4 +285,4 @@ def test_cli_out_naming_a_file(copy, tmp_path, capsys):
 def test_checkpoint_of_an_older_version_is_refused(copy):
     (copy / "checkpoint.json").write_text("{}")
     with pytest.raises(InputError, match="older atc-irl.*--overwrite"):
-        train_command("LFPG", None, copy, seed=0, quiet=True, resume=True)
+        train(TrainCommand(out=copy, resume=True), quiet=True)

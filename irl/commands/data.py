@@ -6,7 +6,7 @@ runway layout (km); and height above the airport against the distance still to f
 
 from __future__ import annotations
 
-import os
+import dataclasses
 from collections import Counter
 from datetime import datetime, timezone
 from pathlib import Path
@@ -18,6 +18,8 @@ from atc_env.data.airports import Airport, get_airport
 from atc_env.data.cleaning import describe_drops
 from atc_env.data.flight import Flight
 from atc_env.data.load import load_arrivals_report
+from atc_env.errors import output_folder
+from irl.commands.options import DataCommand
 
 
 def max_airborne(flights: list[Flight]) -> tuple[int, float]:
@@ -122,13 +124,14 @@ def plot_arrivals(flights: list[Flight], airport: Airport, path: Path) -> None:
     plt.close(fig)
 
 
-def data_report(airport: str = "LFPG", path: str | os.PathLike | None = None, out: str | os.PathLike = "runs/data") -> dict:
-    """Print a summary of the arrivals at `airport` and write out/<airport>_arrivals.png."""
-    info = get_airport(airport)
-    flights, report = load_arrivals_report(info, path)
+def run(command: DataCommand) -> dict:
+    """Print a summary of the arrivals at the command's airport and write OUT/<airport>_arrivals.png."""
+    info = get_airport(command.airport)
+    output_folder(command.out)
+    flights, report = load_arrivals_report(info, command.data, **dataclasses.asdict(command.data_options))
     summary = summarize(flights, info)
     summary["rows"], summary["dropped"] = report.rows, report.drops
-    png = Path(out) / f"{info.icao}_arrivals.png"
+    png = Path(command.out) / f"{info.icao}_arrivals.png"
     plot_arrivals(flights, info, png)
     summary["png"] = str(png)
     runways = ", ".join(f"{r} {n}" for r, n in summary["runways"].items())

@@ -15,7 +15,8 @@ from torch import nn
 from atc_env.costs import RoutingGrid
 from irl.costs import RoutingCost
 from irl.features import expert_trajectory, features
-from irl.maxent import TRAINING_PLANNER, MaxEntTrainer, TrainConfig
+from irl.config import TRAINING_PLANNER, TrainConfig
+from irl.maxent import MaxEntTrainer
 from irl.split import flow_of, split_flights
 from training_logs import comparable_log, tail  # tests/ is on sys.path
 
@@ -232,7 +233,7 @@ def test_sampled_noise_path_is_seeded_and_spread_is_deterministic(extracts):
 
 def _stage_two_rows(trainer, thresholds):
     """Log rows of finished stage-two epochs ending at the given (v_xy, v_z) (metres)."""
-    from irl.maxent import StepRecord
+    from irl.checkpoint import StepRecord
 
     rows = []
     for e, (vxy, vz) in enumerate(thresholds):

@@ -15,10 +15,11 @@ from atc_env.dynamics import DubinsAirplane
 from atc_env.errors import InputError
 from atc_env.grid import unpack_keys
 from irl import load_cost
-from irl.costs import LearnedCost, RoutingCost, SeparationCost, load_metadata, with_traffic
+from irl.costs import LearnedCost, RoutingCost, SeparationCost, with_traffic
 from irl.features import ROUTING_RESOLUTION, features, obstacle_tracks, resample_by_arc_length, separation_distances
 from irl.features import expert_trajectory
 from irl.metrics import feature_cost
+from irl.model_folder import load_learned_cost, load_metadata, save_cost
 
 
 def _rollout(start, actions, model=DubinsAirplane()):
@@ -198,7 +199,7 @@ def test_save_load_round_trip(tmp_path, lfpg_arrivals):
         model.routing.register(features(flight.states, flight.t, noise_std=(250, 250, 125), rng=rng).keys)
     with torch.no_grad():
         model.routing.weight.copy_(torch.from_numpy(rng.uniform(0, 100, len(model.routing))))
-    model.save(tmp_path, extra={"airport": "LFPG"})
+    save_cost(model, tmp_path, extra={"airport": "LFPG"})
     cost = load_cost(tmp_path)
     probe = np.vstack([f.states[::7] for f in lfpg_arrivals[:5]])
     keys = model.routing.grid.key(probe)
@@ -213,7 +214,7 @@ def test_save_load_round_trip(tmp_path, lfpg_arrivals):
     clock, positions = obstacle_tracks([(other.states, other.t)])
     traffic_cost = with_traffic(cost, clock, positions)
     assert traffic_cost.rate(other.states[::50], other.t[::50]).min() > cost.routing.values(other.states[::50]).min()
-    reloaded = LearnedCost.load(tmp_path)
+    reloaded = load_learned_cost(tmp_path)
     np.testing.assert_array_equal(reloaded.routing.index.keys, model.routing.index.keys)
 
 

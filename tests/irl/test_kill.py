@@ -19,12 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from irl.costs import COST_META_FILE, COST_WEIGHTS_FILE
-from irl.maxent import CHECKPOINT_FILE
-from irl.model_folder import CONFIG_FILE, LOG_FILE
+from irl.checkpoint import CHECKPOINT_FILE
+from irl.model_folder import CONFIG_FILE, COST_META_FILE, COST_WEIGHTS_FILE, LOG_FILE
 from irl.split import SPLIT_FILE
 
-DRIVER = Path(__file__).with_name("train_until_killed.py")
+DRIVER = Path(__file__).resolve().parents[1] / "train_until_killed.py"  # a shared helper of tests/
 ROOT = DRIVER.parent.parent
 KILLS = 3
 SEED = 11

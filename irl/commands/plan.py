@@ -1,57 +1,40 @@
 """`atc-irl plan`: plan one recorded arrival and draw the plan against the recording.
 
-Also `corridor_cost`, a routing cost shaped like a learned one (low weights in the cells the
-recorded arrivals pass, the default 100 elsewhere), used by the planner's tests and benchmark
-before a trained cost exists.
+The PNG (OUT/plan_<airport>_<flight>.png) shows the plan and the recording from above (km) and
+their heights against time. A trained model's cost (`--model`, `irl.load_cost`) carries the
+search settings it was trained with.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
-import numpy as np
-
 from atc_env.atomic import atomic_write
-from atc_env.costs import DEFAULT_WEIGHT, PAPER_ROUTING_RESOLUTION, Cost, RoutingGrid
-from atc_env.grid import Grid
+from atc_env.costs import Cost
+from atc_env.data.airports import get_airport
+from atc_env.data.load import load_arrivals
+from atc_env.errors import output_folder
+from irl.commands.options import PlanCommand
+from irl.model_folder import load_cost
 from planners.search.arastar import plan
 from planners.search.result import PlanResult
 
 
-def corridor_cost(flights, seed: int = 0, low: tuple[float, float] = (0.0, 1.0), default: float = DEFAULT_WEIGHT) -> Cost:
-    """Routing cost with a weight drawn uniformly from `low` in every cell the flights' states
-    pass (4-D cells of the routing grid, bearing included) and `default` elsewhere."""
-    if not flights:
-        raise ValueError("corridor_cost needs at least one flight")
-    grid = Grid(PAPER_ROUTING_RESOLUTION)
-    keys = np.unique(np.concatenate([grid.key(f.states) for f in flights]))
-    weights = np.random.default_rng(seed).uniform(low[0], low[1], size=keys.shape[0])
-    return Cost(routing=RoutingGrid.from_weights(keys, weights, grid=grid, default=default))
-
-
-def plan_report(
-    airport: str = "LFPG",
-    path: str | None = None,
-    flight: int = 0,
-    cost: Cost | None = None,
-    time_limit: float = 5.0,
-    out: str | Path = "out",
-) -> PlanResult:
-    """Plan arrival `flight` from its first to its last recorded state and write
-    out/plan_<airport>_<flight>.png (top-down in km, altitude against time).
-
-    A trained model's cost (`irl.load_cost`) carries the search settings it was trained with."""
-    from atc_env.data.load import load_arrivals
-
-    flights = load_arrivals(airport, path)
-    if not 0 <= flight < len(flights):
-        raise ValueError(f"flight {flight} out of range: {airport} has {len(flights)} arrivals (0..{len(flights) - 1})")
-    f = flights[flight]
-    result = plan(f.states[0], f.states[-1], cost, time_limit=time_limit, t0=f.t0)
-    print(_summary(airport, flight, f, result, cost))
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    _draw(f, result, out / f"plan_{airport}_{flight}.png", airport, flight)
+def run(command: PlanCommand) -> PlanResult:
+    """Plan arrival `command.flight` from its first to its last recorded state, print a summary
+    and write OUT/plan_<airport>_<flight>.png (top-down in km, altitude against time)."""
+    airport = get_airport(command.airport)
+    cost = load_cost(command.model) if command.model is not None else None
+    output_folder(command.out)
+    flights = load_arrivals(airport, command.data, **dataclasses.asdict(command.data_options))
+    index = command.flight
+    if not 0 <= index < len(flights):
+        raise ValueError(f"flight {index} out of range: {airport.icao} has {len(flights)} arrivals (0..{len(flights) - 1})")
+    f = flights[index]
+    result = plan(f.states[0], f.states[-1], cost, time_limit=command.time_limit, t0=f.t0)
+    print(_summary(airport.icao, index, f, result, cost))
+    _draw(f, result, Path(command.out) / f"plan_{airport.icao}_{index}.png", airport.icao, index)
     return result
 
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from irl.maxent import TRAINING_PLANNER, MaxEntTrainer, TrainConfig
+from irl.config import TRAINING_PLANNER, TrainConfig
+from irl.maxent import MaxEntTrainer
 from irl.metrics import average_min_path_difference
 from irl.split import flow_of
 from planners import plan

@@ -1,0 +1,127 @@
+"""The training configuration: `TrainConfig` (every hyperparameter of a MaxEnt IRL run, saved
+in a model folder's config.json as `train`) and `TRAINING_PLANNER`, the planner of training plans.
+
+`TrainConfig.to_json` / `from_json` (and `atc_env.errors.dataclass_from_json`, which reads a
+saved config.json strictly) are the format on disk; fields added after models were saved go in
+`JSON_ADDED` with the value that reproduces what those models did.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+from atc_env.costs import DEFAULT_WEIGHT, U, V_XY, V_Z
+from planners import PlannerConfig
+
+# Training plans: a deterministic budget (about 4 s a plan here; the clock is a safety net far
+# above it, so a busy machine does not change a run) and the inflation that trained
+# the README's model: with unseen cells at 100x, ARA* passes below ~30 flood (README, "The planner").
+# Training plans feed the gradient, not a proof: no share of their budget goes to proving bounds.
+TRAINING_PLANNER = PlannerConfig(time_limit=60.0, max_expansions=150_000, eps_initial=30.0, proof_share=0.0)
+
+
+STAGE_TWO_OBSTACLES = ("recorded", "planned")  # TrainConfig.stage_two_obstacles
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training hyperparameters; paper values unless a comment says why not."""
+
+    epochs: int = 4  # stage-one epochs over the training flights, warm-up included
+    # Expert-only epochs (paper: first 1000 iterations, while time-outs dominate).
+    warmup_epochs: int = 1
+    # Stage two (J_o) runs until the thresholds settle: it stops after the first epoch over which
+    # (v_xy, v_z) moved by less than `stage_two_tolerance` of their size (relative change of the
+    # vector, |theta_e - theta_{e-1}| / |theta_{e-1}|), and after `stage_two_epochs` at most.
+    # Among recorded traffic the default model's settle in three epochs (README, "Separation").
+    stage_two_epochs: int = 8  # cap on separation epochs after stage one
+    stage_two_tolerance: float = 0.02  # relative change per epoch that counts as converged; 0: run the cap
+    # What the other aircraft of a stage-two plan fly. "recorded": the earlier arrivals' recorded
+    # tracks (the paper's "prior arrival ... with a known trajectory"), so the expert and the
+    # learner meet the same traffic and the loss compares like with like. "planned": the earlier
+    # flights' plans of this epoch, while the expert is still scored against those plans, which
+    # its recording never met (README, "Separation").
+    stage_two_obstacles: str = "recorded"
+    # Paper grid: 250 m, 250 m, 125 m, 0.125 rad. With 36 training flights (the paper had three
+    # days of SEA traffic) held-out flights fly 0.5-2 km beside the training tracks and see the
+    # unseen-cell weight almost everywhere; twice as coarse, held-out expert paths find learned
+    # cells and the planner solves 9 of 12 at 5 s instead of 7 (README, "Learning").
+    routing_resolution: tuple[float, float, float, float] = (500.0, 500.0, 250.0, 0.25)  # m, m, m, rad: J_a's cells (twice the paper's)
+    # Each sample shared over the +-1 cell block by Gaussian weights of one cell's standard
+    # deviation: the exact expectation of the paper's state noise (no sampling variance), which
+    # closes the holes single-cell deposits leave in a corridor.
+    spread: tuple[float, float, float, float] | None = (500.0, 500.0, 250.0, 0.25)  # m, m, m, rad: std of a sample's Gaussian share of nearby cells (None: none)
+    # Paper: 10 per sample landing in a cell. Spread over 81 cells, a sample's own cell gets
+    # about 4% of it, so the step is larger to open a corridor in a few epochs.
+    routing_step: float = 300.0  # SGD step on J_a per unit feature count (paper: 10, for a sample's own cell alone)
+    separation_step: float = 0.01  # SGD step on the thresholds (cells) per unit of J_o's gradient (paper)
+    grad_clip: float = 100.0  # paper: gradients larger than 100 clipped (element-wise)
+    noise_std: tuple[float, float, float] | None = None  # m, x y z: sampled noise instead of `spread`
+    noise_draws: int = 1  # noisy copies per sample (with noise_std)
+    spacing: float = 300.0  # m, arc length between charged samples (the planner's)
+    default_weight: float = DEFAULT_WEIGHT  # J_a of unseen cells: a metre there costs 1 + this (paper: 100)
+    v_xy_m: float = V_XY  # m, initial horizontal threshold of J_o (paper: 60 cells of 125 m)
+    v_z_m: float = V_Z  # m, initial vertical threshold of J_o (paper: 60 cells of 50 m)
+    u: float = U  # J_o slope: J_o per (vertical cell x horizontal cell) inside both thresholds (paper: 1)
+    # The planner of every training plan; its expansion budget (not its wall clock, a safety
+    # net) binds, so runs are deterministic. Saved with the model: planning under the learned
+    # cost later searches the same way (planners.search.config).
+    planner: PlannerConfig = field(default_factory=lambda: TRAINING_PLANNER)
+    plan_during_warmup: bool = False  # plan in the warm-up epochs too (an untrained cost only logs time-outs; it costs minutes)
+    obstacle_dt: float = 10.0  # s, clock of other aircraft's positions in stage two
+    max_obstacles: int = 8  # other aircraft per stage-two plan (the nearest in start time)
+    heldout_fraction: float = 0.25  # share of each route's flights held out, never trained on (irl.split)
+    max_train_flights: int | None = None  # use only the first N training flights by start time (tests, notebook; None: all)
+    # Flights planned against one cost snapshot (in parallel with --workers), their updates then
+    # applied in order. 1 is the paper's per-flight SGD; a larger batch plans with a cost up to
+    # batch_size - 1 updates old (README, "Scale out").
+    batch_size: int = 1
+    # Stage two's batch (None: batch_size). Its plans wait for the flights they fly among, so only
+    # a batch spanning quiet hours (nights) runs several side by side; the thresholds it plans
+    # with stay those of the batch's start.
+    stage_two_batch_size: int | None = None
+
+    # atc_env.errors.dataclass_from_json: fields whose JSON is a nested configuration
+    JSON_NESTED = {"planner": lambda data: PlannerConfig.from_json(data, base=None, strict=True)}
+    # Fields added after models were saved, with the value that reproduces what those models did
+    # (a config without `stage_two_tolerance` ran exactly `stage_two_epochs` separation epochs,
+    # one without `batch_size` planned one flight per snapshot).
+    JSON_ADDED = {"stage_two_tolerance": 0.0, "batch_size": 1, "stage_two_batch_size": None,
+                  "stage_two_obstacles": "planned"}
+
+    def __post_init__(self) -> None:
+        if self.epochs < 0 or self.warmup_epochs < 0 or self.stage_two_epochs < 0:
+            raise ValueError("epoch counts must be >= 0")
+        if not (isinstance(self.stage_two_tolerance, (int, float)) and 0.0 <= self.stage_two_tolerance < 1.0):
+            raise ValueError(f"stage_two_tolerance must be a relative change in [0, 1), got {self.stage_two_tolerance!r}")
+        if self.stage_two_obstacles not in STAGE_TWO_OBSTACLES:
+            raise ValueError(f"stage_two_obstacles must be one of {STAGE_TWO_OBSTACLES}, got {self.stage_two_obstacles!r}")
+        if self.routing_step <= 0 or self.separation_step <= 0 or self.grad_clip <= 0:
+            raise ValueError("steps and grad_clip must be positive")
+        if not isinstance(self.planner, PlannerConfig):
+            raise ValueError(f"planner must be a planners.search.config.PlannerConfig, got {type(self.planner).__name__}")
+        if self.spread is not None and self.noise_std is not None:
+            raise ValueError("give spread or noise_std, not both (features takes one of them)")
+        for name in ("batch_size", "stage_two_batch_size"):
+            value = getattr(self, name)
+            if (value is not None or name == "batch_size") and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+                raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
+
+    @property
+    def total_epochs(self) -> int:
+        return self.epochs + self.stage_two_epochs
+
+    def to_json(self) -> dict:
+        data = {f.name: getattr(self, f.name) for f in fields(self)}
+        data["planner"] = self.planner.to_json()
+        return data
+
+    @classmethod
+    def from_json(cls, data: dict) -> "TrainConfig":
+        data = {**cls.JSON_ADDED, **dict(data)}
+        for name in ("noise_std", "spread", "routing_resolution"):
+            if data.get(name) is not None:
+                data[name] = tuple(data[name])
+        if "planner" in data:
+            data["planner"] = PlannerConfig.from_json(data["planner"])
+        return cls(**data)
