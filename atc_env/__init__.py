@@ -7,7 +7,7 @@ The entry points are strings, so nothing heavy is imported until an env is made.
 
 The public names below are imported on first use (`atc_env.load_arrivals`, `atc_env.Cost`):
 the data wing (atc_env/data/), the environment wing (atc_env/envs/) and the modules beside them
-(units, separation, grid, dynamics, airspace, costs, errors, atomic, spacing).
+(units, separation, grid, dynamics, airspace, routing, costs, errors, atomic, spacing).
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ _NAMES = {
     "data.flight": ("Flight", "Traffic", "synchronize"),
     "data.cleaning": ("ArrivalOptions", "LoadReport"),
     "data.airports": ("Airport", "get_airport"),
-    "costs": ("Cost", "RoutingGrid", "SeparationCylinders"),
+    "costs": ("Cost", "SeparationCylinders"),
+    "routing": ("RoutingGrid", "CoarseLevel"),
     "airspace": ("Airspace",),
     "dynamics": ("DubinsAirplane",),
     "errors": ("InputError",),

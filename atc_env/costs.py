@@ -3,9 +3,9 @@
 The planner charges each motion primitive its path length times (1 + J), sampled along the
 primitive; the environment's reward and drawing read the same values. Three pieces:
 
-- `RoutingGrid` (J_a): one weight per cell of a sparse 4-D grid (250 m, 250 m, 125 m, 0.125 rad
-  by default), looked up through the exact `KeyIndex` table arrays; the value of a cell is
-  max(w, 0) and every cell without a row weighs `default` (100, the paper's initial value).
+- `RoutingGrid` (J_a, atc_env/routing.py): learned weights on a sparse 4-D grid, at one
+  resolution (the paper's) or several summed; every cell without a weight weighs its level's
+  default (100 in all for the paper's grid).
 - `SeparationCylinders` (J_o): the paper's cylinder around every other aircraft at the same
   time, u * max(v_z - |dz|, 0) / unit_z * max(v_xy - d_xy, 0) / unit_xy, distances counted in
   lattice cells as the paper's thresholds are (60 cells each at the initial 7.5 km / 3 km).
@@ -25,13 +25,12 @@ cache line a lookup instead of three (key, row, weight) is what a learned-cost s
 A learner's snapshot (`RoutingGrid.frozen`) carries that table ready, built once for every plan
 that reads it.
 No torch here: `irl` produces these types from its parameters through a frozen snapshot.
-The paper's numbers (grid, unseen-cell weight, cylinder) are defined once below; every default
-that spells them (`irl`'s costs and training, the planner's corridor cost) imports them.
+The paper's cylinder numbers are defined once below (its grid and unseen-cell weight in
+atc_env/routing.py); every default that spells them imports them.
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -39,11 +38,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from atc_env.grid import EMPTY_KEY, Grid, KeyIndex, find_slot, lookup_rows, pack_cell
-from atc_env.units import wrap
+from atc_env.routing import OFF_PARAMS, RoutingGrid, cell_table, empty_cell_table, routing_rate_nb
 
-PAPER_ROUTING_RESOLUTION = (250.0, 250.0, 125.0, 0.125)  # m, m, m, rad: the routing grid's cell (paper)
-DEFAULT_WEIGHT = 100.0  # J_a of a cell without a weight (dimensionless; the paper's initial value)
 V_XY = 7500.0  # m, horizontal radius of the J_o cylinder (paper: 60 cells of UNIT_XY)
 V_Z = 3000.0  # m, half-height of the J_o cylinder (paper: 60 cells of UNIT_Z)
 UNIT_XY = 125.0  # m per horizontal distance unit of J_o (the lattice cell)
@@ -53,94 +49,6 @@ U = 1.0  # scale of J_o (dimensionless; a hyper-parameter in the paper)
 # slots exist only when hard minima are on; SEP_HARD_FROM is followed by one time per aircraft.
 SEP_ON, SEP_V_XY, SEP_V_Z, SEP_U, SEP_UNIT_XY, SEP_UNIT_Z = range(6)
 SEP_HARD_ON, SEP_HARD_XY, SEP_HARD_Z, SEP_HARD_FROM = 6, 7, 8, 9
-
-
-@dataclass(frozen=True)
-class RoutingGrid:
-    """J_a: sparse grid weights. Build it with `RoutingGrid.from_weights` (or `frozen`).
-
-    `weights` may be a zero-copy float64 view of a learner's parameter; values are read at
-    call time, so in-place updates show up in the next lookup. A `frozen` grid (a learner's
-    snapshot) instead holds read-only arrays and carries what every plan would otherwise rebuild
-    from them: the planner's cell table and the content digest its heuristic tables are cached by.
-    """
-
-    table_keys: np.ndarray  # (C,) int64, KeyIndex open-addressing slots (EMPTY_KEY if free)
-    table_rows: np.ndarray  # (C,) int64, row of the key in each slot
-    weights: np.ndarray  # (R,) float64, one weight per row (values below 0 read as 0)
-    grid: Grid = field(default_factory=lambda: Grid(PAPER_ROUTING_RESOLUTION))
-    default: float = DEFAULT_WEIGHT  # weight of every cell without a row
-    # Set by `frozen` alone; not init fields, so `dataclasses.replace` (new arrays) drops them.
-    cell_table: np.ndarray | None = field(default=None, init=False, compare=False, repr=False)  # (C, 2), `_cell_table`
-    digest: str | None = field(default=None, init=False, compare=False, repr=False)  # `content_digest()`
-
-    def __post_init__(self) -> None:
-        keys = np.asarray(self.table_keys)
-        rows = np.asarray(self.table_rows)
-        if keys.ndim != 1 or keys.shape != rows.shape or keys.shape[0] & (keys.shape[0] - 1):
-            raise ValueError("table_keys and table_rows must be equal 1-D arrays of power-of-two length")
-        if keys.dtype != np.int64 or rows.dtype != np.int64:
-            raise ValueError("table_keys and table_rows must be int64 (KeyIndex tables)")
-        w = np.asarray(self.weights)
-        if w.ndim != 1 or w.dtype != np.float64:
-            raise ValueError(f"weights must be a 1-D float64 array, got {w.dtype} {w.shape}")
-        if rows.size and rows.max() >= w.shape[0]:
-            raise ValueError(f"table refers to row {rows.max()} but there are {w.shape[0]} weights")
-        if not math.isfinite(self.default) or self.default < 0:
-            raise ValueError(f"default weight must be finite and >= 0, got {self.default}")
-
-    @classmethod
-    def from_weights(
-        cls, keys: np.ndarray, weights: np.ndarray, grid: Grid | None = None, default: float = DEFAULT_WEIGHT
-    ) -> "RoutingGrid":
-        """A grid whose cell `keys[i]` (packed with `grid.key`) weighs `weights[i]`.  (R,), (R,)"""
-        keys = np.ascontiguousarray(keys, dtype=np.int64).ravel()
-        w = np.ascontiguousarray(weights, dtype=np.float64).ravel()
-        if keys.shape != w.shape:
-            raise ValueError(f"{keys.shape[0]} keys but {w.shape[0]} weights")
-        _require_finite(w)
-        index = KeyIndex.from_keys(keys)
-        return cls(index.table_keys, index.table_rows, w, grid or Grid(PAPER_ROUTING_RESOLUTION), float(default))
-
-    @classmethod
-    def frozen(
-        cls, table_keys: np.ndarray, table_rows: np.ndarray, weights: np.ndarray, grid: Grid | None = None,
-        default: float = DEFAULT_WEIGHT,
-    ) -> "RoutingGrid":
-        """A grid over `KeyIndex` table arrays nobody else holds (a snapshot's copies), made
-        read-only, with its cell table and digest computed once here instead of in every plan
-        that reads it (both O(table); a batch's plans all read one snapshot).  (C,), (C,), (R,)"""
-        routing = cls(table_keys, table_rows, weights, grid or Grid(PAPER_ROUTING_RESOLUTION), float(default))
-        _require_finite(routing.weights)
-        for a in (routing.table_keys, routing.table_rows, routing.weights):
-            a.flags.writeable = False  # in-place edits would leave the table and digest stale
-        object.__setattr__(routing, "cell_table", _cell_table(routing.table_keys, routing.table_rows, routing.weights))
-        object.__setattr__(routing, "digest", routing.content_digest())
-        return routing
-
-    def content_digest(self) -> str:
-        """A digest of what this cost is (slots, rows, weights, default, grid): heuristic tables
-        are cached by it, not by the object, since a caller may reuse arrays it changed in place."""
-        if self.digest is not None:
-            return self.digest
-        digest = hashlib.blake2b(digest_size=16)
-        for arr in (self.table_keys, self.table_rows, self.weights):
-            digest.update(np.ascontiguousarray(arr).view(np.uint8))
-        digest.update(np.array([self.default, *self.grid.resolution]).view(np.uint8))
-        return digest.hexdigest()
-
-    def rows(self, states: np.ndarray) -> np.ndarray:
-        """Row of each state's cell, -1 where the cell has no weight.  (N, 4) -> (N,)"""
-        keys = self.grid.key(np.atleast_2d(states))
-        return lookup_rows(self.table_keys, self.table_rows, np.ascontiguousarray(keys))
-
-    def values(self, states: np.ndarray) -> np.ndarray:
-        """J_a of states.  (N, 4) -> (N,)"""
-        rows = self.rows(states)
-        out = np.full(rows.shape[0], self.default)
-        seen = rows >= 0
-        out[seen] = np.maximum(self.weights[rows[seen]], 0.0)
-        return out
 
 
 @dataclass(frozen=True)
@@ -201,7 +109,7 @@ class SeparationCylinders:
 class CostArrays(NamedTuple):
     """The flat arrays `cost_rate_nb` takes after (x, y, z, phi, t)."""
 
-    route_params: np.ndarray  # (6,) [on, rho_x, rho_y, rho_z, rho_phi, default]
+    route_params: np.ndarray  # (7 + 5 L,) atc_env.routing's ROUTE_* slots: on, base cell, defaults, levels
     cell_keys: np.ndarray  # (C,) int64, a view of column 0 of one (C, 2) table (EMPTY_KEY if free)
     cell_values: np.ndarray  # (C,) float64, column 1 of the same table: max(w, 0) of the slot's cell
     sep_params: np.ndarray  # (6,) [on, v_xy, v_z, u, unit_xy, unit_z], + hard minima (SEP_* slots)
@@ -252,11 +160,10 @@ class Cost:
         """Flatten into the arrays `cost_rate_nb` reads (absent parts are switched off)."""
         r = self.routing
         if r is None:
-            route = np.array([0.0, 1.0, 1.0, 1.0, 1.0, 0.0])
-            table = _cell_table(np.full(16, EMPTY_KEY, dtype=np.int64), np.full(16, -1, dtype=np.int64), np.zeros(1))
+            route, table = OFF_PARAMS.copy(), empty_cell_table()
         else:
-            route = np.array([1.0, *r.grid.resolution, r.default])
-            table = r.cell_table if r.cell_table is not None else _cell_table(r.table_keys, r.table_rows, r.weights)
+            route = r.params()
+            table = r.cell_table if r.cell_table is not None else cell_table(r.table_keys, r.table_rows, r.weights)
         keys, values = table[:, 0], table.view(np.float64)[:, 1]
         sep = self.separation
         if sep is None:
@@ -266,54 +173,6 @@ class Cost:
         else:
             sep_params, clock, positions = sep.params(), sep.clock, sep.positions
         return CostArrays(route, keys, values, sep_params, clock, positions)
-
-
-def _require_finite(weights: np.ndarray) -> None:
-    if not np.all(np.isfinite(weights)):
-        raise ValueError("routing weights contain NaN or infinite values")
-
-
-def _cell_table(table_keys: np.ndarray, table_rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """The `KeyIndex` slots with each key's value max(w, 0) beside it.  (C,), (C,), (R,) -> (C, 2)
-    int64: column 0 the slot's key, column 1 the float64 bits of its value (0 in free slots)."""
-    table = np.empty((table_keys.shape[0], 2), dtype=np.int64)
-    _fill_cell_table(table_keys, table_rows, np.ascontiguousarray(weights, dtype=np.float64), table, table.view(np.float64))
-    return table
-
-
-@numba.njit(cache=True)
-def _fill_cell_table(table_keys, table_rows, weights, table, values):
-    """One pass over the slots (`values` is `table` seen as float64); max(w, 0) as np.maximum
-    has it (NaN stays NaN)."""
-    for s in range(table_keys.shape[0]):
-        table[s, 0] = table_keys[s]
-        row = table_rows[s]
-        w = weights[row] if row >= 0 else 0.0
-        values[s, 1] = 0.0 if w < 0.0 else w
-
-
-@numba.njit(cache=True, inline="always")
-def routing_key_nb(x, y, z, phi, route_params) -> np.int64:
-    """The packed routing cell of one state (the same cell rule as `Grid.cell`)."""
-    return pack_cell(
-        int(math.floor(x / route_params[1])),
-        int(math.floor(y / route_params[2])),
-        int(math.floor(z / route_params[3])),
-        int(math.floor(wrap(phi) / route_params[4])),
-    )
-
-
-@numba.njit(cache=True, inline="always")
-def routing_value_nb(key, route_params, cell_keys, cell_values) -> float:
-    """J_a of one packed cell: its value in the table, or the default weight of unseen cells."""
-    slot = find_slot(cell_keys, key, np.int64(cell_keys.shape[0] - 1))
-    return cell_values[slot] if slot >= 0 else route_params[5]
-
-
-@numba.njit(cache=True, inline="always")
-def routing_rate_nb(x, y, z, phi, route_params, cell_keys, cell_values) -> float:
-    """J_a at one state."""
-    return routing_value_nb(routing_key_nb(x, y, z, phi, route_params), route_params, cell_keys, cell_values)
 
 
 @numba.njit(cache=True, inline="always")

@@ -21,6 +21,13 @@ import numpy as np
 from atc_env.units import wrap_angle  # noqa: F401  (re-exported: the one bearing wrap)
 
 KEY_OFFSET = 1 << 15
+# A coarse level of a routing grid (atc_env/routing.py) tags its keys with the level in the
+# bearing index: index + (level << LEVEL_SHIFT). Bearing indices of one level then lie in
+# [-LEVEL_SPAN / 2, LEVEL_SPAN / 2), so any bearing cell of at least 2 pi / 1024 rad fits, and
+# level 0 keys are the plain keys of `pack_cell`.
+LEVEL_SHIFT = 10
+LEVEL_SPAN = 1 << LEVEL_SHIFT
+MAX_LEVELS = 16
 EMPTY_KEY = np.int64(np.iinfo(np.int64).min)  # unreachable: would need x = 0 with y, z, phi = -32768
 
 
@@ -33,6 +40,12 @@ def pack_cell(ix: int, iy: int, iz: int, iphi: int) -> np.int64:
         | (np.int64(iz + KEY_OFFSET) << 16)
         | np.int64(iphi + KEY_OFFSET)
     )
+
+
+@numba.njit(cache=True, inline="always")
+def pack_level_cell(level: int, ix: int, iy: int, iz: int, iphi: int) -> np.int64:
+    """The key of a cell of routing level `level` (0: the plain `pack_cell` key)."""
+    return pack_cell(ix, iy, iz, iphi + (level << LEVEL_SHIFT))
 
 
 @numba.njit(cache=True, inline="always")
@@ -216,3 +229,27 @@ def unpack_keys(keys: np.ndarray) -> np.ndarray:
     k = np.asarray(keys, dtype=np.int64)
     fields = [(k >> shift) & 0xFFFF for shift in (48, 32, 16, 0)]
     return np.stack(fields, axis=-1) - KEY_OFFSET
+
+
+def pack_level_cells(level: int, cells: np.ndarray) -> np.ndarray:
+    """Keys of integer cells of routing level `level`.  (..., 4) -> (...)"""
+    c = np.array(cells, dtype=np.int64, copy=True)
+    if np.any((c[..., 3] < -LEVEL_SPAN // 2) | (c[..., 3] >= LEVEL_SPAN // 2)):
+        raise ValueError(f"bearing cell index outside [-{LEVEL_SPAN // 2}, {LEVEL_SPAN // 2}): too fine a bearing "
+                         "cell for a routing level")
+    c[..., 3] += level << LEVEL_SHIFT
+    return pack_cells(c)
+
+
+def key_levels(keys: np.ndarray) -> np.ndarray:
+    """The routing level of each key (`pack_level_cells`).  (...) -> (...) int64"""
+    phi = (np.asarray(keys, dtype=np.int64) & 0xFFFF) - KEY_OFFSET
+    return (phi + LEVEL_SPAN // 2) >> LEVEL_SHIFT
+
+
+def unpack_level_keys(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse of `pack_level_cells`: (levels (...), cells (..., 4)) of level-tagged keys."""
+    levels = key_levels(keys)
+    cells = unpack_keys(keys)
+    cells[..., 3] -= levels << LEVEL_SHIFT
+    return levels, cells

@@ -22,7 +22,8 @@ import torch
 from torch import nn
 
 from atc_env.atomic import atomic_savez, atomic_write_json
-from atc_env.costs import DEFAULT_WEIGHT, U, UNIT_XY, UNIT_Z, V_XY, V_Z, Cost, RoutingGrid, SeparationCylinders
+from atc_env.costs import U, UNIT_XY, UNIT_Z, V_XY, V_Z, Cost, SeparationCylinders
+from atc_env.routing import DEFAULT_WEIGHT, RoutingGrid
 from atc_env.errors import InputError, dataclass_from_json, read_json, read_npz, require_mapping, require_number
 from atc_env.grid import EMPTY_KEY, Grid, KeyIndex
 from irl.features import ROUTING_RESOLUTION, TrajectoryFeatures

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atc_env.costs import PAPER_ROUTING_RESOLUTION
+from atc_env.routing import PAPER_ROUTING_RESOLUTION
 from atc_env.grid import Grid, pack_cells, wrap_angle
 
 ROUTING_RESOLUTION = PAPER_ROUTING_RESOLUTION  # m, m, m, rad (paper: 0.25 km, 0.125 km, 0.125 rad)

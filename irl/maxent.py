@@ -33,7 +33,8 @@ from typing import Callable
 import numpy as np
 import torch
 
-from atc_env.costs import DEFAULT_WEIGHT, U, V_XY, V_Z, Cost
+from atc_env.costs import U, V_XY, V_Z, Cost
+from atc_env.routing import DEFAULT_WEIGHT
 from atc_env.data.flight import Flight
 from atc_env.atomic import atomic_savez
 from atc_env.errors import InputError, dataclass_from_json, read_npz, require_mapping, require_number

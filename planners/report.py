@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from atc_env.atomic import atomic_write
-from atc_env.costs import DEFAULT_WEIGHT, PAPER_ROUTING_RESOLUTION, Cost, RoutingGrid
+from atc_env.costs import Cost
+from atc_env.routing import DEFAULT_WEIGHT, PAPER_ROUTING_RESOLUTION, RoutingGrid
 from atc_env.grid import Grid
 from planners.search.arastar import plan
 from planners.search.result import PlanResult

@@ -10,7 +10,8 @@ import torch
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from atc_env.costs import Cost, RoutingGrid
+from atc_env.costs import Cost
+from atc_env.routing import RoutingGrid
 from atc_env.dynamics import DubinsAirplane
 from atc_env.errors import InputError
 from atc_env.grid import unpack_keys

@@ -12,7 +12,7 @@ import pytest
 import torch
 from torch import nn
 
-from atc_env.costs import RoutingGrid
+from atc_env.routing import RoutingGrid
 from irl.costs import RoutingCost
 from irl.features import expert_trajectory, features
 from irl.maxent import TRAINING_PLANNER, MaxEntTrainer, TrainConfig

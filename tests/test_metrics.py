@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from atc_env.costs import Cost, RoutingGrid
+from atc_env.costs import Cost
+from atc_env.routing import RoutingGrid
 from irl.features import ROUTING_GRID, features, straight_line
 from irl.metrics import (
     SEPARATION_XY_M, SEPARATION_Z_M, FlightResult, average_min_path_difference, cost_margin, feature_cost,

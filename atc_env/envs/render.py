@@ -26,7 +26,7 @@ if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pygame  # noqa: E402
 
-from atc_env.grid import EMPTY_KEY, unpack_keys  # noqa: E402
+from atc_env.routing import level_cells  # noqa: E402
 from atc_env.units import FT  # noqa: E402
 
 BACKGROUND = (18, 24, 33)
@@ -111,7 +111,7 @@ class Renderer:
             if at + label.get_width() < self.size and at + label.get_height() < bottom:
                 surface.blit(label, (at + 2, at + 2))
         if routing is not None:
-            self._cost_scale(surface, float(routing.default))
+            self._cost_scale(surface, routing.unseen)
         if self.airspace_radius and self.airspace_radius * self.scale < self.size:
             pygame.draw.circle(surface, _dim(LOSS, 0.6), (centre, centre), int(self.airspace_radius * self.scale), 1)
         for a, b in runways:
@@ -240,23 +240,24 @@ def frame_array(surface: pygame.Surface) -> np.ndarray:
 
 def routing_shade(routing, size: int, radius: float) -> np.ndarray:
     """(size, size, 3) uint8 background: the cheapest routing weight over altitude and heading
-    per horizontal cell, cheap cells tinted (unseen cells cost `routing.default`)."""
-    keys = np.asarray(routing.table_keys)
-    rows = np.asarray(routing.table_rows)
-    used = keys != EMPTY_KEY
-    cells = unpack_keys(keys[used])  # (N, 4)
-    weights = np.maximum(np.asarray(routing.weights, dtype=np.float64)[rows[used]], 0.0)
+    per horizontal cell, summed over the grid's levels, cheap cells tinted (a cell unseen at
+    every level costs `routing.unseen`)."""
     res_x, res_y = routing.grid.resolution[0], routing.grid.resolution[1]
-    # Pixel centres in world metres, then their routing cells.
+    # Pixel centres in world metres, then their base routing cells.
     coords = (np.arange(size) + 0.5) / size * 2 * radius - radius
     ix = np.floor(coords / res_x).astype(np.int64)  # by pixel column
     iy = np.floor(-coords / res_y).astype(np.int64)  # by pixel row (y up)
-    lo_x, lo_y = ix.min(), iy.min()
-    best = np.full((ix.max() - lo_x + 1, iy.max() - lo_y + 1), float(routing.default))
-    inside = (cells[:, 0] >= lo_x) & (cells[:, 0] <= ix.max()) & (cells[:, 1] >= lo_y) & (cells[:, 1] <= iy.max())
-    np.minimum.at(best, (cells[inside, 0] - lo_x, cells[inside, 1] - lo_y), weights[inside])
-    value = best[ix[None, :] - lo_x, iy[:, None] - lo_y]  # (rows, cols)
-    cheap = 1.0 - np.clip(value / max(float(routing.default), 1e-9), 0.0, 1.0)  # 1 = free corridor
+    value = None
+    for cells, factor, default in zip(level_cells(routing), routing.factors, routing.defaults):
+        lx, ly = ix // factor[0], iy // factor[1]  # the level's columns of the pixels
+        lo_x, lo_y = lx.min(), ly.min()
+        best = np.full((lx.max() - lo_x + 1, ly.max() - lo_y + 1), float(default))
+        cx, cy = cells[:, 0].astype(np.int64), cells[:, 1].astype(np.int64)
+        inside = (cx >= lo_x) & (cx <= lx.max()) & (cy >= lo_y) & (cy <= ly.max())
+        np.minimum.at(best, (cx[inside] - lo_x, cy[inside] - lo_y), cells[inside, 4])
+        part = best[lx[None, :] - lo_x, ly[:, None] - lo_y]  # (rows, cols)
+        value = part if value is None else value + part
+    cheap = 1.0 - np.clip(value / max(routing.unseen, 1e-9), 0.0, 1.0)  # 1 = free corridor
     bg, tint = np.array(BACKGROUND, float), np.array(CORRIDOR, float)
     return (bg + cheap[..., None] * (tint - bg)).astype(np.uint8)
 

@@ -57,12 +57,9 @@ def path_length_bound(states: np.ndarray, goals: np.ndarray, model: DubinsAirpla
 
 
 def max_rate(cost) -> float:
-    """The largest routing rate J_a anywhere: max(largest weight, default); 0 without routing."""
+    """The largest routing rate J_a anywhere (`RoutingGrid.largest_rate`); 0 without routing."""
     routing = getattr(cost, "routing", None)
-    if routing is None:
-        return 0.0
-    weights = np.asarray(routing.weights, dtype=np.float64)
-    return float(max(routing.default, np.max(weights, initial=0.0)))
+    return 0.0 if routing is None else routing.largest_rate()
 
 
 def cost_to_go_bound(states: np.ndarray, goals: np.ndarray, model: DubinsAirplane, cost=None) -> np.ndarray:

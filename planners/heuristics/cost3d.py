@@ -23,11 +23,13 @@ import numba
 import numpy as np
 
 from atc_env.airspace import Airspace
-from atc_env.costs import RoutingGrid
+from atc_env.routing import RoutingGrid
 from atc_env.dynamics import DubinsAirplane
-from atc_env.grid import EMPTY_KEY, KEY_OFFSET
+from atc_env.grid import EMPTY_KEY, KEY_OFFSET, LEVEL_SHIFT, LEVEL_SPAN
 from planners.heuristics.region import goal_box
-from planners.heuristics.tables import TableCache, dijkstra_pop, dijkstra_push, multiple_of, routing_digest, square_cell_side
+from planners.heuristics.tables import (
+    TableCache, dijkstra_pop, dijkstra_push, multiple_of, nested_count, routing_digest, square_cell_side,
+)
 
 
 @dataclass(frozen=True)
@@ -119,10 +121,11 @@ def cost_to_go(
 
 def airspace_cheapest(routing: RoutingGrid, cell: np.ndarray, airspace: Airspace, digest: str) -> tuple[np.ndarray, np.ndarray]:
     """Cheapest routing weight per coarse cell of the whole airspace box, over every bearing and
-    the routing cells inside; `default` where one may be unseen. It depends on the routing cost
-    and the cell only, so it is built once per cost (one pass over the routing table) and every
-    plan's region is a slice of it.  -> ((nx, ny, nz) float64 read-only, (3,) int64 global index
-    of cell (0, 0, 0))"""
+    the routing cells inside; a level's `default` where one of its cells may be unseen, summed
+    over the levels (a sum of minima is at most the minimum of the sums: still a lower bound).
+    It depends on the routing cost and the cell only, so it is built once per cost (one pass
+    over the routing table per level) and every plan's region is a slice of it.
+    -> ((nx, ny, nz) float64 read-only, (3,) int64 global index of cell (0, 0, 0))"""
     key = (digest, tuple(cell), airspace)
     hit = _WHOLE.get(key)
     if hit is not None:
@@ -132,15 +135,21 @@ def airspace_cheapest(routing: RoutingGrid, cell: np.ndarray, airspace: Airspace
     origin = np.floor(lo / cell).astype(np.int64)
     shape = tuple(np.floor(hi / cell).astype(np.int64) - origin + 1)
     ratio = (cell / rho[:3]).round().astype(np.int64)
-    n_phi = int(math.floor(math.nextafter(math.pi, 0.0) / rho[3]) - math.floor(-math.pi / rho[3]) + 1)
-    per_cell = int(np.prod(ratio)) * n_phi
-    cheapest = np.full(shape, np.inf)
-    count = np.zeros(shape, dtype=np.int64)
-    _scatter_cheapest(routing.table_keys, routing.table_rows, routing.weights, ratio, origin, cheapest, count)
-    cheapest = np.where(count < per_cell, np.minimum(cheapest, routing.default), cheapest)
-    cheapest.flags.writeable = False
-    _WHOLE.put(key, (cheapest, origin))
-    return cheapest, origin
+    phi_lo, phi_hi = math.floor(-math.pi / rho[3]), math.floor(math.nextafter(math.pi, 0.0) / rho[3])
+    total = None
+    for level, (factor, default) in enumerate(zip(routing.factors, routing.defaults)):
+        per_axis = [nested_count(int(r), int(f)) for r, f in zip(ratio, factor[:3])]
+        n_phi = phi_hi // int(factor[3]) - phi_lo // int(factor[3]) + 1
+        per_cell = int(np.prod(per_axis)) * n_phi
+        cheapest = np.full(shape, np.inf)
+        count = np.zeros(shape, dtype=np.int64)
+        _scatter_cheapest(routing.table_keys, routing.table_rows, routing.weights, ratio, origin, cheapest, count,
+                          level, factor[:3].copy())
+        cheapest = np.where(count < per_cell, np.minimum(cheapest, default), cheapest)
+        total = cheapest if total is None else total + cheapest
+    total.flags.writeable = False
+    _WHOLE.put(key, (total, origin))
+    return total, origin
 
 
 _CACHE = TableCache(32)
@@ -148,25 +157,29 @@ _WHOLE = TableCache(2)  # ~9 MB each: the current snapshot and the one before
 
 
 @numba.njit(cache=True)
-def _scatter_cheapest(table_keys, table_rows, weights, ratio, origin, cheapest, count):
-    """Per coarse cell: the smallest max(w, 0) of the routing cells in it, and how many there
-    are (one pass over the routing table; keys unpacked as `atc_env.grid.unpack_keys` does)."""
+def _scatter_cheapest(table_keys, table_rows, weights, ratio, origin, cheapest, count, level, factor):
+    """Per coarse cell: the smallest max(w, 0) of routing level `level`'s cells that meet it, and
+    how many meet it (one pass over the routing table; keys unpacked as
+    `atc_env.grid.unpack_level_keys` does). A level cell `factor` base cells wide covers base
+    cells i f .. i f + f - 1, so the coarse cells (i f) // ratio .. (i f + f - 1) // ratio."""
     nx, ny, nz = cheapest.shape
     for n in range(table_keys.shape[0]):
         key = table_keys[n]
         if key == EMPTY_KEY:
             continue
+        if (((key & 0xFFFF) - KEY_OFFSET + LEVEL_SPAN // 2) >> LEVEL_SHIFT) != level:
+            continue
         i = ((key >> 48) & 0xFFFF) - KEY_OFFSET
         j = ((key >> 32) & 0xFFFF) - KEY_OFFSET
         k = ((key >> 16) & 0xFFFF) - KEY_OFFSET
-        ci = i // ratio[0] - origin[0]
-        cj = j // ratio[1] - origin[1]
-        ck = k // ratio[2] - origin[2]
-        if 0 <= ci < nx and 0 <= cj < ny and 0 <= ck < nz:
-            w = max(weights[table_rows[n]], 0.0)
-            if w < cheapest[ci, cj, ck]:
-                cheapest[ci, cj, ck] = w
-            count[ci, cj, ck] += 1
+        w = max(weights[table_rows[n]], 0.0)
+        for ci in range(i * factor[0] // ratio[0] - origin[0], (i * factor[0] + factor[0] - 1) // ratio[0] - origin[0] + 1):
+            for cj in range(j * factor[1] // ratio[1] - origin[1], (j * factor[1] + factor[1] - 1) // ratio[1] - origin[1] + 1):
+                for ck in range(k * factor[2] // ratio[2] - origin[2], (k * factor[2] + factor[2] - 1) // ratio[2] - origin[2] + 1):
+                    if 0 <= ci < nx and 0 <= cj < ny and 0 <= ck < nz:
+                        if w < cheapest[ci, cj, ck]:
+                            cheapest[ci, cj, ck] = w
+                        count[ci, cj, ck] += 1
 
 
 @numba.njit(cache=True)

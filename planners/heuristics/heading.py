@@ -40,12 +40,12 @@ import numba
 import numpy as np
 
 from atc_env.airspace import Airspace
-from atc_env.costs import RoutingGrid
+from atc_env.routing import RoutingGrid
 from atc_env.dynamics import DubinsAirplane
-from atc_env.grid import EMPTY_KEY, KEY_OFFSET
+from atc_env.grid import EMPTY_KEY, KEY_OFFSET, LEVEL_SHIFT, LEVEL_SPAN
 from atc_env.units import TWO_PI, wrap, wrap_angle
 from planners.heuristics.region import goal_box
-from planners.heuristics.tables import TableCache, dijkstra_pop, dijkstra_push, routing_digest, square_cell_side
+from planners.heuristics.tables import TableCache, dijkstra_pop, dijkstra_push, nested_count, routing_digest, square_cell_side
 
 
 @dataclass(frozen=True)
@@ -278,46 +278,60 @@ def _source_cells(goal, tol, a, radius, bins, origin, shape) -> np.ndarray:
 
 
 def _cheapest_by_column_and_bin(routing: RoutingGrid, a: float, bins: int, origin, shape, digest: str) -> np.ndarray:
-    """Cheapest J_a per (x-y cell, bearing bin) over every height; `default` wherever a routing
-    cell of the column may be unseen (always, in practice: columns span the whole airspace).
+    """Cheapest J_a per (x-y cell, bearing bin) over every height, summed over the routing
+    levels: each level's smallest weight meeting the column and bin, or its `default` wherever
+    one of its cells there may be unseen (always, in practice: columns span the whole airspace).
     It does not depend on the goal: built once per routing cost (`digest`) for all its goals,
     read-only."""
     key = (digest, a, bins, tuple(origin), tuple(shape))
     hit = _COLUMNS.get(key)
     if hit is not None:
         return hit
-    out = np.full((shape[0], shape[1], bins), float(routing.default))
     rho = routing.grid.rho
-    _scatter_min(out, routing.table_keys, routing.table_rows, routing.weights, int(round(a / rho[0])),
-                 float(rho[3]), origin[0], origin[1])
+    ratio = int(round(a / rho[0]))
+    out = None
+    for level, (factor, default) in enumerate(zip(routing.factors, routing.defaults)):
+        for f in factor[:2]:
+            nested_count(ratio, int(f))  # the level's cells must nest in the columns
+        part = np.full((shape[0], shape[1], bins), float(default))
+        _scatter_min(part, routing.table_keys, routing.table_rows, routing.weights, ratio, float(rho[3]), origin[0],
+                     origin[1], level, factor.copy())
+        out = part if out is None else out + part
     out.flags.writeable = False
     _COLUMNS.put(key, out)
     return out
 
 
 @numba.njit(cache=True)
-def _scatter_min(out, table_keys, table_rows, weights, ratio, rho_phi, i0, j0):
-    """One pass over the routing table (keys unpacked as `atc_env.grid.unpack_keys` does): the
-    cell's bearing interval [p rho, (p + 1) rho) within [-pi, pi) meets bins m_lo..m_hi."""
+def _scatter_min(out, table_keys, table_rows, weights, ratio, rho_phi, i0, j0, level, factor):
+    """One pass over the routing table (keys unpacked as `atc_env.grid.unpack_level_keys` does),
+    level `level`'s cells only: a cell factor[0] base cells wide covers columns
+    (i f) // ratio .. (i f + f - 1) // ratio, and its bearing interval, base cells p f .. p f + f - 1
+    ([p f rho, (p f + f) rho) within [-pi, pi)), meets bins m_lo..m_hi."""
     nx, ny, bins = out.shape
     beta = 2.0 * math.pi / bins
     for n in range(table_keys.shape[0]):
         key = table_keys[n]
         if key == EMPTY_KEY:
             continue
-        i = (((key >> 48) & 0xFFFF) - KEY_OFFSET) // ratio - i0
-        j = (((key >> 32) & 0xFFFF) - KEY_OFFSET) // ratio - j0
-        if not (0 <= i < nx and 0 <= j < ny):
-            continue
         p = ((key & 0xFFFF) - KEY_OFFSET)
-        lo = max(p * rho_phi, -math.pi)
-        hi = min((p + 1) * rho_phi, math.pi)
+        if ((p + LEVEL_SPAN // 2) >> LEVEL_SHIFT) != level:
+            continue
+        p -= level << LEVEL_SHIFT
+        i = ((key >> 48) & 0xFFFF) - KEY_OFFSET
+        j = ((key >> 32) & 0xFFFF) - KEY_OFFSET
+        lo = max(p * factor[3] * rho_phi, -math.pi)
+        hi = min((p * factor[3] + factor[3]) * rho_phi, math.pi)
         m_lo = max(int(math.floor((lo + math.pi) / beta)), 0)
         m_hi = min(int(math.ceil((hi + math.pi) / beta)) - 1, bins - 1)
         w = max(weights[table_rows[n]], 0.0)
-        for m in range(m_lo, m_hi + 1):
-            if w < out[i, j, m]:
-                out[i, j, m] = w
+        for ci in range(i * factor[0] // ratio - i0, (i * factor[0] + factor[0] - 1) // ratio - i0 + 1):
+            for cj in range(j * factor[1] // ratio - j0, (j * factor[1] + factor[1] - 1) // ratio - j0 + 1):
+                if not (0 <= ci < nx and 0 <= cj < ny):
+                    continue
+                for m in range(m_lo, m_hi + 1):
+                    if w < out[ci, cj, m]:
+                        out[ci, cj, m] = w
 
 
 @numba.njit(cache=True)

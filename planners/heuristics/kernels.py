@@ -160,7 +160,7 @@ def heuristic_params(start: np.ndarray, goal: np.ndarray, cost: Cost, config) ->
     # bounds by it (101x for an untrained cost where every cell weighs the default 100).
     floor = 1.0
     if cost.routing is not None:
-        floor += min(cost.routing.default, float(np.maximum(cost.routing.weights, 0.0).min(initial=np.inf)))
+        floor += cost.routing.cheapest_rate()
     hp[H_DUBINS_SCALE] = floor * float(np.min(seg * model.samples / model.primitive_lengths()))
     hp[H_LINE_SCALE] = floor  # the straight line is never longer than the chords
     # v t horizontal metres are flown as horizontal chords, shorter than the arcs by this ratio

@@ -7,7 +7,7 @@ from collections import OrderedDict
 
 import numba
 
-from atc_env.costs import RoutingGrid
+from atc_env.routing import RoutingGrid
 
 
 def square_cell_side(routing: RoutingGrid, cell_xy: float, table: str) -> float:
@@ -17,6 +17,15 @@ def square_cell_side(routing: RoutingGrid, cell_xy: float, table: str) -> float:
     if rho[0] != rho[1]:
         raise ValueError(f"the {table} needs a routing grid with square x-y cells")
     return multiple_of(cell_xy, float(rho[0]))
+
+
+def nested_count(ratio: int, factor: int) -> int:
+    """How many cells of a level `factor` base cells wide meet one table cell `ratio` base cells
+    wide, both aligned at 0 (one divides the other: the cells nest)."""
+    if ratio % factor and factor % ratio:
+        raise ValueError(f"a routing level {factor} base cells wide does not nest in a heuristic cell {ratio} base "
+                         "cells wide: choose level factors that divide or are multiples of it (powers of two)")
+    return max(ratio // factor, 1)
 
 
 def multiple_of(value: float, unit: float) -> float:

@@ -45,7 +45,8 @@ import time
 import numpy as np
 
 from atc_env.airspace import Airspace, in_goal_region
-from atc_env.costs import PAPER_ROUTING_RESOLUTION, Cost, RoutingGrid, SeparationCylinders
+from atc_env.costs import Cost, SeparationCylinders
+from atc_env.routing import PAPER_ROUTING_RESOLUTION, RoutingGrid
 from atc_env.grid import Grid, wrap_angle
 from planners.heuristics.kernels import (
     H_DUBINS_SCALE, H_GUIDE_ON, dubins_heuristic, full_heuristic, greedy_guide, heuristic_params, length_bound,
@@ -224,7 +225,7 @@ class _AnytimeSearch:
         eps = (self.guided_eps if self.in_guided else cfg.greedy_eps) if self.greedy else cfg.eps_initial
         weight = 0.0
         if self.greedy:  # the guide is in cost units already; metres are priced at 1 + default
-            weight = 1.0 if self.hp[H_GUIDE_ON] else 1.0 + self.cost.routing.default
+            weight = 1.0 if self.hp[H_GUIDE_ON] else 1.0 + self.cost.routing.unseen
         s.fctr[sk.F_EPS], s.fctr[sk.F_WEIGHT] = eps, weight
         s.heap[0] = (open_key(0.0, s.rh[0], s.rlen[0], eps, weight), 0.0, 0.0)
         s.ctr[sk.REOPEN] = 1 if (eps <= cfg.eps_final and not self.greedy) else 0

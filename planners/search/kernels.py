@@ -15,7 +15,8 @@ import math
 import numba
 import numpy as np
 
-from atc_env.costs import routing_key_nb, routing_value_nb, separation_rate_nb
+from atc_env.costs import separation_rate_nb
+from atc_env.routing import routing_key_nb, routing_total_nb
 from atc_env.grid import EMPTY_KEY, hash_key, pack_cell
 from atc_env.units import wrap
 from planners.heuristics.kernels import (
@@ -209,7 +210,7 @@ def _improve(
                         m = memo_slot(cell)
                         if memo_keys[m] != cell:
                             memo_keys[m] = cell
-                            memo_j[m] = routing_value_nb(cell, route_params, cell_keys, cell_values)
+                            memo_j[m] = routing_total_nb(cell, route_params, cell_keys, cell_values)
                         j = memo_j[m]
                     if sep_on:
                         j += separation_rate_nb(sx, sy, sz, t_node + dt * (k + 1) / n_samples, sep_params, clock, positions)

@@ -431,7 +431,8 @@ def test_agents_by_callsign_and_iso_start(lfpg_arrivals):
 
 
 def test_reward_under_a_routing_and_separation_cost():
-    from atc_env.costs import Cost, RoutingGrid, SeparationCylinders
+    from atc_env.costs import Cost, SeparationCylinders
+    from atc_env.routing import RoutingGrid
     from atc_env.grid import Grid
 
     probe = arrivals_v0.parallel_env(agents=4, start="2021-10-07T12:10:00", max_cycles=20, fixed_agents=False)

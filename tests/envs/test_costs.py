@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from atc_env.costs import Cost, RoutingGrid, SeparationCylinders, cost_rates_nb
+from atc_env.costs import Cost, SeparationCylinders, cost_rates_nb
+from atc_env.routing import RoutingGrid
 from atc_env.grid import Grid
 
 ROUTING = Grid((250.0, 250.0, 125.0, 0.125))

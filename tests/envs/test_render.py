@@ -8,7 +8,8 @@ import numpy as np
 import pygame
 from pettingzoo.test import render_test
 
-from atc_env.costs import Cost, RoutingGrid
+from atc_env.costs import Cost
+from atc_env.routing import RoutingGrid
 from atc_env.envs import arrivals
 from atc_env.envs.render import AGENT, GOAL, REPLAY, RING_LABEL, TEXT, Renderer, routing_shade
 

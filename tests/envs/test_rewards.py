@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from atc_env.costs import Cost, RoutingGrid
+from atc_env.costs import Cost
+from atc_env.routing import RoutingGrid
 from atc_env.dynamics import DubinsAirplane
 from atc_env.envs import arrivals
 from atc_env.envs.rewards import cost_to_go_bound, max_rate, path_length_bound

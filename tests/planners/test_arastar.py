@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from atc_env.airspace import Airspace
-from atc_env.costs import Cost, RoutingGrid, SeparationCylinders
+from atc_env.costs import Cost, SeparationCylinders
+from atc_env.routing import RoutingGrid
 from atc_env.dynamics import DubinsAirplane, Lattice
 from atc_env.grid import Grid, wrap_angle
 from planners import DEFAULT_TOLERANCE, plan
