@@ -10,7 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 
-from atc_env.costs import DEFAULT_WEIGHT, U, V_XY, V_Z
+from atc_env.costs import U, V_XY, V_Z
+from atc_env.routing import DEFAULT_WEIGHT
 from planners import PlannerConfig
 
 # Training plans: a deterministic budget (about 4 s a plan here; the clock is a safety net far

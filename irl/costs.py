@@ -21,8 +21,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from atc_env.costs import DEFAULT_WEIGHT, U, UNIT_XY, UNIT_Z, V_XY, V_Z, Cost, RoutingGrid, SeparationCylinders
+from atc_env.costs import U, UNIT_XY, UNIT_Z, V_XY, V_Z, Cost, SeparationCylinders
 from atc_env.errors import InputError
+from atc_env.routing import DEFAULT_WEIGHT, RoutingGrid
 from atc_env.grid import EMPTY_KEY, Grid, KeyIndex
 from irl.features import ROUTING_RESOLUTION, TrajectoryFeatures
 

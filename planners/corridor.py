@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from atc_env.costs import DEFAULT_WEIGHT, PAPER_ROUTING_RESOLUTION, Cost, RoutingGrid
+from atc_env.costs import Cost
+from atc_env.routing import DEFAULT_WEIGHT, PAPER_ROUTING_RESOLUTION, RoutingGrid
 from atc_env.grid import Grid
 
 
