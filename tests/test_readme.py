@@ -13,8 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from irl.maxent import TrainConfig
-from irl.train import train_command
+from irl.commands.options import TrainCommand
+from irl.commands.train import run as train
+from irl.config import TrainConfig
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 MODEL_LITERAL = '"runs/lfpg"'
@@ -49,7 +50,7 @@ def test_quickstart_block_is_found():
 @pytest.fixture(scope="module")
 def small_model(tmp_path_factory):
     out = tmp_path_factory.mktemp("readme") / "model"
-    train_command("LFPG", None, out, seed=0, config=QUICK, quiet=True)
+    train(TrainCommand(out=out, train=QUICK), quiet=True)
     return out
 
 
