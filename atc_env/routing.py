@@ -241,6 +241,24 @@ def level_cells(routing: RoutingGrid) -> list[np.ndarray]:
     return [table[levels == level] for level in range(routing.n_levels)]
 
 
+def column_cheapest(routing: RoutingGrid, ix: np.ndarray, iy: np.ndarray) -> np.ndarray:
+    """J_a's cheapest value over heights and bearings above base x-y columns, summed over the
+    levels (each level's smallest weight above the column, or its default): the background of
+    drawings. ix (W,), iy (H,) base column indices -> (H, W)"""
+    ix, iy = np.asarray(ix, dtype=np.int64), np.asarray(iy, dtype=np.int64)
+    value = None
+    for cells, factor, default in zip(level_cells(routing), routing.factors, routing.defaults):
+        lx, ly = ix // factor[0], iy // factor[1]  # the level's columns
+        lo_x, lo_y = lx.min(), ly.min()
+        best = np.full((lx.max() - lo_x + 1, ly.max() - lo_y + 1), float(default))
+        cx, cy = cells[:, 0].astype(np.int64), cells[:, 1].astype(np.int64)
+        inside = (cx >= lo_x) & (cx <= lx.max()) & (cy >= lo_y) & (cy <= ly.max())
+        np.minimum.at(best, (cx[inside] - lo_x, cy[inside] - lo_y), cells[inside, 4])
+        part = best[lx[None, :] - lo_x, ly[:, None] - lo_y]  # (H, W)
+        value = part if value is None else value + part
+    return value
+
+
 def _require_finite(weights: np.ndarray) -> None:
     if not np.all(np.isfinite(weights)):
         raise ValueError("routing weights contain NaN or infinite values")

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 
+import numpy as np
+
 from atc_env.costs import U, V_XY, V_Z
-from atc_env.routing import DEFAULT_WEIGHT
+from atc_env.routing import DEFAULT_WEIGHT, CoarseLevel
 from planners import PlannerConfig
 
 # Training plans: a deterministic budget (about 4 s a plan here; the clock is a safety net far
@@ -60,7 +62,14 @@ class TrainConfig:
     noise_std: tuple[float, float, float] | None = None  # m, x y z: sampled noise instead of `spread`
     noise_draws: int = 1  # noisy copies per sample (with noise_std)
     spacing: float = 300.0  # m, arc length between charged samples (the planner's)
-    default_weight: float = DEFAULT_WEIGHT  # J_a of unseen cells: a metre there costs 1 + this (paper: 100)
+    default_weight: float = DEFAULT_WEIGHT  # J_a of a cell unseen at every level: a metre there costs 1 + this (paper: 100)
+    # Coarse levels of J_a summed with the base grid (docs/design.md, "The routing cost"): level l's
+    # cell is level_growth^l base cells along x, y, z and bearing, its cells nested in the base
+    # grid's, so a held-out flight beside the training tracks still finds their coarse cells.
+    routing_levels: int = 1  # levels in all, the base grid included (1: the paper's one grid)
+    level_growth: tuple[int, int, int, int] = (2, 2, 2, 2)  # base cells per cell from one level to the next: x, y, z, bearing
+    level_default_share: float = 0.5  # share of default_weight the coarse levels hold together, split evenly (the base keeps the rest)
+    level_step: float = 0.5  # level l's routing step is routing_step x level_step^l (coarse cells gather more counts)
     v_xy_m: float = V_XY  # m, initial horizontal threshold of J_o (paper: 60 cells of 125 m)
     v_z_m: float = V_Z  # m, initial vertical threshold of J_o (paper: 60 cells of 50 m)
     u: float = U  # J_o slope: J_o per (vertical cell x horizontal cell) inside both thresholds (paper: 1)
@@ -88,7 +97,8 @@ class TrainConfig:
     # (a config without `stage_two_tolerance` ran exactly `stage_two_epochs` separation epochs,
     # one without `batch_size` planned one flight per snapshot).
     JSON_ADDED = {"stage_two_tolerance": 0.0, "batch_size": 1, "stage_two_batch_size": None,
-                  "stage_two_obstacles": "planned"}
+                  "stage_two_obstacles": "planned", "routing_levels": 1, "level_growth": (2, 2, 2, 2),
+                  "level_default_share": 0.5, "level_step": 0.5}
 
     def __post_init__(self) -> None:
         if self.epochs < 0 or self.warmup_epochs < 0 or self.stage_two_epochs < 0:
@@ -103,10 +113,36 @@ class TrainConfig:
             raise ValueError(f"planner must be a planners.search.config.PlannerConfig, got {type(self.planner).__name__}")
         if self.spread is not None and self.noise_std is not None:
             raise ValueError("give spread or noise_std, not both (features takes one of them)")
+        if isinstance(self.routing_levels, bool) or not isinstance(self.routing_levels, int) or not 1 <= self.routing_levels <= 8:
+            raise ValueError(f"routing_levels must be a whole number in 1..8, got {self.routing_levels!r}")
+        if len(self.level_growth) != 4 or not all(isinstance(g, int) and not isinstance(g, bool) and g >= 1
+                                                  for g in self.level_growth):
+            raise ValueError(f"level_growth must be four whole numbers >= 1 (x, y, z, bearing), got {self.level_growth!r}")
+        if not (0.0 <= self.level_default_share < 1.0):
+            raise ValueError(f"level_default_share must lie in [0, 1), got {self.level_default_share!r}")
+        if not (0.0 < self.level_step <= 1.0):
+            raise ValueError(f"level_step must lie in (0, 1], got {self.level_step!r}")
         for name in ("batch_size", "stage_two_batch_size"):
             value = getattr(self, name)
             if (value is not None or name == "batch_size") and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
                 raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
+
+    @property
+    def base_default(self) -> float:
+        """J_a of an unseen base cell: default_weight less the coarse levels' share."""
+        if self.routing_levels == 1:
+            return self.default_weight
+        return self.default_weight * (1.0 - self.level_default_share)
+
+    def coarse_levels(self) -> tuple[CoarseLevel, ...]:
+        """The routing grid's coarse levels (atc_env.routing.CoarseLevel), from the level settings."""
+        n = self.routing_levels - 1
+        return tuple(CoarseLevel(tuple(g ** level for g in self.level_growth), self.default_weight * self.level_default_share / n)
+                     for level in range(1, n + 1))
+
+    def level_steps(self) -> np.ndarray:
+        """(L,) the routing step's factor at each level: level_step^l."""
+        return self.level_step ** np.arange(self.routing_levels, dtype=np.float64)
 
     @property
     def total_epochs(self) -> int:
@@ -120,7 +156,7 @@ class TrainConfig:
     @classmethod
     def from_json(cls, data: dict) -> "TrainConfig":
         data = {**cls.JSON_ADDED, **dict(data)}
-        for name in ("noise_std", "spread", "routing_resolution"):
+        for name in ("noise_std", "spread", "routing_resolution", "level_growth"):
             if data.get(name) is not None:
                 data[name] = tuple(data[name])
         if "planner" in data:

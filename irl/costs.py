@@ -23,8 +23,8 @@ from torch import nn
 
 from atc_env.costs import U, UNIT_XY, UNIT_Z, V_XY, V_Z, Cost, SeparationCylinders
 from atc_env.errors import InputError
-from atc_env.routing import DEFAULT_WEIGHT, RoutingGrid
-from atc_env.grid import EMPTY_KEY, Grid, KeyIndex
+from atc_env.routing import DEFAULT_WEIGHT, CoarseLevel, RoutingGrid
+from atc_env.grid import EMPTY_KEY, Grid, KeyIndex, key_levels
 from irl.features import ROUTING_RESOLUTION, TrajectoryFeatures
 
 
@@ -42,12 +42,17 @@ class RoutingCost(nn.Module):
     `cost_on` let a training step run on the rows a flight touches alone (irl/maxent.py).
     """
 
-    def __init__(self, resolution: tuple[float, float, float, float] = ROUTING_RESOLUTION, default: float = DEFAULT_WEIGHT) -> None:
+    def __init__(self, resolution: tuple[float, float, float, float] = ROUTING_RESOLUTION, default: float = DEFAULT_WEIGHT,
+                 coarse: tuple[CoarseLevel, ...] = ()) -> None:
         super().__init__()
         if default < 0:
             raise ValueError(f"the default routing weight must be >= 0, got {default}")
         self.grid = Grid(tuple(float(r) for r in resolution))
         self.default = float(default)
+        # coarse levels (atc_env/routing.py): keys of level l carry l; a new row starts at its level's default
+        self.coarse = tuple(coarse)
+        self.factors = np.array([(1, 1, 1, 1), *(level.factor for level in self.coarse)], dtype=np.int64)  # (L, 4)
+        self.defaults = np.array([self.default, *(level.default for level in self.coarse)])  # (L,)
         self.index = KeyIndex()
         self._buffer = torch.empty(0, dtype=torch.float64)  # (capacity,) rows 0..n-1 are `weight`
         self._mark = np.empty(0, dtype=np.int64)  # (capacity,) -1, scratch of `touch`
@@ -77,7 +82,10 @@ class RoutingCost(nn.Module):
             buffer[:n_old] = w
             self._buffer = buffer
             self._mark = np.full(buffer.shape[0], -1, dtype=np.int64)
-        self._buffer[n_old:n] = self.default
+        if self.coarse:
+            self._buffer[n_old:n] = torch.from_numpy(self.defaults[key_levels(self.index.keys[n_old:n])])
+        else:
+            self._buffer[n_old:n] = self.default
         self.weight = nn.Parameter(self._buffer[:n])
 
     def load(self, keys: np.ndarray, weights: np.ndarray) -> None:
@@ -124,10 +132,10 @@ class RoutingCost(nn.Module):
         self.weight[torch.from_numpy(rows)] = values
 
     def values(self, keys: np.ndarray) -> np.ndarray:
-        """max(w, 0) at cells, `default` where unseen.  (N,) -> (N,)"""
+        """max(w, 0) at cells, their level's default where unseen.  (N,) -> (N,)"""
         rows = self.index.find(keys)
         w = self.weight.detach().numpy()
-        out = np.full(rows.shape, self.default)
+        out = self.defaults[key_levels(keys)] if self.coarse else np.full(rows.shape, self.default)
         seen = rows >= 0
         out[seen] = np.maximum(w[rows[seen]], 0.0)
         return out
@@ -145,7 +153,8 @@ class RoutingCost(nn.Module):
         digest its heuristic tables are cached by, once a batch rather than once a plan.
         """
         w = self.weight.detach().numpy().copy()
-        return RoutingGrid.frozen(self.index.table_keys.copy(), self.index.table_rows.copy(), w, self.grid, self.default)
+        return RoutingGrid.frozen(self.index.table_keys.copy(), self.index.table_rows.copy(), w, self.grid, self.default,
+                                  self.coarse)
 
 
 @numba.njit(cache=True)

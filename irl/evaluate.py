@@ -23,17 +23,17 @@ from irl.costs import with_traffic
 from irl.features import expert_trajectory, features, learner_trajectory, obstacle_tracks, straight_line
 from irl.metrics import (
     TIMEOUT_POLICY, FlightResult, average_min_path_difference, cost_margin, final_state_error, path_length_ratio,
-    separation_losses, summarize,
+    frechet_distance, separation_losses, summarize, symmetric_path_difference,
 )
 from irl.parallel import Workers, plan_item, plan_task, waves
 from irl.split import flight_id, flow_of
 from planners import PlannerConfig, PlanResult
 
 
-def _evaluate_plan(flight: Flight, result: PlanResult, routing_cost: Cost, spacing: float) -> FlightResult:
+def score_plan(flight: Flight, result: PlanResult, routing_cost: Cost, spacing: float) -> FlightResult:
     if result.timed_out:
-        line = straight_line(flight.states[0], flight.states[-1], spacing)
-        diff = average_min_path_difference(line, flight.states, flight.t)
+        states = straight_line(flight.states[0], flight.states[-1], spacing)
+        diff = average_min_path_difference(states, flight.states, flight.t)
         final, bearing, ratio, margin = np.nan, np.nan, np.nan, np.nan
     else:
         states, times = learner_trajectory(result)
@@ -46,6 +46,8 @@ def _evaluate_plan(flight: Flight, result: PlanResult, routing_cost: Cost, spaci
         timed_out=bool(result.timed_out), min_path_diff_m=float(diff), final_error_m=final,
         final_bearing_error_rad=bearing, length_ratio=ratio, margin_m=margin, seconds=float(result.seconds),
         expansions=int(result.expansions), bound=np.nan if result.timed_out else float(result.epsilon),
+        symmetric_diff_m=symmetric_path_difference(states, flight.states, flight.t),
+        frechet_m=frechet_distance(states, flight.states, flight.t),
     )
 
 
@@ -164,8 +166,10 @@ def compare(heldout: list[Flight], planner: PlannerConfig, routing_only: Cost, c
     plans: dict[str, list[PlanResult]] = {"baseline": [], "learned": []}
     for (name, flight), result in zip(jobs, done):
         plans[name].append(result)
-        results[name].append(_evaluate_plan(flight, result, routing_only, cfg.spacing))
+        results[name].append(score_plan(flight, result, routing_only, cfg.spacing))
+    farther = sum(l.min_path_diff_m > b.min_path_diff_m for l, b in zip(results["learned"], results["baseline"]))
     part = {"baseline": summarize(results["baseline"]), "learned": summarize(results["learned"]),
+            "n_learned_farther_than_baseline": int(farther),
             "heldout": [flight_id(f) for f in heldout],
             "per_flight": {name: [r.as_dict() for r in rs] for name, rs in results.items()}}
     return part, plans

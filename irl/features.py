@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atc_env.routing import PAPER_ROUTING_RESOLUTION
+from atc_env.routing import PAPER_ROUTING_RESOLUTION, level_keys_of_cells
 from atc_env.grid import Grid, pack_cells, wrap_angle
 
 ROUTING_RESOLUTION = PAPER_ROUTING_RESOLUTION  # m, m, m, rad (paper: 0.25 km, 0.125 km, 0.125 rad)
@@ -105,6 +105,7 @@ def features(
     rng: np.random.Generator | None = None,
     draws: int = 1,
     spread: tuple[float, float, float, float] | None = None,
+    levels: np.ndarray | None = None,
 ) -> TrajectoryFeatures:
     """Features of a trajectory given as states (N, 4) and times (N,) (recorded or planned).
 
@@ -115,15 +116,19 @@ def features(
     With `spread` (standard deviations in m, m, m, rad), each sample is instead shared among
     the neighbouring cells by exact Gaussian weights: the expectation of that noise, with no
     sampling variance and no rng (`gaussian_spread`). The two are exclusive.
+
+    With `levels` ((L, 4) base cells per cell of each routing level, `RoutingGrid.factors`),
+    every charged base cell is charged at each level too, with the same weight: the keys of
+    level 0 first, then those of level 1, ... (atc_env/routing.py's nesting rule).
     """
     pts, pts_t, lengths = resample_by_arc_length(states, times, spacing)
     weights = lengths / spacing
     if spread is not None:
         if noise_std is not None:
             raise ValueError("give noise_std or spread, not both")
-        keys, key_weights = gaussian_spread(pts, weights, grid, spread)
+        cells, key_weights = gaussian_spread_cells(pts, weights, grid, spread)
     elif noise_std is None:
-        keys = grid.key(pts)
+        cells = grid.cell(pts)
         key_weights = weights.copy()
     else:
         if rng is None:
@@ -135,8 +140,13 @@ def features(
             raise ValueError(f"noise_std must be three non-negative metres (x, y, z), got {noise_std}")
         noisy = np.repeat(pts, draws, axis=0)
         noisy[:, :3] += rng.normal(size=(noisy.shape[0], 3)) * sigma
-        keys = grid.key(noisy)
+        cells = grid.cell(noisy)
         key_weights = np.repeat(weights, draws) / draws
+    if levels is None or len(levels) == 1:
+        keys = pack_cells(cells)
+    else:
+        keys = level_keys_of_cells(cells, np.asarray(levels, dtype=np.int64)).ravel()
+        key_weights = np.tile(key_weights, len(levels))
     return TrajectoryFeatures(
         states=pts, times=pts_t, weights=weights, keys=keys, key_weights=key_weights, spacing=float(spacing)
     )
@@ -145,9 +155,17 @@ def features(
 def gaussian_spread(
     points: np.ndarray, weights: np.ndarray, grid: Grid, sigma: tuple[float, float, float, float], reach: float = 1.5
 ) -> tuple[np.ndarray, np.ndarray]:
+    """`gaussian_spread_cells` as packed keys.  -> keys (M * K,), key_weights (M * K,)"""
+    cells, shares = gaussian_spread_cells(points, weights, grid, sigma, reach)
+    return pack_cells(cells), shares
+
+
+def gaussian_spread_cells(
+    points: np.ndarray, weights: np.ndarray, grid: Grid, sigma: tuple[float, float, float, float], reach: float = 1.5
+) -> tuple[np.ndarray, np.ndarray]:
     """Share each point's weight among nearby cells in proportion to a Gaussian around it.
 
-    points (M, 4), weights (M,) -> keys (M * K,), key_weights (M * K,) with K the cells of the
+    points (M, 4), weights (M,) -> cells (M * K, 4), key_weights (M * K,) with K the cells of the
     +-ceil(reach * sigma / resolution) block per axis. A cell's share is the Gaussian density at
     its centre, normalised over the block, so each point still counts its full weight. Why: the
     learned weights live on exact 4-D cells; deposits on one cell per sample leave corridors full
@@ -176,8 +194,7 @@ def gaussian_spread(
     n_phi = int(np.floor(np.pi / rho[3]) - np.floor(-np.pi / rho[3]) + 1)
     low = int(np.floor(-np.pi / rho[3]))
     neighbours[..., 3] = (neighbours[..., 3] - low) % n_phi + low
-    keys = pack_cells(neighbours).ravel()
-    return keys, (share * np.asarray(weights, dtype=np.float64)[:, None]).ravel()
+    return neighbours.reshape(-1, 4), (share * np.asarray(weights, dtype=np.float64)[:, None]).ravel()
 
 
 def learner_trajectory(result) -> tuple[np.ndarray, np.ndarray]:

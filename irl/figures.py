@@ -15,7 +15,7 @@ import numpy as np
 from atc_env.atomic import atomic_write, atomic_write_bytes
 from atc_env.costs import Cost
 from atc_env.data.flight import Flight
-from atc_env.grid import unpack_keys
+from atc_env.routing import column_cheapest, level_cells
 from irl.checkpoint import StepRecord, epoch_summary
 from irl.features import learner_trajectory
 from irl.model_folder import CURVES_FILE
@@ -105,18 +105,19 @@ def routing_cost_map(learned: Cost, heldout: list[Flight], path: Path) -> None:
 
     plt = _pyplot()
     r = learned.routing
-    cells = unpack_keys(r.table_keys[r.table_rows >= 0])[:, :2]  # (N, 2) x-y cell indices
-    weights = np.maximum(r.weights[r.table_rows[r.table_rows >= 0]], 0.0)
+    base = level_cells(r)[0]  # the base level's weighted cells span the map
     fig, ax = plt.subplots(figsize=(6.5, 6))
-    if cells.size:
+    if base.size:
+        cells = base[:, :2].astype(np.int64)
         lo = cells.min(axis=0)
-        cheapest = np.full(tuple(cells.max(axis=0) - lo + 1), np.nan)  # (nx, ny); NaN: no cell seen
-        np.fmin.at(cheapest, tuple((cells - lo).T), weights)
+        ix, iy = np.arange(lo[0], cells[:, 0].max() + 1), np.arange(lo[1], cells[:, 1].max() + 1)
+        cheapest = column_cheapest(r, ix, iy).T  # (nx, ny)
+        cheapest[cheapest >= r.unseen] = np.nan  # no level has a weight there
         km = r.grid.rho[:2] / 1e3  # cell side, km
         extent = (lo[0] * km[0], (lo[0] + cheapest.shape[0]) * km[0], lo[1] * km[1], (lo[1] + cheapest.shape[1]) * km[1])
         cmap = matplotlib.colormaps["Greens_r"].with_extremes(bad="white")
-        image = ax.imshow(cheapest.T, origin="lower", extent=extent, cmap=cmap, vmin=0, vmax=r.default, interpolation="nearest")
-        fig.colorbar(image, ax=ax, label="J_a weight (unseen cells: %g)" % r.default)
+        image = ax.imshow(cheapest.T, origin="lower", extent=extent, cmap=cmap, vmin=0, vmax=r.unseen, interpolation="nearest")
+        fig.colorbar(image, ax=ax, label="J_a weight (unseen cells: %g)" % r.unseen)
     for f in heldout:
         ax.plot(f.x / 1e3, f.y / 1e3, "k-", lw=0.4, alpha=0.5)
     ax.set_aspect("equal")

@@ -33,6 +33,7 @@ import torch
 
 from atc_env.costs import Cost
 from atc_env.data.flight import Flight
+from atc_env.grid import key_levels
 from irl.checkpoint import CHECKPOINT_FILE, StepRecord, load_checkpoint, save_checkpoint
 from irl.config import TrainConfig
 from irl.costs import LearnedCost, RoutingCost, SeparationCost
@@ -71,7 +72,7 @@ class MaxEntTrainer:
         self.progress = progress
         self.workers = workers if workers is not None else Workers(1)  # where plans run; results do not depend on it
         self.model = LearnedCost(
-            RoutingCost(resolution=config.routing_resolution, default=config.default_weight),
+            RoutingCost(resolution=config.routing_resolution, default=config.base_default, coarse=config.coarse_levels()),
             SeparationCost(v_xy_m=config.v_xy_m, v_z_m=config.v_z_m, u=config.u),
         )
         self.records: list[StepRecord] = []
@@ -88,11 +89,12 @@ class MaxEntTrainer:
 
     def _features(self, states: np.ndarray, times: np.ndarray, rng: np.random.Generator | None) -> TrajectoryFeatures:
         c = self.config
-        grid = self.model.routing.grid
+        grid, levels = self.model.routing.grid, self.model.routing.factors
         if c.spread is not None:  # deterministic: the same with or without an rng
-            return features(states, times, spacing=c.spacing, grid=grid, spread=c.spread)
+            return features(states, times, spacing=c.spacing, grid=grid, spread=c.spread, levels=levels)
         noise = c.noise_std if rng is not None else None
-        return features(states, times, spacing=c.spacing, grid=grid, noise_std=noise, rng=rng, draws=c.noise_draws)
+        return features(states, times, spacing=c.spacing, grid=grid, noise_std=noise, rng=rng, draws=c.noise_draws,
+                        levels=levels)
 
     # --- updates ---------------------------------------------------------------------------
 
@@ -111,7 +113,10 @@ class MaxEntTrainer:
         touched = torch.nn.Parameter(routing.weight.detach()[torch.from_numpy(rows)])  # (U,) leaf
         expert_cost = routing.cost_on(expert, touched, local[0])
         learner_cost = routing.cost_on(learner, touched, local[1]) if learner is not None else torch.zeros((), dtype=torch.float64)
-        self._step([touched], expert_cost - learner_cost, self.config.routing_step)
+        scale = None
+        if routing.coarse:  # level l steps routing_step x level_step^l (TrainConfig)
+            scale = torch.from_numpy(self.config.level_steps()[key_levels(routing.index.keys[rows])])
+        self._step([touched], expert_cost - learner_cost, self.config.routing_step, scale)
         with torch.no_grad():
             touched.clamp_(min=0.0)  # the projection: rows not touched did not move
         routing.write_rows_(rows, touched.detach())
@@ -129,13 +134,18 @@ class MaxEntTrainer:
         sep.project_()
         return float(expert_cost.detach()), float(learner_cost.detach())
 
-    def _step(self, params: list[torch.nn.Parameter], loss: torch.Tensor, lr: float) -> None:
+    def _step(self, params: list[torch.nn.Parameter], loss: torch.Tensor, lr: float,
+              scale: torch.Tensor | None = None) -> None:
+        """SGD on the loss, gradients clipped element-wise; `scale` multiplies the first
+        parameter's clipped gradient element by element (a step size per row)."""
         for p in params:
             p.grad = None
         if not loss.requires_grad:  # nothing in reach (no other aircraft near): no step
             return
         loss.backward()
         torch.nn.utils.clip_grad_value_(params, self.config.grad_clip)
+        if scale is not None:
+            params[0].grad.mul_(scale)
         # Plain SGD keeps no state, so a fresh optimiser per step is the paper's update exactly
         # and fits a parameter made for this step (the routing rows a flight touches).
         torch.optim.SGD(params, lr=lr).step()

@@ -12,8 +12,10 @@ flights with that rule next to the solved-only mean and the time-out fraction.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -52,6 +54,52 @@ def average_min_path_difference(planned_states: np.ndarray, recorded_states: np.
     dense, _, _ = resample_by_arc_length(rec, recorded_times, spacing)
     dense = np.vstack([rec, dense])  # the recorded points themselves and the points between
     return float(np.mean(min_path_differences(np.asarray(planned_states)[:, :3], dense[:, :3])))
+
+
+def symmetric_path_difference(planned_states: np.ndarray, recorded_states: np.ndarray,
+                              recorded_times: np.ndarray | None = None, spacing: float = 50.0) -> float:
+    """The average minimum path difference in both directions, averaged (m): plan to recording
+    (the paper's figure) and recording to plan, so a plan that skips part of the recorded path
+    (a shortcut across a downwind leg) is charged for it. Both sides densified to `spacing`."""
+    forward = average_min_path_difference(planned_states, recorded_states, recorded_times, spacing)
+    planned = np.asarray(planned_states, dtype=np.float64)
+    backward = average_min_path_difference(recorded_states, planned, np.arange(len(planned), dtype=np.float64), spacing)
+    return 0.5 * (forward + backward)
+
+
+def frechet_distance(planned_states: np.ndarray, recorded_states: np.ndarray, recorded_times: np.ndarray | None = None,
+                     spacing: float = 300.0) -> float:
+    """Discrete Frechet distance (m, 3-D) between the plan and the recording, both resampled
+    every `spacing` metres of arc (Eiter and Mannila 1994): the leash two walkers need who go
+    along the two paths in order, never backwards; it sees an omitted loop or a wrong order."""
+    rec = np.asarray(recorded_states, dtype=np.float64)
+    plan = np.asarray(planned_states, dtype=np.float64)
+    if recorded_times is None:
+        recorded_times = np.arange(len(rec), dtype=np.float64)
+    a, _, _ = resample_by_arc_length(plan, np.arange(len(plan), dtype=np.float64), spacing)
+    b, _, _ = resample_by_arc_length(rec, recorded_times, spacing)
+    return float(_frechet(np.vstack([plan[:1, :3], a[:, :3]]), np.vstack([rec[:1, :3], b[:, :3]])))
+
+
+@numba.njit(cache=True)
+def _frechet(p, q):
+    """The dynamic programme of the discrete Frechet distance, one row at a time.  (n, 3), (m, 3)"""
+    n, m = p.shape[0], q.shape[0]
+    prev = np.empty(m)
+    row = np.empty(m)
+    for i in range(n):
+        for j in range(m):
+            d = math.sqrt((p[i, 0] - q[j, 0]) ** 2 + (p[i, 1] - q[j, 1]) ** 2 + (p[i, 2] - q[j, 2]) ** 2)
+            if i == 0 and j == 0:
+                row[j] = d
+            elif i == 0:
+                row[j] = max(row[j - 1], d)
+            elif j == 0:
+                row[j] = max(prev[j], d)
+            else:
+                row[j] = max(min(prev[j], prev[j - 1], row[j - 1]), d)
+        prev, row = row, prev
+    return prev[m - 1]
 
 
 def final_state_error(planned_final: np.ndarray, goal: np.ndarray) -> tuple[float, float]:
@@ -129,6 +177,8 @@ class FlightResult:
     seconds: float  # planner wall time
     expansions: int
     bound: float = float("nan")  # the plan's proven bound (PlanResult.epsilon); nan for a time-out
+    symmetric_diff_m: float = float("nan")  # both directions averaged (`symmetric_path_difference`)
+    frechet_m: float = float("nan")  # discrete Frechet distance to the recording
 
     def as_dict(self) -> dict:
         return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in self.__dict__.items()}
@@ -160,5 +210,7 @@ def summarize(results: list[FlightResult]) -> dict:
         "median_planner_seconds": float(np.median([r.seconds for r in results])),
         "median_bound": stat(np.array([r.bound for r in results]), np.median),
         "n_bound_at_most_2": int(np.sum(np.array([r.bound for r in results]) <= 2.0)),
+        "mean_symmetric_diff_m": stat(np.array([r.symmetric_diff_m for r in results]), np.mean),
+        "mean_frechet_m": stat(np.array([r.frechet_m for r in results]), np.mean),
         "timeout_policy": TIMEOUT_POLICY,
     }

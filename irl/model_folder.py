@@ -29,6 +29,7 @@ from atc_env.atomic import atomic_savez, atomic_write_json, atomic_write_text
 from atc_env.costs import Cost
 from atc_env.data.cleaning import ArrivalOptions
 from atc_env.errors import InputError, dataclass_from_json, read_json, read_npz, require_mapping, require_number
+from atc_env.routing import CoarseLevel
 from irl.checkpoint import CHECKPOINT_FILE, LEGACY_CHECKPOINT_META, StepRecord
 from irl.config import TrainConfig
 from irl.costs import LearnedCost, RoutingCost, SeparationCost
@@ -180,7 +181,9 @@ def cost_metadata(model: LearnedCost) -> dict[str, Any]:
         "routing": {
             "grid_resolution": list(r.grid.resolution),  # m, m, m, rad
             "grid_origin": [0.0, 0.0, 0.0, 0.0],  # cell = floor((s - origin) / resolution), ENU of the airport
-            "default_weight": r.default,
+            "default_weight": r.default,  # of an unseen base cell
+            # each coarse level (atc_env/routing.py): base cells per cell along x, y, z, bearing, and its default
+            "coarse_levels": [{"factor": list(level.factor), "default_weight": level.default} for level in r.coarse],
             "n_cells": len(r),
         },
         "separation": {
@@ -221,7 +224,7 @@ def load_learned_cost(folder: str | Path) -> LearnedCost:
     meta = load_metadata(folder)
     r, s = meta["routing"], meta["separation"]
     model = LearnedCost(
-        RoutingCost(resolution=tuple(r["grid_resolution"]), default=r["default_weight"]),
+        RoutingCost(resolution=tuple(r["grid_resolution"]), default=r["default_weight"], coarse=_coarse_levels(r, json_path)),
         SeparationCost(v_xy_m=s["v_xy_m"], v_z_m=s["v_z_m"], u=s["u"], unit_xy=s["unit_xy_m"], unit_z=s["unit_z_m"]),
     )
     if not npz_path.is_file():
@@ -237,6 +240,24 @@ def load_learned_cost(folder: str | Path) -> LearnedCost:
     if len(model.routing) != r["n_cells"]:
         raise InputError(f"holds {len(model.routing)} cells, {COST_META_FILE} says {r['n_cells']}", npz_path)
     return model
+
+
+def _coarse_levels(routing: dict, path: Path) -> tuple[CoarseLevel, ...]:
+    """routing.coarse_levels of cost.json as CoarseLevels (absent in models saved before levels: none)."""
+    levels = routing.get("coarse_levels", [])
+    if not isinstance(levels, list):
+        raise InputError(f"routing.coarse_levels must be a list, found {levels!r}", path)
+    out = []
+    for i, level in enumerate(levels):
+        where = f"routing.coarse_levels[{i}]"
+        level = require_mapping(level, path, where)
+        factor = level.get("factor")
+        if not (isinstance(factor, list) and len(factor) == 4
+                and all(isinstance(f, int) and not isinstance(f, bool) and f >= 1 for f in factor)):
+            raise InputError(f"{where}.factor must be four whole numbers >= 1, found {factor!r}", path)
+        require_number(level, "default_weight", path, minimum=0, where=f"{where}.")
+        out.append(CoarseLevel(tuple(factor), float(level["default_weight"])))
+    return tuple(out)
 
 
 def _validate_metadata(meta: Any, path: Path) -> dict[str, Any]:
@@ -256,6 +277,7 @@ def _validate_metadata(meta: Any, path: Path) -> dict[str, Any]:
         require_number({name: value}, name, path, positive=True)
     require_number(routing, "default_weight", path, minimum=0, where="routing.")
     require_number(routing, "n_cells", path, minimum=0, integer=True, where="routing.")
+    _coarse_levels(routing, path)
     separation = require_mapping(meta.get("separation"), path, "field 'separation'")
     for key in ("v_xy_m", "v_z_m", "u"):
         require_number(separation, key, path, minimum=0, where="separation.")

@@ -26,7 +26,7 @@ if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pygame  # noqa: E402
 
-from atc_env.routing import level_cells  # noqa: E402
+from atc_env.routing import column_cheapest  # noqa: E402
 from atc_env.units import FT  # noqa: E402
 
 BACKGROUND = (18, 24, 33)
@@ -247,16 +247,7 @@ def routing_shade(routing, size: int, radius: float) -> np.ndarray:
     coords = (np.arange(size) + 0.5) / size * 2 * radius - radius
     ix = np.floor(coords / res_x).astype(np.int64)  # by pixel column
     iy = np.floor(-coords / res_y).astype(np.int64)  # by pixel row (y up)
-    value = None
-    for cells, factor, default in zip(level_cells(routing), routing.factors, routing.defaults):
-        lx, ly = ix // factor[0], iy // factor[1]  # the level's columns of the pixels
-        lo_x, lo_y = lx.min(), ly.min()
-        best = np.full((lx.max() - lo_x + 1, ly.max() - lo_y + 1), float(default))
-        cx, cy = cells[:, 0].astype(np.int64), cells[:, 1].astype(np.int64)
-        inside = (cx >= lo_x) & (cx <= lx.max()) & (cy >= lo_y) & (cy <= ly.max())
-        np.minimum.at(best, (cx[inside] - lo_x, cy[inside] - lo_y), cells[inside, 4])
-        part = best[lx[None, :] - lo_x, ly[:, None] - lo_y]  # (rows, cols)
-        value = part if value is None else value + part
+    value = column_cheapest(routing, ix, iy)  # (rows, cols)
     cheap = 1.0 - np.clip(value / max(routing.unseen, 1e-9), 0.0, 1.0)  # 1 = free corridor
     bg, tint = np.array(BACKGROUND, float), np.array(CORRIDOR, float)
     return (bg + cheap[..., None] * (tint - bg)).astype(np.uint8)

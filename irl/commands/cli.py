@@ -8,6 +8,7 @@ fields first, the flags given with it overriding the file.
     atc-irl fly       fly a time window with planner agents in the env, animation + report
     atc-irl train     MaxEnt IRL: learn the routing and separation costs
     atc-irl evaluate  baseline versus learned cost on held-out flights, metrics.json + figures
+    atc-irl crossval  every arrival held out once: K trainings, pooled figures with intervals
     atc-irl spacing   the spacing recorded pairs kept, per flow phase (spacing.json + spacing.png)
     atc-irl figures   a trained model's figures, drawn again into a folder
 

@@ -100,6 +100,11 @@ def format_table(metrics: dict) -> str:
     rows.append(("mean min path difference", f"{km(b['mean_min_path_diff_m'])} +- {km(b['std_min_path_diff_m'])}",
                  f"{km(l['mean_min_path_diff_m'])} +- {km(l['std_min_path_diff_m'])}"))
     rows.append(("  solved only", km(b["solved_mean_min_path_diff_m"]), km(l["solved_mean_min_path_diff_m"])))
+    if l.get("mean_symmetric_diff_m") is not None:  # metrics written before the fields have neither
+        rows.append(("  both directions", km(b["mean_symmetric_diff_m"]), km(l["mean_symmetric_diff_m"])))
+        rows.append(("discrete Frechet distance", km(b["mean_frechet_m"]), km(l["mean_frechet_m"])))
+    if "n_learned_farther_than_baseline" in metrics:
+        rows.append(("farther than length only", "", f"{metrics['n_learned_farther_than_baseline']}/{l['n_flights']}"))
     rows.append(("time-outs", f"{b['n_timeouts']}/{b['n_flights']}", f"{l['n_timeouts']}/{l['n_flights']}"))
     rows.append(("final-state error", km(b["mean_final_error_m"]), km(l["mean_final_error_m"])))
     rows.append(("path length / recorded", f"{b['mean_length_ratio'] or float('nan'):.2f}", f"{l['mean_length_ratio'] or float('nan'):.2f}"))

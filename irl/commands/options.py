@@ -138,9 +138,34 @@ class FiguresCommand(Command):
     frame_start: float | str | None = None  # UNIX s or ISO 8601 UTC of the env frame (None: when most arrivals are airborne)
 
 
+@dataclass(frozen=True, kw_only=True)
+class CrossvalCommand(Source):
+    """Cross-validation: K trainings, each holding out a different route-stratified fold, so every
+    arrival is held out once; each fold evaluated, the figures pooled with bootstrap intervals."""
+
+    out: Path  # folder: folds.json, fold-K/model, fold-K/eval, the pooled metrics.json and figures
+    folds: int = 4  # folds (K >= 2); each training holds one out
+    seed: int = 0  # seed of the folds and of every training
+    # Evaluation budget of each fold's comparison, expansions (None: 4x training's, as `evaluate`).
+    max_expansions: int | None = None
+    time_limit: float | None = None  # s, planner wall-clock safety net of that comparison (None: 4x training's)
+    training_budget: bool = True  # also evaluate each fold at the training budget (fold-K/eval-training-budget)
+    # s, wall-clock budgets of the plain call `plan(s, g, irl.load_cost(fold model), time_limit=T)`
+    # on every held-out flight, next to `plan(s, g, time_limit=T)`; run one plan at a time after
+    # the trainings, so the clock measures one search ((): none).
+    plain_call: tuple[float, ...] = (1.0, 5.0)
+    separation: bool = False  # also plan each fold's held-out flights in sequence and count losses of separation
+    # Folds trained at once (1: one after the other in this process; more start a local Ray
+    # instance, one fold a worker); results do not change.
+    workers: int = 1
+    # Join a running Ray cluster (`ray start --head`; HOST:6379 or auto) instead of a local instance.
+    ray_address: str | None = None
+    train: TrainConfig = field(default_factory=TrainConfig)  # the training hyperparameters of every fold (irl.config)
+
+
 COMMANDS: dict[str, type[Command]] = {
     "data": DataCommand, "plan": PlanCommand, "fly": FlyCommand, "train": TrainCommand,
-    "evaluate": EvaluateCommand, "spacing": SpacingCommand, "figures": FiguresCommand,
+    "evaluate": EvaluateCommand, "crossval": CrossvalCommand, "spacing": SpacingCommand, "figures": FiguresCommand,
 }
 
 

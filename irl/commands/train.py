@@ -38,7 +38,7 @@ from irl.model_folder import (
     present_model_files, read_config, read_data_options, remove_model, save_cost, write_csv,
 )
 from irl.parallel import Workers
-from irl.split import SPLIT_FILE, read_split, split_flights, write_split
+from irl.split import SPLIT_FILE, Split, read_split, split_flights, write_split
 
 
 def run(command: TrainCommand, quiet: bool = False) -> Path:
@@ -55,8 +55,9 @@ def run(command: TrainCommand, quiet: bool = False) -> Path:
         return train(airport, command, pool, quiet)
 
 
-def train(airport: Airport, command: TrainCommand, pool: Workers, quiet: bool = False) -> Path:
-    """`run` with the airport resolved and the workers started."""
+def train(airport: Airport, command: TrainCommand, pool: Workers, quiet: bool = False, split: Split | None = None) -> Path:
+    """`run` with the airport resolved and the workers started. `split`: the held-out flights to
+    use instead of drawing them (cross-validation's folds, irl/crossval.py)."""
     out = Path(command.out)
     prepare_folder(out, command.resume, command.overwrite)
     data = _data_path(command.data)
@@ -77,7 +78,7 @@ def train(airport: Airport, command: TrainCommand, pool: Workers, quiet: bool = 
     if command.resume and (out / SPLIT_FILE).exists():
         split = read_split(out, flights, config_sha256=config_sha)
     else:
-        split = split_flights(flights, cfg.heldout_fraction, seed)
+        split = split_flights(flights, cfg.heldout_fraction, seed) if split is None else split
         write_split(out, flights, split, config_sha)
 
     log_path = out / LOG_FILE
