@@ -97,7 +97,7 @@ class TrainConfig:
     # (a config without `stage_two_tolerance` ran exactly `stage_two_epochs` separation epochs,
     # one without `batch_size` planned one flight per snapshot).
     JSON_ADDED = {"stage_two_tolerance": 0.0, "batch_size": 1, "stage_two_batch_size": None,
-                  "stage_two_obstacles": "planned", "routing_levels": 1, "level_growth": (2, 2, 2, 2),
+                  "stage_two_obstacles": "planned", "routing_levels": 1, "level_growth": [2, 2, 2, 2],
                   "level_default_share": 0.5, "level_step": 0.5}
 
     def __post_init__(self) -> None:

@@ -110,3 +110,15 @@ def test_levelled_model_round_trips_through_its_files(tmp_path, lfpg_arrivals):
     from atc_env.errors import InputError
     with pytest.raises(InputError, match="coarse_levels"):
         load_cost(tmp_path)
+
+
+def test_configs_saved_before_levels_load_strictly_as_one_grid(tmp_path):
+    """A config.json of a model trained before the levels existed reads (strictly) as one grid."""
+    from atc_env.errors import dataclass_from_json
+
+    old = json.loads(json.dumps(TrainConfig().to_json()))
+    for name in ("routing_levels", "level_growth", "level_default_share", "level_step"):
+        del old[name]
+    cfg = dataclass_from_json(TrainConfig, old, tmp_path / "config.json", "train")
+    assert cfg.routing_levels == 1 and cfg.coarse_levels() == ()
+    assert TrainConfig.from_json(old) == cfg
