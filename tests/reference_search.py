@@ -104,7 +104,7 @@ def python_astar(
     Returns (cost of the solution or inf, expansions done)."""
     from planners.heuristics.dubins import dubins_airplane_lower_bound_nb
     from planners.heuristics.region import region_target
-    from planners.search.primitives import primitive_offsets, sample_chords
+    from planners.primitives import primitive_offsets, sample_chords
 
     goal = np.asarray(goal, dtype=float)
     tol = [float(v) for v in tolerance]

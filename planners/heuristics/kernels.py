@@ -29,7 +29,7 @@ from planners.heuristics.dubins import dubins_airplane_lower_bound_nb
 from planners.heuristics.heading import heading_cost_to_go, heading_lookup_nb
 from planners.heuristics.region import region_target
 from planners.heuristics.tables import routing_digest
-from planners.search.primitives import primitive_offsets, sample_chords
+from planners.primitives import primitive_offsets, sample_chords
 
 # Slots of the flat heuristic parameter array `hp`.
 H_GOAL = 0  # 4: goal x, y, z, phi

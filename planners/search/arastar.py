@@ -57,7 +57,7 @@ from planners.search.cells import table_slot
 from planners.search.config import PlannerConfig
 from planners.search.heap import open_key
 from planners.search.memory import SearchArrays
-from planners.search.primitives import primitive_offsets, rotate_offsets, sample_chords
+from planners.primitives import primitive_offsets, rotate_offsets, sample_chords
 from planners.search.result import PassRecord, PlanResult
 
 __all__ = ["check_cost", "heuristic", "plan", "planner_config"]

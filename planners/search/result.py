@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from atc_env.dynamics import DubinsAirplane
-from planners.search.primitives import primitive_offsets, rotate_offsets
+from planners.primitives import primitive_offsets, rotate_offsets
 from planners.search.refine import refine
 
 
