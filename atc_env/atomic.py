@@ -60,9 +60,17 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def atomic_write_json(path: str | Path, value: Any) -> None:
-    """Strict JSON (NaN and inf are refused: turn them into null first, `json_safe`)."""
-    atomic_write_text(path, json.dumps(value, indent=2, allow_nan=False) + "\n")
+def json_bytes(value: Any) -> bytes:
+    """The bytes `atomic_write_json` writes for `value`."""
+    return (json.dumps(value, indent=2, allow_nan=False) + "\n").encode("utf-8")
+
+
+def atomic_write_json(path: str | Path, value: Any) -> bytes:
+    """Strict JSON (NaN and inf are refused: turn them into null first, `json_safe`); returns the
+    bytes written (for a content hash of exactly what is on disk)."""
+    data = json_bytes(value)
+    atomic_write_bytes(path, data)
+    return data
 
 
 def json_safe(value):

@@ -124,11 +124,15 @@ class Cost:
     `planner_settings`: how the model that learned this cost searched (a JSON dict of
     `planners.search.config.PlannerConfig` fields, budgets excluded; `irl.load_cost` fills it),
     so planning under the cost searches as its training did. Plain data: atc_env knows no planner.
+    `airport`: the ICAO code of the airport the cost was learned at (its cells lie in that
+    airport's east-north-up frame; `irl.load_cost` fills it, and the environments refuse a cost
+    of another airport); None: bound to no airport.
     """
 
     routing: RoutingGrid | None = None
     separation: SeparationCylinders | None = None
     planner_settings: dict | None = field(default=None, compare=False, hash=False)
+    airport: str | None = field(default=None, compare=False, hash=False)
 
     @property
     def time_dependent(self) -> bool:

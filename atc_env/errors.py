@@ -33,12 +33,17 @@ class InputError(ValueError):
 
 def read_json(path: str | Path, what: str = "file") -> Any:
     """Parse a JSON file; a missing, unreadable or malformed one raises InputError naming it."""
+    return read_json_bytes(path, what)[0]
+
+
+def read_json_bytes(path: str | Path, what: str = "file") -> tuple[Any, bytes]:
+    """`read_json`, and the bytes it parsed (one read: a content hash of exactly what was read)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{what} not found" if not path.exists() else f"{what} is not a file", path)
     try:
-        text = path.read_bytes().decode("utf-8")
-        return json.loads(text)
+        data = path.read_bytes()
+        return json.loads(data.decode("utf-8")), data
     except UnicodeDecodeError as err:
         raise InputError(f"{what} is not UTF-8 text ({err.reason} at byte {err.start})", path) from err
     except json.JSONDecodeError as err:

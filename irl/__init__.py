@@ -8,7 +8,7 @@ configuration; `TrainConfig`, `MaxEntTrainer` and `LearnedCost` train one in Pyt
   counts), `irl.costs` (the torch costs), `irl.maxent` (the trainer), `irl.checkpoint` (its log
   and checkpoint), `irl.model_folder` (the files of a trained model), `irl.split`,
   `irl.metrics`, `irl.parallel` (where plans run), `irl.evaluate` (the held-out comparison),
-  `irl.figures`.
+  `irl.figures`, `irl.folder_lock` (one training at a time in a folder).
 - `irl.commands`: `atc-irl data | plan | fly | train | evaluate | spacing | figures`.
 
 The names below load on first use (module `__getattr__`), so `import irl` stays light (no torch).

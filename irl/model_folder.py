@@ -2,12 +2,16 @@
 the checks that refuse a folder mixing two training runs, and the learned cost's files
 (`save_cost`, `load_learned_cost`; `load_cost` and `trained_planner` give what the planner reads).
 
-Write order (each file atomic, `atc_env.atomic`): config.json, split.json (names the SHA-256 of
-config.json), train_log.csv (rewritten from the checkpoint, then appended row by row),
-checkpoint.npz after every epoch, then at the end epochs.csv, training_curves.png, cost.npz and
-last cost.json, the manifest: it names the SHA-256 of cost.npz, config.json and split.json
-(`VOUCHED_FILES`). A folder without cost.json is an unfinished run (`--resume` continues it);
-one whose hashes disagree mixes two runs and is refused.
+Write order (each file atomic, `atc_env.atomic`), all under the folder's lock
+(irl/folder_lock.py) and only once the data loaded and the split was drawn: config.json,
+split.json (names the SHA-256 of config.json), train_log.csv (rewritten from the checkpoint, then
+appended row by row), checkpoint.npz after every epoch, then at the end epochs.csv,
+training_curves.png, cost.npz and last cost.json, the manifest: it names the SHA-256 of cost.npz,
+config.json and split.json (`VOUCHED_FILES`), each of the bytes the run wrote or read as it wrote
+or read them, and the SHA-256 of its own canonical content (`CONTENT_FIELD`: every other field,
+so an edit of a field that changes the cost or the search is refused). A folder without
+cost.json is an unfinished run (`--resume` continues it); one whose hashes disagree mixes two
+runs or was edited and is refused.
 
 The learned cost is npz (cell keys, weights, thresholds: `LearnedCost.state_arrays`) plus JSON
 (grid, frame, thresholds, config), both open formats; cost.json names the SHA-256 of the cost.npz
@@ -20,6 +24,7 @@ import csv
 import dataclasses
 import hashlib
 import io
+import json
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +33,9 @@ import numpy as np
 from atc_env.atomic import atomic_savez, atomic_write_json, atomic_write_text
 from atc_env.costs import Cost
 from atc_env.data.cleaning import ArrivalOptions
-from atc_env.errors import InputError, dataclass_from_json, read_json, read_npz, require_mapping, require_number
+from atc_env.errors import (
+    InputError, dataclass_from_json, read_json, read_json_bytes, read_npz, require_mapping, require_number,
+)
 from atc_env.routing import CoarseLevel
 from irl.checkpoint import CHECKPOINT_FILE, LEGACY_CHECKPOINT_META, StepRecord
 from irl.config import TrainConfig
@@ -38,9 +45,17 @@ from planners import PlannerConfig
 
 COST_WEIGHTS_FILE = "cost.npz"
 COST_META_FILE = "cost.json"
-FORMAT_VERSION = 2  # of cost.json; 2: it names the SHA-256 of cost.npz and of the files it belongs with
-OLD_FORMATS = (1,)
+# of cost.json; 2: it names the SHA-256 of cost.npz and of the files it belongs with; 3: and of its own content
+FORMAT_VERSION = 3
 HASHES_FIELD = "sha256"  # cost.json: {file name: SHA-256 of its bytes}, the files this cost belongs with
+CONTENT_FIELD = "content_sha256"  # cost.json: SHA-256 of its canonical content, every field but this one
+# What an older cost.json lacks, and how to get a trusted folder from it (docs/robustness.md).
+OLD_FORMATS = {
+    1: "was written by an older atc-irl without content hashes; retrain the model (`atc-irl train --overwrite`)",
+    2: ("was written by an older atc-irl without a hash of its own content, so an edit of a field that changes "
+        "the cost or the search would pass unnoticed; `atc-irl train --resume` (with the run's --out, --airport, "
+        "--seed and --data) writes it again from the checkpoint without training, or retrain (--overwrite)"),
+}
 NOT_A_MODEL_HINT = "is this a folder written (to the end) by `atc-irl train`?"
 
 CONFIG_FILE = "config.json"
@@ -81,8 +96,14 @@ def remove_model(folder: Path) -> None:
 
 def read_config(folder: Path) -> tuple[dict, TrainConfig]:
     """config.json of a model folder, validated: (settings, training config)."""
+    return read_config_sha256(folder)[:2]
+
+
+def read_config_sha256(folder: Path) -> tuple[dict, TrainConfig, str]:
+    """`read_config`, and the SHA-256 of the bytes it read (one read)."""
     path = Path(folder) / CONFIG_FILE
-    settings = require_mapping(read_json(path, CONFIG_FILE), path, CONFIG_FILE)
+    settings, raw = read_json_bytes(path, CONFIG_FILE)
+    settings = require_mapping(settings, path, CONFIG_FILE)
     version = settings.get("schema_version")
     if version != SCHEMA_VERSION:
         raise InputError(
@@ -97,7 +118,7 @@ def read_config(folder: Path) -> tuple[dict, TrainConfig]:
     for key in ("lat0_deg", "lon0_deg", "h0_m"):
         require_number(frame, key, path, where="enu_frame.")
     read_data_options(settings, path)
-    return settings, dataclass_from_json(TrainConfig, settings.get("train"), path, "train")
+    return settings, dataclass_from_json(TrainConfig, settings.get("train"), path, "train"), hashlib.sha256(raw).hexdigest()
 
 
 def read_data_options(settings: dict, path: Path) -> ArrivalOptions:
@@ -198,12 +219,21 @@ def cost_metadata(model: LearnedCost) -> dict[str, Any]:
     }
 
 
+def content_sha256(meta: dict) -> str:
+    """The SHA-256 of cost.json's canonical content: every field but `CONTENT_FIELD`, as JSON,
+    keys sorted, no spaces."""
+    body = {k: v for k, v in meta.items() if k != CONTENT_FIELD}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()).hexdigest()
+
+
 def save_cost(model: LearnedCost, folder: str | Path, extra: dict[str, Any] | None = None) -> Path:
     """Write a learned cost as cost.npz, then cost.json (each atomically); `extra` goes into the JSON (airport,
     ENU frame, training config, and `sha256`: the content hashes of other files it vouches for).
 
-    cost.json is written last and names the SHA-256 of the cost.npz it belongs to, so a kill
-    between the two writes leaves a pair `load_cost` refuses instead of one it mixes.
+    cost.json is written last and names the SHA-256 of the cost.npz it belongs to (of the bytes
+    written), so a kill between the two writes leaves a pair `load_cost` refuses instead of one it
+    mixes; it also names the SHA-256 of its own content (`content_sha256`), so none of its fields
+    can be edited unnoticed.
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -213,15 +243,20 @@ def save_cost(model: LearnedCost, folder: str | Path, extra: dict[str, Any] | No
     hashes = {**extra.pop(HASHES_FIELD, {}), COST_WEIGHTS_FILE: hashlib.sha256(data).hexdigest()}
     meta.update(extra)
     meta[HASHES_FIELD] = hashes
+    meta = json.loads(json.dumps(meta, allow_nan=False))  # as a reader parses it (tuples become lists)
+    meta[CONTENT_FIELD] = content_sha256(meta)
     atomic_write_json(folder / COST_META_FILE, meta)
     return folder
 
 
 def load_learned_cost(folder: str | Path) -> LearnedCost:
     """The saved learned cost (torch), every field and array validated; InputError naming the file otherwise."""
-    folder = Path(folder)
+    return _learned_cost(Path(folder), load_metadata(folder))
+
+
+def _learned_cost(folder: Path, meta: dict[str, Any]) -> LearnedCost:
+    """The learned cost of `folder` whose validated cost.json is `meta` (read once)."""
     npz_path, json_path = folder / COST_WEIGHTS_FILE, folder / COST_META_FILE
-    meta = load_metadata(folder)
     r, s = meta["routing"], meta["separation"]
     model = LearnedCost(
         RoutingCost(resolution=tuple(r["grid_resolution"]), default=r["default_weight"], coarse=_coarse_levels(r, json_path)),
@@ -264,10 +299,23 @@ def _validate_metadata(meta: Any, path: Path) -> dict[str, Any]:
     meta = require_mapping(meta, path, "cost.json")
     version = meta.get("format_version")
     if version != FORMAT_VERSION:
-        if version in OLD_FORMATS:
-            raise InputError(f"format_version {version} was written by an older atc-irl without content hashes; "
-                             "retrain the model (`atc-irl train --overwrite`)", path)
+        if isinstance(version, int) and not isinstance(version, bool) and version in OLD_FORMATS:
+            raise InputError(f"format_version {version} {OLD_FORMATS[version]}", path)
         raise InputError(f"unsupported format_version {version!r} (this atc-irl reads {FORMAT_VERSION})", path)
+    stamp = meta.get(CONTENT_FIELD)
+    if not _is_digest(stamp):
+        raise InputError(f"field {CONTENT_FIELD!r} must be a SHA-256 hex digest, found {stamp!r}", path)
+    try:
+        same = content_sha256(meta) == stamp
+    except (ValueError, RecursionError):  # nothing a reader of ours wrote
+        same = False
+    if not same:
+        raise InputError(
+            f"content differs from the SHA-256 it was saved with ({CONTENT_FIELD}): cost.json was edited or mixes two "
+            "saves, and its fields decide the cost and the search; `atc-irl train --resume` writes it again from the "
+            "folder's checkpoint, or retrain (--overwrite)", path)
+    if not isinstance(meta.get("airport", ""), str):
+        raise InputError(f"field 'airport' must be an ICAO code, found {meta['airport']!r}", path)
     routing = require_mapping(meta.get("routing"), path, "field 'routing'")
     resolution = routing.get("grid_resolution")
     if not (isinstance(resolution, list) and len(resolution) == 4):
@@ -285,13 +333,17 @@ def _validate_metadata(meta: Any, path: Path) -> dict[str, Any]:
         require_number(separation, key, path, positive=True, where="separation.")
     hashes = require_mapping(meta.get(HASHES_FIELD), path, f"field {HASHES_FIELD!r}")
     for name, digest in hashes.items():
-        if not (isinstance(digest, str) and len(digest) == 64 and all(c in "0123456789abcdef" for c in digest)):
+        if not _is_digest(digest):
             raise InputError(f"{HASHES_FIELD}.{name} must be a SHA-256 hex digest, found {digest!r}", path)
     if COST_WEIGHTS_FILE not in hashes:
         raise InputError(f"{HASHES_FIELD} does not name {COST_WEIGHTS_FILE}", path)
     if "train" in meta:  # the training config rides along: `trained_planner` replans with it
         dataclass_from_json(TrainConfig, meta["train"], path, "train")
     return meta
+
+
+def _is_digest(value: Any) -> bool:
+    return isinstance(value, str) and len(value) == 64 and all(c in "0123456789abcdef" for c in value)
 
 
 def load_metadata(folder: str | Path) -> dict[str, Any]:
@@ -316,16 +368,29 @@ def _planner_from_metadata(meta: dict, path: Path) -> PlannerConfig:
     return dataclass_from_json(TrainConfig, require_mapping(meta, path, "cost.json").get("train"), path, "train").planner
 
 
-def load_cost(folder: str | Path) -> Cost:
+def load_cost(folder: str | Path, airport: Any = None, *, allow_other_airport: bool = False) -> Cost:
     """The planner-ready cost of a trained model: `planners.plan(start, goal, load_cost(DIR))`.
 
     J_a as a `RoutingGrid`; the learned separation thresholds ride along as `SeparationCylinders`
-    with no other aircraft yet (K = 0): put other aircraft in with `with_traffic`.
+    with no other aircraft yet (K = 0): put other aircraft in with `with_traffic`. The cost
+    carries the airport it was trained at (`Cost.airport`); with `airport` (an ICAO code or an
+    `Airport`) a model of another airport is an InputError naming both, unless
+    `allow_other_airport`. A cost saved without an airport (`save_cost` without one) is bound to none.
     """
-    model = load_learned_cost(folder)
+    folder = Path(folder)
+    meta = load_metadata(folder)
+    trained_at = meta.get("airport")
+    wanted = getattr(airport, "icao", airport)
+    if wanted is not None and trained_at is not None and not allow_other_airport \
+            and str(wanted).strip().upper() != trained_at.strip().upper():
+        raise InputError(
+            f"this model was trained at {trained_at}, not at {str(wanted).strip().upper()}: its routing cost lies in "
+            f"{trained_at}'s frame (cost.json's airport and enu_frame); use a model trained at "
+            f"{str(wanted).strip().upper()}, or ask for it explicitly (`--any-airport`, "
+            "`load_cost(..., allow_other_airport=True)`)", folder)
+    model = _learned_cost(folder, meta)
     cost = model.snapshot()
     # The learned cost is shaped by the planner that trained it: it plans the same way.
-    meta = load_metadata(folder)
-    settings = _planner_from_metadata(meta, Path(folder) / COST_META_FILE).search_settings() if "train" in meta else None
+    settings = _planner_from_metadata(meta, folder / COST_META_FILE).search_settings() if "train" in meta else None
     return Cost(routing=cost.routing, separation=model.separation.snapshot(np.zeros(1), np.zeros((0, 1, 3))),
-                planner_settings=settings)
+                planner_settings=settings, airport=trained_at)

@@ -13,6 +13,7 @@ exactly the flights training never saw.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +21,7 @@ import numpy as np
 
 from atc_env.atomic import atomic_write_json
 from atc_env.data.flight import Flight
-from atc_env.errors import InputError, read_json, require_mapping, require_number
+from atc_env.errors import InputError, read_json_bytes, require_mapping, require_number
 
 SPLIT_FILE = "split.json"
 _SECTORS = ("east", "north", "west", "south")  # landing direction, CCW from east
@@ -81,21 +82,40 @@ def split_flights(flights: list[Flight], heldout_fraction: float = 0.25, seed: i
     return Split(train=train, heldout=held)
 
 
-def write_split(folder: Path, flights: list[Flight], split: Split, config_sha256: str) -> None:
-    """split.json, atomically, naming the SHA-256 of the config.json it was drawn for."""
+def require_heldout_split(flights: list[Flight], airport: str) -> None:
+    """InputError unless `split_flights` can hold some of `flights` out: a route with at least
+    MIN_ROUTE_FLIGHTS flights (the message says how many the data has and how many it needs)."""
+    routes = [route_of(f) for f in flights]
+    most = max((routes.count(r) for r in set(routes)), default=0)
+    if most < MIN_ROUTE_FLIGHTS:
+        raise InputError(
+            f"{len(flights)} arrival(s) at {airport}, too few for a held-out split: it needs a route (landing direction "
+            f"x entry sector) of at least {MIN_ROUTE_FLIGHTS} arrivals, to hold some out and keep two in training, and "
+            f"the most on one route here is {most}: train on more arrivals (--data)")
+
+
+def write_split(folder: Path, flights: list[Flight], split: Split, config_sha256: str) -> str:
+    """split.json, atomically, naming the SHA-256 of the config.json it was drawn for.
+    -> the SHA-256 of the bytes written"""
     data = {
         "config_sha256": config_sha256,
         "train": [flight_id(flights[i]) for i in split.train],
         "heldout": [flight_id(flights[i]) for i in split.heldout],
     }
-    atomic_write_json(Path(folder) / SPLIT_FILE, data)
+    return hashlib.sha256(atomic_write_json(Path(folder) / SPLIT_FILE, data)).hexdigest()
 
 
 def read_split(folder: Path, flights: list[Flight], config_sha256: str | None = None) -> Split:
     """The split saved in a model folder, matched to `flights` by icao24 and start time; with
     `config_sha256`, refused unless it was drawn for that config.json."""
+    return read_split_sha256(folder, flights, config_sha256)[0]
+
+
+def read_split_sha256(folder: Path, flights: list[Flight], config_sha256: str | None = None) -> tuple[Split, str]:
+    """`read_split`, and the SHA-256 of the bytes it read."""
     path = Path(folder) / SPLIT_FILE
-    data = require_mapping(read_json(path, SPLIT_FILE), path, SPLIT_FILE)
+    data, raw = read_json_bytes(path, SPLIT_FILE)
+    data = require_mapping(data, path, SPLIT_FILE)
     if config_sha256 is not None and data.get("config_sha256") != config_sha256:
         raise InputError("was drawn for another config.json (its config_sha256 differs): the folder mixes two "
                          "training runs; train again into a new --out or with --overwrite", path)
@@ -120,4 +140,4 @@ def read_split(folder: Path, flights: list[Flight], config_sha256: str | None = 
         raise InputError("a flight is listed twice (training and held-out flights must be distinct)", path)
     if not train:
         raise InputError("lists no training flights", path)
-    return Split(train=tuple(sorted(train)), heldout=tuple(sorted(heldout)))
+    return Split(train=tuple(sorted(train)), heldout=tuple(sorted(heldout))), hashlib.sha256(raw).hexdigest()

@@ -47,8 +47,9 @@ Every field of `ArrivalsConfig` (atc_env/envs/config.py) is a keyword; or pass `
 every flight airborne in it takes part. `agents`: an int n, one callsign, or a tuple of
 callsigns, icao24 codes or flight indices; asking for more than the window holds is an error
 that says how many it holds. `replay_others`: replay the other flights of the window. `cost`:
-an `atc_env.costs.Cost` (load a trained one with `irl.load_cost(DIR)`) or None for path length
-only. `airspace`: an `atc_env.airspace.Airspace` or a dict of its fields.
+an `atc_env.costs.Cost` (load a trained one with `irl.load_cost(DIR)`; one learned at another
+airport only with `allow_other_airport=True`) or None for path length only. `airspace`: an
+`atc_env.airspace.Airspace` or a dict of its fields.
 
 Reset options: `start` (a window start for this episode); unknown keys are ignored with a
 warning, as PettingZoo's API test passes `{"options": 1}`. `set_window(start, agents)` chooses

@@ -38,6 +38,7 @@ class ArrivalsConfig:
     max_cycles: int = 240  # steps per episode
     k_nearest: int = 4  # other aircraft in each observation
     cost: Cost | None = None  # None: path length only
+    allow_other_airport: bool = False  # accept a cost learned at another airport than `airport` (Cost.airport)
     reward_scale: float = 1e-3  # reward per metre of cost-weighted path (1e-3: per km)
     shaping_gamma: float | None = None  # potential-based shaping with this discount; None: off
     goal_tolerance: tuple[float, float, float, float] = (500.0, 500.0, 25.0, 0.125)  # m, m, m, rad
@@ -71,6 +72,10 @@ class ArrivalsConfig:
                 f"cost must be an atc_env.costs.Cost or None (path length only), got {type(self.cost).__name__} "
                 f"{self.cost!r}; load a trained model with {hint}"
             )
+        learned_at = getattr(self.cost, "airport", None)
+        if learned_at is not None and not self.allow_other_airport and learned_at.upper() != str(self.airport).strip().upper():
+            raise ValueError(f"cost was learned at {learned_at}, this env flies {self.airport}: its cells lie in "
+                             f"{learned_at}'s frame; load a model of {self.airport}, or set allow_other_airport=True")
         if not (self.dt > 0 and self.duration > 0):
             raise ValueError(f"dt ({self.dt}) and duration ({self.duration}) must be positive")
         object.__setattr__(self, "slow_speeds", tuple(self.slow_speeds))

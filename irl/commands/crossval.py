@@ -11,6 +11,10 @@ An interrupted cross-validation resumes fold by fold: a finished model is kept, 
 one continues from its checkpoint (`train --resume`), an evaluation whose metrics name the
 fold's current model is kept. With `workers` > 1 the folds train and evaluate side by side, one
 a worker; the plain calls then run one at a time, so their clock measures one search.
+
+The folds train through `train` (irl/commands/train.py), so each fold's model folder is locked
+while it trains; the cross-validation folder itself is locked for the whole run
+(irl/folder_lock.py), so a second cross-validation into it is refused at once.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from irl.crossval import (
     assign_folds, fold_split, plot_pooled, pool_sides, pooled_rows, read_folds, write_folds,
 )
 from irl.evaluate import score_plan
+from irl.folder_lock import FolderLock
 from irl.model_folder import COST_META_FILE, check_model_folder, file_sha256, load_cost
 from irl.parallel import Workers
 from planners import plan
@@ -44,6 +49,12 @@ def run(command: CrossvalCommand, quiet: bool = False) -> dict:
     """Cross-validate (resuming what a previous run left) and return the pooled metrics."""
     airport = get_airport(command.airport)
     out = output_folder(Path(command.out), "cross-validation folder")
+    with FolderLock(out, "cross-validation folder"):
+        return cross_validate(command, airport, out, quiet)
+
+
+def cross_validate(command: CrossvalCommand, airport, out: Path, quiet: bool) -> dict:
+    """`run` in its locked folder."""
     data = None if command.data is None else str(Path(command.data).resolve())
     flights = load_arrivals(airport, data, **dataclasses.asdict(command.data_options))
     folds = read_folds(out, flights, command.folds, command.seed, airport.icao, data)

@@ -47,7 +47,7 @@ def evaluate(model: Path, out: Path, command: EvaluateCommand, workers: Workers,
     flights = load_arrivals(airport, settings["data"], mapper=workers.map, **dataclasses.asdict(options))
     split = read_split(model, flights)  # drawn for this config.json: check_model_folder checked
     heldout = [flights[i] for i in split.heldout][:command.max_flights]
-    learned = load_cost(model)
+    learned = load_cost(model, airport=airport)  # cost.json's airport is config.json's, whose data this loads
     n_plans = len(heldout) * (2 + (2 if command.separation else 0))
     with _Progress(n_plans, f"evaluate {airport.icao}", quiet) as tick:
         found, plans = evaluate_heldout(heldout, learned, cfg, comparison, in_sequence, separation=command.separation,

@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -25,7 +26,11 @@ from planners.agents.rollout import SPEED_CONTROL, fly
 def run(command: FlyCommand) -> dict:
     """Fly the command's window, print the report, write separation.json and fly.gif into OUT."""
     airport = get_airport(command.airport)
-    cost = load_cost(command.model) if command.model is not None else None
+    cost = None
+    if command.model is not None:  # a model of another airport only when asked for (--any-airport)
+        cost = load_cost(command.model, airport=airport, allow_other_airport=command.any_airport)
+        if command.any_airport:  # asked for: flown bound to no airport, so the env takes it too
+            cost = dataclasses.replace(cost, airport=None)
     slow = slow_speeds(command)
     out = output_folder(command.out)
     frames: list[np.ndarray] = []

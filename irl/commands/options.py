@@ -59,6 +59,7 @@ class PlanCommand(Source):
 
     flight: int = 0  # index of the arrival (sorted by start time)
     model: Path | None = None  # trained model folder (None: path length only)
+    any_airport: bool = False  # plan with a --model trained at another airport than --airport (refused otherwise)
     time_limit: float = 5.0  # s, the planner's wall-clock budget
     out: Path = Path("runs/plan")  # folder for the PNG
 
@@ -68,6 +69,7 @@ class FlyCommand(Recordings):
     """Fly a window of arrivals with planner agents among replayed traffic: fly.gif and separation.json."""
 
     model: Path | None = None  # trained model folder (None: path length only)
+    any_airport: bool = False  # fly a --model trained at another airport than --airport (refused otherwise)
     start: float | str | None = None  # window start, UNIX s or ISO 8601 UTC (None: the first arrival)
     duration: float = 3600.0  # s, window length
     agents: int | Literal["all"] = 4  # how many arrivals of the window planner agents fly, or all of them

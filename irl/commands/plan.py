@@ -25,7 +25,9 @@ def run(command: PlanCommand) -> PlanResult:
     """Plan arrival `command.flight` from its first to its last recorded state, print a summary
     and write OUT/plan_<airport>_<flight>.png (top-down in km, altitude against time)."""
     airport = get_airport(command.airport)
-    cost = load_cost(command.model) if command.model is not None else None
+    cost = None
+    if command.model is not None:  # a model of another airport only when asked for (--any-airport)
+        cost = load_cost(command.model, airport=airport, allow_other_airport=command.any_airport)
     output_folder(command.out)
     flights = load_arrivals(airport, command.data, **dataclasses.asdict(command.data_options))
     index = command.flight

@@ -11,18 +11,26 @@ spacing recorded pairs kept, per flow phase, next to the learned thresholds (irl
 `--resume` keeps the folder's airport, data, seed, data options and training config: a run
 that asks for another airport, data or seed, or sets a training or data option (a flag or
 `--config`) to a value other than the folder's, is refused and told so.
+
+A training holds the folder's lock (irl/folder_lock.py) from before it touches anything in the
+folder to its end: a second training into it (`--resume`, `--overwrite`) is refused at once,
+naming the holder. Nothing in the folder changes until the run has really started (the data
+loaded, the split drawn): a training that fails before (bad `--data`, an airport without
+arrivals, too few arrivals for a held-out split) leaves nothing behind that blocks the corrected
+command, and `--overwrite` removes the old model only then.
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import hashlib
 import time
 from pathlib import Path
 
 from tqdm import tqdm
 
-from atc_env.atomic import atomic_write_json, json_safe
+from atc_env.atomic import atomic_write_bytes, json_bytes, json_safe
 from atc_env.data.airports import Airport, get_airport
 from atc_env.data.cleaning import ArrivalOptions
 from atc_env.data.load import load_arrivals
@@ -32,13 +40,14 @@ from irl.commands.options import TrainCommand
 from irl.commands.spacing import spacing_report, summary_line
 from irl.config import TrainConfig
 from irl.figures import training_curves
+from irl.folder_lock import FolderLock
 from irl.maxent import MaxEntTrainer
 from irl.model_folder import (
-    CONFIG_FILE, CURVES_FILE, EPOCH_FILE, HASHES_FIELD, LOG_FILE, SCHEMA_VERSION, VOUCHED_FILES, file_sha256,
-    present_model_files, read_config, read_data_options, remove_model, save_cost, write_csv,
+    CONFIG_FILE, CURVES_FILE, EPOCH_FILE, HASHES_FIELD, LOG_FILE, SCHEMA_VERSION, VOUCHED_FILES,
+    present_model_files, read_config_sha256, read_data_options, remove_model, save_cost, write_csv,
 )
 from irl.parallel import Workers
-from irl.split import SPLIT_FILE, Split, read_split, split_flights, write_split
+from irl.split import SPLIT_FILE, Split, read_split_sha256, require_heldout_split, split_flights, write_split
 
 
 def run(command: TrainCommand, quiet: bool = False) -> Path:
@@ -51,19 +60,39 @@ def run(command: TrainCommand, quiet: bool = False) -> Path:
     `quiet`: no progress bar and no summary.
     """
     airport = get_airport(command.airport)  # arguments first: --overwrite removes nothing for a typo
-    with Workers(command.workers, command.ray_address) as pool:
-        return train(airport, command, pool, quiet)
+    # the worker settings checked first too (Ray starts on first use, in the locked folder)
+    with Workers(command.workers, command.ray_address) as pool, claim_folder(command):
+        return train_locked(airport, command, pool, quiet)
 
 
 def train(airport: Airport, command: TrainCommand, pool: Workers, quiet: bool = False, split: Split | None = None) -> Path:
     """`run` with the airport resolved and the workers started. `split`: the held-out flights to
     use instead of drawing them (cross-validation's folds, irl/crossval.py)."""
+    with claim_folder(command):
+        return train_locked(airport, command, pool, quiet, split)
+
+
+def claim_folder(command: TrainCommand) -> FolderLock:
+    """The arguments checked, then `command.out` created: -> its lock, which the training holds
+    (`with`) from before anything in the folder is touched (FolderLocked names another holder)."""
+    if command.resume and command.overwrite:
+        raise InputError("give --resume (continue the run in the folder) or --overwrite (replace it), not both")
+    seed = command.seed
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError(f"--seed must be a whole number >= 0, got {seed!r}")
+    return FolderLock(output_folder(Path(command.out), "model folder"))
+
+
+def train_locked(airport: Airport, command: TrainCommand, pool: Workers, quiet: bool = False,
+                 split: Split | None = None) -> Path:
+    """`train` in a folder this process holds the lock of (`claim_folder`)."""
     out = Path(command.out)
     prepare_folder(out, command.resume, command.overwrite)
     data = _data_path(command.data)
     config_path = out / CONFIG_FILE
+    config_bytes = None  # a new run's config.json, written once the run has started
     if command.resume and config_path.exists():
-        settings, cfg, options = resumed_settings(config_path, airport, data, command)
+        settings, cfg, options, config_sha = resumed_settings(config_path, airport, data, command)
     else:
         cfg, options = command.train, command.data_options
         frame = {"lat0_deg": airport.frame.lat0_deg, "lon0_deg": airport.frame.lon0_deg, "h0_m": airport.frame.h0_m}
@@ -71,15 +100,24 @@ def train(airport: Airport, command: TrainCommand, pool: Workers, quiet: bool = 
             "schema_version": SCHEMA_VERSION, "airport": airport.icao, "data": data, "seed": int(command.seed),
             "enu_frame": frame, "data_options": dataclasses.asdict(options), "train": cfg.to_json(),
         }
-        atomic_write_json(config_path, settings)
+        config_bytes = json_bytes(settings)
+        config_sha = hashlib.sha256(config_bytes).hexdigest()
     seed = int(settings["seed"])
-    config_sha = file_sha256(config_path)
     flights = load_arrivals(airport, data, mapper=pool.map, **dataclasses.asdict(options))  # many files: read in parallel
-    if command.resume and (out / SPLIT_FILE).exists():
-        split = read_split(out, flights, config_sha256=config_sha)
-    else:
-        split = split_flights(flights, cfg.heldout_fraction, seed) if split is None else split
-        write_split(out, flights, split, config_sha)
+    drawn = not (command.resume and (out / SPLIT_FILE).exists())
+    if not drawn:
+        split, split_sha = read_split_sha256(out, flights, config_sha256=config_sha)
+    elif split is None:
+        require_heldout_split(flights, airport.icao)
+        split = split_flights(flights, cfg.heldout_fraction, seed)
+    # The run has started (data loaded, split drawn): only now does the folder change.
+    if command.overwrite:
+        remove_model(out)  # the manifest first: from here on the folder is visibly no finished model
+    if config_bytes is not None:
+        atomic_write_bytes(config_path, config_bytes)
+    if drawn:
+        split_sha = write_split(out, flights, split, config_sha)
+    vouched = {CONFIG_FILE: config_sha, SPLIT_FILE: split_sha}  # of the bytes this run wrote or read, as it did
 
     log_path = out / LOG_FILE
     bar = None
@@ -120,7 +158,7 @@ def train(airport: Airport, command: TrainCommand, pool: Workers, quiet: bool = 
         "train_seconds_this_run": seconds, "epochs": summary,
         "stage_two": {"relative_changes": trainer.stage_two_changes(), "converged": trainer.stage_two_converged(),
                       "tolerance": cfg.stage_two_tolerance, "cap": cfg.stage_two_epochs},
-        HASHES_FIELD: {name: file_sha256(out / name) for name in VOUCHED_FILES},
+        HASHES_FIELD: {name: vouched[name] for name in VOUCHED_FILES},
     }))
     if not quiet:
         last = summary[-1] if summary else {}
@@ -138,18 +176,14 @@ def train(airport: Airport, command: TrainCommand, pool: Workers, quiet: bool = 
 
 
 def prepare_folder(out: Path, resume: bool, overwrite: bool) -> None:
-    """A folder to train into: new, empty of model files, or (--resume) a run to continue."""
-    if resume and overwrite:
-        raise InputError("give --resume (continue the run in the folder) or --overwrite (replace it), not both")
-    output_folder(out, "model folder")
+    """A locked folder to train into: new, empty of model files, or one that --resume continues
+    or --overwrite replaces (once the run has started: `train_locked`)."""
     present = present_model_files(out)
     if present and not (resume or overwrite):
         raise InputError(
             f"already holds a model or a training run ({', '.join(present)}): pass --resume to continue it, "
             "--overwrite to replace it, or choose a new --out", out)
-    if overwrite:
-        remove_model(out)
-    for stale in out.glob(".*.tmp"):  # temporary files of a killed write: never complete, never read
+    for stale in out.glob(".*.tmp"):  # temporary files of a killed write (the lock: no live writer's)
         stale.unlink(missing_ok=True)
 
 
@@ -158,11 +192,11 @@ def _data_path(path: Path | None) -> str | None:
 
 
 def resumed_settings(config_path: Path, airport: Airport, data: str | None,
-                     command: TrainCommand) -> tuple[dict, TrainConfig, ArrivalOptions]:
-    """The saved settings, training config and data options of the run to continue; refused if
-    the command asks for another airport, data or seed, or sets an option (one that differs from
-    its default) to another value than the folder's."""
-    saved, cfg = read_config(config_path.parent)
+                     command: TrainCommand) -> tuple[dict, TrainConfig, ArrivalOptions, str]:
+    """The saved settings, training config and data options of the run to continue, and the
+    SHA-256 of the config.json read; refused if the command asks for another airport, data or
+    seed, or sets an option (one that differs from its default) to another value than the folder's."""
+    saved, cfg, sha = read_config_sha256(config_path.parent)
     options = read_data_options(saved, config_path)
     if saved["airport"] != airport.icao or int(saved["seed"]) != int(command.seed):
         raise InputError(f"this folder was trained for {saved['airport']} with seed {saved['seed']}: "
@@ -178,7 +212,7 @@ def resumed_settings(config_path: Path, airport: Airport, data: str | None,
                 flag = f"--{prefix}.{name.replace('_', '-')}"
                 raise InputError(f"{flag} {_shown(value)} differs from the folder's {_shown(theirs[name])}: "
                                  "--resume keeps the folder's config", config_path)
-    return saved, cfg, options
+    return saved, cfg, options, sha
 
 
 def _leaves(data: dict, prefix: str = "") -> dict:

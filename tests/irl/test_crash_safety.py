@@ -23,8 +23,10 @@ from irl.commands.options import EvaluateCommand, TrainCommand
 from irl.commands.train import run as train
 from irl.config import TrainConfig
 from irl.maxent import MaxEntTrainer
+from irl.folder_lock import LOCK_FILE
 from irl.model_folder import (
-    CONFIG_FILE, COST_META_FILE, COST_WEIGHTS_FILE, HASHES_FIELD, check_model_folder, load_learned_cost, save_cost,
+    CONFIG_FILE, CONTENT_FIELD, COST_META_FILE, COST_WEIGHTS_FILE, HASHES_FIELD, check_model_folder, content_sha256,
+    load_learned_cost, save_cost,
 )
 from irl.split import SPLIT_FILE
 
@@ -128,8 +130,9 @@ def test_every_model_and_evaluation_file_is_written_atomically(tmp_path, monkeyp
     assert renamed[-1] == COST_META_FILE  # the manifest comes last
     evaluate(EvaluateCommand(model=model, out=tmp_path / "eval", max_flights=1, separation=False, max_expansions=3_000), quiet=True)
     written = {p.name for p in model.iterdir()} | {p.name for p in (tmp_path / "eval").iterdir()}
-    # the log is appended row by row between checkpoints; every other file is only ever replaced whole
-    assert written - set(renamed) <= {"train_log.csv"}
+    # the log is appended row by row between checkpoints, the lock file is one file for good (never
+    # replaced: irl/folder_lock.py) and holds no model; every other file is only ever replaced whole
+    assert written - set(renamed) <= {"train_log.csv", LOCK_FILE}
     assert {"metrics.json", SPLIT_FILE, CONFIG_FILE, COST_WEIGHTS_FILE, CHECKPOINT_FILE, "path_difference.png"} <= set(renamed)
 
 
@@ -199,17 +202,21 @@ def test_resume_of_a_finished_run_changes_nothing(copy):
 
 
 def restamp(folder):
-    """Re-write cost.json's hash of cost.npz (as if the npz had been edited on purpose)."""
+    """Re-write cost.json's hash of cost.npz (as if the npz had been edited on purpose), and its own."""
     import hashlib
 
     meta = json.loads((folder / COST_META_FILE).read_text())
     meta[HASHES_FIELD][COST_WEIGHTS_FILE] = hashlib.sha256((folder / COST_WEIGHTS_FILE).read_bytes()).hexdigest()
+    meta[CONTENT_FIELD] = content_sha256(meta)
     (folder / COST_META_FILE).write_text(json.dumps(meta))
 
 
-def edit_cost_json(folder, edit):
-    meta = json.loads((folder / COST_META_FILE).read_text())
-    (folder / COST_META_FILE).write_text(json.dumps(edit(meta)))
+def edit_cost_json(folder, edit, stamp=True):
+    """Edit cost.json; `stamp` re-stamps its own content hash, so the validators must catch the edit."""
+    meta = edit(json.loads((folder / COST_META_FILE).read_text()))
+    if stamp:
+        meta[CONTENT_FIELD] = content_sha256(meta)
+    (folder / COST_META_FILE).write_text(json.dumps(meta))
 
 
 def rewrite_npz(folder, **changes):
@@ -248,6 +255,13 @@ CASES = {
                                     "grid_resolution must be a list of 4"),
     "negative grid_resolution": (lambda f: edit_cost_json(f, set_routing("grid_resolution", [500, -500, 250, 0.25])),
                                  r"grid_resolution\[1\]' must be > 0"),
+    "grid_resolution edited 500 -> 1000 m": (
+        lambda f: edit_cost_json(f, set_routing("grid_resolution", [1000.0, 500.0, 250.0, 0.25]), stamp=False),
+        "cost.json: content differs from the SHA-256 it was saved with.*edited or mixes two saves"),
+    "an older cost.json without its own hash": (
+        lambda f: edit_cost_json(f, lambda m: {**{k: v for k, v in m.items() if k != CONTENT_FIELD}, "format_version": 2},
+                                 stamp=False),
+        "cost.json: format_version 2 was written by an older atc-irl.*atc-irl train --resume"),
     "thresholds of length 1": (lambda f: rewrite_npz(f, thresholds_cells=np.array([60.0])),
                                "thresholds_cells must hold 2 values"),
     "weights of another length": (lambda f: rewrite_npz(f, weights=np.zeros(3)), "differ in shape"),

@@ -7,7 +7,9 @@ real small training run, then break them the way files break: columns dropped, r
 retyped; NaN, inf and out-of-range values; duplicated, shuffled and missing rows; bytes of the
 csv, csv.gz and parquet file flipped or cut; model files with flipped or cut bytes, or edited
 into the wrong schema (with their content hashes re-stamped, so the validators, not the hashes,
-must catch it).
+must catch it); and plausible edits of the cost.json fields that change the cost or the search
+(grid, defaults, thresholds, planner, airport, frame, data), which its own content hash must
+catch, whatever else is re-stamped.
 
 `hypothesis.event` records each outcome; the README's counts come from
     pytest tests/irl/test_fuzz.py --hypothesis-profile=explore --hypothesis-show-statistics
@@ -41,8 +43,8 @@ from atc_env.errors import InputError
 from irl.checkpoint import CHECKPOINT_FILE
 from irl.maxent import MaxEntTrainer
 from irl.model_folder import (
-    CONFIG_FILE, COST_META_FILE, COST_WEIGHTS_FILE, HASHES_FIELD, VOUCHED_FILES, check_model_folder, load_cost,
-    load_learned_cost, read_config,
+    CONFIG_FILE, CONTENT_FIELD, COST_META_FILE, COST_WEIGHTS_FILE, HASHES_FIELD, VOUCHED_FILES, check_model_folder,
+    content_sha256, load_cost, load_learned_cost, read_config,
 )
 from irl.split import SPLIT_FILE, read_split
 
@@ -70,8 +72,10 @@ KINDS = [
     ("cannot read", "unreadable file"), ("mixes epoch", "mixed time units"), ("cannot parse times", "bad times"),
     ("no finite numbers", "non-numeric column"), ("true/false", "non-numeric column"),
     ("no usable state vectors", "no row survives cleaning"), ("no complete arrivals", "no complete arrival"),
-    ("NaN", "all altitudes missing"), ("time value", "all times missing"), ("empty", "empty table"),
-    ("SHA-256", "content hash differs"), ("not valid JSON", "bad JSON"), ("not UTF-8", "bad JSON"),
+    ("NaN", "all altitudes missing"), ("time value", "all times missing"), ("non-empty", "wrong type or range"),
+    ("empty", "empty table"), ("settings lack", "missing field"), ("do not fit", "wrong type or range"),
+    ("could not convert", "wrong type or range"), ("need eps", "wrong type or range"),
+    ("edited or mixes", "cost.json edited"), ("SHA-256", "content hash differs"), ("not valid JSON", "bad JSON"), ("not UTF-8", "bad JSON"),
     ("npz", "unreadable npz"), (".npy", "unreadable npz"), ("must be", "wrong type or range"), ("missing", "missing field"),
     ("unknown field", "unknown field"), ("version", "schema version"), ("was written", "foreign checkpoint"),
     ("differ", "inconsistent arrays"), ("distinct", "inconsistent arrays"), ("holds", "inconsistent arrays"),
@@ -261,8 +265,9 @@ def model(tmp_path_factory, lfpg_arrivals):
     return out
 
 
-def restamp(folder: Path) -> None:
-    """Re-write cost.json's content hashes for the files as they are now (an edit made on purpose)."""
+def restamp(folder: Path, content: bool = True) -> None:
+    """Re-write cost.json's content hashes for the files as they are now (an edit made on purpose),
+    with `content` its hash of its own content too."""
     meta_path = folder / COST_META_FILE
     try:
         meta = json.loads(meta_path.read_text())
@@ -272,7 +277,9 @@ def restamp(folder: Path) -> None:
         for name in (COST_WEIGHTS_FILE, *VOUCHED_FILES):
             if (folder / name).exists():
                 meta[HASHES_FIELD][name] = hashlib.sha256((folder / name).read_bytes()).hexdigest()
-        meta_path.write_text(json.dumps(meta))
+    if content and isinstance(meta, dict) and CONTENT_FIELD in meta:
+        meta[CONTENT_FIELD] = content_sha256(meta)
+    meta_path.write_text(json.dumps(meta))
 
 
 JSON_VALUES = st.recursive(
@@ -434,6 +441,61 @@ def test_corrupt_model_folders(model, lfpg_arrivals, tmp_path_factory, damages):
                 print("other InputError:", error.problem)
             return
     outcome("model", f"valid ({', '.join(ok)})")
+
+
+# cost.json's fields that change the cost or the search (the rest: counts, seconds, epochs, its hashes)
+MEANINGFUL = ("routing", "separation", "train", "airport", "enu_frame", "data", "data_options", "seed", HASHES_FIELD)
+
+
+@st.composite
+def meaning_edits(draw):
+    """(which meaning-bearing field, how: a nudge of its value, another JSON value or a deletion,
+    the value, whether the file hashes are re-stamped: everything but cost.json's own content hash)."""
+    return (draw(st.integers(0, 2**16)), draw(st.sampled_from(["nudge", "nudge", "replace", "delete"])),
+            draw(JSON_VALUES), draw(st.floats(1e-6, 0.5)) * draw(st.sampled_from([-1, 1])), draw(st.booleans()))
+
+
+def nudged(value, by: float, other):
+    """A plausible edit: a number moved by a fraction of itself, a string or flag changed."""
+    if isinstance(value, bool):
+        return not value
+    if isinstance(value, int):
+        return value + max(1, int(abs(value * by)))
+    if isinstance(value, float):
+        return value * (1.0 + by) if value else by
+    if isinstance(value, str):
+        return value + "x" if by > 0 else value[:-1]
+    return other
+
+
+@pytest.mark.filterwarnings("ignore::hypothesis.errors.HypothesisWarning")
+@FUZZ
+@given(edit=meaning_edits())
+def test_edits_of_meaningful_cost_json_fields_are_caught(model, lfpg_arrivals, tmp_path_factory, edit):
+    pick, how, other, by, stamp_files = edit
+    folder = tmp_path_factory.mktemp("edited") / "model"
+    shutil.copytree(model, folder)
+    meta = json.loads((folder / COST_META_FILE).read_text())
+    leaves = [(p, v) for p, v in _paths(meta) if p and p[0] in MEANINGFUL]
+    where, old = leaves[pick % len(leaves)]
+    if how == "delete":
+        parent = meta
+        for key in where[:-1]:
+            parent = parent[key]
+        del parent[where[-1]]
+    else:
+        new = nudged(old, by, other) if how == "nudge" else other
+        if json.dumps(new) == json.dumps(old):
+            reject()  # no edit
+        meta = _set(meta, where, new)
+    (folder / COST_META_FILE).write_text(json.dumps(meta, indent=2))
+    if stamp_files and where[0] != HASHES_FIELD:  # (re-stamping an edited file hash would undo the edit)
+        restamp(folder, content=False)
+    with no_hang():
+        with pytest.raises(InputError) as caught:  # never valid, never another exception
+            check_everything(folder, lfpg_arrivals)
+    outcome("edited cost.json", f"InputError: {kind_of(caught.value)}")
+    assert kind_of(caught.value) == "cost.json edited", caught.value
 
 
 def test_an_undamaged_model_reads_back(model, lfpg_arrivals):

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from irl.checkpoint import CHECKPOINT_FILE
-from irl.model_folder import CONFIG_FILE, COST_META_FILE, COST_WEIGHTS_FILE, LOG_FILE
+from irl.model_folder import CONFIG_FILE, CONTENT_FIELD, COST_META_FILE, COST_WEIGHTS_FILE, LOG_FILE
 from irl.split import SPLIT_FILE
 
 DRIVER = Path(__file__).resolve().parents[1] / "train_until_killed.py"  # a shared helper of tests/
@@ -44,6 +44,7 @@ def without_wall_clock(folder: Path) -> dict:
         r.pop("plan_seconds")
     cost = json.loads((folder / COST_META_FILE).read_text())
     cost.pop("train_seconds_this_run")
+    cost.pop(CONTENT_FIELD)  # a hash over every field, the seconds included
     for e in cost["epochs"]:
         e.pop("plan_seconds")
     with (folder / LOG_FILE).open() as fh:

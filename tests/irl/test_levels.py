@@ -14,7 +14,7 @@ from irl.config import TrainConfig
 from irl.costs import LearnedCost, RoutingCost, SeparationCost
 from irl.features import features
 from irl.maxent import MaxEntTrainer
-from irl.model_folder import load_cost, load_learned_cost, save_cost
+from irl.model_folder import content_sha256, load_cost, load_learned_cost, save_cost
 
 LEVELLED = TrainConfig(routing_levels=3, level_growth=(2, 2, 2, 2), level_default_share=0.4, level_step=0.5,
                        default_weight=50.0)
@@ -106,6 +106,7 @@ def test_levelled_model_round_trips_through_its_files(tmp_path, lfpg_arrivals):
     probe = np.vstack([f.states[::9] for f in lfpg_arrivals[:6]])
     np.testing.assert_array_equal(load_cost(tmp_path).routing.values(probe), model.snapshot().routing.values(probe))
     meta["routing"]["coarse_levels"][0]["factor"] = [2, 2, 0, 2]
+    meta["content_sha256"] = content_sha256(meta)  # re-stamped: the validator, not the hash, must catch it
     (tmp_path / "cost.json").write_text(json.dumps(meta))
     from atc_env.errors import InputError
     with pytest.raises(InputError, match="coarse_levels"):
