@@ -5,7 +5,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 
@@ -29,8 +28,6 @@ def run(command: FlyCommand) -> dict:
     cost = None
     if command.model is not None:  # a model of another airport only when asked for (--any-airport)
         cost = load_cost(command.model, airport=airport, allow_other_airport=command.any_airport)
-        if command.any_airport:  # asked for: flown bound to no airport, so the env takes it too
-            cost = dataclasses.replace(cost, airport=None)
     slow = slow_speeds(command)
     out = output_folder(command.out)
     frames: list[np.ndarray] = []
@@ -40,7 +37,7 @@ def run(command: FlyCommand) -> dict:
         max_expansions=command.max_expansions, on_frame=frames.append, frame_every=command.frame_every,
         separation_xy=command.separation_nm * NM, separation_z=command.separation_ft * FT, hard=not command.soft_only,
         soft_cylinders=command.soft_cylinders, slow_speeds=slow, baseline=command.baseline,
-        path_difference=average_min_path_difference,
+        path_difference=average_min_path_difference, allow_other_airport=command.any_airport,
         progress=lambda label, total: tqdm(total=total, desc=f"fly {label}", unit="aircraft"),
     )
     print_report(report)

@@ -75,8 +75,11 @@ def fly(
     slow_speeds: tuple[float, ...] = SPEED_CONTROL,
     path_difference: PathDifference | None = None,
     progress: Progress | None = None,
+    allow_other_airport: bool = False,
 ) -> dict:
     """Fly the window at `airport` and return the report dict (what separation.json holds).
+
+    `allow_other_airport`: fly a cost learned at another airport (`ArrivalsConfig`'s check).
 
     `n_agents` None flies every arrival of the window by planner. `on_frame` receives every
     `frame_every`-th rendered frame (and the last) of the separated run, (H, W, 3) uint8.
@@ -112,6 +115,7 @@ def fly(
         max_cycles=max_cycles or int(math.ceil(duration / dt)) + 120, render_size=render_size,
         separation_xy=separation_xy, separation_z=separation_z, slow_speeds=tuple(slow_speeds),
         fixed_agents=False,  # the window's first n arrivals, each appearing when its flight begins
+        allow_other_airport=allow_other_airport,
     )
     pilot = dict(time_limit=time_limit, max_expansions=max_expansions, lookahead=lookahead,
                  hard_xy=separation_xy if hard else None, hard_z=separation_z if hard else None, **traffic)
