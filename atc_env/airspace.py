@@ -10,6 +10,7 @@ floor lies below 0 because barometric finals read -20 to -120 m in the embedded 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,8 +28,15 @@ class Airspace:
 
     def __post_init__(self) -> None:
         for name in ("radius", "floor", "ceiling"):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"airspace {name} must be finite, got {getattr(self, name)}")
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise TypeError(f"airspace {name} must be a number of metres, got {value!r}")
+            try:
+                finite = math.isfinite(value)
+            except OverflowError:  # an int no float holds
+                finite = False
+            if not finite:
+                raise ValueError(f"airspace {name} must be finite, got {value!r:.40}")
         if self.radius <= 0:
             raise ValueError(f"airspace radius must be positive, got {self.radius}")
         if self.floor >= self.ceiling:

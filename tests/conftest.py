@@ -6,6 +6,9 @@ so after the first run these fixtures cost a few tens of milliseconds per sessio
 
 from __future__ import annotations
 
+import signal
+from contextlib import contextmanager
+
 import pytest
 from hypothesis import settings
 
@@ -24,6 +27,24 @@ FUZZ_EXAMPLES = {"ci": 150, "explore": 2500}
 
 def fuzz_examples() -> int:
     return FUZZ_EXAMPLES.get(settings.get_current_profile_name(), FUZZ_EXAMPLES["ci"])
+
+
+HANG_S = 120  # a fuzz case still running after this long is a hang (a failure), never a timing assertion
+
+
+@contextmanager
+def no_hang(seconds: int = HANG_S):
+    """Fail a case that runs longer than `seconds` (SIGALRM: a hang never returns to hypothesis's deadline)."""
+    def fail(signum, frame):
+        raise AssertionError(f"hang: a case ran for more than {seconds} s")
+
+    old = signal.signal(signal.SIGALRM, fail)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
 
 
 @pytest.fixture(scope="session")

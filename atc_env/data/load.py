@@ -20,6 +20,7 @@ from atc_env.data.cleaning import IMPOSSIBLE, ArrivalOptions, LoadReport, clean_
 from atc_env.data.detect import arrivals_of
 from atc_env.data.flight import Flight
 from atc_env.errors import InputError
+from atc_env.units import FT
 
 _log = logging.getLogger(__name__)
 
@@ -28,7 +29,7 @@ def _checked(flights: list[Flight], report: LoadReport, source, info: Airport, o
     """Log what loading dropped (a warning for impossible rows); no arrival at all is an error."""
     if report.rows == sum(report.drops.values()):
         raise InputError(f"no usable state vectors: {describe_drops(report.rows, report.drops)}", source)
-    impossible = sum(report.drops[r] for r in IMPOSSIBLE)
+    impossible = sum(report.drops.get(r, 0) for r in IMPOSSIBLE)
     _log.log(logging.WARNING if impossible else logging.INFO, "%s", report.line())
     if not flights:
         raise InputError(
@@ -37,6 +38,20 @@ def _checked(flights: list[Flight], report: LoadReport, source, info: Airport, o
             f"and ended on a final to one of its runways ({describe_drops(report.rows, report.drops)})", source
         )
     return flights
+
+
+def _metres_in_feet(states, cleaned, info: Airport, opts: ArrivalOptions, source) -> None:
+    """A feet column (the traffic schema's `altitude`) that finds no arrival but would as metres
+    holds metres: an InputError naming it and the unit (only where loading fails anyway)."""
+    column, unit = states.attrs.get("altitude", (None, None))
+    if unit != "ft":
+        return
+    as_metres, _ = arrivals_of(cleaned.assign(alt_m=cleaned["alt_m"].to_numpy() / FT), info, opts)
+    if as_metres:
+        raise InputError(
+            f"no complete arrivals at {info.icao} with column {column!r} read as feet (the traffic schema's unit), but "
+            f"{len(as_metres)} with it read as metres: it holds metres; convert it to feet (metres / {FT}), or name "
+            "it baroaltitude (OpenSky's schema, metres)", source)
 
 
 def load_arrivals(
@@ -77,6 +92,8 @@ def load_arrivals_report(
         if len(cleaned) == 0:
             raise InputError(f"no usable state vectors: {describe_drops(rows, drops)}", source)
         flights, examined = arrivals_of(cleaned, info, opts)
+        if not flights:
+            _metres_in_feet(states, cleaned, info, opts, source)
         report = LoadReport(str(source), rows, drops, examined, len(flights))
         _checked(flights, report, source, info, opts)
         return flights, report

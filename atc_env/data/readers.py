@@ -2,13 +2,15 @@
 
 From the embedded OpenSky sample shipped in the `traffic` package (never imported) or a user's
 csv / csv.gz / parquet / json(.gz) file, with the traffic column names or OpenSky's own:
-`read_table` reads a file as it is, `normalize_states` maps its columns (times to UNIX seconds,
-altitudes to metres), `read_source` does both and `read_states` is the same from a path
-(None: the embedded sample).
+`read_table` reads a file as it is (a header of more than `MAX_COLUMNS` refused first),
+`normalize_states` maps its columns (times to UNIX seconds, altitudes to metres, refusing
+altitudes higher than aircraft fly: a unit mistake), `read_source` does both and `read_states` is
+the same from a path (None: the embedded sample).
 """
 
 from __future__ import annotations
 
+import csv
 import gzip
 import importlib.metadata
 import io
@@ -62,14 +64,44 @@ def _table_bytes(path: Path, gzipped: bool) -> tuple[bytes, int]:
     return data, 0
 
 
+# A state-vector table has about 10 (traffic) to 17 (OpenSky) columns; a header this wide is no such
+# table, and pandas would take minutes and gigabytes to build its empty frame (400,000 columns: 41 s).
+MAX_COLUMNS = 1_000
+
+
+def _too_wide(count: int, path: Path) -> None:
+    if count > MAX_COLUMNS:
+        raise InputError(f"the header has {count:,} columns, more than the {MAX_COLUMNS:,} a state-vector table may "
+                         "have (the traffic and OpenSky schemas have under 20)", path)
+
+
+def _check_csv_header(data: bytes, path: Path) -> None:
+    """Refuse a csv whose first line has more than MAX_COLUMNS fields, before pandas parses it."""
+    end = data.find(b"\n")
+    line = data if end < 0 else data[:end]
+    if line.count(b",") + 1 > MAX_COLUMNS:  # a quick bound; quoted names may hold commas, so count properly
+        _too_wide(len(next(csv.reader([line.decode("utf-8", errors="replace")]), [])), path)
+
+
+def _check_records(records: list, path: Path) -> None:
+    """Refuse JSON records whose keys together name more than MAX_COLUMNS columns."""
+    keys: set = set()
+    for record in records:
+        keys.update(record)
+        if len(keys) > MAX_COLUMNS:
+            _too_wide(len({k for r in records for k in r}), path)
+
+
 def read_table(path: Path) -> tuple[pd.DataFrame, int]:
-    """(the table as read, rows dropped because the file was cut mid-row)."""
+    """(the table as read, rows dropped because the file was cut mid-row); a header of more than
+    MAX_COLUMNS columns is refused before any row is parsed."""
     name = path.name.lower()
     text_dtypes = {"icao24": str, "callsign": str, "squawk": str}
     try:
         if name.endswith(".parquet") or name.endswith(".pq"):
             import pyarrow.parquet
 
+            _too_wide(len(pyarrow.parquet.read_schema(path).names), path)
             table = pyarrow.parquet.read_table(path)
             # Flipped bytes can leave invalid UTF-8 in a text column that reads without complaint
             # and breaks pandas later: check every value now, where the error names the file.
@@ -79,6 +111,7 @@ def read_table(path: Path) -> tuple[pd.DataFrame, int]:
             data, cut = _table_bytes(path, gzipped=name.endswith(".gz"))
             if not data.strip():
                 raise InputError("the state-vector table is empty (no header, no rows)", path)
+            _check_csv_header(data, path)
             return pd.read_csv(io.BytesIO(data), dtype=text_dtypes, keep_default_na=True), cut
         if name.endswith(".json") or name.endswith(".json.gz"):
             opener = gzip.open if name.endswith(".gz") else open
@@ -86,6 +119,7 @@ def read_table(path: Path) -> tuple[pd.DataFrame, int]:
                 records = json.load(f)
             if not isinstance(records, list) or not all(isinstance(r, dict) for r in records):
                 raise InputError("expected a JSON list of records (objects)", path)
+            _check_records(records, path)
             return pd.DataFrame.from_records(records), 0
     except InputError:
         raise
@@ -157,10 +191,41 @@ def _numbers(table: pd.DataFrame, name: str, source: str) -> np.ndarray:
     return values
 
 
+# No airliner flies above 13.1 km (FL430): a metre column in which a tenth of the airborne values
+# lie above 15 km holds feet (OpenSky's baroaltitude written in feet, a common export mistake).
+PLAUSIBLE_CEILING_M = 15_000.0
+HIGH_QUANTILE = 0.9
+
+
+def _check_altitude_unit(metres: np.ndarray, airborne: np.ndarray, column: str, feet: bool, source: str) -> None:
+    """An InputError naming `column` and the unit it should hold when its airborne altitudes
+    (as metres) are higher than aircraft fly; `feet`: the column is read as feet."""
+    values = metres[airborne & np.isfinite(metres)]
+    if values.size == 0:
+        return
+    high = float(np.quantile(values, HIGH_QUANTILE))
+    if high <= PLAUSIBLE_CEILING_M:
+        return
+    if feet:
+        raise InputError(
+            f"column {column!r} (feet, the traffic schema) puts a tenth of the airborne rows above "
+            f"{PLAUSIBLE_CEILING_M / FT:,.0f} ft ({PLAUSIBLE_CEILING_M:,.0f} m; 90th percentile {high / FT:,.0f} ft), "
+            "higher than aircraft fly: give the altitudes in feet", source)
+    raise InputError(
+        f"column {column!r} (metres, OpenSky's schema) puts a tenth of the airborne rows above "
+        f"{PLAUSIBLE_CEILING_M:,.0f} m (90th percentile {high:,.0f}), higher than aircraft fly: it seems to hold "
+        f"feet; convert it to metres (feet x {FT}), or name it altitude (the traffic schema, feet)", source)
+
+
 def normalize_states(table: pd.DataFrame, source: str = "table") -> pd.DataFrame:
-    """A state-vector table (traffic or OpenSky column names) -> the internal schema."""
+    """A state-vector table (traffic or OpenSky column names) -> the internal schema.
+
+    `attrs["altitude"]` names the altitude column and its unit ("altitude", "ft"), or
+    ("baroaltitude", "m"); a column whose airborne altitudes are higher than aircraft fly is refused.
+    """
     if len(table) == 0:
         raise InputError("the state-vector table is empty (no rows)", source)
+    _too_wide(len(table.columns), source)
     names = [str(c) for c in table.columns]
     repeated = sorted({c for c in names if names.count(c) > 1})
     if repeated:
@@ -197,11 +262,10 @@ def normalize_states(table: pd.DataFrame, source: str = "table") -> pd.DataFrame
         out["callsign"] = _text(table.get("callsign"), n)
         out["lat"] = _numbers(table, "lat", source)
         out["lon"] = _numbers(table, "lon", source)
-        alt = np.full(n, np.nan)
-        if "baroaltitude" in columns:  # metres already
-            alt = _numbers(table, "baroaltitude", source)
-        if "geoaltitude" in columns:  # only where the barometric one is missing
-            alt = np.where(np.isfinite(alt), alt, _numbers(table, "geoaltitude", source))
+        metres = {c: _numbers(table, c, source) for c in ("baroaltitude", "geoaltitude") if c in columns}  # metres already
+        alt = metres.get("baroaltitude", np.full(n, np.nan))
+        if "geoaltitude" in metres:  # only where the barometric one is missing
+            alt = np.where(np.isfinite(alt), alt, metres["geoaltitude"])
         out["alt_m"] = alt
         track = "heading"
     out["track_deg"] = (
@@ -209,6 +273,14 @@ def normalize_states(table: pd.DataFrame, source: str = "table") -> pd.DataFrame
         if track in columns else np.nan
     )
     out["onground"] = _as_bool(table["onground"]) if "onground" in columns else False
+    airborne = ~out["onground"].to_numpy(dtype=bool)
+    if traffic:
+        _check_altitude_unit(out["alt_m"].to_numpy(), airborne, "altitude", True, source)
+        out.attrs["altitude"] = ("altitude", "ft")
+    else:
+        for column, values in metres.items():
+            _check_altitude_unit(values, airborne, column, False, source)
+        out.attrs["altitude"] = ("baroaltitude" if "baroaltitude" in columns else "geoaltitude", "m")
     out["icao24"] = out["icao24"].str.lower()
     if not np.isfinite(out["alt_m"].to_numpy()).any():
         raise InputError("every altitude value is NaN; no arrival can be reconstructed", source)

@@ -50,9 +50,11 @@ that says how many it holds. `replay_others`: replay the other flights of the wi
 an `atc_env.costs.Cost` (load a trained one with `irl.load_cost(DIR)`) or None for path length
 only. `airspace`: an `atc_env.airspace.Airspace` or a dict of its fields.
 
-Reset options: `start` (a window start for this episode); unknown keys are ignored with a
-warning, as PettingZoo's API test passes `{"options": 1}`. `set_window(start, agents)` chooses
-the window the next reset flies (the single-aircraft env flies each episode's ego so).
+Reset options: a dict or None; `start` (a window start for this episode); unknown keys are
+ignored with a warning, as PettingZoo's API test passes `{"options": 1}`. `set_window(start,
+agents)` chooses the window the next reset flies (the single-aircraft env flies each episode's
+ego so). Each setting's type and range (`dt` in [1, 600] s, `max_cycles` in [1, 100,000], ...):
+atc_env/envs/limits.py; a value outside is a TypeError or ValueError naming it.
 
 ### Observation space
 
@@ -68,10 +70,11 @@ nearest other airborne aircraft (agents and replayed, by horizontal distance)
 
 Primitive `a` of `atc_env.dynamics.DubinsAirplane`: turn rate index `a // 3` over
 (-0.025, -0.0025, 0, 0.0025, 0.025) rad/s and climb index `a % 3` over (-6, 0, 6) m/s (so 6 is
-straight descent, 7 straight and level). Actions must be integers (Python or numpy); an action
-for an agent not in `env.agents` is an error (the AEC env takes None for a finished agent's
-last turn, PettingZoo's protocol). The action mask (int8, in the infos) forbids climbs that
-would end above the ceiling and descents that would end below the floor.
+straight descent, 7 straight and level). Actions are integers (a Python int, a numpy integer,
+a one-element integer array) in 0..n_actions-1, else a ValueError naming the agent and the
+range; so is an action for an agent not in `env.agents` (the AEC env takes None for a finished
+agent's last turn, PettingZoo's protocol, and needs one agent at least). The action mask (int8,
+in the infos) forbids climbs that would end above the ceiling and descents below the floor.
 
 ### Rewards and infos
 
@@ -107,6 +110,7 @@ from pettingzoo.utils import BaseWrapper, parallel_to_aec, wrappers
 from atc_env.data.airports import get_airport
 from atc_env.envs.config import ArrivalsConfig, start_seconds
 from atc_env.envs.infos import agent_infos
+from atc_env.envs.limits import check_action, check_reset_options, check_seed
 from atc_env.envs.observation import OBS_BOUND, observation_size, observations
 from atc_env.envs.rewards import PARTS, cost_to_go_bound, primitive_costs
 from atc_env.envs.world import World
@@ -185,10 +189,11 @@ class ArrivalsParallelEnv(ParallelEnv):
         return self._space_cache[agent][1]
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        options = dict(options or {})
-        start = start_seconds(options.pop("start", None))
+        seed = check_seed(seed)
+        options = check_reset_options(options, "the arrivals env's")
+        start = start_seconds(options.pop("start", None), "reset option start")
         if options:
-            warnings.warn(f"reset option(s) {sorted(options)} unknown to the arrivals env, ignored; it takes: start", stacklevel=2)
+            warnings.warn(f"reset option(s) {sorted(options, key=str)} unknown to the arrivals env, ignored; it takes: start", stacklevel=2)
         if start is not None:  # this episode's window; the next reset without it returns to the configured one
             self.set_window(start, self.config.agents)
             self._window_from_option = True
@@ -330,9 +335,9 @@ class ArrivalsParallelEnv(ParallelEnv):
         chosen = [actions.get(name) for name in names]
         if any(a is None for a in chosen):
             raise ValueError(f"no action for live agent(s) {[n for n, a in zip(names, chosen) if a is None]}")
-        act = np.array([a if type(a) is int else _integer_action(n, a) for n, a in zip(names, chosen)], dtype=np.int64)
-        if np.any((act < 0) | (act >= self.model.n_actions)):
-            raise ValueError(f"actions must lie in 0..{self.model.n_actions - 1}, got {act.tolist()}")
+        n = self.model.n_actions  # each checked as a Python int, before numpy casts it
+        act = np.array([a if type(a) is int and 0 <= a < n else check_action(name, a, n) for name, a in zip(names, chosen)],
+                       dtype=np.int64)
         return acting, act
 
     def _terminations(self, acting: np.ndarray, reached: np.ndarray) -> np.ndarray:
@@ -412,23 +417,17 @@ class ArrivalsParallelEnv(ParallelEnv):
             del trail[: -self.config.trail_length]
 
 
-def _integer_action(name: str, action: Any) -> int:
-    """A primitive index from a Python or numpy integer (a 0-d or one-element integer array too)."""
-    if isinstance(action, np.ndarray) and action.size == 1 and np.issubdtype(action.dtype, np.integer):
-        return int(action.reshape(-1)[0])
-    if isinstance(action, (int, np.integer)) and not isinstance(action, (bool, np.bool_)):
-        return int(action)
-    raise ValueError(f"action for {name} must be an integer primitive index, got {action!r} ({type(action).__name__})")
-
-
-class _FinishedAgentsTakeNone(BaseWrapper):
-    """AEC: a finished agent's last turn takes None (PettingZoo's protocol); anything else is named."""
+class _CheckedActions(BaseWrapper):
+    """AEC: a finished agent's last turn takes None (PettingZoo's protocol); any other action is
+    checked (`check_action`) and passed on as a Python int, so the bounds check gets no cast to fail."""
 
     def step(self, action) -> None:
         agent = self.agent_selection
-        if (self.terminations[agent] or self.truncations[agent]) and action is not None:
-            raise ValueError(f"{agent} has finished: step it with None (PettingZoo's AEC protocol), got {action!r}")
-        super().step(action)
+        done = self.terminations[agent] or self.truncations[agent]
+        if done != (action is None):
+            raise ValueError(f"{agent} has finished: step it with None (PettingZoo's AEC protocol), got {action!r}" if done
+                             else f"no action for live agent {agent}: None is a finished agent's last turn")
+        super().step(action if done else check_action(agent, action, self.action_space(agent).n))
 
 
 def parallel_env(config: ArrivalsConfig | dict | None = None, render_mode: str | None = None, **kwargs: Any) -> ArrivalsParallelEnv:
@@ -437,12 +436,13 @@ def parallel_env(config: ArrivalsConfig | dict | None = None, render_mode: str |
 
 
 def raw_env(config: ArrivalsConfig | dict | None = None, render_mode: str | None = None, **kwargs: Any):
-    """The AEC version, converted from the ParallelEnv."""
-    return parallel_to_aec(parallel_env(config, render_mode=render_mode, **kwargs))
+    """The AEC version, converted from the ParallelEnv (PettingZoo's agent selector needs an agent)."""
+    if not (par := parallel_env(config, render_mode=render_mode, **kwargs)).possible_agents:
+        raise ValueError("agents=0: the AEC env needs one agent at least to select; replay with parallel_env(agents=0)")
+    return parallel_to_aec(par)
 
 
 def env(config: ArrivalsConfig | dict | None = None, render_mode: str | None = None, **kwargs: Any):
     """The AEC version with PettingZoo's standard wrappers (order enforcing, bounds checks)."""
-    aec = _FinishedAgentsTakeNone(raw_env(config, render_mode=render_mode, **kwargs))
-    aec = wrappers.AssertOutOfBoundsWrapper(aec)
-    return wrappers.OrderEnforcingWrapper(aec)
+    aec = wrappers.AssertOutOfBoundsWrapper(raw_env(config, render_mode=render_mode, **kwargs))
+    return wrappers.OrderEnforcingWrapper(_CheckedActions(aec))

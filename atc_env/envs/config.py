@@ -17,6 +17,7 @@ import numpy as np
 from atc_env.airspace import Airspace
 from atc_env.costs import Cost
 from atc_env.dynamics import DubinsAirplane
+from atc_env.envs.limits import check_settings, unix_start
 from atc_env.separation import LOOKAHEAD, SEPARATION_XY, SEPARATION_Z
 
 
@@ -51,6 +52,7 @@ class ArrivalsConfig:
     trail_length: int = 20  # past positions drawn per aircraft
 
     def __post_init__(self) -> None:
+        check_settings({f.name: getattr(self, f.name) for f in fields(self)})  # types and ranges (atc_env/envs/limits.py)
         if isinstance(self.airspace, dict):
             object.__setattr__(self, "airspace", Airspace(**self.airspace))
         if not isinstance(self.airspace, Airspace):
@@ -102,7 +104,7 @@ class ArrivalsConfig:
         known = {f.name for f in fields(cls)}
         unknown = set(merged) - known
         if unknown:
-            raise ValueError(f"unknown arrivals option(s) {sorted(unknown)}; known: {sorted(known)}")
+            raise ValueError(f"unknown arrivals option(s) {sorted(unknown, key=str)}; known: {sorted(known)}")
         return cls(**merged)
 
     def to_dict(self) -> dict:
@@ -112,17 +114,10 @@ class ArrivalsConfig:
         return out
 
 
-def start_seconds(start: float | str | None) -> float | None:
-    """A window start as UNIX seconds (ISO strings without a zone are UTC)."""
-    if start is None or isinstance(start, (int, float, np.floating, np.integer)):
-        return None if start is None else float(start)
-    try:
-        moment = datetime.fromisoformat(str(start))
-    except ValueError as err:
-        raise ValueError(f"start {start!r} is neither UNIX seconds nor an ISO 8601 time") from err
-    if moment.tzinfo is None:
-        moment = moment.replace(tzinfo=timezone.utc)
-    return moment.timestamp()
+def start_seconds(start: float | str | None, name: str = "start") -> float | None:
+    """A window start as UNIX seconds (ISO strings without a zone are UTC), between 1990 and 2100;
+    anything else is an error naming `name` (atc_env/envs/limits.py)."""
+    return unix_start(start, name)
 
 
 def iso_utc(t: float) -> str:

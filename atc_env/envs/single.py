@@ -10,7 +10,7 @@ calls it), also in `info["action_mask"]`.
 
 Reset options: `ego` (this episode's ego) and `start` (UNIX s or ISO 8601: the episode starts
 then, the ego at its recorded state then, drawn among the arrivals airborne then unless `ego`
-names it). Other keys are an error.
+names it). Other keys are an error, and so are options that are not a dict (or None).
 
     import gymnasium, atc_env
     env = gymnasium.make("atc_env/Arrivals-v0", config={"max_cycles": 120})
@@ -27,6 +27,7 @@ from gymnasium import spaces
 
 from atc_env.envs.arrivals import ArrivalsParallelEnv
 from atc_env.envs.config import ArrivalsConfig, start_seconds
+from atc_env.envs.limits import MAX_DURATION, check_reset_options, check_seed
 from atc_env.envs.observation import OBS_BOUND, observation_size
 from atc_env.envs.world import resolve_flights
 
@@ -48,15 +49,16 @@ class SingleArrivalEnv(gymnasium.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} not in {self.metadata['render_modes']}")
         given = dict(config) if isinstance(config, dict) else {}
-        if "agents" in {**given, **overrides} or "fixed_agents" in {**given, **overrides}:
-            raise ValueError("unknown arrivals option(s) ['agents'] for the single-aircraft env: it flies one ego; pass ego=")
+        fleet = sorted({"agents", "fixed_agents"} & {*given, *overrides})
+        if fleet:
+            raise ValueError(f"unknown arrivals option(s) {fleet} for the single-aircraft env: it flies one ego; pass ego=")
         base = ArrivalsConfig.build(config, **overrides)
         # The window's arrivals are the candidate egos; each episode re-tabulates the core for its ego.
         self.core = ArrivalsParallelEnv(replace(base, agents=0, fixed_agents=True), render_mode=render_mode)
         self.base = base
         self.window = self.core.members.copy()  # the configured window's arrivals (an episode narrows the core's)
         self.candidates = self._egos(ego)
-        self.episode_duration = base.max_cycles * base.dt  # s, an episode's window
+        self.episode_duration = min(base.max_cycles * base.dt, MAX_DURATION)  # s, an episode's window
         self.render_mode = render_mode
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(observation_size(base.k_nearest),), dtype=np.float32)
         self.action_space = spaces.Discrete(self.core.model.n_actions)
@@ -64,16 +66,18 @@ class SingleArrivalEnv(gymnasium.Env):
 
     def _egos(self, ego) -> np.ndarray:
         """Flight indices an episode may fly: the window's arrivals, or the one named."""
+        if isinstance(ego, (bool, np.bool_)) or not isinstance(ego, (str, int, np.integer, type(None))):
+            raise TypeError(f"ego must be a callsign, an icao24 code, a flight index or None, got {ego!r} ({type(ego).__name__})")
         return self.window if ego is None else resolve_flights(self.core.flights, self.window, (ego,))
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        options = dict(options or {})
+        super().reset(seed=check_seed(seed))
+        options = check_reset_options(options, "Arrivals-v0")
         unknown = set(options) - set(RESET_OPTIONS)
         if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; Arrivals-v0 takes {list(RESET_OPTIONS)}")
+            raise ValueError(f"unknown reset option(s) {sorted(unknown, key=str)}; Arrivals-v0 takes {list(RESET_OPTIONS)}")
         core = self.core
-        start = start_seconds(options.get("start"))
+        start = start_seconds(options.get("start"), "reset option start")
         pool = self.candidates if options.get("ego") is None else self._egos(options["ego"])
         if start is not None:
             airborne = pool[(core.flight_t0[pool] <= start) & (core.flight_t1[pool] >= start + self.base.dt)]

@@ -22,6 +22,7 @@ from atc_env.costs import SeparationCylinders
 from atc_env.data.load import load_arrivals
 from atc_env.dynamics import DubinsAirplane, arc_step
 from atc_env.envs.config import ArrivalsConfig, iso_utc
+from atc_env.envs.limits import MAX_REPLAY_BYTES
 from atc_env.units import wrap_angle
 
 
@@ -94,6 +95,13 @@ class World:
         # Replay table on the episode clock start + k dt, long enough for every recording.
         last = max([self.t1[i] for i in members] + [start])
         n_clock = int(math.ceil((last - start) / self.dt)) + 2
+        need = len(self.replay_flights) * n_clock * 2 * 4 * 8  # states and velocities, float64
+        if need > MAX_REPLAY_BYTES:
+            raise ValueError(
+                f"the window replays {len(self.replay_flights)} flights over {n_clock:,} ticks of dt={self.dt:g} s, "
+                f"{need / 2**30:.1f} GiB of tables (at most {MAX_REPLAY_BYTES / 2**30:.0f} GiB): shorten duration "
+                f"({duration:g} s) or lengthen dt"
+            )
         self.clock = start + self.dt * np.arange(n_clock)
         self.replay_states = np.full((len(self.replay_flights), n_clock, 4), np.nan)
         for r, i in enumerate(self.replay_flights):

@@ -1,6 +1,7 @@
 """`atc-irl fly`: planner agents fly a window of recorded arrivals among the replayed rest
 (`planners.agents.rollout.fly`); this command prints the report and writes it
-(OUT/separation.json) with an animation of the frames (OUT/fly.gif).
+(OUT/separation.json) with an animation of the frames (OUT/fly.gif). Its values are checked
+first (`check`), the env's settings by the env's own rules.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from tqdm import tqdm
 
 from atc_env.atomic import atomic_write, atomic_write_text
 from atc_env.data.airports import get_airport
+from atc_env.envs.limits import check_seed, check_settings
 from atc_env.envs.arrivals import ArrivalsParallelEnv
 from atc_env.errors import InputError, output_folder
 from atc_env.units import FT, NM
@@ -20,13 +22,35 @@ from irl.commands.options import FlyCommand
 from irl.metrics import average_min_path_difference
 from irl.model_folder import load_cost
 from planners.agents.rollout import SPEED_CONTROL, fly
+from planners.search.config import PlannerConfig
+
+
+# The env settings the command sets, by the flags that set them (for the messages).
+FLAGS = {"airport": "--airport", "path": "--data", "start": "--start", "duration": "--duration",
+         "separation_xy": "--separation-nm (in m)", "separation_z": "--separation-ft (in m)", "slow_speeds": "--slow-speeds"}
+
+
+def check(command: FlyCommand) -> tuple[float, ...]:
+    """The command's values checked before anything is read or flown: the env settings by the env's
+    own rules (`atc_env.envs.limits.check_settings`), the plan budget by the planner's
+    (`PlannerConfig`). -> the agents' slow speeds; a bad value is a ValueError or TypeError naming its flag."""
+    slow = slow_speeds(command)
+    check_settings({"airport": command.airport, "path": command.data, "start": command.start, "duration": command.duration,
+                    "separation_xy": command.separation_nm * NM, "separation_z": command.separation_ft * FT,
+                    "slow_speeds": slow}, names=FLAGS)
+    check_seed(command.seed)
+    try:
+        PlannerConfig(time_limit=command.time_limit, max_expansions=command.max_expansions)
+    except ValueError as err:
+        raise ValueError(f"--time-limit / --max-expansions: {err}") from None
+    return slow  # --agents and --frame-every: `planners.agents.rollout.fly` checks them before it loads anything
 
 
 def run(command: FlyCommand) -> dict:
     """Fly the command's window, print the report, write separation.json and fly.gif into OUT."""
+    slow = check(command)
     airport = get_airport(command.airport)
     cost = load_cost(command.model) if command.model is not None else None
-    slow = slow_speeds(command)
     out = output_folder(command.out)
     frames: list[np.ndarray] = []
     report = fly(

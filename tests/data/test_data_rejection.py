@@ -6,6 +6,7 @@ from __future__ import annotations
 import gzip
 import json
 import logging
+import time
 
 import numpy as np
 import pandas as pd
@@ -113,3 +114,112 @@ def test_directory_without_tables_as_data(tmp_path):
     # a directory of tables is many files (tests/data/test_multifile.py); one without any says so
     with pytest.raises(InputError, match="holds no state-vector files"):
         load_arrivals("LFPG", tmp_path, cache=False)
+
+
+# ------------------------------------------------------------------ plausibility (issue 25)
+
+FT = 0.3048
+
+
+def to_opensky_feet(table: pd.DataFrame) -> pd.DataFrame:
+    """OpenSky's schema with the common export mistake: baroaltitude holding feet."""
+    return pd.DataFrame({"time": table["timestamp"] // 1000, "icao24": table["icao24"], "lat": table["latitude"],
+                         "lon": table["longitude"], "heading": table["track"], "callsign": table["callsign"],
+                         "onground": table["onground"], "baroaltitude": table["altitude"]})
+
+
+def test_feet_in_opensky_baroaltitude_is_refused(extract, write):
+    with gzip.open(sample_path(), "rt") as f:
+        sample = pd.DataFrame.from_records(json.load(f))
+    # the whole embedded sample so (it loaded 47 of 48 arrivals, starting at a median 16.2 km), and 3 of its arrivals
+    for table, name in ((to_opensky_feet(sample), "sample.parquet"), (to_opensky_feet(extract), "three.csv")):
+        with pytest.raises(InputError, match=r"column 'baroaltitude' \(metres, OpenSky's schema\) puts a tenth of the "
+                           r"airborne rows above 15,000 m .* it seems to hold feet; convert it to metres \(feet x 0.3048\)"):
+            load_arrivals("LFPG", write(table, name), cache=False)
+    metres = to_opensky_feet(extract).assign(baroaltitude=extract["altitude"] * FT)
+    assert len(load_arrivals("LFPG", write(metres, "metres.csv"), cache=False)) == 3
+
+
+def test_metres_in_the_traffic_feet_column_is_named(extract, write):
+    with pytest.raises(InputError, match=r"no complete arrivals at LFPG with column 'altitude' read as feet \(the traffic "
+                       r"schema's unit\), but 3 with it read as metres: it holds metres; convert it to feet"):
+        load_arrivals("LFPG", write(extract.assign(altitude=extract["altitude"] * FT)), cache=False)
+
+
+def copies(table: pd.DataFrame, icao: str, share: float, seed: int = 0, **shift) -> pd.DataFrame:
+    """`share` of one aircraft's rows again, shifted (column -> added value), ahead of the table."""
+    rows = table[table["icao24"] == icao]
+    picked = rows[np.random.default_rng(seed).random(len(rows)) < share].copy()
+    for column, delta in shift.items():
+        picked[column] = picked[column] + delta
+    return pd.concat([picked, table], ignore_index=True), len(picked)
+
+
+def test_conflicting_copies_are_resolved_by_the_track_not_by_file_order(extract, write, caplog):
+    clean = load_arrivals("LFPG", write(extract, "clean.csv"), cache=False)
+    # 60% of an arrival's times again, 5 km north, first in the file: keeping the first copy lost the arrival
+    table, n = copies(extract, "44039e", 0.6, latitude=0.045)
+    with caplog.at_level(logging.INFO, logger="atc_env.data.load"):
+        flights, report = load_arrivals_report("LFPG", write(table, "north.csv"), cache=False)
+    same(flights, clean)
+    assert report.drops["conflicting_time"] == n and report.drops["duplicate_time"] == 0
+    assert f"{n:,} conflicting with another copy of an aircraft's time (the copy nearest its track kept)" in report.line()
+    assert any(r.levelno == logging.WARNING and "conflicting" in r.getMessage() for r in caplog.records)
+    # altitudes 300 m apart are conflicting too; the same rule keeps the recorded ones
+    table, n = copies(extract, "0101de", 0.5, seed=1, altitude=1000.0)
+    flights, report = load_arrivals_report("LFPG", write(table, "up.csv"), cache=False)
+    same(flights, clean)
+    assert report.drops["conflicting_time"] == n
+
+
+def test_copies_no_track_can_settle_are_dropped_and_exact_copies_kept_once(extract, write):
+    clean = load_arrivals("LFPG", write(extract, "clean.csv"), cache=False)
+    # every time of one arrival twice, 5 km apart: nothing tells the copies apart, so neither is kept
+    table, n = copies(extract, "44039e", 1.0, latitude=0.045)
+    flights, report = load_arrivals_report("LFPG", write(table, "all.csv"), cache=False)
+    same(flights, [f for f in clean if f.icao24 != "44039e"])
+    assert report.drops["conflicting_time"] == 2 * n
+    # exact copies (and copies a few metres apart) are duplicates, as before: the first is kept
+    table, n = copies(extract, "44039e", 0.5, latitude=1e-5)
+    flights, report = load_arrivals_report("LFPG", write(table, "exact.csv"), cache=False)
+    assert report.drops["duplicate_time"] == n and report.drops["conflicting_time"] == 0
+    exact, report = load_arrivals_report("LFPG", write(pd.concat([extract, extract.iloc[::7]]), "twice.csv"), cache=False)
+    same(exact, clean)
+    assert report.drops["duplicate_time"] > 0.8 * len(extract.iloc[::7]) and report.drops["conflicting_time"] == 0
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".csv.gz", ".json", ".parquet"])
+def test_a_header_of_too_many_columns_is_refused_before_the_rows(tmp_path, suffix):
+    columns = 5_000 if suffix == ".parquet" else 400_000  # a 3 MB csv header (41 s and 1.9 GB before this check)
+    names = [f"c{i}" for i in range(columns)]
+    path = tmp_path / f"wide{suffix}"
+    if suffix == ".parquet":
+        pd.DataFrame({n: [1] for n in names}).to_parquet(path)
+    elif suffix == ".json":
+        path.write_text(json.dumps([{n: 1 for n in names}]))
+    else:
+        header = (",".join(names) + "\n").encode()
+        path.write_bytes(gzip.compress(header) if suffix.endswith(".gz") else header)
+    clock = time.perf_counter()
+    with pytest.raises(InputError, match=f"the header has {columns:,} columns, more than the 1,000 a state-vector table may have"):
+        load_arrivals("LFPG", path, cache=False)
+    assert time.perf_counter() - clock < 5.0  # measured 0.1 to 0.6 s; a safety margin for busy machines, not a benchmark
+    at_limit = tmp_path / "limit.csv"
+    at_limit.write_text(",".join(f"c{i}" for i in range(1_000)) + "\n" + ",".join("1" * 1_000) + "\n")
+    with pytest.raises(InputError, match="missing column"):  # 1,000 columns are read, and then found wanting
+        load_arrivals("LFPG", at_limit, cache=False)
+
+
+@pytest.mark.parametrize("option, value, message", [
+    ("filter_window", 10**30, None),  # a huge int is a number: the window is the flight's length
+    ("smoothing_xy_m", 10**400, "smoothing_xy_m=.* is not finite"),  # was a numpy TypeError (found by the CLI fuzz)
+    ("max_gap_s", "600", "max_gap_s must be a number, got '600'"),
+    ("sample_dt", 1e-6, r"sample_dt must lie in \[0.1, 600\] s"),  # a flight of an hour would be 3.6e9 samples
+])
+def test_arrival_options_of_any_type(extract, write, option, value, message):
+    path = write(extract)
+    if message is None:
+        assert len(load_arrivals("LFPG", path, cache=False, **{option: value})) == 3
+    else:
+        with pytest.raises(InputError, match=message):
+            load_arrivals("LFPG", path, cache=False, **{option: value})

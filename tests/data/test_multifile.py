@@ -116,3 +116,18 @@ def test_bad_paths_name_the_fix(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(InputError, match="holds no state-vector files"):
         load_arrivals("LFPG", tmp_path / "empty")
+
+
+def test_conflicting_copies_are_settled_the_same_in_hourly_files(raw, tmp_path, cache):
+    """Copies of times 5 km apart (issue 25) are settled by each flight's own rows, so split by the hour
+    (flights crossing the files) they give the flights and counts of the one table."""
+    rng = np.random.default_rng(3)
+    picked = raw[raw["icao24"].isin(raw["icao24"].drop_duplicates().iloc[:40]) & (rng.random(len(raw)) < 0.3)].copy()
+    picked["latitude"] += 0.045
+    table = pd.concat([picked, raw], ignore_index=True)
+    hours = _write(table.groupby(table["timestamp"] // HOUR_MS), tmp_path / "hours")
+    flights, report = load_arrivals_report("LFPG", hours)
+    table.to_parquet(tmp_path / "all.parquet")
+    one, whole = load_arrivals_report("LFPG", tmp_path / "all.parquet", cache=False)
+    _same(flights, one)
+    assert report.drops == whole.drops and report.drops["conflicting_time"] > 0

@@ -320,6 +320,8 @@ def test_bad_input_is_named():
     with pytest.raises(ValueError, match="ISO 8601"):
         arrivals_v0.parallel_env(start="yesterday")
     with pytest.raises(ValueError, match="no arrival is airborne"):
+        arrivals_v0.parallel_env(start="2020-01-01T00:00:00", duration=60.0)
+    with pytest.raises(ValueError, match="start must be UNIX seconds or ISO 8601 UTC between 1990-01-01 and 2100-01-01"):
         arrivals_v0.parallel_env(start=0.0, duration=60.0)
     with pytest.raises(TypeError, match=r"irl.load_cost\('runs/lfpg'\)"):
         arrivals_v0.parallel_env(cost="runs/lfpg")

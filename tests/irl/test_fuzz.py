@@ -22,15 +22,13 @@ import json
 import os
 import re
 import shutil
-import signal
 from collections import Counter
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import fuzz_examples
+from conftest import fuzz_examples, no_hang
 from hypothesis import HealthCheck, event, example, given, reject, settings
 from hypothesis import strategies as st
 
@@ -47,26 +45,12 @@ from irl.model_folder import (
 from irl.split import SPLIT_FILE, read_split
 
 FUZZ = settings(max_examples=fuzz_examples(), deadline=None, suppress_health_check=list(HealthCheck))
-HANG_S = 120  # a case still running after this long is a hang (a failure), never a timing assertion
-
-
-@contextmanager
-def no_hang(seconds: int = HANG_S):
-    def fail(signum, frame):
-        raise AssertionError(f"hang: a reader ran for more than {seconds} s")
-
-    old = signal.signal(signal.SIGALRM, fail)
-    signal.alarm(seconds)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, old)
 
 
 # Error messages -> the kind counted in the statistics.
 KINDS = [
-    ("missing column", "missing column"), ("appear more than once", "repeated column"),
+    ("the header has", "too many columns"), ("higher than aircraft fly", "implausible altitudes"),
+    ("read as metres", "implausible altitudes"), ("missing column", "missing column"), ("appear more than once", "repeated column"),
     ("cannot read", "unreadable file"), ("mixes epoch", "mixed time units"), ("cannot parse times", "bad times"),
     ("no finite numbers", "non-numeric column"), ("true/false", "non-numeric column"),
     ("no usable state vectors", "no row survives cleaning"), ("no complete arrivals", "no complete arrival"),
