@@ -6,13 +6,11 @@ The fields are documented in atc_env/envs/arrivals.py's docstring (the env card)
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, fields
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 
 from atc_env.airspace import Airspace
 from atc_env.costs import Cost
@@ -62,12 +60,6 @@ class ArrivalsConfig:
             object.__setattr__(self, "agents", (self.agents,))  # one callsign, not its letters
         elif isinstance(self.agents, list):
             object.__setattr__(self, "agents", tuple(self.agents))
-        if isinstance(self.agents, bool) or not isinstance(self.agents, (int, np.integer, tuple)):
-            raise TypeError(f"agents must be an int, a callsign or a tuple of callsigns/icao24/indices, got {self.agents!r}")
-        if isinstance(self.agents, tuple) and not all(isinstance(a, (str, int, np.integer)) and not isinstance(a, bool) for a in self.agents):
-            raise TypeError(f"agents tuple entries must be callsigns, icao24 codes or flight indices, got {self.agents!r}")
-        if not isinstance(self.agents, tuple) and self.agents < 0:
-            raise ValueError(f"agents must be >= 0, got {self.agents}")
         if self.cost is not None and not isinstance(self.cost, Cost):
             hint = f"irl.load_cost({str(self.cost)!r})" if isinstance(self.cost, (str, Path)) else "irl.load_cost(DIR)"
             raise TypeError(
@@ -78,22 +70,8 @@ class ArrivalsConfig:
         if learned_at is not None and not self.allow_other_airport and learned_at.upper() != str(self.airport).strip().upper():
             raise ValueError(f"cost was learned at {learned_at}, this env flies {self.airport}: its cells lie in "
                              f"{learned_at}'s frame; load a model of {self.airport}, or set allow_other_airport=True")
-        if not (self.dt > 0 and self.duration > 0):
-            raise ValueError(f"dt ({self.dt}) and duration ({self.duration}) must be positive")
         object.__setattr__(self, "slow_speeds", tuple(self.slow_speeds))
         DubinsAirplane(dt=self.dt, slow_speeds=self.slow_speeds)  # its errors name a bad speed
-        if int(self.max_cycles) != self.max_cycles or self.max_cycles < 1:
-            raise ValueError(f"max_cycles must be an integer >= 1, got {self.max_cycles}")
-        if int(self.k_nearest) != self.k_nearest or self.k_nearest < 0:
-            raise ValueError(f"k_nearest must be an integer >= 0, got {self.k_nearest}")
-        if len(self.goal_tolerance) != 4 or min(self.goal_tolerance) <= 0:
-            raise ValueError(f"goal_tolerance must be 4 positive numbers, got {self.goal_tolerance}")
-        if not (math.isfinite(self.reward_scale) and self.reward_scale > 0):
-            raise ValueError(f"reward_scale must be positive and finite, got {self.reward_scale}")
-        if not (math.isfinite(self.conflict_lookahead) and self.conflict_lookahead >= 0):
-            raise ValueError(f"conflict_lookahead must be finite seconds >= 0, got {self.conflict_lookahead}")
-        if self.shaping_gamma is not None and not 0 < self.shaping_gamma <= 1:
-            raise ValueError(f"shaping_gamma must lie in (0, 1] (the learner's discount) or be None, got {self.shaping_gamma}")
 
     @classmethod
     def build(cls, config: "ArrivalsConfig | dict | None" = None, **overrides: Any) -> "ArrivalsConfig":

@@ -170,8 +170,15 @@ def _start(name: str, value: Any) -> None:
 
 
 def _agents(name: str, value: Any) -> None:
-    if isinstance(value, (tuple, list)) and len(value) == 0:
-        raise ValueError(f"{name} names no flight (an empty tuple); pass an int (0 for none) or callsigns/icao24/indices")
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer, str, tuple, list)):
+        raise TypeError(f"{name} must be an int, a callsign or a tuple of callsigns/icao24/indices, got {value!r}")
+    if isinstance(value, (tuple, list)):
+        if len(value) == 0:
+            raise ValueError(f"{name} names no flight (an empty tuple); pass an int (0 for none) or callsigns/icao24/indices")
+        if not all(isinstance(a, (str, int, np.integer)) and not isinstance(a, bool) for a in value):
+            raise TypeError(f"{name} tuple entries must be callsigns, icao24 codes or flight indices, got {value!r}")
+    elif not isinstance(value, str) and value < 0:
+        raise ValueError(f"{name} must be >= 0, got {value}")
 
 
 def _slow_speeds(name: str, value: Any) -> None:
