@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from atc_env.costs import U, V_XY, V_Z
-from atc_env.routing import DEFAULT_WEIGHT, CoarseLevel
+from atc_env.routing import CoarseLevel
 from planners import PlannerConfig
 
 # Training plans: a deterministic budget (about 4 s a plan here; the clock is a safety net far
@@ -62,7 +62,9 @@ class TrainConfig:
     noise_std: tuple[float, float, float] | None = None  # m, x y z: sampled noise instead of `spread`
     noise_draws: int = 1  # noisy copies per sample (with noise_std)
     spacing: float = 300.0  # m, arc length between charged samples (the planner's)
-    default_weight: float = DEFAULT_WEIGHT  # J_a of a cell unseen at every level: a metre there costs 1 + this (paper: 100)
+    # J_a of a cell unseen at every level: a metre there costs 1 + this. The paper starts at 100;
+    # 30 generalises better to routes no training flight flew (docs/results.md, "Cross-validation").
+    default_weight: float = 30.0
     # Coarse levels of J_a summed with the base grid (docs/design.md, "The routing cost"): level l's
     # cell is level_growth^l base cells along x, y, z and bearing, its cells nested in the base
     # grid's, so a held-out flight beside the training tracks still finds their coarse cells.

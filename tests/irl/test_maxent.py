@@ -47,11 +47,12 @@ def test_routing_update_lowers_expert_cost_relative_to_learner(lfpg_arrivals):
 
 
 def test_expert_only_update_on_timeout(lfpg_arrivals):
-    trainer = MaxEntTrainer(lfpg_arrivals, [0], TrainConfig(routing_step=10.0), seed=0)
+    config = TrainConfig(routing_step=10.0, default_weight=100.0)  # the paper's start and step
+    trainer = MaxEntTrainer(lfpg_arrivals, [0], config, seed=0)
     expert = features(lfpg_arrivals[0].states, lfpg_arrivals[0].t)
     trainer.routing_update(expert, None)
     values = trainer.model.routing.values(expert.keys)
-    # each cell drops by step x its (clipped) count from 100, nothing rises
+    # each cell drops by step x its (clipped) count from the default, nothing rises
     counts = expert.routing_counts()
     expected = np.array([max(100.0 - 10.0 * min(counts[k], 100.0), 0.0) for k in expert.keys.tolist()])
     np.testing.assert_allclose(values, expected)

@@ -103,13 +103,14 @@ def test_a_saved_model_plans_as_it_was_trained(trained, lfpg_arrivals, tmp_path)
     assert cost.planner_settings == TINY.planner.search_settings()
     assert not {"time_limit", "max_expansions", "proof_share"} & set(cost.planner_settings)  # the caller's
     f = lfpg_arrivals[2]
-    plain = plan(f.states[0], f.states[-1], cost, time_limit=None, max_expansions=6_000, t0=f.t0)
+    budget = 20_000  # enough for both searches to finish, so their settings show in the expansions
+    plain = plan(f.states[0], f.states[-1], cost, time_limit=None, max_expansions=budget, t0=f.t0)
     # as `atc-irl evaluate` plans: the trained search, the caller's budget and proof share
-    evaluation = TINY.planner.replace(time_limit=None, max_expansions=6_000, proof_share=PlannerConfig().proof_share)
+    evaluation = TINY.planner.replace(time_limit=None, max_expansions=budget, proof_share=PlannerConfig().proof_share)
     assert TINY.planner.proof_share == 0.0 and evaluation.proof_share > 0.0  # training proves nothing
     explicit = plan(f.states[0], f.states[-1], cost, evaluation, t0=f.t0)
     default = plan(f.states[0], f.states[-1], cost, TINY.planner.replace(heuristic="geometric", time_limit=None,
-                                                                          max_expansions=6_000), t0=f.t0)
+                                                                          max_expansions=budget), t0=f.t0)
     np.testing.assert_array_equal(plain.actions, explicit.actions)
     assert plain.cost == explicit.cost and plain.expansions == explicit.expansions
     assert (default.cost, default.expansions) != (plain.cost, plain.expansions)  # the settings did matter
