@@ -29,7 +29,9 @@ _NAMES = {
     "envs.single": ("SingleArrivalEnv",),
 }
 _HOME = {name: module for module, names in _NAMES.items() for name in names}
-_MODULES = {"arrivals_v0": "envs.arrivals_v0"}  # PettingZoo's versioned import, `atc_env.arrivals_v0.parallel_env()`
+_MODULES = {
+    "arrivals_v0": "envs.arrivals_v0"
+}  # PettingZoo's versioned import, `atc_env.arrivals_v0.parallel_env()`
 __all__ = sorted([*_HOME, *_MODULES])
 
 
@@ -49,16 +51,22 @@ def _register() -> None:
     import gymnasium
 
     if "atc_env/Arrivals-v0" not in gymnasium.registry:
-        gymnasium.register(id="atc_env/Arrivals-v0", entry_point="atc_env.envs.single:SingleArrivalEnv")
+        gymnasium.register(
+            id="atc_env/Arrivals-v0", entry_point="atc_env.envs.single:SingleArrivalEnv"
+        )
     try:
         import pettingzoo
         from pettingzoo import aec_registry, parallel_registry
     except ImportError:  # pettingzoo older than 1.27 has no registry
         return
     if "atc_env/Arrivals-v0" not in parallel_registry:
-        pettingzoo.register("parallel", "atc_env/Arrivals-v0", entry_point="atc_env.envs.arrivals_v0:parallel_env")
+        pettingzoo.register(
+            "parallel", "atc_env/Arrivals-v0", entry_point="atc_env.envs.arrivals_v0:parallel_env"
+        )
     if "atc_env/Arrivals-v0" not in aec_registry:
-        pettingzoo.register("aec", "atc_env/Arrivals-v0", entry_point="atc_env.envs.arrivals_v0:env")
+        pettingzoo.register(
+            "aec", "atc_env/Arrivals-v0", entry_point="atc_env.envs.arrivals_v0:env"
+        )
 
 
 _register()

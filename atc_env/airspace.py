@@ -22,7 +22,9 @@ from atc_env.units import wrap_angle
 class Airspace:
     """A cylinder around the airport: horizontal `radius` (m), `floor` and `ceiling` (m above it)."""
 
-    radius: float = 130_000.0  # m; the data crop is 60 NM (111 km), so every recorded start is inside
+    radius: float = (
+        130_000.0  # m; the data crop is 60 NM (111 km), so every recorded start is inside
+    )
     floor: float = -200.0  # m above the airport elevation
     ceiling: float = 15_000.0  # m above the airport elevation
 
@@ -40,7 +42,9 @@ class Airspace:
         if self.radius <= 0:
             raise ValueError(f"airspace radius must be positive, got {self.radius}")
         if self.floor >= self.ceiling:
-            raise ValueError(f"airspace floor ({self.floor}) must lie below its ceiling ({self.ceiling})")
+            raise ValueError(
+                f"airspace floor ({self.floor}) must lie below its ceiling ({self.ceiling})"
+            )
 
     @property
     def box(self) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
@@ -51,7 +55,11 @@ class Airspace:
     def contains(self, states: np.ndarray) -> np.ndarray:
         """Whether positions lie inside (boundary included; NaN is outside).  (..., >=3) -> (...) bool"""
         s = np.asarray(states, dtype=np.float64)
-        return (np.hypot(s[..., 0], s[..., 1]) <= self.radius) & (s[..., 2] >= self.floor) & (s[..., 2] <= self.ceiling)
+        return (
+            (np.hypot(s[..., 0], s[..., 1]) <= self.radius)
+            & (s[..., 2] >= self.floor)
+            & (s[..., 2] <= self.ceiling)
+        )
 
     def below_floor(self, states: np.ndarray) -> np.ndarray:
         """(..., >=3) -> (...) bool"""

@@ -71,18 +71,26 @@ class SeparationCylinders:
         pos = np.asarray(self.positions)
         if (self.hard_xy is None) != (self.hard_z is None):
             raise ValueError("give both hard_xy and hard_z (the hard minima) or neither")
-        if self.hard_xy is not None and not (self.hard_xy >= 0 and self.hard_z >= 0 and math.isfinite(self.hard_xy + self.hard_z)):
-            raise ValueError(f"hard minima must be finite and >= 0 m, got {self.hard_xy}, {self.hard_z}")
+        if self.hard_xy is not None and not (
+            self.hard_xy >= 0 and self.hard_z >= 0 and math.isfinite(self.hard_xy + self.hard_z)
+        ):
+            raise ValueError(
+                f"hard minima must be finite and >= 0 m, got {self.hard_xy}, {self.hard_z}"
+            )
         if self.hard_from is not None:
             hf = np.asarray(self.hard_from, dtype=np.float64)
             if hf.shape != (pos.shape[0],) or np.any(np.isnan(hf)):
-                raise ValueError(f"hard_from must hold one time (UNIX s, -inf allowed) per aircraft, got shape {hf.shape}")
+                raise ValueError(
+                    f"hard_from must hold one time (UNIX s, -inf allowed) per aircraft, got shape {hf.shape}"
+                )
         if clock.ndim != 1 or clock.dtype != np.float64 or clock.shape[0] < 1:
             raise ValueError("clock must be a non-empty 1-D float64 array")
         if np.any(np.diff(clock) <= 0) or not np.all(np.isfinite(clock)):
             raise ValueError("clock must be finite and strictly increasing")
         if pos.ndim != 3 or pos.shape[1:] != (clock.shape[0], 3) or pos.dtype != np.float64:
-            raise ValueError(f"positions must be float64 (K, {clock.shape[0]}, 3), got {pos.dtype} {pos.shape}")
+            raise ValueError(
+                f"positions must be float64 (K, {clock.shape[0]}, 3), got {pos.dtype} {pos.shape}"
+            )
         for name in ("v_xy", "v_z", "u"):
             if not math.isfinite(getattr(self, name)) or getattr(self, name) < 0:
                 raise ValueError(f"{name} must be finite and >= 0, got {getattr(self, name)}")
@@ -96,22 +104,32 @@ class SeparationCylinders:
         if self.hard_xy is None:
             return np.array(soft)
         k = self.positions.shape[0]
-        hard_from = np.full(k, -np.inf) if self.hard_from is None else np.asarray(self.hard_from, dtype=np.float64)
+        hard_from = (
+            np.full(k, -np.inf)
+            if self.hard_from is None
+            else np.asarray(self.hard_from, dtype=np.float64)
+        )
         return np.concatenate([soft, [1.0, self.hard_xy, self.hard_z], hard_from])
 
     def values(self, states: np.ndarray, times: np.ndarray) -> np.ndarray:
         """J_o of states at times (UNIX s).  (N, >=3), (N,) -> (N,)"""
         s = np.atleast_2d(np.asarray(states, dtype=np.float64))
         t = np.broadcast_to(np.asarray(times, dtype=np.float64), (s.shape[0],))
-        return _separation_many(s, np.ascontiguousarray(t), self.params(), self.clock, self.positions)
+        return _separation_many(
+            s, np.ascontiguousarray(t), self.params(), self.clock, self.positions
+        )
 
 
 class CostArrays(NamedTuple):
     """The flat arrays `cost_rate_nb` takes after (x, y, z, phi, t)."""
 
-    route_params: np.ndarray  # (7 + 5 L,) atc_env.routing's ROUTE_* slots: on, base cell, defaults, levels
+    route_params: (
+        np.ndarray
+    )  # (7 + 5 L,) atc_env.routing's ROUTE_* slots: on, base cell, defaults, levels
     cell_keys: np.ndarray  # (C,) int64, a view of column 0 of one (C, 2) table (EMPTY_KEY if free)
-    cell_values: np.ndarray  # (C,) float64, column 1 of the same table: max(w, 0) of the slot's cell
+    cell_values: (
+        np.ndarray
+    )  # (C,) float64, column 1 of the same table: max(w, 0) of the slot's cell
     sep_params: np.ndarray  # (6,) [on, v_xy, v_z, u, unit_xy, unit_z], + hard minima (SEP_* slots)
     clock: np.ndarray  # (T,) float64
     positions: np.ndarray  # (K, T, 3) float64
@@ -167,7 +185,11 @@ class Cost:
             route, table = OFF_PARAMS.copy(), empty_cell_table()
         else:
             route = r.params()
-            table = r.cell_table if r.cell_table is not None else cell_table(r.table_keys, r.table_rows, r.weights)
+            table = (
+                r.cell_table
+                if r.cell_table is not None
+                else cell_table(r.table_keys, r.table_rows, r.weights)
+            )
         keys, values = table[:, 0], table.view(np.float64)[:, 1]
         sep = self.separation
         if sep is None:
@@ -195,7 +217,13 @@ def separation_rate_nb(x, y, z, t, sep_params, clock, positions) -> float:
     else:
         j = i + 1
         frac = (t - clock[i]) / (clock[j] - clock[i])
-    v_xy, v_z, u, unit_xy, unit_z = sep_params[1], sep_params[2], sep_params[3], sep_params[4], sep_params[5]
+    v_xy, v_z, u, unit_xy, unit_z = (
+        sep_params[1],
+        sep_params[2],
+        sep_params[3],
+        sep_params[4],
+        sep_params[5],
+    )
     hard = sep_params.shape[0] > SEP_HARD_ON and sep_params[SEP_HARD_ON] != 0.0
     total = 0.0
     for k in range(positions.shape[0]):
@@ -218,7 +246,9 @@ def separation_rate_nb(x, y, z, t, sep_params, clock, positions) -> float:
 
 
 @numba.njit(cache=True)
-def cost_rate_nb(x, y, z, phi, t, route_params, cell_keys, cell_values, sep_params, clock, positions) -> float:
+def cost_rate_nb(
+    x, y, z, phi, t, route_params, cell_keys, cell_values, sep_params, clock, positions
+) -> float:
     """J = J_a + J_o at one state (x, y, z, phi) and time t, from `Cost.arrays()`."""
     j = 0.0
     if route_params[0] != 0.0:
@@ -232,17 +262,30 @@ def cost_rate_nb(x, y, z, phi, t, route_params, cell_keys, cell_values, sep_para
 def _separation_many(states, times, sep_params, clock, positions):
     out = np.empty(states.shape[0])
     for n in range(states.shape[0]):
-        out[n] = separation_rate_nb(states[n, 0], states[n, 1], states[n, 2], times[n], sep_params, clock, positions)
+        out[n] = separation_rate_nb(
+            states[n, 0], states[n, 1], states[n, 2], times[n], sep_params, clock, positions
+        )
     return out
 
 
 @numba.njit(cache=True)
-def cost_rates_nb(states, times, route_params, cell_keys, cell_values, sep_params, clock, positions):
+def cost_rates_nb(
+    states, times, route_params, cell_keys, cell_values, sep_params, clock, positions
+):
     """`cost_rate_nb` over many states.  (N, 4), (N,) -> (N,)"""
     out = np.empty(states.shape[0])
     for n in range(states.shape[0]):
         out[n] = cost_rate_nb(
-            states[n, 0], states[n, 1], states[n, 2], states[n, 3], times[n],
-            route_params, cell_keys, cell_values, sep_params, clock, positions,
+            states[n, 0],
+            states[n, 1],
+            states[n, 2],
+            states[n, 3],
+            times[n],
+            route_params,
+            cell_keys,
+            cell_values,
+            sep_params,
+            clock,
+            positions,
         )
     return out

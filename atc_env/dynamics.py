@@ -42,10 +42,18 @@ class DubinsAirplane:
 
     speed: float = 100.0  # m/s, horizontal (the fastest, when there are slow speeds)
     dt: float = 30.0  # s, duration of one motion primitive
-    turn_rates: tuple[float, ...] = (-0.025, -0.0025, 0.0, 0.0025, 0.025)  # rad/s, the primitives' turn rates
+    turn_rates: tuple[float, ...] = (
+        -0.025,
+        -0.0025,
+        0.0,
+        0.0025,
+        0.025,
+    )  # rad/s, the primitives' turn rates
     climb_rates: tuple[float, ...] = (-6.0, 0.0, 6.0)  # m/s, the primitives' climb rates
     samples: int = 10  # points per primitive where costs are charged (300 m apart by default)
-    slow_speeds: tuple[float, ...] = ()  # m/s, further horizontal speeds below `speed`, each a set of primitives
+    slow_speeds: tuple[
+        float, ...
+    ] = ()  # m/s, further horizontal speeds below `speed`, each a set of primitives
 
     def __post_init__(self) -> None:
         # NaN compares False with everything, so test for the good case
@@ -60,7 +68,9 @@ class DubinsAirplane:
         object.__setattr__(self, "climb_rates", tuple(float(c) for c in self.climb_rates))
         object.__setattr__(self, "slow_speeds", tuple(float(v) for v in self.slow_speeds))
         if not all(math.isfinite(v) and 0 < v < self.speed for v in self.slow_speeds):
-            raise ValueError(f"slow_speeds must lie strictly between 0 and speed ({self.speed} m/s), got {self.slow_speeds}")
+            raise ValueError(
+                f"slow_speeds must lie strictly between 0 and speed ({self.speed} m/s), got {self.slow_speeds}"
+            )
         if len(set(self.slow_speeds)) != len(self.slow_speeds):
             raise ValueError(f"slow_speeds must differ from each other, got {self.slow_speeds}")
         if not self.turn_rates or not self.climb_rates:
@@ -86,7 +96,9 @@ class DubinsAirplane:
     def controls(self) -> np.ndarray:
         """(n_actions, 3) array of (turn_rate, climb_rate, speed) per primitive; at a slow speed
         the turn and climb rates are scaled by speed / `speed` (the same arc, flown slower)."""
-        speed, turn, climb = np.meshgrid(self.speeds, self.turn_rates, self.climb_rates, indexing="ij")
+        speed, turn, climb = np.meshgrid(
+            self.speeds, self.turn_rates, self.climb_rates, indexing="ij"
+        )
         scale = speed / self.speed
         return np.stack([(turn * scale).ravel(), (climb * scale).ravel(), speed.ravel()], axis=1)
 
@@ -116,10 +128,15 @@ class DubinsAirplane:
         controls = self.controls
         v = self.speed if speed is None else speed
         scale = v / self.speed
-        matches = np.flatnonzero(np.isclose(controls[:, 0], turn_rate * scale) & np.isclose(controls[:, 1], climb_rate * scale)
-                                 & np.isclose(controls[:, 2], v))
+        matches = np.flatnonzero(
+            np.isclose(controls[:, 0], turn_rate * scale)
+            & np.isclose(controls[:, 1], climb_rate * scale)
+            & np.isclose(controls[:, 2], v)
+        )
         if matches.size == 0:
-            raise ValueError(f"no primitive with turn rate {turn_rate}, climb rate {climb_rate} and speed {v}")
+            raise ValueError(
+                f"no primitive with turn rate {turn_rate}, climb rate {climb_rate} and speed {v}"
+            )
         return int(matches[0])
 
     def primitive_lengths(self) -> np.ndarray:
@@ -127,7 +144,12 @@ class DubinsAirplane:
         controls = self.controls
         return np.hypot(controls[:, 2] * self.dt, controls[:, 1] * self.dt)
 
-    def propagate(self, states: np.ndarray, actions: np.ndarray | int, duration: float | np.ndarray | None = None) -> np.ndarray:
+    def propagate(
+        self,
+        states: np.ndarray,
+        actions: np.ndarray | int,
+        duration: float | np.ndarray | None = None,
+    ) -> np.ndarray:
         """Exact state after holding each primitive for `duration` seconds (default dt).
 
         states (N, 4) or (4,), actions (N,) or scalar, duration scalar or (N,); the three
@@ -148,7 +170,9 @@ class DubinsAirplane:
         try:
             n = np.broadcast_shapes(s.shape[:-1], a.shape, t.shape)
         except ValueError:
-            raise ValueError(f"states {s.shape}, actions {a.shape} and durations {t.shape} do not broadcast") from None
+            raise ValueError(
+                f"states {s.shape}, actions {a.shape} and durations {t.shape} do not broadcast"
+            ) from None
         n = (1,) if n == () else n
         if len(n) != 1:
             raise ValueError("actions and durations must be scalars or 1-D")
@@ -159,7 +183,9 @@ class DubinsAirplane:
         out = arc_step(s, controls[:, 0], controls[:, 1], controls[:, 2], t)
         return out[0] if single else out
 
-    def sample(self, states: np.ndarray, actions: np.ndarray | int, n: int | None = None) -> np.ndarray:
+    def sample(
+        self, states: np.ndarray, actions: np.ndarray | int, n: int | None = None
+    ) -> np.ndarray:
         """States at k * dt / n, k = 1..n, along each primitive.  (N, 4) -> (N, n, 4)"""
         n = self.samples if n is None else n
         s = np.atleast_2d(np.asarray(states, dtype=np.float64))
@@ -177,7 +203,9 @@ class DubinsAirplane:
             states.append(self.propagate(states[-1], a))
         return np.stack(states)
 
-    def rollout_samples(self, start: np.ndarray, actions: np.ndarray, n: int | None = None) -> np.ndarray:
+    def rollout_samples(
+        self, start: np.ndarray, actions: np.ndarray, n: int | None = None
+    ) -> np.ndarray:
         """Dense states along a primitive sequence, start included.  (4,), (K,) -> (K n + 1, 4)"""
         states = self.rollout(start, actions)
         if len(states) == 1:
@@ -186,8 +214,13 @@ class DubinsAirplane:
         return np.concatenate([states[:1], dense.reshape(-1, 4)])
 
 
-def arc_step(states: np.ndarray, turn_rate: np.ndarray, climb_rate: np.ndarray, speed: float | np.ndarray,
-             t: np.ndarray) -> np.ndarray:
+def arc_step(
+    states: np.ndarray,
+    turn_rate: np.ndarray,
+    climb_rate: np.ndarray,
+    speed: float | np.ndarray,
+    t: np.ndarray,
+) -> np.ndarray:
     """Closed-form constant-turn motion.  (N, 4), (N,), (N,), scalar or (N,), (N,) -> (N, 4)
 
     Chord form: the displacement is v t sinc(w t / 2) along the mean bearing phi + w t / 2,
@@ -209,12 +242,24 @@ class Lattice(Grid):
     """The planner's lattice (paper resolution): it only detects duplicate states. Where the
     planner may search is the airspace (`atc_env.airspace.Airspace`)."""
 
-    resolution: tuple[float, float, float, float] = (125.0, 125.0, 50.0, 0.05)  # m, m, m, rad: cells of duplicate detection
+    resolution: tuple[float, float, float, float] = (
+        125.0,
+        125.0,
+        50.0,
+        0.05,
+    )  # m, m, m, rad: cells of duplicate detection
 
 
 @numba.njit(cache=True, inline="always")
 def arc_step_nb(
-    x: float, y: float, z: float, phi: float, turn_rate: float, climb_rate: float, speed: float, t: float
+    x: float,
+    y: float,
+    z: float,
+    phi: float,
+    turn_rate: float,
+    climb_rate: float,
+    speed: float,
+    t: float,
 ) -> tuple[float, float, float, float]:
     """Scalar `arc_step` for numba search loops; same chord form, same wrap to [-pi, pi)."""
     half = 0.5 * turn_rate * t
@@ -226,4 +271,9 @@ def arc_step_nb(
     new_phi = (phi + turn_rate * t + math.pi) % (2.0 * math.pi) - math.pi
     if new_phi >= math.pi:  # the float modulo can round up to 2 pi
         new_phi -= 2.0 * math.pi
-    return x + chord * math.cos(mean_phi), y + chord * math.sin(mean_phi), z + climb_rate * t, new_phi
+    return (
+        x + chord * math.cos(mean_phi),
+        y + chord * math.sin(mean_phi),
+        z + climb_rate * t,
+        new_phi,
+    )

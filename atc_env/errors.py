@@ -40,14 +40,20 @@ def read_json_bytes(path: str | Path, what: str = "file") -> tuple[Any, bytes]:
     """`read_json`, and the bytes it parsed (one read: a content hash of exactly what was read)."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"{what} not found" if not path.exists() else f"{what} is not a file", path)
+        raise InputError(
+            f"{what} not found" if not path.exists() else f"{what} is not a file", path
+        )
     try:
         data = path.read_bytes()
         return json.loads(data.decode("utf-8")), data
     except UnicodeDecodeError as err:
-        raise InputError(f"{what} is not UTF-8 text ({err.reason} at byte {err.start})", path) from err
+        raise InputError(
+            f"{what} is not UTF-8 text ({err.reason} at byte {err.start})", path
+        ) from err
     except json.JSONDecodeError as err:
-        raise InputError(f"{what} is not valid JSON ({err.msg} at line {err.lineno}, column {err.colno})", path) from err
+        raise InputError(
+            f"{what} is not valid JSON ({err.msg} at line {err.lineno}, column {err.colno})", path
+        ) from err
     except RecursionError as err:
         raise InputError(f"{what} nests too deeply to be ours", path) from err
     except OSError as err:
@@ -55,26 +61,40 @@ def read_json_bytes(path: str | Path, what: str = "file") -> tuple[Any, bytes]:
 
 
 # What numpy raises for a truncated or garbled archive, depending on where it breaks.
-_NPZ_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, ValueError, KeyError, OSError, NotImplementedError,
-               UnicodeDecodeError)
+_NPZ_ERRORS = (
+    zipfile.BadZipFile,
+    zlib.error,
+    EOFError,
+    ValueError,
+    KeyError,
+    OSError,
+    NotImplementedError,
+    UnicodeDecodeError,
+)
 
 
 def read_npz(path: str | Path, what: str = "file") -> dict[str, np.ndarray]:
     """Every array of an .npz file (never unpickling); a corrupt one raises InputError naming it."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"{what} not found" if not path.exists() else f"{what} is not a file", path)
+        raise InputError(
+            f"{what} not found" if not path.exists() else f"{what} is not a file", path
+        )
     try:
         data = np.load(path, allow_pickle=False)
     except _NPZ_ERRORS as err:
-        raise InputError(f"{what} is not a readable .npz archive ({type(err).__name__}: {err})", path) from err
+        raise InputError(
+            f"{what} is not a readable .npz archive ({type(err).__name__}: {err})", path
+        ) from err
     if not isinstance(data, np.lib.npyio.NpzFile):
         raise InputError(f"{what} is a bare .npy array, expected an .npz archive", path)
     try:
         with data:
             return {name: data[name] for name in data.files}
     except _NPZ_ERRORS as err:
-        raise InputError(f"{what} is not a readable .npz archive ({type(err).__name__}: {err})", path) from err
+        raise InputError(
+            f"{what} is not a readable .npz archive ({type(err).__name__}: {err})", path
+        ) from err
 
 
 def require_mapping(value: Any, path: str | Path, what: str) -> dict:
@@ -83,8 +103,16 @@ def require_mapping(value: Any, path: str | Path, what: str) -> dict:
     return value
 
 
-def require_number(mapping: dict, key: str, path: str | Path, *, minimum: float | None = None,
-                   positive: bool = False, integer: bool = False, where: str = "") -> float:
+def require_number(
+    mapping: dict,
+    key: str,
+    path: str | Path,
+    *,
+    minimum: float | None = None,
+    positive: bool = False,
+    integer: bool = False,
+    where: str = "",
+) -> float:
     """mapping[key] as a finite number (bools are not numbers here), checked against its range."""
     name = f"{where}{key}"
     if key not in mapping:
@@ -118,7 +146,11 @@ def _matches(annotation: str, value: Any) -> bool:
             return True
         if option == "str" and isinstance(value, str):
             return True
-        if option.startswith("tuple[") and isinstance(value, list) and len(value) == option.count(",") + 1:
+        if (
+            option.startswith("tuple[")
+            and isinstance(value, list)
+            and len(value) == option.count(",") + 1
+        ):
             if all(_matches(option[6:-1].split(",")[0], v) for v in value):
                 return True
     return False
@@ -136,8 +168,11 @@ def dataclass_from_json(cls: type, data: Any, path: str | Path, where: str) -> A
     unknown, missing = sorted(set(data) - set(fields)), sorted(set(fields) - set(data))
     if unknown or missing:
         parts = ([f"unknown field(s) {', '.join(unknown)}"] if unknown else []) + (
-            [f"missing field(s) {', '.join(missing)}"] if missing else [])
-        raise InputError(f"{where}: {'; '.join(parts)} (written by another version of atc-irl?)", path)
+            [f"missing field(s) {', '.join(missing)}"] if missing else []
+        )
+        raise InputError(
+            f"{where}: {'; '.join(parts)} (written by another version of atc-irl?)", path
+        )
     values = {}
     nested = getattr(cls, "JSON_NESTED", {})  # field name -> parser of its JSON (a nested config)
     for name, f in fields.items():

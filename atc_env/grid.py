@@ -28,7 +28,9 @@ KEY_OFFSET = 1 << 15
 LEVEL_SHIFT = 10
 LEVEL_SPAN = 1 << LEVEL_SHIFT
 MAX_LEVELS = 16
-EMPTY_KEY = np.int64(np.iinfo(np.int64).min)  # unreachable: would need x = 0 with y, z, phi = -32768
+EMPTY_KEY = np.int64(
+    np.iinfo(np.int64).min
+)  # unreachable: would need x = 0 with y, z, phi = -32768
 
 
 @numba.njit(cache=True, inline="always")
@@ -85,7 +87,9 @@ def find_slot(table_keys: np.ndarray, key: np.int64, mask: np.int64) -> np.int64
 
 
 @numba.njit(cache=True, inline="always")
-def lookup_row(table_keys: np.ndarray, table_rows: np.ndarray, key: np.int64, mask: np.int64) -> np.int64:
+def lookup_row(
+    table_keys: np.ndarray, table_rows: np.ndarray, key: np.int64, mask: np.int64
+) -> np.int64:
     """Row of one key, or -1."""
     slot = find_slot(table_keys, key, mask)
     return table_rows[slot] if slot >= 0 else np.int64(-1)
@@ -235,8 +239,10 @@ def pack_level_cells(level: int, cells: np.ndarray) -> np.ndarray:
     """Keys of integer cells of routing level `level`.  (..., 4) -> (...)"""
     c = np.array(cells, dtype=np.int64, copy=True)
     if np.any((c[..., 3] < -LEVEL_SPAN // 2) | (c[..., 3] >= LEVEL_SPAN // 2)):
-        raise ValueError(f"bearing cell index outside [-{LEVEL_SPAN // 2}, {LEVEL_SPAN // 2}): too fine a bearing "
-                         "cell for a routing level")
+        raise ValueError(
+            f"bearing cell index outside [-{LEVEL_SPAN // 2}, {LEVEL_SPAN // 2}): too fine a bearing "
+            "cell for a routing level"
+        )
     c[..., 3] += level << LEVEL_SHIFT
     return pack_cells(c)
 

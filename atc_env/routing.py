@@ -26,12 +26,29 @@ import numba
 import numpy as np
 
 from atc_env.grid import (
-    EMPTY_KEY, KEY_OFFSET, LEVEL_SPAN, MAX_LEVELS, Grid, KeyIndex, find_slot, key_levels, lookup_rows, pack_cell,
-    pack_cells, pack_level_cell, pack_level_cells, unpack_level_keys,
+    EMPTY_KEY,
+    KEY_OFFSET,
+    LEVEL_SPAN,
+    MAX_LEVELS,
+    Grid,
+    KeyIndex,
+    find_slot,
+    key_levels,
+    lookup_rows,
+    pack_cell,
+    pack_cells,
+    pack_level_cell,
+    pack_level_cells,
+    unpack_level_keys,
 )
 from atc_env.units import wrap
 
-PAPER_ROUTING_RESOLUTION = (250.0, 250.0, 125.0, 0.125)  # m, m, m, rad: the routing grid's cell (paper)
+PAPER_ROUTING_RESOLUTION = (
+    250.0,
+    250.0,
+    125.0,
+    0.125,
+)  # m, m, m, rad: the routing grid's cell (paper)
 DEFAULT_WEIGHT = 100.0  # J_a of a cell without a weight (dimensionless; the paper's initial value)
 # Slots of `route_params`, the flat parameter array of the routing kernels: on, the base cell
 # (4), the base level's default, the number of coarse levels, then per coarse level its factor
@@ -51,11 +68,17 @@ class CoarseLevel:
 
     def __post_init__(self) -> None:
         f = tuple(self.factor)
-        if len(f) != 4 or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1 for v in f):
-            raise ValueError(f"a coarse level's factor must be four whole numbers >= 1 (x, y, z, bearing), got {self.factor!r}")
+        if len(f) != 4 or not all(
+            isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1 for v in f
+        ):
+            raise ValueError(
+                f"a coarse level's factor must be four whole numbers >= 1 (x, y, z, bearing), got {self.factor!r}"
+            )
         object.__setattr__(self, "factor", tuple(int(v) for v in f))
         if not (math.isfinite(self.default) and self.default >= 0):
-            raise ValueError(f"a coarse level's default weight must be finite and >= 0, got {self.default!r}")
+            raise ValueError(
+                f"a coarse level's default weight must be finite and >= 0, got {self.default!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -71,18 +94,26 @@ class RoutingGrid:
     table_keys: np.ndarray  # (C,) int64, KeyIndex open-addressing slots (EMPTY_KEY if free)
     table_rows: np.ndarray  # (C,) int64, row of the key in each slot
     weights: np.ndarray  # (R,) float64, one weight per row (values below 0 read as 0)
-    grid: Grid = field(default_factory=lambda: Grid(PAPER_ROUTING_RESOLUTION))  # the base level's cell
+    grid: Grid = field(
+        default_factory=lambda: Grid(PAPER_ROUTING_RESOLUTION)
+    )  # the base level's cell
     default: float = DEFAULT_WEIGHT  # weight of every base cell without a row
     coarse: tuple[CoarseLevel, ...] = ()  # levels 1, 2, ... (keys tagged with their level)
     # Set by `frozen` alone; not init fields, so `dataclasses.replace` (new arrays) drops them.
-    cell_table: np.ndarray | None = field(default=None, init=False, compare=False, repr=False)  # (C, 2), `cell_table`
-    digest: str | None = field(default=None, init=False, compare=False, repr=False)  # `content_digest()`
+    cell_table: np.ndarray | None = field(
+        default=None, init=False, compare=False, repr=False
+    )  # (C, 2), `cell_table`
+    digest: str | None = field(
+        default=None, init=False, compare=False, repr=False
+    )  # `content_digest()`
 
     def __post_init__(self) -> None:
         keys = np.asarray(self.table_keys)
         rows = np.asarray(self.table_rows)
         if keys.ndim != 1 or keys.shape != rows.shape or keys.shape[0] & (keys.shape[0] - 1):
-            raise ValueError("table_keys and table_rows must be equal 1-D arrays of power-of-two length")
+            raise ValueError(
+                "table_keys and table_rows must be equal 1-D arrays of power-of-two length"
+            )
         if keys.dtype != np.int64 or rows.dtype != np.int64:
             raise ValueError("table_keys and table_rows must be int64 (KeyIndex tables)")
         w = np.asarray(self.weights)
@@ -94,15 +125,23 @@ class RoutingGrid:
             raise ValueError(f"default weight must be finite and >= 0, got {self.default}")
         object.__setattr__(self, "coarse", tuple(self.coarse))
         if not all(isinstance(level, CoarseLevel) for level in self.coarse):
-            raise ValueError(f"coarse must be a tuple of atc_env.routing.CoarseLevel, got {self.coarse!r}")
+            raise ValueError(
+                f"coarse must be a tuple of atc_env.routing.CoarseLevel, got {self.coarse!r}"
+            )
         if len(self.coarse) >= MAX_LEVELS:
             raise ValueError(f"at most {MAX_LEVELS - 1} coarse levels, got {len(self.coarse)}")
         if self.coarse and 2.0 * math.pi / self.grid.resolution[3] >= LEVEL_SPAN:
-            raise ValueError(f"a bearing cell of {self.grid.resolution[3]} rad is too fine for coarse levels")
+            raise ValueError(
+                f"a bearing cell of {self.grid.resolution[3]} rad is too fine for coarse levels"
+            )
 
     @classmethod
     def from_weights(
-        cls, keys: np.ndarray, weights: np.ndarray, grid: Grid | None = None, default: float = DEFAULT_WEIGHT,
+        cls,
+        keys: np.ndarray,
+        weights: np.ndarray,
+        grid: Grid | None = None,
+        default: float = DEFAULT_WEIGHT,
         coarse: tuple[CoarseLevel, ...] = (),
     ) -> "RoutingGrid":
         """A grid whose cell `keys[i]` (packed with `grid.key`, or `level_keys` for a coarse
@@ -113,23 +152,44 @@ class RoutingGrid:
             raise ValueError(f"{keys.shape[0]} keys but {w.shape[0]} weights")
         _require_finite(w)
         index = KeyIndex.from_keys(keys)
-        return cls(index.table_keys, index.table_rows, w, grid or Grid(PAPER_ROUTING_RESOLUTION), float(default),
-                   tuple(coarse))
+        return cls(
+            index.table_keys,
+            index.table_rows,
+            w,
+            grid or Grid(PAPER_ROUTING_RESOLUTION),
+            float(default),
+            tuple(coarse),
+        )
 
     @classmethod
     def frozen(
-        cls, table_keys: np.ndarray, table_rows: np.ndarray, weights: np.ndarray, grid: Grid | None = None,
-        default: float = DEFAULT_WEIGHT, coarse: tuple[CoarseLevel, ...] = (),
+        cls,
+        table_keys: np.ndarray,
+        table_rows: np.ndarray,
+        weights: np.ndarray,
+        grid: Grid | None = None,
+        default: float = DEFAULT_WEIGHT,
+        coarse: tuple[CoarseLevel, ...] = (),
     ) -> "RoutingGrid":
         """A grid over `KeyIndex` table arrays nobody else holds (a snapshot's copies), made
         read-only, with its cell table and digest computed once here instead of in every plan
         that reads it (both O(table); a batch's plans all read one snapshot).  (C,), (C,), (R,)"""
-        routing = cls(table_keys, table_rows, weights, grid or Grid(PAPER_ROUTING_RESOLUTION), float(default),
-                      tuple(coarse))
+        routing = cls(
+            table_keys,
+            table_rows,
+            weights,
+            grid or Grid(PAPER_ROUTING_RESOLUTION),
+            float(default),
+            tuple(coarse),
+        )
         _require_finite(routing.weights)
         for a in (routing.table_keys, routing.table_rows, routing.weights):
             a.flags.writeable = False  # in-place edits would leave the table and digest stale
-        object.__setattr__(routing, "cell_table", cell_table(routing.table_keys, routing.table_rows, routing.weights))
+        object.__setattr__(
+            routing,
+            "cell_table",
+            cell_table(routing.table_keys, routing.table_rows, routing.weights),
+        )
         object.__setattr__(routing, "digest", routing.content_digest())
         return routing
 
@@ -168,11 +228,21 @@ class RoutingGrid:
 
     def cheapest_rate(self) -> float:
         """A lower bound of J_a anywhere: the sum over levels of min(default, smallest weight)."""
-        return float(sum(min(d, float(w.min(initial=np.inf))) for d, w in zip(self.defaults, self.level_weights())))
+        return float(
+            sum(
+                min(d, float(w.min(initial=np.inf)))
+                for d, w in zip(self.defaults, self.level_weights())
+            )
+        )
 
     def largest_rate(self) -> float:
         """An upper bound of J_a anywhere: the sum over levels of max(default, largest weight)."""
-        return float(sum(max(d, float(w.max(initial=0.0))) for d, w in zip(self.defaults, self.level_weights())))
+        return float(
+            sum(
+                max(d, float(w.max(initial=0.0)))
+                for d, w in zip(self.defaults, self.level_weights())
+            )
+        )
 
     # --- contents -----------------------------------------------------------------------------
 
@@ -186,7 +256,9 @@ class RoutingGrid:
         for arr in (self.table_keys, self.table_rows, self.weights):
             digest.update(np.ascontiguousarray(arr).view(np.uint8))
         digest.update(np.array([self.default, *self.grid.resolution]).view(np.uint8))
-        for level in self.coarse:  # nothing is added for the one-level grid: its digest is the paper grid's
+        for (
+            level
+        ) in self.coarse:  # nothing is added for the one-level grid: its digest is the paper grid's
             digest.update(np.array([*level.factor, level.default], dtype=np.float64).view(np.uint8))
         return digest.hexdigest()
 
@@ -201,7 +273,9 @@ class RoutingGrid:
         if self.coarse:
             keys = self.level_keys(states)
             for level, default in zip(range(1, self.n_levels), self.defaults[1:]):
-                out += self._level_values(lookup_rows(self.table_keys, self.table_rows, keys[level]), default)
+                out += self._level_values(
+                    lookup_rows(self.table_keys, self.table_rows, keys[level]), default
+                )
         return out
 
     def _level_values(self, rows: np.ndarray, default: float) -> np.ndarray:
@@ -213,7 +287,9 @@ class RoutingGrid:
     def params(self) -> np.ndarray:
         """The `route_params` of the routing kernels (the ROUTE_* slots)."""
         levels = [v for level in self.coarse for v in (*level.factor, level.default)]
-        return np.array([1.0, *self.grid.resolution, self.default, float(len(self.coarse)), *levels])
+        return np.array(
+            [1.0, *self.grid.resolution, self.default, float(len(self.coarse)), *levels]
+        )
 
 
 OFF_PARAMS = np.array([0.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0])  # `route_params` without a routing cost
@@ -268,13 +344,21 @@ def cell_table(table_keys: np.ndarray, table_rows: np.ndarray, weights: np.ndarr
     """The `KeyIndex` slots with each key's value max(w, 0) beside it.  (C,), (C,), (R,) -> (C, 2)
     int64: column 0 the slot's key, column 1 the float64 bits of its value (0 in free slots)."""
     table = np.empty((table_keys.shape[0], 2), dtype=np.int64)
-    _fill_cell_table(table_keys, table_rows, np.ascontiguousarray(weights, dtype=np.float64), table, table.view(np.float64))
+    _fill_cell_table(
+        table_keys,
+        table_rows,
+        np.ascontiguousarray(weights, dtype=np.float64),
+        table,
+        table.view(np.float64),
+    )
     return table
 
 
 def empty_cell_table() -> np.ndarray:
     """The cell table of no routing cost (every slot free)."""
-    return cell_table(np.full(16, EMPTY_KEY, dtype=np.int64), np.full(16, -1, dtype=np.int64), np.zeros(1))
+    return cell_table(
+        np.full(16, EMPTY_KEY, dtype=np.int64), np.full(16, -1, dtype=np.int64), np.zeros(1)
+    )
 
 
 @numba.njit(cache=True)
@@ -321,8 +405,13 @@ def routing_total_nb(key, route_params, cell_keys, cell_values) -> float:
     mask = np.int64(cell_keys.shape[0] - 1)
     for level in range(n):
         b = ROUTE_COARSE + ROUTE_PER_LEVEL * level
-        k = pack_level_cell(level + 1, ix // int(route_params[b]), iy // int(route_params[b + 1]),
-                            iz // int(route_params[b + 2]), iphi // int(route_params[b + 3]))
+        k = pack_level_cell(
+            level + 1,
+            ix // int(route_params[b]),
+            iy // int(route_params[b + 1]),
+            iz // int(route_params[b + 2]),
+            iphi // int(route_params[b + 3]),
+        )
         slot = find_slot(cell_keys, k, mask)
         j += cell_values[slot] if slot >= 0 else route_params[b + 4]
     return j
@@ -331,4 +420,6 @@ def routing_total_nb(key, route_params, cell_keys, cell_values) -> float:
 @numba.njit(cache=True, inline="always")
 def routing_rate_nb(x, y, z, phi, route_params, cell_keys, cell_values) -> float:
     """J_a at one state."""
-    return routing_total_nb(routing_key_nb(x, y, z, phi, route_params), route_params, cell_keys, cell_values)
+    return routing_total_nb(
+        routing_key_nb(x, y, z, phi, route_params), route_params, cell_keys, cell_values
+    )

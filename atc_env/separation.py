@@ -44,7 +44,9 @@ SEPARATION_Z = 1000.0 * FT  # m, vertical separation minimum
 LOOKAHEAD = 300.0  # s, BlueSky's default look-ahead time (dtlookahead)
 
 
-def separation_lost(a: np.ndarray, b: np.ndarray, min_xy: float = SEPARATION_XY, min_z: float = SEPARATION_Z) -> np.ndarray:
+def separation_lost(
+    a: np.ndarray, b: np.ndarray, min_xy: float = SEPARATION_XY, min_z: float = SEPARATION_Z
+) -> np.ndarray:
     """Whether positions a and b are closer than `min_xy` horizontally and `min_z` vertically.
 
     Broadcasts like numpy: (..., >=3), (..., >=3) -> (...) bool. NaN (not airborne) is never a loss.
@@ -54,7 +56,9 @@ def separation_lost(a: np.ndarray, b: np.ndarray, min_xy: float = SEPARATION_XY,
     return (dxy < min_xy) & (np.abs(a[..., 2] - b[..., 2]) < min_z)
 
 
-def closest_approach(a: np.ndarray, b: np.ndarray, min_z: float = SEPARATION_Z, among: np.ndarray | None = None) -> tuple[float, int]:
+def closest_approach(
+    a: np.ndarray, b: np.ndarray, min_z: float = SEPARATION_Z, among: np.ndarray | None = None
+) -> tuple[float, int]:
     """The closest horizontal distance of positions a and b over the samples where they are
     within `min_z` vertically (and `among` is True, if given).
 
@@ -84,8 +88,13 @@ class Prediction(NamedTuple):
 
 
 def cpa(
-    p_a: np.ndarray, v_a: np.ndarray, p_b: np.ndarray, v_b: np.ndarray, lookahead: float = LOOKAHEAD,
-    min_xy: float = SEPARATION_XY, min_z: float = SEPARATION_Z,
+    p_a: np.ndarray,
+    v_a: np.ndarray,
+    p_b: np.ndarray,
+    v_b: np.ndarray,
+    lookahead: float = LOOKAHEAD,
+    min_xy: float = SEPARATION_XY,
+    min_z: float = SEPARATION_Z,
 ) -> Prediction:
     """Closest point of approach and conflict of aircraft a and b on straight lines.
 
@@ -99,15 +108,26 @@ def cpa(
     d, w = np.broadcast_arrays(d, w)
     shape = d.shape[:-1]
     out = np.empty((6, int(np.prod(shape, dtype=np.int64))))
-    _cpa_many(np.ascontiguousarray(d.reshape(-1, 3)), np.ascontiguousarray(w.reshape(-1, 3)),
-              float(lookahead), float(min_xy), float(min_z), out)
+    _cpa_many(
+        np.ascontiguousarray(d.reshape(-1, 3)),
+        np.ascontiguousarray(w.reshape(-1, 3)),
+        float(lookahead),
+        float(min_xy),
+        float(min_z),
+        out,
+    )
     out = out.reshape((6,) + shape)
     return Prediction(out[0], out[1], out[2], out[3], out[4], out[5] != 0.0)
 
 
 def cpa_pairs(
-    p_a: np.ndarray, v_a: np.ndarray, p_b: np.ndarray, v_b: np.ndarray, lookahead: float = LOOKAHEAD,
-    min_xy: float = SEPARATION_XY, min_z: float = SEPARATION_Z,
+    p_a: np.ndarray,
+    v_a: np.ndarray,
+    p_b: np.ndarray,
+    v_b: np.ndarray,
+    lookahead: float = LOOKAHEAD,
+    min_xy: float = SEPARATION_XY,
+    min_z: float = SEPARATION_Z,
 ) -> Prediction:
     """`cpa` of every a (M, 3) against every b (P, 3): (M, P) arrays, without broadcasting
     copies (the env's infos call it every step)."""
@@ -124,15 +144,36 @@ def cpa_pairs(
 def _cpa_many(d, w, lookahead, min_xy, min_z, out):
     """The closed form per pair (rows of d, w); out (6, N): t_cpa, d_cpa, dz_cpa, t_in, t_out, conflict."""
     for n in range(d.shape[0]):
-        _cpa_one(d[n, 0], d[n, 1], d[n, 2], w[n, 0], w[n, 1], w[n, 2], lookahead, min_xy, min_z, out[:, n])
+        _cpa_one(
+            d[n, 0],
+            d[n, 1],
+            d[n, 2],
+            w[n, 0],
+            w[n, 1],
+            w[n, 2],
+            lookahead,
+            min_xy,
+            min_z,
+            out[:, n],
+        )
 
 
 @numba.njit(cache=True)
 def _cpa_grid(pa, va, pb, vb, lookahead, min_xy, min_z, out):
     for m in range(pa.shape[0]):
         for n in range(pb.shape[0]):
-            _cpa_one(pb[n, 0] - pa[m, 0], pb[n, 1] - pa[m, 1], pb[n, 2] - pa[m, 2], vb[n, 0] - va[m, 0],
-                     vb[n, 1] - va[m, 1], vb[n, 2] - va[m, 2], lookahead, min_xy, min_z, out[:, m, n])
+            _cpa_one(
+                pb[n, 0] - pa[m, 0],
+                pb[n, 1] - pa[m, 1],
+                pb[n, 2] - pa[m, 2],
+                vb[n, 0] - va[m, 0],
+                vb[n, 1] - va[m, 1],
+                vb[n, 2] - va[m, 2],
+                lookahead,
+                min_xy,
+                min_z,
+                out[:, m, n],
+            )
 
 
 @numba.njit(cache=True, inline="always")
@@ -173,7 +214,11 @@ def _cpa_one(dx, dy, dz, wx, wy, wz, lookahead, min_xy, min_z, res):
 
 
 def segment_conflicts(
-    a: np.ndarray, b: np.ndarray, dt: float, min_xy: float = SEPARATION_XY, min_z: float = SEPARATION_Z,
+    a: np.ndarray,
+    b: np.ndarray,
+    dt: float,
+    min_xy: float = SEPARATION_XY,
+    min_z: float = SEPARATION_Z,
 ) -> tuple[bool, float, float]:
     """Loss of separation between two trajectories on one clock, straight between ticks.
 
@@ -186,8 +231,16 @@ def segment_conflicts(
     if a.shape != b.shape or a.ndim != 2 or a.shape[1] != 3:
         raise ValueError(f"need two (T, 3) trajectories of one clock, got {a.shape} and {b.shape}")
     if a.shape[0] < 2:
-        lost = bool(a.shape[0] == 1 and np.hypot(*(a[0, :2] - b[0, :2])) < min_xy and abs(a[0, 2] - b[0, 2]) < min_z)
-        return lost, 0.0 if lost else np.inf, float(np.hypot(*(a[0, :2] - b[0, :2]))) if a.shape[0] else np.inf
+        lost = bool(
+            a.shape[0] == 1
+            and np.hypot(*(a[0, :2] - b[0, :2])) < min_xy
+            and abs(a[0, 2] - b[0, 2]) < min_z
+        )
+        return (
+            lost,
+            0.0 if lost else np.inf,
+            float(np.hypot(*(a[0, :2] - b[0, :2]))) if a.shape[0] else np.inf,
+        )
     va, vb = np.diff(a, axis=0) / dt, np.diff(b, axis=0) / dt
     pred = cpa(a[:-1], va, b[:-1], vb, lookahead=dt, min_xy=min_xy, min_z=min_z)
     hits = np.flatnonzero(pred.conflict)
@@ -228,27 +281,54 @@ class SeparationTracker:
         dxy = np.hypot(pos[:, None, 0] - pos[None, :, 0], pos[:, None, 1] - pos[None, :, 1])
         dz = np.abs(pos[:, None, 2] - pos[None, :, 2])
         lost = separation_lost(pos[:, None, :], pos[None, :, :], self.min_xy, self.min_z)
-        kind_of = np.add.outer(is_agent.astype(int), is_agent.astype(int))  # 0 replay-replay .. 2 agent-agent
+        kind_of = np.add.outer(
+            is_agent.astype(int), is_agent.astype(int)
+        )  # 0 replay-replay .. 2 agent-agent
         iu, ju = np.triu_indices(len(names), k=1)
         for kind in range(3):
             name = KINDS[2 - kind]
-            closest, _ = closest_approach(pos[iu], pos[ju], self.min_z, among=kind_of[iu, ju] == kind)
+            closest, _ = closest_approach(
+                pos[iu], pos[ju], self.min_z, among=kind_of[iu, ju] == kind
+            )
             self.closest[name] = min(self.closest[name], closest)
         vel = np.full(pos.shape, np.nan)
         for m, n in enumerate(names):
             if n in last and time > last[n][0]:
                 vel[m] = (pos[m] - last[n][1]) / (time - last[n][0])
-        pred = cpa(pos[:, None, :], vel[:, None, :], pos[None, :, :], vel[None, :, :], self.lookahead, self.min_xy, self.min_z)
+        pred = cpa(
+            pos[:, None, :],
+            vel[:, None, :],
+            pos[None, :, :],
+            vel[None, :, :],
+            self.lookahead,
+            self.min_xy,
+            self.min_z,
+        )
         for a, b in zip(*np.nonzero(np.triu(pred.conflict, k=1))):
             key = tuple(sorted((names[a], names[b])))
-            rec = self.predicted.setdefault(key, {"kind": KINDS[2 - kind_of[a, b]], "ticks": 0, "first_time": time,
-                                                  "lead_s": float(pred.t_in[a, b])})
+            rec = self.predicted.setdefault(
+                key,
+                {
+                    "kind": KINDS[2 - kind_of[a, b]],
+                    "ticks": 0,
+                    "first_time": time,
+                    "lead_s": float(pred.t_in[a, b]),
+                },
+            )
             rec["ticks"] += 1
         for a, b in zip(*np.nonzero(np.triu(lost, k=1))):
             key = tuple(sorted((names[a], names[b])))
             kind = KINDS[2 - kind_of[a, b]]
             rec = self.pairs.setdefault(
-                key, {"pair": list(key), "kind": kind, "first_time": time, "ticks": 0, "min_xy_m": math.inf, "min_z_m": math.inf}
+                key,
+                {
+                    "pair": list(key),
+                    "kind": kind,
+                    "first_time": time,
+                    "ticks": 0,
+                    "min_xy_m": math.inf,
+                    "min_z_m": math.inf,
+                },
             )
             rec["ticks"] += 1
             rec["min_xy_m"] = round(min(rec["min_xy_m"], float(dxy[a, b])), 1)
@@ -268,15 +348,24 @@ class SeparationTracker:
             pred = [r for r in self.predicted.values() if r["kind"] == kind]
             closest = self.closest[kind]
             table[kind] = {
-                "pairs_in_loss": len(mine), "seconds_in_loss": sum(r["seconds"] for r in mine),
+                "pairs_in_loss": len(mine),
+                "seconds_in_loss": sum(r["seconds"] for r in mine),
                 "closest_approach_m": round(closest, 1) if math.isfinite(closest) else None,
-                "pairs_with_predicted_conflict": len(pred), "predicted_conflict_ticks": sum(r["ticks"] for r in pred),
+                "pairs_with_predicted_conflict": len(pred),
+                "predicted_conflict_ticks": sum(r["ticks"] for r in pred),
             }
-        return {"separation_minima": {"xy_m": self.min_xy, "z_m": self.min_z}, "tick_s": dt,
-                "loss_counts": counts, "separation": table, "losses": losses}
+        return {
+            "separation_minima": {"xy_m": self.min_xy, "z_m": self.min_z},
+            "tick_s": dt,
+            "loss_counts": counts,
+            "separation": table,
+            "losses": losses,
+        }
 
 
-def recorded_separation(env, ticks: np.ndarray, min_xy: float, min_z: float, lookahead: float) -> dict:
+def recorded_separation(
+    env, ticks: np.ndarray, min_xy: float, min_z: float, lookahead: float
+) -> dict:
     """The tracker's summary for the recordings of the window's flights over the same ticks
     (`env` an `atc_env.envs.arrivals.ArrivalsParallelEnv`: its flights, members and callsigns)."""
     tracker = SeparationTracker(min_xy, min_z, lookahead)

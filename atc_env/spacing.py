@@ -32,7 +32,9 @@ FINAL_RANGE, FINAL_HEADING = 25_000.0, np.radians(30.0)  # m, rad
 DOWNWIND_RANGE, DOWNWIND_HEADING = 45_000.0, np.radians(45.0)
 
 
-def flow_phase(states: np.ndarray, threshold: tuple[float, float], landing_phi: float) -> np.ndarray:
+def flow_phase(
+    states: np.ndarray, threshold: tuple[float, float], landing_phi: float
+) -> np.ndarray:
     """Phase index (into PHASES) of states (N, 4) flying to a runway threshold (x, y) landing along phi."""
     s = np.asarray(states, dtype=np.float64)
     dist = np.hypot(s[:, 0] - threshold[0], s[:, 1] - threshold[1])
@@ -43,8 +45,13 @@ def flow_phase(states: np.ndarray, threshold: tuple[float, float], landing_phi: 
     return phase
 
 
-def recorded_spacing(flights: list[Flight], airport: Airport, dt: float = 5.0, min_z: float = SEPARATION_Z,
-                     max_range: float = 30_000.0) -> list[dict]:
+def recorded_spacing(
+    flights: list[Flight],
+    airport: Airport,
+    dt: float = 5.0,
+    min_z: float = SEPARATION_Z,
+    max_range: float = 30_000.0,
+) -> list[dict]:
     """One record per interacting pair: callsigns, closest horizontal spacing (m) within `min_z`,
     the vertical distance and UNIX time then, the phase, and whether 3 NM was lost."""
     if len(flights) < 2:
@@ -69,12 +76,17 @@ def recorded_spacing(flights: list[Flight], airport: Airport, dt: float = 5.0, m
             if k < 0 or closest >= max_range:
                 continue
             nearer = i if dist[i, k] <= dist[j, k] else j
-            out.append({
-                "pair": [flights[i].callsign, flights[j].callsign], "closest_xy_m": round(closest, 1),
-                "dz_m": round(float(np.abs(states[i, k, 2] - states[j, k, 2])), 1), "time": float(traffic.clock[k]),
-                "phase": PHASES[phases[nearer, k]], "runways": [flights[i].runway, flights[j].runway],
-                "lost_3nm": bool(closest < SEPARATION_XY),
-            })
+            out.append(
+                {
+                    "pair": [flights[i].callsign, flights[j].callsign],
+                    "closest_xy_m": round(closest, 1),
+                    "dz_m": round(float(np.abs(states[i, k, 2] - states[j, k, 2])), 1),
+                    "time": float(traffic.clock[k]),
+                    "phase": PHASES[phases[nearer, k]],
+                    "runways": [flights[i].runway, flights[j].runway],
+                    "lost_3nm": bool(closest < SEPARATION_XY),
+                }
+            )
     return out
 
 
@@ -86,8 +98,12 @@ def spacing_table(records: list[dict], v_xy: float | None = None) -> dict:
         d = np.array([r["closest_xy_m"] for r in records if phase == "all" or r["phase"] == phase])
         row = {"pairs": int(d.size)}
         if d.size:
-            row.update(min_km=round(float(d.min()) / 1e3, 2), p10_km=round(float(np.percentile(d, 10)) / 1e3, 2),
-                       median_km=round(float(np.median(d)) / 1e3, 2), under_3nm=int((d < SEPARATION_XY).sum()))
+            row.update(
+                min_km=round(float(d.min()) / 1e3, 2),
+                p10_km=round(float(np.percentile(d, 10)) / 1e3, 2),
+                median_km=round(float(np.median(d)) / 1e3, 2),
+                under_3nm=int((d < SEPARATION_XY).sum()),
+            )
             if v_xy is not None:
                 row["inside_learned_v_xy"] = round(float((d < v_xy).mean()), 3)
         table[phase] = row

@@ -49,4 +49,3 @@ def _wrap_ufunc(phi):
 def wrap_angle(phi: np.ndarray | float) -> np.ndarray | float:
     """Radians wrapped to [-pi, pi), elementwise (the same rule as `wrap` in numba code)."""
     return _wrap_ufunc(np.asarray(phi, dtype=np.float64))
-

@@ -43,11 +43,23 @@ def enu_numpy(lat0, lon0, h0, lat, lon, h):
     def ecef(la, lo, hh):
         la, lo = np.radians(la), np.radians(lo)
         n = a / np.sqrt(1 - e2 * np.sin(la) ** 2)
-        return np.stack([(n + hh) * np.cos(la) * np.cos(lo), (n + hh) * np.cos(la) * np.sin(lo), (n * (1 - e2) + hh) * np.sin(la)], -1)
+        return np.stack(
+            [
+                (n + hh) * np.cos(la) * np.cos(lo),
+                (n + hh) * np.cos(la) * np.sin(lo),
+                (n * (1 - e2) + hh) * np.sin(la),
+            ],
+            -1,
+        )
 
     p, l = np.radians(lat0), np.radians(lon0)
-    rot = np.array([[-np.sin(l), np.cos(l), 0], [-np.sin(p) * np.cos(l), -np.sin(p) * np.sin(l), np.cos(p)],
-                    [np.cos(p) * np.cos(l), np.cos(p) * np.sin(l), np.sin(p)]])
+    rot = np.array(
+        [
+            [-np.sin(l), np.cos(l), 0],
+            [-np.sin(p) * np.cos(l), -np.sin(p) * np.sin(l), np.cos(p)],
+            [np.cos(p) * np.cos(l), np.cos(p) * np.sin(l), np.sin(p)],
+        ]
+    )
     return (ecef(lat, lon, h) - ecef(np.array(lat0), np.array(lon0), np.array(h0))) @ rot.T
 
 
@@ -78,18 +90,28 @@ def main() -> None:
     lon = 2.5 + rng.uniform(-1.5, 1.5, n)
     h = rng.uniform(0, 12000, n)
     t_pyproj, enu = best_of(lambda: np.column_stack(airport.frame.forward(lat, lon, h)))
-    t_numpy, ref = best_of(lambda: enu_numpy(airport.lat_deg, airport.lon_deg, airport.elevation_m, lat, lon, h))
+    t_numpy, ref = best_of(
+        lambda: enu_numpy(airport.lat_deg, airport.lon_deg, airport.elevation_m, lat, lon, h)
+    )
 
-    print(f"LFPG, embedded sample: {len(states):,} rows -> {len(cleaned):,} cleaned -> {len(segments)} flights -> {len(flights)} arrivals")
+    print(
+        f"LFPG, embedded sample: {len(states):,} rows -> {len(cleaned):,} cleaned -> {len(segments)} flights -> {len(flights)} arrivals"
+    )
     print(f"  read (gzip JSON -> schema)   {t_read:7.3f} s")
     print(f"  clean                        {t_clean:7.3f} s")
     print(f"  segment + ENU + filter       {t_seg:7.3f} s")
     print(f"  detect + runway              {t_detect:7.3f} s")
-    print(f"  splines ({points:,} points)    {t_fit:7.3f} s   ({1e6 * t_fit / points:.2f} us/point; ratio to read {t_fit / t_read:.2f})")
+    print(
+        f"  splines ({points:,} points)    {t_fit:7.3f} s   ({1e6 * t_fit / points:.2f} us/point; ratio to read {t_fit / t_read:.2f})"
+    )
     print(f"  load_arrivals, cache off     {t_total:7.3f} s")
-    print(f"  load_arrivals, cached        {t_cached:7.3f} s   (speed-up x{t_total / t_cached:.0f})")
-    print(f"ENU of 1e6 points: pyproj {t_pyproj:.3f} s, closed-form numpy {t_numpy:.3f} s "
-          f"(ratio numpy/pyproj {t_numpy / t_pyproj:.2f}), max difference {np.abs(enu - ref).max() * 1000:.2e} mm")
+    print(
+        f"  load_arrivals, cached        {t_cached:7.3f} s   (speed-up x{t_total / t_cached:.0f})"
+    )
+    print(
+        f"ENU of 1e6 points: pyproj {t_pyproj:.3f} s, closed-form numpy {t_numpy:.3f} s "
+        f"(ratio numpy/pyproj {t_numpy / t_pyproj:.2f}), max difference {np.abs(enu - ref).max() * 1000:.2e} mm"
+    )
 
 
 if __name__ == "__main__":

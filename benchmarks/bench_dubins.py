@@ -33,7 +33,9 @@ from planners.heuristics.dubins import (  # noqa: E402
 def _loop_car(starts, goals, radius):
     total = 0.0
     for i in range(starts.shape[0]):
-        total += dubins_car_length_nb(starts[i, 0], starts[i, 1], starts[i, 2], goals[i, 0], goals[i, 1], goals[i, 2], radius)
+        total += dubins_car_length_nb(
+            starts[i, 0], starts[i, 1], starts[i, 2], goals[i, 0], goals[i, 1], goals[i, 2], radius
+        )
     return total
 
 
@@ -42,7 +44,9 @@ def _loop_airplane(starts, goals, speed, turn, climb):
     total = 0.0
     for i in range(starts.shape[0]):
         s, g = starts[i], goals[i]
-        total += dubins_airplane_heuristic_nb(s[0], s[1], s[2], s[3], g[0], g[1], g[2], g[3], speed, turn, climb)
+        total += dubins_airplane_heuristic_nb(
+            s[0], s[1], s[2], s[3], g[0], g[1], g[2], g[3], speed, turn, climb
+        )
     return total
 
 
@@ -60,9 +64,16 @@ def main(n: int = 200_000) -> None:
     model = DubinsAirplane()
     radius = model.min_turn_radius
     rng = np.random.default_rng(0)
-    starts = np.column_stack([rng.uniform(-6e4, 6e4, (n, 2)), rng.uniform(0, 9000, n), rng.uniform(-np.pi, np.pi, n)])
-    goals = np.column_stack([rng.uniform(-6e4, 6e4, (n, 2)), rng.uniform(0, 9000, n), rng.uniform(-np.pi, np.pi, n)])
-    poses_s, poses_g = np.ascontiguousarray(starts[:, [0, 1, 3]]), np.ascontiguousarray(goals[:, [0, 1, 3]])
+    starts = np.column_stack(
+        [rng.uniform(-6e4, 6e4, (n, 2)), rng.uniform(0, 9000, n), rng.uniform(-np.pi, np.pi, n)]
+    )
+    goals = np.column_stack(
+        [rng.uniform(-6e4, 6e4, (n, 2)), rng.uniform(0, 9000, n), rng.uniform(-np.pi, np.pi, n)]
+    )
+    poses_s, poses_g = (
+        np.ascontiguousarray(starts[:, [0, 1, 3]]),
+        np.ascontiguousarray(goals[:, [0, 1, 3]]),
+    )
     n_py = min(n, 20_000)  # the pure-Python loops are slow; time a slice
     speed, turn, climb = model.speed, model.max_turn_rate, model.max_climb_rate
 
@@ -82,8 +93,12 @@ def main(n: int = 200_000) -> None:
 
         def ompl_loop():
             for s, g in zip(ps, pg):
-                a.setX(s[0]); a.setY(s[1]); a.setYaw(s[2])
-                b.setX(g[0]); b.setY(g[1]); b.setYaw(g[2])
+                a.setX(s[0])
+                a.setY(s[1])
+                a.setYaw(s[2])
+                b.setX(g[0])
+                b.setY(g[1])
+                b.setYaw(g[2])
                 space.distance(a, b)
 
         def ompl_distance_only():
@@ -91,21 +106,67 @@ def main(n: int = 200_000) -> None:
                 space.distance(a, b)
 
         rows.append(("OMPL distance from Python (set states + distance)", n_py, best_of(ompl_loop)))
-        rows.append(("OMPL distance from Python (distance call only)", n_py, best_of(ompl_distance_only)))
+        rows.append(
+            ("OMPL distance from Python (distance call only)", n_py, best_of(ompl_distance_only))
+        )
         baseline = rows[0][2] / n_py
     except ImportError:
         baseline = None
 
     ps_list, pg_list = list(poses_s[:n_py]), list(poses_g[:n_py])
     st_list, gl_list = list(starts[:n_py]), list(goals[:n_py])
-    rows.append(("car length, scalar Python API", n_py, best_of(lambda: [dubins_car_length(s, g, radius) for s, g in zip(ps_list, pg_list)])))
-    rows.append(("car length, batched API", n, best_of(lambda: dubins_car_lengths(poses_s, poses_g, radius))))
-    rows.append(("car length, numba kernel in a numba loop", n, best_of(lambda: _loop_car(poses_s, poses_g, radius))))
-    rows.append(("airplane heuristic, scalar Python API", n_py, best_of(lambda: [dubins_airplane_heuristic(s, g, model) for s, g in zip(st_list, gl_list)])))
-    rows.append(("airplane heuristic, batched API", n, best_of(lambda: dubins_airplane_heuristics(starts, goals, model))))
-    rows.append(("airplane heuristic, numba kernel in a numba loop", n, best_of(lambda: _loop_airplane(starts, goals, speed, turn, climb))))
+    rows.append(
+        (
+            "car length, scalar Python API",
+            n_py,
+            best_of(lambda: [dubins_car_length(s, g, radius) for s, g in zip(ps_list, pg_list)]),
+        )
+    )
+    rows.append(
+        (
+            "car length, batched API",
+            n,
+            best_of(lambda: dubins_car_lengths(poses_s, poses_g, radius)),
+        )
+    )
+    rows.append(
+        (
+            "car length, numba kernel in a numba loop",
+            n,
+            best_of(lambda: _loop_car(poses_s, poses_g, radius)),
+        )
+    )
+    rows.append(
+        (
+            "airplane heuristic, scalar Python API",
+            n_py,
+            best_of(
+                lambda: [dubins_airplane_heuristic(s, g, model) for s, g in zip(st_list, gl_list)]
+            ),
+        )
+    )
+    rows.append(
+        (
+            "airplane heuristic, batched API",
+            n,
+            best_of(lambda: dubins_airplane_heuristics(starts, goals, model)),
+        )
+    )
+    rows.append(
+        (
+            "airplane heuristic, numba kernel in a numba loop",
+            n,
+            best_of(lambda: _loop_airplane(starts, goals, speed, turn, climb)),
+        )
+    )
     small = np.ascontiguousarray(starts[:15]), np.ascontiguousarray(goals[:15])
-    rows.append(("airplane heuristic, batches of 15 (one expansion)", 15 * 2000, best_of(lambda: [dubins_airplane_heuristics(*small, model) for _ in range(2000)])))
+    rows.append(
+        (
+            "airplane heuristic, batches of 15 (one expansion)",
+            15 * 2000,
+            best_of(lambda: [dubins_airplane_heuristics(*small, model) for _ in range(2000)]),
+        )
+    )
 
     print(f"{'what':55s} {'evals':>8s} {'us/eval':>9s} {'evals/s':>12s} {'vs OMPL':>8s}")
     for name, count, seconds in rows:

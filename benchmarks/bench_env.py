@@ -15,7 +15,9 @@ import numpy as np
 
 from atc_env.envs import arrivals
 
-WINDOW = dict(start="2021-10-07T12:00:00", duration=3600.0, agents=16, max_cycles=120, fixed_agents=False)
+WINDOW = dict(
+    start="2021-10-07T12:00:00", duration=3600.0, agents=16, max_cycles=120, fixed_agents=False
+)
 
 
 def _rate(env, episode, seconds: float) -> float:
@@ -93,7 +95,9 @@ def frame_rate(size: int = 600, frames: int = 200) -> float:
 def main() -> None:
     env = arrivals.parallel_env(**WINDOW)
     env.reset(seed=0)
-    print(f"window: {len(env.possible_agents)} agents, {len(env.replay_names)} replayed, max_cycles {WINDOW['max_cycles']}")
+    print(
+        f"window: {len(env.possible_agents)} agents, {len(env.replay_names)} replayed, max_cycles {WINDOW['max_cycles']}"
+    )
     par, aec = parallel_rate(), aec_rate()
     print(f"parallel env : {par:10,.0f} agent-steps/s  (target >= 10,000)")
     print(f"AEC wrapper  : {aec:10,.0f} agent-steps/s  (baseline)")
@@ -104,7 +108,9 @@ def main() -> None:
     print(f"Arrivals-v0 (1 agent)    : {single:10,.0f} steps/s")
     for depth in (1, 2):
         rate = single_rate(lookahead=depth)
-        print(f"  + look-ahead features, depth {depth}: {rate:8,.0f} steps/s ({single / rate:.1f}x slower)")
+        print(
+            f"  + look-ahead features, depth {depth}: {rate:8,.0f} steps/s ({single / rate:.1f}x slower)"
+        )
     fps = frame_rate()
     print(f"render 600x600 rgb_array, step + frame: {fps:6.1f} frames/s  (target >= 25)")
 

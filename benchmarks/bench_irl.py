@@ -38,23 +38,35 @@ def best_of(fn, repeat=3):
 def main() -> None:
     flights = load_arrivals("LFPG")
     rng = np.random.default_rng(0)
-    fast = best_of(lambda: [features(f.states, f.t, noise_std=PAPER_NOISE_STD, rng=rng) for f in flights])
+    fast = best_of(
+        lambda: [features(f.states, f.t, noise_std=PAPER_NOISE_STD, rng=rng) for f in flights]
+    )
     slow = best_of(lambda: [python_counts(f.states, f.t) for f in flights])
-    print(f"features of {len(flights)} flights: {fast * 1e3:.1f} ms (python loop {slow * 1e3:.1f} ms, ratio {slow / fast:.1f}x)")
+    print(
+        f"features of {len(flights)} flights: {fast * 1e3:.1f} ms (python loop {slow * 1e3:.1f} ms, ratio {slow / fast:.1f}x)"
+    )
     config = TrainConfig()
     grid = Grid(config.routing_resolution)
-    spread = best_of(lambda: [features(f.states, f.t, grid=grid, spread=config.spread) for f in flights])
-    print(f"Gaussian-spread features (the training default, 81 cells a sample): {spread * 1e3:.1f} ms ({spread / fast:.1f}x the single-cell ones)")
+    spread = best_of(
+        lambda: [features(f.states, f.t, grid=grid, spread=config.spread) for f in flights]
+    )
+    print(
+        f"Gaussian-spread features (the training default, 81 cells a sample): {spread * 1e3:.1f} ms ({spread / fast:.1f}x the single-cell ones)"
+    )
     trainer = MaxEntTrainer(flights, range(len(flights)), config)
     feats = [features(f.states, f.t, grid=grid, spread=config.spread) for f in flights]
     t = time.perf_counter()
     for e in feats:
         trainer.routing_update(e, None)
     per = (time.perf_counter() - t) / len(feats)
-    print(f"expert-only routing update: {per * 1e3:.2f} ms per flight, {len(trainer.model.routing)} cells")
+    print(
+        f"expert-only routing update: {per * 1e3:.2f} ms per flight, {len(trainer.model.routing)} cells"
+    )
     t = time.perf_counter()
     trainer.model.snapshot()
-    print(f"snapshot of {len(trainer.model.routing)} cells: {(time.perf_counter() - t) * 1e3:.2f} ms")
+    print(
+        f"snapshot of {len(trainer.model.routing)} cells: {(time.perf_counter() - t) * 1e3:.2f} ms"
+    )
 
 
 if __name__ == "__main__":

@@ -48,7 +48,9 @@ from planners.corridor import corridor_cost  # noqa: E402
 
 
 def _reference():
-    spec = importlib.util.spec_from_file_location("reference_search", ROOT / "tests" / "reference_search.py")
+    spec = importlib.util.spec_from_file_location(
+        "reference_search", ROOT / "tests" / "reference_search.py"
+    )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -70,22 +72,38 @@ def bench_speed(flights, n_python: int, n_long: int) -> None:
     r = plan(start, goal, time_limit=None, max_expansions=py_exp, eps_initial=2.0, eps_final=2.0)
     nb_wall, nb_cpu = time.perf_counter() - t, time.process_time() - c
     print(f"fixed problem: LFPG arrival 0 ({f.callsign}), path length only, one pass at eps 2")
-    print(f"  plain Python : {py_exp:>9,} expansions in {py_wall:6.2f} s wall ({py_exp / py_wall:>10,.0f}/s, "
-          f"{py_exp / py_cpu:>10,.0f}/s CPU)  cost {py_cost:,.1f}")
-    print(f"  compiled     : {r.expansions:>9,} expansions in {nb_wall:6.2f} s wall ({r.expansions / nb_wall:>10,.0f}/s, "
-          f"{r.expansions / nb_cpu:>10,.0f}/s CPU)  cost {r.cost:,.1f}")
-    print(f"  ratio        : {(r.expansions / nb_wall) / (py_exp / py_wall):.1f}x wall, "
-          f"{(r.expansions / nb_cpu) / (py_exp / py_cpu):.1f}x CPU")
+    print(
+        f"  plain Python : {py_exp:>9,} expansions in {py_wall:6.2f} s wall ({py_exp / py_wall:>10,.0f}/s, "
+        f"{py_exp / py_cpu:>10,.0f}/s CPU)  cost {py_cost:,.1f}"
+    )
+    print(
+        f"  compiled     : {r.expansions:>9,} expansions in {nb_wall:6.2f} s wall ({r.expansions / nb_wall:>10,.0f}/s, "
+        f"{r.expansions / nb_cpu:>10,.0f}/s CPU)  cost {r.cost:,.1f}"
+    )
+    print(
+        f"  ratio        : {(r.expansions / nb_wall) / (py_exp / py_wall):.1f}x wall, "
+        f"{(r.expansions / nb_cpu) / (py_exp / py_cpu):.1f}x CPU"
+    )
     # 1M expansions: eps 1 on the same problem runs that far (about 8 records an expansion,
     # so max_records above the default). The first run maps fresh pages, the second reuses the
     # thread's search memory (planners.search.memory._Buffers), as every plan after the first does.
     for run in ("first", "second"):
         t = time.perf_counter()
         c = time.process_time()
-        r = plan(start, goal, time_limit=None, max_expansions=n_long, eps_initial=1.0, eps_final=1.0, max_records=1 << 24)
+        r = plan(
+            start,
+            goal,
+            time_limit=None,
+            max_expansions=n_long,
+            eps_initial=1.0,
+            eps_final=1.0,
+            max_records=1 << 24,
+        )
         wall, cpu = time.perf_counter() - t, time.process_time() - c
-        print(f"  long run eps 1 ({run}): {r.expansions:,} expansions in {wall:.2f} s: {r.expansions / wall:,.0f}/s wall, "
-              f"{r.expansions / cpu:,.0f}/s CPU ({r.status})")
+        print(
+            f"  long run eps 1 ({run}): {r.expansions:,} expansions in {wall:.2f} s: {r.expansions / wall:,.0f}/s wall, "
+            f"{r.expansions / cpu:,.0f}/s CPU ({r.status})"
+        )
 
 
 def _first_solutions(flights, cost, budget, **options):
@@ -103,8 +121,10 @@ def _report(name, first, expansions, seconds, budgets):
     fractions = ", ".join(f"{np.mean(first > b):.1%} at {b:g} s" for b in budgets)
     solved = first[np.isfinite(first)]
     median = f"{np.median(solved):.3f} s" if solved.size else "n/a"
-    print(f"  {name}: time-outs {fractions}; median time to first solution {median}; "
-          f"{expansions.sum() / seconds.sum():,.0f} expansions/s")
+    print(
+        f"  {name}: time-outs {fractions}; median time to first solution {median}; "
+        f"{expansions.sum() / seconds.sum():,.0f} expansions/s"
+    )
 
 
 def bench_arrivals(flights, budgets) -> None:
@@ -117,24 +137,36 @@ def bench_arrivals(flights, budgets) -> None:
     rows = {}
     for name, options in (
         # baseline: the previous default, one ARA* pass at eps 1.5 (1 + default), no greedy pass
-        ("corridor cost, ARA* eps 151.5 (before), heuristic ON ", dict(greedy_first_pass=False, eps_initial=eps0, eps_final=eps0)),
+        (
+            "corridor cost, ARA* eps 151.5 (before), heuristic ON ",
+            dict(greedy_first_pass=False, eps_initial=eps0, eps_final=eps0),
+        ),
         ("corridor cost, greedy first pass, heuristic ON       ", dict(max_passes=1)),
-        ("corridor cost, greedy first pass, heuristic OFF      ", dict(max_passes=1, heuristic="geometric")),
+        (
+            "corridor cost, greedy first pass, heuristic OFF      ",
+            dict(max_passes=1, heuristic="geometric"),
+        ),
     ):
         rows[name] = res = _first_solutions(flights, cost, top, **options)
         _report(name, *res, budgets)
     (before, *_), (after, *_) = list(rows.values())[:2]
     for b in budgets:
-        print(f"  time-outs at {b:g} s: {np.mean(before > b):.1%} before, {np.mean(after > b):.1%} with the greedy pass")
+        print(
+            f"  time-outs at {b:g} s: {np.mean(before > b):.1%} before, {np.mean(after > b):.1%} with the greedy pass"
+        )
     both = np.isfinite(before) & np.isfinite(after)
     if both.any():
-        print(f"  median time to first solution on arrivals both solve: {np.median(before[both]):.3f} s before, "
-              f"{np.median(after[both]):.3f} s after ({np.median(before[both]) / np.median(after[both]):.1f}x)")
+        print(
+            f"  median time to first solution on arrivals both solve: {np.median(before[both]):.3f} s before, "
+            f"{np.median(after[both]):.3f} s after ({np.median(before[both]) / np.median(after[both]):.1f}x)"
+        )
 
 
 def bench_anytime(flights, full_budget: float) -> None:
     cost = corridor_cost(flights, seed=0)
-    print(f"anytime runs at {full_budget:g} s per arrival (default config; greedy first pass under the corridor cost)")
+    print(
+        f"anytime runs at {full_budget:g} s per arrival (default config; greedy first pass under the corridor cost)"
+    )
     for name, c, options in (
         ("path length only", None, dict()),
         ("corridor cost   ", cost, dict()),
@@ -142,13 +174,21 @@ def bench_anytime(flights, full_budget: float) -> None:
         rows = []
         for f in flights:
             r = plan(f.states[0], f.states[-1], c, time_limit=full_budget, t0=f.t0, **options)
-            recorded = (c.path_cost(f.states) if c is not None else np.sum(np.linalg.norm(np.diff(f.states[:, :3], axis=0), axis=1)))
-            rows.append((r.timed_out, r.cost / recorded, r.epsilon, r.expansions / r.seconds, len(r.passes)))
+            recorded = (
+                c.path_cost(f.states)
+                if c is not None
+                else np.sum(np.linalg.norm(np.diff(f.states[:, :3], axis=0), axis=1))
+            )
+            rows.append(
+                (r.timed_out, r.cost / recorded, r.epsilon, r.expansions / r.seconds, len(r.passes))
+            )
         rows = np.array(rows, dtype=float)
         ok = rows[:, 0] == 0
-        print(f"  {name}: time-outs {np.mean(~ok):.1%}; cost / recording median {np.median(rows[ok, 1]):.2f} "
-              f"(range {rows[ok, 1].min():.2f}-{rows[ok, 1].max():.2f}); proven eps median {np.median(rows[ok, 2]):.2f}; "
-              f"{np.median(rows[:, 3]):,.0f} expansions/s median; {np.median(rows[:, 4]):.0f} passes median")
+        print(
+            f"  {name}: time-outs {np.mean(~ok):.1%}; cost / recording median {np.median(rows[ok, 1]):.2f} "
+            f"(range {rows[ok, 1].min():.2f}-{rows[ok, 1].max():.2f}); proven eps median {np.median(rows[ok, 2]):.2f}; "
+            f"{np.median(rows[:, 3]):,.0f} expansions/s median; {np.median(rows[:, 4]):.0f} passes median"
+        )
 
 
 def bench_heldout(model: str, budgets) -> None:
@@ -163,24 +203,46 @@ def bench_heldout(model: str, budgets) -> None:
     from irl.metrics import cost_margin
 
     held, learned, routing = _heldout(model)
-    print(f"{len(held)} held-out flights of {model} under its learned cost (plain plan(..., load_cost(DIR), time_limit=B))")
+    print(
+        f"{len(held)} held-out flights of {model} under its learned cost (plain plan(..., load_cost(DIR), time_limit=B))"
+    )
     _learned_speed(held, learned)
     for budget in budgets:
-        base = np.mean([_difference(f, plan(f.states[0], f.states[-1], None, time_limit=budget)) for f in held])
+        base = np.mean(
+            [_difference(f, plan(f.states[0], f.states[-1], None, time_limit=budget)) for f in held]
+        )
         print(f"  path length only {budget:>4g} s: path difference mean {base / 1e3:.2f} km")
-        for name, settings in (("previous", dict(heuristic="cost3d", guided_pass=False)), ("default ", {}),
-                               ("again   ", {})):
+        for name, settings in (
+            ("previous", dict(heuristic="cost3d", guided_pass=False)),
+            ("default ", {}),
+            ("again   ", {}),
+        ):
             rows = []
             for f in held:
                 r = plan(f.states[0], f.states[-1], learned, t0=f.t0, time_limit=budget, **settings)
-                margin = np.nan if r.timed_out else cost_margin(
-                    routing, features(*learner_trajectory(r)), features(*expert_trajectory(f)))
-                rows.append((_difference(f, r), r.epsilon, margin, r.heuristic_seconds, r.expansions / r.seconds))
+                margin = (
+                    np.nan
+                    if r.timed_out
+                    else cost_margin(
+                        routing, features(*learner_trajectory(r)), features(*expert_trajectory(f))
+                    )
+                )
+                rows.append(
+                    (
+                        _difference(f, r),
+                        r.epsilon,
+                        margin,
+                        r.heuristic_seconds,
+                        r.expansions / r.seconds,
+                    )
+                )
             d, e, m, hs, rate = (np.array(c, dtype=float) for c in zip(*rows))
-            print(f"  {name} {budget:>4g} s: path difference mean {d.mean() / 1e3:.2f} km (ratio {d.mean() / base:.2f}, "
-                  f"max {d.max() / 1e3:.2f}); bound <= 2 on {(e <= 2).sum()}/{len(e)} (median {np.median(e):.2f}); "
-                  f"no dearer than the recording on {(m <= 0).sum()}/{len(m)}; heuristic build {np.median(hs):.2f} s, "
-                  f"{np.median(rate):,.0f} expansions/s median")
+            print(
+                f"  {name} {budget:>4g} s: path difference mean {d.mean() / 1e3:.2f} km (ratio {d.mean() / base:.2f}, "
+                f"max {d.max() / 1e3:.2f}); bound <= 2 on {(e <= 2).sum()}/{len(e)} (median {np.median(e):.2f}); "
+                f"no dearer than the recording on {(m <= 0).sum()}/{len(m)}; heuristic build {np.median(hs):.2f} s, "
+                f"{np.median(rate):,.0f} expansions/s median"
+            )
 
 
 def _heldout(model: str):
@@ -194,7 +256,11 @@ def _heldout(model: str):
     meta = json.loads((Path(model) / "config.json").read_text())
     flights = load_arrivals(meta["airport"], meta["data"])
     learned = load_cost(model)
-    return [flights[i] for i in read_split(model, flights).heldout], learned, Cost(routing=learned.routing)
+    return (
+        [flights[i] for i in read_split(model, flights).heldout],
+        learned,
+        Cost(routing=learned.routing),
+    )
 
 
 def _difference(flight, result) -> float:
@@ -202,7 +268,11 @@ def _difference(flight, result) -> float:
     from irl.features import learner_trajectory, straight_line
     from irl.metrics import average_min_path_difference
 
-    states = learner_trajectory(result)[0] if not result.timed_out else straight_line(flight.states[0], flight.states[-1])
+    states = (
+        learner_trajectory(result)[0]
+        if not result.timed_out
+        else straight_line(flight.states[0], flight.states[-1])
+    )
     return average_min_path_difference(states, flight.states, flight.t)
 
 
@@ -218,14 +288,28 @@ def bench_guided_share(model: str, expansions, shares) -> None:
         for share in shares:
             d, m = [], []
             for f in held:
-                r = plan(f.states[0], f.states[-1], learned, t0=f.t0, time_limit=None, max_expansions=int(budget),
-                         guided_share=share)
+                r = plan(
+                    f.states[0],
+                    f.states[-1],
+                    learned,
+                    t0=f.t0,
+                    time_limit=None,
+                    max_expansions=int(budget),
+                    guided_share=share,
+                )
                 d.append(_difference(f, r))
-                m.append(np.nan if r.timed_out else cost_margin(
-                    routing, features(*learner_trajectory(r)), features(*expert_trajectory(f))))
+                m.append(
+                    np.nan
+                    if r.timed_out
+                    else cost_margin(
+                        routing, features(*learner_trajectory(r)), features(*expert_trajectory(f))
+                    )
+                )
             d, m = np.array(d), np.array(m)
-            print(f"  {int(budget):>9,} expansions, share {share:.2f}: path difference mean {d.mean() / 1e3:.2f} km, "
-                  f"median {np.median(d) / 1e3:.2f} km; no dearer than the recording on {(m <= 0).sum()}/{len(m)}")
+            print(
+                f"  {int(budget):>9,} expansions, share {share:.2f}: path difference mean {d.mean() / 1e3:.2f} km, "
+                f"median {np.median(d) / 1e3:.2f} km; no dearer than the recording on {(m <= 0).sum()}/{len(m)}"
+            )
 
 
 def _learned_speed(held, learned, expansions: int = 100_000) -> None:
@@ -234,7 +318,10 @@ def _learned_speed(held, learned, expansions: int = 100_000) -> None:
     from planners.heuristics.kernels import heuristic_params
     from planners.heuristics.tables import clear_table_caches
 
-    for name, settings in (("previous", dict(heuristic="cost3d", guided_pass=False)), ("default ", {})):
+    for name, settings in (
+        ("previous", dict(heuristic="cost3d", guided_pass=False)),
+        ("default ", {}),
+    ):
         config = planner_config(learned, None, **settings)
         sizes, builds, rates = [], [], []
         for f in held:
@@ -244,22 +331,42 @@ def _learned_speed(held, learned, expansions: int = 100_000) -> None:
             builds.append(time.perf_counter() - t)
             sizes.append(sum(a.nbytes for a in tables))
             c = time.process_time()
-            r = plan(f.states[0], f.states[-1], learned, t0=f.t0, time_limit=None, max_expansions=expansions, **settings)
+            r = plan(
+                f.states[0],
+                f.states[-1],
+                learned,
+                t0=f.t0,
+                time_limit=None,
+                max_expansions=expansions,
+                **settings,
+            )
             rates.append(r.expansions / (time.process_time() - c))
-        print(f"  {name} search at {expansions:,} expansions: {np.median(rates):,.0f} expansions/s CPU median; "
-              f"heuristic tables built cold in {np.median(builds):.2f} s median, {np.median(sizes) / 1e6:.1f} MB")
+        print(
+            f"  {name} search at {expansions:,} expansions: {np.median(rates):,.0f} expansions/s CPU median; "
+            f"heuristic tables built cold in {np.median(builds):.2f} s median, {np.median(sizes) / 1e6:.1f} MB"
+        )
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--part", choices=("speed", "arrivals", "anytime", "heldout", "share", "all"), default="all")
-    parser.add_argument("--model", default="runs/lfpg", help="a trained model folder (part heldout)")
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--part", choices=("speed", "arrivals", "anytime", "heldout", "share", "all"), default="all"
+    )
+    parser.add_argument(
+        "--model", default="runs/lfpg", help="a trained model folder (part heldout)"
+    )
     parser.add_argument("--budgets", type=float, nargs="+", default=[1.0, 5.0, 30.0])
     parser.add_argument("--full-budget", type=float, default=5.0)
     parser.add_argument("--python-expansions", type=int, default=20_000)
     parser.add_argument("--long-expansions", type=int, default=1_000_000)
-    parser.add_argument("--stride", type=int, default=1, help="every k-th arrival only (a quicker subset)")
-    parser.add_argument("--expansions", type=int, nargs="+", default=[150_000, 600_000], help="part share")
+    parser.add_argument(
+        "--stride", type=int, default=1, help="every k-th arrival only (a quicker subset)"
+    )
+    parser.add_argument(
+        "--expansions", type=int, nargs="+", default=[150_000, 600_000], help="part share"
+    )
     parser.add_argument("--shares", type=float, nargs="+", default=[0.3, 1.0], help="part share")
     args = parser.parse_args()
     flights = load_arrivals("LFPG")[:: args.stride]

@@ -20,10 +20,19 @@ from planners.agents.rollout import SPEED_CONTROL, fly
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--airport", default="LFPG")
-    parser.add_argument("--model", default=None, help="trained model folder (default: path length only)")
-    parser.add_argument("--duration", type=float, default=10_800.0, help="window length, s (default: the 3-hour sample)")
+    parser.add_argument(
+        "--model", default=None, help="trained model folder (default: path length only)"
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=10_800.0,
+        help="window length, s (default: the 3-hour sample)",
+    )
     parser.add_argument("--max-expansions", type=int, default=150_000)
-    parser.add_argument("--constant-speed", action="store_true", help="no slow speeds (no speed control)")
+    parser.add_argument(
+        "--constant-speed", action="store_true", help="no slow speeds (no speed control)"
+    )
     args = parser.parse_args()
     from irl.metrics import average_min_path_difference  # benchmarks sit above every package
 
@@ -35,23 +44,43 @@ def main() -> None:
         cost = load_cost(args.model)
     from tqdm import tqdm
 
-    report = fly(get_airport(args.airport), cost=cost, duration=args.duration, n_agents=None, time_limit=120.0,
-                 max_expansions=args.max_expansions, baseline=True, slow_speeds=slow,
-                 path_difference=average_min_path_difference,
-                 progress=lambda label, total: tqdm(total=total, desc=f"fly {label}", unit="aircraft"))
+    report = fly(
+        get_airport(args.airport),
+        cost=cost,
+        duration=args.duration,
+        n_agents=None,
+        time_limit=120.0,
+        max_expansions=args.max_expansions,
+        baseline=True,
+        slow_speeds=slow,
+        path_difference=average_min_path_difference,
+        progress=lambda label, total: tqdm(total=total, desc=f"fly {label}", unit="aircraft"),
+    )
     mine, base = report, report["routing_only"]
     n = len(mine["agents"])
     speeds = ", ".join(f"{v:g}" for v in (100.0, *slow))
-    print(f"\n{args.airport}, {n} arrivals, every one a planner agent ({args.max_expansions:,} expansions a plan, "
-          f"speeds {speeds} m/s)")
-    print(f"separated (minima, J_o, look-ahead{', speeds' if slow else ''}): {mine['seconds']:8.1f} s, {mine['seconds_per_aircraft']:6.2f} s/aircraft,"
-          f" {sum(a['plans'] for a in mine['agents'])} plans")
-    print(f"routing only (baseline, same run)         : {base['seconds']:8.1f} s, {base['seconds_per_aircraft']:6.2f} s/aircraft,"
-          f" {sum(a['plans'] for a in base['agents'])} plans")
-    print(f"ratio                                     : {mine['seconds'] / max(base['seconds'], 1e-9):8.2f}x")
-    print(f"pairs in loss of separation: separated {sum(mine['loss_counts'].values())}, routing only "
-          f"{sum(base['loss_counts'].values())}, recordings {sum(mine['recordings']['loss_counts'].values())}")
-    print(f"path difference to the recordings: separated / routing only = {mine['path_difference_ratio_to_routing_only']:.3f}")
+    print(
+        f"\n{args.airport}, {n} arrivals, every one a planner agent ({args.max_expansions:,} expansions a plan, "
+        f"speeds {speeds} m/s)"
+    )
+    print(
+        f"separated (minima, J_o, look-ahead{', speeds' if slow else ''}): {mine['seconds']:8.1f} s, {mine['seconds_per_aircraft']:6.2f} s/aircraft,"
+        f" {sum(a['plans'] for a in mine['agents'])} plans"
+    )
+    print(
+        f"routing only (baseline, same run)         : {base['seconds']:8.1f} s, {base['seconds_per_aircraft']:6.2f} s/aircraft,"
+        f" {sum(a['plans'] for a in base['agents'])} plans"
+    )
+    print(
+        f"ratio                                     : {mine['seconds'] / max(base['seconds'], 1e-9):8.2f}x"
+    )
+    print(
+        f"pairs in loss of separation: separated {sum(mine['loss_counts'].values())}, routing only "
+        f"{sum(base['loss_counts'].values())}, recordings {sum(mine['recordings']['loss_counts'].values())}"
+    )
+    print(
+        f"path difference to the recordings: separated / routing only = {mine['path_difference_ratio_to_routing_only']:.3f}"
+    )
 
 
 if __name__ == "__main__":

@@ -72,11 +72,15 @@ def planned_epoch(flights, train, config, pool):
 def heldout_difference(trainer, flights, heldout, pool) -> float:
     """Mean min. path difference of held-out plans under the trainer's J_a (training budget)."""
     cost = Cost(routing=trainer.model.snapshot().routing)
-    results = pool.map(plan_task, [plan_item(flights[i], trainer.config.planner) for i in heldout], shared=cost)
+    results = pool.map(
+        plan_task, [plan_item(flights[i], trainer.config.planner) for i in heldout], shared=cost
+    )
     diffs = []
     for i, r in zip(heldout, results):
         f = flights[i]
-        states = straight_line(f.states[0], f.states[-1]) if r.timed_out else learner_trajectory(r)[0]
+        states = (
+            straight_line(f.states[0], f.states[-1]) if r.timed_out else learner_trajectory(r)[0]
+        )
         diffs.append(average_min_path_difference(states, f.states, f.t))
     return float(np.mean(diffs))
 
@@ -84,10 +88,15 @@ def heldout_difference(trainer, flights, heldout, pool) -> float:
 def epoch_log(trainer) -> dict:
     rs = [r for r in trainer.records if r.epoch == 1]
     seconds = np.array([r.plan_seconds for r in rs])
-    return {"plans": len(rs), "timeouts": int(sum(r.timed_out for r in rs)), "load_after": os.getloadavg()[0],
-            "plan_seconds_sum": float(seconds.sum()),
-            "mean_min_path_diff_m": float(np.nanmean([r.min_path_diff_m for r in rs])),
-            "plan_seconds_mean": float(seconds.mean()), "plan_seconds_median": float(np.median(seconds))}
+    return {
+        "plans": len(rs),
+        "timeouts": int(sum(r.timed_out for r in rs)),
+        "load_after": os.getloadavg()[0],
+        "plan_seconds_sum": float(seconds.sum()),
+        "mean_min_path_diff_m": float(np.nanmean([r.min_path_diff_m for r in rs])),
+        "plan_seconds_mean": float(seconds.mean()),
+        "plan_seconds_median": float(np.median(seconds)),
+    }
 
 
 def without_clock(value):
@@ -112,41 +121,84 @@ def speed(out: Path, epochs: bool = True) -> dict:
         figures["ray_start_and_warm_s"] = warm(pool, flights[0])
         # evaluate: a model folder of one warm-up epoch (expert corridors; no plans to train it)
         model = out / "model"
-        train(TrainCommand(out=model, train=dataclasses.replace(EPOCH, epochs=1), overwrite=True), quiet=True)
+        train(
+            TrainCommand(out=model, train=dataclasses.replace(EPOCH, epochs=1), overwrite=True),
+            quiet=True,
+        )
         timings, metrics, load = {}, {}, {}
         for n in (1, 2):
             start = time.perf_counter()
-            metrics[n] = evaluate(EvaluateCommand(model=model, out=out / f"eval_w{n}", max_expansions=EPOCH.planner.max_expansions, workers=n), quiet=True)
+            metrics[n] = evaluate(
+                EvaluateCommand(
+                    model=model,
+                    out=out / f"eval_w{n}",
+                    max_expansions=EPOCH.planner.max_expansions,
+                    workers=n,
+                ),
+                quiet=True,
+            )
             timings[n] = time.perf_counter() - start
             load[n] = os.getloadavg()[0]  # the machine is shared: how busy it was
-        figures["evaluate"] = {"workers1_s": timings[1], "workers2_s": timings[2], "speedup": timings[1] / timings[2],
-                               "plans": 4 * len(metrics[1]["heldout"]), "identical_metrics": without_clock(metrics[1]) == without_clock(metrics[2]),
-                               "plan_seconds_median": metrics[1]["learned"]["median_planner_seconds"],
-                               "load_after": load, "plan_seconds_sum": {n: sum(r["seconds"] for side in ("baseline", "learned")
-                                                                               for r in metrics[n]["per_flight"][side]) for n in (1, 2)}}
-        print(f"evaluate (12 held-out flights, 150,000 expansions, with the separation sequences): 1 worker {timings[1]:.0f} s, "
-              f"2 workers {timings[2]:.0f} s, speed-up {timings[1] / timings[2]:.2f}x; identical metrics: "
-              f"{figures['evaluate']['identical_metrics']}", flush=True)
+        figures["evaluate"] = {
+            "workers1_s": timings[1],
+            "workers2_s": timings[2],
+            "speedup": timings[1] / timings[2],
+            "plans": 4 * len(metrics[1]["heldout"]),
+            "identical_metrics": without_clock(metrics[1]) == without_clock(metrics[2]),
+            "plan_seconds_median": metrics[1]["learned"]["median_planner_seconds"],
+            "load_after": load,
+            "plan_seconds_sum": {
+                n: sum(
+                    r["seconds"]
+                    for side in ("baseline", "learned")
+                    for r in metrics[n]["per_flight"][side]
+                )
+                for n in (1, 2)
+            },
+        }
+        print(
+            f"evaluate (12 held-out flights, 150,000 expansions, with the separation sequences): 1 worker {timings[1]:.0f} s, "
+            f"2 workers {timings[2]:.0f} s, speed-up {timings[1] / timings[2]:.2f}x; identical metrics: "
+            f"{figures['evaluate']['identical_metrics']}",
+            flush=True,
+        )
         (out / "speed.json").write_text(json.dumps(figures, indent=1))
         if not epochs:
             return figures
 
         one, t1 = planned_epoch(flights, split.train, EPOCH, None)
         two, t2 = planned_epoch(flights, split.train, EPOCH, pool)
-        same = all(np.array_equal(a, b) for a, b in zip(one.model.state_arrays().values(), two.model.state_arrays().values()))
-        figures["epoch_batch8"] = {"workers1_s": t1, "workers2_s": t2, "speedup": t1 / t2, "identical_parameters": same,
-                                   **epoch_log(one)}
-        print(f"one epoch (36 plans, batch 8): 1 worker {t1:.0f} s, 2 workers {t2:.0f} s, speed-up {t1 / t2:.2f}x; "
-              f"identical parameters: {same}", flush=True)
+        same = all(
+            np.array_equal(a, b)
+            for a, b in zip(one.model.state_arrays().values(), two.model.state_arrays().values())
+        )
+        figures["epoch_batch8"] = {
+            "workers1_s": t1,
+            "workers2_s": t2,
+            "speedup": t1 / t2,
+            "identical_parameters": same,
+            **epoch_log(one),
+        }
+        print(
+            f"one epoch (36 plans, batch 8): 1 worker {t1:.0f} s, 2 workers {t2:.0f} s, speed-up {t1 / t2:.2f}x; "
+            f"identical parameters: {same}",
+            flush=True,
+        )
         (out / "speed.json").write_text(json.dumps(figures, indent=1))
-        serial, t0 = planned_epoch(flights, split.train, dataclasses.replace(EPOCH, batch_size=1), None)
+        serial, t0 = planned_epoch(
+            flights, split.train, dataclasses.replace(EPOCH, batch_size=1), None
+        )
         figures["epoch_batch1"] = {"workers1_s": t0, **epoch_log(serial)}
-        figures["heldout_after_epoch_m"] = {"batch1": heldout_difference(serial, flights, split.heldout, pool),
-                                            "batch8": heldout_difference(one, flights, split.heldout, pool)}
-        print(f"batch 1 vs 8 after one planned epoch: training path difference {figures['epoch_batch1']['mean_min_path_diff_m'] / 1e3:.2f}"
-              f" vs {figures['epoch_batch8']['mean_min_path_diff_m'] / 1e3:.2f} km, held-out "
-              f"{figures['heldout_after_epoch_m']['batch1'] / 1e3:.2f} vs {figures['heldout_after_epoch_m']['batch8'] / 1e3:.2f} km",
-              flush=True)
+        figures["heldout_after_epoch_m"] = {
+            "batch1": heldout_difference(serial, flights, split.heldout, pool),
+            "batch8": heldout_difference(one, flights, split.heldout, pool),
+        }
+        print(
+            f"batch 1 vs 8 after one planned epoch: training path difference {figures['epoch_batch1']['mean_min_path_diff_m'] / 1e3:.2f}"
+            f" vs {figures['epoch_batch8']['mean_min_path_diff_m'] / 1e3:.2f} km, held-out "
+            f"{figures['heldout_after_epoch_m']['batch1'] / 1e3:.2f} vs {figures['heldout_after_epoch_m']['batch8'] / 1e3:.2f} km",
+            flush=True,
+        )
         (out / "speed.json").write_text(json.dumps(figures, indent=1))
     return figures
 
@@ -238,10 +290,17 @@ def write_days(folder: Path, days: int) -> None:
 
 
 def child(task: str, folder: Path, days: int, *extra: str, cache: Path) -> dict:
-    code = CHILD.format(root=str(Path(__file__).resolve().parents[1]), batch=SCALE_BATCH, budget=SCALE_EXPANSIONS)
+    code = CHILD.format(
+        root=str(Path(__file__).resolve().parents[1]), batch=SCALE_BATCH, budget=SCALE_EXPANSIONS
+    )
     env = {**os.environ, "ATC_IRL_CACHE_DIR": str(cache)}
-    done = subprocess.run([sys.executable, "-c", code, task, str(folder), str(days), *extra], env=env, capture_output=True,
-                          text=True, check=True)
+    done = subprocess.run(
+        [sys.executable, "-c", code, task, str(folder), str(days), *extra],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
@@ -255,14 +314,25 @@ def scale(out: Path) -> dict:
             load2 = child("load", folder, days, "2", cache=Path(tmp) / f"cache{days}_w2")
             load["cold_2_workers_s"] = load2["cold_s"]
             figures["loader"][days] = load
-            print(f"{days:2d} day(s), {3 * days} files: {load['arrivals']} arrivals, load cold {load['cold_s']:.1f} s "
-                  f"(2 workers {load2['cold_s']:.1f} s), cached {load['cached_s']:.2f} s, peak {load['peak_rss_mb']:.0f} MB", flush=True)
+            print(
+                f"{days:2d} day(s), {3 * days} files: {load['arrivals']} arrivals, load cold {load['cold_s']:.1f} s "
+                f"(2 workers {load2['cold_s']:.1f} s), cached {load['cached_s']:.2f} s, peak {load['peak_rss_mb']:.0f} MB",
+                flush=True,
+            )
             epoch = child("epoch", folder, days, cache=Path(tmp) / f"cache{days}")
             figures["epoch"][days] = epoch
-            print(f"{days:2d} day(s): one epoch over {epoch['train_flights']} flights ({SCALE_EXPANSIONS:,} expansions, "
-                  f"batch {SCALE_BATCH}, 2 workers) {epoch['epoch_s']:.0f} s, peak {epoch['peak_rss_mb']:.0f} MB", flush=True)
+            print(
+                f"{days:2d} day(s): one epoch over {epoch['train_flights']} flights ({SCALE_EXPANSIONS:,} expansions, "
+                f"batch {SCALE_BATCH}, 2 workers) {epoch['epoch_s']:.0f} s, peak {epoch['peak_rss_mb']:.0f} MB",
+                flush=True,
+            )
     base = DAYS[0]
-    for part, key in (("loader", "cold_s"), ("loader", "peak_rss_mb"), ("epoch", "epoch_s"), ("epoch", "peak_rss_mb")):
+    for part, key in (
+        ("loader", "cold_s"),
+        ("loader", "peak_rss_mb"),
+        ("epoch", "epoch_s"),
+        ("epoch", "peak_rss_mb"),
+    ):
         for days in DAYS[1:]:
             ratio = figures[part][days][key] / figures[part][base][key]
             figures[part][days][f"{key}_per_day_vs_1"] = ratio / days
@@ -279,13 +349,22 @@ def epoch_cpu(out: Path, code: Path) -> dict:
             folder = Path(tmp) / f"days{days}"
             write_days(folder, days)
             env = {**os.environ, "ATC_IRL_CACHE_DIR": str(Path(tmp) / f"cache{days}")}
-            done = subprocess.run([sys.executable, "-c", script, str(folder)], env=env, capture_output=True, text=True,
-                                  check=True, cwd=code)
+            done = subprocess.run(
+                [sys.executable, "-c", script, str(folder)],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+                cwd=code,
+            )
             f = figures[days] = json.loads(done.stdout.strip().splitlines()[-1])
             n = f["train_flights"]
-            print(f"{days:2d} day(s), {n} flights, {f['cells'] / 1e6:.2f} M cells: epoch {f['epoch_cpu_s']:.0f} s CPU "
-                  f"({f['epoch_cpu_s'] / n:.3f} s a flight: plans {f['plans_cpu_s'] / n:.3f}, snapshots "
-                  f"{f['snapshots_cpu_s'] / n:.3f}, the rest {f['driver_cpu_s'] / n:.3f}), peak {f['peak_rss_mb']:.0f} MB", flush=True)
+            print(
+                f"{days:2d} day(s), {n} flights, {f['cells'] / 1e6:.2f} M cells: epoch {f['epoch_cpu_s']:.0f} s CPU "
+                f"({f['epoch_cpu_s'] / n:.3f} s a flight: plans {f['plans_cpu_s'] / n:.3f}, snapshots "
+                f"{f['snapshots_cpu_s'] / n:.3f}, the rest {f['driver_cpu_s'] / n:.3f}), peak {f['peak_rss_mb']:.0f} MB",
+                flush=True,
+            )
     for days in DAYS[1:]:
         ratio = figures[days]["epoch_cpu_s"] / figures[DAYS[0]]["epoch_cpu_s"]
         figures[days]["epoch_cpu_s_per_day_vs_1"] = ratio / days
@@ -295,11 +374,19 @@ def epoch_cpu(out: Path, code: Path) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--part", choices=("speed", "evaluate", "scale", "epoch-cpu", "all"), default="all",
-                        help="evaluate: the first figure of speed alone")
+    parser.add_argument(
+        "--part",
+        choices=("speed", "evaluate", "scale", "epoch-cpu", "all"),
+        default="all",
+        help="evaluate: the first figure of speed alone",
+    )
     parser.add_argument("--out", type=Path, default=Path("runs/bench_scale"))
-    parser.add_argument("--code", type=Path, default=Path(__file__).resolve().parents[1],
-                        help="checkout whose code part epoch-cpu times (default: this one)")
+    parser.add_argument(
+        "--code",
+        type=Path,
+        default=Path(__file__).resolve().parents[1],
+        help="checkout whose code part epoch-cpu times (default: this one)",
+    )
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     figures = {"cpus": os.cpu_count()}

@@ -19,7 +19,10 @@ def main() -> int:
         print(f"\n=== {script.name}", flush=True)
         start = time.perf_counter()
         completed = subprocess.run([sys.executable, str(script)], cwd=here.parent)
-        print(f"--- {script.name}: exit {completed.returncode} in {time.perf_counter() - start:.1f} s", flush=True)
+        print(
+            f"--- {script.name}: exit {completed.returncode} in {time.perf_counter() - start:.1f} s",
+            flush=True,
+        )
         failures += completed.returncode != 0
     return 1 if failures else 0
 

@@ -35,7 +35,12 @@ def episode(env, policy, seed: int) -> dict:
         total += reward
         steps += 1
         done = term or trunc
-    return {"return": total, "steps": steps, "outcome": info["outcome"], "callsign": info["callsign"]}
+    return {
+        "return": total,
+        "steps": steps,
+        "outcome": info["outcome"],
+        "callsign": info["callsign"],
+    }
 
 
 def dive(env, obs, info, rng) -> int:
@@ -81,17 +86,30 @@ def planner(cost=None, max_expansions: int = 100_000):
             state["key"] = key
             # Around the replayed traffic only when the reward charges separation (a learned J_o).
             avoid = cost is not None and cost.separation is not None
-            state["pilot"] = PlannerAgent(env.unwrapped.agent, cost, time_limit=None, max_expansions=max_expansions, avoid_traffic=avoid)
+            state["pilot"] = PlannerAgent(
+                env.unwrapped.agent,
+                cost,
+                time_limit=None,
+                max_expansions=max_expansions,
+                avoid_traffic=avoid,
+            )
         return state["pilot"].act(core)
 
     return act
 
 
-def compare(cost=None, seeds=range(10), max_cycles: int = 240, max_expansions: int = 100_000) -> dict[str, list[dict]]:
+def compare(
+    cost=None, seeds=range(10), max_cycles: int = 240, max_expansions: int = 100_000
+) -> dict[str, list[dict]]:
     """Every reference policy on every seed: {policy name: [episode dicts]}."""
     env = gymnasium.make("atc_env/Arrivals-v0", config={"cost": cost, "max_cycles": max_cycles})
-    policies = {"planner": planner(cost, max_expansions), "dive": dive, "hold": hold, "random": uniform,
-                "greedy": greedy()}
+    policies = {
+        "planner": planner(cost, max_expansions),
+        "dive": dive,
+        "hold": hold,
+        "random": uniform,
+        "greedy": greedy(),
+    }
     out = {name: [episode(env, p, s) for s in seeds] for name, p in policies.items()}
     env.close()
     return out
@@ -100,7 +118,11 @@ def compare(cost=None, seeds=range(10), max_cycles: int = 240, max_expansions: i
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--model", help="a trained model directory (irl.load_cost)")
-    parser.add_argument("--corridor", action="store_true", help="planners.corridor.corridor_cost of the recorded arrivals")
+    parser.add_argument(
+        "--corridor",
+        action="store_true",
+        help="planners.corridor.corridor_cost of the recorded arrivals",
+    )
     parser.add_argument("--max-expansions", type=int, default=100_000)
     args = parser.parse_args()
     cost = None
@@ -118,8 +140,11 @@ def main() -> None:
     for s in range(len(results["planner"])):
         row = "".join(f"{r[s]['return']:>12.1f} {r[s]['outcome'][:8]:>9}" for r in results.values())
         print(f"{s:>4} {results['planner'][s]['callsign']:<9}{row}")
-    best = all(results["planner"][s]["return"] > max(results[p][s]["return"] for p in ("dive", "hold", "random", "greedy"))
-               for s in range(len(results["planner"])))
+    best = all(
+        results["planner"][s]["return"]
+        > max(results[p][s]["return"] for p in ("dive", "hold", "random", "greedy"))
+        for s in range(len(results["planner"]))
+    )
     print("planner return above dive, hold, random and greedy on every seed:", best)
 
 

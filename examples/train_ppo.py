@@ -65,7 +65,14 @@ class ChargedEnd(gymnasium.Wrapper):
     the ego at its recorded state at a random time of its recording (the env's `start` reset
     option), so the final approach is met early in training (a start-state curriculum)."""
 
-    def __init__(self, env, factor: float = 1.0, gamma: float | None = None, midway: float = 0.0, seed: int = 0) -> None:
+    def __init__(
+        self,
+        env,
+        factor: float = 1.0,
+        gamma: float | None = None,
+        midway: float = 0.0,
+        seed: int = 0,
+    ) -> None:
         super().__init__(env)
         self.factor, self.gamma, self.midway = factor, gamma, midway
         self.rng = np.random.default_rng(seed)
@@ -84,7 +91,9 @@ class ChargedEnd(gymnasium.Wrapper):
             agent = self.env.unwrapped.agent  # aircraft_<flight index>
             flight = self.env.unwrapped.core.flight(agent)
             start = flight.t0 + self.rng.random() * max(flight.t1 - flight.t0 - 120.0, 0.0)
-            obs, info = self.env.reset(options={"ego": int(agent.rsplit("_", 1)[1]), "start": start})
+            obs, info = self.env.reset(
+                options={"ego": int(agent.rsplit("_", 1)[1]), "start": start}
+            )
         self._phi = self._potential() if self.gamma is not None else 0.0
         return obs, info
 
@@ -107,9 +116,18 @@ def observed_env(cost, max_cycles: int, lookahead: int = 0):
     return CostToGoObservation(env, depth=lookahead) if lookahead else env
 
 
-def make_env(cost, max_cycles: int, factor: float = 1.0, shaping_gamma: float | None = None, midway: float = 0.0,
-             seed: int = 0, lookahead: int = 0):
-    return ChargedEnd(observed_env(cost, max_cycles, lookahead), factor, shaping_gamma, midway, seed)
+def make_env(
+    cost,
+    max_cycles: int,
+    factor: float = 1.0,
+    shaping_gamma: float | None = None,
+    midway: float = 0.0,
+    seed: int = 0,
+    lookahead: int = 0,
+):
+    return ChargedEnd(
+        observed_env(cost, max_cycles, lookahead), factor, shaping_gamma, midway, seed
+    )
 
 
 def policy_of(model):
@@ -133,7 +151,15 @@ def nth_ego(env, n: int) -> dict:
     return {"ego": int(candidates[n % candidates.size])}
 
 
-def demonstrations(cost, episodes: int, max_cycles: int, seed: int, midway: float, expansions: int, lookahead: int = 0):
+def demonstrations(
+    cost,
+    episodes: int,
+    max_cycles: int,
+    seed: int,
+    midway: float,
+    expansions: int,
+    lookahead: int = 0,
+):
     """(obs (N, D), actions (N,)) of the planner agent flying `episodes` episodes (seeds from
     `seed` on, the egos in turn: `nth_ego`; `midway` of them started midway), for behaviour cloning."""
     env = make_env(cost, max_cycles, midway=midway, seed=seed, lookahead=lookahead)
@@ -151,7 +177,14 @@ def demonstrations(cost, episodes: int, max_cycles: int, seed: int, midway: floa
     return np.array(observations), np.array(actions)
 
 
-def clone(model, observations: np.ndarray, actions: np.ndarray, epochs: int = 150, batch: int = 256, lr: float = 1e-3) -> float:
+def clone(
+    model,
+    observations: np.ndarray,
+    actions: np.ndarray,
+    epochs: int = 150,
+    batch: int = 256,
+    lr: float = 1e-3,
+) -> float:
     """Behaviour cloning: fit the policy's action distribution to the demonstrations (maximum
     likelihood) before PPO, so that exploration starts from flights that reach the goal.
     Returns the last epoch's mean negative log-likelihood."""
@@ -174,8 +207,20 @@ def clone(model, observations: np.ndarray, actions: np.ndarray, epochs: int = 15
     return float(np.mean(losses))
 
 
-def dagger(model, cost, observations: np.ndarray, actions: np.ndarray, rounds: int, episodes: int, horizon: int,
-           expansions: int, beta: float, seed: int, max_cycles: int, lookahead: int) -> list[dict]:
+def dagger(
+    model,
+    cost,
+    observations: np.ndarray,
+    actions: np.ndarray,
+    rounds: int,
+    episodes: int,
+    horizon: int,
+    expansions: int,
+    beta: float,
+    seed: int,
+    max_cycles: int,
+    lookahead: int,
+) -> list[dict]:
     """DAgger (Ross, Gordon and Bagnell 2011): fly the cloned policy, label every state it
     visits with the planner agent's action from there, clone again on everything so far.
 
@@ -197,9 +242,17 @@ def dagger(model, cost, observations: np.ndarray, actions: np.ndarray, rounds: i
     for r in range(rounds):
         new_obs, new_act, plans = [], [], 0
         for e in range(episodes):
-            obs, info = env.reset(seed=2000 + seed + r * episodes + e, options=nth_ego(env, r * episodes + e))
+            obs, info = env.reset(
+                seed=2000 + seed + r * episodes + e, options=nth_ego(env, r * episodes + e)
+            )
             core = env.unwrapped.core
-            expert = PlannerAgent(env.unwrapped.agent, cost, time_limit=None, max_expansions=expansions, avoid_traffic=avoid)
+            expert = PlannerAgent(
+                env.unwrapped.agent,
+                cost,
+                time_limit=None,
+                max_expansions=expansions,
+                avoid_traffic=avoid,
+            )
             for _ in range(horizon):
                 plans += expert.plan is None
                 label = expert.act(core)
@@ -236,13 +289,33 @@ def evaluate(env, policy, seeds) -> dict:
     }
 
 
-def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_000, seeds=range(10),
-          max_cycles: int = 240, references: bool = True, planner_expansions: int = 100_000, verbose: int = 0,
-          shaping: bool = True, gamma: float = 0.995, n_envs: int = 4, midway: float = 0.5,
-          demos: int = 0, learning_rate: float = 3e-4, lookahead: int = 0, dagger_rounds: int = 0,
-          dagger_episodes: int = 10, dagger_horizon: int = 120, dagger_expansions: int = 30_000,
-          dagger_beta: float = 0.3, critic_warmup: int = 0, anneal: bool = False, keep: str = "best",
-          validation_seeds=range(100, 110)) -> dict:
+def train(
+    cost=None,
+    steps: int = 100_000,
+    seed: int = 0,
+    eval_every: int = 10_000,
+    seeds=range(10),
+    max_cycles: int = 240,
+    references: bool = True,
+    planner_expansions: int = 100_000,
+    verbose: int = 0,
+    shaping: bool = True,
+    gamma: float = 0.995,
+    n_envs: int = 4,
+    midway: float = 0.5,
+    demos: int = 0,
+    learning_rate: float = 3e-4,
+    lookahead: int = 0,
+    dagger_rounds: int = 0,
+    dagger_episodes: int = 10,
+    dagger_horizon: int = 120,
+    dagger_expansions: int = 30_000,
+    dagger_beta: float = 0.3,
+    critic_warmup: int = 0,
+    anneal: bool = False,
+    keep: str = "best",
+    validation_seeds=range(100, 110),
+) -> dict:
     """Train, evaluating every `eval_every` steps; returns the curve and the reference figures.
 
     With `shaping` the training env adds potential-based shaping at the learner's discount
@@ -260,39 +333,84 @@ def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_0
     factor = 1.0 / (1.0 + max_rate(cost))
     shaping_gamma = gamma if shaping else None
     train_env = DummyVecEnv(
-        [lambda i=i: make_env(cost, max_cycles, factor, shaping_gamma, midway, seed + i, lookahead) for i in range(n_envs)]
+        [
+            lambda i=i: make_env(
+                cost, max_cycles, factor, shaping_gamma, midway, seed + i, lookahead
+            )
+            for i in range(n_envs)
+        ]
     )
     eval_env = observed_env(cost, max_cycles, lookahead)
     model = Algorithm(
-        "MlpPolicy", train_env, seed=seed, n_steps=512, batch_size=256, gamma=gamma, gae_lambda=0.95,
-        ent_coef=0.01, learning_rate=annealed(learning_rate) if anneal else learning_rate, verbose=verbose, device="cpu",
+        "MlpPolicy",
+        train_env,
+        seed=seed,
+        n_steps=512,
+        batch_size=256,
+        gamma=gamma,
+        gae_lambda=0.95,
+        ent_coef=0.01,
+        learning_rate=annealed(learning_rate) if anneal else learning_rate,
+        verbose=verbose,
+        device="cpu",
     )
     cloned = None
     if demos:
         # Demonstrations from seeds 1000 on: other episodes than the evaluation seeds.
-        obs, acts = demonstrations(cost, demos, max_cycles, 1000 + seed, midway, planner_expansions, lookahead)
+        obs, acts = demonstrations(
+            cost, demos, max_cycles, 1000 + seed, midway, planner_expansions, lookahead
+        )
         cloned = {"episodes": demos, "pairs": int(len(acts)), "nll": clone(model, obs, acts)}
-        print(f"behaviour cloning on {len(acts)} planner steps ({demos} episodes): nll {cloned['nll']:.3f}", flush=True)
+        print(
+            f"behaviour cloning on {len(acts)} planner steps ({demos} episodes): nll {cloned['nll']:.3f}",
+            flush=True,
+        )
         if dagger_rounds:
-            cloned["dagger"] = dagger(model, cost, obs, acts, dagger_rounds, dagger_episodes, dagger_horizon,
-                                      dagger_expansions, dagger_beta, seed, max_cycles, lookahead)
+            cloned["dagger"] = dagger(
+                model,
+                cost,
+                obs,
+                acts,
+                dagger_rounds,
+                dagger_episodes,
+                dagger_horizon,
+                dagger_expansions,
+                dagger_beta,
+                seed,
+                max_cycles,
+                lookahead,
+            )
     curve = []
     kept: dict = {}  # the row and policy parameters `keep` ends with
 
     def log(step: int) -> None:
         validation = evaluate(eval_env, policy_of(model), validation_seeds)
-        row = {"steps": step, **evaluate(eval_env, policy_of(model), seeds),
-               "validation_goal_rate": validation["goal_rate"], "validation_return": validation["mean_return"]}
+        row = {
+            "steps": step,
+            **evaluate(eval_env, policy_of(model), seeds),
+            "validation_goal_rate": validation["goal_rate"],
+            "validation_return": validation["mean_return"],
+        }
         curve.append(row)
-        if keep == "last" or not kept or row["validation_return"] > kept["row"]["validation_return"]:
+        if (
+            keep == "last"
+            or not kept
+            or row["validation_return"] > kept["row"]["validation_return"]
+        ):
             kept.update(row=row, parameters=copy.deepcopy(model.policy.state_dict()))
-        print(f"{step:>8} steps: goal rate {row['goal_rate']:.2f}, mean return {row['mean_return']:.1f} "
-              f"(validation {row['validation_goal_rate']:.2f}, {row['validation_return']:.1f})", flush=True)
+        print(
+            f"{step:>8} steps: goal rate {row['goal_rate']:.2f}, mean return {row['mean_return']:.1f} "
+            f"(validation {row['validation_goal_rate']:.2f}, {row['validation_return']:.1f})",
+            flush=True,
+        )
 
     # Critic warm-up: PPO's advantages come from the value net, untrained after cloning; updating
     # the cloned actor with them first undoes the cloning. So the actor is frozen for the first
     # `critic_warmup` steps while the critic learns the cloned policy's returns.
-    actor = [*model.policy.mlp_extractor.policy_net.parameters(), *model.policy.action_net.parameters()]
+    actor = [
+        *model.policy.mlp_extractor.policy_net.parameters(),
+        *model.policy.action_net.parameters(),
+    ]
     for p in actor:
         p.requires_grad_(critic_warmup <= 0)
 
@@ -313,18 +431,44 @@ def train(cost=None, steps: int = 100_000, seed: int = 0, eval_every: int = 10_0
     if curve[-1]["steps"] != model.num_timesteps:
         log(model.num_timesteps)
     model.policy.load_state_dict(kept["parameters"])
-    print(f"kept the policy of step {kept['row']['steps']} ({keep} on validation): goal rate "
-          f"{kept['row']['goal_rate']:.2f}, mean return {kept['row']['mean_return']:.1f}", flush=True)
-    result = {"algorithm": Algorithm.__name__, "steps": model.num_timesteps, "seed": seed, "seeds": list(seeds),
-              "shaping": shaping, "midway": midway, "gamma": gamma, "cloned": cloned, "anneal": anneal,
-              "learning_rate": learning_rate, "critic_warmup": critic_warmup, "lookahead": lookahead,
-              "train_seconds": time.perf_counter() - started, "curve": curve, "references": {},
-              "keep": keep, "validation_seeds": list(validation_seeds), "kept": kept["row"]}
+    print(
+        f"kept the policy of step {kept['row']['steps']} ({keep} on validation): goal rate "
+        f"{kept['row']['goal_rate']:.2f}, mean return {kept['row']['mean_return']:.1f}",
+        flush=True,
+    )
+    result = {
+        "algorithm": Algorithm.__name__,
+        "steps": model.num_timesteps,
+        "seed": seed,
+        "seeds": list(seeds),
+        "shaping": shaping,
+        "midway": midway,
+        "gamma": gamma,
+        "cloned": cloned,
+        "anneal": anneal,
+        "learning_rate": learning_rate,
+        "critic_warmup": critic_warmup,
+        "lookahead": lookahead,
+        "train_seconds": time.perf_counter() - started,
+        "curve": curve,
+        "references": {},
+        "keep": keep,
+        "validation_seeds": list(validation_seeds),
+        "kept": kept["row"],
+    }
     if references:
-        for name, p in (("random", uniform), ("dive", dive), ("hold", hold), ("planner", planner(cost, planner_expansions))):
+        for name, p in (
+            ("random", uniform),
+            ("dive", dive),
+            ("hold", hold),
+            ("planner", planner(cost, planner_expansions)),
+        ):
             result["references"][name] = evaluate(eval_env, p, seeds)
-            print(f"{name:>8}: goal rate {result['references'][name]['goal_rate']:.2f}, "
-                  f"mean return {result['references'][name]['mean_return']:.1f}", flush=True)
+            print(
+                f"{name:>8}: goal rate {result['references'][name]['goal_rate']:.2f}, "
+                f"mean return {result['references'][name]['mean_return']:.1f}",
+                flush=True,
+            )
     train_env.close()
     eval_env.close()
     result["model"] = model
@@ -342,18 +486,46 @@ def plot(result: dict, png: Path, title: str) -> None:
     rate.plot(steps, [r["goal_rate"] for r in result["curve"]], "o-", label=result["algorithm"])
     ret.plot(steps, [r["mean_return"] for r in result["curve"]], "o-", label=result["algorithm"])
     kept = result["kept"]
-    rate.plot([kept["steps"]], [kept["goal_rate"]], "k*", ms=12, label=f"kept ({result['keep']} on validation)")
-    ret.plot([kept["steps"]], [kept["mean_return"]], "k*", ms=12, label=f"kept ({result['keep']} on validation)")
-    styles = {"planner": ("tab:green", "-"), "random": ("0.4", "--"), "dive": ("tab:red", ":"), "hold": ("tab:purple", ":")}
+    rate.plot(
+        [kept["steps"]],
+        [kept["goal_rate"]],
+        "k*",
+        ms=12,
+        label=f"kept ({result['keep']} on validation)",
+    )
+    ret.plot(
+        [kept["steps"]],
+        [kept["mean_return"]],
+        "k*",
+        ms=12,
+        label=f"kept ({result['keep']} on validation)",
+    )
+    styles = {
+        "planner": ("tab:green", "-"),
+        "random": ("0.4", "--"),
+        "dive": ("tab:red", ":"),
+        "hold": ("tab:purple", ":"),
+    }
     for name, ref in result["references"].items():
         colour, ls = styles[name]
         label = "planner agent" if name == "planner" else name
         rate.axhline(ref["goal_rate"], color=colour, ls=ls, label=label)
         ret.axhline(ref["mean_return"], color=colour, ls=ls, label=label)
-    rate.set(xlabel="training steps", ylabel=f"goal-reach rate ({len(result['seeds'])} seeds)", ylim=(-0.05, 1.05))
-    shown = np.abs([r["mean_return"] for r in result["curve"]] + [r["mean_return"] for r in result["references"].values()])
+    rate.set(
+        xlabel="training steps",
+        ylabel=f"goal-reach rate ({len(result['seeds'])} seeds)",
+        ylim=(-0.05, 1.05),
+    )
+    shown = np.abs(
+        [r["mean_return"] for r in result["curve"]]
+        + [r["mean_return"] for r in result["references"].values()]
+    )
     wide = shown.max() > 20 * max(shown.min(), 1e-9)  # symlog only where the returns span decades
-    ret.set(xlabel="training steps", ylabel="mean return (km-equivalent)", yscale="symlog" if wide else "linear")
+    ret.set(
+        xlabel="training steps",
+        ylabel="mean return (km-equivalent)",
+        yscale="symlog" if wide else "linear",
+    )
     for ax in (rate, ret):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
@@ -365,24 +537,49 @@ def plot(result: dict, png: Path, title: str) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--model", help="trained model directory (irl.load_cost); the reward's cost")
-    parser.add_argument("--corridor", action="store_true", help="use planners.corridor.corridor_cost instead")
+    parser.add_argument(
+        "--model", help="trained model directory (irl.load_cost); the reward's cost"
+    )
+    parser.add_argument(
+        "--corridor", action="store_true", help="use planners.corridor.corridor_cost instead"
+    )
     parser.add_argument("--steps", type=int, default=200_000)
     parser.add_argument("--eval-every", type=int, default=10_000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-shaping", action="store_true", help="train on the unshaped reward")
-    parser.add_argument("--midway", type=float, default=0.5, help="fraction of training episodes started midway")
+    parser.add_argument(
+        "--midway", type=float, default=0.5, help="fraction of training episodes started midway"
+    )
     parser.add_argument("--gamma", type=float, default=0.995)
-    parser.add_argument("--demos", type=int, default=40, help="planner episodes to clone before PPO (0: none)")
+    parser.add_argument(
+        "--demos", type=int, default=40, help="planner episodes to clone before PPO (0: none)"
+    )
     parser.add_argument("--learning-rate", type=float, default=1e-4)
     parser.add_argument("--no-anneal", action="store_true", help="keep the learning rate constant")
-    parser.add_argument("--critic-warmup", type=int, default=20_000, help="steps of PPO with the cloned actor frozen")
-    parser.add_argument("--dagger-rounds", type=int, default=4, help="DAgger rounds after cloning (0: none)")
-    parser.add_argument("--dagger-episodes", type=int, default=10, help="episodes the expert labels per round")
-    parser.add_argument("--lookahead", type=int, default=2,
-                        help="primitives of planners/agents/lookahead.py's look-ahead in the observation (0: the env's alone)")
-    parser.add_argument("--keep", choices=("best", "last"), default="best",
-                        help="end with the policy of the best evaluation on the validation seeds 100-109, or the last")
+    parser.add_argument(
+        "--critic-warmup",
+        type=int,
+        default=20_000,
+        help="steps of PPO with the cloned actor frozen",
+    )
+    parser.add_argument(
+        "--dagger-rounds", type=int, default=4, help="DAgger rounds after cloning (0: none)"
+    )
+    parser.add_argument(
+        "--dagger-episodes", type=int, default=10, help="episodes the expert labels per round"
+    )
+    parser.add_argument(
+        "--lookahead",
+        type=int,
+        default=2,
+        help="primitives of planners/agents/lookahead.py's look-ahead in the observation (0: the env's alone)",
+    )
+    parser.add_argument(
+        "--keep",
+        choices=("best", "last"),
+        default="best",
+        help="end with the policy of the best evaluation on the validation seeds 100-109, or the last",
+    )
     parser.add_argument("--out", default="runs/ppo")
     args = parser.parse_args()
     cost, kind = None, "path length only"
@@ -397,21 +594,50 @@ def main() -> None:
         cost, kind = corridor_cost(load_arrivals("LFPG")), "corridor cost"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    result = train(cost, args.steps, args.seed, args.eval_every, shaping=not args.no_shaping, gamma=args.gamma,
-                   midway=args.midway, demos=args.demos, learning_rate=args.learning_rate, lookahead=args.lookahead,
-                   dagger_rounds=args.dagger_rounds if args.demos else 0, dagger_episodes=args.dagger_episodes,
-                   critic_warmup=args.critic_warmup if args.demos else 0, anneal=not args.no_anneal, keep=args.keep)
+    result = train(
+        cost,
+        args.steps,
+        args.seed,
+        args.eval_every,
+        shaping=not args.no_shaping,
+        gamma=args.gamma,
+        midway=args.midway,
+        demos=args.demos,
+        learning_rate=args.learning_rate,
+        lookahead=args.lookahead,
+        dagger_rounds=args.dagger_rounds if args.demos else 0,
+        dagger_episodes=args.dagger_episodes,
+        critic_warmup=args.critic_warmup if args.demos else 0,
+        anneal=not args.no_anneal,
+        keep=args.keep,
+    )
     result["model"].save(out / "ppo_model.zip")
     with open(out / "ppo_curve.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
-        writer.writerow(["steps", "goal_rate", "mean_return", "validation_goal_rate", "validation_return"])
-        writer.writerows([r["steps"], r["goal_rate"], r["mean_return"], r["validation_goal_rate"], r["validation_return"]]
-                         for r in result["curve"])
+        writer.writerow(
+            ["steps", "goal_rate", "mean_return", "validation_goal_rate", "validation_return"]
+        )
+        writer.writerows(
+            [
+                r["steps"],
+                r["goal_rate"],
+                r["mean_return"],
+                r["validation_goal_rate"],
+                r["validation_return"],
+            ]
+            for r in result["curve"]
+        )
     summary = {k: v for k, v in result.items() if k != "model"}
     summary["cost"] = kind
     (out / "ppo_summary.json").write_text(json.dumps(summary, indent=2))
-    plot(result, out / "ppo_arrivals.png", f"{result['algorithm']} on atc_env/Arrivals-v0, {kind}, seeds 0-9")
-    print(f"wrote {out / 'ppo_arrivals.png'}, {out / 'ppo_curve.csv'}, {out / 'ppo_summary.json'}, {out / 'ppo_model.zip'}")
+    plot(
+        result,
+        out / "ppo_arrivals.png",
+        f"{result['algorithm']} on atc_env/Arrivals-v0, {kind}, seeds 0-9",
+    )
+    print(
+        f"wrote {out / 'ppo_arrivals.png'}, {out / 'ppo_curve.csv'}, {out / 'ppo_summary.json'}, {out / 'ppo_model.zip'}"
+    )
 
 
 if __name__ == "__main__":

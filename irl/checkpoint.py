@@ -17,11 +17,21 @@ from pathlib import Path
 import numpy as np
 
 from atc_env.atomic import atomic_savez, json_safe
-from atc_env.errors import InputError, dataclass_from_json, read_npz, require_mapping, require_number
+from atc_env.errors import (
+    InputError,
+    dataclass_from_json,
+    read_npz,
+    require_mapping,
+    require_number,
+)
 from irl.config import TrainConfig
 
-CHECKPOINT_FILE = "checkpoint.npz"  # parameters plus a JSON 'meta' entry: one file, one atomic write
-LEGACY_CHECKPOINT_META = "checkpoint.json"  # the second file of checkpoints before CHECKPOINT_VERSION 1
+CHECKPOINT_FILE = (
+    "checkpoint.npz"  # parameters plus a JSON 'meta' entry: one file, one atomic write
+)
+LEGACY_CHECKPOINT_META = (
+    "checkpoint.json"  # the second file of checkpoints before CHECKPOINT_VERSION 1
+)
 CHECKPOINT_VERSION = 1
 
 
@@ -59,24 +69,39 @@ def epoch_summary(records: list[StepRecord]) -> list[dict]:
         planned = [r for r in rs if r.expansions > 0]
         margins = np.array([r.margin_m for r in rs], dtype=float)
         diffs = np.array([r.min_path_diff_m for r in rs], dtype=float)
-        rows.append({
-            "epoch": epoch,
-            "stage": rs[0].stage,
-            "iterations": len(rs),
-            "expert_only": sum(r.expert_only for r in rs),
-            "timeout_fraction": float(np.mean([r.timed_out for r in planned])) if planned else float("nan"),
-            "mean_margin_m": float(np.nanmean(margins)) if np.any(np.isfinite(margins)) else float("nan"),
-            "mean_min_path_diff_m": float(np.nanmean(diffs)) if np.any(np.isfinite(diffs)) else float("nan"),
-            "v_xy_m": rs[-1].v_xy_m,
-            "v_z_m": rs[-1].v_z_m,
-            "n_cells": rs[-1].n_cells,
-            "plan_seconds": float(sum(r.plan_seconds for r in rs)),
-        })
+        rows.append(
+            {
+                "epoch": epoch,
+                "stage": rs[0].stage,
+                "iterations": len(rs),
+                "expert_only": sum(r.expert_only for r in rs),
+                "timeout_fraction": float(np.mean([r.timed_out for r in planned]))
+                if planned
+                else float("nan"),
+                "mean_margin_m": float(np.nanmean(margins))
+                if np.any(np.isfinite(margins))
+                else float("nan"),
+                "mean_min_path_diff_m": float(np.nanmean(diffs))
+                if np.any(np.isfinite(diffs))
+                else float("nan"),
+                "v_xy_m": rs[-1].v_xy_m,
+                "v_z_m": rs[-1].v_z_m,
+                "n_cells": rs[-1].n_cells,
+                "plan_seconds": float(sum(r.plan_seconds for r in rs)),
+            }
+        )
     return rows
 
 
-def save_checkpoint(folder: Path, arrays: dict[str, np.ndarray], epochs_done: int, seed: int, config: TrainConfig,
-                    train: list[int], records: list[StepRecord]) -> None:
+def save_checkpoint(
+    folder: Path,
+    arrays: dict[str, np.ndarray],
+    epochs_done: int,
+    seed: int,
+    config: TrainConfig,
+    train: list[int],
+    records: list[StepRecord],
+) -> None:
     """One file, replaced atomically after every epoch: parameters and the JSON of progress,
     log, seed and config together, so a kill leaves the previous checkpoint or this one."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -92,8 +117,9 @@ def save_checkpoint(folder: Path, arrays: dict[str, np.ndarray], epochs_done: in
     atomic_savez(folder / CHECKPOINT_FILE, arrays)
 
 
-def load_checkpoint(folder: Path, seed: int, config: TrainConfig,
-                    train: list[int]) -> tuple[dict[str, np.ndarray], list[StepRecord], int] | None:
+def load_checkpoint(
+    folder: Path, seed: int, config: TrainConfig, train: list[int]
+) -> tuple[dict[str, np.ndarray], list[StepRecord], int] | None:
     """The checkpoint of a run with this seed, config and training flights -> (parameter arrays,
     log, epochs done), or None when there is none.
 
@@ -102,8 +128,11 @@ def load_checkpoint(folder: Path, seed: int, config: TrainConfig,
     """
     path = folder / CHECKPOINT_FILE
     if (folder / LEGACY_CHECKPOINT_META).exists():
-        raise InputError(f"{LEGACY_CHECKPOINT_META} was written by an older atc-irl (two-file checkpoints); "
-                         "start a new --out folder or pass --overwrite", folder)
+        raise InputError(
+            f"{LEGACY_CHECKPOINT_META} was written by an older atc-irl (two-file checkpoints); "
+            "start a new --out folder or pass --overwrite",
+            folder,
+        )
     if not path.exists():
         return None
     arrays = read_npz(path, "checkpoint")
@@ -114,10 +143,15 @@ def load_checkpoint(folder: Path, seed: int, config: TrainConfig,
     if meta["train"] != [int(i) for i in train]:
         raise InputError("was written for other training flights", path)
     if not 0 <= meta["epochs_done"] <= config.total_epochs:  # a converged run stops earlier
-        raise InputError(f"epochs_done {meta['epochs_done']} is outside 0..{config.total_epochs}", path)
+        raise InputError(
+            f"epochs_done {meta['epochs_done']} is outside 0..{config.total_epochs}", path
+        )
     if len(meta["records"]) != meta["epochs_done"] * len(train):
-        raise InputError(f"holds {len(meta['records'])} log rows for {meta['epochs_done']} epochs of "
-                         f"{len(train)} flights", path)
+        raise InputError(
+            f"holds {len(meta['records'])} log rows for {meta['epochs_done']} epochs of "
+            f"{len(train)} flights",
+            path,
+        )
     records = [step_record(r, path) for r in meta["records"]]
     return arrays, records, int(meta["epochs_done"])
 
@@ -132,12 +166,18 @@ def checkpoint_meta(raw: np.ndarray | None, path: Path) -> dict:
         raise InputError(f"its 'meta' entry is not valid JSON ({err})", path) from err
     meta = require_mapping(meta, path, "checkpoint meta")
     if meta.get("checkpoint_version") != CHECKPOINT_VERSION:
-        raise InputError(f"checkpoint_version {meta.get('checkpoint_version')!r}, this atc-irl reads "
-                         f"{CHECKPOINT_VERSION}", path)
+        raise InputError(
+            f"checkpoint_version {meta.get('checkpoint_version')!r}, this atc-irl reads "
+            f"{CHECKPOINT_VERSION}",
+            path,
+        )
     for key in ("epochs_done", "seed"):
         require_number(meta, key, path, integer=True)
     train = meta.get("train")
-    if not (isinstance(train, list) and all(isinstance(i, int) and not isinstance(i, bool) for i in train)):
+    if not (
+        isinstance(train, list)
+        and all(isinstance(i, int) and not isinstance(i, bool) for i in train)
+    ):
         raise InputError("'train' must be a list of flight indices", path)
     if not isinstance(meta.get("records"), list):
         raise InputError("'records' must be a list", path)
@@ -147,6 +187,8 @@ def checkpoint_meta(raw: np.ndarray | None, path: Path) -> dict:
 def step_record(row, path: Path) -> StepRecord:
     """A logged iteration from JSON, validated; NaN was stored as null (strict JSON)."""
     row = require_mapping(row, path, "a log record")
-    probe = {k: (0.0 if v is None and _RECORD_FIELDS.get(k) == "float" else v) for k, v in row.items()}
+    probe = {
+        k: (0.0 if v is None and _RECORD_FIELDS.get(k) == "float" else v) for k, v in row.items()
+    }
     dataclass_from_json(StepRecord, probe, path, "records[]")
     return StepRecord(**{k: (float("nan") if v is None else v) for k, v in row.items()})

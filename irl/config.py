@@ -20,7 +20,9 @@ from planners import PlannerConfig
 # above it, so a busy machine does not change a run) and the inflation that trained
 # the README's model: with unseen cells at 100x, ARA* passes below ~30 flood (README, "The planner").
 # Training plans feed the gradient, not a proof: no share of their budget goes to proving bounds.
-TRAINING_PLANNER = PlannerConfig(time_limit=60.0, max_expansions=150_000, eps_initial=30.0, proof_share=0.0)
+TRAINING_PLANNER = PlannerConfig(
+    time_limit=60.0, max_expansions=150_000, eps_initial=30.0, proof_share=0.0
+)
 
 
 STAGE_TWO_OBSTACLES = ("recorded", "planned")  # TrainConfig.stage_two_obstacles
@@ -38,7 +40,9 @@ class TrainConfig:
     # vector, |theta_e - theta_{e-1}| / |theta_{e-1}|), and after `stage_two_epochs` at most.
     # Among recorded traffic the default model's settle in three epochs (README, "Separation").
     stage_two_epochs: int = 8  # cap on separation epochs after stage one
-    stage_two_tolerance: float = 0.02  # relative change per epoch that counts as converged; 0: run the cap
+    stage_two_tolerance: float = (
+        0.02  # relative change per epoch that counts as converged; 0: run the cap
+    )
     # What the other aircraft of a stage-two plan fly. "recorded": the earlier arrivals' recorded
     # tracks (the paper's "prior arrival ... with a known trajectory"), so the expert and the
     # learner meet the same traffic and the loss compares like with like. "planned": the earlier
@@ -49,17 +53,33 @@ class TrainConfig:
     # days of SEA traffic) held-out flights fly 0.5-2 km beside the training tracks and see the
     # unseen-cell weight almost everywhere; twice as coarse, held-out expert paths find learned
     # cells and the planner solves 9 of 12 at 5 s instead of 7 (README, "Learning").
-    routing_resolution: tuple[float, float, float, float] = (500.0, 500.0, 250.0, 0.25)  # m, m, m, rad: J_a's cells (twice the paper's)
+    routing_resolution: tuple[float, float, float, float] = (
+        500.0,
+        500.0,
+        250.0,
+        0.25,
+    )  # m, m, m, rad: J_a's cells (twice the paper's)
     # Each sample shared over the +-1 cell block by Gaussian weights of one cell's standard
     # deviation: the exact expectation of the paper's state noise (no sampling variance), which
     # closes the holes single-cell deposits leave in a corridor.
-    spread: tuple[float, float, float, float] | None = (500.0, 500.0, 250.0, 0.25)  # m, m, m, rad: std of a sample's Gaussian share of nearby cells (None: none)
+    spread: tuple[float, float, float, float] | None = (
+        500.0,
+        500.0,
+        250.0,
+        0.25,
+    )  # m, m, m, rad: std of a sample's Gaussian share of nearby cells (None: none)
     # Paper: 10 per sample landing in a cell. Spread over 81 cells, a sample's own cell gets
     # about 4% of it, so the step is larger to open a corridor in a few epochs.
-    routing_step: float = 300.0  # SGD step on J_a per unit feature count (paper: 10, for a sample's own cell alone)
-    separation_step: float = 0.01  # SGD step on the thresholds (cells) per unit of J_o's gradient (paper)
+    routing_step: float = (
+        300.0  # SGD step on J_a per unit feature count (paper: 10, for a sample's own cell alone)
+    )
+    separation_step: float = (
+        0.01  # SGD step on the thresholds (cells) per unit of J_o's gradient (paper)
+    )
     grad_clip: float = 100.0  # paper: gradients larger than 100 clipped (element-wise)
-    noise_std: tuple[float, float, float] | None = None  # m, x y z: sampled noise instead of `spread`
+    noise_std: tuple[float, float, float] | None = (
+        None  # m, x y z: sampled noise instead of `spread`
+    )
     noise_draws: int = 1  # noisy copies per sample (with noise_std)
     spacing: float = 300.0  # m, arc length between charged samples (the planner's)
     # J_a of a cell unseen at every level: a metre there costs 1 + this. The paper starts at 100;
@@ -69,12 +89,19 @@ class TrainConfig:
     # cell is level_growth^l base cells along x, y, z and bearing, its cells nested in the base
     # grid's, so a held-out flight beside the training tracks still finds their coarse cells.
     routing_levels: int = 1  # levels in all, the base grid included (1: the paper's one grid)
-    level_growth: tuple[int, int, int, int] = (2, 2, 2, 2)  # base cells per cell from one level to the next: x, y, z, bearing
+    level_growth: tuple[int, int, int, int] = (
+        2,
+        2,
+        2,
+        2,
+    )  # base cells per cell from one level to the next: x, y, z, bearing
     level_default_share: float = 0.5  # share of default_weight the coarse levels hold together, split evenly (the base keeps the rest)
     level_step: float = 0.5  # level l's routing step is routing_step x level_step^l (coarse cells gather more counts)
     v_xy_m: float = V_XY  # m, initial horizontal threshold of J_o (paper: 60 cells of 125 m)
     v_z_m: float = V_Z  # m, initial vertical threshold of J_o (paper: 60 cells of 50 m)
-    u: float = U  # J_o slope: J_o per (vertical cell x horizontal cell) inside both thresholds (paper: 1)
+    u: float = (
+        U  # J_o slope: J_o per (vertical cell x horizontal cell) inside both thresholds (paper: 1)
+    )
     # The planner of every training plan; its expansion budget (not its wall clock, a safety
     # net) binds, so runs are deterministic. Saved with the model: planning under the learned
     # cost later searches the same way (planners.search.config).
@@ -82,8 +109,12 @@ class TrainConfig:
     plan_during_warmup: bool = False  # plan in the warm-up epochs too (an untrained cost only logs time-outs; it costs minutes)
     obstacle_dt: float = 10.0  # s, clock of other aircraft's positions in stage two
     max_obstacles: int = 8  # other aircraft per stage-two plan (the nearest in start time)
-    heldout_fraction: float = 0.25  # share of each route's flights held out, never trained on (irl.split)
-    max_train_flights: int | None = None  # use only the first N training flights by start time (tests, notebook; None: all)
+    heldout_fraction: float = (
+        0.25  # share of each route's flights held out, never trained on (irl.split)
+    )
+    max_train_flights: int | None = (
+        None  # use only the first N training flights by start time (tests, notebook; None: all)
+    )
     # Flights planned against one cost snapshot (in parallel with --workers), their updates then
     # applied in order. 1 is the paper's per-flight SGD; a larger batch plans with a cost up to
     # batch_size - 1 updates old (README, "Scale out").
@@ -98,35 +129,64 @@ class TrainConfig:
     # Fields added after models were saved, with the value that reproduces what those models did
     # (a config without `stage_two_tolerance` ran exactly `stage_two_epochs` separation epochs,
     # one without `batch_size` planned one flight per snapshot).
-    JSON_ADDED = {"stage_two_tolerance": 0.0, "batch_size": 1, "stage_two_batch_size": None,
-                  "stage_two_obstacles": "planned", "routing_levels": 1, "level_growth": [2, 2, 2, 2],
-                  "level_default_share": 0.5, "level_step": 0.5}
+    JSON_ADDED = {
+        "stage_two_tolerance": 0.0,
+        "batch_size": 1,
+        "stage_two_batch_size": None,
+        "stage_two_obstacles": "planned",
+        "routing_levels": 1,
+        "level_growth": [2, 2, 2, 2],
+        "level_default_share": 0.5,
+        "level_step": 0.5,
+    }
 
     def __post_init__(self) -> None:
         if self.epochs < 0 or self.warmup_epochs < 0 or self.stage_two_epochs < 0:
             raise ValueError("epoch counts must be >= 0")
-        if not (isinstance(self.stage_two_tolerance, (int, float)) and 0.0 <= self.stage_two_tolerance < 1.0):
-            raise ValueError(f"stage_two_tolerance must be a relative change in [0, 1), got {self.stage_two_tolerance!r}")
+        if not (
+            isinstance(self.stage_two_tolerance, (int, float))
+            and 0.0 <= self.stage_two_tolerance < 1.0
+        ):
+            raise ValueError(
+                f"stage_two_tolerance must be a relative change in [0, 1), got {self.stage_two_tolerance!r}"
+            )
         if self.stage_two_obstacles not in STAGE_TWO_OBSTACLES:
-            raise ValueError(f"stage_two_obstacles must be one of {STAGE_TWO_OBSTACLES}, got {self.stage_two_obstacles!r}")
+            raise ValueError(
+                f"stage_two_obstacles must be one of {STAGE_TWO_OBSTACLES}, got {self.stage_two_obstacles!r}"
+            )
         if self.routing_step <= 0 or self.separation_step <= 0 or self.grad_clip <= 0:
             raise ValueError("steps and grad_clip must be positive")
         if not isinstance(self.planner, PlannerConfig):
-            raise ValueError(f"planner must be a planners.search.config.PlannerConfig, got {type(self.planner).__name__}")
+            raise ValueError(
+                f"planner must be a planners.search.config.PlannerConfig, got {type(self.planner).__name__}"
+            )
         if self.spread is not None and self.noise_std is not None:
             raise ValueError("give spread or noise_std, not both (features takes one of them)")
-        if isinstance(self.routing_levels, bool) or not isinstance(self.routing_levels, int) or not 1 <= self.routing_levels <= 8:
-            raise ValueError(f"routing_levels must be a whole number in 1..8, got {self.routing_levels!r}")
-        if len(self.level_growth) != 4 or not all(isinstance(g, int) and not isinstance(g, bool) and g >= 1
-                                                  for g in self.level_growth):
-            raise ValueError(f"level_growth must be four whole numbers >= 1 (x, y, z, bearing), got {self.level_growth!r}")
+        if (
+            isinstance(self.routing_levels, bool)
+            or not isinstance(self.routing_levels, int)
+            or not 1 <= self.routing_levels <= 8
+        ):
+            raise ValueError(
+                f"routing_levels must be a whole number in 1..8, got {self.routing_levels!r}"
+            )
+        if len(self.level_growth) != 4 or not all(
+            isinstance(g, int) and not isinstance(g, bool) and g >= 1 for g in self.level_growth
+        ):
+            raise ValueError(
+                f"level_growth must be four whole numbers >= 1 (x, y, z, bearing), got {self.level_growth!r}"
+            )
         if not (0.0 <= self.level_default_share < 1.0):
-            raise ValueError(f"level_default_share must lie in [0, 1), got {self.level_default_share!r}")
+            raise ValueError(
+                f"level_default_share must lie in [0, 1), got {self.level_default_share!r}"
+            )
         if not (0.0 < self.level_step <= 1.0):
             raise ValueError(f"level_step must lie in (0, 1], got {self.level_step!r}")
         for name in ("batch_size", "stage_two_batch_size"):
             value = getattr(self, name)
-            if (value is not None or name == "batch_size") and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+            if (value is not None or name == "batch_size") and (
+                isinstance(value, bool) or not isinstance(value, int) or value < 1
+            ):
                 raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
 
     @property
@@ -139,8 +199,13 @@ class TrainConfig:
     def coarse_levels(self) -> tuple[CoarseLevel, ...]:
         """The routing grid's coarse levels (atc_env.routing.CoarseLevel), from the level settings."""
         n = self.routing_levels - 1
-        return tuple(CoarseLevel(tuple(g ** level for g in self.level_growth), self.default_weight * self.level_default_share / n)
-                     for level in range(1, n + 1))
+        return tuple(
+            CoarseLevel(
+                tuple(g**level for g in self.level_growth),
+                self.default_weight * self.level_default_share / n,
+            )
+            for level in range(1, n + 1)
+        )
 
     def level_steps(self) -> np.ndarray:
         """(L,) the routing step's factor at each level: level_step^l."""

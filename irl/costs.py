@@ -42,8 +42,12 @@ class RoutingCost(nn.Module):
     `cost_on` let a training step run on the rows a flight touches alone (irl/maxent.py).
     """
 
-    def __init__(self, resolution: tuple[float, float, float, float] = ROUTING_RESOLUTION, default: float = DEFAULT_WEIGHT,
-                 coarse: tuple[CoarseLevel, ...] = ()) -> None:
+    def __init__(
+        self,
+        resolution: tuple[float, float, float, float] = ROUTING_RESOLUTION,
+        default: float = DEFAULT_WEIGHT,
+        coarse: tuple[CoarseLevel, ...] = (),
+    ) -> None:
         super().__init__()
         if default < 0:
             raise ValueError(f"the default routing weight must be >= 0, got {default}")
@@ -51,7 +55,9 @@ class RoutingCost(nn.Module):
         self.default = float(default)
         # coarse levels (atc_env/routing.py): keys of level l carry l; a new row starts at its level's default
         self.coarse = tuple(coarse)
-        self.factors = np.array([(1, 1, 1, 1), *(level.factor for level in self.coarse)], dtype=np.int64)  # (L, 4)
+        self.factors = np.array(
+            [(1, 1, 1, 1), *(level.factor for level in self.coarse)], dtype=np.int64
+        )  # (L, 4)
         self.defaults = np.array([self.default, *(level.default for level in self.coarse)])  # (L,)
         self.index = KeyIndex()
         self._buffer = torch.empty(0, dtype=torch.float64)  # (capacity,) rows 0..n-1 are `weight`
@@ -77,13 +83,17 @@ class RoutingCost(nn.Module):
         """Rows up to n, the new ones at `default`; the buffer doubles when full (amortised O(1) a row)."""
         w = self.weight.detach()
         n_old = w.shape[0]
-        if n > self._buffer.shape[0] or w.data_ptr() != self._buffer.data_ptr():  # full, or `weight` was replaced
+        if (
+            n > self._buffer.shape[0] or w.data_ptr() != self._buffer.data_ptr()
+        ):  # full, or `weight` was replaced
             buffer = torch.empty(max(n, 2 * n_old, 1024), dtype=torch.float64)
             buffer[:n_old] = w
             self._buffer = buffer
             self._mark = np.full(buffer.shape[0], -1, dtype=np.int64)
         if self.coarse:
-            self._buffer[n_old:n] = torch.from_numpy(self.defaults[key_levels(self.index.keys[n_old:n])])
+            self._buffer[n_old:n] = torch.from_numpy(
+                self.defaults[key_levels(self.index.keys[n_old:n])]
+            )
         else:
             self._buffer[n_old:n] = self.default
         self.weight = nn.Parameter(self._buffer[:n])
@@ -99,7 +109,9 @@ class RoutingCost(nn.Module):
         """Rows of registered keys.  (N,) int64 -> (N,) torch int64"""
         rows = self.index.find(keys)
         if np.any(rows < 0):
-            raise ValueError("routing cell not registered: call RoutingCost.register(keys) before the loss")
+            raise ValueError(
+                "routing cell not registered: call RoutingCost.register(keys) before the loss"
+            )
         return torch.from_numpy(rows)
 
     def touch(self, trajectories: list[TrajectoryFeatures]) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -115,12 +127,16 @@ class RoutingCost(nn.Module):
         rows, local = _distinct_rows(np.concatenate(every), self._mark)
         return rows, np.split(local, np.cumsum([r.shape[0] for r in every])[:-1])
 
-    def cost_on(self, feats: TrajectoryFeatures, weight: torch.Tensor, rows: np.ndarray | torch.Tensor) -> torch.Tensor:
+    def cost_on(
+        self, feats: TrajectoryFeatures, weight: torch.Tensor, rows: np.ndarray | torch.Tensor
+    ) -> torch.Tensor:
         """J_a along a trajectory, its key i weighing `weight[rows[i]]`: sum_i key_weight_i *
         max(weight[rows_i], 0).  weight (R,), rows (N,) -> scalar"""
         rows = torch.from_numpy(rows) if isinstance(rows, np.ndarray) else rows
         w = torch.clamp(weight[rows], min=0.0)
-        return torch.dot(torch.from_numpy(np.ascontiguousarray(feats.key_weights, dtype=np.float64)), w)
+        return torch.dot(
+            torch.from_numpy(np.ascontiguousarray(feats.key_weights, dtype=np.float64)), w
+        )
 
     def forward(self, feats: TrajectoryFeatures) -> torch.Tensor:
         """J_a summed along a trajectory: sum_i key_weight_i * max(w[cell_i], 0).  -> scalar"""
@@ -153,8 +169,14 @@ class RoutingCost(nn.Module):
         digest its heuristic tables are cached by, once a batch rather than once a plan.
         """
         w = self.weight.detach().numpy().copy()
-        return RoutingGrid.frozen(self.index.table_keys.copy(), self.index.table_rows.copy(), w, self.grid, self.default,
-                                  self.coarse)
+        return RoutingGrid.frozen(
+            self.index.table_keys.copy(),
+            self.index.table_rows.copy(),
+            w,
+            self.grid,
+            self.default,
+            self.coarse,
+        )
 
 
 @numba.njit(cache=True)
@@ -190,7 +212,14 @@ class SeparationCost(nn.Module):
     60 cells (7.5 km, 3 km). v_xy and v_z are parameters (cells); u is a hyperparameter.
     """
 
-    def __init__(self, v_xy_m: float = V_XY, v_z_m: float = V_Z, u: float = U, unit_xy: float = UNIT_XY, unit_z: float = UNIT_Z) -> None:
+    def __init__(
+        self,
+        v_xy_m: float = V_XY,
+        v_z_m: float = V_Z,
+        u: float = U,
+        unit_xy: float = UNIT_XY,
+        unit_z: float = UNIT_Z,
+    ) -> None:
         super().__init__()
         if min(v_xy_m, v_z_m) < 0 or min(unit_xy, unit_z) <= 0 or u < 0:
             raise ValueError("thresholds and u must be >= 0 and units > 0")
@@ -241,12 +270,16 @@ class SeparationCost(nn.Module):
 class LearnedCost(nn.Module):
     """J = J_a + J_o, the two learned parts."""
 
-    def __init__(self, routing: RoutingCost | None = None, separation: SeparationCost | None = None) -> None:
+    def __init__(
+        self, routing: RoutingCost | None = None, separation: SeparationCost | None = None
+    ) -> None:
         super().__init__()
         self.routing = routing if routing is not None else RoutingCost()
         self.separation = separation if separation is not None else SeparationCost()
 
-    def snapshot(self, clock: np.ndarray | None = None, positions: np.ndarray | None = None) -> Cost:
+    def snapshot(
+        self, clock: np.ndarray | None = None, positions: np.ndarray | None = None
+    ) -> Cost:
         """The planner-ready cost: J_a alone, or J_a + J_o around the given other aircraft."""
         separation = None
         if positions is not None and positions.shape[0] > 0:
@@ -264,7 +297,9 @@ class LearnedCost(nn.Module):
         return {
             "keys": self.routing.index.keys.copy(),
             "weights": self.routing.weight.detach().numpy().copy(),
-            "thresholds_cells": np.array([float(self.separation.v_xy.detach()), float(self.separation.v_z.detach())]),
+            "thresholds_cells": np.array(
+                [float(self.separation.v_xy.detach()), float(self.separation.v_z.detach())]
+            ),
         }
 
     def load_arrays(self, arrays: dict[str, np.ndarray], source: str | Path = "arrays") -> None:
@@ -276,26 +311,37 @@ class LearnedCost(nn.Module):
             self.separation.v_z.copy_(torch.tensor(thresholds[1]))
 
 
-def validate_arrays(arrays: dict[str, np.ndarray], source: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def validate_arrays(
+    arrays: dict[str, np.ndarray], source: str | Path
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(keys int64 (R,), weights float64 (R,), thresholds_cells (2,)) of saved parameters, checked."""
     for name in ("keys", "weights", "thresholds_cells"):
         if name not in arrays:
-            raise InputError(f"array {name!r} is missing (found {', '.join(sorted(arrays)) or 'none'})", source)
+            raise InputError(
+                f"array {name!r} is missing (found {', '.join(sorted(arrays)) or 'none'})", source
+            )
     keys, weights, thresholds = arrays["keys"], arrays["weights"], arrays["thresholds_cells"]
     if keys.dtype.kind not in "iu" or keys.ndim != 1:
-        raise InputError(f"keys must be a 1-D integer array, found {keys.dtype} {keys.shape}", source)
+        raise InputError(
+            f"keys must be a 1-D integer array, found {keys.dtype} {keys.shape}", source
+        )
     for name, a in (("weights", weights), ("thresholds_cells", thresholds)):
         if a.dtype.kind not in "iuf":
             raise InputError(f"{name} must be numbers, found dtype {a.dtype}", source)
     if weights.shape != keys.shape:
         raise InputError(f"keys {keys.shape} and weights {weights.shape} differ in shape", source)
     if thresholds.shape != (2,):
-        raise InputError(f"thresholds_cells must hold 2 values (v_xy, v_z), found shape {thresholds.shape}", source)
+        raise InputError(
+            f"thresholds_cells must hold 2 values (v_xy, v_z), found shape {thresholds.shape}",
+            source,
+        )
     weights, thresholds = weights.astype(np.float64), thresholds.astype(np.float64)
     if not (np.all(np.isfinite(weights)) and np.all(weights >= 0)):
         raise InputError("weights must be finite and >= 0 (training projects them there)", source)
     if not (np.all(np.isfinite(thresholds)) and np.all(thresholds >= 0)):
-        raise InputError(f"thresholds_cells must be finite and >= 0, found {thresholds.tolist()}", source)
+        raise InputError(
+            f"thresholds_cells must be finite and >= 0, found {thresholds.tolist()}", source
+        )
     if keys.dtype.kind == "u" and keys.size and keys.max() > np.iinfo(np.int64).max:
         raise InputError("keys beyond int64", source)
     keys = keys.astype(np.int64)
@@ -310,7 +356,12 @@ def with_traffic(cost: Cost, clock: np.ndarray, positions: np.ndarray) -> Cost:
         raise ValueError("this cost has no separation part (path length or J_a only)")
     s = cost.separation
     cylinders = SeparationCylinders(
-        clock=np.asarray(clock, dtype=np.float64), positions=np.asarray(positions, dtype=np.float64),
-        v_xy=s.v_xy, v_z=s.v_z, u=s.u, unit_xy=s.unit_xy, unit_z=s.unit_z,
+        clock=np.asarray(clock, dtype=np.float64),
+        positions=np.asarray(positions, dtype=np.float64),
+        v_xy=s.v_xy,
+        v_z=s.v_z,
+        u=s.u,
+        unit_xy=s.unit_xy,
+        unit_z=s.unit_z,
     )
     return dataclasses.replace(cost, separation=cylinders)

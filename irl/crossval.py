@@ -57,15 +57,25 @@ def fold_split(folds: np.ndarray, fold: int) -> Split:
     return Split(train=tuple(int(i) for i in np.flatnonzero(folds != fold)), heldout=held)
 
 
-def write_folds(out: Path, flights: list[Flight], folds: np.ndarray, seed: int, airport: str, data: str | None) -> None:
+def write_folds(
+    out: Path, flights: list[Flight], folds: np.ndarray, seed: int, airport: str, data: str | None
+) -> None:
     """DIR/folds.json: which flight is held out in which fold (by icao24 and start time)."""
-    atomic_write_json(Path(out) / FOLDS_FILE, {
-        "airport": airport, "data": data, "seed": int(seed), "folds": int(folds.max()) + 1,
-        "flights": [{**flight_id(f), "fold": int(k)} for f, k in zip(flights, folds)],
-    })
+    atomic_write_json(
+        Path(out) / FOLDS_FILE,
+        {
+            "airport": airport,
+            "data": data,
+            "seed": int(seed),
+            "folds": int(folds.max()) + 1,
+            "flights": [{**flight_id(f), "fold": int(k)} for f, k in zip(flights, folds)],
+        },
+    )
 
 
-def read_folds(out: Path, flights: list[Flight], k: int, seed: int, airport: str, data: str | None) -> np.ndarray | None:
+def read_folds(
+    out: Path, flights: list[Flight], k: int, seed: int, airport: str, data: str | None
+) -> np.ndarray | None:
     """The folds an earlier run of the same cross-validation drew, or None if there is none;
     a folder drawn for another airport, data, seed, number of folds or set of flights is refused."""
     path = Path(out) / FOLDS_FILE
@@ -75,28 +85,45 @@ def read_folds(out: Path, flights: list[Flight], k: int, seed: int, airport: str
     asked = {"airport": airport, "data": data, "seed": int(seed), "folds": int(k)}
     for key, value in asked.items():
         if saved.get(key) != value:
-            raise InputError(f"was drawn with {key} {saved.get(key)!r}, this run asks for {value!r}: resume with the "
-                             "same settings or choose a new --out", path)
+            raise InputError(
+                f"was drawn with {key} {saved.get(key)!r}, this run asks for {value!r}: resume with the "
+                "same settings or choose a new --out",
+                path,
+            )
     entries = saved.get("flights")
     mine = [(f.icao24, round(float(f.t0), 1)) for f in flights]
     if not isinstance(entries, list) or len(entries) != len(flights):
-        raise InputError(f"lists {len(entries) if isinstance(entries, list) else 'no'} flights, the data holds "
-                         f"{len(flights)}: was it drawn on other data?", path)
+        raise InputError(
+            f"lists {len(entries) if isinstance(entries, list) else 'no'} flights, the data holds "
+            f"{len(flights)}: was it drawn on other data?",
+            path,
+        )
     theirs = []
     for e in entries:
-        if not (isinstance(e, dict) and isinstance(e.get("icao24"), str) and isinstance(e.get("fold"), int)):
+        if not (
+            isinstance(e, dict)
+            and isinstance(e.get("icao24"), str)
+            and isinstance(e.get("fold"), int)
+        ):
             raise InputError(f"a flight entry needs icao24 and fold, found {e!r}", path)
         theirs.append((e["icao24"], round(float(e.get("t0", np.nan)), 1)))
     if theirs != mine:
-        raise InputError("names other flights than the data holds: was it drawn on other data?", path)
+        raise InputError(
+            "names other flights than the data holds: was it drawn on other data?", path
+        )
     return np.array([e["fold"] for e in entries], dtype=np.int64)
 
 
 # --------------------------------------------------------------------------------- pooled figures
 
 
-def bootstrap_interval(values: np.ndarray, statistic, rng: np.random.Generator, n: int = BOOTSTRAP,
-                       confidence: float = CONFIDENCE) -> tuple[float, float]:
+def bootstrap_interval(
+    values: np.ndarray,
+    statistic,
+    rng: np.random.Generator,
+    n: int = BOOTSTRAP,
+    confidence: float = CONFIDENCE,
+) -> tuple[float, float]:
     """Percentile bootstrap interval of `statistic(sample)` over resamples of the rows of
     `values` ((N,) or (N, m): rows resampled together).  -> (low, high)"""
     values = np.asarray(values, dtype=np.float64)
@@ -112,12 +139,20 @@ def _mean_with_interval(values: list, rng: np.random.Generator) -> dict:
     if v.size == 0:
         return {"mean": None, "median": None, "ci95": None, "n": 0}
     lo, hi = bootstrap_interval(v, np.mean, rng)
-    return {"mean": float(v.mean()), "median": float(np.median(v)), "ci95": [lo, hi], "n": int(v.size)}
+    return {
+        "mean": float(v.mean()),
+        "median": float(np.median(v)),
+        "ci95": [lo, hi],
+        "n": int(v.size),
+    }
 
 
 PER_FLIGHT_FIGURES = {  # pooled name -> field of irl.metrics.FlightResult
-    "min_path_diff_m": "min_path_diff_m", "symmetric_diff_m": "symmetric_diff_m", "frechet_m": "frechet_m",
-    "final_error_m": "final_error_m", "length_ratio": "length_ratio",
+    "min_path_diff_m": "min_path_diff_m",
+    "symmetric_diff_m": "symmetric_diff_m",
+    "frechet_m": "frechet_m",
+    "final_error_m": "final_error_m",
+    "length_ratio": "length_ratio",
 }
 
 
@@ -127,19 +162,35 @@ def pool_sides(baseline: list[dict], learned: list[dict], seed: int = 0) -> dict
     the mean path differences (learned over baseline) with its interval, proven bounds, and the
     flights on which the learned plan is farther from its recording than the baseline's."""
     if len(baseline) != len(learned) or not learned:
-        raise ValueError(f"pool_sides needs the same flights on both sides, got {len(baseline)} and {len(learned)}")
+        raise ValueError(
+            f"pool_sides needs the same flights on both sides, got {len(baseline)} and {len(learned)}"
+        )
     rng = np.random.default_rng(seed)
     out: dict = {"n_flights": len(learned)}
     for side, rows in (("baseline", baseline), ("learned", learned)):
-        out[side] = {name: _mean_with_interval([r.get(key) for r in rows], rng) for name, key in PER_FLIGHT_FIGURES.items()}
+        out[side] = {
+            name: _mean_with_interval([r.get(key) for r in rows], rng)
+            for name, key in PER_FLIGHT_FIGURES.items()
+        }
         bounds = np.array([np.nan if r.get("bound") is None else r["bound"] for r in rows])
         out[side]["n_bound_at_most_2"] = int(np.sum(bounds <= 2.0))
-        out[side]["median_bound"] = float(np.nanmedian(bounds)) if np.isfinite(bounds).any() else None
+        out[side]["median_bound"] = (
+            float(np.nanmedian(bounds)) if np.isfinite(bounds).any() else None
+        )
         out[side]["n_timeouts"] = int(sum(bool(r.get("timed_out")) for r in rows))
-    pairs = np.array([[r["min_path_diff_m"], b["min_path_diff_m"]] for r, b in zip(learned, baseline)])
+    pairs = np.array(
+        [[r["min_path_diff_m"], b["min_path_diff_m"]] for r, b in zip(learned, baseline)]
+    )
     lo, hi = bootstrap_interval(pairs, lambda p: p[:, 0].mean() / p[:, 1].mean(), rng)
-    out["ratio_learned_to_baseline"] = {"value": float(pairs[:, 0].mean() / pairs[:, 1].mean()), "ci95": [lo, hi]}
-    farther = [r["callsign"] for r, b in zip(learned, baseline) if r["min_path_diff_m"] > b["min_path_diff_m"]]
+    out["ratio_learned_to_baseline"] = {
+        "value": float(pairs[:, 0].mean() / pairs[:, 1].mean()),
+        "ci95": [lo, hi],
+    }
+    farther = [
+        r["callsign"]
+        for r, b in zip(learned, baseline)
+        if r["min_path_diff_m"] > b["min_path_diff_m"]
+    ]
     out["n_learned_farther_than_baseline"] = len(farther)
     out["learned_farther_than_baseline"] = farther
     return out
@@ -168,8 +219,20 @@ def plot_pooled(baseline: list[dict], learned: list[dict], title: str, path: Pat
     order = np.argsort([r["min_path_diff_m"] for r in learned])
     x = np.arange(len(order))
     fig, ax = plt.subplots(figsize=(max(6.0, 0.22 * len(order) + 2), 3.8))
-    ax.bar(x - 0.2, [baseline[i]["min_path_diff_m"] / 1e3 for i in order], 0.4, color="0.7", label="path length only")
-    ax.bar(x + 0.2, [learned[i]["min_path_diff_m"] / 1e3 for i in order], 0.4, color="tab:green", label="learned J_a")
+    ax.bar(
+        x - 0.2,
+        [baseline[i]["min_path_diff_m"] / 1e3 for i in order],
+        0.4,
+        color="0.7",
+        label="path length only",
+    )
+    ax.bar(
+        x + 0.2,
+        [learned[i]["min_path_diff_m"] / 1e3 for i in order],
+        0.4,
+        color="tab:green",
+        label="learned J_a",
+    )
     ax.set_xticks(x)
     ax.set_xticklabels([learned[i]["callsign"] for i in order], rotation=90, fontsize=6)
     ax.set_ylabel("avg. min path difference, km")

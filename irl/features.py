@@ -52,7 +52,9 @@ class TrajectoryFeatures:
         return counts
 
 
-def resample_by_arc_length(states: np.ndarray, times: np.ndarray, spacing: float = DEFAULT_SPACING) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def resample_by_arc_length(
+    states: np.ndarray, times: np.ndarray, spacing: float = DEFAULT_SPACING
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Points every `spacing` metres of horizontal arc length, the last one at the end.
 
     states (N, 4), times (N,) -> states (M, 4), times (M,), segment lengths (M,) in metres.
@@ -66,7 +68,9 @@ def resample_by_arc_length(states: np.ndarray, times: np.ndarray, spacing: float
     if s.ndim != 2 or s.shape[1] != 4:
         raise ValueError(f"states must be (N, 4) [x, y, z, phi], got shape {s.shape}")
     if t.shape != (s.shape[0],):
-        raise ValueError(f"times must be (N,) matching states, got {t.shape} for {s.shape[0]} states")
+        raise ValueError(
+            f"times must be (N,) matching states, got {t.shape} for {s.shape[0]} states"
+        )
     if s.shape[0] < 2:
         raise ValueError("a trajectory needs at least two states")
     if not np.all(np.isfinite(s)) or not np.all(np.isfinite(t)):
@@ -137,7 +141,9 @@ def features(
             raise ValueError(f"draws must be >= 1, got {draws}")
         sigma = np.asarray(noise_std, dtype=np.float64)
         if sigma.shape != (3,) or np.any(sigma < 0):
-            raise ValueError(f"noise_std must be three non-negative metres (x, y, z), got {noise_std}")
+            raise ValueError(
+                f"noise_std must be three non-negative metres (x, y, z), got {noise_std}"
+            )
         noisy = np.repeat(pts, draws, axis=0)
         noisy[:, :3] += rng.normal(size=(noisy.shape[0], 3)) * sigma
         cells = grid.cell(noisy)
@@ -148,12 +154,21 @@ def features(
         keys = level_keys_of_cells(cells, np.asarray(levels, dtype=np.int64)).ravel()
         key_weights = np.tile(key_weights, len(levels))
     return TrajectoryFeatures(
-        states=pts, times=pts_t, weights=weights, keys=keys, key_weights=key_weights, spacing=float(spacing)
+        states=pts,
+        times=pts_t,
+        weights=weights,
+        keys=keys,
+        key_weights=key_weights,
+        spacing=float(spacing),
     )
 
 
 def gaussian_spread(
-    points: np.ndarray, weights: np.ndarray, grid: Grid, sigma: tuple[float, float, float, float], reach: float = 1.5
+    points: np.ndarray,
+    weights: np.ndarray,
+    grid: Grid,
+    sigma: tuple[float, float, float, float],
+    reach: float = 1.5,
 ) -> tuple[np.ndarray, np.ndarray]:
     """`gaussian_spread_cells` as packed keys.  -> keys (M * K,), key_weights (M * K,)"""
     cells, shares = gaussian_spread_cells(points, weights, grid, sigma, reach)
@@ -161,7 +176,11 @@ def gaussian_spread(
 
 
 def gaussian_spread_cells(
-    points: np.ndarray, weights: np.ndarray, grid: Grid, sigma: tuple[float, float, float, float], reach: float = 1.5
+    points: np.ndarray,
+    weights: np.ndarray,
+    grid: Grid,
+    sigma: tuple[float, float, float, float],
+    reach: float = 1.5,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Share each point's weight among nearby cells in proportion to a Gaussian around it.
 
@@ -175,7 +194,9 @@ def gaussian_spread_cells(
     rho = grid.rho
     sig = np.asarray(sigma, dtype=np.float64) / rho  # (4,) in cells
     if sig.shape != (4,) or np.any(sig < 0) or not np.all(np.isfinite(sig)):
-        raise ValueError(f"spread must be four non-negative standard deviations (m, m, m, rad), got {sigma}")
+        raise ValueError(
+            f"spread must be four non-negative standard deviations (m, m, m, rad), got {sigma}"
+        )
     half = np.ceil(reach * sig).astype(np.int64)
     axes = [np.arange(-h, h + 1) for h in half]
     offsets = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 4)  # (K, 4)
@@ -194,7 +215,9 @@ def gaussian_spread_cells(
     n_phi = int(np.floor(np.pi / rho[3]) - np.floor(-np.pi / rho[3]) + 1)
     low = int(np.floor(-np.pi / rho[3]))
     neighbours[..., 3] = (neighbours[..., 3] - low) % n_phi + low
-    return neighbours.reshape(-1, 4), (share * np.asarray(weights, dtype=np.float64)[:, None]).ravel()
+    return neighbours.reshape(-1, 4), (
+        share * np.asarray(weights, dtype=np.float64)[:, None]
+    ).ravel()
 
 
 def learner_trajectory(result) -> tuple[np.ndarray, np.ndarray]:
@@ -211,7 +234,9 @@ def expert_trajectory(flight) -> tuple[np.ndarray, np.ndarray]:
     return flight.states, np.asarray(flight.t, dtype=np.float64)
 
 
-def straight_line(start: np.ndarray, goal: np.ndarray, spacing: float = DEFAULT_SPACING) -> np.ndarray:
+def straight_line(
+    start: np.ndarray, goal: np.ndarray, spacing: float = DEFAULT_SPACING
+) -> np.ndarray:
     """States along the segment start -> goal every `spacing` m, both ends included.  (4,), (4,) -> (M, 4)
 
     What the paper assumes a timed-out learner did ("instantly move directly from the start to
@@ -228,7 +253,9 @@ def straight_line(start: np.ndarray, goal: np.ndarray, spacing: float = DEFAULT_
 # --- separation ------------------------------------------------------------------------------
 
 
-def obstacle_tracks(trajectories: list[tuple[np.ndarray, np.ndarray]], dt: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+def obstacle_tracks(
+    trajectories: list[tuple[np.ndarray, np.ndarray]], dt: float = 10.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Other aircraft on one clock: [(states (N_k, >=3), times (N_k,)), ...] -> clock (T,), positions (K, T, 3).
 
     Positions are NaN outside each aircraft's time span (not airborne). With no trajectory the
@@ -271,7 +298,9 @@ def positions_at(clock: np.ndarray, positions: np.ndarray, times: np.ndarray) ->
     return out
 
 
-def separation_distances(feats: TrajectoryFeatures, clock: np.ndarray, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def separation_distances(
+    feats: TrajectoryFeatures, clock: np.ndarray, positions: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Horizontal and vertical distance from each sample to each other aircraft at the sample's time.
 
     -> d_xy (M, K), d_z (M, K) in metres; +inf where the other aircraft is not airborne.

@@ -35,8 +35,14 @@ def _save_png(fig, path: Path) -> None:
     atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=110))
 
 
-def draw_evaluation_figures(model: Path, out: Path, heldout: list[Flight], plans: dict[str, list[PlanResult]], metrics: dict,
-                            learned: Cost) -> None:
+def draw_evaluation_figures(
+    model: Path,
+    out: Path,
+    heldout: list[Flight],
+    plans: dict[str, list[PlanResult]],
+    metrics: dict,
+    learned: Cost,
+) -> None:
     """Draw `atc-irl evaluate`'s four figures into `out`: `plans` {side: [PlanResult per held-out
     flight]}, `metrics` the comparison's summaries and per-flight rows; the training curves are
     the model folder's own (drawn by `train` from its log), copied."""
@@ -55,7 +61,9 @@ def path_difference(metrics: dict, n_flights: int, path: Path) -> None:
     names = ["baseline", "learned"]
     means = [metrics[n]["mean_min_path_diff_m"] / 1e3 for n in names]
     stds = [metrics[n]["std_min_path_diff_m"] / 1e3 for n in names]
-    ax.bar(["path length only", "learned J_a"], means, yerr=stds, capsize=6, color=["0.6", "tab:green"])
+    ax.bar(
+        ["path length only", "learned J_a"], means, yerr=stds, capsize=6, color=["0.6", "tab:green"]
+    )
     ax.set_ylabel("average minimum path difference, km")
     ax.set_title(f"{n_flights} held-out flights (time-outs counted)", fontsize=9)
     fig.tight_layout()
@@ -66,12 +74,20 @@ def path_difference(metrics: dict, n_flights: int, path: Path) -> None:
 def gain_picks(metrics: dict, n: int = 2) -> list[int]:
     """The `n` held-out flights (indices) where learning shortened the path difference most."""
     rows = metrics["per_flight"]
-    gain = [(rows["baseline"][i]["min_path_diff_m"] - rows["learned"][i]["min_path_diff_m"], i) for i in range(len(rows["learned"]))]
+    gain = [
+        (rows["baseline"][i]["min_path_diff_m"] - rows["learned"][i]["min_path_diff_m"], i)
+        for i in range(len(rows["learned"]))
+    ]
     return [i for _, i in sorted(gain, reverse=True)[:n]]
 
 
-def expert_vs_learner(heldout: list[Flight], plans: dict[str, list[PlanResult]], metrics: dict, path: Path,
-                      picks: list[int] | None = None) -> None:
+def expert_vs_learner(
+    heldout: list[Flight],
+    plans: dict[str, list[PlanResult]],
+    metrics: dict,
+    path: Path,
+    picks: list[int] | None = None,
+) -> None:
     """Fig. 5: expert versus learner in 3-D, the two held-out flights where learning helps most
     (`picks`: indices into `heldout` and the plans, by default `gain_picks(metrics)`)."""
     plt = _pyplot()
@@ -85,7 +101,9 @@ def expert_vs_learner(heldout: list[Flight], plans: dict[str, list[PlanResult]],
             r = plans[name][i]
             if not r.timed_out:
                 s, _ = learner_trajectory(r)
-                ax.plot(s[:, 0] / 1e3, s[:, 1] / 1e3, s[:, 2] / 1e3, color=style, label=f"{name} plan")
+                ax.plot(
+                    s[:, 0] / 1e3, s[:, 1] / 1e3, s[:, 2] / 1e3, color=style, label=f"{name} plan"
+                )
             else:
                 ax.plot([], [], color=style, label=f"{name}: time-out")
         ax.set_title(f"{f.callsign} ({f.runway})", fontsize=9)
@@ -114,16 +132,32 @@ def routing_cost_map(learned: Cost, heldout: list[Flight], path: Path) -> None:
         cheapest = column_cheapest(r, ix, iy).T  # (nx, ny)
         cheapest[cheapest >= r.unseen] = np.nan  # no level has a weight there
         km = r.grid.rho[:2] / 1e3  # cell side, km
-        extent = (lo[0] * km[0], (lo[0] + cheapest.shape[0]) * km[0], lo[1] * km[1], (lo[1] + cheapest.shape[1]) * km[1])
+        extent = (
+            lo[0] * km[0],
+            (lo[0] + cheapest.shape[0]) * km[0],
+            lo[1] * km[1],
+            (lo[1] + cheapest.shape[1]) * km[1],
+        )
         cmap = matplotlib.colormaps["Greens_r"].with_extremes(bad="white")
-        image = ax.imshow(cheapest.T, origin="lower", extent=extent, cmap=cmap, vmin=0, vmax=r.unseen, interpolation="nearest")
+        image = ax.imshow(
+            cheapest.T,
+            origin="lower",
+            extent=extent,
+            cmap=cmap,
+            vmin=0,
+            vmax=r.unseen,
+            interpolation="nearest",
+        )
         fig.colorbar(image, ax=ax, label="J_a weight (unseen cells: %g)" % r.unseen)
     for f in heldout:
         ax.plot(f.x / 1e3, f.y / 1e3, "k-", lw=0.4, alpha=0.5)
     ax.set_aspect("equal")
     ax.set_xlabel("x east, km")
     ax.set_ylabel("y north, km")
-    ax.set_title("learned routing cost J_a (min over height and bearing); held-out flights in black", fontsize=8)
+    ax.set_title(
+        "learned routing cost J_a (min over height and bearing); held-out flights in black",
+        fontsize=8,
+    )
     fig.tight_layout()
     _save_png(fig, path)
     plt.close(fig)
@@ -147,7 +181,13 @@ def training_curves(records: list[StepRecord], path: Path) -> None:
     stage_two = [r["epoch"] for r in rows if r["stage"] == 2]
     for ax in axes[:3]:
         if stage_two:
-            ax.axvspan(min(stage_two) - 0.5, max(stage_two) + 0.5, color="0.9", zorder=0, label="stage two (J_o)")
+            ax.axvspan(
+                min(stage_two) - 0.5,
+                max(stage_two) + 0.5,
+                color="0.9",
+                zorder=0,
+                label="stage two (J_o)",
+            )
     it = [r.iteration for r in records]
     axes[3].plot(it, [r.v_xy_m / 1e3 for r in records], label="v_xy")
     axes[3].plot(it, [r.v_z_m / 1e3 for r in records], label="v_z")

@@ -56,7 +56,9 @@ class FolderLock:
         try:
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
         except OSError as err:
-            raise InputError(f"cannot open the lock file {LOCK_FILE} ({err.strerror or err})", self.folder) from err
+            raise InputError(
+                f"cannot open the lock file {LOCK_FILE} ({err.strerror or err})", self.folder
+            ) from err
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -65,13 +67,19 @@ class FolderLock:
             raise FolderLocked(
                 f"another training holds this {self.what} ({describe(holder)}); a second one would mix its files "
                 "with that one's, so it is refused (--resume and --overwrite too): wait for it to end, or stop it",
-                self.folder) from None
+                self.folder,
+            ) from None
         except OSError as err:
             os.close(fd)
-            raise InputError(f"cannot lock {LOCK_FILE} ({err.strerror or err}): does this file system support "
-                             "file locks?", self.folder) from err
+            raise InputError(
+                f"cannot lock {LOCK_FILE} ({err.strerror or err}): does this file system support "
+                "file locks?",
+                self.folder,
+            ) from err
         record = {
-            "pid": os.getpid(), "host": socket.gethostname(), "command": command_line(),
+            "pid": os.getpid(),
+            "host": socket.gethostname(),
+            "command": command_line(),
             "started": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         }
         os.ftruncate(fd, 0)
@@ -84,7 +92,9 @@ class FolderLock:
             return
         fd, self._fd = self._fd, None
         try:
-            os.ftruncate(fd, 0)  # no holder any more (a killed holder's name stays until the next one)
+            os.ftruncate(
+                fd, 0
+            )  # no holder any more (a killed holder's name stays until the next one)
         finally:
             fcntl.flock(fd, fcntl.LOCK_UN)
             os.close(fd)
@@ -115,5 +125,7 @@ def read_holder(fd: int) -> dict | None:
 def describe(holder: dict | None) -> str:
     if holder is None:
         return "a process that has not written its name into the lock file"
-    return (f"pid {holder.get('pid', '?')} on host {holder.get('host', '?')}, started {holder.get('started', '?')}: "
-            f"{holder.get('command', '?')}")
+    return (
+        f"pid {holder.get('pid', '?')} on host {holder.get('host', '?')}, started {holder.get('started', '?')}: "
+        f"{holder.get('command', '?')}"
+    )

@@ -38,8 +38,13 @@ from irl.checkpoint import CHECKPOINT_FILE, StepRecord, load_checkpoint, save_ch
 from irl.config import TrainConfig
 from irl.costs import LearnedCost, RoutingCost, SeparationCost
 from irl.features import (
-    TrajectoryFeatures, expert_trajectory, features, learner_trajectory, obstacle_tracks,
-    separation_distances, straight_line,
+    TrajectoryFeatures,
+    expert_trajectory,
+    features,
+    learner_trajectory,
+    obstacle_tracks,
+    separation_distances,
+    straight_line,
 )
 from irl.metrics import average_min_path_difference, cost_margin
 from irl.parallel import Shared, Workers, plan_item, plan_task, waves
@@ -70,9 +75,15 @@ class MaxEntTrainer:
         self.seed = int(seed)
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         self.progress = progress
-        self.workers = workers if workers is not None else Workers(1)  # where plans run; results do not depend on it
+        self.workers = (
+            workers if workers is not None else Workers(1)
+        )  # where plans run; results do not depend on it
         self.model = LearnedCost(
-            RoutingCost(resolution=config.routing_resolution, default=config.base_default, coarse=config.coarse_levels()),
+            RoutingCost(
+                resolution=config.routing_resolution,
+                default=config.base_default,
+                coarse=config.coarse_levels(),
+            ),
             SeparationCost(v_xy_m=config.v_xy_m, v_z_m=config.v_z_m, u=config.u),
         )
         self.records: list[StepRecord] = []
@@ -81,24 +92,42 @@ class MaxEntTrainer:
     # --- one plan --------------------------------------------------------------------------
 
     def plan_flight(self, flight: Flight, cost: Cost) -> PlanResult:
-        return plan(flight.states[0], flight.states[-1], cost, self.config.planner, t0=float(flight.t0))
+        return plan(
+            flight.states[0], flight.states[-1], cost, self.config.planner, t0=float(flight.t0)
+        )
 
     def plan_flights(self, flights: list[Flight], cost: Cost) -> list[PlanResult]:
         """Plan every flight against one cost snapshot, fanned out over the workers (input order)."""
-        return self.workers.map(plan_task, [plan_item(f, self.config.planner) for f in flights], shared=cost)
+        return self.workers.map(
+            plan_task, [plan_item(f, self.config.planner) for f in flights], shared=cost
+        )
 
-    def _features(self, states: np.ndarray, times: np.ndarray, rng: np.random.Generator | None) -> TrajectoryFeatures:
+    def _features(
+        self, states: np.ndarray, times: np.ndarray, rng: np.random.Generator | None
+    ) -> TrajectoryFeatures:
         c = self.config
         grid, levels = self.model.routing.grid, self.model.routing.factors
         if c.spread is not None:  # deterministic: the same with or without an rng
-            return features(states, times, spacing=c.spacing, grid=grid, spread=c.spread, levels=levels)
+            return features(
+                states, times, spacing=c.spacing, grid=grid, spread=c.spread, levels=levels
+            )
         noise = c.noise_std if rng is not None else None
-        return features(states, times, spacing=c.spacing, grid=grid, noise_std=noise, rng=rng, draws=c.noise_draws,
-                        levels=levels)
+        return features(
+            states,
+            times,
+            spacing=c.spacing,
+            grid=grid,
+            noise_std=noise,
+            rng=rng,
+            draws=c.noise_draws,
+            levels=levels,
+        )
 
     # --- updates ---------------------------------------------------------------------------
 
-    def routing_update(self, expert: TrajectoryFeatures, learner: TrajectoryFeatures | None) -> tuple[float, float]:
+    def routing_update(
+        self, expert: TrajectoryFeatures, learner: TrajectoryFeatures | None
+    ) -> tuple[float, float]:
         """One projected SGD step on J_a with loss J_a(expert) - J_a(learner); returns both costs.
 
         The gradient is zero outside the cells the two trajectories touch, so the step runs on
@@ -112,30 +141,47 @@ class MaxEntTrainer:
         rows, local = routing.touch([expert] if learner is None else [expert, learner])
         touched = torch.nn.Parameter(routing.weight.detach()[torch.from_numpy(rows)])  # (U,) leaf
         expert_cost = routing.cost_on(expert, touched, local[0])
-        learner_cost = routing.cost_on(learner, touched, local[1]) if learner is not None else torch.zeros((), dtype=torch.float64)
+        learner_cost = (
+            routing.cost_on(learner, touched, local[1])
+            if learner is not None
+            else torch.zeros((), dtype=torch.float64)
+        )
         scale = None
         if routing.coarse:  # level l steps routing_step x level_step^l (TrainConfig)
-            scale = torch.from_numpy(self.config.level_steps()[key_levels(routing.index.keys[rows])])
+            scale = torch.from_numpy(
+                self.config.level_steps()[key_levels(routing.index.keys[rows])]
+            )
         self._step([touched], expert_cost - learner_cost, self.config.routing_step, scale)
         with torch.no_grad():
             touched.clamp_(min=0.0)  # the projection: rows not touched did not move
         routing.write_rows_(rows, touched.detach())
         return float(expert_cost.detach()), float(learner_cost.detach())
 
-    def separation_update(self, expert: tuple[np.ndarray, np.ndarray, np.ndarray], learner: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> tuple[float, float]:
+    def separation_update(
+        self,
+        expert: tuple[np.ndarray, np.ndarray, np.ndarray],
+        learner: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+    ) -> tuple[float, float]:
         """One projected SGD step on (v_xy, v_z) with loss J_o(expert) - J_o(learner).
 
         Each argument is (weights (M,), d_xy (M, K), d_z (M, K)).
         """
         sep = self.model.separation
         expert_cost = sep(*expert)
-        learner_cost = sep(*learner) if learner is not None else torch.zeros((), dtype=torch.float64)
+        learner_cost = (
+            sep(*learner) if learner is not None else torch.zeros((), dtype=torch.float64)
+        )
         self._step([sep.v_xy, sep.v_z], expert_cost - learner_cost, self.config.separation_step)
         sep.project_()
         return float(expert_cost.detach()), float(learner_cost.detach())
 
-    def _step(self, params: list[torch.nn.Parameter], loss: torch.Tensor, lr: float,
-              scale: torch.Tensor | None = None) -> None:
+    def _step(
+        self,
+        params: list[torch.nn.Parameter],
+        loss: torch.Tensor,
+        lr: float,
+        scale: torch.Tensor | None = None,
+    ) -> None:
         """SGD on the loss, gradients clipped element-wise; `scale` multiplies the first
         parameter's clipped gradient element by element (a step size per row)."""
         for p in params:
@@ -158,14 +204,20 @@ class MaxEntTrainer:
     def _record(self, **kw) -> StepRecord:
         sep = self.model.separation
         rec = StepRecord(
-            iteration=len(self.records), v_xy_m=sep.v_xy_m, v_z_m=sep.v_z_m, n_cells=len(self.model.routing), **kw
+            iteration=len(self.records),
+            v_xy_m=sep.v_xy_m,
+            v_z_m=sep.v_z_m,
+            n_cells=len(self.model.routing),
+            **kw,
         )
         self.records.append(rec)
         if self.progress is not None:
             self.progress(rec)
         return rec
 
-    def _path_diff(self, flight: Flight, result: PlanResult | None, learner_states: np.ndarray | None) -> float:
+    def _path_diff(
+        self, flight: Flight, result: PlanResult | None, learner_states: np.ndarray | None
+    ) -> float:
         if result is None:
             return float("nan")
         if learner_states is None:
@@ -180,13 +232,22 @@ class MaxEntTrainer:
         for batch in _batches(order, c.batch_size):
             cost, results = None, [None] * len(batch)
             if not warmup or c.plan_during_warmup:
-                cost = self.model.snapshot()  # one snapshot per batch: every plan of the batch reads it
+                cost = (
+                    self.model.snapshot()
+                )  # one snapshot per batch: every plan of the batch reads it
                 results = self.plan_flights([self.flights[i] for i in batch], cost)
             for i, result in zip(batch, results):  # the updates, one by one in the epoch's order
                 self._stage_one_update(epoch, i, cost, result, warmup, rng)
 
-    def _stage_one_update(self, epoch: int, i: int, cost: Cost | None, result: PlanResult | None, warmup: bool,
-                          rng: np.random.Generator) -> None:
+    def _stage_one_update(
+        self,
+        epoch: int,
+        i: int,
+        cost: Cost | None,
+        result: PlanResult | None,
+        warmup: bool,
+        rng: np.random.Generator,
+    ) -> None:
         flight = self.flights[i]
         learner = learner_states = None
         solved = result is not None and not result.timed_out
@@ -204,9 +265,16 @@ class MaxEntTrainer:
         path_diff = self._path_diff(flight, result, learner_states)
         e_cost, l_cost = self.routing_update(expert, learner)
         self._record(
-            epoch=epoch, stage=1, flight=int(i), icao24=flight.icao24,
-            timed_out=bool(result is not None and result.timed_out), expert_only=expert_only,
-            margin_m=margin, min_path_diff_m=path_diff, expert_cost=e_cost, learner_cost=l_cost,
+            epoch=epoch,
+            stage=1,
+            flight=int(i),
+            icao24=flight.icao24,
+            timed_out=bool(result is not None and result.timed_out),
+            expert_only=expert_only,
+            margin_m=margin,
+            min_path_diff_m=path_diff,
+            expert_cost=e_cost,
+            learner_cost=l_cost,
             expansions=int(result.expansions) if result is not None else 0,
             plan_seconds=float(result.seconds) if result is not None else 0.0,
         )
@@ -227,7 +295,9 @@ class MaxEntTrainer:
         for batch in _batches(list(range(len(self.train))), size):  # positions in arrival order
             planned = self._plan_stage_two_batch(batch, shared, flown)
             for position in batch:  # the updates, in arrival order
-                self._stage_two_update(epoch, self.train[position], *planned[position], routing_only)
+                self._stage_two_update(
+                    epoch, self.train[position], *planned[position], routing_only
+                )
 
     def _plan_stage_two_batch(self, batch: list[int], routing_only: Shared, flown: dict) -> dict:
         """Plan a batch of stage-two flights against the thresholds as they are (no update until
@@ -239,26 +309,44 @@ class MaxEntTrainer:
         others = {p: self._others(p) for p in batch}
         local = {self.train[p]: k for k, p in enumerate(batch)}  # flight -> index within the batch
         planned_traffic = c.stage_two_obstacles == "planned"
-        deps = [[local[j] for j in others[p] if j in local] if planned_traffic else [] for p in batch]
+        deps = [
+            [local[j] for j in others[p] if j in local] if planned_traffic else [] for p in batch
+        ]
         planned = {}
         for wave in waves(deps):
             items, tracks = [], []
             for k in wave:
                 p = batch[k]
-                traffic = [flown[j] if planned_traffic else expert_trajectory(self.flights[j]) for j in others[p]]
+                traffic = [
+                    flown[j] if planned_traffic else expert_trajectory(self.flights[j])
+                    for j in others[p]
+                ]
                 clock, positions = obstacle_tracks(traffic, dt=c.obstacle_dt)
                 # the frozen J_a is shared; only the cylinders change from flight to flight
                 cylinders = self.model.separation.snapshot(clock, positions) if others[p] else None
                 items.append(plan_item(self.flights[self.train[p]], c.planner, cylinders))
                 tracks.append((clock, positions))
-            for k, (clock, positions), result in zip(wave, tracks, self.workers.map(plan_task, items, shared=routing_only)):
+            for k, (clock, positions), result in zip(
+                wave, tracks, self.workers.map(plan_task, items, shared=routing_only)
+            ):
                 i = self.train[batch[k]]
-                flown[i] = expert_trajectory(self.flights[i]) if result.timed_out else learner_trajectory(result)
+                flown[i] = (
+                    expert_trajectory(self.flights[i])
+                    if result.timed_out
+                    else learner_trajectory(result)
+                )
                 planned[batch[k]] = (clock, positions, result)
         return planned
 
-    def _stage_two_update(self, epoch: int, i: int, clock: np.ndarray, positions: np.ndarray, result: PlanResult,
-                          routing_only: Cost) -> None:
+    def _stage_two_update(
+        self,
+        epoch: int,
+        i: int,
+        clock: np.ndarray,
+        positions: np.ndarray,
+        result: PlanResult,
+        routing_only: Cost,
+    ) -> None:
         flight = self.flights[i]
         expert = self._features(*expert_trajectory(flight), None)
         e_terms = (expert.weights, *separation_distances(expert, clock, positions))
@@ -272,10 +360,17 @@ class MaxEntTrainer:
             margin = cost_margin(routing_only, learner, expert)
         e_cost, l_cost = self.separation_update(e_terms, l_terms)
         self._record(
-            epoch=epoch, stage=2, flight=int(i), icao24=flight.icao24, timed_out=bool(result.timed_out),
-            expert_only=l_terms is None, margin_m=margin,
+            epoch=epoch,
+            stage=2,
+            flight=int(i),
+            icao24=flight.icao24,
+            timed_out=bool(result.timed_out),
+            expert_only=l_terms is None,
+            margin_m=margin,
             min_path_diff_m=self._path_diff(flight, result, learner_states),
-            expert_cost=e_cost, learner_cost=l_cost, expansions=int(result.expansions),
+            expert_cost=e_cost,
+            learner_cost=l_cost,
+            expansions=int(result.expansions),
             plan_seconds=float(result.seconds),
         )
 
@@ -283,7 +378,11 @@ class MaxEntTrainer:
         """Train to the end (or to `until_epoch` epochs done), checkpointing after every epoch."""
         if resume:
             self.load_checkpoint()
-        end = self.config.total_epochs if until_epoch is None else min(until_epoch, self.config.total_epochs)
+        end = (
+            self.config.total_epochs
+            if until_epoch is None
+            else min(until_epoch, self.config.total_epochs)
+        )
         while self.epochs_done < end and not self.stage_two_converged():
             epoch = self.epochs_done
             if epoch < self.config.epochs:
@@ -306,7 +405,9 @@ class MaxEntTrainer:
         changes = []
         for epoch in sorted(ends):
             after = np.array(ends[epoch])
-            changes.append(float(np.linalg.norm(after - before) / max(np.linalg.norm(before), 1e-12)))
+            changes.append(
+                float(np.linalg.norm(after - before) / max(np.linalg.norm(before), 1e-12))
+            )
             before = after
         return changes
 
@@ -321,8 +422,15 @@ class MaxEntTrainer:
         """The checkpoint after an epoch (irl/checkpoint.py), when the trainer has a folder."""
         if self.checkpoint_dir is None:
             return
-        save_checkpoint(self.checkpoint_dir, self.model.state_arrays(), self.epochs_done, self.seed, self.config,
-                        self.train, self.records)
+        save_checkpoint(
+            self.checkpoint_dir,
+            self.model.state_arrays(),
+            self.epochs_done,
+            self.seed,
+            self.config,
+            self.train,
+            self.records,
+        )
 
     def load_checkpoint(self) -> bool:
         """Restore parameters, log and progress; False (and a fresh start) if there is none.
@@ -343,4 +451,4 @@ class MaxEntTrainer:
 
 def _batches(items: list[int], size: int) -> list[list[int]]:
     """Consecutive runs of `size` items (the last may be shorter)."""
-    return [items[k:k + size] for k in range(0, len(items), size)]
+    return [items[k : k + size] for k in range(0, len(items), size)]

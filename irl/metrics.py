@@ -37,12 +37,19 @@ def min_path_differences(planned_xyz: np.ndarray, recorded_xyz: np.ndarray) -> n
     """For each planned position, the distance to the nearest recorded position.  (M, 3), (N, 3) -> (M,) m"""
     p, r = np.asarray(planned_xyz, dtype=np.float64), np.asarray(recorded_xyz, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3 or r.ndim != 2 or r.shape[1] != 3 or len(r) == 0:
-        raise ValueError(f"need (M, 3) planned and non-empty (N, 3) recorded positions, got {p.shape}, {r.shape}")
+        raise ValueError(
+            f"need (M, 3) planned and non-empty (N, 3) recorded positions, got {p.shape}, {r.shape}"
+        )
     distances, _ = cKDTree(r).query(p)
     return distances
 
 
-def average_min_path_difference(planned_states: np.ndarray, recorded_states: np.ndarray, recorded_times: np.ndarray | None = None, spacing: float = 50.0) -> float:
+def average_min_path_difference(
+    planned_states: np.ndarray,
+    recorded_states: np.ndarray,
+    recorded_times: np.ndarray | None = None,
+    spacing: float = 50.0,
+) -> float:
     """Paper Fig. 3: mean over planned states of the distance to the nearest recorded state (m).
 
     The recording is densified to `spacing` metres of arc so its sampling does not bias the
@@ -56,19 +63,29 @@ def average_min_path_difference(planned_states: np.ndarray, recorded_states: np.
     return float(np.mean(min_path_differences(np.asarray(planned_states)[:, :3], dense[:, :3])))
 
 
-def symmetric_path_difference(planned_states: np.ndarray, recorded_states: np.ndarray,
-                              recorded_times: np.ndarray | None = None, spacing: float = 50.0) -> float:
+def symmetric_path_difference(
+    planned_states: np.ndarray,
+    recorded_states: np.ndarray,
+    recorded_times: np.ndarray | None = None,
+    spacing: float = 50.0,
+) -> float:
     """The average minimum path difference in both directions, averaged (m): plan to recording
     (the paper's figure) and recording to plan, so a plan that skips part of the recorded path
     (a shortcut across a downwind leg) is charged for it. Both sides densified to `spacing`."""
     forward = average_min_path_difference(planned_states, recorded_states, recorded_times, spacing)
     planned = np.asarray(planned_states, dtype=np.float64)
-    backward = average_min_path_difference(recorded_states, planned, np.arange(len(planned), dtype=np.float64), spacing)
+    backward = average_min_path_difference(
+        recorded_states, planned, np.arange(len(planned), dtype=np.float64), spacing
+    )
     return 0.5 * (forward + backward)
 
 
-def frechet_distance(planned_states: np.ndarray, recorded_states: np.ndarray, recorded_times: np.ndarray | None = None,
-                     spacing: float = 300.0) -> float:
+def frechet_distance(
+    planned_states: np.ndarray,
+    recorded_states: np.ndarray,
+    recorded_times: np.ndarray | None = None,
+    spacing: float = 300.0,
+) -> float:
     """Discrete Frechet distance (m, 3-D) between the plan and the recording, both resampled
     every `spacing` metres of arc (Eiter and Mannila 1994): the leash two walkers need who go
     along the two paths in order, never backwards; it sees an omitted loop or a wrong order."""
@@ -89,7 +106,9 @@ def _frechet(p, q):
     row = np.empty(m)
     for i in range(n):
         for j in range(m):
-            d = math.sqrt((p[i, 0] - q[j, 0]) ** 2 + (p[i, 1] - q[j, 1]) ** 2 + (p[i, 2] - q[j, 2]) ** 2)
+            d = math.sqrt(
+                (p[i, 0] - q[j, 0]) ** 2 + (p[i, 1] - q[j, 1]) ** 2 + (p[i, 2] - q[j, 2]) ** 2
+            )
             if i == 0 and j == 0:
                 row[j] = d
             elif i == 0:
@@ -134,7 +153,12 @@ def cost_margin(cost: Cost, learner: TrajectoryFeatures, expert: TrajectoryFeatu
     return feature_cost(cost, learner) - feature_cost(cost, expert)
 
 
-def separation_losses(tracks: list[tuple[np.ndarray, np.ndarray]], dt: float = 10.0, xy_m: float = SEPARATION_XY_M, z_m: float = SEPARATION_Z_M) -> dict:
+def separation_losses(
+    tracks: list[tuple[np.ndarray, np.ndarray]],
+    dt: float = 10.0,
+    xy_m: float = SEPARATION_XY_M,
+    z_m: float = SEPARATION_Z_M,
+) -> dict:
     """Losses of separation among aircraft flying `tracks` [(states (N, >=3), times (N,)), ...].
 
     Two aircraft lose separation at a clock tick (every `dt` s over their common span) when they
@@ -157,7 +181,11 @@ def separation_losses(tracks: list[tuple[np.ndarray, np.ndarray]], dt: float = 1
             if np.any(lost):
                 pairs += 1
                 seconds += float(np.count_nonzero(lost) * dt)
-    return {"pairs_losing_separation": pairs, "loss_seconds": seconds, "closest_xy_m_within_1000ft": closest}
+    return {
+        "pairs_losing_separation": pairs,
+        "loss_seconds": seconds,
+        "closest_xy_m_within_1000ft": closest,
+    }
 
 
 @dataclass(frozen=True)
@@ -181,7 +209,10 @@ class FlightResult:
     frechet_m: float = float("nan")  # discrete Frechet distance to the recording
 
     def as_dict(self) -> dict:
-        return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in self.__dict__.items()}
+        return {
+            k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+            for k, v in self.__dict__.items()
+        }
 
 
 def summarize(results: list[FlightResult]) -> dict:

@@ -34,7 +34,13 @@ from atc_env.atomic import atomic_savez, atomic_write_json, atomic_write_text
 from atc_env.costs import Cost
 from atc_env.data.cleaning import ArrivalOptions
 from atc_env.errors import (
-    InputError, dataclass_from_json, read_json, read_json_bytes, read_npz, require_mapping, require_number,
+    InputError,
+    dataclass_from_json,
+    read_json,
+    read_json_bytes,
+    read_npz,
+    require_mapping,
+    require_number,
 )
 from atc_env.routing import CoarseLevel
 from irl.checkpoint import CHECKPOINT_FILE, LEGACY_CHECKPOINT_META, StepRecord
@@ -47,14 +53,20 @@ COST_WEIGHTS_FILE = "cost.npz"
 COST_META_FILE = "cost.json"
 # of cost.json; 2: it names the SHA-256 of cost.npz and of the files it belongs with; 3: and of its own content
 FORMAT_VERSION = 3
-HASHES_FIELD = "sha256"  # cost.json: {file name: SHA-256 of its bytes}, the files this cost belongs with
-CONTENT_FIELD = "content_sha256"  # cost.json: SHA-256 of its canonical content, every field but this one
+HASHES_FIELD = (
+    "sha256"  # cost.json: {file name: SHA-256 of its bytes}, the files this cost belongs with
+)
+CONTENT_FIELD = (
+    "content_sha256"  # cost.json: SHA-256 of its canonical content, every field but this one
+)
 # What an older cost.json lacks, and how to get a trusted folder from it (docs/robustness.md).
 OLD_FORMATS = {
     1: "was written by an older atc-irl without content hashes; retrain the model (`atc-irl train --overwrite`)",
-    2: ("was written by an older atc-irl without a hash of its own content, so an edit of a field that changes "
+    2: (
+        "was written by an older atc-irl without a hash of its own content, so an edit of a field that changes "
         "the cost or the search would pass unnoticed; `atc-irl train --resume` (with the run's --out, --airport, "
-        "--seed and --data) writes it again from the checkpoint without training, or retrain (--overwrite)"),
+        "--seed and --data) writes it again from the checkpoint without training, or retrain (--overwrite)"
+    ),
 }
 NOT_A_MODEL_HINT = "is this a folder written (to the end) by `atc-irl train`?"
 
@@ -72,8 +84,15 @@ VOUCHED_FILES = (CONFIG_FILE, SPLIT_FILE)
 # Everything `atc-irl train` writes, in the order `--overwrite` removes it: the manifest first,
 # so that from the first removal on the folder is visibly no finished model.
 MODEL_FILES = (
-    COST_META_FILE, COST_WEIGHTS_FILE, EPOCH_FILE, CURVES_FILE, CHECKPOINT_FILE, LEGACY_CHECKPOINT_META,
-    SPLIT_FILE, LOG_FILE, CONFIG_FILE,
+    COST_META_FILE,
+    COST_WEIGHTS_FILE,
+    EPOCH_FILE,
+    CURVES_FILE,
+    CHECKPOINT_FILE,
+    LEGACY_CHECKPOINT_META,
+    SPLIT_FILE,
+    LOG_FILE,
+    CONFIG_FILE,
 )
 
 
@@ -108,17 +127,26 @@ def read_config_sha256(folder: Path) -> tuple[dict, TrainConfig, str]:
     if version != SCHEMA_VERSION:
         raise InputError(
             f"schema_version {version!r}, this atc-irl reads {SCHEMA_VERSION} (an older folder has no content "
-            "hashes): train again into a new --out, or pass --overwrite", path)
+            "hashes): train again into a new --out, or pass --overwrite",
+            path,
+        )
     for key, kinds in (("airport", str), ("data", (str, type(None)))):
         if not isinstance(settings.get(key), kinds):
-            raise InputError(f"field {key!r} must be {'a string' if kinds is str else 'a path or null'}, "
-                             f"found {settings.get(key)!r}", path)
+            raise InputError(
+                f"field {key!r} must be {'a string' if kinds is str else 'a path or null'}, "
+                f"found {settings.get(key)!r}",
+                path,
+            )
     require_number(settings, "seed", path, integer=True)
     frame = require_mapping(settings.get("enu_frame"), path, "field 'enu_frame'")
     for key in ("lat0_deg", "lon0_deg", "h0_m"):
         require_number(frame, key, path, where="enu_frame.")
     read_data_options(settings, path)
-    return settings, dataclass_from_json(TrainConfig, settings.get("train"), path, "train"), hashlib.sha256(raw).hexdigest()
+    return (
+        settings,
+        dataclass_from_json(TrainConfig, settings.get("train"), path, "train"),
+        hashlib.sha256(raw).hexdigest(),
+    )
 
 
 def read_data_options(settings: dict, path: Path) -> ArrivalOptions:
@@ -144,17 +172,26 @@ def check_model_folder(folder: Path) -> tuple[dict, TrainConfig, dict]:
     for name in VOUCHED_FILES:
         path = folder / name
         if name not in vouched:
-            raise InputError(f"{COST_META_FILE} does not name the {name} it was trained with", folder)
+            raise InputError(
+                f"{COST_META_FILE} does not name the {name} it was trained with", folder
+            )
         if not path.is_file():
             raise InputError(f"{name} not found (the cost was trained with one)", folder)
         if file_sha256(path) != vouched[name]:
             raise InputError(
                 f"{name} is not the one {COST_META_FILE} was trained with (SHA-256 differs): the folder mixes "
-                "two training runs or was edited; train again (`atc-irl train --overwrite`)", folder)
-    split = require_mapping(read_json(folder / SPLIT_FILE, SPLIT_FILE), folder / SPLIT_FILE, SPLIT_FILE)
+                "two training runs or was edited; train again (`atc-irl train --overwrite`)",
+                folder,
+            )
+    split = require_mapping(
+        read_json(folder / SPLIT_FILE, SPLIT_FILE), folder / SPLIT_FILE, SPLIT_FILE
+    )
     if split.get("config_sha256") != vouched[CONFIG_FILE]:
-        raise InputError(f"{SPLIT_FILE} was drawn for another config.json (its config_sha256 differs): the folder "
-                         "mixes two training runs; train again (`atc-irl train --overwrite`)", folder)
+        raise InputError(
+            f"{SPLIT_FILE} was drawn for another config.json (its config_sha256 differs): the folder "
+            "mixes two training runs; train again (`atc-irl train --overwrite`)",
+            folder,
+        )
     return settings, cfg, meta
 
 
@@ -181,13 +218,20 @@ def read_log(folder: Path) -> list[dict]:
 def read_records(folder: Path) -> list[StepRecord]:
     """The per-iteration log of a model folder as `StepRecord`s (InputError for a malformed row)."""
     kinds = {f.name: f.type for f in dataclasses.fields(StepRecord)}
-    parse = {"int": int, "float": float, "str": str, "bool": lambda v: {"True": True, "False": False}[v]}
+    parse = {
+        "int": int,
+        "float": float,
+        "str": str,
+        "bool": lambda v: {"True": True, "False": False}[v],
+    }
     records = []
     for k, row in enumerate(read_log(folder)):
         try:
             records.append(StepRecord(**{name: parse[kinds[name]](row[name]) for name in kinds}))
         except (KeyError, TypeError, ValueError) as err:
-            raise InputError(f"row {k + 1} is not a log row of this atc-irl ({err!r})", Path(folder) / LOG_FILE) from err
+            raise InputError(
+                f"row {k + 1} is not a log row of this atc-irl ({err!r})", Path(folder) / LOG_FILE
+            ) from err
     return records
 
 
@@ -201,10 +245,18 @@ def cost_metadata(model: LearnedCost) -> dict[str, Any]:
         "format_version": FORMAT_VERSION,
         "routing": {
             "grid_resolution": list(r.grid.resolution),  # m, m, m, rad
-            "grid_origin": [0.0, 0.0, 0.0, 0.0],  # cell = floor((s - origin) / resolution), ENU of the airport
+            "grid_origin": [
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+            ],  # cell = floor((s - origin) / resolution), ENU of the airport
             "default_weight": r.default,  # of an unseen base cell
             # each coarse level (atc_env/routing.py): base cells per cell along x, y, z, bearing, and its default
-            "coarse_levels": [{"factor": list(level.factor), "default_weight": level.default} for level in r.coarse],
+            "coarse_levels": [
+                {"factor": list(level.factor), "default_weight": level.default}
+                for level in r.coarse
+            ],
             "n_cells": len(r),
         },
         "separation": {
@@ -223,7 +275,9 @@ def content_sha256(meta: dict) -> str:
     """The SHA-256 of cost.json's canonical content: every field but `CONTENT_FIELD`, as JSON,
     keys sorted, no spaces."""
     body = {k: v for k, v in meta.items() if k != CONTENT_FIELD}
-    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()).hexdigest()
+    return hashlib.sha256(
+        json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+    ).hexdigest()
 
 
 def save_cost(model: LearnedCost, folder: str | Path, extra: dict[str, Any] | None = None) -> Path:
@@ -243,7 +297,9 @@ def save_cost(model: LearnedCost, folder: str | Path, extra: dict[str, Any] | No
     hashes = {**extra.pop(HASHES_FIELD, {}), COST_WEIGHTS_FILE: hashlib.sha256(data).hexdigest()}
     meta.update(extra)
     meta[HASHES_FIELD] = hashes
-    meta = json.loads(json.dumps(meta, allow_nan=False))  # as a reader parses it (tuples become lists)
+    meta = json.loads(
+        json.dumps(meta, allow_nan=False)
+    )  # as a reader parses it (tuples become lists)
     meta[CONTENT_FIELD] = content_sha256(meta)
     atomic_write_json(folder / COST_META_FILE, meta)
     return folder
@@ -259,21 +315,36 @@ def _learned_cost(folder: Path, meta: dict[str, Any]) -> LearnedCost:
     npz_path, json_path = folder / COST_WEIGHTS_FILE, folder / COST_META_FILE
     r, s = meta["routing"], meta["separation"]
     model = LearnedCost(
-        RoutingCost(resolution=tuple(r["grid_resolution"]), default=r["default_weight"], coarse=_coarse_levels(r, json_path)),
-        SeparationCost(v_xy_m=s["v_xy_m"], v_z_m=s["v_z_m"], u=s["u"], unit_xy=s["unit_xy_m"], unit_z=s["unit_z_m"]),
+        RoutingCost(
+            resolution=tuple(r["grid_resolution"]),
+            default=r["default_weight"],
+            coarse=_coarse_levels(r, json_path),
+        ),
+        SeparationCost(
+            v_xy_m=s["v_xy_m"],
+            v_z_m=s["v_z_m"],
+            u=s["u"],
+            unit_xy=s["unit_xy_m"],
+            unit_z=s["unit_z_m"],
+        ),
     )
     if not npz_path.is_file():
-        raise InputError(f"{COST_WEIGHTS_FILE} not found next to {json_path.name}: {NOT_A_MODEL_HINT}", folder)
+        raise InputError(
+            f"{COST_WEIGHTS_FILE} not found next to {json_path.name}: {NOT_A_MODEL_HINT}", folder
+        )
     data = npz_path.read_bytes()
     if hashlib.sha256(data).hexdigest() != meta[HASHES_FIELD][COST_WEIGHTS_FILE]:
         raise InputError(
             f"content differs from the one {COST_META_FILE} was saved with (SHA-256): the pair was "
-            "interrupted mid-write or edited; `atc-irl train --resume` rewrites both", npz_path,
+            "interrupted mid-write or edited; `atc-irl train --resume` rewrites both",
+            npz_path,
         )
     arrays = read_npz(npz_path, "cost weights")
     model.load_arrays(arrays, npz_path)
     if len(model.routing) != r["n_cells"]:
-        raise InputError(f"holds {len(model.routing)} cells, {COST_META_FILE} says {r['n_cells']}", npz_path)
+        raise InputError(
+            f"holds {len(model.routing)} cells, {COST_META_FILE} says {r['n_cells']}", npz_path
+        )
     return model
 
 
@@ -287,9 +358,14 @@ def _coarse_levels(routing: dict, path: Path) -> tuple[CoarseLevel, ...]:
         where = f"routing.coarse_levels[{i}]"
         level = require_mapping(level, path, where)
         factor = level.get("factor")
-        if not (isinstance(factor, list) and len(factor) == 4
-                and all(isinstance(f, int) and not isinstance(f, bool) and f >= 1 for f in factor)):
-            raise InputError(f"{where}.factor must be four whole numbers >= 1, found {factor!r}", path)
+        if not (
+            isinstance(factor, list)
+            and len(factor) == 4
+            and all(isinstance(f, int) and not isinstance(f, bool) and f >= 1 for f in factor)
+        ):
+            raise InputError(
+                f"{where}.factor must be four whole numbers >= 1, found {factor!r}", path
+            )
         require_number(level, "default_weight", path, minimum=0, where=f"{where}.")
         out.append(CoarseLevel(tuple(factor), float(level["default_weight"])))
     return tuple(out)
@@ -301,10 +377,14 @@ def _validate_metadata(meta: Any, path: Path) -> dict[str, Any]:
     if version != FORMAT_VERSION:
         if isinstance(version, int) and not isinstance(version, bool) and version in OLD_FORMATS:
             raise InputError(f"format_version {version} {OLD_FORMATS[version]}", path)
-        raise InputError(f"unsupported format_version {version!r} (this atc-irl reads {FORMAT_VERSION})", path)
+        raise InputError(
+            f"unsupported format_version {version!r} (this atc-irl reads {FORMAT_VERSION})", path
+        )
     stamp = meta.get(CONTENT_FIELD)
     if not _is_digest(stamp):
-        raise InputError(f"field {CONTENT_FIELD!r} must be a SHA-256 hex digest, found {stamp!r}", path)
+        raise InputError(
+            f"field {CONTENT_FIELD!r} must be a SHA-256 hex digest, found {stamp!r}", path
+        )
     try:
         same = content_sha256(meta) == stamp
     except (ValueError, RecursionError):  # nothing a reader of ours wrote
@@ -313,13 +393,18 @@ def _validate_metadata(meta: Any, path: Path) -> dict[str, Any]:
         raise InputError(
             f"content differs from the SHA-256 it was saved with ({CONTENT_FIELD}): cost.json was edited or mixes two "
             "saves, and its fields decide the cost and the search; `atc-irl train --resume` writes it again from the "
-            "folder's checkpoint, or retrain (--overwrite)", path)
+            "folder's checkpoint, or retrain (--overwrite)",
+            path,
+        )
     if not isinstance(meta.get("airport", ""), str):
         raise InputError(f"field 'airport' must be an ICAO code, found {meta['airport']!r}", path)
     routing = require_mapping(meta.get("routing"), path, "field 'routing'")
     resolution = routing.get("grid_resolution")
     if not (isinstance(resolution, list) and len(resolution) == 4):
-        raise InputError(f"routing.grid_resolution must be a list of 4 numbers (m, m, m, rad), found {resolution!r}", path)
+        raise InputError(
+            f"routing.grid_resolution must be a list of 4 numbers (m, m, m, rad), found {resolution!r}",
+            path,
+        )
     for i, value in enumerate(resolution):
         name = f"routing.grid_resolution[{i}]"
         require_number({name: value}, name, path, positive=True)
@@ -334,7 +419,9 @@ def _validate_metadata(meta: Any, path: Path) -> dict[str, Any]:
     hashes = require_mapping(meta.get(HASHES_FIELD), path, f"field {HASHES_FIELD!r}")
     for name, digest in hashes.items():
         if not _is_digest(digest):
-            raise InputError(f"{HASHES_FIELD}.{name} must be a SHA-256 hex digest, found {digest!r}", path)
+            raise InputError(
+                f"{HASHES_FIELD}.{name} must be a SHA-256 hex digest, found {digest!r}", path
+            )
     if COST_WEIGHTS_FILE not in hashes:
         raise InputError(f"{HASHES_FIELD} does not name {COST_WEIGHTS_FILE}", path)
     if "train" in meta:  # the training config rides along: `trained_planner` replans with it
@@ -343,19 +430,28 @@ def _validate_metadata(meta: Any, path: Path) -> dict[str, Any]:
 
 
 def _is_digest(value: Any) -> bool:
-    return isinstance(value, str) and len(value) == 64 and all(c in "0123456789abcdef" for c in value)
+    return (
+        isinstance(value, str) and len(value) == 64 and all(c in "0123456789abcdef" for c in value)
+    )
 
 
 def load_metadata(folder: str | Path) -> dict[str, Any]:
     """The JSON side of a saved model (grid, thresholds, airport, frame, config), validated."""
     folder = Path(folder)
     if not folder.is_dir():
-        raise InputError(f"model folder not found: {NOT_A_MODEL_HINT}" if not folder.exists() else
-                         "is a file, expected a model folder written by `atc-irl train`", folder)
+        raise InputError(
+            f"model folder not found: {NOT_A_MODEL_HINT}"
+            if not folder.exists()
+            else "is a file, expected a model folder written by `atc-irl train`",
+            folder,
+        )
     path = folder / COST_META_FILE
     if not path.exists():
-        raise InputError(f"{COST_META_FILE} not found: {NOT_A_MODEL_HINT} (an unfinished training run "
-                         "continues with `atc-irl train --resume`)", folder)
+        raise InputError(
+            f"{COST_META_FILE} not found: {NOT_A_MODEL_HINT} (an unfinished training run "
+            "continues with `atc-irl train --resume`)",
+            folder,
+        )
     return _validate_metadata(read_json(path, COST_META_FILE), path)
 
 
@@ -365,10 +461,14 @@ def trained_planner(folder: str | Path) -> PlannerConfig:
 
 
 def _planner_from_metadata(meta: dict, path: Path) -> PlannerConfig:
-    return dataclass_from_json(TrainConfig, require_mapping(meta, path, "cost.json").get("train"), path, "train").planner
+    return dataclass_from_json(
+        TrainConfig, require_mapping(meta, path, "cost.json").get("train"), path, "train"
+    ).planner
 
 
-def load_cost(folder: str | Path, airport: Any = None, *, allow_other_airport: bool = False) -> Cost:
+def load_cost(
+    folder: str | Path, airport: Any = None, *, allow_other_airport: bool = False
+) -> Cost:
     """The planner-ready cost of a trained model: `planners.plan(start, goal, load_cost(DIR))`.
 
     J_a as a `RoutingGrid`; the learned separation thresholds ride along as `SeparationCylinders`
@@ -381,16 +481,30 @@ def load_cost(folder: str | Path, airport: Any = None, *, allow_other_airport: b
     meta = load_metadata(folder)
     trained_at = meta.get("airport")
     wanted = getattr(airport, "icao", airport)
-    if wanted is not None and trained_at is not None and not allow_other_airport \
-            and str(wanted).strip().upper() != trained_at.strip().upper():
+    if (
+        wanted is not None
+        and trained_at is not None
+        and not allow_other_airport
+        and str(wanted).strip().upper() != trained_at.strip().upper()
+    ):
         raise InputError(
             f"this model was trained at {trained_at}, not at {str(wanted).strip().upper()}: its routing cost lies in "
             f"{trained_at}'s frame (cost.json's airport and enu_frame); use a model trained at "
             f"{str(wanted).strip().upper()}, or ask for it explicitly (`--any-airport`, "
-            "`load_cost(..., allow_other_airport=True)`)", folder)
+            "`load_cost(..., allow_other_airport=True)`)",
+            folder,
+        )
     model = _learned_cost(folder, meta)
     cost = model.snapshot()
     # The learned cost is shaped by the planner that trained it: it plans the same way.
-    settings = _planner_from_metadata(meta, folder / COST_META_FILE).search_settings() if "train" in meta else None
-    return Cost(routing=cost.routing, separation=model.separation.snapshot(np.zeros(1), np.zeros((0, 1, 3))),
-                planner_settings=settings, airport=trained_at)
+    settings = (
+        _planner_from_metadata(meta, folder / COST_META_FILE).search_settings()
+        if "train" in meta
+        else None
+    )
+    return Cost(
+        routing=cost.routing,
+        separation=model.separation.snapshot(np.zeros(1), np.zeros((0, 1, 3))),
+        planner_settings=settings,
+        airport=trained_at,
+    )

@@ -38,7 +38,9 @@ def require_ray():
     try:
         import ray
     except ImportError:
-        raise InputError(f"--workers > 1 and --ray-address need Ray, which is not installed: {RAY_HINT}") from None
+        raise InputError(
+            f"--workers > 1 and --ray-address need Ray, which is not installed: {RAY_HINT}"
+        ) from None
     return ray
 
 
@@ -60,7 +62,9 @@ class Workers:
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise InputError(f"--workers must be a whole number >= 1, got {n!r}")
         if address is not None and (not isinstance(address, str) or not address.strip()):
-            raise InputError(f"--ray-address must name a cluster (HOST:PORT or 'auto'), got {address!r}")
+            raise InputError(
+                f"--ray-address must name a cluster (HOST:PORT or 'auto'), got {address!r}"
+            )
         self.n = n
         self.address = address
         self._ray = None  # the ray module once started
@@ -103,8 +107,14 @@ class Workers:
         self._ray = ray
         return ray
 
-    def map(self, fn: Callable[[Any, Any], Any], items: Sequence[Any], shared: Any = None, background: bool = False,
-            each: Callable[[], Any] | None = None) -> list:
+    def map(
+        self,
+        fn: Callable[[Any, Any], Any],
+        items: Sequence[Any],
+        shared: Any = None,
+        background: bool = False,
+        each: Callable[[], Any] | None = None,
+    ) -> list:
         """[fn(item, shared) for item in items], in input order. `fn` must be a module-level
         function (Ray ships it by reference). `background`: these tasks only go to workers the
         other calls running `together` with this one leave free (they go first). `each`: called
@@ -123,7 +133,9 @@ class Workers:
             remote = self._remote.get(fn)
             if remote is None:
                 remote = self._remote[fn] = ray.remote(num_cpus=1)(fn)
-        ref = self.share(shared).ref  # once per call (or once per `share`): every task reads the same object
+        ref = self.share(
+            shared
+        ).ref  # once per call (or once per `share`): every task reads the same object
         return self._gather(remote, items, ref, self.slots if background else None, each)
 
     def _gather(self, remote, items: list, ref, slots: int | None, each: Callable[[], Any]) -> list:
@@ -144,7 +156,9 @@ class Workers:
                 if not running:
                     time.sleep(0.05)  # every worker busy with the other calls' tasks
                     continue
-                finished, _ = ray.wait(list(running), num_returns=1, timeout=None if slots is None else 0.1)
+                finished, _ = ray.wait(
+                    list(running), num_returns=1, timeout=None if slots is None else 0.1
+                )
                 for task in finished:
                     k = running.pop(task)
                     with self._lock:

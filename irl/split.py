@@ -36,8 +36,11 @@ def flow_of(flight: Flight) -> str:
 def flight_id(flight: Flight) -> dict:
     """What identifies a recorded flight across runs: icao24 and start time (plus the callsign)."""
     return {
-        "icao24": flight.icao24, "callsign": flight.callsign, "t0": float(flight.t0),
-        "flow": flow_of(flight), "entry_sector": entry_sector(flight),
+        "icao24": flight.icao24,
+        "callsign": flight.callsign,
+        "t0": float(flight.t0),
+        "flow": flow_of(flight),
+        "entry_sector": entry_sector(flight),
     }
 
 
@@ -91,7 +94,8 @@ def require_heldout_split(flights: list[Flight], airport: str) -> None:
         raise InputError(
             f"{len(flights)} arrival(s) at {airport}, too few for a held-out split: it needs a route (landing direction "
             f"x entry sector) of at least {MIN_ROUTE_FLIGHTS} arrivals, to hold some out and keep two in training, and "
-            f"the most on one route here is {most}: train on more arrivals (--data)")
+            f"the most on one route here is {most}: train on more arrivals (--data)"
+        )
 
 
 def write_split(folder: Path, flights: list[Flight], split: Split, config_sha256: str) -> str:
@@ -111,14 +115,19 @@ def read_split(folder: Path, flights: list[Flight], config_sha256: str | None = 
     return read_split_sha256(folder, flights, config_sha256)[0]
 
 
-def read_split_sha256(folder: Path, flights: list[Flight], config_sha256: str | None = None) -> tuple[Split, str]:
+def read_split_sha256(
+    folder: Path, flights: list[Flight], config_sha256: str | None = None
+) -> tuple[Split, str]:
     """`read_split`, and the SHA-256 of the bytes it read."""
     path = Path(folder) / SPLIT_FILE
     data, raw = read_json_bytes(path, SPLIT_FILE)
     data = require_mapping(data, path, SPLIT_FILE)
     if config_sha256 is not None and data.get("config_sha256") != config_sha256:
-        raise InputError("was drawn for another config.json (its config_sha256 differs): the folder mixes two "
-                         "training runs; train again into a new --out or with --overwrite", path)
+        raise InputError(
+            "was drawn for another config.json (its config_sha256 differs): the folder mixes two "
+            "training runs; train again into a new --out or with --overwrite",
+            path,
+        )
 
     def find(entry, part: str) -> int:
         if not (isinstance(entry, dict) and isinstance(entry.get("icao24"), str)):
@@ -127,17 +136,30 @@ def read_split_sha256(folder: Path, flights: list[Flight], config_sha256: str | 
         for i, f in enumerate(flights):
             if f.icao24 == entry["icao24"] and abs(float(f.t0) - t0) < 1.0:
                 return i
-        raise InputError(f"flight {entry['icao24']} at t0={t0} is not in the loaded data (was the model trained "
-                         "on another --data?)", path)
+        raise InputError(
+            f"flight {entry['icao24']} at t0={t0} is not in the loaded data (was the model trained "
+            "on another --data?)",
+            path,
+        )
 
     parts = {}
     for part in ("train", "heldout"):
         if not isinstance(data.get(part), list):
-            raise InputError(f"field {part!r} must be a list of flights, found {data.get(part)!r}", path)
+            raise InputError(
+                f"field {part!r} must be a list of flights, found {data.get(part)!r}", path
+            )
         parts[part] = [find(e, part) for e in data[part]]
     train, heldout = parts["train"], parts["heldout"]
-    if len(set(train)) != len(train) or len(set(heldout)) != len(heldout) or set(train) & set(heldout):
-        raise InputError("a flight is listed twice (training and held-out flights must be distinct)", path)
+    if (
+        len(set(train)) != len(train)
+        or len(set(heldout)) != len(heldout)
+        or set(train) & set(heldout)
+    ):
+        raise InputError(
+            "a flight is listed twice (training and held-out flights must be distinct)", path
+        )
     if not train:
         raise InputError("lists no training flights", path)
-    return Split(train=tuple(sorted(train)), heldout=tuple(sorted(heldout))), hashlib.sha256(raw).hexdigest()
+    return Split(train=tuple(sorted(train)), heldout=tuple(sorted(heldout))), hashlib.sha256(
+        raw
+    ).hexdigest()

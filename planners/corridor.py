@@ -12,7 +12,9 @@ from atc_env.routing import DEFAULT_WEIGHT, PAPER_ROUTING_RESOLUTION, RoutingGri
 from atc_env.grid import Grid
 
 
-def corridor_cost(flights, seed: int = 0, low: tuple[float, float] = (0.0, 1.0), default: float = DEFAULT_WEIGHT) -> Cost:
+def corridor_cost(
+    flights, seed: int = 0, low: tuple[float, float] = (0.0, 1.0), default: float = DEFAULT_WEIGHT
+) -> Cost:
     """Routing cost with a weight drawn uniformly from `low` in every cell the flights' states
     pass (4-D cells of the routing grid, bearing included) and `default` elsewhere."""
     if not flights:

@@ -29,12 +29,15 @@ def fuzz_examples() -> int:
     return FUZZ_EXAMPLES.get(settings.get_current_profile_name(), FUZZ_EXAMPLES["ci"])
 
 
-HANG_S = 120  # a fuzz case still running after this long is a hang (a failure), never a timing assertion
+HANG_S = (
+    120  # a fuzz case still running after this long is a hang (a failure), never a timing assertion
+)
 
 
 @contextmanager
 def no_hang(seconds: int = HANG_S):
     """Fail a case that runs longer than `seconds` (SIGALRM: a hang never returns to hypothesis's deadline)."""
+
     def fail(signum, frame):
         raise AssertionError(f"hang: a case ran for more than {seconds} s")
 
@@ -64,4 +67,10 @@ def busy_two(lfpg_arrivals):
     """Two LFPG arrivals airborne together (the second appears later), others replayed: env settings."""
     f0 = lfpg_arrivals[1]
     overlap = [i for i, f in enumerate(lfpg_arrivals) if f0.t0 < f.t0 < f0.t1 - 300]
-    return {"start": f0.t0, "agents": (1, overlap[0]), "duration": 1800.0, "max_cycles": 200, "fixed_agents": False}
+    return {
+        "start": f0.t0,
+        "agents": (1, overlap[0]),
+        "duration": 1800.0,
+        "max_cycles": 200,
+        "fixed_agents": False,
+    }

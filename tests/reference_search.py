@@ -66,11 +66,15 @@ def dijkstra(
             continue
         pops += 1
         if pops > max_pops:
-            raise RuntimeError("reference Dijkstra exceeded its pop budget: make the problem smaller")
+            raise RuntimeError(
+                "reference Dijkstra exceeded its pop budget: make the problem smaller"
+            )
         pts = model.sample(np.repeat(s[None], n_act, axis=0), actions)  # (A, n, 4)
         times = t0 + depth * model.dt + model.dt * np.arange(1, n + 1) / n
         rate = cost.rate(pts.reshape(-1, 4), np.tile(times, n_act)).reshape(n_act, n)
-        prev = np.concatenate([np.repeat(s[None, None, :3], n_act, axis=0), pts[:, :-1, :3]], axis=1)
+        prev = np.concatenate(
+            [np.repeat(s[None, None, :3], n_act, axis=0), pts[:, :-1, :3]], axis=1
+        )
         charge = np.linalg.norm(pts[:, :, :3] - prev, axis=2) * (1.0 + rate)
         running = g + np.cumsum(charge, axis=1)  # (A, n)
         inside = _in_region(pts, goal, tol)
@@ -115,7 +119,7 @@ def python_astar(
     tx, ty, tz, tphi = (float(v) for v in target)
     gx, gy, gz, gphi = (float(v) for v in goal)
     rx, ry, rz, rphi = lattice.resolution
-    radius2, floor, ceiling = airspace.radius ** 2, airspace.floor, airspace.ceiling
+    radius2, floor, ceiling = airspace.radius**2, airspace.floor, airspace.ceiling
     speed, turn, climb = model.speed, model.max_turn_rate, model.max_climb_rate
     two_pi = 2.0 * math.pi
     table_arr = np.asarray(offsets)
@@ -129,13 +133,18 @@ def python_astar(
         return math.sqrt(ex * ex + ey * ey + ez * ez)
 
     def dubins(x, y, z, phi):
-        return ratio * (dubins_airplane_lower_bound_nb(x, y, z, phi, tx, ty, tz, tphi, speed, turn, climb) - region_c)
+        return ratio * (
+            dubins_airplane_lower_bound_nb(x, y, z, phi, tx, ty, tz, tphi, speed, turn, climb)
+            - region_c
+        )
 
     x0, y0, z0, p0 = (float(v) for v in start)
     p0 = (p0 + math.pi) % two_pi - math.pi
     # record: [x, y, z, phi, g, h, full, superseded]
     root = [x0, y0, z0, p0, 0.0, max(cheap(x0, y0, z0), dubins(x0, y0, z0, p0)), True, False]
-    cells = {(math.floor(x0 / rx), math.floor(y0 / ry), math.floor(z0 / rz), math.floor(p0 / rphi)): root}
+    cells = {
+        (math.floor(x0 / rx), math.floor(y0 / ry), math.floor(z0 / rz), math.floor(p0 / rphi)): root
+    }
     tie = itertools.count()
     heap = [(eps * root[5], 0.0, next(tie), root)]
     g_goal = math.inf
@@ -159,7 +168,11 @@ def python_astar(
         expansions += 1
         x, y, z, phi, g = rec[0], rec[1], rec[2], rec[3], rec[4]
         c, s = math.cos(phi), math.sin(phi)
-        near = abs(x - gx) <= tol[0] + reach_xy and abs(y - gy) <= tol[1] + reach_xy and abs(z - gz) <= tol[2] + reach_z
+        near = (
+            abs(x - gx) <= tol[0] + reach_xy
+            and abs(y - gy) <= tol[1] + reach_xy
+            and abs(z - gz) <= tol[2] + reach_z
+        )
         first = 0 if near else model.samples - 1
         for a, table in enumerate(offsets):
             edge = first * chords[a]
@@ -180,7 +193,12 @@ def python_astar(
             if sx * sx + sy * sy > radius2 or sz < floor or sz > ceiling:
                 continue
             sphi = (phi + table[-1][3] + math.pi) % two_pi - math.pi
-            cell = (math.floor(sx / rx), math.floor(sy / ry), math.floor(sz / rz), math.floor(sphi / rphi))
+            cell = (
+                math.floor(sx / rx),
+                math.floor(sy / ry),
+                math.floor(sz / rz),
+                math.floor(sphi / rphi),
+            )
             new_g = g + edge
             cur = cells.get(cell)
             if cur is not None:

@@ -22,10 +22,16 @@ MAX_LINES = 450
 
 # (importer prefix, imported prefix) pairs that must never occur: the layers, lowest last.
 FORBIDDEN = [
-    ("atc_env", "planners"), ("atc_env", "irl"), ("planners", "irl"),
-    ("atc_env.data", "atc_env.envs"), ("atc_env.routing", "atc_env.envs"), ("atc_env.costs", "atc_env.envs"),
-    ("planners.heuristics", "planners.search"), ("planners.heuristics", "planners.agents"),
-    ("planners.search", "planners.agents"), ("planners.primitives", "planners.search"),
+    ("atc_env", "planners"),
+    ("atc_env", "irl"),
+    ("planners", "irl"),
+    ("atc_env.data", "atc_env.envs"),
+    ("atc_env.routing", "atc_env.envs"),
+    ("atc_env.costs", "atc_env.envs"),
+    ("planners.heuristics", "planners.search"),
+    ("planners.heuristics", "planners.agents"),
+    ("planners.search", "planners.agents"),
+    ("planners.primitives", "planners.search"),
     ("planners.primitives", "planners.heuristics"),
 ]
 COMMANDS = "irl.commands"  # the top floor: nothing else imports it
@@ -58,13 +64,18 @@ def imports_of(path: Path) -> set[str]:
             else:
                 target = node.module or ""
             found.add(target)
-            found.update(f"{target}.{alias.name}" for alias in node.names)  # `from pkg import module`
+            found.update(
+                f"{target}.{alias.name}" for alias in node.names
+            )  # `from pkg import module`
     return found
 
 
 def graph() -> dict[str, set[str]]:
     modules = {module_name(p): p for p in source_files()}
-    return {name: {m for m in imports_of(path) if m in modules and m != name} for name, path in modules.items()}
+    return {
+        name: {m for m in imports_of(path) if m in modules and m != name}
+        for name, path in modules.items()
+    }
 
 
 def _under(name: str, prefix: str) -> bool:
@@ -72,10 +83,19 @@ def _under(name: str, prefix: str) -> bool:
 
 
 def test_dependencies_run_one_way():
-    bad = [f"{a} imports {b}" for a, targets in graph().items() for b in targets
-           for low, high in FORBIDDEN if _under(a, low) and _under(b, high)]
-    bad += [f"{a} imports {b}" for a, targets in graph().items() for b in targets
-            if _under(b, COMMANDS) and not _under(a, COMMANDS)]
+    bad = [
+        f"{a} imports {b}"
+        for a, targets in graph().items()
+        for b in targets
+        for low, high in FORBIDDEN
+        if _under(a, low) and _under(b, high)
+    ]
+    bad += [
+        f"{a} imports {b}"
+        for a, targets in graph().items()
+        for b in targets
+        if _under(b, COMMANDS) and not _under(a, COMMANDS)
+    ]
     assert not bad, "imports against the layers:\n" + "\n".join(sorted(bad))
 
 
@@ -91,7 +111,7 @@ def find_cycles(edges: dict[str, set[str]]) -> list[str]:
             if _under(nxt, node) and node.count(".") < nxt.count("."):
                 continue
             if state.get(nxt) == 1:
-                cycles.append(" -> ".join(stack[stack.index(nxt):] + [nxt]))
+                cycles.append(" -> ".join(stack[stack.index(nxt) :] + [nxt]))
             elif nxt not in state:
                 visit(nxt, stack + [nxt])
         state[node] = 2
@@ -111,14 +131,24 @@ def test_no_import_cycle_even_inside_functions():
 def test_lower_floors_neither_print_nor_import_torch(package):
     for path in (ROOT / package).rglob("*.py"):
         tree = ast.parse(path.read_text(), str(path))
-        calls = [n.lineno for n in ast.walk(tree) if isinstance(n, ast.Call) and getattr(n.func, "id", None) == "print"]
-        assert not calls, f"{path.relative_to(ROOT)} prints (lines {calls}): log or return data instead"
+        calls = [
+            n.lineno
+            for n in ast.walk(tree)
+            if isinstance(n, ast.Call) and getattr(n.func, "id", None) == "print"
+        ]
+        assert not calls, (
+            f"{path.relative_to(ROOT)} prints (lines {calls}): log or return data instead"
+        )
         torch = [m for m in imports_of(path) if _under(m, "torch")]
         assert not torch, f"{path.relative_to(ROOT)} imports {torch}: torch stays in irl"
 
 
 def test_modules_stay_small():
-    big = {str(p.relative_to(ROOT)): n for p in source_files() if (n := len(p.read_text().splitlines())) > MAX_LINES}
+    big = {
+        str(p.relative_to(ROOT)): n
+        for p in source_files()
+        if (n := len(p.read_text().splitlines())) > MAX_LINES
+    }
     assert not big, f"modules over {MAX_LINES} lines (split them by concern): {big}"
 
 
@@ -126,9 +156,13 @@ def test_the_checks_see_what_they_check(tmp_path):
     """The import reader finds function-level and relative imports (so the tests above can fail)."""
     path = ROOT / "planners" / "agents" / "agent.py"
     found = imports_of(path)
-    assert any(_under(m, "planners.search") for m in found)  # agent.py imports the search inside a function
+    assert any(
+        _under(m, "planners.search") for m in found
+    )  # agent.py imports the search inside a function
     assert "atc_env.separation" in found
     assert graph()["irl.commands.cli"] >= {"irl.commands.options"}
-    assert find_cycles({"a.x": {"a.y"}, "a.y": {"a.z"}, "a.z": {"a.x"}}) == ["a.x -> a.y -> a.z -> a.x"]
+    assert find_cycles({"a.x": {"a.y"}, "a.y": {"a.z"}, "a.z": {"a.x"}}) == [
+        "a.x -> a.y -> a.z -> a.x"
+    ]
     assert find_cycles({"a": {"a.x"}, "a.x": set()}) == []  # a package and its submodule
     assert find_cycles({"a.x": {"b"}, "b": set()}) == []

@@ -30,20 +30,30 @@ def quickstart(text: str) -> str:
     section = re.search(r"^## Python quickstart\n(.*?)(?=^## |\Z)", text, re.MULTILINE | re.DOTALL)
     assert section, 'README.md has no "## Python quickstart" section'
     blocks = re.findall(r"^```python\n(.*?)^```", section.group(1), re.MULTILINE | re.DOTALL)
-    assert len(blocks) == 1, f"expected exactly one ```python block under Python quickstart, found {len(blocks)}"
+    assert len(blocks) == 1, (
+        f"expected exactly one ```python block under Python quickstart, found {len(blocks)}"
+    )
     return blocks[0]
 
 
 def test_readme_is_short_and_has_no_history():
     lines = README.read_text().splitlines()
-    assert len(lines) <= MAX_LINES, f"README.md has {len(lines)} lines (at most {MAX_LINES}); details go to docs/"
-    history = [f"{i}: {line}" for i, line in enumerate(lines, 1) if re.search(r"previous version|this version", line, re.IGNORECASE)]
+    assert len(lines) <= MAX_LINES, (
+        f"README.md has {len(lines)} lines (at most {MAX_LINES}); details go to docs/"
+    )
+    history = [
+        f"{i}: {line}"
+        for i, line in enumerate(lines, 1)
+        if re.search(r"previous version|this version", line, re.IGNORECASE)
+    ]
     assert not history, f"history belongs in CHANGELOG.md: {history}"
 
 
 def test_quickstart_block_is_found():
     code = quickstart(README.read_text())
-    assert code.count(MODEL_LITERAL) == 1, f"the quickstart names its model folder once, as {MODEL_LITERAL}"
+    assert code.count(MODEL_LITERAL) == 1, (
+        f"the quickstart names its model folder once, as {MODEL_LITERAL}"
+    )
     assert "irl.load_cost(MODEL)" in code
 
 

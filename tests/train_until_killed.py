@@ -25,8 +25,13 @@ from irl.config import TRAINING_PLANNER, TrainConfig
 from irl.maxent import MaxEntTrainer
 
 # Stage one (one warm-up epoch, one planned) and stage two on three flights, small budgets.
-TINY = TrainConfig(epochs=2, warmup_epochs=1, stage_two_epochs=1, max_train_flights=3,
-                   planner=TRAINING_PLANNER.replace(max_expansions=3_000, time_limit=600.0))
+TINY = TrainConfig(
+    epochs=2,
+    warmup_epochs=1,
+    stage_two_epochs=1,
+    max_train_flights=3,
+    planner=TRAINING_PLANNER.replace(max_expansions=3_000, time_limit=600.0),
+)
 
 
 PAUSE_S = 600  # a paused run whose GO_FILE never comes gives up after this long
@@ -74,4 +79,6 @@ def run(out: Path, kill_at: int, go: Path | None = None) -> int:
 
 
 if __name__ == "__main__":
-    print(run(Path(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3]) if len(sys.argv) > 3 else None))
+    print(
+        run(Path(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3]) if len(sys.argv) > 3 else None)
+    )

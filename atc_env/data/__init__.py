@@ -25,9 +25,24 @@ import importlib
 
 _NAMES = {
     "flight": ("Flight", "FlightSplines", "Traffic", "synchronize", "ticks"),
-    "readers": ("SAMPLE_FILE", "INSTALL_HINT", "STATE_COLUMNS", "sample_path", "read_table", "read_states", "normalize_states"),
-    "cleaning": ("ArrivalOptions", "DROP_REASONS", "IMPOSSIBLE", "clean_states", "clean_states_counted", "describe_drops",
-                 "LoadReport"),
+    "readers": (
+        "SAMPLE_FILE",
+        "INSTALL_HINT",
+        "STATE_COLUMNS",
+        "sample_path",
+        "read_table",
+        "read_states",
+        "normalize_states",
+    ),
+    "cleaning": (
+        "ArrivalOptions",
+        "DROP_REASONS",
+        "IMPOSSIBLE",
+        "clean_states",
+        "clean_states_counted",
+        "describe_drops",
+        "LoadReport",
+    ),
     "detect": ("Segment", "segment_flights", "assign_runway", "find_arrivals"),
     "cache": ("cache_dir",),
     "load": ("load_arrivals", "load_arrivals_report"),

@@ -106,9 +106,16 @@ def _runways_table() -> pd.DataFrame:
         na_values={
             c: [""]
             for c in (
-                "length_ft", "closed", "le_latitude_deg", "le_longitude_deg", "le_heading_degT",
-                "le_displaced_threshold_ft", "he_latitude_deg", "he_longitude_deg",
-                "he_heading_degT", "he_displaced_threshold_ft",
+                "length_ft",
+                "closed",
+                "le_latitude_deg",
+                "le_longitude_deg",
+                "le_heading_degT",
+                "le_displaced_threshold_ft",
+                "he_latitude_deg",
+                "he_longitude_deg",
+                "he_heading_degT",
+                "he_displaced_threshold_ft",
             )
         },
     )
@@ -164,7 +171,9 @@ def _runway_ends(icao: str, frame: ENUFrame) -> tuple[RunwayEnd, ...]:
                     x=tx,
                     y=ty,
                     phi=phi,
-                    length_m=float(row["length_ft"]) * FT if np.isfinite(row["length_ft"]) else length,
+                    length_m=float(row["length_ft"]) * FT
+                    if np.isfinite(row["length_ft"])
+                    else length,
                 )
             )
     return tuple(sorted(ends, key=lambda e: e.ident))

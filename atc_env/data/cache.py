@@ -49,7 +49,12 @@ def code_version() -> str:
     return h.hexdigest()[:16]
 
 
-def cached(entry: Path | None, read: Callable[[Path], T], build: Callable[[], T], store: Callable[[Path, T], None]) -> T:
+def cached(
+    entry: Path | None,
+    read: Callable[[Path], T],
+    build: Callable[[], T],
+    store: Callable[[Path, T], None],
+) -> T:
     """`read(entry)` if the entry is there and valid, else `build()`, then `store(entry, value)`.
 
     An entry that does not read (corrupt, or from an incompatible writer) is removed and rebuilt;
@@ -84,7 +89,10 @@ def cache_file(source: Path, airport: Airport, options: ArrivalOptions) -> Path:
         },
         sort_keys=True,
     )
-    return cache_dir() / f"arrivals-{airport.icao}-{version}-{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
+    return (
+        cache_dir()
+        / f"arrivals-{airport.icao}-{version}-{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
+    )
 
 
 def _prune_cache(keep: Path) -> None:
@@ -101,8 +109,16 @@ def flight_arrays(flights: list[Flight]) -> tuple[dict[str, np.ndarray], list[di
     arrays: dict[str, np.ndarray] = {}
     meta = []
     for i, f in enumerate(flights):
-        meta.append({"callsign": f.callsign, "icao24": f.icao24, "runway": f.runway, "airport": f.airport,
-                     "t_ref": f.splines.t_ref, "k": [tck[2] for tck in f.splines.tck]})
+        meta.append(
+            {
+                "callsign": f.callsign,
+                "icao24": f.icao24,
+                "runway": f.runway,
+                "airport": f.airport,
+                "t_ref": f.splines.t_ref,
+                "k": [tck[2] for tck in f.splines.tck],
+            }
+        )
         arrays[f"{i}_states"] = np.column_stack([f.t, f.x, f.y, f.z, f.phi])
         for j, (knots, coeffs, _) in enumerate(f.splines.tck):
             arrays[f"{i}_knots{j}"] = knots
@@ -114,11 +130,22 @@ def flights_from_arrays(data, meta: list[dict]) -> list[Flight]:
     flights = []
     for i, m in enumerate(meta):
         s = data[f"{i}_states"]
-        tck = tuple((data[f"{i}_knots{j}"], data[f"{i}_coeffs{j}"], int(m["k"][j])) for j in range(3))
+        tck = tuple(
+            (data[f"{i}_knots{j}"], data[f"{i}_coeffs{j}"], int(m["k"][j])) for j in range(3)
+        )
         flights.append(
-            Flight(m["callsign"], m["icao24"], m["runway"], m["airport"],
-                   s[:, 0], s[:, 1], s[:, 2], s[:, 3], s[:, 4],
-                   splines=FlightSplines(t_ref=float(m["t_ref"]), tck=tck))
+            Flight(
+                m["callsign"],
+                m["icao24"],
+                m["runway"],
+                m["airport"],
+                s[:, 0],
+                s[:, 1],
+                s[:, 2],
+                s[:, 3],
+                s[:, 4],
+                splines=FlightSplines(t_ref=float(m["t_ref"]), tck=tck),
+            )
         )
     return flights
 
@@ -130,7 +157,9 @@ def save_arrivals(path: Path, found: tuple[list[Flight], LoadReport]) -> None:
     arrays["meta"] = np.array(json.dumps(meta))
     arrays["report"] = np.array(json.dumps(dataclasses.asdict(report)))
     path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(path, lambda fh: np.savez(fh, **arrays))  # readers see the old file or the whole new one
+    atomic_write(
+        path, lambda fh: np.savez(fh, **arrays)
+    )  # readers see the old file or the whole new one
     _prune_cache(path)
 
 

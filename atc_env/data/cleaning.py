@@ -22,7 +22,10 @@ from atc_env.data.readers import MAX_TIME_S, MIN_TIME_S
 from atc_env.errors import InputError
 
 
-MIN_SAMPLE_DT, MAX_SAMPLE_DT = 0.1, 600.0  # s, the spacing of a Flight's arrays (ADS-B reports twice a second)
+MIN_SAMPLE_DT, MAX_SAMPLE_DT = (
+    0.1,
+    600.0,
+)  # s, the spacing of a Flight's arrays (ADS-B reports twice a second)
 
 
 @dataclass(frozen=True)
@@ -34,15 +37,25 @@ class ArrivalOptions:
     min_altitude_m: float = -1000.0  # m, absolute altitude below which a vector is corrupt
     max_altitude_m: float = 20_000.0  # m, absolute altitude above which a vector is corrupt
     filter_window: int = 31  # samples in the rolling median of the outlier filter
-    altitude_tolerance_m: float = 150.0  # m, max vertical deviation from the rolling median (outlier filter)
-    position_tolerance_m: float = 1_000.0  # m, max horizontal deviation from the rolling median (outlier filter)
-    start_min_distance_m: float = 100_000.0  # m, a complete arrival's first point is this far from the airport
+    altitude_tolerance_m: float = (
+        150.0  # m, max vertical deviation from the rolling median (outlier filter)
+    )
+    position_tolerance_m: float = (
+        1_000.0  # m, max horizontal deviation from the rolling median (outlier filter)
+    )
+    start_min_distance_m: float = (
+        100_000.0  # m, a complete arrival's first point is this far from the airport
+    )
     start_min_height_m: float = 3_000.0  # m, ... and this high above it
     end_max_distance_m: float = 12_000.0  # m, its last point at most this far before a threshold
     end_max_height_m: float = 800.0  # m, ... and this low above the airport
     final_window_s: float = 90.0  # s, the last seconds of track used to pick the runway
-    runway_max_angle_deg: float = 20.0  # deg, largest angle of the final track to the landing direction
-    runway_max_offset_m: float = 600.0  # m, largest median distance of the final track to the centreline
+    runway_max_angle_deg: float = (
+        20.0  # deg, largest angle of the final track to the landing direction
+    )
+    runway_max_offset_m: float = (
+        600.0  # m, largest median distance of the final track to the centreline
+    )
     smoothing_xy_m: float = 25.0  # m, spline residual scale (s = N * sigma^2), horizontal
     smoothing_z_m: float = 15.0  # m, spline residual scale (s = N * sigma^2), vertical
     sample_dt: float = 1.0  # s, spacing of the Flight arrays (splines resample anywhere)
@@ -58,16 +71,30 @@ class ArrivalOptions:
                 finite = False
             if not finite:
                 raise InputError(f"arrival option {f.name}={value!r} is not finite")
-        if not MIN_SAMPLE_DT <= self.sample_dt <= MAX_SAMPLE_DT:  # a flight of an hour at 1e-6 s would be 3.6e9 samples
-            raise InputError(f"arrival option sample_dt must lie in [{MIN_SAMPLE_DT}, {MAX_SAMPLE_DT:g}] s, got {self.sample_dt!r}")
-        for name in ("max_gap_s", "filter_window", "sample_dt", "final_window_s", "smoothing_xy_m", "smoothing_z_m"):
+        if (
+            not MIN_SAMPLE_DT <= self.sample_dt <= MAX_SAMPLE_DT
+        ):  # a flight of an hour at 1e-6 s would be 3.6e9 samples
+            raise InputError(
+                f"arrival option sample_dt must lie in [{MIN_SAMPLE_DT}, {MAX_SAMPLE_DT:g}] s, got {self.sample_dt!r}"
+            )
+        for name in (
+            "max_gap_s",
+            "filter_window",
+            "sample_dt",
+            "final_window_s",
+            "smoothing_xy_m",
+            "smoothing_z_m",
+        ):
             if getattr(self, name) <= 0:
-                raise InputError(f"arrival option {name} must be positive, got {getattr(self, name)!r}")
+                raise InputError(
+                    f"arrival option {name} must be positive, got {getattr(self, name)!r}"
+                )
         if self.min_points < 4:
-            raise InputError(f"arrival option min_points must be >= 4 (cubic splines), got {self.min_points}")
+            raise InputError(
+                f"arrival option min_points must be >= 4 (cubic splines), got {self.min_points}"
+            )
         if self.min_altitude_m >= self.max_altitude_m:
             raise InputError("arrival options: min_altitude_m must be below max_altitude_m")
-
 
 
 # Why `clean_states` drops a row, in the order the checks run (each row counts once).
@@ -82,10 +109,17 @@ DROP_REASONS = {
     "stale": "repeating the previous position (stale vectors)",
     "bad_altitude": "with an altitude outside the options' bounds",
 }
-IMPOSSIBLE = ("truncated_last_row", "bad_coordinates", "bad_time", "conflicting_time")  # corrupt input, not routine filtering
+IMPOSSIBLE = (
+    "truncated_last_row",
+    "bad_coordinates",
+    "bad_time",
+    "conflicting_time",
+)  # corrupt input, not routine filtering
 
 
-def clean_states_counted(states: pd.DataFrame, options: ArrivalOptions = ArrivalOptions()) -> tuple[pd.DataFrame, dict[str, int]]:
+def clean_states_counted(
+    states: pd.DataFrame, options: ArrivalOptions = ArrivalOptions()
+) -> tuple[pd.DataFrame, dict[str, int]]:
     """`clean_states`, plus how many rows each check dropped ({reason: rows}, `DROP_REASONS`).
 
     Impossible coordinates and times go before anything is projected: pyproj turns them into
@@ -110,7 +144,9 @@ def row_checks(states: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, int]]:
     return s.sort_values(["icao24", "t"], kind="stable"), drops
 
 
-def sequence_checks(s: pd.DataFrame, options: ArrivalOptions, drops: dict[str, int]) -> tuple[pd.DataFrame, dict[str, int]]:
+def sequence_checks(
+    s: pd.DataFrame, options: ArrivalOptions, drops: dict[str, int]
+) -> tuple[pd.DataFrame, dict[str, int]]:
     """The checks that compare a row with the aircraft's previous one, on `row_checks`' output;
     `drops` gains their counts. A row's predecessor counts only within `max_gap_s` (the same
     flight), so rows more than that apart never affect each other."""
@@ -123,14 +159,18 @@ def sequence_checks(s: pd.DataFrame, options: ArrivalOptions, drops: dict[str, i
     stale = np.concatenate([np.zeros(min(len(s), 1), dtype=bool), same_flight & same_place])
     s = _keep(s, ~stale, "stale", drops)
     alt = s["alt_m"].to_numpy()
-    s = _keep(s, (alt >= options.min_altitude_m) & (alt <= options.max_altitude_m), "bad_altitude", drops)
+    s = _keep(
+        s, (alt >= options.min_altitude_m) & (alt <= options.max_altitude_m), "bad_altitude", drops
+    )
     return s.reset_index(drop=True), drops
 
 
 # Copies of one aircraft's time whose positions span more than this disagree: two receivers of
 # one report agree to metres, and within one whole second an aircraft moves at most ~250 m.
 COPIES_XY_M = 300.0
-COPIES_Z_M = 60.0  # m, ... or whose altitudes span more than this (25 ft steps, 1 s of a steep climb)
+COPIES_Z_M = (
+    60.0  # m, ... or whose altitudes span more than this (25 ft steps, 1 s of a steep climb)
+)
 M_PER_DEG = 111_195.0  # m per degree of latitude (mean Earth radius)
 
 
@@ -162,7 +202,10 @@ def time_copies(s: pd.DataFrame, options: ArrivalOptions, drops: dict[str, int])
         return (np.maximum.reduceat(v, starts) - np.minimum.reduceat(v, starts))[group]
 
     lon_span = span(lon)
-    xy = np.hypot(span(lat), np.minimum(lon_span, 360.0 - lon_span) * np.cos(np.radians(lat))) * M_PER_DEG
+    xy = (
+        np.hypot(span(lat), np.minimum(lon_span, 360.0 - lon_span) * np.cos(np.radians(lat)))
+        * M_PER_DEG
+    )
     disputed = (xy > COPIES_XY_M) | (span(alt) > COPIES_Z_M)
     keep[repeat & ~disputed] = False
     drops["duplicate_time"] = int((repeat & ~disputed).sum())
@@ -184,21 +227,30 @@ def time_copies(s: pd.DataFrame, options: ArrivalOptions, drops: dict[str, int])
         track = [median_filter(v[ref], size=max(w, 1), mode="nearest") for v in (lat, lon, alt)]
         at = [np.interp(t[hit], t[ref], v) for v in track]
         after = np.clip(np.searchsorted(t[ref], t[hit]), 0, ref.size - 1)
-        near = np.minimum(np.abs(t[ref][after] - t[hit]), np.abs(t[ref][np.maximum(after - 1, 0)] - t[hit]))
+        near = np.minimum(
+            np.abs(t[ref][after] - t[hit]), np.abs(t[ref][np.maximum(after - 1, 0)] - t[hit])
+        )
         east = (lon[hit] - at[1] + 180.0) % 360.0 - 180.0
         dxy = np.hypot(lat[hit] - at[0], east * np.cos(np.radians(lat[hit]))) * M_PER_DEG
-        value = dxy / options.position_tolerance_m + np.abs(alt[hit] - at[2]) / options.altitude_tolerance_m
+        value = (
+            dxy / options.position_tolerance_m
+            + np.abs(alt[hit] - at[2]) / options.altitude_tolerance_m
+        )
         score[hit] = np.where(near <= options.max_gap_s, value, np.nan)
     keep[disputed] = False
     rows = np.flatnonzero(disputed & np.isfinite(score))
-    order = rows[np.lexsort((score[rows], group[rows]))]  # by group, nearest first (ties: the first copy)
+    order = rows[
+        np.lexsort((score[rows], group[rows]))
+    ]  # by group, nearest first (ties: the first copy)
     _, first = np.unique(group[order], return_index=True)
     keep[order[first]] = True
     drops["conflicting_time"] = int((disputed & ~keep).sum())
     return keep
 
 
-def _keep(frame: pd.DataFrame, mask: np.ndarray, reason: str, drops: dict[str, int]) -> pd.DataFrame:
+def _keep(
+    frame: pd.DataFrame, mask: np.ndarray, reason: str, drops: dict[str, int]
+) -> pd.DataFrame:
     drops[reason] = int((~mask).sum())
     return frame[mask]
 
@@ -215,7 +267,6 @@ def describe_drops(rows: int, drops: dict[str, int]) -> str:
     return f"of {rows:,} rows, {total:,} dropped" + (f": {'; '.join(parts)}" if parts else "")
 
 
-
 @dataclass(frozen=True)
 class LoadReport:
     """What loading a table kept and dropped: the `data` summary prints it, the log says it."""
@@ -227,6 +278,7 @@ class LoadReport:
     arrivals: int
 
     def line(self) -> str:
-        return (f"{self.source}: {describe_drops(self.rows, self.drops)}; {self.examined} flight(s) examined, "
-                f"{self.arrivals} complete arrival(s)")
-
+        return (
+            f"{self.source}: {describe_drops(self.rows, self.drops)}; {self.examined} flight(s) examined, "
+            f"{self.arrivals} complete arrival(s)"
+        )

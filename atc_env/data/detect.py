@@ -49,11 +49,15 @@ class Segment:
     track_deg: np.ndarray
 
 
-def segment_flights(states: pd.DataFrame, airport: Airport, options: ArrivalOptions = ArrivalOptions()) -> list[Segment]:
+def segment_flights(
+    states: pd.DataFrame, airport: Airport, options: ArrivalOptions = ArrivalOptions()
+) -> list[Segment]:
     """Cleaned states -> flights (icao24 plus time gaps), outliers removed, ENU coordinates."""
     if len(states) == 0:
         return []
-    x, y, _ = airport.frame.forward(states["lat"].to_numpy(), states["lon"].to_numpy(), airport.elevation_m)
+    x, y, _ = airport.frame.forward(
+        states["lat"].to_numpy(), states["lon"].to_numpy(), airport.elevation_m
+    )
     z = states["alt_m"].to_numpy() - airport.elevation_m
     t = states["t"].to_numpy()
     icao = states["icao24"].to_numpy()
@@ -80,7 +84,9 @@ def segment_flights(states: pd.DataFrame, airport: Airport, options: ArrivalOpti
 # --------------------------------------------------------------------------------- arrivals
 
 
-def assign_runway(seg: Segment, airport: Airport, options: ArrivalOptions = ArrivalOptions()) -> str | None:
+def assign_runway(
+    seg: Segment, airport: Airport, options: ArrivalOptions = ArrivalOptions()
+) -> str | None:
     """The runway end the final track is aligned with and closest to its centreline, or None."""
     final = seg.t >= seg.t[-1] - options.final_window_s
     px, py = seg.x[final], seg.y[final]
@@ -112,12 +118,18 @@ def is_arrival(seg: Segment, options: ArrivalOptions) -> bool:
     )
 
 
-def fit_flight(seg: Segment, runway: str | None, airport: Airport, options: ArrivalOptions) -> Flight:
+def fit_flight(
+    seg: Segment, runway: str | None, airport: Airport, options: ArrivalOptions
+) -> Flight:
     t_ref = float(seg.t[0])
     tau = seg.t - t_ref
     n = tau.shape[0]
     tcks = []
-    for values, sigma in ((seg.x, options.smoothing_xy_m), (seg.y, options.smoothing_xy_m), (seg.z, options.smoothing_z_m)):
+    for values, sigma in (
+        (seg.x, options.smoothing_xy_m),
+        (seg.y, options.smoothing_xy_m),
+        (seg.z, options.smoothing_z_m),
+    ):
         tck = interpolate.splrep(tau, values, k=3, s=n * sigma**2)
         tcks.append((np.asarray(tck[0]), np.asarray(tck[1]), int(tck[2])))
     splines = FlightSplines(t_ref=t_ref, tck=tuple(tcks))
@@ -144,7 +156,9 @@ def find_arrivals(
     return arrivals_of(clean_states(states, options), airport, options)
 
 
-def arrivals_of(cleaned: pd.DataFrame, airport: Airport, options: ArrivalOptions) -> tuple[list[Flight], int]:
+def arrivals_of(
+    cleaned: pd.DataFrame, airport: Airport, options: ArrivalOptions
+) -> tuple[list[Flight], int]:
     segments = segment_flights(cleaned, airport, options)
     flights = []
     for seg in segments:
@@ -156,4 +170,3 @@ def arrivals_of(cleaned: pd.DataFrame, airport: Airport, options: ArrivalOptions
         flights.append(fit_flight(seg, runway, airport, options))
     flights.sort(key=lambda f: (f.t0, f.icao24))
     return flights, len(segments)
-

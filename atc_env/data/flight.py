@@ -54,11 +54,16 @@ class Flight:
     splines: FlightSplines | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
-        arrays = {k: np.ascontiguousarray(getattr(self, k), dtype=np.float64) for k in ("t", "x", "y", "z", "phi")}
+        arrays = {
+            k: np.ascontiguousarray(getattr(self, k), dtype=np.float64)
+            for k in ("t", "x", "y", "z", "phi")
+        }
         n = arrays["t"].shape
         for name, a in arrays.items():
             if a.ndim != 1 or a.shape != n:
-                raise ValueError(f"Flight {self.callsign}: array {name} has shape {a.shape}, expected {n}")
+                raise ValueError(
+                    f"Flight {self.callsign}: array {name} has shape {a.shape}, expected {n}"
+                )
             setattr(self, name, a)
         if n[0] < 1:
             raise ValueError(f"Flight {self.callsign}: no states")
@@ -154,4 +159,3 @@ def synchronize(flights: list[Flight], dt: float = 30.0) -> Traffic:
         if inside.any():
             states[i, inside] = f.state_at(clock[inside])
     return Traffic(clock=clock, states=states, airborne=airborne, flights=flights, dt=float(dt))
-

@@ -51,7 +51,11 @@ class ENUFrame:
         )
         # PROJ takes longitude first for this pipeline; copies because pyproj may write in place.
         x, y, up = self._transformer.transform(lon.copy(), lat.copy(), h.copy())
-        return np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64), np.asarray(up, dtype=np.float64)
+        return (
+            np.asarray(x, dtype=np.float64),
+            np.asarray(y, dtype=np.float64),
+            np.asarray(up, dtype=np.float64),
+        )
 
     def inverse(self, x_m, y_m, up_m=0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """ENU (x, y, up) metres -> geodetic (lat_deg, lon_deg, h_m); any broadcastable shapes."""
@@ -60,5 +64,11 @@ class ENUFrame:
             np.asarray(y_m, dtype=np.float64),
             np.asarray(up_m, dtype=np.float64),
         )
-        lon, lat, h = self._transformer.transform(x.copy(), y.copy(), up.copy(), direction="INVERSE")
-        return np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64), np.asarray(h, dtype=np.float64)
+        lon, lat, h = self._transformer.transform(
+            x.copy(), y.copy(), up.copy(), direction="INVERSE"
+        )
+        return (
+            np.asarray(lat, dtype=np.float64),
+            np.asarray(lon, dtype=np.float64),
+            np.asarray(h, dtype=np.float64),
+        )

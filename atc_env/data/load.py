@@ -16,7 +16,13 @@ import os
 from atc_env.data import multifile, readers
 from atc_env.data.airports import Airport, get_airport
 from atc_env.data.cache import cache_file, cached, load_saved_arrivals, save_arrivals
-from atc_env.data.cleaning import IMPOSSIBLE, ArrivalOptions, LoadReport, clean_states_counted, describe_drops
+from atc_env.data.cleaning import (
+    IMPOSSIBLE,
+    ArrivalOptions,
+    LoadReport,
+    clean_states_counted,
+    describe_drops,
+)
 from atc_env.data.detect import arrivals_of
 from atc_env.data.flight import Flight
 from atc_env.errors import InputError
@@ -25,17 +31,22 @@ from atc_env.units import FT
 _log = logging.getLogger(__name__)
 
 
-def _checked(flights: list[Flight], report: LoadReport, source, info: Airport, opts: ArrivalOptions) -> list[Flight]:
+def _checked(
+    flights: list[Flight], report: LoadReport, source, info: Airport, opts: ArrivalOptions
+) -> list[Flight]:
     """Log what loading dropped (a warning for impossible rows); no arrival at all is an error."""
     if report.rows == sum(report.drops.values()):
-        raise InputError(f"no usable state vectors: {describe_drops(report.rows, report.drops)}", source)
+        raise InputError(
+            f"no usable state vectors: {describe_drops(report.rows, report.drops)}", source
+        )
     impossible = sum(report.drops.get(r, 0) for r in IMPOSSIBLE)
     _log.log(logging.WARNING if impossible else logging.INFO, "%s", report.line())
     if not flights:
         raise InputError(
             f"no complete arrivals at {info.icao}: {report.examined} flight(s) examined, none "
             f"started >= {opts.start_min_distance_m / 1000:.0f} km out above {opts.start_min_height_m:.0f} m "
-            f"and ended on a final to one of its runways ({describe_drops(report.rows, report.drops)})", source
+            f"and ended on a final to one of its runways ({describe_drops(report.rows, report.drops)})",
+            source,
         )
     return flights
 
@@ -51,11 +62,18 @@ def _metres_in_feet(states, cleaned, info: Airport, opts: ArrivalOptions, source
         raise InputError(
             f"no complete arrivals at {info.icao} with column {column!r} read as feet (the traffic schema's unit), but "
             f"{len(as_metres)} with it read as metres: it holds metres; convert it to feet (metres / {FT}), or name "
-            "it baroaltitude (OpenSky's schema, metres)", source)
+            "it baroaltitude (OpenSky's schema, metres)",
+            source,
+        )
 
 
 def load_arrivals(
-    airport: str | Airport = "LFPG", path: str | os.PathLike | None = None, *, cache: bool = True, mapper=None, **options
+    airport: str | Airport = "LFPG",
+    path: str | os.PathLike | None = None,
+    *,
+    cache: bool = True,
+    mapper=None,
+    **options,
 ) -> list[Flight]:
     """Complete recorded arrivals at `airport` (an ICAO code or an `Airport`), sorted by start time.
 
@@ -70,13 +88,20 @@ def load_arrivals(
 
 
 def load_arrivals_report(
-    airport: str | Airport = "LFPG", path: str | os.PathLike | None = None, *, cache: bool = True, mapper=None, **options
+    airport: str | Airport = "LFPG",
+    path: str | os.PathLike | None = None,
+    *,
+    cache: bool = True,
+    mapper=None,
+    **options,
 ) -> tuple[list[Flight], LoadReport]:
     """`load_arrivals` and what cleaning dropped (logged: a warning when rows were impossible)."""
     valid = {f.name for f in dataclasses.fields(ArrivalOptions)}
     unknown = sorted(set(options) - valid)
     if unknown:
-        raise InputError(f"load_arrivals: unknown option(s) {', '.join(unknown)}; known: {', '.join(sorted(valid))}")
+        raise InputError(
+            f"load_arrivals: unknown option(s) {', '.join(unknown)}; known: {', '.join(sorted(valid))}"
+        )
     opts = ArrivalOptions(**options)
     info = airport if isinstance(airport, Airport) else get_airport(airport)
     if multifile.is_many(path):
@@ -98,4 +123,6 @@ def load_arrivals_report(
         _checked(flights, report, source, info, opts)
         return flights, report
 
-    return cached(cache_file(source, info, opts) if cache else None, load_saved_arrivals, build, save_arrivals)
+    return cached(
+        cache_file(source, info, opts) if cache else None, load_saved_arrivals, build, save_arrivals
+    )

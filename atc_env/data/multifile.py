@@ -32,7 +32,13 @@ from atc_env.atomic import atomic_write
 from atc_env.data import readers
 from atc_env.data.airports import Airport, get_airport
 from atc_env.data.cache import cache_dir, cached, code_version, flight_arrays, flights_from_arrays
-from atc_env.data.cleaning import DROP_REASONS, ArrivalOptions, LoadReport, row_checks, sequence_checks
+from atc_env.data.cleaning import (
+    DROP_REASONS,
+    ArrivalOptions,
+    LoadReport,
+    row_checks,
+    sequence_checks,
+)
 from atc_env.data.detect import arrivals_of
 from atc_env.errors import InputError
 
@@ -49,14 +55,21 @@ def table_files(path) -> list[Path]:
     """The state-vector files of a directory (its tables, not recursive) or a glob, sorted by name."""
     text = str(path)
     if Path(path).is_dir():
-        files = [p for p in Path(path).iterdir() if p.is_file() and p.name.lower().endswith(TABLE_SUFFIXES)]
+        files = [
+            p
+            for p in Path(path).iterdir()
+            if p.is_file() and p.name.lower().endswith(TABLE_SUFFIXES)
+        ]
         if not files:
             raise InputError(f"holds no state-vector files ({', '.join(TABLE_SUFFIXES)})", path)
     else:
         files = [Path(p) for p in glob.glob(text, recursive=True) if Path(p).is_file()]
         if not files:
-            raise InputError(f"the pattern matches no files; check it (quote it so the shell does not expand "
-                             f"it) or name a directory of {', '.join(TABLE_SUFFIXES)} files", path)
+            raise InputError(
+                f"the pattern matches no files; check it (quote it so the shell does not expand "
+                f"it) or name a directory of {', '.join(TABLE_SUFFIXES)} files",
+                path,
+            )
     return sorted(files, key=lambda p: str(p))
 
 
@@ -103,31 +116,52 @@ def file_part(item: tuple, _shared=None) -> FilePart:
         edge = split_edges(rows, opts.max_gap_s, everything)
         interior, drops = sequence_checks(rows[~edge], opts, drops)
         flights, examined = arrivals_of(interior, info, opts)
-        return FilePart(str(source), len(states) + cut, {"truncated_last_row": cut, **drops}, examined, flights,
-                        rows[edge].reset_index(drop=True), t_range)
+        return FilePart(
+            str(source),
+            len(states) + cut,
+            {"truncated_last_row": cut, **drops},
+            examined,
+            flights,
+            rows[edge].reset_index(drop=True),
+            t_range,
+        )
 
-    return cached(_part_file(source, info, opts, everything) if cache else None, _load_part, build, _save_part)
+    return cached(
+        _part_file(source, info, opts, everything) if cache else None, _load_part, build, _save_part
+    )
 
 
-def load_many(path, airport: Airport, opts: ArrivalOptions, cache: bool = True,
-              mapper: Mapper | None = None) -> tuple[list, LoadReport]:
+def load_many(
+    path, airport: Airport, opts: ArrivalOptions, cache: bool = True, mapper: Mapper | None = None
+) -> tuple[list, LoadReport]:
     """(arrivals sorted by start time, report) of every file of a directory or glob."""
     files = table_files(path)
     run = mapper if mapper is not None else (lambda fn, items: [fn(item, None) for item in items])
     options = dataclasses.asdict(opts)
     parts = run(file_part, [(str(f), airport.icao, options, cache, False) for f in files])
-    if _overlapping([p.t_range for p in parts]):  # neighbours' rows could interleave: join every row
+    if _overlapping(
+        [p.t_range for p in parts]
+    ):  # neighbours' rows could interleave: join every row
         parts = run(file_part, [(str(f), airport.icao, options, cache, True) for f in files])
-    edge = pd.concat([p.edge for p in parts], ignore_index=True).sort_values(["icao24", "t"], kind="stable")
+    edge = pd.concat([p.edge for p in parts], ignore_index=True).sort_values(
+        ["icao24", "t"], kind="stable"
+    )
     drops = {reason: sum(p.drops.get(reason, 0) for p in parts) for reason in DROP_REASONS}
     joined, seq_drops = sequence_checks(edge, opts, {})
     for reason, n in seq_drops.items():
         drops[reason] += n
     flights, examined = arrivals_of(joined, airport, opts)
-    flights = sorted([f for p in parts for f in p.flights] + flights, key=lambda f: (f.t0, f.icao24))
+    flights = sorted(
+        [f for p in parts for f in p.flights] + flights, key=lambda f: (f.t0, f.icao24)
+    )
     rows = sum(p.rows for p in parts)
-    report = LoadReport(f"{path} ({len(files)} files)", rows, drops, examined + sum(p.examined for p in parts),
-                        len(flights))
+    report = LoadReport(
+        f"{path} ({len(files)} files)",
+        rows,
+        drops,
+        examined + sum(p.examined for p in parts),
+        len(flights),
+    )
     return flights, report
 
 
@@ -143,9 +177,22 @@ EDGE_TEXT = ("icao24", "callsign")
 
 def _part_file(source: Path, airport: Airport, opts: ArrivalOptions, everything: bool) -> Path:
     stat = source.stat()
-    key = json.dumps({"source": str(source.resolve()), "size": stat.st_size, "mtime_ns": stat.st_mtime_ns,
-                      "airport": airport.icao, "options": dataclasses.asdict(opts), "everything": everything}, sort_keys=True)
-    return cache_dir() / "parts" / f"part-{airport.icao}-{code_version()}-{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
+    key = json.dumps(
+        {
+            "source": str(source.resolve()),
+            "size": stat.st_size,
+            "mtime_ns": stat.st_mtime_ns,
+            "airport": airport.icao,
+            "options": dataclasses.asdict(opts),
+            "everything": everything,
+        },
+        sort_keys=True,
+    )
+    return (
+        cache_dir()
+        / "parts"
+        / f"part-{airport.icao}-{code_version()}-{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
+    )
 
 
 def _save_part(entry: Path, part: FilePart) -> None:
@@ -153,12 +200,20 @@ def _save_part(entry: Path, part: FilePart) -> None:
     for name in readers.STATE_COLUMNS:
         column = part.edge[name].to_numpy()
         arrays[f"edge_{name}"] = column.astype(str) if name in EDGE_TEXT else column
-    info = {"source": part.source, "rows": part.rows, "drops": part.drops, "examined": part.examined,
-            "t_range": part.t_range, "flights": meta}
+    info = {
+        "source": part.source,
+        "rows": part.rows,
+        "drops": part.drops,
+        "examined": part.examined,
+        "t_range": part.t_range,
+        "flights": meta,
+    }
     arrays["meta"] = np.array(json.dumps(info))
     entry.parent.mkdir(parents=True, exist_ok=True)
     atomic_write(entry, lambda fh: np.savez(fh, **arrays))
-    for old in entry.parent.glob("part-*.npz"):  # entries of other code versions can never be read again
+    for old in entry.parent.glob(
+        "part-*.npz"
+    ):  # entries of other code versions can never be read again
         if old.stem.split("-")[2:3] != [code_version()]:
             old.unlink(missing_ok=True)
 
@@ -166,8 +221,18 @@ def _save_part(entry: Path, part: FilePart) -> None:
 def _load_part(entry: Path) -> FilePart:
     with np.load(entry, allow_pickle=False) as data:
         info = json.loads(str(data["meta"]))
-        edge = pd.DataFrame({name: (data[f"edge_{name}"].astype(object) if name in EDGE_TEXT else data[f"edge_{name}"])
-                             for name in readers.STATE_COLUMNS})
+        edge = pd.DataFrame(
+            {
+                name: (
+                    data[f"edge_{name}"].astype(object)
+                    if name in EDGE_TEXT
+                    else data[f"edge_{name}"]
+                )
+                for name in readers.STATE_COLUMNS
+            }
+        )
         flights = flights_from_arrays(data, info["flights"])
     t_range = tuple(info["t_range"]) if info["t_range"] is not None else None
-    return FilePart(info["source"], info["rows"], info["drops"], info["examined"], flights, edge, t_range)
+    return FilePart(
+        info["source"], info["rows"], info["drops"], info["examined"], flights, edge, t_range
+    )

@@ -31,8 +31,20 @@ INSTALL_HINT = "pip install --no-deps traffic==2.13"
 STATE_COLUMNS = ("t", "icao24", "callsign", "lat", "lon", "alt_m", "track_deg", "onground")
 
 # Source schemas: internal name -> source column. Required ones must all be present.
-TRAFFIC_SCHEMA = {"t": "timestamp", "icao24": "icao24", "lat": "latitude", "lon": "longitude", "alt_m": "altitude"}
-OPENSKY_SCHEMA = {"t": "time", "icao24": "icao24", "lat": "lat", "lon": "lon", "alt_m": "baroaltitude"}
+TRAFFIC_SCHEMA = {
+    "t": "timestamp",
+    "icao24": "icao24",
+    "lat": "latitude",
+    "lon": "longitude",
+    "alt_m": "altitude",
+}
+OPENSKY_SCHEMA = {
+    "t": "time",
+    "icao24": "icao24",
+    "lat": "lat",
+    "lon": "lon",
+    "alt_m": "baroaltitude",
+}
 
 
 def sample_path() -> Path:
@@ -71,15 +83,20 @@ MAX_COLUMNS = 1_000
 
 def _too_wide(count: int, path: Path) -> None:
     if count > MAX_COLUMNS:
-        raise InputError(f"the header has {count:,} columns, more than the {MAX_COLUMNS:,} a state-vector table may "
-                         "have (the traffic and OpenSky schemas have under 20)", path)
+        raise InputError(
+            f"the header has {count:,} columns, more than the {MAX_COLUMNS:,} a state-vector table may "
+            "have (the traffic and OpenSky schemas have under 20)",
+            path,
+        )
 
 
 def _check_csv_header(data: bytes, path: Path) -> None:
     """Refuse a csv whose first line has more than MAX_COLUMNS fields, before pandas parses it."""
     end = data.find(b"\n")
     line = data if end < 0 else data[:end]
-    if line.count(b",") + 1 > MAX_COLUMNS:  # a quick bound; quoted names may hold commas, so count properly
+    if (
+        line.count(b",") + 1 > MAX_COLUMNS
+    ):  # a quick bound; quoted names may hold commas, so count properly
         _too_wide(len(next(csv.reader([line.decode("utf-8", errors="replace")]), [])), path)
 
 
@@ -123,8 +140,12 @@ def read_table(path: Path) -> tuple[pd.DataFrame, int]:
             return pd.DataFrame.from_records(records), 0
     except InputError:
         raise
-    except Exception as err:  # pandas, pyarrow, gzip and zlib each raise their own types for a corrupt file
-        raise InputError(f"cannot read the state-vector table ({type(err).__name__}: {err})", path) from err
+    except (
+        Exception
+    ) as err:  # pandas, pyarrow, gzip and zlib each raise their own types for a corrupt file
+        raise InputError(
+            f"cannot read the state-vector table ({type(err).__name__}: {err})", path
+        ) from err
     raise InputError("unreadable format: expected .csv, .csv.gz, .parquet or .json(.gz)", path)
 
 
@@ -149,7 +170,9 @@ def _unix_seconds(column: pd.Series, name: str, source: str) -> np.ndarray:
         if min(in_ms, in_s) >= max(2, 0.01 * plausible.shape[0]):
             raise InputError(
                 f"column {name!r} mixes epoch seconds ({in_s} rows) and milliseconds ({in_ms} rows): "
-                "convert it to one unit", source)
+                "convert it to one unit",
+                source,
+            )
         return values * (1e-3 if in_ms > in_s else 1.0)
     else:
         try:
@@ -187,7 +210,9 @@ def _numbers(table: pd.DataFrame, name: str, source: str) -> np.ndarray:
         raise InputError(f"column {name!r} holds true/false values, expected numbers", source)
     if not np.isfinite(values).any() and column.notna().any():
         example = column[column.notna()].iloc[0]
-        raise InputError(f"column {name!r} holds no finite numbers (for example {example!r})", source)
+        raise InputError(
+            f"column {name!r} holds no finite numbers (for example {example!r})", source
+        )
     return values
 
 
@@ -197,7 +222,9 @@ PLAUSIBLE_CEILING_M = 15_000.0
 HIGH_QUANTILE = 0.9
 
 
-def _check_altitude_unit(metres: np.ndarray, airborne: np.ndarray, column: str, feet: bool, source: str) -> None:
+def _check_altitude_unit(
+    metres: np.ndarray, airborne: np.ndarray, column: str, feet: bool, source: str
+) -> None:
     """An InputError naming `column` and the unit it should hold when its airborne altitudes
     (as metres) are higher than aircraft fly; `feet`: the column is read as feet."""
     values = metres[airborne & np.isfinite(metres)]
@@ -210,11 +237,15 @@ def _check_altitude_unit(metres: np.ndarray, airborne: np.ndarray, column: str, 
         raise InputError(
             f"column {column!r} (feet, the traffic schema) puts a tenth of the airborne rows above "
             f"{PLAUSIBLE_CEILING_M / FT:,.0f} ft ({PLAUSIBLE_CEILING_M:,.0f} m; 90th percentile {high / FT:,.0f} ft), "
-            "higher than aircraft fly: give the altitudes in feet", source)
+            "higher than aircraft fly: give the altitudes in feet",
+            source,
+        )
     raise InputError(
         f"column {column!r} (metres, OpenSky's schema) puts a tenth of the airborne rows above "
         f"{PLAUSIBLE_CEILING_M:,.0f} m (90th percentile {high:,.0f}), higher than aircraft fly: it seems to hold "
-        f"feet; convert it to metres (feet x {FT}), or name it altitude (the traffic schema, feet)", source)
+        f"feet; convert it to metres (feet x {FT}), or name it altitude (the traffic schema, feet)",
+        source,
+    )
 
 
 def normalize_states(table: pd.DataFrame, source: str = "table") -> pd.DataFrame:
@@ -234,7 +265,10 @@ def normalize_states(table: pd.DataFrame, source: str = "table") -> pd.DataFrame
     columns = set(names)
     if set(TRAFFIC_SCHEMA.values()) <= columns:
         traffic = True
-    elif set(OPENSKY_SCHEMA.values()) - {"baroaltitude"} <= columns and columns & {"baroaltitude", "geoaltitude"}:
+    elif set(OPENSKY_SCHEMA.values()) - {"baroaltitude"} <= columns and columns & {
+        "baroaltitude",
+        "geoaltitude",
+    }:
         traffic = False
     else:
         # Name the missing columns of whichever schema the table is closer to.
@@ -244,7 +278,8 @@ def normalize_states(table: pd.DataFrame, source: str = "table") -> pd.DataFrame
         raise InputError(
             f"missing column(s) {', '.join(missing)} (closest schema: {schema}; "
             f"traffic needs {', '.join(TRAFFIC_SCHEMA.values())}; OpenSky needs "
-            f"{', '.join(OPENSKY_SCHEMA.values())} or geoaltitude)", source
+            f"{', '.join(OPENSKY_SCHEMA.values())} or geoaltitude)",
+            source,
         )
     n = len(table)
     out = pd.DataFrame(index=pd.RangeIndex(n))
@@ -262,7 +297,9 @@ def normalize_states(table: pd.DataFrame, source: str = "table") -> pd.DataFrame
         out["callsign"] = _text(table.get("callsign"), n)
         out["lat"] = _numbers(table, "lat", source)
         out["lon"] = _numbers(table, "lon", source)
-        metres = {c: _numbers(table, c, source) for c in ("baroaltitude", "geoaltitude") if c in columns}  # metres already
+        metres = {
+            c: _numbers(table, c, source) for c in ("baroaltitude", "geoaltitude") if c in columns
+        }  # metres already
         alt = metres.get("baroaltitude", np.full(n, np.nan))
         if "geoaltitude" in metres:  # only where the barometric one is missing
             alt = np.where(np.isfinite(alt), alt, metres["geoaltitude"])
@@ -270,7 +307,8 @@ def normalize_states(table: pd.DataFrame, source: str = "table") -> pd.DataFrame
         track = "heading"
     out["track_deg"] = (
         pd.to_numeric(table[track], errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan)
-        if track in columns else np.nan
+        if track in columns
+        else np.nan
     )
     out["onground"] = _as_bool(table["onground"]) if "onground" in columns else False
     airborne = ~out["onground"].to_numpy(dtype=bool)
@@ -280,7 +318,10 @@ def normalize_states(table: pd.DataFrame, source: str = "table") -> pd.DataFrame
     else:
         for column, values in metres.items():
             _check_altitude_unit(values, airborne, column, False, source)
-        out.attrs["altitude"] = ("baroaltitude" if "baroaltitude" in columns else "geoaltitude", "m")
+        out.attrs["altitude"] = (
+            "baroaltitude" if "baroaltitude" in columns else "geoaltitude",
+            "m",
+        )
     out["icao24"] = out["icao24"].str.lower()
     if not np.isfinite(out["alt_m"].to_numpy()).any():
         raise InputError("every altitude value is NaN; no arrival can be reconstructed", source)
@@ -295,11 +336,15 @@ def table_source(path: str | os.PathLike | None) -> Path:
         return sample_path()
     source = Path(path)
     if source.is_dir():
-        raise InputError("is a directory; --data must name a state-vector file (csv, csv.gz, parquet, json(.gz))",
-                         source)
+        raise InputError(
+            "is a directory; --data must name a state-vector file (csv, csv.gz, parquet, json(.gz))",
+            source,
+        )
     if not source.is_file():
-        raise InputError("state-vector table does not exist" if not source.exists() else
-                         "is not a regular file", source)
+        raise InputError(
+            "state-vector table does not exist" if not source.exists() else "is not a regular file",
+            source,
+        )
     return source
 
 
@@ -312,4 +357,3 @@ def read_source(source: Path) -> tuple[pd.DataFrame, int]:
     """(the normalised states of a table file, rows dropped because the file was cut mid-row)."""
     table, cut = read_table(source)
     return normalize_states(table, source=str(source)), cut
-

@@ -133,7 +133,12 @@ class ArrivalsParallelEnv(ParallelEnv):
         "render_fps": 10,
     }
 
-    def __init__(self, config: ArrivalsConfig | dict | None = None, render_mode: str | None = None, **overrides: Any) -> None:
+    def __init__(
+        self,
+        config: ArrivalsConfig | dict | None = None,
+        render_mode: str | None = None,
+        **overrides: Any,
+    ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} not in {self.metadata['render_modes']}")
         self.config = ArrivalsConfig.build(config, **overrides)
@@ -153,13 +158,20 @@ class ArrivalsParallelEnv(ParallelEnv):
     flight_t1 = _from_world("t1", "(F,) UNIX s: each flight's last recorded time.")
     start = _from_world("start", "UNIX s: the window start.")
     members = _from_world("members", "Flight indices of the window, by start time.")
-    agent_flights = _from_world("agent_flights", "Flight index of each agent (possible_agents order).")
+    agent_flights = _from_world(
+        "agent_flights", "Flight index of each agent (possible_agents order)."
+    )
     replay_flights = _from_world("replay_flights", "Flight index of each replayed aircraft.")
     possible_agents = _from_world("possible_agents", "Agent names, aircraft_<flight index>.")
     replay_names = _from_world("replay_names", "Names of the replayed aircraft.")
     goals = _from_world("goals", "(A, 4) each agent's goal, its recorded final state.")
-    replay_states = _from_world("replay_states", "(R, T, 4) replayed aircraft on `clock`, NaN where not airborne.")
-    clock = _from_world("clock", "(T,) UNIX s: the ticks on which replayed aircraft are tabulated (`replay_states`).")
+    replay_states = _from_world(
+        "replay_states", "(R, T, 4) replayed aircraft on `clock`, NaN where not airborne."
+    )
+    clock = _from_world(
+        "clock",
+        "(T,) UNIX s: the ticks on which replayed aircraft are tabulated (`replay_states`).",
+    )
     cycles = _from_world("cycles", "Steps flown this episode.")
     time = _from_world("time", "The simulation clock now, UNIX s.")
 
@@ -194,8 +206,13 @@ class ArrivalsParallelEnv(ParallelEnv):
         options = check_reset_options(options, "the arrivals env's")
         start = start_seconds(options.pop("start", None), "reset option start")
         if options:
-            warnings.warn(f"reset option(s) {sorted(options, key=str)} unknown to the arrivals env, ignored; it takes: start", stacklevel=2)
-        if start is not None:  # this episode's window; the next reset without it returns to the configured one
+            warnings.warn(
+                f"reset option(s) {sorted(options, key=str)} unknown to the arrivals env, ignored; it takes: start",
+                stacklevel=2,
+            )
+        if (
+            start is not None
+        ):  # this episode's window; the next reset without it returns to the configured one
             self.set_window(start, self.config.agents)
             self._window_from_option = True
         elif self._window_from_option:
@@ -286,14 +303,18 @@ class ArrivalsParallelEnv(ParallelEnv):
         cfg = self.config
         airport = get_airport(cfg.airport)
         runways = [
-            ((r.x, r.y), (r.x + r.length_m * np.cos(r.phi), r.y + r.length_m * np.sin(r.phi))) for r in airport.runways
+            ((r.x, r.y), (r.x + r.length_m * np.cos(r.phi), r.y + r.length_m * np.sin(r.phi)))
+            for r in airport.runways
         ]
         separation = getattr(cfg.cost, "separation", None)
         return {
-            "runways": runways, "size": cfg.render_size, "radius": cfg.render_radius,
+            "runways": runways,
+            "size": cfg.render_size,
+            "radius": cfg.render_radius,
             "routing": getattr(cfg.cost, "routing", None),
             "separation_radius": separation.v_xy if separation is not None else cfg.separation_xy,
-            "airspace_radius": cfg.airspace.radius, "title": airport.icao,
+            "airspace_radius": cfg.airspace.radius,
+            "title": airport.icao,
         }
 
     def scene(self):
@@ -301,7 +322,12 @@ class ArrivalsParallelEnv(ParallelEnv):
         from atc_env.envs.render import Scene  # pygame is loaded on first render only
 
         names, states, is_agent = self.airborne()
-        lost = separation_lost(states[:, None, :3], states[None, :, :3], self.config.separation_xy, self.config.separation_z)
+        lost = separation_lost(
+            states[:, None, :3],
+            states[None, :, :3],
+            self.config.separation_xy,
+            self.config.separation_z,
+        )
         np.fill_diagonal(lost, False)
         live = np.flatnonzero(self.world.alive)
         return Scene(
@@ -321,7 +347,9 @@ class ArrivalsParallelEnv(ParallelEnv):
     def _check_actions(self, actions: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
         """Live agents' indices and integer actions; anything else named clearly.  -> (A,), (A,)"""
         if not isinstance(actions, dict):
-            raise TypeError(f"actions must be a dict agent -> primitive index, got {type(actions).__name__}")
+            raise TypeError(
+                f"actions must be a dict agent -> primitive index, got {type(actions).__name__}"
+            )
         world = self.world
         alive = world.alive.tolist()
         for name, a in actions.items():
@@ -329,16 +357,29 @@ class ArrivalsParallelEnv(ParallelEnv):
             if idx is None:
                 raise ValueError(f"action for unknown agent {name!r}; agents now: {self.agents}")
             if not alive[idx] and a is not None:
-                why = f"has finished ({world.outcomes[idx]})" if world.done[idx] else "has not appeared yet"
-                raise ValueError(f"action for {name}, which {why}: step only the agents in env.agents")
+                why = (
+                    f"has finished ({world.outcomes[idx]})"
+                    if world.done[idx]
+                    else "has not appeared yet"
+                )
+                raise ValueError(
+                    f"action for {name}, which {why}: step only the agents in env.agents"
+                )
         acting = np.flatnonzero(world.alive)
         names = [self.possible_agents[a] for a in acting.tolist()]
         chosen = [actions.get(name) for name in names]
         if any(a is None for a in chosen):
-            raise ValueError(f"no action for live agent(s) {[n for n, a in zip(names, chosen) if a is None]}")
+            raise ValueError(
+                f"no action for live agent(s) {[n for n, a in zip(names, chosen) if a is None]}"
+            )
         n = self.model.n_actions  # each checked as a Python int, before numpy casts it
-        act = np.array([a if type(a) is int and 0 <= a < n else check_action(name, a, n) for name, a in zip(names, chosen)],
-                       dtype=np.int64)
+        act = np.array(
+            [
+                a if type(a) is int and 0 <= a < n else check_action(name, a, n)
+                for name, a in zip(names, chosen)
+            ],
+            dtype=np.int64,
+        )
         return acting, act
 
     def _terminations(self, acting: np.ndarray, reached: np.ndarray) -> np.ndarray:
@@ -360,18 +401,26 @@ class ArrivalsParallelEnv(ParallelEnv):
         """The reward's parts for each acting agent (atc_env/envs/rewards.py).  -> {part: (A,)}"""
         cfg = self.config
         cost = cfg.cost
-        sep = None if cost is None or cost.separation is None or acting.size == 0 else self.world.separation_rate(acting, samples, cost.separation)
+        sep = (
+            None
+            if cost is None or cost.separation is None or acting.size == 0
+            else self.world.separation_rate(acting, samples, cost.separation)
+        )
         metres = primitive_costs(before, samples, getattr(cost, "routing", None), sep)
         parts = {name: -cfg.reward_scale * value for name, value in metres.items()}
         after, goals = self.world.states[acting], self.goals[acting]
         parts["terminal"] = np.zeros(acting.size)
         if truncated.any():
-            parts["terminal"][truncated] = -cfg.reward_scale * self.cost_to_go(after[truncated], goals[truncated])
+            parts["terminal"][truncated] = -cfg.reward_scale * self.cost_to_go(
+                after[truncated], goals[truncated]
+            )
         parts["shaping"] = np.zeros(acting.size)
         if cfg.shaping_gamma is not None:
             # Phi = -scale * bound, and 0 once the arrival is over (Ng et al. 1999).
             phi_before = -cfg.reward_scale * self.cost_to_go(before, goals)
-            phi_after = np.where(terminated | truncated, 0.0, -cfg.reward_scale * self.cost_to_go(after, goals))
+            phi_after = np.where(
+                terminated | truncated, 0.0, -cfg.reward_scale * self.cost_to_go(after, goals)
+            )
             parts["shaping"] = cfg.shaping_gamma * phi_after - phi_before
         return parts
 
@@ -382,14 +431,22 @@ class ArrivalsParallelEnv(ParallelEnv):
             return np.zeros(len(self.possible_agents), dtype=bool)
         return self.world.bring_in()
 
-    def _results(self, acting, new, parts, terminated, truncated) -> tuple[dict, dict, dict, dict, dict]:
+    def _results(
+        self, acting, new, parts, terminated, truncated
+    ) -> tuple[dict, dict, dict, dict, dict]:
         """step()'s five dicts: the acting agents' results and the new agents' first ones."""
         names = [self.possible_agents[a] for a in acting]
         keys = names + [self.possible_agents[a] for a in np.flatnonzero(new)]
         pool = self.world.pool()
         observations = self._observations(keys, pool)
         table = np.stack([parts[p] for p in PARTS], axis=1)  # (A, parts)
-        infos = agent_infos(self.world, self.config, keys, {name: dict(zip(PARTS, row)) for name, row in zip(names, table.tolist())}, pool)
+        infos = agent_infos(
+            self.world,
+            self.config,
+            keys,
+            {name: dict(zip(PARTS, row)) for name, row in zip(names, table.tolist())},
+            pool,
+        )
         rewards = dict(zip(names, table.sum(axis=1).tolist()))
         term_d = dict(zip(names, terminated.tolist()))
         trunc_d = dict(zip(names, truncated.tolist()))
@@ -404,8 +461,17 @@ class ArrivalsParallelEnv(ParallelEnv):
             return {}
         cfg = self.config
         idx = np.array([self.world.index[name] for name in keys])
-        obs = observations(self.world.states[idx], self.goals[idx], idx, pool[0], pool[1], cfg.airspace, cfg.k_nearest,
-                           self.cycles, cfg.max_cycles)
+        obs = observations(
+            self.world.states[idx],
+            self.goals[idx],
+            idx,
+            pool[0],
+            pool[1],
+            cfg.airspace,
+            cfg.k_nearest,
+            self.cycles,
+            cfg.max_cycles,
+        )
         return {name: obs[m] for m, name in enumerate(keys)}
 
     def _record_trails(self) -> None:
@@ -426,20 +492,29 @@ class _CheckedActions(BaseWrapper):
         agent = self.agent_selection
         done = self.terminations[agent] or self.truncations[agent]
         if done != (action is None):
-            raise ValueError(f"{agent} has finished: step it with None (PettingZoo's AEC protocol), got {action!r}" if done
-                             else f"no action for live agent {agent}: None is a finished agent's last turn")
+            raise ValueError(
+                f"{agent} has finished: step it with None (PettingZoo's AEC protocol), got {action!r}"
+                if done
+                else f"no action for live agent {agent}: None is a finished agent's last turn"
+            )
         super().step(action if done else check_action(agent, action, self.action_space(agent).n))
 
 
-def parallel_env(config: ArrivalsConfig | dict | None = None, render_mode: str | None = None, **kwargs: Any) -> ArrivalsParallelEnv:
+def parallel_env(
+    config: ArrivalsConfig | dict | None = None, render_mode: str | None = None, **kwargs: Any
+) -> ArrivalsParallelEnv:
     """The arrivals ParallelEnv; keywords are ArrivalsConfig fields."""
     return ArrivalsParallelEnv(config, render_mode=render_mode, **kwargs)
 
 
-def raw_env(config: ArrivalsConfig | dict | None = None, render_mode: str | None = None, **kwargs: Any):
+def raw_env(
+    config: ArrivalsConfig | dict | None = None, render_mode: str | None = None, **kwargs: Any
+):
     """The AEC version, converted from the ParallelEnv (PettingZoo's agent selector needs an agent)."""
     if not (par := parallel_env(config, render_mode=render_mode, **kwargs)).possible_agents:
-        raise ValueError("agents=0: the AEC env needs one agent at least to select; replay with parallel_env(agents=0)")
+        raise ValueError(
+            "agents=0: the AEC env needs one agent at least to select; replay with parallel_env(agents=0)"
+        )
     return parallel_to_aec(par)
 
 

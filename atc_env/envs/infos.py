@@ -17,28 +17,47 @@ from atc_env.envs.world import World
 from atc_env.separation import cpa_pairs, separation_lost
 
 
-def agent_infos(world: World, config: ArrivalsConfig, keys: list[str], rewards: dict[str, dict[str, float]],
-                pool: tuple) -> dict[str, dict]:
+def agent_infos(
+    world: World,
+    config: ArrivalsConfig,
+    keys: list[str],
+    rewards: dict[str, dict[str, float]],
+    pool: tuple,
+) -> dict[str, dict]:
     """Infos of the named agents; `rewards` holds the parts of those that acted, `pool` is `World.pool()`."""
     if not keys:
         return {}
     idx = np.array([world.index[name] for name in keys])
     own = world.states[idx]
     pool, pool_owner, pool_names, pool_vel = pool
-    lost = separation_lost(own[:, None, :3], pool[None, :, :3], config.separation_xy, config.separation_z)
+    lost = separation_lost(
+        own[:, None, :3], pool[None, :, :3], config.separation_xy, config.separation_z
+    )
     itself = pool_owner[None, :] == idx[:, None]
     lost &= ~itself
     losses: list[list[str]] = [[] for _ in keys]
     for m, j in zip(*np.nonzero(lost)):  # few pairs: cheaper than a search per agent
         losses[m].append(pool_names[j])
-    pred = cpa_pairs(own[:, :3], world.velocities[idx], pool[:, :3], pool_vel, config.conflict_lookahead,
-                     config.separation_xy, config.separation_z)
+    pred = cpa_pairs(
+        own[:, :3],
+        world.velocities[idx],
+        pool[:, :3],
+        pool_vel,
+        config.conflict_lookahead,
+        config.separation_xy,
+        config.separation_z,
+    )
     conflicts: list[list[dict]] = [[] for _ in keys]
     for m, j in zip(*np.nonzero(pred.conflict & ~itself)):
-        conflicts[m].append({
-            "with": pool_names[j], "time_to_loss": float(pred.t_in[m, j]), "time_to_cpa": float(pred.t_cpa[m, j]),
-            "distance_at_cpa": float(pred.d_cpa[m, j]), "dz_at_cpa": float(pred.dz_cpa[m, j]),
-        })
+        conflicts[m].append(
+            {
+                "with": pool_names[j],
+                "time_to_loss": float(pred.t_in[m, j]),
+                "time_to_cpa": float(pred.t_cpa[m, j]),
+                "distance_at_cpa": float(pred.d_cpa[m, j]),
+                "dz_at_cpa": float(pred.dz_cpa[m, j]),
+            }
+        )
     masks = world.action_masks(own, config.airspace)
     dist = np.linalg.norm(world.goals[idx, :3] - own[:, :3], axis=1).tolist()
     now = world.time

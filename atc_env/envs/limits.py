@@ -35,7 +35,12 @@ SEPARATION_XY_MAX = 200_000.0  # m, horizontal separation minimum at most (3 NM 
 SEPARATION_Z_MAX = 15_000.0  # m, vertical separation minimum at most (1,000 ft is 305 m)
 MAX_LOOKAHEAD = 86_400.0  # s, conflict look-ahead at most (a day)
 MAX_REWARD_SCALE = 1e6  # reward per metre at most (rewards stay far from float overflow)
-START_NOISE_MAX = (100_000.0, 100_000.0, 10_000.0, math.pi)  # m, m, m, rad: std of the start states at most
+START_NOISE_MAX = (
+    100_000.0,
+    100_000.0,
+    10_000.0,
+    math.pi,
+)  # m, m, m, rad: std of the start states at most
 RENDER_SIZE_RANGE = (16, 4096)  # px, square frame
 RENDER_RADIUS_RANGE = (1_000.0, 1_000_000.0)  # m from the airport to the frame's edge
 TRAIL_LENGTH_RANGE = (1, 10_000)  # positions drawn per aircraft
@@ -66,7 +71,9 @@ def _figure(x: float) -> str:
     return f"{int(x):,}" if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
 
 
-def _number(name: str, value: Any, low: float, high: float, *, open_low: bool = False, unit: str = "") -> float:
+def _number(
+    name: str, value: Any, low: float, high: float, *, open_low: bool = False, unit: str = ""
+) -> float:
     """A finite real number in [low, high] ((low, high] with `open_low`; high may be inf); bools are no numbers."""
     if math.isinf(high):
         where = f"a finite number {'>' if open_low else '>='} {_figure(low)}"
@@ -97,8 +104,13 @@ def _whole(name: str, value: Any, low: int, high: int, floats: bool = False) -> 
     return v
 
 
-def _numbers(name: str, value: Any, check: Callable[[str, Any], Any], length: int | None = None,
-             most: int | None = None) -> None:
+def _numbers(
+    name: str,
+    value: Any,
+    check: Callable[[str, Any], Any],
+    length: int | None = None,
+    most: int | None = None,
+) -> None:
     """A tuple or list (or 1-D array) of numbers, each passing `check`, of `length` or at most `most` entries."""
     if isinstance(value, np.ndarray) and value.ndim == 1:
         value = value.tolist()
@@ -124,7 +136,9 @@ def unix_start(start: Any, name: str = "start") -> float | None:
         try:
             moment = start if isinstance(start, datetime) else datetime.fromisoformat(str(start))
         except ValueError as err:
-            raise ValueError(f"{name} {start!r} is neither UNIX seconds nor an ISO 8601 time") from err
+            raise ValueError(
+                f"{name} {start!r} is neither UNIX seconds nor an ISO 8601 time"
+            ) from err
         if moment.tzinfo is None:
             moment = moment.replace(tzinfo=timezone.utc)
         seconds = moment.timestamp()
@@ -145,9 +159,13 @@ def _airspace(name: str, value: Any) -> None:
             raise ValueError(f"{name}: unknown field(s) {unknown}; an Airspace has {list(known)}")
         value = Airspace(**value)  # its errors name the field and its rule
     if not isinstance(value, Airspace):
-        raise TypeError(f"{name} must be an atc_env.airspace.Airspace or a dict of its fields, got {_shown(value)}")
+        raise TypeError(
+            f"{name} must be an atc_env.airspace.Airspace or a dict of its fields, got {_shown(value)}"
+        )
     if not value.ceiling > 0:
-        raise ValueError(f"{name}.ceiling must be positive (it scales the observed heights), got {value.ceiling}")
+        raise ValueError(
+            f"{name}.ceiling must be positive (it scales the observed heights), got {value.ceiling}"
+        )
 
 
 def _flag(name: str, value: Any) -> None:
@@ -162,7 +180,9 @@ def _text(name: str, value: Any) -> None:
 
 def _path(name: str, value: Any) -> None:
     if value is not None and not isinstance(value, (str, os.PathLike)):
-        raise TypeError(f"{name} must be a path to state vectors (text) or None (the embedded sample), got {_shown(value)}")
+        raise TypeError(
+            f"{name} must be a path to state vectors (text) or None (the embedded sample), got {_shown(value)}"
+        )
 
 
 def _start(name: str, value: Any) -> None:
@@ -171,18 +191,31 @@ def _start(name: str, value: Any) -> None:
 
 def _agents(name: str, value: Any) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer, str, tuple, list)):
-        raise TypeError(f"{name} must be an int, a callsign or a tuple of callsigns/icao24/indices, got {value!r}")
+        raise TypeError(
+            f"{name} must be an int, a callsign or a tuple of callsigns/icao24/indices, got {value!r}"
+        )
     if isinstance(value, (tuple, list)):
         if len(value) == 0:
-            raise ValueError(f"{name} names no flight (an empty tuple); pass an int (0 for none) or callsigns/icao24/indices")
-        if not all(isinstance(a, (str, int, np.integer)) and not isinstance(a, bool) for a in value):
-            raise TypeError(f"{name} tuple entries must be callsigns, icao24 codes or flight indices, got {value!r}")
+            raise ValueError(
+                f"{name} names no flight (an empty tuple); pass an int (0 for none) or callsigns/icao24/indices"
+            )
+        if not all(
+            isinstance(a, (str, int, np.integer)) and not isinstance(a, bool) for a in value
+        ):
+            raise TypeError(
+                f"{name} tuple entries must be callsigns, icao24 codes or flight indices, got {value!r}"
+            )
     elif not isinstance(value, str) and value < 0:
         raise ValueError(f"{name} must be >= 0, got {value}")
 
 
 def _slow_speeds(name: str, value: Any) -> None:
-    _numbers(name, value, lambda n, v: _number(n, v, 0.0, math.inf, open_low=True, unit="m/s"), most=MAX_SLOW_SPEEDS)
+    _numbers(
+        name,
+        value,
+        lambda n, v: _number(n, v, 0.0, math.inf, open_low=True, unit="m/s"),
+        most=MAX_SLOW_SPEEDS,
+    )
 
 
 def _start_noise(name: str, value: Any) -> None:
@@ -206,11 +239,15 @@ RULES: dict[str, Callable[[str, Any], Any]] = {
     "replay_others": _flag,
     "dt": lambda n, v: _number(n, v, *DT_RANGE, unit="s"),
     "slow_speeds": _slow_speeds,
-    "max_cycles": lambda n, v: _whole(n, v, 1, MAX_CYCLES, floats=True),  # 50.0 steps worked before: still does
+    "max_cycles": lambda n, v: _whole(
+        n, v, 1, MAX_CYCLES, floats=True
+    ),  # 50.0 steps worked before: still does
     "k_nearest": lambda n, v: _whole(n, v, 0, MAX_K_NEAREST),
     "reward_scale": lambda n, v: _number(n, v, 0.0, MAX_REWARD_SCALE, open_low=True),
     "shaping_gamma": _optional_gamma,
-    "goal_tolerance": lambda n, v: _numbers(n, v, lambda m, x: _number(m, x, 0.0, math.inf, open_low=True), length=4),
+    "goal_tolerance": lambda n, v: _numbers(
+        n, v, lambda m, x: _number(m, x, 0.0, math.inf, open_low=True), length=4
+    ),
     "airspace": _airspace,
     "start_noise": _start_noise,
     "separation_xy": lambda n, v: _number(n, v, 0.0, SEPARATION_XY_MAX, open_low=True, unit="m"),
@@ -257,13 +294,21 @@ def check_action(agent: str, action: Any, n_actions: int) -> int:
     integer array of one element, checked before any cast to a fixed-width integer."""
     if type(action) is int:
         value = action
-    elif isinstance(action, np.ndarray) and action.size == 1 and np.issubdtype(action.dtype, np.integer):
+    elif (
+        isinstance(action, np.ndarray)
+        and action.size == 1
+        and np.issubdtype(action.dtype, np.integer)
+    ):
         value = int(action.reshape(-1)[0])
     elif isinstance(action, (int, np.integer)) and not isinstance(action, (bool, np.bool_)):
         value = int(action)
     else:
-        raise ValueError(f"action for {agent} must be an integer primitive index in 0..{n_actions - 1}, "
-                         f"got {_shown(action)}")
+        raise ValueError(
+            f"action for {agent} must be an integer primitive index in 0..{n_actions - 1}, "
+            f"got {_shown(action)}"
+        )
     if not 0 <= value < n_actions:
-        raise ValueError(f"action {value} for {agent} is out of range: actions must lie in 0..{n_actions - 1}")
+        raise ValueError(
+            f"action {value} for {agent} is out of range: actions must lie in 0..{n_actions - 1}"
+        )
     return value

@@ -15,7 +15,11 @@ import numpy as np
 from atc_env.airspace import Airspace
 
 OBS_BOUND = 2.5  # observation Box is [-OBS_BOUND, OBS_BOUND]; values are clipped into it
-GOAL_SCALE = (10_000.0, 10_000.0, 1_000.0)  # m: the goal's offsets again at the final approach's scale
+GOAL_SCALE = (
+    10_000.0,
+    10_000.0,
+    1_000.0,
+)  # m: the goal's offsets again at the final approach's scale
 N_OWN = 13  # own state (5), goal (5), goal at the approach scale (3)
 
 
@@ -24,8 +28,17 @@ def observation_size(k_nearest: int) -> int:
     return N_OWN + 6 * k_nearest + 1
 
 
-def observations(own: np.ndarray, goals: np.ndarray, agents: np.ndarray, pool: np.ndarray, pool_owner: np.ndarray,
-                 airspace: Airspace, k_nearest: int, cycles: int, max_cycles: int) -> np.ndarray:
+def observations(
+    own: np.ndarray,
+    goals: np.ndarray,
+    agents: np.ndarray,
+    pool: np.ndarray,
+    pool_owner: np.ndarray,
+    airspace: Airspace,
+    k_nearest: int,
+    cycles: int,
+    max_cycles: int,
+) -> np.ndarray:
     """float32 (M, observation_size(k_nearest)): the observations of M agents.
 
     own (M, 4) their states, goals (M, 4) theirs, agents (M,) their indices; pool (P, 4) everything

@@ -52,7 +52,9 @@ class Scene:
     is_agent: np.ndarray  # (M,) bool
     losses: np.ndarray  # (M,) bool: within the separation minima of another aircraft
     trails: tuple[np.ndarray, ...]  # (k, >=2) past positions of each aircraft
-    goals: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # (G, 4) goals of the live agents
+    goals: np.ndarray = field(
+        default_factory=lambda: np.zeros((0, 4))
+    )  # (G, 4) goals of the live agents
     goal_owners: tuple[str, ...] = ()  # (G,) the agent of each goal
 
 
@@ -70,7 +72,9 @@ class Renderer:
         title: str = "",
     ) -> None:
         if size < 64 or radius <= 0:
-            raise ValueError(f"render size must be >= 64 px and radius positive, got {size}, {radius}")
+            raise ValueError(
+                f"render size must be >= 64 px and radius positive, got {size}, {radius}"
+            )
         pygame.font.init()
         self.size = int(size)
         self.radius = float(radius)
@@ -99,12 +103,21 @@ class Renderer:
         surface.fill(BACKGROUND)
         if routing is not None:
             shade = routing_shade(routing, self.size, self.radius)
-            surface.blit(pygame.surfarray.make_surface(np.ascontiguousarray(shade.transpose(1, 0, 2))), (0, 0))
+            surface.blit(
+                pygame.surfarray.make_surface(np.ascontiguousarray(shade.transpose(1, 0, 2))),
+                (0, 0),
+            )
         centre = self.size // 2
         # Ring labels stop above the bottom band (counts line, and the cost scale when shown).
-        bottom = self.size - (4 * self.font.get_height() + max(8, self.size // 60) if routing is not None else 2 * self.font.get_height())
+        bottom = self.size - (
+            4 * self.font.get_height() + max(8, self.size // 60)
+            if routing is not None
+            else 2 * self.font.get_height()
+        )
         step = 20_000.0 if self.radius > 30_000 else 5_000.0
-        for r in np.arange(step, self.radius * 1.5, step):  # range rings, labelled on the 45 degree diagonal
+        for r in np.arange(
+            step, self.radius * 1.5, step
+        ):  # range rings, labelled on the 45 degree diagonal
             pygame.draw.circle(surface, GRID_LINE, (centre, centre), int(r * self.scale), 1)
             label = self.font.render(f"{r / 1000:.0f} km", True, RING_LABEL)
             at = centre + int(r * self.scale / np.sqrt(2.0))
@@ -113,7 +126,13 @@ class Renderer:
         if routing is not None:
             self._cost_scale(surface, routing.unseen)
         if self.airspace_radius and self.airspace_radius * self.scale < self.size:
-            pygame.draw.circle(surface, _dim(LOSS, 0.6), (centre, centre), int(self.airspace_radius * self.scale), 1)
+            pygame.draw.circle(
+                surface,
+                _dim(LOSS, 0.6),
+                (centre, centre),
+                int(self.airspace_radius * self.scale),
+                1,
+            )
         for a, b in runways:
             pa, pb = self.to_px(np.array([a, b]))
             pygame.draw.line(surface, RUNWAY, pa, pb, max(2, self.size // 200))
@@ -123,10 +142,16 @@ class Renderer:
     def _legend(self, surface: pygame.Surface) -> None:
         """Top right: what the colours and marks mean."""
         line = self.font.get_height() + 2
-        entries = [("agent", AGENT, "triangle"), ("replayed", REPLAY, "triangle"), ("agent's goal", GOAL, "diamond"),
-                   ("loss of separation", LOSS, "triangle")]
+        entries = [
+            ("agent", AGENT, "triangle"),
+            ("replayed", REPLAY, "triangle"),
+            ("agent's goal", GOAL, "diamond"),
+            ("loss of separation", LOSS, "triangle"),
+        ]
         if self.separation_radius:
-            entries.append((f"separation radius {self.separation_radius / 1000:.1f} km", _dim(AGENT), "circle"))
+            entries.append(
+                (f"separation radius {self.separation_radius / 1000:.1f} km", _dim(AGENT), "circle")
+            )
         if self.airspace_radius and self.airspace_radius * self.scale < self.size:
             entries.append(("airspace edge", _dim(LOSS, 0.6), "circle"))
         width = max(self.font.size(text)[0] for text, _, _ in entries) + line + 12
@@ -139,12 +164,19 @@ class Renderer:
             cx, cy = x0 + 4 + line // 2, y0 + 4 + n * line + line // 2
             r = max(3, line // 3)
             if mark == "triangle":
-                pygame.draw.polygon(surface, colour, ((cx + r, cy), (cx - r, cy - r), (cx - r, cy + r)))
+                pygame.draw.polygon(
+                    surface, colour, ((cx + r, cy), (cx - r, cy - r), (cx - r, cy + r))
+                )
             elif mark == "diamond":
-                pygame.draw.polygon(surface, colour, ((cx, cy - r), (cx + r, cy), (cx, cy + r), (cx - r, cy)), 1)
+                pygame.draw.polygon(
+                    surface, colour, ((cx, cy - r), (cx + r, cy), (cx, cy + r), (cx - r, cy)), 1
+                )
             else:
                 pygame.draw.circle(surface, colour, (cx, cy), r, 1)
-            surface.blit(self.font.render(text, True, TEXT), (x0 + 8 + line, cy - self.font.get_height() // 2))
+            surface.blit(
+                self.font.render(text, True, TEXT),
+                (x0 + 8 + line, cy - self.font.get_height() // 2),
+            )
 
     def _cost_scale(self, surface: pygame.Surface, default: float) -> None:
         """Bottom right: the shading's scale, cheapest routing weight 0 .. the default of unseen cells."""
@@ -157,7 +189,9 @@ class Renderer:
             pygame.draw.line(surface, colour, (x0 + i, y0), (x0 + i, y0 + height))
         pygame.draw.rect(surface, GRID_LINE, (x0, y0, width, height), 1)
         caption = self.font.render("routing cost J_a (cheapest over altitude, heading)", True, TEXT)
-        surface.blit(caption, (min(x0, self.size - caption.get_width() - 4), y0 - self.font.get_height() - 2))
+        surface.blit(
+            caption, (min(x0, self.size - caption.get_width() - 4), y0 - self.font.get_height() - 2)
+        )
         for text, x in (("0", x0), (f"{default:.0f} (unseen)", x0 + width)):
             label = self.font.render(text, True, TEXT)
             surface.blit(label, (min(x, self.size - label.get_width() - 4), y0 + height + 2))
@@ -171,7 +205,13 @@ class Renderer:
         states, is_agent, losses = scene.states, scene.is_agent, scene.losses
         for trail, agent in zip(scene.trails, is_agent):
             if len(trail) > 1:
-                pygame.draw.lines(c, _dim(AGENT if agent else REPLAY), False, self.to_px(np.asarray(trail)[:, :2]), 1)
+                pygame.draw.lines(
+                    c,
+                    _dim(AGENT if agent else REPLAY),
+                    False,
+                    self.to_px(np.asarray(trail)[:, :2]),
+                    1,
+                )
         px = self.to_px(states[:, :2]) if len(scene.names) else np.zeros((0, 2))
         where = {name: px[m] for m, name in enumerate(scene.names)}
         tri = max(4.0, self.size / 90)
@@ -180,14 +220,18 @@ class Renderer:
             if owner in where:
                 pygame.draw.line(c, _dim(GOAL, 0.3), where[owner], (gx, gy), 1)
             r = tri * 0.8
-            pygame.draw.polygon(c, GOAL, ((gx, gy - r), (gx + r, gy), (gx, gy + r), (gx - r, gy)), 1)
+            pygame.draw.polygon(
+                c, GOAL, ((gx, gy - r), (gx + r, gy), (gx, gy + r), (gx - r, gy)), 1
+            )
         for m in range(len(scene.names)):
             colour = AGENT if is_agent[m] else REPLAY
             x, y = px[m]
             if self.separation_radius:
                 r = int(self.separation_radius * self.scale)
                 if r >= 2:
-                    pygame.draw.circle(c, LOSS if losses[m] else _dim(colour), (int(x), int(y)), r, 1)
+                    pygame.draw.circle(
+                        c, LOSS if losses[m] else _dim(colour), (int(x), int(y)), r, 1
+                    )
             phi = states[m, 3]
             # Screen y points down: a bearing phi is (cos phi, -sin phi) on screen.
             nose = (x + tri * np.cos(phi), y - tri * np.sin(phi))
@@ -197,7 +241,9 @@ class Renderer:
             label = f"{scene.callsigns[m]} {max(0.0, states[m, 2] / FT / 100):03.0f}"
             c.blit(self._label(label, colour), (x + tri + 2, y - tri))
         if scene.time is not None:
-            clock = datetime.fromtimestamp(scene.time, tz=timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
+            clock = datetime.fromtimestamp(scene.time, tz=timezone.utc).strftime(
+                "%Y-%m-%d %H:%M:%S UTC"
+            )
             c.blit(self.font.render(f"{self.title}  {clock}", True, TEXT), (8, 8))
         n_agents = int(np.sum(is_agent))
         counts = f"agents {n_agents}  replayed {len(scene.names) - n_agents}  losses {int(np.sum(losses))}"

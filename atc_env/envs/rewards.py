@@ -62,13 +62,17 @@ def max_rate(cost) -> float:
     return 0.0 if routing is None else routing.largest_rate()
 
 
-def cost_to_go_bound(states: np.ndarray, goals: np.ndarray, model: DubinsAirplane, cost=None) -> np.ndarray:
+def cost_to_go_bound(
+    states: np.ndarray, goals: np.ndarray, model: DubinsAirplane, cost=None
+) -> np.ndarray:
     """Cost (m, (1 + J)-weighted) of a flyable path to the goal, an upper bound on the cheapest:
     (1 + max J_a) times `path_length_bound`.  (N, 4), (N, 4) -> (N,)"""
     return (1.0 + max_rate(cost)) * path_length_bound(states, goals, model)
 
 
-def primitive_costs(before: np.ndarray, samples: np.ndarray, routing=None, separation_rate: np.ndarray | None = None) -> dict[str, np.ndarray]:
+def primitive_costs(
+    before: np.ndarray, samples: np.ndarray, routing=None, separation_rate: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
     """Length, routing and separation parts (m) of each agent's primitive, charged as
     `Cost.path_cost` does: chord length times J at the chord's end sample.
 
@@ -80,7 +84,9 @@ def primitive_costs(before: np.ndarray, samples: np.ndarray, routing=None, separ
     zero = np.zeros(chord.shape[0])
     parts = {"length": chord.sum(axis=1), "routing": zero, "separation": zero}
     if routing is not None and chord.size:
-        parts["routing"] = (chord * routing.values(samples.reshape(-1, 4)).reshape(chord.shape)).sum(axis=1)
+        parts["routing"] = (
+            chord * routing.values(samples.reshape(-1, 4)).reshape(chord.shape)
+        ).sum(axis=1)
     if separation_rate is not None:
         parts["separation"] = (chord * separation_rate).sum(axis=1)
     return parts

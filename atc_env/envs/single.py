@@ -51,39 +51,61 @@ class SingleArrivalEnv(gymnasium.Env):
         given = dict(config) if isinstance(config, dict) else {}
         fleet = sorted({"agents", "fixed_agents"} & {*given, *overrides})
         if fleet:
-            raise ValueError(f"unknown arrivals option(s) {fleet} for the single-aircraft env: it flies one ego; pass ego=")
+            raise ValueError(
+                f"unknown arrivals option(s) {fleet} for the single-aircraft env: it flies one ego; pass ego="
+            )
         base = ArrivalsConfig.build(config, **overrides)
         # The window's arrivals are the candidate egos; each episode re-tabulates the core for its ego.
-        self.core = ArrivalsParallelEnv(replace(base, agents=0, fixed_agents=True), render_mode=render_mode)
+        self.core = ArrivalsParallelEnv(
+            replace(base, agents=0, fixed_agents=True), render_mode=render_mode
+        )
         self.base = base
-        self.window = self.core.members.copy()  # the configured window's arrivals (an episode narrows the core's)
+        self.window = (
+            self.core.members.copy()
+        )  # the configured window's arrivals (an episode narrows the core's)
         self.candidates = self._egos(ego)
-        self.episode_duration = min(base.max_cycles * base.dt, MAX_DURATION)  # s, an episode's window
+        self.episode_duration = min(
+            base.max_cycles * base.dt, MAX_DURATION
+        )  # s, an episode's window
         self.render_mode = render_mode
-        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(observation_size(base.k_nearest),), dtype=np.float32)
+        self.observation_space = spaces.Box(
+            -OBS_BOUND, OBS_BOUND, shape=(observation_size(base.k_nearest),), dtype=np.float32
+        )
         self.action_space = spaces.Discrete(self.core.model.n_actions)
         self.agent: str | None = None
 
     def _egos(self, ego) -> np.ndarray:
         """Flight indices an episode may fly: the window's arrivals, or the one named."""
-        if isinstance(ego, (bool, np.bool_)) or not isinstance(ego, (str, int, np.integer, type(None))):
-            raise TypeError(f"ego must be a callsign, an icao24 code, a flight index or None, got {ego!r} ({type(ego).__name__})")
-        return self.window if ego is None else resolve_flights(self.core.flights, self.window, (ego,))
+        if isinstance(ego, (bool, np.bool_)) or not isinstance(
+            ego, (str, int, np.integer, type(None))
+        ):
+            raise TypeError(
+                f"ego must be a callsign, an icao24 code, a flight index or None, got {ego!r} ({type(ego).__name__})"
+            )
+        return (
+            self.window if ego is None else resolve_flights(self.core.flights, self.window, (ego,))
+        )
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=check_seed(seed))
         options = check_reset_options(options, "Arrivals-v0")
         unknown = set(options) - set(RESET_OPTIONS)
         if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown, key=str)}; Arrivals-v0 takes {list(RESET_OPTIONS)}")
+            raise ValueError(
+                f"unknown reset option(s) {sorted(unknown, key=str)}; Arrivals-v0 takes {list(RESET_OPTIONS)}"
+            )
         core = self.core
         start = start_seconds(options.get("start"), "reset option start")
         pool = self.candidates if options.get("ego") is None else self._egos(options["ego"])
         if start is not None:
-            airborne = pool[(core.flight_t0[pool] <= start) & (core.flight_t1[pool] >= start + self.base.dt)]
+            airborne = pool[
+                (core.flight_t0[pool] <= start) & (core.flight_t1[pool] >= start + self.base.dt)
+            ]
             if airborne.size == 0:
                 names = [core.flights[i].callsign for i in pool[:5]]
-                raise ValueError(f"start {options['start']!r}: none of the candidate egos {names}... is airborne then")
+                raise ValueError(
+                    f"start {options['start']!r}: none of the candidate egos {names}... is airborne then"
+                )
             pool = airborne
         ego = int(pool[self.np_random.integers(pool.size)])
         begin = core.flights[ego].t0 if start is None else start
@@ -97,7 +119,13 @@ class SingleArrivalEnv(gymnasium.Env):
         if self.agent is None or self.agent not in self.core.agents:
             raise ValueError("step() called before reset() or after the episode ended")
         obs, rew, term, trunc, infos = self.core.step({self.agent: action})
-        return obs[self.agent], rew[self.agent], term[self.agent], trunc[self.agent], infos[self.agent]
+        return (
+            obs[self.agent],
+            rew[self.agent],
+            term[self.agent],
+            trunc[self.agent],
+            infos[self.agent],
+        )
 
     def action_masks(self) -> np.ndarray:
         """(15,) int8: the primitives allowed now (sb3-contrib's MaskablePPO reads this)."""

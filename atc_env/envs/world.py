@@ -40,7 +40,9 @@ def resolve_flights(flights, pool: np.ndarray, names) -> np.ndarray:
             if not 0 <= int(name) < len(flights):
                 raise ValueError(f"agent flight index {name} outside 0..{len(flights) - 1}")
             if int(name) not in pool:
-                raise ValueError(f"flight {name} ({flights[int(name)].callsign}) is not in the time window")
+                raise ValueError(
+                    f"flight {name} ({flights[int(name)].callsign}) is not in the time window"
+                )
             chosen.append(int(name))
             continue
         hits = [int(i) for i in pool if name in (flights[i].callsign, flights[i].icao24)]
@@ -66,11 +68,17 @@ class World:
         self.goal_tolerance = config.goal_tolerance
         self.model = DubinsAirplane(dt=config.dt, slow_speeds=config.slow_speeds)
         self.controls = self.model.controls  # (n_actions, 3) turn, climb, speed
-        self.sample_times = self.model.dt * np.arange(1, self.model.samples + 1) / self.model.samples
+        self.sample_times = (
+            self.model.dt * np.arange(1, self.model.samples + 1) / self.model.samples
+        )
         self.flights = cached_arrivals(config.airport, config.path)
         if not self.flights:
-            raise ValueError(f"no arrivals at {config.airport} in {config.path or 'the embedded sample'}")
-        self.t0 = np.array([f.t0 for f in self.flights])  # (F,) UNIX s, each flight's first recorded time
+            raise ValueError(
+                f"no arrivals at {config.airport} in {config.path or 'the embedded sample'}"
+            )
+        self.t0 = np.array(
+            [f.t0 for f in self.flights]
+        )  # (F,) UNIX s, each flight's first recorded time
         self.t1 = np.array([f.t1 for f in self.flights])  # (F,) UNIX s, its last
 
     # -- the window -----------------------------------------------------------------------
@@ -82,11 +90,17 @@ class World:
         members = np.flatnonzero((self.t1 >= start) & (self.t0 <= start + duration))
         members = members[np.argsort(self.t0[members], kind="stable")]
         if members.size == 0:
-            raise ValueError(f"no arrival is airborne between {iso_utc(start)} and {iso_utc(start + duration)}")
+            raise ValueError(
+                f"no arrival is airborne between {iso_utc(start)} and {iso_utc(start + duration)}"
+            )
         self.start = float(start)
         self.members = members  # flight indices of the window, by start time
         self.agent_flights = self.choose_agents(members, agents)
-        others = np.setdiff1d(members, self.agent_flights) if self.replay_others else np.zeros(0, np.int64)
+        others = (
+            np.setdiff1d(members, self.agent_flights)
+            if self.replay_others
+            else np.zeros(0, np.int64)
+        )
         self.replay_flights = others[np.argsort(self.t0[others], kind="stable")]
         self.possible_agents = [f"aircraft_{i}" for i in self.agent_flights]
         self.replay_names = [f"aircraft_{i}" for i in self.replay_flights]
@@ -121,13 +135,19 @@ class World:
 
         # Each agent appears at the first clock tick inside its recording (tick 0 if it began earlier).
         self.appear = np.array(
-            [max(0, int(math.ceil((self.t0[i] - start) / self.dt - 1e-9))) for i in self.agent_flights], dtype=np.int64
+            [
+                max(0, int(math.ceil((self.t0[i] - start) / self.dt - 1e-9)))
+                for i in self.agent_flights
+            ],
+            dtype=np.int64,
         )
         self.first_state = np.zeros((len(self.agent_flights), 4))
         for a, i in enumerate(self.agent_flights):
             t = min(start + self.appear[a] * self.dt, self.t1[i])
             self.first_state[a] = self.flights[i].state_at(np.array([t]))[0]
-        self.goals = np.array([self.flights[i].states[-1] for i in self.agent_flights]).reshape(-1, 4)
+        self.goals = np.array([self.flights[i].states[-1] for i in self.agent_flights]).reshape(
+            -1, 4
+        )
 
         self.states = self.first_state.copy()  # (A, 4) the agents' states now
         self.velocities = self.heading_velocity(self.first_state)  # (A, 3) m/s, over the last step
@@ -172,7 +192,11 @@ class World:
     def choose_agents(self, members: np.ndarray, agents) -> np.ndarray:
         """Flight indices flown by agents, by start time."""
         pool = members[self.airborne_at(self.start)[members]] if self.fixed_agents else members
-        where = f"airborne at the window start {iso_utc(self.start)}" if self.fixed_agents else "in the time window"
+        where = (
+            f"airborne at the window start {iso_utc(self.start)}"
+            if self.fixed_agents
+            else "in the time window"
+        )
         if isinstance(agents, tuple):
             chosen = resolve_flights(self.flights, members, agents)
             missing = [self.flights[i].callsign for i in chosen if i not in pool]
@@ -185,9 +209,12 @@ class World:
         if agents > pool.size:
             more = (
                 f"; or pass fixed_agents=False to let agents appear over the window ({members.size} arrivals)"
-                if self.fixed_agents else ""
+                if self.fixed_agents
+                else ""
             )
-            raise ValueError(f"agents={agents}, but only {pool.size} arrivals are {where}: ask for at most {pool.size}{more}")
+            raise ValueError(
+                f"agents={agents}, but only {pool.size} arrivals are {where}: ask for at most {pool.size}{more}"
+            )
         return pool[: int(agents)]
 
     # -- an episode -----------------------------------------------------------------------
@@ -298,7 +325,9 @@ class World:
         vel = np.concatenate([self.velocities[live], self.replay_velocities[on, k]])
         return pool, owner, names, vel
 
-    def separation_rate(self, acting: np.ndarray, samples: np.ndarray, sep: SeparationCylinders) -> np.ndarray:
+    def separation_rate(
+        self, acting: np.ndarray, samples: np.ndarray, sep: SeparationCylinders
+    ) -> np.ndarray:
         """J_o at each sample against every other aircraft in the world this step.  -> (A, n)
 
         Other agents move along their own primitive (their samples are the truth), replayed
@@ -310,7 +339,9 @@ class World:
         times = self.time - self.dt + self.sample_times  # (n,) UNIX s of the samples
         out = np.zeros(samples.shape[:2])
         for m in range(acting.size):
-            others = np.concatenate([np.delete(samples[:, :, :3], m, axis=0), replay_paths])  # (K, n, 3)
+            others = np.concatenate(
+                [np.delete(samples[:, :, :3], m, axis=0), replay_paths]
+            )  # (K, n, 3)
             cyl = replace(sep, clock=times, positions=np.ascontiguousarray(others))
             out[m] = cyl.values(samples[m], times)
         return out

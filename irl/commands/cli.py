@@ -34,12 +34,16 @@ def parse(argv: list[str]) -> Command:
     --help and input the parser rejects end in SystemExit (tyro prints the help or the problem);
     a config file it cannot use is an InputError."""
     if not argv or argv[0] not in COMMANDS:  # `atc-irl --help`, or no or an unknown command
-        return tyro.extras.subcommand_cli_from_dict(COMMANDS, args=argv, prog="atc-irl", description=DESCRIPTION)
+        return tyro.extras.subcommand_cli_from_dict(
+            COMMANDS, args=argv, prog="atc-irl", description=DESCRIPTION
+        )
     name, rest = argv[0], argv[1:]
     cls = COMMANDS[name]
     path = config_path(rest)
     default = read_config_file(cls, path, missing=tyro.MISSING) if path is not None else None
-    return tyro.cli(cls, args=rest, default=default, prog=f"atc-irl {name}", description=cls.__doc__)
+    return tyro.cli(
+        cls, args=rest, default=default, prog=f"atc-irl {name}", description=cls.__doc__
+    )
 
 
 def config_path(args: list[str]) -> str | None:
@@ -75,7 +79,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def one_line(error: BaseException) -> str:
     text = " ".join(str(error).split())
-    if isinstance(error, OSError) and error.filename is not None and str(error.filename) not in text:
+    if (
+        isinstance(error, OSError)
+        and error.filename is not None
+        and str(error.filename) not in text
+    ):
         text = f"{error.filename}: {text}"
     return text
 

@@ -34,7 +34,13 @@ from irl.commands.evaluate import evaluate
 from irl.commands.options import CrossvalCommand, EvaluateCommand, TrainCommand
 from irl.commands.train import train
 from irl.crossval import (
-    assign_folds, fold_split, plot_pooled, pool_sides, pooled_rows, read_folds, write_folds,
+    assign_folds,
+    fold_split,
+    plot_pooled,
+    pool_sides,
+    pooled_rows,
+    read_folds,
+    write_folds,
 )
 from irl.evaluate import score_plan
 from irl.folder_lock import FolderLock
@@ -63,16 +69,27 @@ def cross_validate(command: CrossvalCommand, airport, out: Path, quiet: bool) ->
         write_folds(out, flights, folds, command.seed, airport.icao, data)
     items = [(k, command, data) for k in range(command.folds)]
     with Workers(command.workers, command.ray_address) as pool:
-        with tqdm(total=command.folds, desc=f"crossval {airport.icao}", unit="fold", disable=quiet) as bar:
+        with tqdm(
+            total=command.folds, desc=f"crossval {airport.icao}", unit="fold", disable=quiet
+        ) as bar:
             inner_quiet = quiet or pool.uses_ray  # workers' bars would interleave
             results = pool.map(run_fold, [(*item, inner_quiet) for item in items], each=bar.update)
-    plain = {limit: [plain_calls(out / f"fold-{k}", command, flights, folds == k, limit, quiet)
-                     for k in range(command.folds)] for limit in command.plain_call}
+    plain = {
+        limit: [
+            plain_calls(out / f"fold-{k}", command, flights, folds == k, limit, quiet)
+            for k in range(command.folds)
+        ]
+        for limit in command.plain_call
+    }
     metrics = pooled_metrics(command, airport.icao, results, plain)
     atomic_write_json(out / METRICS_FILE, json_safe(metrics))
     baseline, learned = pooled_rows([r["evaluation"] for r in results])
-    plot_pooled(baseline, learned, f"{airport.icao}: every arrival held out once ({command.folds} folds)",
-                out / "path_difference.png")
+    plot_pooled(
+        baseline,
+        learned,
+        f"{airport.icao}: every arrival held out once ({command.folds} folds)",
+        out / "path_difference.png",
+    )
     if not quiet:
         print(format_summary(metrics))
     return metrics
@@ -87,19 +104,39 @@ def run_fold(item: tuple, _shared=None) -> dict:
     model = fold_dir / "model"
     if not _finished(model):
         flights = load_arrivals(airport, data, **dataclasses.asdict(command.data_options))
-        folds = read_folds(Path(command.out), flights, command.folds, command.seed, airport.icao, data)
+        folds = read_folds(
+            Path(command.out), flights, command.folds, command.seed, airport.icao, data
+        )
         resume = (model / "config.json").exists()
-        trained = TrainCommand(out=model, airport=command.airport, data=command.data, data_options=command.data_options,
-                               seed=command.seed, resume=resume, train=command.train)
+        trained = TrainCommand(
+            out=model,
+            airport=command.airport,
+            data=command.data,
+            data_options=command.data_options,
+            seed=command.seed,
+            resume=resume,
+            train=command.train,
+        )
         with Workers(1) as one:
             train(airport, trained, one, quiet=quiet, split=fold_split(folds, k))
     sha = file_sha256(model / COST_META_FILE)
-    found = {"evaluation": _evaluated(model, fold_dir / "eval", sha, command, command.max_expansions, quiet, True)}
+    found = {
+        "evaluation": _evaluated(
+            model, fold_dir / "eval", sha, command, command.max_expansions, quiet, True
+        )
+    }
     found["training_budget"] = None
     if command.training_budget:
         _, cfg, _ = check_model_folder(model)
-        found["training_budget"] = _evaluated(model, fold_dir / "eval-training-budget", sha, command,
-                                              cfg.planner.max_expansions, quiet, False)
+        found["training_budget"] = _evaluated(
+            model,
+            fold_dir / "eval-training-budget",
+            sha,
+            command,
+            cfg.planner.max_expansions,
+            quiet,
+            False,
+        )
     return found
 
 
@@ -111,8 +148,15 @@ def _finished(model: Path) -> bool:
     return True
 
 
-def _evaluated(model: Path, out: Path, sha: str, command: CrossvalCommand, budget: int | None, quiet: bool,
-               separation: bool) -> dict:
+def _evaluated(
+    model: Path,
+    out: Path,
+    sha: str,
+    command: CrossvalCommand,
+    budget: int | None,
+    quiet: bool,
+    separation: bool,
+) -> dict:
     """The fold's evaluation at `budget` expansions: the metrics.json already there if it names
     this model and budget, else a new evaluation."""
     path = out / METRICS_FILE
@@ -121,17 +165,31 @@ def _evaluated(model: Path, out: Path, sha: str, command: CrossvalCommand, budge
             kept = json.loads(path.read_text())
         except (OSError, json.JSONDecodeError):
             kept = None
-        if isinstance(kept, dict) and kept.get("model_cost_sha256") == sha and (
-                budget is None or kept.get("max_expansions") == budget):
+        if (
+            isinstance(kept, dict)
+            and kept.get("model_cost_sha256") == sha
+            and (budget is None or kept.get("max_expansions") == budget)
+        ):
             return kept
-    asked = EvaluateCommand(model=model, out=out, max_expansions=budget, time_limit=command.time_limit,
-                            separation=separation and command.separation)
+    asked = EvaluateCommand(
+        model=model,
+        out=out,
+        max_expansions=budget,
+        time_limit=command.time_limit,
+        separation=separation and command.separation,
+    )
     with Workers(1) as one:
         return json.loads(json.dumps(json_safe(evaluate(model, out, asked, one, quiet=True))))
 
 
-def plain_calls(fold_dir: Path, command: CrossvalCommand, flights: list, held: np.ndarray, limit: float,
-                quiet: bool) -> dict:
+def plain_calls(
+    fold_dir: Path,
+    command: CrossvalCommand,
+    flights: list,
+    held: np.ndarray,
+    limit: float,
+    quiet: bool,
+) -> dict:
     """The plain call at `limit` s on the fold's held-out flights: `plan(s, g, load_cost(model),
     time_limit=limit)` and `plan(s, g, time_limit=limit)`, scored like the evaluation; kept in
     fold-K/eval/plain-{limit}s.json for the fold's current model."""
@@ -147,7 +205,9 @@ def plain_calls(fold_dir: Path, command: CrossvalCommand, flights: list, held: n
     routing_only = dataclasses.replace(learned, separation=None)
     heldout = [f for f, h in zip(flights, held) if h]
     rows: dict[str, list] = {"baseline": [], "learned": []}
-    for f in tqdm(heldout, desc=f"plain call {limit:g} s, {fold_dir.name}", unit="flight", disable=quiet):
+    for f in tqdm(
+        heldout, desc=f"plain call {limit:g} s, {fold_dir.name}", unit="flight", disable=quiet
+    ):
         for side, cost in (("baseline", None), ("learned", routing_only)):
             result = plan(f.states[0], f.states[-1], cost, time_limit=limit, t0=float(f.t0))
             rows[side].append(score_plan(f, result, routing_only, cfg.spacing).as_dict())
@@ -156,7 +216,9 @@ def plain_calls(fold_dir: Path, command: CrossvalCommand, flights: list, held: n
     return found
 
 
-def pooled_metrics(command: CrossvalCommand, airport: str, results: list[dict], plain: dict) -> dict:
+def pooled_metrics(
+    command: CrossvalCommand, airport: str, results: list[dict], plain: dict
+) -> dict:
     """DIR/metrics.json: per budget the pooled figures (irl.crossval.pool_sides), and every row."""
     budgets = {"evaluation": [r["evaluation"] for r in results]}
     if all(r["training_budget"] is not None for r in results):
@@ -170,32 +232,51 @@ def pooled_metrics(command: CrossvalCommand, airport: str, results: list[dict], 
         rows[name] = {"baseline": baseline, "learned": learned}
     evaluation = budgets["evaluation"]
     return {
-        "airport": airport, "folds": command.folds, "seed": command.seed,
+        "airport": airport,
+        "folds": command.folds,
+        "seed": command.seed,
         "evaluation_max_expansions": evaluation[0].get("max_expansions"),
         "training_max_expansions": evaluation[0].get("training_max_expansions"),
-        "fold_models": [str(Path(command.out) / f"fold-{k}" / "model") for k in range(command.folds)],
-        "pooled": pooled, "per_flight": rows,
+        "fold_models": [
+            str(Path(command.out) / f"fold-{k}" / "model") for k in range(command.folds)
+        ],
+        "pooled": pooled,
+        "per_flight": rows,
         "method": "every arrival held out once; means over flights with 95% percentile-bootstrap intervals "
-                  "(flights resampled, irl/crossval.py)",
+        "(flights resampled, irl/crossval.py)",
     }
 
 
 def format_summary(metrics: dict) -> str:
     """The pooled table: one row per budget."""
-    lines = [f"{metrics['airport']}, {metrics['folds']} folds, every arrival held out once "
-             f"({metrics['pooled']['evaluation']['n_flights']} flights)"]
-    header = ("budget", "length only", "learned J_a (95% CI)", "ratio", "both dirs", "bound<=2", "farther")
+    lines = [
+        f"{metrics['airport']}, {metrics['folds']} folds, every arrival held out once "
+        f"({metrics['pooled']['evaluation']['n_flights']} flights)"
+    ]
+    header = (
+        "budget",
+        "length only",
+        "learned J_a (95% CI)",
+        "ratio",
+        "both dirs",
+        "bound<=2",
+        "farther",
+    )
     table = [header]
     for name, p in metrics["pooled"].items():
         b, l = p["baseline"]["min_path_diff_m"], p["learned"]["min_path_diff_m"]
         lo, hi = l["ci95"]
-        table.append((name.replace("_", " "), f"{b['mean'] / 1e3:.2f} km",
-                      f"{l['mean'] / 1e3:.2f} km ({lo / 1e3:.2f}-{hi / 1e3:.2f})",
-                      f"{p['ratio_learned_to_baseline']['value']:.2f}",
-                      f"{p['learned']['symmetric_diff_m']['mean'] / 1e3:.2f} km",
-                      f"{p['learned']['n_bound_at_most_2']}/{p['n_flights']}",
-                      f"{p['n_learned_farther_than_baseline']}/{p['n_flights']}"))
+        table.append(
+            (
+                name.replace("_", " "),
+                f"{b['mean'] / 1e3:.2f} km",
+                f"{l['mean'] / 1e3:.2f} km ({lo / 1e3:.2f}-{hi / 1e3:.2f})",
+                f"{p['ratio_learned_to_baseline']['value']:.2f}",
+                f"{p['learned']['symmetric_diff_m']['mean'] / 1e3:.2f} km",
+                f"{p['learned']['n_bound_at_most_2']}/{p['n_flights']}",
+                f"{p['n_learned_farther_than_baseline']}/{p['n_flights']}",
+            )
+        )
     width = [max(len(r[i]) for r in table) for i in range(len(header))]
     lines += ["  ".join(c.ljust(w) for c, w in zip(r, width)) for r in table]
     return "\n".join(lines)
-

@@ -93,10 +93,20 @@ def plot_arrivals(flights: list[Flight], airport: Airport, path: Path) -> None:
         for ax in (top, zoom):
             ax.plot(xs, ys, color="black", lw=2.0, solid_capstyle="butt")
         # Label at the threshold, pushed back along the approach so parallel runways stay legible.
-        zoom.annotate(end.ident, (end.x / 1000, end.y / 1000), fontsize=6, ha="center", va="center",
-                      xytext=(-14 * ux, -14 * uy), textcoords="offset points")
-    corners = [abs(v) for e in airport.runways
-               for v in (e.x, e.y, e.x + e.length_m * np.cos(e.phi), e.y + e.length_m * np.sin(e.phi))]
+        zoom.annotate(
+            end.ident,
+            (end.x / 1000, end.y / 1000),
+            fontsize=6,
+            ha="center",
+            va="center",
+            xytext=(-14 * ux, -14 * uy),
+            textcoords="offset points",
+        )
+    corners = [
+        abs(v)
+        for e in airport.runways
+        for v in (e.x, e.y, e.x + e.length_m * np.cos(e.phi), e.y + e.length_m * np.sin(e.phi))
+    ]
     extent = max(corners, default=3000.0) / 1000 + 1.5
     zoom.set_xlim(-extent, extent)
     zoom.set_ylim(-extent, extent)
@@ -128,7 +138,9 @@ def run(command: DataCommand) -> dict:
     """Print a summary of the arrivals at the command's airport and write OUT/<airport>_arrivals.png."""
     info = get_airport(command.airport)
     output_folder(command.out)
-    flights, report = load_arrivals_report(info, command.data, **dataclasses.asdict(command.data_options))
+    flights, report = load_arrivals_report(
+        info, command.data, **dataclasses.asdict(command.data_options)
+    )
     summary = summarize(flights, info)
     summary["rows"], summary["dropped"] = report.rows, report.drops
     png = Path(command.out) / f"{info.icao}_arrivals.png"

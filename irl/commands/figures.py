@@ -19,12 +19,32 @@ from atc_env.envs import arrivals
 from atc_env.errors import InputError, output_folder, read_json, require_mapping
 from irl.commands.data import max_airborne
 from irl.commands.options import FiguresCommand
-from irl.figures import env_frame, expert_vs_learner, gain_picks, path_difference, routing_cost_map, training_curves
-from irl.model_folder import CONFIG_FILE, CURVES_FILE, check_model_folder, load_cost, read_data_options, read_records
+from irl.figures import (
+    env_frame,
+    expert_vs_learner,
+    gain_picks,
+    path_difference,
+    routing_cost_map,
+    training_curves,
+)
+from irl.model_folder import (
+    CONFIG_FILE,
+    CURVES_FILE,
+    check_model_folder,
+    load_cost,
+    read_data_options,
+    read_records,
+)
 from planners import PlannerConfig, plan
 
 METRICS_FILE = "metrics.json"
-FIGURES = ("path_difference.png", CURVES_FILE, "expert_vs_learner_3d.png", "routing_cost_map.png", "env_frame.png")
+FIGURES = (
+    "path_difference.png",
+    CURVES_FILE,
+    "expert_vs_learner_3d.png",
+    "routing_cost_map.png",
+    "env_frame.png",
+)
 
 
 def run(command: FiguresCommand) -> list[Path]:
@@ -35,7 +55,11 @@ def run(command: FiguresCommand) -> list[Path]:
     metrics = read_metrics(evaluation / METRICS_FILE)
     out = output_folder(command.out)
     airport = get_airport(settings["airport"])
-    flights = load_arrivals(airport, settings["data"], **dataclasses.asdict(read_data_options(settings, model / CONFIG_FILE)))
+    flights = load_arrivals(
+        airport,
+        settings["data"],
+        **dataclasses.asdict(read_data_options(settings, model / CONFIG_FILE)),
+    )
     heldout = evaluated_flights(flights, metrics, evaluation / METRICS_FILE)
     learned = load_cost(model)
     paths = [out / name for name in FIGURES]
@@ -53,8 +77,15 @@ def run(command: FiguresCommand) -> list[Path]:
     expert_vs_learner(heldout, plans, metrics, paths[2], picks)
     routing_cost_map(learned, heldout, paths[3])
     start = max_airborne(flights)[1] if command.frame_start is None else command.frame_start
-    env = arrivals.parallel_env(airport=airport.icao, path=settings["data"], start=start, agents=0, fixed_agents=False,
-                                cost=learned, render_mode="rgb_array")
+    env = arrivals.parallel_env(
+        airport=airport.icao,
+        path=settings["data"],
+        start=start,
+        agents=0,
+        fixed_agents=False,
+        cost=learned,
+        render_mode="rgb_array",
+    )
     env.reset(seed=0)
     env_frame(env.render(), paths[4])
     env.close()
@@ -76,10 +107,18 @@ def evaluated_flights(flights: list, metrics: dict, path: Path) -> list:
     """The held-out flights the evaluation planned, in its order (matched by icao24 and start time)."""
     found = []
     for entry in metrics["heldout"]:
-        match = [f for f in flights if isinstance(entry, dict) and f.icao24 == entry.get("icao24")
-                 and abs(float(f.t0) - float(entry.get("t0", "nan"))) < 1.0]
+        match = [
+            f
+            for f in flights
+            if isinstance(entry, dict)
+            and f.icao24 == entry.get("icao24")
+            and abs(float(f.t0) - float(entry.get("t0", "nan"))) < 1.0
+        ]
         if not match:
-            raise InputError(f"held-out flight {entry!r} is not in the model's data (another model's evaluation?)", path)
+            raise InputError(
+                f"held-out flight {entry!r} is not in the model's data (another model's evaluation?)",
+                path,
+            )
         found.append(match[0])
     if len(found) != len(metrics["per_flight"]["learned"]):
         raise InputError("its per-flight rows and held-out flights differ in number", path)

@@ -26,8 +26,15 @@ from planners.search.config import PlannerConfig
 
 
 # The env settings the command sets, by the flags that set them (for the messages).
-FLAGS = {"airport": "--airport", "path": "--data", "start": "--start", "duration": "--duration",
-         "separation_xy": "--separation-nm (in m)", "separation_z": "--separation-ft (in m)", "slow_speeds": "--slow-speeds"}
+FLAGS = {
+    "airport": "--airport",
+    "path": "--data",
+    "start": "--start",
+    "duration": "--duration",
+    "separation_xy": "--separation-nm (in m)",
+    "separation_z": "--separation-ft (in m)",
+    "slow_speeds": "--slow-speeds",
+}
 
 
 def check(command: FlyCommand) -> tuple[float, ...]:
@@ -35,9 +42,18 @@ def check(command: FlyCommand) -> tuple[float, ...]:
     own rules (`atc_env.envs.limits.check_settings`), the plan budget by the planner's
     (`PlannerConfig`). -> the agents' slow speeds; a bad value is a ValueError or TypeError naming its flag."""
     slow = slow_speeds(command)
-    check_settings({"airport": command.airport, "path": command.data, "start": command.start, "duration": command.duration,
-                    "separation_xy": command.separation_nm * NM, "separation_z": command.separation_ft * FT,
-                    "slow_speeds": slow}, names=FLAGS)
+    check_settings(
+        {
+            "airport": command.airport,
+            "path": command.data,
+            "start": command.start,
+            "duration": command.duration,
+            "separation_xy": command.separation_nm * NM,
+            "separation_z": command.separation_ft * FT,
+            "slow_speeds": slow,
+        },
+        names=FLAGS,
+    )
     check_seed(command.seed)
     try:
         PlannerConfig(time_limit=command.time_limit, max_expansions=command.max_expansions)
@@ -56,12 +72,25 @@ def run(command: FlyCommand) -> dict:
     out = output_folder(command.out)
     frames: list[np.ndarray] = []
     report = fly(
-        airport, path=command.data, cost=cost, start=command.start, duration=command.duration,
-        n_agents=None if command.agents == "all" else command.agents, time_limit=command.time_limit, seed=command.seed,
-        max_expansions=command.max_expansions, on_frame=frames.append, frame_every=command.frame_every,
-        separation_xy=command.separation_nm * NM, separation_z=command.separation_ft * FT, hard=not command.soft_only,
-        soft_cylinders=command.soft_cylinders, slow_speeds=slow, baseline=command.baseline,
-        path_difference=average_min_path_difference, allow_other_airport=command.any_airport,
+        airport,
+        path=command.data,
+        cost=cost,
+        start=command.start,
+        duration=command.duration,
+        n_agents=None if command.agents == "all" else command.agents,
+        time_limit=command.time_limit,
+        seed=command.seed,
+        max_expansions=command.max_expansions,
+        on_frame=frames.append,
+        frame_every=command.frame_every,
+        separation_xy=command.separation_nm * NM,
+        separation_z=command.separation_ft * FT,
+        hard=not command.soft_only,
+        soft_cylinders=command.soft_cylinders,
+        slow_speeds=slow,
+        baseline=command.baseline,
+        path_difference=average_min_path_difference,
+        allow_other_airport=command.any_airport,
         progress=lambda label, total: tqdm(total=total, desc=f"fly {label}", unit="aircraft"),
     )
     print_report(report)
@@ -81,10 +110,14 @@ def slow_speeds(command: FlyCommand) -> tuple[float, ...]:
 
 
 def print_report(report: dict) -> None:
-    print(f"{report['airport']}: {len(report['agents'])} planner agents, {report['replayed']} replayed, "
-          f"{report['steps']} steps, {report['seconds']:.0f} s ({report['seconds_per_aircraft']:.1f} s per aircraft)")
-    print(f"{'agent':<14}{'callsign':<10}{'goal':<6}{'path km':>9}{'recorded':>10}{'diff km':>9}{'plans':>7}{'timeouts':>10}"
-          f"{'delay s':>9}")
+    print(
+        f"{report['airport']}: {len(report['agents'])} planner agents, {report['replayed']} replayed, "
+        f"{report['steps']} steps, {report['seconds']:.0f} s ({report['seconds_per_aircraft']:.1f} s per aircraft)"
+    )
+    print(
+        f"{'agent':<14}{'callsign':<10}{'goal':<6}{'path km':>9}{'recorded':>10}{'diff km':>9}{'plans':>7}{'timeouts':>10}"
+        f"{'delay s':>9}"
+    )
     for a in report["agents"]:
         diff = a.get("path_difference_km")
         print(
@@ -98,13 +131,18 @@ def print_report(report: dict) -> None:
     rows.append(("recordings", report["recordings"]))
     for label, part in rows:
         sep = part["separation"]
-        cells = ", ".join(f"{k} {v['pairs_in_loss']} ({v['seconds_in_loss']:.0f} s)" for k, v in sep.items() if v["pairs_in_loss"]
-                          or k != "replay-replay" or label == "recordings")
+        cells = ", ".join(
+            f"{k} {v['pairs_in_loss']} ({v['seconds_in_loss']:.0f} s)"
+            for k, v in sep.items()
+            if v["pairs_in_loss"] or k != "replay-replay" or label == "recordings"
+        )
         pd = part.get("path_difference", {})
         extra = f"; path difference {pd['mean_km']:.2f} km" if pd else ""
         print(f"{label}: pairs in loss of separation: {cells or 'none'}{extra}")
     if "path_difference_ratio_to_routing_only" in report:
-        print(f"path difference / routing-only: {report['path_difference_ratio_to_routing_only']:.3f}")
+        print(
+            f"path difference / routing-only: {report['path_difference_ratio_to_routing_only']:.3f}"
+        )
 
 
 def save_gif(frames: list[np.ndarray], path: Path, fps: int = 10) -> None:
@@ -113,5 +151,15 @@ def save_gif(frames: list[np.ndarray], path: Path, fps: int = 10) -> None:
     if not frames:
         raise ValueError("no frames to write")
     images = [Image.fromarray(f).quantize(colors=64) for f in frames]
-    atomic_write(path, lambda fh: images[0].save(fh, format="GIF", save_all=True, append_images=images[1:],
-                                                 duration=int(1000 / fps), loop=0, optimize=True))
+    atomic_write(
+        path,
+        lambda fh: images[0].save(
+            fh,
+            format="GIF",
+            save_all=True,
+            append_images=images[1:],
+            duration=int(1000 / fps),
+            loop=0,
+            optimize=True,
+        ),
+    )

@@ -59,7 +59,9 @@ class PlanCommand(Source):
 
     flight: int = 0  # index of the arrival (sorted by start time)
     model: Path | None = None  # trained model folder (None: path length only)
-    any_airport: bool = False  # plan with a --model trained at another airport than --airport (refused otherwise)
+    any_airport: bool = (
+        False  # plan with a --model trained at another airport than --airport (refused otherwise)
+    )
     time_limit: float = 5.0  # s, the planner's wall-clock budget
     out: Path = Path("runs/plan")  # folder for the PNG
 
@@ -69,10 +71,16 @@ class FlyCommand(Recordings):
     """Fly a window of arrivals with planner agents among replayed traffic: fly.gif and separation.json."""
 
     model: Path | None = None  # trained model folder (None: path length only)
-    any_airport: bool = False  # fly a --model trained at another airport than --airport (refused otherwise)
-    start: float | str | None = None  # window start, UNIX s or ISO 8601 UTC (None: the first arrival)
+    any_airport: bool = (
+        False  # fly a --model trained at another airport than --airport (refused otherwise)
+    )
+    start: float | str | None = (
+        None  # window start, UNIX s or ISO 8601 UTC (None: the first arrival)
+    )
     duration: float = 3600.0  # s, window length
-    agents: int | Literal["all"] = 4  # how many arrivals of the window planner agents fly, or all of them
+    agents: int | Literal["all"] = (
+        4  # how many arrivals of the window planner agents fly, or all of them
+    )
     time_limit: float | None = 2.0  # s, planner budget per plan (wall clock)
     max_expansions: int | None = None  # planner budget per plan, expansions (deterministic)
     separation_nm: float = 3.0  # NM, horizontal separation minimum (e.g. 5 en route)
@@ -103,7 +111,9 @@ class TrainCommand(Source):
     workers: int = 1
     # Join a running Ray cluster (`ray start --head`; HOST:6379 or auto) instead of a local instance.
     ray_address: str | None = None
-    train: TrainConfig = field(default_factory=TrainConfig)  # the training hyperparameters (irl.config)
+    train: TrainConfig = field(
+        default_factory=TrainConfig
+    )  # the training hyperparameters (irl.config)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -113,9 +123,15 @@ class EvaluateCommand(Command):
     model: Path  # model folder written by `atc-irl train`
     out: Path  # folder for metrics.json and the figures
     time_limit: float | None = None  # s, planner wall-clock limit (None: 4x training's)
-    max_expansions: int | None = None  # planner budget of the comparison, expansions (None: 4x training's)
-    max_flights: int | None = None  # evaluate only the first N held-out flights by start time (None: all)
-    separation: bool = True  # also plan the held-out flights in sequence and count losses of separation
+    max_expansions: int | None = (
+        None  # planner budget of the comparison, expansions (None: 4x training's)
+    )
+    max_flights: int | None = (
+        None  # evaluate only the first N held-out flights by start time (None: all)
+    )
+    separation: bool = (
+        True  # also plan the held-out flights in sequence and count losses of separation
+    )
     # Plans at once (1: in this process; more start a local Ray instance); results do not change.
     workers: int = 1
     # Join a running Ray cluster (`ray start --head`; HOST:6379 or auto) instead of a local instance.
@@ -126,7 +142,9 @@ class EvaluateCommand(Command):
 class SpacingCommand(Source):
     """The spacing recorded pairs kept within 1,000 ft, per flow phase: spacing.json and spacing.png."""
 
-    model: Path | None = None  # trained model folder whose learned thresholds are drawn beside it (None: none)
+    model: Path | None = (
+        None  # trained model folder whose learned thresholds are drawn beside it (None: none)
+    )
     out: Path = Path("runs/spacing")  # folder for spacing.json and spacing.png
 
 
@@ -135,9 +153,13 @@ class FiguresCommand(Command):
     """Draw a trained model's figures (evaluation, routing-cost map, training curves, an env frame) into a folder."""
 
     model: Path  # model folder written by `atc-irl train`
-    eval: Path | None = None  # folder written by `atc-irl evaluate` for this model (None: MODEL/eval)
+    eval: Path | None = (
+        None  # folder written by `atc-irl evaluate` for this model (None: MODEL/eval)
+    )
     out: Path  # folder for the figures
-    frame_start: float | str | None = None  # UNIX s or ISO 8601 UTC of the env frame (None: when most arrivals are airborne)
+    frame_start: float | str | None = (
+        None  # UNIX s or ISO 8601 UTC of the env frame (None: when most arrivals are airborne)
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -150,24 +172,38 @@ class CrossvalCommand(Source):
     seed: int = 0  # seed of the folds and of every training
     # Evaluation budget of each fold's comparison, expansions (None: 4x training's, as `evaluate`).
     max_expansions: int | None = None
-    time_limit: float | None = None  # s, planner wall-clock safety net of that comparison (None: 4x training's)
-    training_budget: bool = True  # also evaluate each fold at the training budget (fold-K/eval-training-budget)
+    time_limit: float | None = (
+        None  # s, planner wall-clock safety net of that comparison (None: 4x training's)
+    )
+    training_budget: bool = (
+        True  # also evaluate each fold at the training budget (fold-K/eval-training-budget)
+    )
     # s, wall-clock budgets of the plain call `plan(s, g, irl.load_cost(fold model), time_limit=T)`
     # on every held-out flight, next to `plan(s, g, time_limit=T)`; run one plan at a time after
     # the trainings, so the clock measures one search ((): none).
     plain_call: tuple[float, ...] = (1.0, 5.0)
-    separation: bool = False  # also plan each fold's held-out flights in sequence and count losses of separation
+    separation: bool = (
+        False  # also plan each fold's held-out flights in sequence and count losses of separation
+    )
     # Folds trained at once (1: one after the other in this process; more start a local Ray
     # instance, one fold a worker); results do not change.
     workers: int = 1
     # Join a running Ray cluster (`ray start --head`; HOST:6379 or auto) instead of a local instance.
     ray_address: str | None = None
-    train: TrainConfig = field(default_factory=TrainConfig)  # the training hyperparameters of every fold (irl.config)
+    train: TrainConfig = field(
+        default_factory=TrainConfig
+    )  # the training hyperparameters of every fold (irl.config)
 
 
 COMMANDS: dict[str, type[Command]] = {
-    "data": DataCommand, "plan": PlanCommand, "fly": FlyCommand, "train": TrainCommand,
-    "evaluate": EvaluateCommand, "crossval": CrossvalCommand, "spacing": SpacingCommand, "figures": FiguresCommand,
+    "data": DataCommand,
+    "plan": PlanCommand,
+    "fly": FlyCommand,
+    "train": TrainCommand,
+    "evaluate": EvaluateCommand,
+    "crossval": CrossvalCommand,
+    "spacing": SpacingCommand,
+    "figures": FiguresCommand,
 }
 
 
@@ -184,14 +220,27 @@ def read_config_file(cls: type[Command], path: Path, missing: Any = None) -> Com
     except OSError as err:
         raise InputError(f"cannot read the config file ({err.strerror or err})", path) from err
     try:
-        data = tomllib.loads(text.decode("utf-8")) if path.suffix.lower() == ".toml" else json.loads(text)
+        data = (
+            tomllib.loads(text.decode("utf-8"))
+            if path.suffix.lower() == ".toml"
+            else json.loads(text)
+        )
     except (UnicodeDecodeError, json.JSONDecodeError, tomllib.TOMLDecodeError) as err:
-        raise InputError(f"is not valid {'TOML' if path.suffix.lower() == '.toml' else 'JSON'} ({err})", path) from err
+        raise InputError(
+            f"is not valid {'TOML' if path.suffix.lower() == '.toml' else 'JSON'} ({err})", path
+        ) from err
     if not isinstance(data, dict):
         raise InputError("must hold an object of the command's settings", path)
-    base = {f.name: (f.default_factory() if f.default_factory is not dataclasses.MISSING else
-                     missing if f.default is dataclasses.MISSING else f.default)
-            for f in dataclasses.fields(cls)}
+    base = {
+        f.name: (
+            f.default_factory()
+            if f.default_factory is not dataclasses.MISSING
+            else missing
+            if f.default is dataclasses.MISSING
+            else f.default
+        )
+        for f in dataclasses.fields(cls)
+    }
     return cls(**{**base, **_settings(cls, data, base, path, "")})
 
 
@@ -203,14 +252,24 @@ def _settings(cls: type, data: dict, base: dict, path: Path, where: str) -> dict
     for key, value in data.items():
         name = str(key).replace("-", "_")
         if name not in names or name == "config":
-            raise InputError(f"unknown setting {where}{key} (known: {', '.join(n for n in names if n != 'config')})", path)
+            raise InputError(
+                f"unknown setting {where}{key} (known: {', '.join(n for n in names if n != 'config')})",
+                path,
+            )
         hint = hints[name]
         if dataclasses.is_dataclass(hint):
             if not isinstance(value, dict):
-                raise InputError(f"{where}{name} must be an object of settings, found {value!r}", path)
+                raise InputError(
+                    f"{where}{name} must be an object of settings, found {value!r}", path
+                )
             nested = base[name]
-            changes = _settings(hint, value, {f.name: getattr(nested, f.name) for f in dataclasses.fields(hint)},
-                                path, f"{where}{name}.")
+            changes = _settings(
+                hint,
+                value,
+                {f.name: getattr(nested, f.name) for f in dataclasses.fields(hint)},
+                path,
+                f"{where}{name}.",
+            )
             try:
                 values[name] = dataclasses.replace(nested, **changes)
             except ValueError as err:  # the nested configuration's own checks
@@ -239,7 +298,10 @@ def _value(value: Any, hint: Any, path: Path, where: str) -> Any:
         if isinstance(value, (list, tuple)):
             kinds = [args[0]] * len(value) if len(args) == 2 and args[1] is Ellipsis else list(args)
             if len(kinds) == len(value):
-                return tuple(_value(v, k, path, f"{where}[{i}]") for i, (v, k) in enumerate(zip(value, kinds)))
+                return tuple(
+                    _value(v, k, path, f"{where}[{i}]")
+                    for i, (v, k) in enumerate(zip(value, kinds))
+                )
     elif hint is bool:
         if isinstance(value, bool):
             return value
@@ -256,4 +318,6 @@ def _value(value: Any, hint: Any, path: Path, where: str) -> Any:
         if isinstance(value, str):
             return Path(value)
     shown = getattr(hint, "__name__", None) if origin is None else None
-    raise InputError(f"{where} must be {shown or str(hint).replace('typing.', '')}, found {value!r}", path)
+    raise InputError(
+        f"{where} must be {shown or str(hint).replace('typing.', '')}, found {value!r}", path
+    )

@@ -32,7 +32,9 @@ def run(command: PlanCommand) -> PlanResult:
     flights = load_arrivals(airport, command.data, **dataclasses.asdict(command.data_options))
     index = command.flight
     if not 0 <= index < len(flights):
-        raise ValueError(f"flight {index} out of range: {airport.icao} has {len(flights)} arrivals (0..{len(flights) - 1})")
+        raise ValueError(
+            f"flight {index} out of range: {airport.icao} has {len(flights)} arrivals (0..{len(flights) - 1})"
+        )
     f = flights[index]
     result = plan(f.states[0], f.states[-1], cost, time_limit=command.time_limit, t0=f.t0)
     print(_summary(airport.icao, index, f, result, cost))
@@ -41,10 +43,18 @@ def run(command: PlanCommand) -> PlanResult:
 
 
 def _summary(airport, index, f, r: PlanResult, cost) -> str:
-    kind = "path length only" if cost is None else "routing" if cost.separation is None else "routing + separation"
+    kind = (
+        "path length only"
+        if cost is None
+        else "routing"
+        if cost.separation is None
+        else "routing + separation"
+    )
     if r.timed_out:
-        return (f"{airport} flight {index} ({f.callsign}): no plan within the budget "
-                f"({r.expansions} expansions, {r.seconds:.2f} s, {r.status}) [{kind}]")
+        return (
+            f"{airport} flight {index} ({f.callsign}): no plan within the budget "
+            f"({r.expansions} expansions, {r.seconds:.2f} s, {r.status}) [{kind}]"
+        )
     recorded = (cost or Cost()).path_cost(f.states, f.t)
     return (
         f"{airport} flight {index} ({f.callsign}) [{kind}]: {len(r.actions)} primitives, cost {r.cost:,.0f} "
@@ -69,8 +79,12 @@ def _draw(f, r: PlanResult, png: Path, airport: str, index: int) -> None:
         side.plot((times - f.t0) / 60.0, dense[:, 2], color="tab:blue", lw=1.5, label="plan")
     top.plot(f.x[0] / 1e3, f.y[0] / 1e3, "o", color="tab:green", label="start")
     top.plot(f.x[-1] / 1e3, f.y[-1] / 1e3, "*", color="tab:red", ms=12, label="goal")
-    top.set(xlabel="east (km)", ylabel="north (km)", aspect="equal",
-            title=f"{airport} arrival {index}: {'timed out' if r.timed_out else f'cost {r.cost / 1e3:,.1f} km-eq'}")
+    top.set(
+        xlabel="east (km)",
+        ylabel="north (km)",
+        aspect="equal",
+        title=f"{airport} arrival {index}: {'timed out' if r.timed_out else f'cost {r.cost / 1e3:,.1f} km-eq'}",
+    )
     side.set(xlabel="minutes since start", ylabel="height above airport (m)", title="altitude")
     for ax in (top, side):
         ax.grid(alpha=0.3)

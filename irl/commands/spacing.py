@@ -43,18 +43,30 @@ def summary_line(report: dict) -> str:
     every = report["table"]["all"]
     if not every["pairs"]:
         return f"{report['airport']}: no recorded pairs within 1,000 ft (spacing.json, spacing.png)"
-    inside = f", {every['inside_learned_v_xy']:.0%} inside v_xy" if "inside_learned_v_xy" in every else ""
-    return (f"recorded pairs within 1,000 ft: {every['pairs']}, closest spacing median {every['median_km']:.1f} km"
-            f"{inside} (spacing.json, spacing.png)")
+    inside = (
+        f", {every['inside_learned_v_xy']:.0%} inside v_xy"
+        if "inside_learned_v_xy" in every
+        else ""
+    )
+    return (
+        f"recorded pairs within 1,000 ft: {every['pairs']}, closest spacing median {every['median_km']:.1f} km"
+        f"{inside} (spacing.json, spacing.png)"
+    )
 
 
-def spacing_report(flights: list[Flight], airport: Airport, v_xy: float | None, v_z: float | None,
-                   out: str | Path) -> dict:
+def spacing_report(
+    flights: list[Flight], airport: Airport, v_xy: float | None, v_z: float | None, out: str | Path
+) -> dict:
     """Write spacing.json and spacing.png into `out`; returns the JSON dict."""
     records = recorded_spacing(flights, airport)
     table = spacing_table(records, v_xy)
-    report = {"airport": airport.icao, "rule": "closest horizontal spacing of recorded pairs while within 1,000 ft",
-              "learned": {"v_xy_m": v_xy, "v_z_m": v_z}, "table": table, "pairs": records}
+    report = {
+        "airport": airport.icao,
+        "rule": "closest horizontal spacing of recorded pairs while within 1,000 ft",
+        "learned": {"v_xy_m": v_xy, "v_z_m": v_z},
+        "table": table,
+        "pairs": records,
+    }
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "spacing.json", json.dumps(report, indent=2))
@@ -72,13 +84,17 @@ def _plot(records: list[dict], v_xy: float | None, airport: str, path: Path) -> 
     bins = np.arange(0.0, 30.5, 1.0)
     data = [[r["closest_xy_m"] / 1e3 for r in records if r["phase"] == p] for p in PHASES]
     ax.hist(data, bins=bins, stacked=True, label=list(PHASES))
-    ax.axvline(SEPARATION_XY / 1e3, color="k", ls="--", label=f"3 NM ({SEPARATION_XY / 1e3:.2f} km)")
+    ax.axvline(
+        SEPARATION_XY / 1e3, color="k", ls="--", label=f"3 NM ({SEPARATION_XY / 1e3:.2f} km)"
+    )
     if v_xy is not None:
         ax.axvline(v_xy / 1e3, color="r", label=f"learned v_xy ({v_xy / 1e3:.2f} km)")
     ax.set_xlabel("closest horizontal spacing while within 1,000 ft, km")
     ax.set_ylabel("recorded pairs")
-    ax.set_title(f"{airport}: spacing the recorded traffic kept ({len(records)} pairs, {NM / 1e3 * 3:.1f} km = 3 NM)",
-                 fontsize=10)
+    ax.set_title(
+        f"{airport}: spacing the recorded traffic kept ({len(records)} pairs, {NM / 1e3 * 3:.1f} km = 3 NM)",
+        fontsize=10,
+    )
     ax.legend(fontsize=8)
     fig.tight_layout()
     atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=110))

@@ -73,9 +73,13 @@ class PlannerAgent:
     plan: Any = field(default=None, init=False)  # the current PlanResult
     plans: int = field(default=0, init=False)  # plans made
     timeouts: int = field(default=0, init=False)  # plans that found no solution
-    unconstrained: int = field(default=0, init=False)  # plans made with the soft cost alone (start rule)
+    unconstrained: int = field(
+        default=0, init=False
+    )  # plans made with the soft cost alone (start rule)
     lookahead_replans: int = field(default=0, init=False)  # replans the look-ahead check asked for
-    delayed: int = field(default=0, init=False)  # plans flown as a traffic-free plan slowed down (speed control)
+    delayed: int = field(
+        default=0, init=False
+    )  # plans flown as a traffic-free plan slowed down (speed control)
     delay_units: int = field(default=0, init=False)  # their delay units (30 s each)
     version: int = field(default=0, init=False)  # bumped at every new plan (others see it changed)
     _known: dict = field(default_factory=dict, init=False)  # agent -> plan version planned against
@@ -111,16 +115,24 @@ class PlannerAgent:
 
         With hard minima, a search that finds nothing is retried once with the soft cost alone."""
         from planners.agents.delays import slow_down
-        from planners.search.arastar import plan, planner_config  # the search (numba) loads on first use
+        from planners.search.arastar import (
+            plan,
+            planner_config,
+        )  # the search (numba) loads on first use
 
         cost = self.planning_cost(env, others)
         # The env's own goal region and airspace and its constant-speed primitives (the first 15
         # of its model's; slow ones only through speed control): a plan the env truncates is no plan.
         search_model = dataclasses.replace(env.model, slow_speeds=())
         config = planner_config(
-            cost, self.config, time_limit=self.time_limit, max_expansions=self.max_expansions,
-            proof_share=self.proof_share, model=search_model,
-            goal_tolerance=tuple(env.config.goal_tolerance), airspace=env.config.airspace,
+            cost,
+            self.config,
+            time_limit=self.time_limit,
+            max_expansions=self.max_expansions,
+            proof_share=self.proof_share,
+            model=search_model,
+            goal_tolerance=tuple(env.config.goal_tolerance),
+            airspace=env.config.airspace,
         )
         start, goal = env.agent_state(self.agent), env.goal(self.agent)
         result = plan(start, goal, cost, config, t0=env.time)
@@ -128,17 +140,25 @@ class PlannerAgent:
         hard = cost.separation is not None and cost.separation.hard_xy is not None
         soft_only = False
         if hard and (result.timed_out or len(result.actions) == 0):
-            soft = dataclasses.replace(cost, separation=dataclasses.replace(cost.separation, hard_xy=None, hard_z=None,
-                                                                            hard_from=None))
+            soft = dataclasses.replace(
+                cost,
+                separation=dataclasses.replace(
+                    cost.separation, hard_xy=None, hard_z=None, hard_from=None
+                ),
+            )
             result = plan(start, goal, soft, config, t0=env.time)
             self.plans += 1
             self.unconstrained += 1
             soft_only = True
         if hard and env.model.slow_speeds:  # speed control: the traffic-free plan, slowed down
-            free = plan(start, goal, dataclasses.replace(cost, separation=None), config, t0=env.time)
+            free = plan(
+                start, goal, dataclasses.replace(cost, separation=None), config, t0=env.time
+            )
             self.plans += 1
             slowed = slow_down(free, env.model, cost, env.time)
-            if slowed is not None and (soft_only or result.timed_out or slowed[0].cost < result.cost):
+            if slowed is not None and (
+                soft_only or result.timed_out or slowed[0].cost < result.cost
+            ):
                 result, units = slowed
                 self.delayed += 1
                 self.delay_units += units
@@ -170,9 +190,19 @@ class PlannerAgent:
         if params is None:
             shape = dict(v_xy=self.traffic_xy, v_z=self.traffic_z, u=self.traffic_u)
         else:
-            shape = dict(v_xy=params.v_xy, v_z=params.v_z, u=params.u, unit_xy=params.unit_xy, unit_z=params.unit_z)
+            shape = dict(
+                v_xy=params.v_xy,
+                v_z=params.v_z,
+                u=params.u,
+                unit_xy=params.unit_xy,
+                unit_z=params.unit_z,
+            )
         if self.hard_xy is not None:
-            shape.update(hard_xy=self.hard_xy, hard_z=self.hard_z, hard_from=self._hard_from(env, clock, positions))
+            shape.update(
+                hard_xy=self.hard_xy,
+                hard_z=self.hard_z,
+                hard_from=self._hard_from(env, clock, positions),
+            )
         cyl = SeparationCylinders(clock=clock, positions=positions, **shape)
         return dataclasses.replace(base, separation=cyl)
 
@@ -182,8 +212,9 @@ class PlannerAgent:
         k = min(int(np.searchsorted(clock, env.time - 1e-6)), positions.shape[1] - 1)
         here = env.agent_state(self.agent)[:3]
         with np.errstate(invalid="ignore"):
-            inside = (np.hypot(positions[:, k, 0] - here[0], positions[:, k, 1] - here[1]) < self.hard_xy) & (
-                np.abs(positions[:, k, 2] - here[2]) < self.hard_z)
+            inside = (
+                np.hypot(positions[:, k, 0] - here[0], positions[:, k, 1] - here[1]) < self.hard_xy
+            ) & (np.abs(positions[:, k, 2] - here[2]) < self.hard_z)
         return np.where(inside, env.time + self.grace, -np.inf)
 
     def conflict_ahead(self, env, others: list["PlannerAgent"]) -> bool:
@@ -191,7 +222,7 @@ class PlannerAgent:
         that this plan was not made against (closest point of approach per 30 s segment)."""
         clock = obstacle_clock(env)
         now = int(np.searchsorted(clock, env.time - 1e-6))
-        ticks = clock[now: now + int(self.lookahead // env.config.dt) + 1]
+        ticks = clock[now : now + int(self.lookahead // env.config.dt) + 1]
         if ticks.size < 2:
             return False
         mine = None
@@ -203,8 +234,12 @@ class PlannerAgent:
             mine = self.positions_on(ticks) if mine is None else mine
             theirs = other.positions_on(ticks)
             both = np.isfinite(mine).all(axis=1) & np.isfinite(theirs).all(axis=1)
-            if both.sum() >= 2 and segment_conflicts(mine[both], theirs[both], env.config.dt,
-                                                     self.hard_xy, self.hard_z)[0]:
+            if (
+                both.sum() >= 2
+                and segment_conflicts(
+                    mine[both], theirs[both], env.config.dt, self.hard_xy, self.hard_z
+                )[0]
+            ):
                 return True
         return False
 

@@ -41,23 +41,35 @@ def delay_speed(model: DubinsAirplane) -> tuple[int, int] | None:
     return best
 
 
-def delayed_actions(actions: np.ndarray, model: DubinsAirplane, units: int, spacing: int = SPACING) -> np.ndarray | None:
+def delayed_actions(
+    actions: np.ndarray, model: DubinsAirplane, units: int, spacing: int = SPACING
+) -> np.ndarray | None:
     """`actions` with `units` delay units in the earliest runs of k equal constant-speed
     primitives at least `spacing` primitives apart (the last primitive, which may stop early in
     the goal region, excluded); None when the plan has too few runs.  (K,) -> (K + units,)"""
     found = delay_speed(model)
     if found is None:
-        raise ValueError(f"the model has no slow speed of speed x k / (k + 1) to delay with, got {model.speeds}")
+        raise ValueError(
+            f"the model has no slow speed of speed x k / (k + 1) to delay with, got {model.speeds}"
+        )
     return _with_units(actions, *found, model.per_speed, units, spacing)
 
 
-def _with_units(actions: np.ndarray, k: int, offset: int, per_speed: int, units: int, spacing: int) -> np.ndarray | None:
+def _with_units(
+    actions: np.ndarray, k: int, offset: int, per_speed: int, units: int, spacing: int
+) -> np.ndarray | None:
     """`delayed_actions` for a known delaying speed (k, offset of its primitives)."""
     out, i, done, free_from = [], 0, 0, 0
     body = len(actions) - 1
     while i < len(actions):
         a = int(actions[i])
-        if done < units and i >= free_from and i + k <= body and a < per_speed and np.all(actions[i:i + k] == a):
+        if (
+            done < units
+            and i >= free_from
+            and i + k <= body
+            and a < per_speed
+            and np.all(actions[i : i + k] == a)
+        ):
             out.extend([a + offset] * (k + 1))
             free_from = i + max(spacing, k)
             i += k
@@ -68,8 +80,9 @@ def _with_units(actions: np.ndarray, k: int, offset: int, per_speed: int, units:
     return np.array(out, dtype=np.int64) if done == units else None
 
 
-def slow_down(result: PlanResult, model: DubinsAirplane, cost: Cost, t0: float,
-              max_units: int = 10) -> tuple[PlanResult, int] | None:
+def slow_down(
+    result: PlanResult, model: DubinsAirplane, cost: Cost, t0: float, max_units: int = 10
+) -> tuple[PlanResult, int] | None:
     """The cheapest of `result` flown with 0..max_units delay units under `cost` (with its hard
     minima, +inf inside them) and its units, or None when none has a finite cost. Its `epsilon`
     is inf: no bound is proven for it. `model` is the env's (with the slow speed); `result` a
@@ -93,13 +106,31 @@ def slow_down(result: PlanResult, model: DubinsAirplane, cost: Cost, t0: float,
     return best, best_units
 
 
-def _rolled_out(result: PlanResult, actions: np.ndarray, model: DubinsAirplane, t0: float) -> PlanResult:
+def _rolled_out(
+    result: PlanResult, actions: np.ndarray, model: DubinsAirplane, t0: float
+) -> PlanResult:
     """A plan of `actions` from `result`'s start, its last primitive stopping where `result`'s did."""
     states = model.rollout(result.states[0], actions)
     n = model.samples
-    if result.final_samples < n:  # the last primitive stops early: at its final sample inside the region
+    if (
+        result.final_samples < n
+    ):  # the last primitive stops early: at its final sample inside the region
         states[-1] = model.propagate(states[-2], actions[-1], model.dt * result.final_samples / n)
     times = t0 + model.dt * np.arange(len(actions) + 1, dtype=np.float64)
     times[-1] = t0 + model.dt * (len(actions) - 1 + result.final_samples / n)
-    return PlanResult(states, actions, times, math.inf, math.inf, result.expansions, result.seconds, False, [],
-                      result.time_to_first, result.final_samples, result.status, model, result.heuristic_seconds)
+    return PlanResult(
+        states,
+        actions,
+        times,
+        math.inf,
+        math.inf,
+        result.expansions,
+        result.seconds,
+        False,
+        [],
+        result.time_to_first,
+        result.final_samples,
+        result.status,
+        model,
+        result.heuristic_seconds,
+    )

@@ -40,7 +40,14 @@ from gymnasium import spaces
 
 from atc_env.airspace import Airspace, in_goal_region
 from atc_env.envs.rewards import primitive_costs
-from planners.heuristics.kernels import H_GUIDE_ON, H_LINE_SCALE, dubins_heuristic, greedy_guide, heuristic_params, length_bound
+from planners.heuristics.kernels import (
+    H_GUIDE_ON,
+    H_LINE_SCALE,
+    dubins_heuristic,
+    greedy_guide,
+    heuristic_params,
+    length_bound,
+)
 from planners.search.arastar import check_cost, planner_config
 
 GAP_CAP = 8.0  # log(1 + gap / L) above this (a gap of ~3,000 straight primitives) is clipped
@@ -52,7 +59,9 @@ def values_nb(states, hp, guide, guide3d):
     out = np.empty(states.shape[0])
     for n in range(states.shape[0]):
         x, y, z, phi = states[n, 0], states[n, 1], states[n, 2], states[n, 3]
-        v = max(length_bound(x, y, z, phi, hp) * hp[H_LINE_SCALE], dubins_heuristic(x, y, z, phi, hp))
+        v = max(
+            length_bound(x, y, z, phi, hp) * hp[H_LINE_SCALE], dubins_heuristic(x, y, z, phi, hp)
+        )
         if hp[H_GUIDE_ON] != 0.0:
             v = max(v, greedy_guide(x, y, z, phi, hp, guide, guide3d))
         out[n] = v
@@ -62,18 +71,31 @@ def values_nb(states, hp, guide, guide3d):
 class LookAhead:
     """V and the look-ahead over `depth` primitives for one goal under one cost (module docstring)."""
 
-    def __init__(self, start: np.ndarray, goal: np.ndarray, cost=None, model=None, depth: int = 2,
-                 airspace: Airspace | None = None) -> None:
+    def __init__(
+        self,
+        start: np.ndarray,
+        goal: np.ndarray,
+        cost=None,
+        model=None,
+        depth: int = 2,
+        airspace: Airspace | None = None,
+    ) -> None:
         if int(depth) != depth or not 1 <= depth <= 3:
-            raise ValueError(f"depth must be 1, 2 or 3 primitives (15^depth sequences a step), got {depth}")
+            raise ValueError(
+                f"depth must be 1, 2 or 3 primitives (15^depth sequences a step), got {depth}"
+            )
         self.cost = check_cost(cost)
         config = planner_config(self.cost)
         if model is not None or airspace is not None:
-            config = config.replace(model=model or config.model, airspace=airspace or config.airspace)
+            config = config.replace(
+                model=model or config.model, airspace=airspace or config.airspace
+            )
         self.model, self.depth, self.airspace = config.model, int(depth), config.airspace
         self.goal = np.asarray(goal, dtype=np.float64)
         self.tolerance = np.asarray(config.goal_tolerance, dtype=np.float64)
-        hp, _, _, self.guide, self.guide3d = heuristic_params(np.asarray(start, dtype=np.float64), self.goal, self.cost, config)
+        hp, _, _, self.guide, self.guide3d = heuristic_params(
+            np.asarray(start, dtype=np.float64), self.goal, self.cost, config
+        )
         hp = hp.copy()
         hp[H_GUIDE_ON] = 1.0 if self.cost.routing is not None else 0.0
         self.hp = hp
@@ -82,7 +104,9 @@ class LookAhead:
         self.episode = None  # set by `for_episode`: which env episode this look-ahead is for
 
     @classmethod
-    def for_episode(cls, env: gymnasium.Env, depth: int = 2, previous: "LookAhead | None" = None) -> "LookAhead":
+    def for_episode(
+        cls, env: gymnasium.Env, depth: int = 2, previous: "LookAhead | None" = None
+    ) -> "LookAhead":
         """The look-ahead of an `Arrivals-v0` env's current episode (its ego's goal, the env's
         cost, model and airspace): `previous` again while the episode is the same one."""
         single = env.unwrapped
@@ -90,7 +114,14 @@ class LookAhead:
         key = (id(core), core.start, agent, depth)
         if previous is not None and previous.episode == key:
             return previous
-        look = cls(core.agent_state(agent), core.goal(agent), core.config.cost, core.model, depth, core.config.airspace)
+        look = cls(
+            core.agent_state(agent),
+            core.goal(agent),
+            core.config.cost,
+            core.model,
+            depth,
+            core.config.airspace,
+        )
         look.episode = key
         return look
 
@@ -122,7 +153,9 @@ class LookAhead:
             flown[~finished & ~self.airspace.contains(ends)] = np.inf  # the env truncates there
         q_seq = flown + np.where(finished, 0.0, self.value(ends))
         order = np.lexsort((q_seq, first))  # by first action, cheapest first
-        head = order[np.r_[0, np.flatnonzero(np.diff(first[order])) + 1]]  # cheapest per first action
+        head = order[
+            np.r_[0, np.flatnonzero(np.diff(first[order])) + 1]
+        ]  # cheapest per first action
         return q_seq[head], finished[head]
 
 
@@ -136,7 +169,14 @@ class CostToGoObservation(gymnasium.ObservationWrapper):
         base = env.observation_space
         n = env.action_space.n
         low = np.concatenate([base.low, np.zeros(2 * n + 1, dtype=np.float32)])
-        high = np.concatenate([base.high, np.full(n, GAP_CAP, np.float32), np.ones(n, np.float32), [np.float32(GAP_CAP)]])
+        high = np.concatenate(
+            [
+                base.high,
+                np.full(n, GAP_CAP, np.float32),
+                np.ones(n, np.float32),
+                [np.float32(GAP_CAP)],
+            ]
+        )
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self._lookahead: LookAhead | None = None
 

@@ -24,7 +24,13 @@ import numpy as np
 
 from atc_env.data.airports import Airport
 from atc_env.envs import arrivals
-from atc_env.separation import LOOKAHEAD, SEPARATION_XY, SEPARATION_Z, SeparationTracker, recorded_separation
+from atc_env.separation import (
+    LOOKAHEAD,
+    SEPARATION_XY,
+    SEPARATION_Z,
+    SeparationTracker,
+    recorded_separation,
+)
 from planners.agents.agent import PlannerAgent, act_all
 
 # (planned states (M, 4), recorded states (N, 4), recorded times (N,)) -> m; irl.metrics'
@@ -100,48 +106,125 @@ def fly(
     if frame_every < 1:
         raise ValueError(f"frame_every must be >= 1, got {frame_every}")
     if not (separation_xy > 0 and separation_z > 0):
-        raise ValueError(f"separation minima must be positive metres, got {separation_xy}, {separation_z}")
+        raise ValueError(
+            f"separation minima must be positive metres, got {separation_xy}, {separation_z}"
+        )
     if soft_cylinders not in SOFT_CYLINDERS:
         raise ValueError(f"soft_cylinders must be one of {SOFT_CYLINDERS}, got {soft_cylinders!r}")
     cost, traffic = pilot_cost(cost, soft_cylinders, separation_xy, separation_z)
-    probe = arrivals.parallel_env(airport=airport.icao, path=path, start=start, duration=duration, agents=0, fixed_agents=False)
+    probe = arrivals.parallel_env(
+        airport=airport.icao,
+        path=path,
+        start=start,
+        duration=duration,
+        agents=0,
+        fixed_agents=False,
+    )
     n_window = len(probe.members)
     n = n_window if n_agents is None else int(n_agents)
     if not 0 <= n <= n_window:
-        raise ValueError(f"n_agents must lie in 0..{n_window} (arrivals in the window), got {n_agents}")
+        raise ValueError(
+            f"n_agents must lie in 0..{n_window} (arrivals in the window), got {n_agents}"
+        )
     dt = probe.config.dt
     settings = dict(
-        airport=airport.icao, path=path, start=probe.start, duration=duration, agents=n, cost=cost,
-        max_cycles=max_cycles or int(math.ceil(duration / dt)) + 120, render_size=render_size,
-        separation_xy=separation_xy, separation_z=separation_z, slow_speeds=tuple(slow_speeds),
+        airport=airport.icao,
+        path=path,
+        start=probe.start,
+        duration=duration,
+        agents=n,
+        cost=cost,
+        max_cycles=max_cycles or int(math.ceil(duration / dt)) + 120,
+        render_size=render_size,
+        separation_xy=separation_xy,
+        separation_z=separation_z,
+        slow_speeds=tuple(slow_speeds),
         fixed_agents=False,  # the window's first n arrivals, each appearing when its flight begins
         allow_other_airport=allow_other_airport,
     )
-    pilot = dict(time_limit=time_limit, max_expansions=max_expansions, lookahead=lookahead,
-                 hard_xy=separation_xy if hard else None, hard_z=separation_z if hard else None, **traffic)
-    run = _rollout(settings, cost, pilot, seed, on_frame=on_frame, frame_every=frame_every,
-                   lookahead=lookahead, path_difference=path_difference, progress=progress, label="separated")
+    pilot = dict(
+        time_limit=time_limit,
+        max_expansions=max_expansions,
+        lookahead=lookahead,
+        hard_xy=separation_xy if hard else None,
+        hard_z=separation_z if hard else None,
+        **traffic,
+    )
+    run = _rollout(
+        settings,
+        cost,
+        pilot,
+        seed,
+        on_frame=on_frame,
+        frame_every=frame_every,
+        lookahead=lookahead,
+        path_difference=path_difference,
+        progress=progress,
+        label="separated",
+    )
     report = {
-        "airport": probe.config.airport, "start": probe.start, "duration_s": duration, "seed": seed,
-        "time_limit_s": time_limit, "max_expansions": max_expansions, "hard_minima": hard, "soft_cylinders": soft_cylinders,
-        "lookahead_s": lookahead, "slow_speeds_m_s": list(slow_speeds), **run["report"],
-        "recordings": recorded_separation(probe, run["clock"], separation_xy, separation_z, lookahead),
+        "airport": probe.config.airport,
+        "start": probe.start,
+        "duration_s": duration,
+        "seed": seed,
+        "time_limit_s": time_limit,
+        "max_expansions": max_expansions,
+        "hard_minima": hard,
+        "soft_cylinders": soft_cylinders,
+        "lookahead_s": lookahead,
+        "slow_speeds_m_s": list(slow_speeds),
+        **run["report"],
+        "recordings": recorded_separation(
+            probe, run["clock"], separation_xy, separation_z, lookahead
+        ),
     }
     if baseline:
-        routing_only = _rollout(settings, cost, {**pilot, "avoid_traffic": False}, seed, on_frame=None, frame_every=1,
-                                lookahead=lookahead, path_difference=path_difference, progress=progress,
-                                label="routing only")["report"]
-        report["routing_only"] = {k: routing_only[k] for k in ("seconds", "seconds_per_aircraft", "path_difference",
-                                                              "loss_counts", "separation", "losses", "agents")}
-        mine, theirs = report["path_difference"].get("mean_km"), routing_only["path_difference"].get("mean_km")
+        routing_only = _rollout(
+            settings,
+            cost,
+            {**pilot, "avoid_traffic": False},
+            seed,
+            on_frame=None,
+            frame_every=1,
+            lookahead=lookahead,
+            path_difference=path_difference,
+            progress=progress,
+            label="routing only",
+        )["report"]
+        report["routing_only"] = {
+            k: routing_only[k]
+            for k in (
+                "seconds",
+                "seconds_per_aircraft",
+                "path_difference",
+                "loss_counts",
+                "separation",
+                "losses",
+                "agents",
+            )
+        }
+        mine, theirs = (
+            report["path_difference"].get("mean_km"),
+            routing_only["path_difference"].get("mean_km"),
+        )
         if mine is not None and theirs:
             report["path_difference_ratio_to_routing_only"] = round(mine / theirs, 3)
     return report
 
 
-def _rollout(settings: dict, cost, pilot: dict, seed: int, *, on_frame: Callable[[np.ndarray], Any] | None,
-             frame_every: int, lookahead: float, path_difference: PathDifference | None, progress: Progress | None,
-             label: str) -> dict:
+def _rollout(
+    settings: dict,
+    cost,
+    pilot: dict,
+    seed: int,
+    *,
+    on_frame: Callable[[np.ndarray], Any] | None,
+    frame_every: int,
+    lookahead: float,
+    path_difference: PathDifference | None,
+    progress: Progress | None,
+    label: str,
+) -> dict:
     """One rollout of the window with planner agents. -> report part, tick clock; frames go to `on_frame`."""
     frames = on_frame is not None
     env = arrivals.parallel_env(**settings, render_mode="rgb_array" if frames else None)
@@ -174,12 +257,15 @@ def _rollout(settings: dict, cost, pilot: dict, seed: int, *, on_frame: Callable
             # a primitive that reached the goal stops at its first sample inside (the env's state)
             k = int(np.argmin(np.linalg.norm(samples[:, :3] - end[:3], axis=1)))
             flown[a].append(samples[: k + 1])
-            slow_steps[a] += int(u >= env.model.per_speed)  # primitives past the first speed's are slower
+            slow_steps[a] += int(
+                u >= env.model.per_speed
+            )  # primitives past the first speed's are slower
             if term[a] or trunc[a]:
                 if bar is not None:
                     bar.update(1)
                 outcome[a] = {
-                    "callsign": infos[a]["callsign"], "reached_goal": bool(term[a]),
+                    "callsign": infos[a]["callsign"],
+                    "reached_goal": bool(term[a]),
                     "landed_at": env.time if term[a] else None,
                     "distance_to_goal_m": infos[a]["distance_to_goal"],
                 }
@@ -196,29 +282,60 @@ def _rollout(settings: dict, cost, pilot: dict, seed: int, *, on_frame: Callable
     for p in pilots:
         name = p.agent
         flight = env.flight(name)
-        info = outcome.get(name, {"callsign": flight.callsign, "reached_goal": False, "landed_at": None, "distance_to_goal_m": None})
+        info = outcome.get(
+            name,
+            {
+                "callsign": flight.callsign,
+                "reached_goal": False,
+                "landed_at": None,
+                "distance_to_goal_m": None,
+            },
+        )
         states = np.vstack(flown[name]) if flown[name] else np.zeros((0, 4))
-        length = float(np.sum(np.linalg.norm(np.diff(states[:, :3], axis=0), axis=1))) if len(states) > 1 else 0.0
+        length = (
+            float(np.sum(np.linalg.norm(np.diff(states[:, :3], axis=0), axis=1)))
+            if len(states) > 1
+            else 0.0
+        )
         entry = {
-            "agent": name, **info, "icao24": flight.icao24, "planned_path_km": round(length / 1000, 3),
-            "recorded_path_km": round(float(np.sum(np.linalg.norm(np.diff(flight.states[:, :3], axis=0), axis=1))) / 1000, 3),
-            "plans": p.plans, "planner_timeouts": p.timeouts, "unconstrained_plans": p.unconstrained,
-            "lookahead_replans": p.lookahead_replans, "slow_steps": slow_steps[name],
-            "delayed_plans": p.delayed, "delay_units": p.delay_units,
+            "agent": name,
+            **info,
+            "icao24": flight.icao24,
+            "planned_path_km": round(length / 1000, 3),
+            "recorded_path_km": round(
+                float(np.sum(np.linalg.norm(np.diff(flight.states[:, :3], axis=0), axis=1))) / 1000,
+                3,
+            ),
+            "plans": p.plans,
+            "planner_timeouts": p.timeouts,
+            "unconstrained_plans": p.unconstrained,
+            "lookahead_replans": p.lookahead_replans,
+            "slow_steps": slow_steps[name],
+            "delayed_plans": p.delayed,
+            "delay_units": p.delay_units,
         }
         if path_difference is not None and len(states) > 1:
-            entry["path_difference_km"] = round(path_difference(states, flight.states, flight.t) / 1000, 3)
+            entry["path_difference_km"] = round(
+                path_difference(states, flight.states, flight.t) / 1000, 3
+            )
             diffs.append(entry["path_difference_km"])
         agents_report.append(entry)
     summary = tracker.summary()
     return {
         "report": {
-            "steps": step, "seconds": round(seconds, 1),
+            "steps": step,
+            "seconds": round(seconds, 1),
             "seconds_per_aircraft": round(seconds / max(len(pilots), 1), 2),
-            "agents": agents_report, "replayed": len(env.replay_names),
+            "agents": agents_report,
+            "replayed": len(env.replay_names),
             "reached_goal": sum(a["reached_goal"] for a in agents_report),
-            "path_difference": {"mean_km": round(float(np.mean(diffs)), 3), "std_km": round(float(np.std(diffs)), 3),
-                                "flights": len(diffs)} if diffs else {},
+            "path_difference": {
+                "mean_km": round(float(np.mean(diffs)), 3),
+                "std_km": round(float(np.std(diffs)), 3),
+                "flights": len(diffs),
+            }
+            if diffs
+            else {},
             **summary,
         },
         "clock": np.array(ticks),

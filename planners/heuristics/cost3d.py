@@ -28,7 +28,13 @@ from atc_env.dynamics import DubinsAirplane
 from atc_env.grid import EMPTY_KEY, KEY_OFFSET, LEVEL_SHIFT, LEVEL_SPAN
 from planners.heuristics.region import goal_box
 from planners.heuristics.tables import (
-    TableCache, dijkstra_pop, dijkstra_push, multiple_of, nested_count, routing_digest, square_cell_side,
+    TableCache,
+    dijkstra_pop,
+    dijkstra_push,
+    multiple_of,
+    nested_count,
+    routing_digest,
+    square_cell_side,
 )
 
 
@@ -91,8 +97,12 @@ def cost_to_go(
 
     cell = np.array([a, a, b])
     (xlo, xhi), (ylo, yhi), (zlo, zhi) = airspace.box
-    lo = np.minimum(start[:3], goal[:3]) - np.array([config.margin_xy, config.margin_xy, config.margin_z])
-    hi = np.maximum(start[:3], goal[:3]) + np.array([config.margin_xy, config.margin_xy, config.margin_z])
+    lo = np.minimum(start[:3], goal[:3]) - np.array(
+        [config.margin_xy, config.margin_xy, config.margin_z]
+    )
+    hi = np.maximum(start[:3], goal[:3]) + np.array(
+        [config.margin_xy, config.margin_xy, config.margin_z]
+    )
     lo = np.maximum(lo, [xlo, ylo, zlo])
     hi = np.minimum(hi, [xhi, yhi, zhi])
     origin = np.floor(lo / cell).astype(np.int64)
@@ -101,13 +111,19 @@ def cost_to_go(
     # The region's part of the airspace-wide table (one per routing cost, shared by its plans)
     whole, whole_origin = airspace_cheapest(routing, cell, airspace, digest)
     at = origin - whole_origin
-    unit = 1.0 + whole[at[0]:at[0] + shape[0], at[1]:at[1] + shape[1], at[2]:at[2] + shape[2]]  # (nx, ny, nz)
-    assert unit.shape == tuple(shape), "the region lies inside the airspace box (lo and hi are clipped to it)"
+    unit = (
+        1.0 + whole[at[0] : at[0] + shape[0], at[1] : at[1] + shape[1], at[2] : at[2] + shape[2]]
+    )  # (nx, ny, nz)
+    assert unit.shape == tuple(shape), (
+        "the region lies inside the airspace box (lo and hi are clipped to it)"
+    )
 
     # 1.001: the charged polyline of chords climbs a hair faster per horizontal metre than the arc
     climb_per_piece = 1.001 * a / model.steepest_climb
     kz = int(math.ceil(climb_per_piece / b - 1e-12))
-    spacing = model.speed * model.dt / model.samples  # horizontal metres between charged samples (at most)
+    spacing = (
+        model.speed * model.dt / model.samples
+    )  # horizontal metres between charged samples (at most)
     piece = max(a - spacing, 0.0)
     box_lo, box_hi = goal_box(goal, tol)
     goal_lo = np.floor(box_lo / cell).astype(np.int64) - origin
@@ -119,7 +135,9 @@ def cost_to_go(
     return result
 
 
-def airspace_cheapest(routing: RoutingGrid, cell: np.ndarray, airspace: Airspace, digest: str) -> tuple[np.ndarray, np.ndarray]:
+def airspace_cheapest(
+    routing: RoutingGrid, cell: np.ndarray, airspace: Airspace, digest: str
+) -> tuple[np.ndarray, np.ndarray]:
     """Cheapest routing weight per coarse cell of the whole airspace box, over every bearing and
     the routing cells inside; a level's `default` where one of its cells may be unseen, summed
     over the levels (a sum of minima is at most the minimum of the sums: still a lower bound).
@@ -135,7 +153,10 @@ def airspace_cheapest(routing: RoutingGrid, cell: np.ndarray, airspace: Airspace
     origin = np.floor(lo / cell).astype(np.int64)
     shape = tuple(np.floor(hi / cell).astype(np.int64) - origin + 1)
     ratio = (cell / rho[:3]).round().astype(np.int64)
-    phi_lo, phi_hi = math.floor(-math.pi / rho[3]), math.floor(math.nextafter(math.pi, 0.0) / rho[3])
+    phi_lo, phi_hi = (
+        math.floor(-math.pi / rho[3]),
+        math.floor(math.nextafter(math.pi, 0.0) / rho[3]),
+    )
     total = None
     for level, (factor, default) in enumerate(zip(routing.factors, routing.defaults)):
         per_axis = [nested_count(int(r), int(f)) for r, f in zip(ratio, factor[:3])]
@@ -143,8 +164,17 @@ def airspace_cheapest(routing: RoutingGrid, cell: np.ndarray, airspace: Airspace
         per_cell = int(np.prod(per_axis)) * n_phi
         cheapest = np.full(shape, np.inf)
         count = np.zeros(shape, dtype=np.int64)
-        _scatter_cheapest(routing.table_keys, routing.table_rows, routing.weights, ratio, origin, cheapest, count,
-                          level, factor[:3].copy())
+        _scatter_cheapest(
+            routing.table_keys,
+            routing.table_rows,
+            routing.weights,
+            ratio,
+            origin,
+            cheapest,
+            count,
+            level,
+            factor[:3].copy(),
+        )
         cheapest = np.where(count < per_cell, np.minimum(cheapest, default), cheapest)
         total = cheapest if total is None else total + cheapest
     total.flags.writeable = False
@@ -157,7 +187,9 @@ _WHOLE = TableCache(2)  # ~9 MB each: the current snapshot and the one before
 
 
 @numba.njit(cache=True)
-def _scatter_cheapest(table_keys, table_rows, weights, ratio, origin, cheapest, count, level, factor):
+def _scatter_cheapest(
+    table_keys, table_rows, weights, ratio, origin, cheapest, count, level, factor
+):
     """Per coarse cell: the smallest max(w, 0) of routing level `level`'s cells that meet it, and
     how many meet it (one pass over the routing table; keys unpacked as
     `atc_env.grid.unpack_level_keys` does). A level cell `factor` base cells wide covers base
@@ -173,9 +205,18 @@ def _scatter_cheapest(table_keys, table_rows, weights, ratio, origin, cheapest, 
         j = ((key >> 32) & 0xFFFF) - KEY_OFFSET
         k = ((key >> 16) & 0xFFFF) - KEY_OFFSET
         w = max(weights[table_rows[n]], 0.0)
-        for ci in range(i * factor[0] // ratio[0] - origin[0], (i * factor[0] + factor[0] - 1) // ratio[0] - origin[0] + 1):
-            for cj in range(j * factor[1] // ratio[1] - origin[1], (j * factor[1] + factor[1] - 1) // ratio[1] - origin[1] + 1):
-                for ck in range(k * factor[2] // ratio[2] - origin[2], (k * factor[2] + factor[2] - 1) // ratio[2] - origin[2] + 1):
+        for ci in range(
+            i * factor[0] // ratio[0] - origin[0],
+            (i * factor[0] + factor[0] - 1) // ratio[0] - origin[0] + 1,
+        ):
+            for cj in range(
+                j * factor[1] // ratio[1] - origin[1],
+                (j * factor[1] + factor[1] - 1) // ratio[1] - origin[1] + 1,
+            ):
+                for ck in range(
+                    k * factor[2] // ratio[2] - origin[2],
+                    (k * factor[2] + factor[2] - 1) // ratio[2] - origin[2] + 1,
+                ):
                     if 0 <= ci < nx and 0 <= cj < ny and 0 <= ck < nz:
                         if w < cheapest[ci, cj, ck]:
                             cheapest[ci, cj, ck] = w
@@ -224,5 +265,7 @@ def _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece, dilate=True):
                 for dk in range(max(k - kz, 0), min(k + kz + 1, nz)):
                     if h[di, dj, dk] == np.inf:
                         h[di, dj, dk] = v + piece * block[di, dj, dk]
-                        size = dijkstra_push(heap_v, heap_i, size, h[di, dj, dk], (di * ny + dj) * nz + dk)
+                        size = dijkstra_push(
+                            heap_v, heap_i, size, h[di, dj, dk], (di * ny + dj) * nz + dk
+                        )
     return h

@@ -65,7 +65,9 @@ def _mod2pi(x: float) -> float:
 
 
 @numba.njit(cache=True)
-def dubins_car_length_nb(x0: float, y0: float, phi0: float, x1: float, y1: float, phi1: float, radius: float) -> float:
+def dubins_car_length_nb(
+    x0: float, y0: float, phi0: float, x1: float, y1: float, phi1: float, radius: float
+) -> float:
     """Shortest Dubins car path length in metres between two poses, turning radius `radius` m."""
     dx = x1 - x0
     dy = y1 - y0
@@ -146,12 +148,22 @@ def _planar_and_climb(x0, y0, z0, phi0, x1, y1, z1, phi1, speed, max_turn_rate, 
 
 @numba.njit(cache=True)
 def dubins_airplane_heuristic_nb(
-    x0: float, y0: float, z0: float, phi0: float,
-    x1: float, y1: float, z1: float, phi1: float,
-    speed: float, max_turn_rate: float, max_climb_rate: float,
+    x0: float,
+    y0: float,
+    z0: float,
+    phi0: float,
+    x1: float,
+    y1: float,
+    z1: float,
+    phi1: float,
+    speed: float,
+    max_turn_rate: float,
+    max_climb_rate: float,
 ) -> float:
     """Paper Algorithm 1, metres (see the module docstring for where it is not admissible)."""
-    d_xy, dz, t_z = _planar_and_climb(x0, y0, z0, phi0, x1, y1, z1, phi1, speed, max_turn_rate, max_climb_rate)
+    d_xy, dz, t_z = _planar_and_climb(
+        x0, y0, z0, phi0, x1, y1, z1, phi1, speed, max_turn_rate, max_climb_rate
+    )
     if t_z == math.inf:
         return math.inf
     t_min = d_xy / speed
@@ -164,12 +176,22 @@ def dubins_airplane_heuristic_nb(
 
 @numba.njit(cache=True)
 def dubins_airplane_lower_bound_nb(
-    x0: float, y0: float, z0: float, phi0: float,
-    x1: float, y1: float, z1: float, phi1: float,
-    speed: float, max_turn_rate: float, max_climb_rate: float,
+    x0: float,
+    y0: float,
+    z0: float,
+    phi0: float,
+    x1: float,
+    y1: float,
+    z1: float,
+    phi1: float,
+    speed: float,
+    max_turn_rate: float,
+    max_climb_rate: float,
 ) -> float:
     """Admissible variant of Algorithm 1: sqrt(max(d_xy, v t_z)^2 + dz^2), metres."""
-    d_xy, dz, t_z = _planar_and_climb(x0, y0, z0, phi0, x1, y1, z1, phi1, speed, max_turn_rate, max_climb_rate)
+    d_xy, dz, t_z = _planar_and_climb(
+        x0, y0, z0, phi0, x1, y1, z1, phi1, speed, max_turn_rate, max_climb_rate
+    )
     if t_z == math.inf:
         return math.inf
     # speed * dz / climb (not speed * t_z): the same rounding as before, so plans stay bit-identical
@@ -188,15 +210,21 @@ def _car_lengths(starts: np.ndarray, goals: np.ndarray, radius: float) -> np.nda
 
 
 @numba.njit(cache=True)
-def _airplane(starts: np.ndarray, goals: np.ndarray, speed: float, turn: float, climb: float, admissible: bool) -> np.ndarray:
+def _airplane(
+    starts: np.ndarray, goals: np.ndarray, speed: float, turn: float, climb: float, admissible: bool
+) -> np.ndarray:
     out = np.empty(starts.shape[0])
     for i in range(starts.shape[0]):
         s = starts[i]
         g = goals[i]
         if admissible:
-            out[i] = dubins_airplane_lower_bound_nb(s[0], s[1], s[2], s[3], g[0], g[1], g[2], g[3], speed, turn, climb)
+            out[i] = dubins_airplane_lower_bound_nb(
+                s[0], s[1], s[2], s[3], g[0], g[1], g[2], g[3], speed, turn, climb
+            )
         else:
-            out[i] = dubins_airplane_heuristic_nb(s[0], s[1], s[2], s[3], g[0], g[1], g[2], g[3], speed, turn, climb)
+            out[i] = dubins_airplane_heuristic_nb(
+                s[0], s[1], s[2], s[3], g[0], g[1], g[2], g[3], speed, turn, climb
+            )
     return out
 
 
@@ -205,7 +233,9 @@ def _pairs(starts: np.ndarray, goals: np.ndarray, width: int) -> tuple[np.ndarra
     s = np.asarray(starts, dtype=np.float64)
     g = np.asarray(goals, dtype=np.float64)
     if s.shape[-1:] != (width,) or g.shape[-1:] != (width,):
-        raise ValueError(f"states must have {width} components per row, got shapes {s.shape} and {g.shape}")
+        raise ValueError(
+            f"states must have {width} components per row, got shapes {s.shape} and {g.shape}"
+        )
     try:
         s, g = np.broadcast_arrays(np.atleast_2d(s), np.atleast_2d(g))
     except ValueError:
@@ -257,7 +287,10 @@ def dubins_car_length(start: np.ndarray, goal: np.ndarray, radius: float) -> flo
 
 
 def dubins_airplane_heuristics(
-    starts: np.ndarray, goals: np.ndarray, params: DubinsAirplane = DubinsAirplane(), admissible: bool = False
+    starts: np.ndarray,
+    goals: np.ndarray,
+    params: DubinsAirplane = DubinsAirplane(),
+    admissible: bool = False,
 ) -> np.ndarray:
     """Algorithm 1 (or, with `admissible`, its lower-bound variant), metres.  (N, 4), (N, 4) -> (N,)"""
     s, g = _pairs(starts, goals, 4)
@@ -266,7 +299,10 @@ def dubins_airplane_heuristics(
 
 
 def dubins_airplane_heuristic(
-    start: np.ndarray, goal: np.ndarray, params: DubinsAirplane = DubinsAirplane(), admissible: bool = False
+    start: np.ndarray,
+    goal: np.ndarray,
+    params: DubinsAirplane = DubinsAirplane(),
+    admissible: bool = False,
 ) -> float:
     """Paper Algorithm 1 (or, with `admissible`, its lower-bound variant) between 4-D states
     (x, y, z, phi), metres."""
@@ -275,6 +311,8 @@ def dubins_airplane_heuristic(
     return float(kernel(*_unpack(start, 4), *_unpack(goal, 4), speed, turn, climb))
 
 
-def dubins_airplane_lower_bound(start: np.ndarray, goal: np.ndarray, params: DubinsAirplane = DubinsAirplane()) -> float:
+def dubins_airplane_lower_bound(
+    start: np.ndarray, goal: np.ndarray, params: DubinsAirplane = DubinsAirplane()
+) -> float:
     """The admissible variant sqrt(max(d_xy, v t_z)^2 + dz^2) between 4-D states, metres."""
     return dubins_airplane_heuristic(start, goal, params, admissible=True)

@@ -45,14 +45,23 @@ from atc_env.dynamics import DubinsAirplane
 from atc_env.grid import EMPTY_KEY, KEY_OFFSET, LEVEL_SHIFT, LEVEL_SPAN
 from atc_env.units import TWO_PI, wrap, wrap_angle
 from planners.heuristics.region import goal_box
-from planners.heuristics.tables import TableCache, dijkstra_pop, dijkstra_push, nested_count, routing_digest, square_cell_side
+from planners.heuristics.tables import (
+    TableCache,
+    dijkstra_pop,
+    dijkstra_push,
+    nested_count,
+    routing_digest,
+    square_cell_side,
+)
 
 
 @dataclass(frozen=True)
 class HeadingTableConfig:
     """The coarse (x, y, bearing) grid of the heading-aware cost-to-go."""
 
-    cell_xy: float = 2000.0  # m, cell side and piece length (rounded to a multiple of the routing cell)
+    cell_xy: float = (
+        2000.0  # m, cell side and piece length (rounded to a multiple of the routing cell)
+    )
     bins: int = 24  # bearing bins over the circle (0.26 rad each)
 
     def __post_init__(self) -> None:
@@ -82,8 +91,16 @@ class HeadingCostToGo:
         s = np.atleast_2d(np.asarray(states, dtype=np.float64))
         out = np.empty(s.shape[0])
         for n in range(s.shape[0]):
-            out[n] = heading_lookup_nb(s[n, 0], s[n, 1], s[n, 3], self.values, self.origin[0], self.origin[1],
-                                       self.cell, self.bins)
+            out[n] = heading_lookup_nb(
+                s[n, 0],
+                s[n, 1],
+                s[n, 3],
+                self.values,
+                self.origin[0],
+                self.origin[1],
+                self.cell,
+                self.bins,
+            )
         return out
 
 
@@ -127,7 +144,9 @@ def heading_cost_to_go(
     if hit is not None:
         return hit
 
-    cheapest = _cheapest_by_column_and_bin(routing, a, bins, origin, shape, digest)  # (nx, ny, bins)
+    cheapest = _cheapest_by_column_and_bin(
+        routing, a, bins, origin, shape, digest
+    )  # (nx, ny, bins)
     charged = _charged_metres(PIECE_FRACTION * a, model)
     piece = _piece_lower_bounds(cheapest, swept, spread, charged)
     values = _backward_dijkstra(piece, ends, spread, sources)
@@ -231,7 +250,9 @@ def _reachable_cells(displacements: np.ndarray, a: float) -> np.ndarray:
     out = []
     for i in range(lo[0], hi[0] + 1):
         for j in range(lo[1], hi[1] + 1):
-            box = a * np.array([[i - 1, j - 1], [i + 1, j - 1], [i + 1, j + 1], [i - 1, j + 1]], dtype=float)
+            box = a * np.array(
+                [[i - 1, j - 1], [i + 1, j - 1], [i + 1, j + 1], [i - 1, j + 1]], dtype=float
+            )
             bproj = box @ axes.T
             if np.all(bproj.min(axis=0) < pmax) and np.all(bproj.max(axis=0) > pmin):
                 out.append((i, j))
@@ -277,7 +298,9 @@ def _source_cells(goal, tol, a, radius, bins, origin, shape) -> np.ndarray:
 # --------------------------------------------------------------------------- costs and the search
 
 
-def _cheapest_by_column_and_bin(routing: RoutingGrid, a: float, bins: int, origin, shape, digest: str) -> np.ndarray:
+def _cheapest_by_column_and_bin(
+    routing: RoutingGrid, a: float, bins: int, origin, shape, digest: str
+) -> np.ndarray:
     """Cheapest J_a per (x-y cell, bearing bin) over every height, summed over the routing
     levels: each level's smallest weight meeting the column and bin, or its `default` wherever
     one of its cells there may be unseen (always, in practice: columns span the whole airspace).
@@ -294,8 +317,18 @@ def _cheapest_by_column_and_bin(routing: RoutingGrid, a: float, bins: int, origi
         for f in factor[:2]:
             nested_count(ratio, int(f))  # the level's cells must nest in the columns
         part = np.full((shape[0], shape[1], bins), float(default))
-        _scatter_min(part, routing.table_keys, routing.table_rows, routing.weights, ratio, float(rho[3]), origin[0],
-                     origin[1], level, factor.copy())
+        _scatter_min(
+            part,
+            routing.table_keys,
+            routing.table_rows,
+            routing.weights,
+            ratio,
+            float(rho[3]),
+            origin[0],
+            origin[1],
+            level,
+            factor.copy(),
+        )
         out = part if out is None else out + part
     out.flags.writeable = False
     _COLUMNS.put(key, out)
@@ -314,7 +347,7 @@ def _scatter_min(out, table_keys, table_rows, weights, ratio, rho_phi, i0, j0, l
         key = table_keys[n]
         if key == EMPTY_KEY:
             continue
-        p = ((key & 0xFFFF) - KEY_OFFSET)
+        p = (key & 0xFFFF) - KEY_OFFSET
         if ((p + LEVEL_SPAN // 2) >> LEVEL_SHIFT) != level:
             continue
         p -= level << LEVEL_SHIFT
@@ -325,8 +358,12 @@ def _scatter_min(out, table_keys, table_rows, weights, ratio, rho_phi, i0, j0, l
         m_lo = max(int(math.floor((lo + math.pi) / beta)), 0)
         m_hi = min(int(math.ceil((hi + math.pi) / beta)) - 1, bins - 1)
         w = max(weights[table_rows[n]], 0.0)
-        for ci in range(i * factor[0] // ratio - i0, (i * factor[0] + factor[0] - 1) // ratio - i0 + 1):
-            for cj in range(j * factor[1] // ratio - j0, (j * factor[1] + factor[1] - 1) // ratio - j0 + 1):
+        for ci in range(
+            i * factor[0] // ratio - i0, (i * factor[0] + factor[0] - 1) // ratio - i0 + 1
+        ):
+            for cj in range(
+                j * factor[1] // ratio - j0, (j * factor[1] + factor[1] - 1) // ratio - j0 + 1
+            ):
                 if not (0 <= ci < nx and 0 <= cj < ny):
                     continue
                 for m in range(m_lo, m_hi + 1):

@@ -55,8 +55,6 @@ N_HP = 34
 HEURISTICS = ("geometric", "cost3d", "heading")  # PlannerConfig.heuristic choices
 
 
-
-
 @numba.njit(cache=True, inline="always")
 def goal_gaps(x, y, z, phi, hp):
     """Straight-line metres to the goal box, and the height (m) and bearing (rad) still outside
@@ -86,8 +84,16 @@ def cheap_heuristic(x, y, z, phi, hp, grid3d, heading):
     if hp[H_GRID3D_ON] != 0.0:
         h = max(h, _grid3d_lookup(x, y, z, hp, grid3d))
     if hp[H_HEADING_ON] != 0.0:
-        v = heading_lookup_nb(x, y, phi, heading, int(hp[H_HEADING_ORIGIN]), int(hp[H_HEADING_ORIGIN + 1]),
-                              hp[H_HEADING_CELL], int(hp[H_HEADING_BINS]))
+        v = heading_lookup_nb(
+            x,
+            y,
+            phi,
+            heading,
+            int(hp[H_HEADING_ORIGIN]),
+            int(hp[H_HEADING_ORIGIN + 1]),
+            hp[H_HEADING_CELL],
+            int(hp[H_HEADING_BINS]),
+        )
         h = max(h, v)
     return h
 
@@ -95,17 +101,31 @@ def cheap_heuristic(x, y, z, phi, hp, grid3d, heading):
 @numba.njit(cache=True, inline="always")
 def dubins_heuristic(x, y, z, phi, hp):
     """The Dubins airplane bound to the region (see planners.heuristics.region.region_target)."""
-    d = dubins_airplane_lower_bound_nb(
-        x, y, z, phi, hp[H_TARGET], hp[H_TARGET + 1], hp[H_TARGET + 2], hp[H_TARGET + 3],
-        hp[H_SPEED], hp[H_TURN], hp[H_CLIMB],
-    ) - hp[H_REGION_C]
+    d = (
+        dubins_airplane_lower_bound_nb(
+            x,
+            y,
+            z,
+            phi,
+            hp[H_TARGET],
+            hp[H_TARGET + 1],
+            hp[H_TARGET + 2],
+            hp[H_TARGET + 3],
+            hp[H_SPEED],
+            hp[H_TURN],
+            hp[H_CLIMB],
+        )
+        - hp[H_REGION_C]
+    )
     return d * hp[H_DUBINS_SCALE]
 
 
 @numba.njit(cache=True)
 def full_heuristic(x, y, z, phi, hp, grid3d, heading):
     """The full heuristic: max of the cheap bounds and the Dubins bound."""
-    return max(cheap_heuristic(x, y, z, phi, hp, grid3d, heading), dubins_heuristic(x, y, z, phi, hp))
+    return max(
+        cheap_heuristic(x, y, z, phi, hp, grid3d, heading), dubins_heuristic(x, y, z, phi, hp)
+    )
 
 
 @numba.njit(cache=True, inline="always")
@@ -124,8 +144,16 @@ def greedy_guide(x, y, z, phi, hp, guide, guide3d):
     the heading guide (knows bearing) and the 3-D guide (knows height), in cost units; else the
     metres still to fly (`length_bound`; the pass multiplies them by its weight)."""
     if hp[H_GUIDE_ON] != 0.0:
-        v = heading_lookup_nb(x, y, phi, guide, int(hp[H_HEADING_ORIGIN]), int(hp[H_HEADING_ORIGIN + 1]),
-                              hp[H_HEADING_CELL], int(hp[H_HEADING_BINS]))
+        v = heading_lookup_nb(
+            x,
+            y,
+            phi,
+            guide,
+            int(hp[H_HEADING_ORIGIN]),
+            int(hp[H_HEADING_ORIGIN + 1]),
+            hp[H_HEADING_CELL],
+            int(hp[H_HEADING_BINS]),
+        )
         return max(v, _grid3d_lookup(x, y, z, hp, guide3d))
     return length_bound(x, y, z, phi, hp)
 
@@ -141,7 +169,9 @@ def length_bound(x, y, z, phi, hp):
     return d
 
 
-def heuristic_params(start: np.ndarray, goal: np.ndarray, cost: Cost, config) -> tuple[np.ndarray, ...]:
+def heuristic_params(
+    start: np.ndarray, goal: np.ndarray, cost: Cost, config
+) -> tuple[np.ndarray, ...]:
     """The flat parameters the compiled heuristic reads, the 3-D table, the heading table and
     its guide ((1, 1, 1) arrays when off).  `config` is a `planners.search.config.PlannerConfig`."""
     model = config.model
@@ -150,8 +180,8 @@ def heuristic_params(start: np.ndarray, goal: np.ndarray, cost: Cost, config) ->
     offsets = primitive_offsets(model, model.samples)
     seg = sample_chords(offsets)
     hp = np.zeros(N_HP)
-    hp[H_GOAL:H_GOAL + 4], hp[H_TOL:H_TOL + 4] = goal, tol
-    hp[H_TARGET:H_TARGET + 4], hp[H_REGION_C] = target, region_c
+    hp[H_GOAL : H_GOAL + 4], hp[H_TOL : H_TOL + 4] = goal, tol
+    hp[H_TARGET : H_TARGET + 4], hp[H_REGION_C] = target, region_c
     # a slow primitive flies the same arc and gradient (atc_env/dynamics.py): the same bounds
     hp[H_SPEED], hp[H_TURN], hp[H_CLIMB] = model.speed, model.max_turn_rate, model.max_climb_rate
     hp[H_M_PER_M_Z] = model.steepest_climb
@@ -165,23 +195,33 @@ def heuristic_params(start: np.ndarray, goal: np.ndarray, cost: Cost, config) ->
     hp[H_LINE_SCALE] = floor  # the straight line is never longer than the chords
     # v t horizontal metres are flown as horizontal chords, shorter than the arcs by this ratio
     hchord = np.linalg.norm(offsets[:, 0, :2], axis=1)
-    hp[H_HCHORD_SCALE] = floor * float(np.min(hchord * model.samples / (model.controls[:, 2] * model.dt)))
+    hp[H_HCHORD_SCALE] = floor * float(
+        np.min(hchord * model.samples / (model.controls[:, 2] * model.dt))
+    )
     grid3d = np.zeros((1, 1, 1))
     heading = guide = guide3d = np.zeros((1, 1, 1))
     tables = cost.routing is not None and (config.heuristic != "geometric" or config.guided_pass)
     digest = routing_digest(cost.routing) if tables else None  # one per plan, for both tables
     if tables:
-        ctg = cost_to_go(cost.routing, goal, tol, start, model, config.airspace, config.cost_to_go, digest)
+        ctg = cost_to_go(
+            cost.routing, goal, tol, start, model, config.airspace, config.cost_to_go, digest
+        )
         grid3d, guide3d = ctg.values, ctg.guide
-        hp[H_GRID3D_ON] = 1.0 if config.heuristic != "geometric" else 0.0  # the bound; the guide either way
-        hp[H_GRID3D_CELL:H_GRID3D_CELL + 3] = ctg.cell
-        hp[H_GRID3D_ORIGIN:H_GRID3D_ORIGIN + 3] = ctg.origin
+        hp[H_GRID3D_ON] = (
+            1.0 if config.heuristic != "geometric" else 0.0
+        )  # the bound; the guide either way
+        hp[H_GRID3D_CELL : H_GRID3D_CELL + 3] = ctg.cell
+        hp[H_GRID3D_ORIGIN : H_GRID3D_ORIGIN + 3] = ctg.origin
     if tables and (config.heuristic == "heading" or config.guided_pass):
-        table = heading_cost_to_go(cost.routing, goal, tol, model, config.airspace, config.heading_table, digest)
+        table = heading_cost_to_go(
+            cost.routing, goal, tol, model, config.airspace, config.heading_table, digest
+        )
         heading = table.values
-        hp[H_HEADING_ON] = 1.0 if config.heuristic == "heading" else 0.0  # the bound; the guide either way
+        hp[H_HEADING_ON] = (
+            1.0 if config.heuristic == "heading" else 0.0
+        )  # the bound; the guide either way
         hp[H_HEADING_CELL] = table.cell
-        hp[H_HEADING_ORIGIN:H_HEADING_ORIGIN + 2] = table.origin
+        hp[H_HEADING_ORIGIN : H_HEADING_ORIGIN + 2] = table.origin
         hp[H_HEADING_BINS] = table.bins
         guide = table.guide  # the search switches it on for the guided pass (H_GUIDE_ON)
     return hp, grid3d, heading, guide, guide3d

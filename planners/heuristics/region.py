@@ -35,7 +35,9 @@ def goal_box(goal: np.ndarray, tolerance: np.ndarray) -> tuple[np.ndarray, np.nd
     return goal[:3] - tol[:3], goal[:3] + tol[:3]
 
 
-def region_target(goal: np.ndarray, tolerance: np.ndarray, model: DubinsAirplane) -> tuple[np.ndarray, float]:
+def region_target(
+    goal: np.ndarray, tolerance: np.ndarray, model: DubinsAirplane
+) -> tuple[np.ndarray, float]:
     """The virtual target t ahead of the goal and C = max_region D(g', t) (m).  (4,), (4,)"""
     goal = np.asarray(goal, dtype=np.float64)
     tol = np.asarray(tolerance, dtype=np.float64)
@@ -45,7 +47,9 @@ def region_target(goal: np.ndarray, tolerance: np.ndarray, model: DubinsAirplane
     target[0] += lead * math.cos(goal[3])
     target[1] += lead * math.sin(goal[3])
     n_xy, n_z, n_phi = 21, 3, 17
-    worst = _region_max(goal, tol, target, n_xy, n_z, n_phi, model.speed, model.max_turn_rate, model.max_climb_rate)
+    worst = _region_max(
+        goal, tol, target, n_xy, n_z, n_phi, model.speed, model.max_turn_rate, model.max_climb_rate
+    )
     # Between samples the length can exceed the sampled maximum by the spacing times its slope.
     spacing_xy = 2.0 * max(tol[0], tol[1]) / (n_xy - 1)
     spacing_phi = 2.0 * tol[3] / (n_phi - 1)

@@ -23,8 +23,10 @@ def nested_count(ratio: int, factor: int) -> int:
     """How many cells of a level `factor` base cells wide meet one table cell `ratio` base cells
     wide, both aligned at 0 (one divides the other: the cells nest)."""
     if ratio % factor and factor % ratio:
-        raise ValueError(f"a routing level {factor} base cells wide does not nest in a heuristic cell {ratio} base "
-                         "cells wide: choose level factors that divide or are multiples of it (powers of two)")
+        raise ValueError(
+            f"a routing level {factor} base cells wide does not nest in a heuristic cell {ratio} base "
+            "cells wide: choose level factors that divide or are multiples of it (powers of two)"
+        )
     return max(ratio // factor, 1)
 
 

@@ -49,7 +49,13 @@ from atc_env.costs import Cost, SeparationCylinders
 from atc_env.routing import PAPER_ROUTING_RESOLUTION, RoutingGrid
 from atc_env.grid import Grid, wrap_angle
 from planners.heuristics.kernels import (
-    H_DUBINS_SCALE, H_GUIDE_ON, dubins_heuristic, full_heuristic, greedy_guide, heuristic_params, length_bound,
+    H_DUBINS_SCALE,
+    H_GUIDE_ON,
+    dubins_heuristic,
+    full_heuristic,
+    greedy_guide,
+    heuristic_params,
+    length_bound,
 )
 from planners.search import kernels as sk
 from planners.search.budgets import guided_deadline, proof_start
@@ -90,33 +96,47 @@ def plan(
     return _AnytimeSearch(start, goal, cost, config, float(t0)).run()
 
 
-def planner_config(cost: Cost | None, config: PlannerConfig | None = None, **settings) -> PlannerConfig:
+def planner_config(
+    cost: Cost | None, config: PlannerConfig | None = None, **settings
+) -> PlannerConfig:
     """The configuration `plan` uses: `config`, else the cost's search settings, else the
     defaults; then `settings` applied.  One place builds planner settings."""
     if config is None:
         carried = getattr(cost, "planner_settings", None) if cost is not None else None
         config = PlannerConfig.from_json(dict(carried)) if carried else PlannerConfig()
     elif not isinstance(config, PlannerConfig):
-        raise ValueError(f"config must be a planners.search.config.PlannerConfig, got {type(config).__name__}")
+        raise ValueError(
+            f"config must be a planners.search.config.PlannerConfig, got {type(config).__name__}"
+        )
     return config.replace(**settings) if settings else config
 
 
-def heuristic(states: np.ndarray, start: np.ndarray, goal: np.ndarray, cost: Cost | None = None,
-              config: PlannerConfig | None = None, **settings) -> np.ndarray:
+def heuristic(
+    states: np.ndarray,
+    start: np.ndarray,
+    goal: np.ndarray,
+    cost: Cost | None = None,
+    config: PlannerConfig | None = None,
+    **settings,
+) -> np.ndarray:
     """The planner's heuristic (a lower bound of the cost to the region) at states.  (N, 4) -> (N,)"""
     cost = check_cost(cost)
     config = planner_config(cost, config, **settings)
-    hp, grid3d, heading, _, _ = heuristic_params(np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64),
-                                              cost, config)
+    hp, grid3d, heading, _, _ = heuristic_params(
+        np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64), cost, config
+    )
     s = np.atleast_2d(np.asarray(states, dtype=np.float64))
-    return np.array([full_heuristic(r[0], r[1], r[2], float(wrap_angle(r[3])), hp, grid3d, heading) for r in s])
-
+    return np.array(
+        [full_heuristic(r[0], r[1], r[2], float(wrap_angle(r[3])), hp, grid3d, heading) for r in s]
+    )
 
 
 class _AnytimeSearch:
     """One plan: build OPEN, improve the path pass by pass, reconstruct (SBPL's `Search`)."""
 
-    def __init__(self, start: np.ndarray, goal: np.ndarray, cost: Cost, config: PlannerConfig, t0: float) -> None:
+    def __init__(
+        self, start: np.ndarray, goal: np.ndarray, cost: Cost, config: PlannerConfig, t0: float
+    ) -> None:
         self.clock0 = time.perf_counter()
         self.start, self.goal, self.cost, self.config, self.t0 = start, goal, cost, config, t0
         self.model = config.model
@@ -127,14 +147,23 @@ class _AnytimeSearch:
         self.arrays = cost.arrays()
         res, air = config.lattice.resolution, config.airspace
         self.lat = np.zeros(sk.N_LAT)
-        self.lat[sk.L_RES:sk.L_RES + 4] = res
-        self.lat[sk.L_RADIUS], self.lat[sk.L_FLOOR], self.lat[sk.L_CEILING] = air.radius, air.floor, air.ceiling
+        self.lat[sk.L_RES : sk.L_RES + 4] = res
+        self.lat[sk.L_RADIUS], self.lat[sk.L_FLOOR], self.lat[sk.L_CEILING] = (
+            air.radius,
+            air.floor,
+            air.ceiling,
+        )
         self.greedy = config.greedy_first_pass and cost.routing is not None
         # the guided pass is still to come (its guides come from the cost-to-go tables)
-        self.guided_todo = list(config.guided_eps) if config.guided_pass and cost.routing is not None else []
+        self.guided_todo = (
+            list(config.guided_eps) if config.guided_pass and cost.routing is not None else []
+        )
         self.in_guided = False
         self.guided_eps = config.greedy_eps  # the weight of the guided pass under way
-        self.guided_until = (np.iinfo(np.int64).max, math.inf)  # expansions, seconds: its share ends there
+        self.guided_until = (
+            np.iinfo(np.int64).max,
+            math.inf,
+        )  # expansions, seconds: its share ends there
         self.proof_from = proof_start(config)  # expansions, seconds: the proof pass starts there
         self.proving = False  # the proof pass (at eps_final) is under way
         self.passes: list[PassRecord] = []
@@ -145,8 +174,21 @@ class _AnytimeSearch:
 
     def run(self) -> PlanResult:
         if _inside(self.start, self.goal, np.asarray(self.config.goal_tolerance)):
-            return PlanResult(self.start[None].copy(), np.empty(0, dtype=np.int64), np.array([self.t0]), 0.0, 1.0, 0,
-                              self._elapsed(), False, [], 0.0, self.model.samples, "optimal", self.model)
+            return PlanResult(
+                self.start[None].copy(),
+                np.empty(0, dtype=np.int64),
+                np.array([self.t0]),
+                0.0,
+                1.0,
+                0,
+                self._elapsed(),
+                False,
+                [],
+                0.0,
+                self.model.samples,
+                "optimal",
+                self.model,
+            )
         self._build_heuristic()
         try:
             if not self._build_open():  # e.g. a height band the model cannot climb to
@@ -161,9 +203,17 @@ class _AnytimeSearch:
         cfg, s = self.config, self.search
         budget = cfg.max_expansions if cfg.max_expansions is not None else np.iinfo(np.int64).max
         while True:
-            to_proof = self.proof_from[0] - s.ctr[sk.EXPANSIONS]  # stop there once, to start the proof
-            step = int(min(cfg.chunk, budget - s.ctr[sk.EXPANSIONS], self.guided_until[0] - s.ctr[sk.EXPANSIONS],
-                           to_proof if to_proof > 0 else cfg.chunk))
+            to_proof = (
+                self.proof_from[0] - s.ctr[sk.EXPANSIONS]
+            )  # stop there once, to start the proof
+            step = int(
+                min(
+                    cfg.chunk,
+                    budget - s.ctr[sk.EXPANSIONS],
+                    self.guided_until[0] - s.ctr[sk.EXPANSIONS],
+                    to_proof if to_proof > 0 else cfg.chunk,
+                )
+            )
             code = self._improve_path(max(step, 0))
             if code == sk.CHUNK_DONE and self._proof_due():
                 # every pass stops at the proof share, its solution the incumbent: a greedy or guided
@@ -173,15 +223,22 @@ class _AnytimeSearch:
                 elif done := self._finish_pass(exhausted=False):
                     return done
                 continue
-            solved = code == sk.PASS_DONE or (code == sk.EXHAUSTED and math.isfinite(s.fctr[sk.F_INCUMBENT]))
+            solved = code == sk.PASS_DONE or (
+                code == sk.EXHAUSTED and math.isfinite(s.fctr[sk.F_INCUMBENT])
+            )
             # the guided pass ends at its share of the budget, keeping what it improved
-            share_spent = s.ctr[sk.EXPANSIONS] >= self.guided_until[0] or self._elapsed() >= self.guided_until[1]
+            share_spent = (
+                s.ctr[sk.EXPANSIONS] >= self.guided_until[0]
+                or self._elapsed() >= self.guided_until[1]
+            )
             if solved or (self.in_guided and share_spent and math.isfinite(s.fctr[sk.F_INCUMBENT])):
                 done = self._finish_pass(exhausted=code == sk.EXHAUSTED)
                 if done:
                     return done
                 continue
-            if self.in_guided and share_spent:  # its share is gone and it found nothing: ARA* proper
+            if (
+                self.in_guided and share_spent
+            ):  # its share is gone and it found nothing: ARA* proper
                 self._end_guided_pass()
                 continue
             if code == sk.EXHAUSTED:
@@ -198,7 +255,8 @@ class _AnytimeSearch:
     def _build_heuristic(self) -> None:
         t = time.perf_counter()
         self.hp, self.grid3d, self.heading, self.guide, self.guide3d = heuristic_params(
-            self.start, self.goal, self.cost, self.config)
+            self.start, self.goal, self.cost, self.config
+        )
         self.heuristic_seconds = time.perf_counter() - t
 
     def _build_open(self) -> bool:
@@ -208,7 +266,10 @@ class _AnytimeSearch:
         s.rs[0] = start
         s.rg[0], s.rparent[0], s.raction[0], s.rdepth[0] = 0.0, -1, -1, 0
         s.rh[0] = full_heuristic(*start, self.hp, self.grid3d, self.heading)
-        s.rlen[0] = max(length_bound(*start, self.hp), dubins_heuristic(*start, self.hp) / self.hp[H_DUBINS_SCALE])
+        s.rlen[0] = max(
+            length_bound(*start, self.hp),
+            dubins_heuristic(*start, self.hp) / self.hp[H_DUBINS_SCALE],
+        )
         if self.guided_todo and not self.greedy:  # no metre-priced pass first: guide from the start
             self._enter_guided()
             s.rlen[0] = greedy_guide(*start, self.hp, self.guide, self.guide3d)
@@ -222,7 +283,11 @@ class _AnytimeSearch:
         s.ctr[sk.N_REC] = 1
         s.ctr[sk.HEAP_N] = 1
         s.ctr[sk.GOAL_PARENT] = -1
-        eps = (self.guided_eps if self.in_guided else cfg.greedy_eps) if self.greedy else cfg.eps_initial
+        eps = (
+            (self.guided_eps if self.in_guided else cfg.greedy_eps)
+            if self.greedy
+            else cfg.eps_initial
+        )
         weight = 0.0
         if self.greedy:  # the guide is in cost units already; metres are priced at 1 + default
             weight = 1.0 if self.hp[H_GUIDE_ON] else 1.0 + self.cost.routing.unseen
@@ -243,11 +308,34 @@ class _AnytimeSearch:
     def _improve_path(self, step: int) -> int:
         s = self.search
         return sk.improve(
-            s.rs, s.rg, s.rh, s.rlen, s.rparent, s.raction, s.rdepth, s.rflag, s.rclosed, s.table, s.heap,
-            s.incons, s.ctr, s.fctr, step,
-            self.offsets, self.seg, self.lat, self.hp, self.grid3d, self.heading, self.guide, self.guide3d, self.t0,
+            s.rs,
+            s.rg,
+            s.rh,
+            s.rlen,
+            s.rparent,
+            s.raction,
+            s.rdepth,
+            s.rflag,
+            s.rclosed,
+            s.table,
+            s.heap,
+            s.incons,
+            s.ctr,
+            s.fctr,
+            step,
+            self.offsets,
+            self.seg,
+            self.lat,
+            self.hp,
+            self.grid3d,
+            self.heading,
+            self.guide,
+            self.guide3d,
+            self.t0,
             self.model.dt,
-            self.timed, self.cost_on, *self.arrays,
+            self.timed,
+            self.cost_on,
+            *self.arrays,
         )
 
     def _finish_pass(self, exhausted: bool) -> str:
@@ -283,14 +371,29 @@ class _AnytimeSearch:
             if cfg.eps_below_bound:
                 lower = self._lower_bound()
                 if lower > 0:
-                    next_eps = max(cfg.eps_final, min(next_eps, s.fctr[sk.F_INCUMBENT] / lower - cfg.eps_decrement))
+                    next_eps = max(
+                        cfg.eps_final,
+                        min(next_eps, s.fctr[sk.F_INCUMBENT] / lower - cfg.eps_decrement),
+                    )
         if cfg.max_passes is not None and len(self.passes) >= cfg.max_passes:
             return "passes"
         if self._proof_due():
             self._start_proof_pass()
             return ""
-        sk.next_pass(s.rg, s.rh, s.rlen, s.rflag, s.rclosed, s.heap, s.incons, s.ctr, s.fctr,
-                     next_eps, 0.0, next_eps <= cfg.eps_final)
+        sk.next_pass(
+            s.rg,
+            s.rh,
+            s.rlen,
+            s.rflag,
+            s.rclosed,
+            s.heap,
+            s.incons,
+            s.ctr,
+            s.fctr,
+            next_eps,
+            0.0,
+            next_eps <= cfg.eps_final,
+        )
         return ""
 
     def _proof_due(self) -> bool:
@@ -298,8 +401,15 @@ class _AnytimeSearch:
         eps_final is under way (nor about to start)."""
         s = self.search
         # the record arrays count too: a long clocked plan fills them before its clock ends
-        full = self.config.proof_share > 0.0 and s.ctr[sk.N_REC] >= (1.0 - self.config.proof_share) * s.capacity
-        reached = s.ctr[sk.EXPANSIONS] >= self.proof_from[0] or self._elapsed() >= self.proof_from[1] or full
+        full = (
+            self.config.proof_share > 0.0
+            and s.ctr[sk.N_REC] >= (1.0 - self.config.proof_share) * s.capacity
+        )
+        reached = (
+            s.ctr[sk.EXPANSIONS] >= self.proof_from[0]
+            or self._elapsed() >= self.proof_from[1]
+            or full
+        )
         inflated = self.greedy or s.fctr[sk.F_EPS] > self.config.eps_final
         return reached and inflated and not self.proving and math.isfinite(s.fctr[sk.F_INCUMBENT])
 
@@ -308,23 +418,61 @@ class _AnytimeSearch:
         OPEN, the plan's proven bound, fastest; its improvements stay the incumbent."""
         s, cfg = self.search, self.config
         self.proving = True
-        sk.next_pass(s.rg, s.rh, s.rlen, s.rflag, s.rclosed, s.heap, s.incons, s.ctr, s.fctr,
-                     cfg.eps_final, 0.0, True)
+        sk.next_pass(
+            s.rg,
+            s.rh,
+            s.rlen,
+            s.rflag,
+            s.rclosed,
+            s.heap,
+            s.incons,
+            s.ctr,
+            s.fctr,
+            cfg.eps_final,
+            0.0,
+            True,
+        )
 
     def _start_guided_pass(self) -> None:
         """OPEN and INCONS re-keyed g + greedy_eps max(h, guide) (the guide in cost units)."""
         s = self.search
         self._enter_guided()
-        sk.refresh_guides(s.rs, s.rlen, s.rflag, s.heap, s.incons, s.ctr, self.hp, self.guide, self.guide3d)
-        sk.next_pass(s.rg, s.rh, s.rlen, s.rflag, s.rclosed, s.heap, s.incons, s.ctr, s.fctr,
-                     self.guided_eps, 1.0, False)
+        sk.refresh_guides(
+            s.rs, s.rlen, s.rflag, s.heap, s.incons, s.ctr, self.hp, self.guide, self.guide3d
+        )
+        sk.next_pass(
+            s.rg,
+            s.rh,
+            s.rlen,
+            s.rflag,
+            s.rclosed,
+            s.heap,
+            s.incons,
+            s.ctr,
+            s.fctr,
+            self.guided_eps,
+            1.0,
+            False,
+        )
 
     def _end_guided_pass(self) -> None:
         """Leave a guided pass that found no solution: OPEN re-keyed for the first ARA* pass."""
         s, cfg = self.search, self.config
         self._leave_greedy()
-        sk.next_pass(s.rg, s.rh, s.rlen, s.rflag, s.rclosed, s.heap, s.incons, s.ctr, s.fctr,
-                     cfg.eps_initial, 0.0, cfg.eps_initial <= cfg.eps_final)
+        sk.next_pass(
+            s.rg,
+            s.rh,
+            s.rlen,
+            s.rflag,
+            s.rclosed,
+            s.heap,
+            s.incons,
+            s.ctr,
+            s.fctr,
+            cfg.eps_initial,
+            0.0,
+            cfg.eps_initial <= cfg.eps_final,
+        )
 
     def _enter_guided(self) -> None:
         """Guides on, and the pass's share of the budgets from now."""
@@ -345,11 +493,17 @@ class _AnytimeSearch:
         seconds = self._elapsed()
         expansions = int(s.ctr[sk.EXPANSIONS])
         if not math.isfinite(s.fctr[sk.F_INCUMBENT]):
-            return PlanResult.failure(self.model, status, expansions, seconds, self.heuristic_seconds)
+            return PlanResult.failure(
+                self.model, status, expansions, seconds, self.heuristic_seconds
+            )
         bound = self.finished_eps
         if status not in ("optimal", "exhausted"):
             lower = self._lower_bound()
-            bound = min(self.finished_eps, s.fctr[sk.F_INCUMBENT] / lower) if lower > 0 else self.finished_eps
+            bound = (
+                min(self.finished_eps, s.fctr[sk.F_INCUMBENT] / lower)
+                if lower > 0
+                else self.finished_eps
+            )
         bound = max(bound, 1.0)
         # an interrupted pass that improved the solution (an interrupted greedy pass proves
         # only the bound from OPEN, not its eps)
@@ -358,9 +512,22 @@ class _AnytimeSearch:
             self.passes.append(best)
         states, times = self._rollout()
         actions = self._actions()
-        return PlanResult(states, actions, times, float(s.fctr[sk.F_INCUMBENT]), float(bound), expansions, seconds,
-                          False, self.passes, self.passes[0].seconds, int(s.ctr[sk.GOAL_K]), status, self.model,
-                          self.heuristic_seconds)
+        return PlanResult(
+            states,
+            actions,
+            times,
+            float(s.fctr[sk.F_INCUMBENT]),
+            float(bound),
+            expansions,
+            seconds,
+            False,
+            self.passes,
+            self.passes[0].seconds,
+            int(s.ctr[sk.GOAL_K]),
+            status,
+            self.model,
+            self.heuristic_seconds,
+        )
 
     # --- helpers -------------------------------------------------------------------------------
 
@@ -377,8 +544,14 @@ class _AnytimeSearch:
 
     def _pass_record(self, eps: float, seconds: float | None = None) -> PassRecord:
         s = self.search
-        return PassRecord(float(eps), float(s.fctr[sk.F_INCUMBENT]), self._elapsed() if seconds is None else seconds,
-                          int(s.ctr[sk.EXPANSIONS]), self._actions(), int(s.ctr[sk.GOAL_K]))
+        return PassRecord(
+            float(eps),
+            float(s.fctr[sk.F_INCUMBENT]),
+            self._elapsed() if seconds is None else seconds,
+            int(s.ctr[sk.EXPANSIONS]),
+            self._actions(),
+            int(s.ctr[sk.GOAL_K]),
+        )
 
     def _rollout(self) -> tuple[np.ndarray, np.ndarray]:
         """States of the best path (records, then the truncated last primitive) and their times."""
@@ -393,14 +566,15 @@ class _AnytimeSearch:
         return np.stack(states), times
 
 
-
 def check_cost(cost) -> Cost:
     """`cost` as a Cost (None: path length only); anything else is an error naming irl.load_cost."""
     if cost is None:
         return Cost()
     if not isinstance(cost, Cost):
-        raise ValueError(f"cost must be an atc_env.costs.Cost or None, got {type(cost).__name__}"
-                         " (a trained model folder loads with irl.load_cost(DIR))")
+        raise ValueError(
+            f"cost must be an atc_env.costs.Cost or None, got {type(cost).__name__}"
+            " (a trained model folder loads with irl.load_cost(DIR))"
+        )
     return cost
 
 
@@ -431,7 +605,9 @@ def _warm_up() -> None:
     _WARM = True
     start = np.array([0.0, 0.0, 1000.0, 0.0])
     goal = np.array([6000.0, 0.0, 1000.0, 0.0])
-    routing = RoutingGrid.from_weights(Grid(PAPER_ROUTING_RESOLUTION).key(start[None]), np.array([1.0]))
+    routing = RoutingGrid.from_weights(
+        Grid(PAPER_ROUTING_RESOLUTION).key(start[None]), np.array([1.0])
+    )
     sep = SeparationCylinders(np.array([0.0, 100.0]), np.zeros((1, 2, 3)))
     for cost in (Cost(), Cost(routing=routing, separation=sep)):
         config = PlannerConfig(time_limit=None, max_expansions=50, eps_initial=1.4)

@@ -34,7 +34,9 @@ class PlannerConfig:
 
     time_limit: float | None = 5.0  # s of wall clock, the heuristic's tables included
     max_expansions: int | None = None  # expansions over all passes
-    goal_tolerance: tuple[float, float, float, float] = DEFAULT_TOLERANCE  # m, m, m, rad half-widths
+    goal_tolerance: tuple[float, float, float, float] = (
+        DEFAULT_TOLERANCE  # m, m, m, rad half-widths
+    )
     # Lower bounds combined by max (planners.heuristics.kernels): "geometric" (straight line, climb,
     # turn, Dubins airplane), "cost3d" (+ the 3-D cost-to-go under a routing cost), "heading"
     # (+ the heading-aware (x, y, bearing) cost-to-go, whose guides the guided pass follows).
@@ -78,9 +80,13 @@ class PlannerConfig:
     # bound <= 2 on 11 of 12 held-out flights with 0.1 against 6 with 0, the same plans). 0: no
     # proof pass (training, whose plans need no bound). A budget setting: the caller's, not a model's.
     proof_share: float = 0.1
-    max_passes: int | None = None  # stop after this many finished passes (1: the first solution; None: no limit)
+    max_passes: int | None = (
+        None  # stop after this many finished passes (1: the first solution; None: no limit)
+    )
     chunk: int = 4096  # expansions between two looks at the clock
-    max_records: int = 1 << 22  # search records (~150 bytes each); the search stops there ("memory")
+    max_records: int = (
+        1 << 22
+    )  # search records (~150 bytes each); the search stops there ("memory")
     cost_to_go: CostToGoConfig = field(default_factory=CostToGoConfig)
     heading_table: HeadingTableConfig = field(default_factory=HeadingTableConfig)
     model: DubinsAirplane = field(default_factory=DubinsAirplane)
@@ -89,10 +95,15 @@ class PlannerConfig:
 
     def __post_init__(self) -> None:
         if self.time_limit is None and self.max_expansions is None:
-            raise ValueError("give a time_limit or max_expansions: an unreachable goal would never end")
-        if self.time_limit is not None and not (_is_number(self.time_limit) and self.time_limit > 0
-                                                and math.isfinite(self.time_limit)):
-            raise ValueError(f"time_limit must be a positive number of seconds or None, got {self.time_limit!r}")
+            raise ValueError(
+                "give a time_limit or max_expansions: an unreachable goal would never end"
+            )
+        if self.time_limit is not None and not (
+            _is_number(self.time_limit) and self.time_limit > 0 and math.isfinite(self.time_limit)
+        ):
+            raise ValueError(
+                f"time_limit must be a positive number of seconds or None, got {self.time_limit!r}"
+            )
         _positive_int("max_expansions", self.max_expansions, optional=True)
         _positive_int("max_passes", self.max_passes, optional=True)
         _positive_int("chunk", self.chunk)
@@ -100,8 +111,10 @@ class PlannerConfig:
         if self.max_records < 64:
             raise ValueError(f"max_records must be >= 64, got {self.max_records}")
         tol = self.goal_tolerance
-        if (len(tol) != 4 or not all(_is_number(t) and math.isfinite(t) and t > 0 for t in tol)):
-            raise ValueError(f"goal_tolerance must be four positive numbers (m, m, m, rad), got {tol}")
+        if len(tol) != 4 or not all(_is_number(t) and math.isfinite(t) and t > 0 for t in tol):
+            raise ValueError(
+                f"goal_tolerance must be four positive numbers (m, m, m, rad), got {tol}"
+            )
         if self.heuristic not in HEURISTICS:
             raise ValueError(f"heuristic must be one of {HEURISTICS}, got {self.heuristic!r}")
         if not isinstance(self.guided_pass, bool):
@@ -110,32 +123,58 @@ class PlannerConfig:
             raise ValueError(f"guided_share must be in (0, 1], got {self.guided_share!r}")
         if not (_is_number(self.proof_share) and 0.0 <= self.proof_share < 1.0):
             raise ValueError(f"proof_share must be in [0, 1), got {self.proof_share!r}")
-        if not (isinstance(self.guided_eps, tuple) and self.guided_eps
-                and all(_is_number(e) and math.isfinite(e) and e >= 1.0 for e in self.guided_eps)):
-            raise ValueError(f"guided_eps must be a non-empty tuple of finite numbers >= 1, got {self.guided_eps!r}")
+        if not (
+            isinstance(self.guided_eps, tuple)
+            and self.guided_eps
+            and all(_is_number(e) and math.isfinite(e) and e >= 1.0 for e in self.guided_eps)
+        ):
+            raise ValueError(
+                f"guided_eps must be a non-empty tuple of finite numbers >= 1, got {self.guided_eps!r}"
+            )
         if not isinstance(self.eps_below_bound, bool):
             raise ValueError(f"eps_below_bound must be true or false, got {self.eps_below_bound!r}")
         if not isinstance(self.greedy_first_pass, bool):
-            raise ValueError(f"greedy_first_pass must be true or false, got {self.greedy_first_pass!r}")
-        if not (_is_number(self.greedy_eps) and math.isfinite(self.greedy_eps) and self.greedy_eps >= 1.0):
+            raise ValueError(
+                f"greedy_first_pass must be true or false, got {self.greedy_first_pass!r}"
+            )
+        if not (
+            _is_number(self.greedy_eps)
+            and math.isfinite(self.greedy_eps)
+            and self.greedy_eps >= 1.0
+        ):
             raise ValueError(f"greedy_eps must be a finite number >= 1, got {self.greedy_eps!r}")
         if not (_is_number(self.eps_factor) and 0.0 < self.eps_factor <= 1.0):
             raise ValueError(f"eps_factor must be in (0, 1], got {self.eps_factor!r}")
         numbers = (self.eps_initial, self.eps_final, self.eps_decrement)
-        if not (all(_is_number(v) and math.isfinite(v) for v in numbers)
-                and self.eps_final >= 1.0 and self.eps_initial >= self.eps_final and self.eps_decrement > 0):
-            raise ValueError("need eps_initial >= eps_final >= 1 and eps_decrement > 0, got "
-                             f"{self.eps_initial}, {self.eps_final}, {self.eps_decrement}")
-        for name, kind in (("cost_to_go", CostToGoConfig), ("heading_table", HeadingTableConfig),
-                           ("model", DubinsAirplane), ("lattice", Lattice), ("airspace", Airspace)):
+        if not (
+            all(_is_number(v) and math.isfinite(v) for v in numbers)
+            and self.eps_final >= 1.0
+            and self.eps_initial >= self.eps_final
+            and self.eps_decrement > 0
+        ):
+            raise ValueError(
+                "need eps_initial >= eps_final >= 1 and eps_decrement > 0, got "
+                f"{self.eps_initial}, {self.eps_final}, {self.eps_decrement}"
+            )
+        for name, kind in (
+            ("cost_to_go", CostToGoConfig),
+            ("heading_table", HeadingTableConfig),
+            ("model", DubinsAirplane),
+            ("lattice", Lattice),
+            ("airspace", Airspace),
+        ):
             if not isinstance(getattr(self, name), kind):
-                raise ValueError(f"{name} must be a {kind.__module__}.{kind.__name__}, got {type(getattr(self, name)).__name__}")
+                raise ValueError(
+                    f"{name} must be a {kind.__module__}.{kind.__name__}, got {type(getattr(self, name)).__name__}"
+                )
 
     def replace(self, **changes: Any) -> "PlannerConfig":
         """A copy with some fields changed (unknown names are an error)."""
         unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
         if unknown:
-            raise ValueError(f"unknown planner setting(s) {unknown}; see planners.search.config.PlannerConfig")
+            raise ValueError(
+                f"unknown planner setting(s) {unknown}; see planners.search.config.PlannerConfig"
+            )
         return dataclasses.replace(self, **changes)
 
     def search_settings(self) -> dict[str, Any]:
@@ -154,26 +193,41 @@ class PlannerConfig:
         return data
 
     @classmethod
-    def from_json(cls, data: dict[str, Any], base: "PlannerConfig | None" = None, strict: bool = False) -> "PlannerConfig":
+    def from_json(
+        cls, data: dict[str, Any], base: "PlannerConfig | None" = None, strict: bool = False
+    ) -> "PlannerConfig":
         """Inverse of `to_json`; fields absent from `data` keep `base`'s values (default config),
         or are an error when `strict` (a saved model names every field)."""
         if not isinstance(data, dict):
             raise ValueError(f"planner settings must be a JSON object, got {type(data).__name__}")
         for name, older in _ADDED_FIELDS.items():
             # a model's search settings never hold the budget fields: those are the caller's
-            if name not in data and (strict or name not in BUDGET_FIELDS) and (value := older(data)) is not None:
+            if (
+                name not in data
+                and (strict or name not in BUDGET_FIELDS)
+                and (value := older(data)) is not None
+            ):
                 data = {**data, name: value}
         missing = sorted({f.name for f in dataclasses.fields(cls)} - set(data))
         if strict and missing:
             raise ValueError(f"planner settings lack field(s) {', '.join(missing)}")
         base = cls() if base is None else base
         changes = dict(data)
-        nested = {"cost_to_go": CostToGoConfig, "heading_table": HeadingTableConfig, "model": DubinsAirplane,
-                  "lattice": Lattice}
+        nested = {
+            "cost_to_go": CostToGoConfig,
+            "heading_table": HeadingTableConfig,
+            "model": DubinsAirplane,
+            "lattice": Lattice,
+        }
         try:
             for name, kind in nested.items():
                 if name in changes:
-                    changes[name] = kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in changes[name].items()})
+                    changes[name] = kind(
+                        **{
+                            k: tuple(v) if isinstance(v, list) else v
+                            for k, v in changes[name].items()
+                        }
+                    )
             if "airspace" in changes:
                 changes["airspace"] = Airspace.from_json(changes["airspace"])
             for name in ("goal_tolerance", "guided_eps"):
@@ -181,12 +235,16 @@ class PlannerConfig:
                     changes[name] = tuple(changes[name])
             return base.replace(**changes)
         except (TypeError, KeyError, AttributeError) as err:
-            raise ValueError(f"planner settings do not fit planners.search.config.PlannerConfig: {err}") from None
+            raise ValueError(
+                f"planner settings do not fit planners.search.config.PlannerConfig: {err}"
+            ) from None
 
 
 # Fields added after models were saved: what a saved model that lacks one searched with.
 _ADDED_FIELDS = {
-    "guided_eps": lambda data: [data["greedy_eps"]] if "greedy_eps" in data else None,  # one guided pass at greedy_eps
+    "guided_eps": lambda data: (
+        [data["greedy_eps"]] if "greedy_eps" in data else None
+    ),  # one guided pass at greedy_eps
     "eps_below_bound": lambda data: False,  # the schedule walked down from eps_initial
     "proof_share": lambda data: 0.0,  # no proof pass
 }
@@ -200,4 +258,6 @@ def _positive_int(name: str, value: Any, optional: bool = False) -> None:
     if optional and value is None:
         return
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{name} must be a positive whole number{' or None' if optional else ''}, got {value!r}")
+        raise ValueError(
+            f"{name} must be a positive whole number{' or None' if optional else ''}, got {value!r}"
+        )

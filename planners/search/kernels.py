@@ -20,7 +20,13 @@ from atc_env.routing import routing_key_nb, routing_total_nb
 from atc_env.grid import EMPTY_KEY, hash_key, pack_cell
 from atc_env.units import wrap
 from planners.heuristics.kernels import (
-    H_DUBINS_SCALE, H_GOAL, H_GUIDE_ON, H_TOL, cheap_heuristic, dubins_heuristic, greedy_guide,
+    H_DUBINS_SCALE,
+    H_GOAL,
+    H_GUIDE_ON,
+    H_TOL,
+    cheap_heuristic,
+    dubins_heuristic,
+    greedy_guide,
 )
 from planners.search.cells import MEMO_SIZE, home_slot, memo_slot, probe_from
 from planners.search.heap import heap_pop, heap_push, open_key, sift_down
@@ -56,8 +62,13 @@ def sample_cells(x, y, z, phi, c, s, first, offsets, route_params, memo_keys, ce
         for k in range(first, offsets.shape[1]):
             bx = offsets[a, k, 0]
             by = offsets[a, k, 1]
-            cell = routing_key_nb(x + (c * bx - s * by), y + (s * bx + c * by), z + offsets[a, k, 2],
-                                  wrap(phi + offsets[a, k, 3]), route_params)
+            cell = routing_key_nb(
+                x + (c * bx - s * by),
+                y + (s * bx + c * by),
+                z + offsets[a, k, 2],
+                wrap(phi + offsets[a, k, 3]),
+                route_params,
+            )
             cells[a, k] = cell
             if memo_keys[memo_slot(cell)] != cell:
                 prefetch_row(cell_keys, hash_key(cell, mask))
@@ -77,31 +88,115 @@ def prefetch_held_records(kinds, homes, table, rs, rflag):
 
 @numba.njit(cache=True)
 def improve(
-    rs, rg, rh, rlen, rparent, raction, rdepth, rflag, rclosed, table, heap, incons,
-    ctr, fctr, chunk,
-    offsets, seg, lat, hp, grid3d, heading, guide, guide3d, t0, dt, timed, cost_on,
-    route_params, cell_keys, cell_values, sep_params, clock, positions,
+    rs,
+    rg,
+    rh,
+    rlen,
+    rparent,
+    raction,
+    rdepth,
+    rflag,
+    rclosed,
+    table,
+    heap,
+    incons,
+    ctr,
+    fctr,
+    chunk,
+    offsets,
+    seg,
+    lat,
+    hp,
+    grid3d,
+    heading,
+    guide,
+    guide3d,
+    t0,
+    dt,
+    timed,
+    cost_on,
+    route_params,
+    cell_keys,
+    cell_values,
+    sep_params,
+    clock,
+    positions,
 ):
     """Expand until the pass ends, `chunk` expansions are done, or the record arrays fill up.
     The expansion loop runs on borrowed views of the arrays, which this call keeps alive
     (planners/search/memory_hints.py: no atomic reference counting in the loop)."""
     return _improve(
-        borrowed(rs), borrowed(rg), borrowed(rh), borrowed(rlen), borrowed(rparent), borrowed(raction),
-        borrowed(rdepth), borrowed(rflag), borrowed(rclosed), borrowed(table), borrowed(heap), borrowed(incons),
-        borrowed(ctr), borrowed(fctr), chunk,
-        borrowed(offsets), borrowed(seg), borrowed(lat), borrowed(hp), borrowed(grid3d), borrowed(heading),
-        borrowed(guide), borrowed(guide3d), t0, dt, timed, cost_on,
-        borrowed(route_params), borrowed(cell_keys), borrowed(cell_values), borrowed(sep_params),
-        borrowed(clock), borrowed(positions),
+        borrowed(rs),
+        borrowed(rg),
+        borrowed(rh),
+        borrowed(rlen),
+        borrowed(rparent),
+        borrowed(raction),
+        borrowed(rdepth),
+        borrowed(rflag),
+        borrowed(rclosed),
+        borrowed(table),
+        borrowed(heap),
+        borrowed(incons),
+        borrowed(ctr),
+        borrowed(fctr),
+        chunk,
+        borrowed(offsets),
+        borrowed(seg),
+        borrowed(lat),
+        borrowed(hp),
+        borrowed(grid3d),
+        borrowed(heading),
+        borrowed(guide),
+        borrowed(guide3d),
+        t0,
+        dt,
+        timed,
+        cost_on,
+        borrowed(route_params),
+        borrowed(cell_keys),
+        borrowed(cell_values),
+        borrowed(sep_params),
+        borrowed(clock),
+        borrowed(positions),
     )
 
 
 @numba.njit(cache=True)
 def _improve(
-    rs, rg, rh, rlen, rparent, raction, rdepth, rflag, rclosed, table, heap, incons,
-    ctr, fctr, chunk,
-    offsets, seg, lat, hp, grid3d, heading, guide, guide3d, t0, dt, timed, cost_on,
-    route_params, cell_keys, cell_values, sep_params, clock, positions,
+    rs,
+    rg,
+    rh,
+    rlen,
+    rparent,
+    raction,
+    rdepth,
+    rflag,
+    rclosed,
+    table,
+    heap,
+    incons,
+    ctr,
+    fctr,
+    chunk,
+    offsets,
+    seg,
+    lat,
+    hp,
+    grid3d,
+    heading,
+    guide,
+    guide3d,
+    t0,
+    dt,
+    timed,
+    cost_on,
+    route_params,
+    cell_keys,
+    cell_values,
+    sep_params,
+    clock,
+    positions,
 ):
     """`improve`'s loop."""
     n_actions = offsets.shape[0]
@@ -181,7 +276,11 @@ def _improve(
         c = math.cos(phi)
         s = math.sin(phi)
         # Far from the region and with J = 0, only the end point of a primitive matters.
-        near = abs(x - gx) <= tx + reach_xy and abs(y - gy) <= ty + reach_xy and abs(z - gz) <= tz + reach_z
+        near = (
+            abs(x - gx) <= tx + reach_xy
+            and abs(y - gy) <= ty + reach_xy
+            and abs(z - gz) <= tz + reach_z
+        )
         first = 0 if (near or cost_on) else n_samples - 1
         # The successors in sweeps, each in action order: 0 (under a routing cost) the routing
         # cell of every sample; 1 samples, edge and cell of each successor; 2 the record its
@@ -190,7 +289,9 @@ def _improve(
         # table and the records (100s of MB) are read at random, and an expansion's misses
         # issued together overlap instead of following one another (planners/search/memory_hints.py).
         if route_on:
-            sample_cells(x, y, z, phi, c, s, first, offsets, route_params, memo_keys, cell_keys, succ_cells)
+            sample_cells(
+                x, y, z, phi, c, s, first, offsets, route_params, memo_keys, cell_keys, succ_cells
+            )
         for a in range(n_actions):
             edge = first * seg[a]
             hit = -1
@@ -213,7 +314,15 @@ def _improve(
                             memo_j[m] = routing_total_nb(cell, route_params, cell_keys, cell_values)
                         j = memo_j[m]
                     if sep_on:
-                        j += separation_rate_nb(sx, sy, sz, t_node + dt * (k + 1) / n_samples, sep_params, clock, positions)
+                        j += separation_rate_nb(
+                            sx,
+                            sy,
+                            sz,
+                            t_node + dt * (k + 1) / n_samples,
+                            sep_params,
+                            clock,
+                            positions,
+                        )
                     edge += step * (1.0 + j)
                     if j == math.inf:
                         break  # inside a hard separation minimum (atc_env/costs.py)
@@ -241,8 +350,10 @@ def _improve(
                 succ_state[a, 2] = sz
                 succ_state[a, 3] = sphi
                 key = pack_cell(
-                    int(math.floor(sx / lat[L_RES])), int(math.floor(sy / lat[L_RES + 1])),
-                    int(math.floor(sz / lat[L_RES + 2])), int(math.floor(sphi / lat[L_RES + 3])),
+                    int(math.floor(sx / lat[L_RES])),
+                    int(math.floor(sy / lat[L_RES + 1])),
+                    int(math.floor(sz / lat[L_RES + 2])),
+                    int(math.floor(sphi / lat[L_RES + 3])),
                 )
                 succ_key[a] = key
                 succ_home[a] = home_slot(key, depth + 1, timed, mask)
@@ -260,7 +371,12 @@ def _improve(
                     ctr[GOAL_ACTION] = a
                     ctr[GOAL_K] = succ_hit[a] + 1
                 continue
-            sx, sy, sz, sphi = succ_state[a, 0], succ_state[a, 1], succ_state[a, 2], succ_state[a, 3]
+            sx, sy, sz, sphi = (
+                succ_state[a, 0],
+                succ_state[a, 1],
+                succ_state[a, 2],
+                succ_state[a, 3],
+            )
             key = succ_key[a]
             slot = probe_from(table, rdepth, key, depth + 1, timed, mask, succ_home[a])
             cur = table[slot, 1] - 1
@@ -293,7 +409,9 @@ def _improve(
                 ctr[INCONS_N] += 1
             else:
                 rclosed[r] = -1
-                ctr[HEAP_N] = heap_push(heap, ctr[HEAP_N], open_key(new_g, h, rlen[r], eps, weight), new_g, r)
+                ctr[HEAP_N] = heap_push(
+                    heap, ctr[HEAP_N], open_key(new_g, h, rlen[r], eps, weight), new_g, r
+                )
 
 
 @numba.njit(cache=True)

@@ -15,7 +15,7 @@ def _aligned_rows(raw: np.ndarray, n: int, width: int, dtype) -> np.ndarray:
     """(n, width) rows of `dtype` inside a byte buffer, starting on a 64-byte cache line."""
     itemsize = np.dtype(dtype).itemsize
     start = -raw.ctypes.data % 64
-    return raw[start:start + n * width * itemsize].view(dtype).reshape(n, width)
+    return raw[start : start + n * width * itemsize].view(dtype).reshape(n, width)
 
 
 class _Buffers:
@@ -98,7 +98,6 @@ class SearchArrays:
     @property
     def capacity(self) -> int:
         return self.rs.shape[0]
-
 
     def path(self, goal_parent: int) -> tuple[list[int], list[int]]:
         records, actions = [], []

@@ -35,13 +35,25 @@ def prefetch_row(typingctx, array, row):
         data = context.make_array(array_type)(context, builder, value=args[0])
         index = context.cast(builder, args[1], row_type, types.intp)
         zero = context.get_constant(types.intp, 0)
-        pointer = cgutils.get_item_pointer(context, builder, array_type, data, [index] + [zero] * (array_type.ndim - 1))
+        pointer = cgutils.get_item_pointer(
+            context, builder, array_type, data, [index] + [zero] * (array_type.ndim - 1)
+        )
         byte_pointer = ir.IntType(8).as_pointer()
         i32 = ir.IntType(32)
         hint = cgutils.get_or_insert_function(
-            builder.module, ir.FunctionType(ir.VoidType(), [byte_pointer, i32, i32, i32]), "llvm.prefetch.p0",
+            builder.module,
+            ir.FunctionType(ir.VoidType(), [byte_pointer, i32, i32, i32]),
+            "llvm.prefetch.p0",
         )
-        builder.call(hint, [builder.bitcast(pointer, byte_pointer), i32(_READ), i32(_KEEP_IN_ALL_LEVELS), i32(_DATA_CACHE)])
+        builder.call(
+            hint,
+            [
+                builder.bitcast(pointer, byte_pointer),
+                i32(_READ),
+                i32(_KEEP_IN_ALL_LEVELS),
+                i32(_DATA_CACHE),
+            ],
+        )
         return context.get_dummy_value()
 
     return types.void(array, row), codegen

@@ -16,7 +16,9 @@ from planners.search.refine import refine
 class PassRecord:
     """One finished (or interrupted) ARA* pass with a solution."""
 
-    epsilon: float  # proven bound of the pass (its inflation, or cost / min(g + h) for the greedy pass)
+    epsilon: (
+        float  # proven bound of the pass (its inflation, or cost / min(g + h) for the greedy pass)
+    )
     cost: float  # cost of its solution
     seconds: float  # wall time since the start of the plan
     expansions: int  # expansions since the start of the plan
@@ -30,7 +32,9 @@ class PlanResult:
 
     states: np.ndarray  # (K+1, 4) x, y, z m, phi rad; the last row is where the goal is reached
     actions: np.ndarray  # (K,) int64 primitive indices
-    times: np.ndarray  # (K+1,) UNIX s: t0 + k dt, the last one t0 + (K - 1 + final_samples / samples) dt
+    times: (
+        np.ndarray
+    )  # (K+1,) UNIX s: t0 + k dt, the last one t0 + (K - 1 + final_samples / samples) dt
     cost: float  # sum of length x (1 + J) charged; inf when timed out
     epsilon: float  # proven suboptimality bound (inf when timed out)
     expansions: int
@@ -38,17 +42,41 @@ class PlanResult:
     timed_out: bool  # the budget ended before any solution
     passes: list[PassRecord] = field(default_factory=list)
     time_to_first: float = math.inf  # s until the first solution
-    final_samples: int = 0  # sample intervals of the last primitive flown (== model.samples if whole)
-    status: str = ""  # "optimal", "time", "expansions", "memory", "exhausted", "passes" (max_passes)
+    final_samples: int = (
+        0  # sample intervals of the last primitive flown (== model.samples if whole)
+    )
+    status: str = (
+        ""  # "optimal", "time", "expansions", "memory", "exhausted", "passes" (max_passes)
+    )
     model: DubinsAirplane = field(default_factory=DubinsAirplane)
     heuristic_seconds: float = 0.0  # s of `seconds` spent building the heuristic's tables
 
     @classmethod
-    def failure(cls, model: DubinsAirplane, status: str, expansions: int = 0, seconds: float = 0.0,
-                heuristic_seconds: float = 0.0) -> "PlanResult":
+    def failure(
+        cls,
+        model: DubinsAirplane,
+        status: str,
+        expansions: int = 0,
+        seconds: float = 0.0,
+        heuristic_seconds: float = 0.0,
+    ) -> "PlanResult":
         """No solution within the budget (`timed_out`)."""
-        return cls(np.empty((0, 4)), np.empty(0, dtype=np.int64), np.empty(0), math.inf, math.inf, expansions,
-                   seconds, True, [], math.inf, 0, status, model, heuristic_seconds)
+        return cls(
+            np.empty((0, 4)),
+            np.empty(0, dtype=np.int64),
+            np.empty(0),
+            math.inf,
+            math.inf,
+            expansions,
+            seconds,
+            True,
+            [],
+            math.inf,
+            0,
+            status,
+            model,
+            heuristic_seconds,
+        )
 
     def dense(self, n: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """States and times at the primitives' sample points, start included.  -> (M, 4), (M,)
@@ -83,6 +111,8 @@ class PlanResult:
         (`planners.search.refine.refine`), sampled every `dt` s with every planned time
         included.  -> (M, 4), (M,)"""
         if self.states.shape[0] < 2:
-            raise ValueError(f"a plan needs two states or more to refine, this one has {self.states.shape[0]} "
-                             f"({'timed out' if self.timed_out else 'the start is inside the goal region'})")
+            raise ValueError(
+                f"a plan needs two states or more to refine, this one has {self.states.shape[0]} "
+                f"({'timed out' if self.timed_out else 'the start is inside the goal region'})"
+            )
         return refine(self.states, self.times, dt)

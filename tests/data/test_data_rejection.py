@@ -48,10 +48,18 @@ def test_out_of_range_latitudes_are_dropped_before_projecting(extract, write, ca
     clean = load_arrivals("LFPG", write(extract, "clean.csv"), cache=False)
     assert len(clean) == 3
     with caplog.at_level(logging.INFO, logger="atc_env.data.load"):
-        flights, report = load_arrivals_report("LFPG", write(extract.assign(
-            latitude=np.where(every50, 95.0, extract["latitude"])), "lat95.csv"), cache=False)
-    as_nan, nan_report = load_arrivals_report("LFPG", write(extract.assign(
-        latitude=np.where(every50, np.nan, extract["latitude"])), "nan.csv"), cache=False)
+        flights, report = load_arrivals_report(
+            "LFPG",
+            write(
+                extract.assign(latitude=np.where(every50, 95.0, extract["latitude"])), "lat95.csv"
+            ),
+            cache=False,
+        )
+    as_nan, nan_report = load_arrivals_report(
+        "LFPG",
+        write(extract.assign(latitude=np.where(every50, np.nan, extract["latitude"])), "nan.csv"),
+        cache=False,
+    )
     # the same rows as impossible values or as missing ones: the same three arrivals, to the bit
     assert len(flights) == 3
     same(flights, as_nan)
@@ -74,7 +82,9 @@ def test_impossible_times_and_longitudes_are_counted(extract, write):
 def test_half_the_timestamps_in_seconds_is_refused(extract, write):
     table = extract.copy()
     table.loc[::2, "timestamp"] = table.loc[::2, "timestamp"] // 1000
-    with pytest.raises(InputError, match="mixes epoch seconds .* and milliseconds .*convert it to one unit"):
+    with pytest.raises(
+        InputError, match="mixes epoch seconds .* and milliseconds .*convert it to one unit"
+    ):
         load_arrivals("LFPG", write(table), cache=False)
 
 
@@ -101,13 +111,18 @@ def test_cut_compressed_files_are_refused(extract, write, name):
 
 
 def test_no_row_survives_cleaning(extract, write):
-    with pytest.raises(InputError, match=r"no usable state vectors: of 4,514 rows, 4,514 dropped: 4,514 on the ground"):
+    with pytest.raises(
+        InputError,
+        match=r"no usable state vectors: of 4,514 rows, 4,514 dropped: 4,514 on the ground",
+    ):
         load_arrivals("LFPG", write(extract.assign(onground=True)), cache=False)
     with pytest.raises(InputError, match="column 'latitude' holds no finite numbers"):
         load_arrivals("LFPG", write(extract.assign(latitude="north")), cache=False)
     on_ground = extract["onground"].sum()
     with pytest.raises(InputError, match=f"{len(extract) - on_ground:,} with latitude outside"):
-        load_arrivals("LFPG", write(extract.assign(latitude=extract["latitude"] + 90.0)), cache=False)
+        load_arrivals(
+            "LFPG", write(extract.assign(latitude=extract["latitude"] + 90.0)), cache=False
+        )
 
 
 def test_directory_without_tables_as_data(tmp_path):
@@ -123,26 +138,44 @@ FT = 0.3048
 
 def to_opensky_feet(table: pd.DataFrame) -> pd.DataFrame:
     """OpenSky's schema with the common export mistake: baroaltitude holding feet."""
-    return pd.DataFrame({"time": table["timestamp"] // 1000, "icao24": table["icao24"], "lat": table["latitude"],
-                         "lon": table["longitude"], "heading": table["track"], "callsign": table["callsign"],
-                         "onground": table["onground"], "baroaltitude": table["altitude"]})
+    return pd.DataFrame(
+        {
+            "time": table["timestamp"] // 1000,
+            "icao24": table["icao24"],
+            "lat": table["latitude"],
+            "lon": table["longitude"],
+            "heading": table["track"],
+            "callsign": table["callsign"],
+            "onground": table["onground"],
+            "baroaltitude": table["altitude"],
+        }
+    )
 
 
 def test_feet_in_opensky_baroaltitude_is_refused(extract, write):
     with gzip.open(sample_path(), "rt") as f:
         sample = pd.DataFrame.from_records(json.load(f))
     # the whole embedded sample so (it loaded 47 of 48 arrivals, starting at a median 16.2 km), and 3 of its arrivals
-    for table, name in ((to_opensky_feet(sample), "sample.parquet"), (to_opensky_feet(extract), "three.csv")):
-        with pytest.raises(InputError, match=r"column 'baroaltitude' \(metres, OpenSky's schema\) puts a tenth of the "
-                           r"airborne rows above 15,000 m .* it seems to hold feet; convert it to metres \(feet x 0.3048\)"):
+    for table, name in (
+        (to_opensky_feet(sample), "sample.parquet"),
+        (to_opensky_feet(extract), "three.csv"),
+    ):
+        with pytest.raises(
+            InputError,
+            match=r"column 'baroaltitude' \(metres, OpenSky's schema\) puts a tenth of the "
+            r"airborne rows above 15,000 m .* it seems to hold feet; convert it to metres \(feet x 0.3048\)",
+        ):
             load_arrivals("LFPG", write(table, name), cache=False)
     metres = to_opensky_feet(extract).assign(baroaltitude=extract["altitude"] * FT)
     assert len(load_arrivals("LFPG", write(metres, "metres.csv"), cache=False)) == 3
 
 
 def test_metres_in_the_traffic_feet_column_is_named(extract, write):
-    with pytest.raises(InputError, match=r"no complete arrivals at LFPG with column 'altitude' read as feet \(the traffic "
-                       r"schema's unit\), but 3 with it read as metres: it holds metres; convert it to feet"):
+    with pytest.raises(
+        InputError,
+        match=r"no complete arrivals at LFPG with column 'altitude' read as feet \(the traffic "
+        r"schema's unit\), but 3 with it read as metres: it holds metres; convert it to feet",
+    ):
         load_arrivals("LFPG", write(extract.assign(altitude=extract["altitude"] * FT)), cache=False)
 
 
@@ -163,8 +196,13 @@ def test_conflicting_copies_are_resolved_by_the_track_not_by_file_order(extract,
         flights, report = load_arrivals_report("LFPG", write(table, "north.csv"), cache=False)
     same(flights, clean)
     assert report.drops["conflicting_time"] == n and report.drops["duplicate_time"] == 0
-    assert f"{n:,} conflicting with another copy of an aircraft's time (the copy nearest its track kept)" in report.line()
-    assert any(r.levelno == logging.WARNING and "conflicting" in r.getMessage() for r in caplog.records)
+    assert (
+        f"{n:,} conflicting with another copy of an aircraft's time (the copy nearest its track kept)"
+        in report.line()
+    )
+    assert any(
+        r.levelno == logging.WARNING and "conflicting" in r.getMessage() for r in caplog.records
+    )
     # altitudes 300 m apart are conflicting too; the same rule keeps the recorded ones
     table, n = copies(extract, "0101de", 0.5, seed=1, altitude=1000.0)
     flights, report = load_arrivals_report("LFPG", write(table, "up.csv"), cache=False)
@@ -183,14 +221,21 @@ def test_copies_no_track_can_settle_are_dropped_and_exact_copies_kept_once(extra
     table, n = copies(extract, "44039e", 0.5, latitude=1e-5)
     flights, report = load_arrivals_report("LFPG", write(table, "exact.csv"), cache=False)
     assert report.drops["duplicate_time"] == n and report.drops["conflicting_time"] == 0
-    exact, report = load_arrivals_report("LFPG", write(pd.concat([extract, extract.iloc[::7]]), "twice.csv"), cache=False)
+    exact, report = load_arrivals_report(
+        "LFPG", write(pd.concat([extract, extract.iloc[::7]]), "twice.csv"), cache=False
+    )
     same(exact, clean)
-    assert report.drops["duplicate_time"] > 0.8 * len(extract.iloc[::7]) and report.drops["conflicting_time"] == 0
+    assert (
+        report.drops["duplicate_time"] > 0.8 * len(extract.iloc[::7])
+        and report.drops["conflicting_time"] == 0
+    )
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".csv.gz", ".json", ".parquet"])
 def test_a_header_of_too_many_columns_is_refused_before_the_rows(tmp_path, suffix):
-    columns = 5_000 if suffix == ".parquet" else 400_000  # a 3 MB csv header (41 s and 1.9 GB before this check)
+    columns = (
+        5_000 if suffix == ".parquet" else 400_000
+    )  # a 3 MB csv header (41 s and 1.9 GB before this check)
     names = [f"c{i}" for i in range(columns)]
     path = tmp_path / f"wide{suffix}"
     if suffix == ".parquet":
@@ -201,21 +246,45 @@ def test_a_header_of_too_many_columns_is_refused_before_the_rows(tmp_path, suffi
         header = (",".join(names) + "\n").encode()
         path.write_bytes(gzip.compress(header) if suffix.endswith(".gz") else header)
     clock = time.perf_counter()
-    with pytest.raises(InputError, match=f"the header has {columns:,} columns, more than the 1,000 a state-vector table may have"):
+    with pytest.raises(
+        InputError,
+        match=f"the header has {columns:,} columns, more than the 1,000 a state-vector table may have",
+    ):
         load_arrivals("LFPG", path, cache=False)
-    assert time.perf_counter() - clock < 5.0  # measured 0.1 to 0.6 s; a safety margin for busy machines, not a benchmark
+    assert (
+        time.perf_counter() - clock < 5.0
+    )  # measured 0.1 to 0.6 s; a safety margin for busy machines, not a benchmark
     at_limit = tmp_path / "limit.csv"
-    at_limit.write_text(",".join(f"c{i}" for i in range(1_000)) + "\n" + ",".join("1" * 1_000) + "\n")
-    with pytest.raises(InputError, match="missing column"):  # 1,000 columns are read, and then found wanting
+    at_limit.write_text(
+        ",".join(f"c{i}" for i in range(1_000)) + "\n" + ",".join("1" * 1_000) + "\n"
+    )
+    with pytest.raises(
+        InputError, match="missing column"
+    ):  # 1,000 columns are read, and then found wanting
         load_arrivals("LFPG", at_limit, cache=False)
 
 
-@pytest.mark.parametrize("option, value, message", [
-    ("filter_window", 10**30, None),  # a huge int is a number: the window is the flight's length
-    ("smoothing_xy_m", 10**400, "smoothing_xy_m=.* is not finite"),  # was a numpy TypeError (found by the CLI fuzz)
-    ("max_gap_s", "600", "max_gap_s must be a number, got '600'"),
-    ("sample_dt", 1e-6, r"sample_dt must lie in \[0.1, 600\] s"),  # a flight of an hour would be 3.6e9 samples
-])
+@pytest.mark.parametrize(
+    "option, value, message",
+    [
+        (
+            "filter_window",
+            10**30,
+            None,
+        ),  # a huge int is a number: the window is the flight's length
+        (
+            "smoothing_xy_m",
+            10**400,
+            "smoothing_xy_m=.* is not finite",
+        ),  # was a numpy TypeError (found by the CLI fuzz)
+        ("max_gap_s", "600", "max_gap_s must be a number, got '600'"),
+        (
+            "sample_dt",
+            1e-6,
+            r"sample_dt must lie in \[0.1, 600\] s",
+        ),  # a flight of an hour would be 3.6e9 samples
+    ],
+)
 def test_arrival_options_of_any_type(extract, write, option, value, message):
     path = write(extract)
     if message is None:

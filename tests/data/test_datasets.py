@@ -88,7 +88,9 @@ def to_opensky(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def assert_same_flights(got: list[Flight], expected: list[Flight], atol: float = 1e-3) -> None:
-    assert [(f.icao24, f.callsign, f.runway) for f in got] == [(f.icao24, f.callsign, f.runway) for f in expected]
+    assert [(f.icao24, f.callsign, f.runway) for f in got] == [
+        (f.icao24, f.callsign, f.runway) for f in expected
+    ]
     for g, e in zip(got, expected):
         np.testing.assert_allclose(g.t, e.t, atol=1e-6)
         np.testing.assert_allclose(g.states, e.states, atol=atol)
@@ -146,7 +148,9 @@ def test_same_call_works_for_orly(lfpo_arrivals, lfpg_arrivals):
     assert all(f.airport == "LFPO" and np.hypot(f.x[0], f.y[0]) >= 100e3 for f in lfpo_arrivals)
     assert_flow_change(lfpo_arrivals, airport)
     # No movement lands at both airports.
-    assert not ({(f.icao24, f.t1) for f in lfpo_arrivals} & {(f.icao24, f.t1) for f in lfpg_arrivals})
+    assert not (
+        {(f.icao24, f.t1) for f in lfpo_arrivals} & {(f.icao24, f.t1) for f in lfpg_arrivals}
+    )
 
 
 def test_bearing_agrees_with_recorded_track(lfpg_arrivals, raw):
@@ -154,9 +158,13 @@ def test_bearing_agrees_with_recorded_track(lfpg_arrivals, raw):
     medians = []
     for f in lfpg_arrivals:
         r = raw[(raw["icao24"] == f.icao24) & ~raw["onground"]]
-        r = r[(r["timestamp"] / 1000 >= f.t0) & (r["timestamp"] / 1000 <= f.t1) & r["track"].notna()]
+        r = r[
+            (r["timestamp"] / 1000 >= f.t0) & (r["timestamp"] / 1000 <= f.t1) & r["track"].notna()
+        ]
         phi = f.state_at(r["timestamp"].to_numpy() / 1000)[:, 3]
-        recorded = np.pi / 2 - np.radians(r["track"].to_numpy())  # clockwise from north -> CCW from east
+        recorded = np.pi / 2 - np.radians(
+            r["track"].to_numpy()
+        )  # clockwise from north -> CCW from east
         medians.append(np.degrees(np.median(np.abs(wrap(phi - recorded)))))
     assert max(medians) < 3.0
     assert np.median(medians) < 1.5
@@ -192,7 +200,9 @@ def test_clean_states_properties(raw, states):
     assert np.isfinite(cleaned[["t", "lat", "lon", "alt_m"]].to_numpy()).all()
     same = cleaned["icao24"].to_numpy()[1:] == cleaned["icao24"].to_numpy()[:-1]
     assert np.all(np.diff(cleaned["t"].to_numpy())[same] > 0)
-    repeated = same & (np.diff(cleaned["lat"].to_numpy()) == 0) & (np.diff(cleaned["lon"].to_numpy()) == 0)
+    repeated = (
+        same & (np.diff(cleaned["lat"].to_numpy()) == 0) & (np.diff(cleaned["lon"].to_numpy()) == 0)
+    )
     assert not repeated.any()
     # Stale rows were a real share of the airborne rows (not a no-op).
     airborne = int((~raw["onground"]).sum())
@@ -292,7 +302,9 @@ def extract_expected(lfpg_arrivals):
         ("opensky", ".parquet", "s"),
     ],
 )
-def test_user_tables_give_the_same_flights(extract, extract_expected, tmp_path, naming, suffix, timestamps, cache_dir):
+def test_user_tables_give_the_same_flights(
+    extract, extract_expected, tmp_path, naming, suffix, timestamps, cache_dir
+):
     table = extract.copy()
     if timestamps == "iso":
         table["timestamp"] = pd.to_datetime(table["timestamp"], unit="ms", utc=True).astype(str)
@@ -342,8 +354,17 @@ def test_the_cache_key_hashes_the_data_wing(tmp_path, monkeypatch):
     from atc_env.data import cache
 
     modules = sorted(p for p in Path(cache.__file__).parent.glob("*.py") if p.name != "__init__.py")
-    assert {"readers.py", "cleaning.py", "detect.py", "flight.py", "cache.py", "load.py", "multifile.py", "airports.py",
-            "geo.py"} <= {p.name for p in modules}
+    assert {
+        "readers.py",
+        "cleaning.py",
+        "detect.py",
+        "flight.py",
+        "cache.py",
+        "load.py",
+        "multifile.py",
+        "airports.py",
+        "geo.py",
+    } <= {p.name for p in modules}
     h = hashlib.sha256(cache.PIPELINE_VERSION.encode())
     for p in modules:
         h.update(p.read_bytes())
@@ -351,8 +372,13 @@ def test_the_cache_key_hashes_the_data_wing(tmp_path, monkeypatch):
     # One rule for an entry: a valid one is read, a corrupt one rebuilt, an unwritable one only costs speed.
     entry, built = tmp_path / "entry.txt", []
     read, store = (lambda e: e.read_text()), (lambda e, v: e.write_text(v))
-    assert cache.cached(entry, read, lambda: built.append(1) or "a", store) == "a" and entry.read_text() == "a"
-    assert cache.cached(entry, read, lambda: built.append(1) or "b", store) == "a" and len(built) == 1
+    assert (
+        cache.cached(entry, read, lambda: built.append(1) or "a", store) == "a"
+        and entry.read_text() == "a"
+    )
+    assert (
+        cache.cached(entry, read, lambda: built.append(1) or "b", store) == "a" and len(built) == 1
+    )
     entry.write_bytes(b"\xff")  # not UTF-8: reading fails, the entry is rebuilt
     assert cache.cached(entry, read, lambda: "c", store) == "c" and entry.read_text() == "c"
 

@@ -17,7 +17,11 @@ def ecef(lat_deg, lon_deg, h):
     lat, lon = np.radians(lat_deg), np.radians(lon_deg)
     n = A / np.sqrt(1.0 - E2 * np.sin(lat) ** 2)
     return np.stack(
-        [(n + h) * np.cos(lat) * np.cos(lon), (n + h) * np.cos(lat) * np.sin(lon), (n * (1.0 - E2) + h) * np.sin(lat)],
+        [
+            (n + h) * np.cos(lat) * np.cos(lon),
+            (n + h) * np.cos(lat) * np.sin(lon),
+            (n * (1.0 - E2) + h) * np.sin(lat),
+        ],
         axis=-1,
     )
 
@@ -63,10 +67,16 @@ def test_forward_matches_closed_form_to_millimetres(lat0, lon0, h0):
 def test_round_trip(lat0, lon0, h0):
     rng = np.random.default_rng(7)
     frame = ENUFrame(lat0, lon0, h0)
-    x, y, up = rng.uniform(-150e3, 150e3, 2000), rng.uniform(-150e3, 150e3, 2000), rng.uniform(-2e3, 12e3, 2000)
+    x, y, up = (
+        rng.uniform(-150e3, 150e3, 2000),
+        rng.uniform(-150e3, 150e3, 2000),
+        rng.uniform(-2e3, 12e3, 2000),
+    )
     lat, lon, h = frame.inverse(x, y, up)
     x2, y2, up2 = frame.forward(lat, lon, h)
-    assert np.max(np.abs(np.column_stack([x2 - x, y2 - y, up2 - up]))) < 1e-5  # PROJ inverts the geocentric step iteratively (~2 um)
+    assert (
+        np.max(np.abs(np.column_stack([x2 - x, y2 - y, up2 - up]))) < 1e-5
+    )  # PROJ inverts the geocentric step iteratively (~2 um)
     # and geodetic -> ENU -> geodetic
     lat3, lon3, h3 = frame.inverse(*frame.forward(lat, lon, h))
     assert np.max(np.abs(lat3 - lat)) < 1e-10
@@ -99,7 +109,10 @@ def test_shapes_broadcast_and_scalars():
     assert np.allclose(lon2, 2.6) and np.allclose(h2, 0.0, atol=1e-6)
 
 
-@pytest.mark.parametrize("args", [(91.0, 0.0, 0.0), (float("nan"), 0.0, 0.0), (0.0, 400.0, 0.0), (0.0, 0.0, float("inf"))])
+@pytest.mark.parametrize(
+    "args",
+    [(91.0, 0.0, 0.0), (float("nan"), 0.0, 0.0), (0.0, 400.0, 0.0), (0.0, 0.0, float("inf"))],
+)
 def test_bad_reference_point(args):
     with pytest.raises(ValueError):
         ENUFrame(*args)

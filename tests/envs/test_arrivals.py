@@ -8,7 +8,13 @@ import warnings
 
 import numpy as np
 import pytest
-from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parallel_seed_test, seed_test
+from pettingzoo.test import (
+    api_test,
+    max_cycles_test,
+    parallel_api_test,
+    parallel_seed_test,
+    seed_test,
+)
 
 from atc_env.airspace import Airspace
 from atc_env.dynamics import DubinsAirplane
@@ -55,16 +61,23 @@ def test_package_names_are_lazy_and_the_versioned_import_is_the_env():
     from atc_env.envs import arrivals
 
     code = "import sys, atc_env; print(sorted(m for m in sys.modules if m.startswith(('atc_env.', 'pandas', 'scipy', 'numba'))))"
-    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split() == ["[]"]
+    assert subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split() == ["[]"]
     for package in (atc_env, atc_env.data, atc_env.envs):
         assert all(getattr(package, name) is not None for name in package.__all__)
         assert set(package.__all__) <= set(dir(package))
         with pytest.raises(AttributeError):
             package.no_such_name  # noqa: B018
     assert atc_env.arrivals_v0 is arrivals_v0 and arrivals_v0.parallel_env is arrivals.parallel_env
-    assert atc_env.ArrivalsConfig is arrivals_v0.ArrivalsConfig and atc_env.load_arrivals is atc_env.data.load_arrivals
+    assert (
+        atc_env.ArrivalsConfig is arrivals_v0.ArrivalsConfig
+        and atc_env.load_arrivals is atc_env.data.load_arrivals
+    )
     env = arrivals_v0.parallel_env(agents=1)
-    assert isinstance(env, atc_env.ArrivalsParallelEnv) and env.flight_t0.shape == env.flight_t1.shape == (len(env.flights),)
+    assert isinstance(
+        env, atc_env.ArrivalsParallelEnv
+    ) and env.flight_t0.shape == env.flight_t1.shape == (len(env.flights),)
 
 
 # -- PettingZoo's own checks ----------------------------------------------------------------
@@ -72,7 +85,9 @@ def test_package_names_are_lazy_and_the_versioned_import_is_the_env():
 
 def test_api_test_aec():
     with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=r"reset option\(s\) \['options'\]")  # the API test's probe
+        warnings.filterwarnings(
+            "ignore", message=r"reset option\(s\) \['options'\]"
+        )  # the API test's probe
         api_test(arrivals_v0.env(), num_cycles=100)
         api_test(arrivals_v0.env(max_cycles=60, fixed_agents=False), num_cycles=100)
 
@@ -83,21 +98,32 @@ def test_parallel_api_test():
             warnings.simplefilter("always")
             parallel_api_test(arrivals_v0.parallel_env(**kwargs), num_cycles=1000)
         # A key-set warning would mean an agent got the wrong dicts; only the probe's option is expected.
-        assert [str(w.message) for w in caught if "unknown to the arrivals env" not in str(w.message)] == []
+        assert [
+            str(w.message) for w in caught if "unknown to the arrivals env" not in str(w.message)
+        ] == []
 
 
 def test_seed_tests():
-    noisy = functools.partial(arrivals_v0.env, max_cycles=40, start_noise=(200.0, 200.0, 20.0, 0.02))
+    noisy = functools.partial(
+        arrivals_v0.env, max_cycles=40, start_noise=(200.0, 200.0, 20.0, 0.02)
+    )
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=r"reset option")
         seed_test(noisy, num_cycles=60)
-    parallel_seed_test(functools.partial(arrivals_v0.parallel_env, max_cycles=40, start_noise=(200.0, 200.0, 20.0, 0.02)))
+    parallel_seed_test(
+        functools.partial(
+            arrivals_v0.parallel_env, max_cycles=40, start_noise=(200.0, 200.0, 20.0, 0.02)
+        )
+    )
 
 
 def test_max_cycles_test_on_the_defaults(busy):
-    max_cycles_test(arrivals_v0)  # the module itself: env() and parallel_env() with default arguments
+    max_cycles_test(
+        arrivals_v0
+    )  # the module itself: env() and parallel_env() with default arguments
     mod = types.SimpleNamespace(
-        env=functools.partial(arrivals_v0.env, **busy), parallel_env=functools.partial(arrivals_v0.parallel_env, **busy)
+        env=functools.partial(arrivals_v0.env, **busy),
+        parallel_env=functools.partial(arrivals_v0.parallel_env, **busy),
     )
     max_cycles_test(mod)
 
@@ -105,7 +131,11 @@ def test_max_cycles_test_on_the_defaults(busy):
 def test_supersuit_vector_env_on_the_defaults():
     import supersuit as ss
 
-    vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(ss.black_death_v3(arrivals_v0.parallel_env())), 2, num_cpus=0)
+    vec = ss.concat_vec_envs_v1(
+        ss.pettingzoo_env_to_vec_env_v1(ss.black_death_v3(arrivals_v0.parallel_env())),
+        2,
+        num_cpus=0,
+    )
     n = vec.num_envs
     assert n == 2 * len(arrivals_v0.parallel_env().possible_agents)
     obs, infos = vec.reset(seed=0)
@@ -114,7 +144,9 @@ def test_supersuit_vector_env_on_the_defaults():
     finished, rewards = 0, []
     for _ in range(600):
         obs, rew, term, trunc, infos = vec.step(rng.integers(0, 15, size=n))
-        assert obs.shape == (n, 38) and np.all(np.isfinite(obs)) and np.all(np.abs(obs) <= OBS_BOUND)
+        assert (
+            obs.shape == (n, 38) and np.all(np.isfinite(obs)) and np.all(np.abs(obs) <= OBS_BOUND)
+        )
         finished += int(np.sum(term | trunc))
         rewards.append(rew)
     # Episodes ended (random flight leaves the airspace or runs out of cycles) and restarted.
@@ -149,7 +181,12 @@ def test_fixed_agents_are_all_there_at_reset(lfpg_arrivals):
 
 def test_whole_episode_determinism():
     for fixed in (True, False):
-        make = functools.partial(arrivals_v0.parallel_env, max_cycles=60, start_noise=(300.0, 300.0, 30.0, 0.05), fixed_agents=fixed)
+        make = functools.partial(
+            arrivals_v0.parallel_env,
+            max_cycles=60,
+            start_noise=(300.0, 300.0, 30.0, 0.05),
+            fixed_agents=fixed,
+        )
         check_determinism(make)
 
 
@@ -162,7 +199,9 @@ def check_determinism(make):
             np.testing.assert_array_equal(oa[k], ob[k])
         assert ra == rb
     first = next(iter(a[0][0]))
-    assert not np.array_equal(a[0][0][first], c[0][0][first]), "a different seed should perturb the start"
+    assert not np.array_equal(a[0][0][first], c[0][0][first]), (
+        "a different seed should perturb the start"
+    )
 
 
 def test_replay_without_agents_follows_the_recording(lfpg_arrivals):
@@ -174,7 +213,9 @@ def test_replay_without_agents_follows_the_recording(lfpg_arrivals):
         names, states, is_agent = env.airborne()
         assert not is_agent.any()
         expected = {
-            f"aircraft_{i}" for i, f in enumerate(lfpg_arrivals) if f.t0 <= env.time <= f.t1 and i in env.members
+            f"aircraft_{i}"
+            for i, f in enumerate(lfpg_arrivals)
+            if f.t0 <= env.time <= f.t1 and i in env.members
         }
         assert set(names) == expected
         for name, s in zip(names, states):
@@ -192,7 +233,9 @@ def test_agents_appear_at_their_recorded_start(lfpg_arrivals):
     _, infos = env.reset(seed=0)
     seen = set(env.agents)
     for name in env.agents:
-        np.testing.assert_allclose(env.agent_state(name)[:3], env.flight(name).states[0, :3], atol=5.0)
+        np.testing.assert_allclose(
+            env.agent_state(name)[:3], env.flight(name).states[0, :3], atol=5.0
+        )
     while env.agents:
         before = set(env.agents)
         obs, _, term, trunc, infos = env.step({a: STRAIGHT_LEVEL for a in env.agents})
@@ -213,7 +256,12 @@ def test_goal_is_tested_along_the_primitive():
     goal = env.goal(name)
     # Place the aircraft so the goal lies at the primitive's midpoint and the end is 1.5 km past it.
     back = 0.5 * env.model.speed * env.model.dt
-    env.world.states[0] = [goal[0] - back * np.cos(goal[3]), goal[1] - back * np.sin(goal[3]), goal[2], goal[3]]
+    env.world.states[0] = [
+        goal[0] - back * np.cos(goal[3]),
+        goal[1] - back * np.sin(goal[3]),
+        goal[2],
+        goal[3],
+    ]
     start = env.world.states[0].copy()
     end = env.model.propagate(start, STRAIGHT_LEVEL)
     assert np.hypot(*(end[:2] - goal[:2])) > env.config.goal_tolerance[0]
@@ -234,10 +282,17 @@ def test_truncated_below_the_floor_and_out_of_the_airspace():
     while env.agents:
         _, _, term, trunc, infos = env.step({name: DESCEND})
     assert trunc[name] and not term[name]
-    assert env.agent_state(name)[2] < env.config.airspace.floor and infos[name]["outcome"] == "airspace"
-    assert infos[name]["action_mask"][DESCEND] == 0 and infos[name]["action_mask"][STRAIGHT_LEVEL] == 1
+    assert (
+        env.agent_state(name)[2] < env.config.airspace.floor
+        and infos[name]["outcome"] == "airspace"
+    )
+    assert (
+        infos[name]["action_mask"][DESCEND] == 0 and infos[name]["action_mask"][STRAIGHT_LEVEL] == 1
+    )
 
-    env = arrivals_v0.parallel_env(config={"agents": 1, "max_cycles": 200, "airspace": {"radius": 120_000.0}})
+    env = arrivals_v0.parallel_env(
+        config={"agents": 1, "max_cycles": 200, "airspace": {"radius": 120_000.0}}
+    )
     assert env.config.airspace == Airspace(radius=120_000.0)
     env.reset(seed=0)
     x, y = env.agent_state(name)[:2]
@@ -266,7 +321,9 @@ def test_reward_is_minus_path_length_by_default(slow_speeds):
         actions = {a: int(rng.integers(m.n_actions)) for a in env.agents}
         _, rew, term, trunc, _ = env.step(actions)
         for a, act in actions.items():
-            if not (term[a] or trunc[a]):  # the last step stops at the goal or adds the terminal charge
+            if not (
+                term[a] or trunc[a]
+            ):  # the last step stops at the goal or adds the terminal charge
                 np.testing.assert_allclose(-rew[a], 1e-3 * chords[act], rtol=1e-9)
 
 
@@ -283,7 +340,10 @@ def test_observations_decode_to_the_world_state():
             radius, ceiling = cfg.airspace.radius, cfg.airspace.ceiling
             np.testing.assert_allclose(o[:3] * [radius, radius, ceiling], s[:3], atol=2.0)
             fwd, lft = o[5] * radius, o[6] * radius
-            world = [fwd * np.cos(s[3]) - lft * np.sin(s[3]), fwd * np.sin(s[3]) + lft * np.cos(s[3])]
+            world = [
+                fwd * np.cos(s[3]) - lft * np.sin(s[3]),
+                fwd * np.sin(s[3]) + lft * np.cos(s[3]),
+            ]
             np.testing.assert_allclose(world, g[:2] - s[:2], atol=5.0)
             # The approach-scale copy of the goal offset, clipped into the box.
             near = np.clip(np.array([fwd, lft, o[7] * ceiling]) / GOAL_SCALE, -2.5, 2.5)
@@ -299,7 +359,11 @@ def test_observations_decode_to_the_world_state():
             # Losses of separation, brute force over everything airborne.
             dz = np.abs(states[:, 2] - s[2])
             dxy = np.hypot(states[:, 0] - s[0], states[:, 1] - s[1])
-            want = {n for n, x, z in zip(names, dxy, dz) if n != a and x < cfg.separation_xy and z < cfg.separation_z}
+            want = {
+                n
+                for n, x, z in zip(names, dxy, dz)
+                if n != a and x < cfg.separation_xy and z < cfg.separation_z
+            }
             assert set(infos[a]["separation_losses"]) == want
         if not env.agents:
             break
@@ -321,7 +385,10 @@ def test_bad_input_is_named():
         arrivals_v0.parallel_env(start="yesterday")
     with pytest.raises(ValueError, match="no arrival is airborne"):
         arrivals_v0.parallel_env(start="2020-01-01T00:00:00", duration=60.0)
-    with pytest.raises(ValueError, match="start must be UNIX seconds or ISO 8601 UTC between 1990-01-01 and 2100-01-01"):
+    with pytest.raises(
+        ValueError,
+        match="start must be UNIX seconds or ISO 8601 UTC between 1990-01-01 and 2100-01-01",
+    ):
         arrivals_v0.parallel_env(start=0.0, duration=60.0)
     with pytest.raises(TypeError, match=r"irl.load_cost\('runs/lfpg'\)"):
         arrivals_v0.parallel_env(cost="runs/lfpg")
@@ -348,16 +415,24 @@ def test_bad_input_is_named():
         env.reset(seed=0)
         start = env.agent_state(env.agents[0])
         env.step({env.agents[0]: good})
-        np.testing.assert_allclose(env.agent_state(env.possible_agents[0]), env.model.propagate(start, 3), atol=1e-9)
+        np.testing.assert_allclose(
+            env.agent_state(env.possible_agents[0]), env.model.propagate(start, 3), atol=1e-9
+        )
 
 
 def test_config_as_dict_dataclass_or_keywords():
     cfg = arrivals_v0.ArrivalsConfig(agents=2, max_cycles=50, airspace=Airspace(radius=125_000.0))
     by_object = arrivals_v0.parallel_env(config=cfg)
-    by_dict = arrivals_v0.parallel_env(config={"agents": 2, "max_cycles": 50, "airspace": {"radius": 125_000.0}})
-    by_keywords = arrivals_v0.parallel_env(agents=2, max_cycles=50, airspace=Airspace(radius=125_000.0))
+    by_dict = arrivals_v0.parallel_env(
+        config={"agents": 2, "max_cycles": 50, "airspace": {"radius": 125_000.0}}
+    )
+    by_keywords = arrivals_v0.parallel_env(
+        agents=2, max_cycles=50, airspace=Airspace(radius=125_000.0)
+    )
     assert by_object.config == by_dict.config == by_keywords.config == cfg
-    assert arrivals_v0.parallel_env(config=cfg, max_cycles=7).config.max_cycles == 7  # keywords override
+    assert (
+        arrivals_v0.parallel_env(config=cfg, max_cycles=7).config.max_cycles == 7
+    )  # keywords override
     assert arrivals_v0.ArrivalsConfig.build(cfg.to_dict()) == cfg  # round trip
     with pytest.raises(TypeError, match="config must be"):
         arrivals_v0.parallel_env(config=[("agents", 2)])
@@ -375,10 +450,14 @@ def test_agents_one_callsign_string_and_too_many(lfpg_arrivals):
     arrivals_v0.parallel_env(agents=most)
     with pytest.raises(ValueError, match=f"at most {most} arrivals"):
         arrivals_v0.parallel_env(agents=most + 1)
-    with pytest.raises(ValueError, match=f"only {len(env.members)} arrivals are in the time window"):
+    with pytest.raises(
+        ValueError, match=f"only {len(env.members)} arrivals are in the time window"
+    ):
         arrivals_v0.parallel_env(agents=1000, fixed_agents=False, start=env.start)
     airborne = int(np.sum((t0 <= env.start) & (t1 >= env.start + 30.0)))
-    with pytest.raises(ValueError, match=f"only {airborne} arrivals are airborne at the window start"):
+    with pytest.raises(
+        ValueError, match=f"only {airborne} arrivals are airborne at the window start"
+    ):
         arrivals_v0.parallel_env(agents=airborne + 1, start=env.start)
 
 
@@ -429,7 +508,9 @@ def test_agents_by_callsign_and_iso_start(lfpg_arrivals):
     _, infos = env.reset(seed=0)
     while "aircraft_5" not in infos:
         _, _, _, _, infos = env.step({a: STRAIGHT_LEVEL for a in env.agents})
-    assert infos["aircraft_5"]["callsign"] == f.callsign and infos["aircraft_5"]["icao24"] == f.icao24
+    assert (
+        infos["aircraft_5"]["callsign"] == f.callsign and infos["aircraft_5"]["icao24"] == f.icao24
+    )
 
 
 def test_reward_under_a_routing_and_separation_cost():
@@ -437,17 +518,32 @@ def test_reward_under_a_routing_and_separation_cost():
     from atc_env.routing import RoutingGrid
     from atc_env.grid import Grid
 
-    probe = arrivals_v0.parallel_env(agents=4, start="2021-10-07T12:10:00", max_cycles=20, fixed_agents=False)
+    probe = arrivals_v0.parallel_env(
+        agents=4, start="2021-10-07T12:10:00", max_cycles=20, fixed_agents=False
+    )
     probe.reset(seed=0)
     rng = np.random.default_rng(4)
     # Random weights on the routing cells around the agents' next 20 primitives.
     pts = np.concatenate(
-        [probe.model.sample(np.repeat(probe.agent_state(a)[None], 15, 0), np.arange(15)).reshape(-1, 4) for a in probe.agents]
+        [
+            probe.model.sample(np.repeat(probe.agent_state(a)[None], 15, 0), np.arange(15)).reshape(
+                -1, 4
+            )
+            for a in probe.agents
+        ]
     )
     grid_keys = np.unique(Grid((250.0, 250.0, 125.0, 0.125)).key(pts))
     routing = RoutingGrid.from_weights(grid_keys, rng.uniform(-5, 50, grid_keys.size))
-    sep = SeparationCylinders(np.array([0.0, 1.0]), np.zeros((0, 2, 3)), v_xy=20_000.0, v_z=2_000.0, u=0.5)
-    env = arrivals_v0.parallel_env(agents=4, start="2021-10-07T12:10:00", max_cycles=20, cost=Cost(routing, sep), fixed_agents=False)
+    sep = SeparationCylinders(
+        np.array([0.0, 1.0]), np.zeros((0, 2, 3)), v_xy=20_000.0, v_z=2_000.0, u=0.5
+    )
+    env = arrivals_v0.parallel_env(
+        agents=4,
+        start="2021-10-07T12:10:00",
+        max_cycles=20,
+        cost=Cost(routing, sep),
+        fixed_agents=False,
+    )
     env.reset(seed=0)
     n = env.model.samples
     for _ in range(5):
@@ -458,7 +554,9 @@ def test_reward_under_a_routing_and_separation_cost():
         # Every other aircraft's path this step: agents along their primitive, replay linear in time.
         tracks = []
         for a in env.agents:
-            tracks.append((a, np.vstack([before[a], env.model.sample(before[a], acts[a])[0]])[:, :3]))
+            tracks.append(
+                (a, np.vstack([before[a], env.model.sample(before[a], acts[a])[0]])[:, :3])
+            )
         k = env.world.k
         for r, name in enumerate(env.replay_names):
             p0, p1 = env.replay_states[r, k, :3], env.replay_states[r, k + 1, :3]
@@ -468,7 +566,9 @@ def test_reward_under_a_routing_and_separation_cost():
             assert not (term[a] or trunc[a])
             others = np.stack([p for name, p in tracks if name != a])  # (K, n+1, 3)
             # Independent route: the costs module's own Cost.path_cost with cylinders on a fine clock.
-            cyl = SeparationCylinders(times, np.ascontiguousarray(others), v_xy=20_000.0, v_z=2_000.0, u=0.5)
+            cyl = SeparationCylinders(
+                times, np.ascontiguousarray(others), v_xy=20_000.0, v_z=2_000.0, u=0.5
+            )
             path = np.vstack([before[a], env.model.sample(before[a], act)[0]])
             want = Cost(routing, cyl).path_cost(path, times)
             assert -rew[a] == pytest.approx(1e-3 * want, rel=1e-9)
@@ -479,7 +579,9 @@ def test_infos_predict_conflicts_by_closest_point_of_approach():
     velocities; every loss of separation now is among them with time_to_loss 0."""
     from atc_env.separation import cpa
 
-    env = arrivals_v0.parallel_env(start="2021-10-07T12:00:00", duration=3600.0, agents=16, max_cycles=120, fixed_agents=False)
+    env = arrivals_v0.parallel_env(
+        start="2021-10-07T12:00:00", duration=3600.0, agents=16, max_cycles=120, fixed_agents=False
+    )
     env.reset(seed=0)
     seen = losses = 0
     while env.agents:
@@ -502,8 +604,12 @@ def test_infos_predict_conflicts_by_closest_point_of_approach():
                     v_other = (env.agent_state(other)[:3] - before[other][:3]) / env.config.dt
                     p = cpa(where[a], v_own, where[other], v_other, env.config.conflict_lookahead)
                     assert p.conflict and p.t_in == pytest.approx(c["time_to_loss"])
-                    assert p.d_cpa == pytest.approx(c["distance_at_cpa"]) and p.t_cpa == pytest.approx(c["time_to_cpa"])
+                    assert p.d_cpa == pytest.approx(
+                        c["distance_at_cpa"]
+                    ) and p.t_cpa == pytest.approx(c["time_to_cpa"])
                 seen += 1
             times = [c["time_to_loss"] for c in info["predicted_conflicts"]]
-            assert times == sorted(times) and all(0.0 <= t <= env.config.conflict_lookahead for t in times)
+            assert times == sorted(times) and all(
+                0.0 <= t <= env.config.conflict_lookahead for t in times
+            )
     assert seen > 10 and losses > 0

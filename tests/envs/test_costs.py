@@ -15,22 +15,33 @@ ROUTING = Grid((250.0, 250.0, 125.0, 0.125))
 
 
 def _random_states(rng, n, span=20_000.0):
-    return np.column_stack([
-        rng.uniform(-span, span, n), rng.uniform(-span, span, n), rng.uniform(-500, 8000, n),
-        rng.uniform(-4.0, 4.0, n),  # beyond [-pi, pi): the lookup must wrap
-    ])
+    return np.column_stack(
+        [
+            rng.uniform(-span, span, n),
+            rng.uniform(-span, span, n),
+            rng.uniform(-500, 8000, n),
+            rng.uniform(-4.0, 4.0, n),  # beyond [-pi, pi): the lookup must wrap
+        ]
+    )
 
 
 def _grid_from(rng, states, n_cells, default=100.0):
     keys = np.unique(ROUTING.key(states[:n_cells]))
     weights = rng.uniform(-2.0, 5.0, keys.shape[0])  # negatives read as 0
-    return RoutingGrid.from_weights(keys, weights, grid=ROUTING, default=default), dict(zip(keys.tolist(), weights))
+    return RoutingGrid.from_weights(keys, weights, grid=ROUTING, default=default), dict(
+        zip(keys.tolist(), weights)
+    )
 
 
 def _plain_cell_key(s):
     """Cell key written out by hand: floor per axis after wrapping, 16 bits each."""
     phi = (s[3] + math.pi) % (2 * math.pi) - math.pi
-    cells = [math.floor(s[0] / 250.0), math.floor(s[1] / 250.0), math.floor(s[2] / 125.0), math.floor(phi / 0.125)]
+    cells = [
+        math.floor(s[0] / 250.0),
+        math.floor(s[1] / 250.0),
+        math.floor(s[2] / 125.0),
+        math.floor(phi / 0.125),
+    ]
     key = 0
     for c in cells:
         key = (key << 16) | (c + (1 << 15))
@@ -42,7 +53,10 @@ def test_routing_lookup_matches_a_python_dict():
     states = _random_states(rng, 20_000)
     routing, table = _grid_from(rng, states, 5_000)
     values = routing.values(states)
-    expected = [max(table[_plain_cell_key(s)], 0.0) if _plain_cell_key(s) in table else 100.0 for s in states]
+    expected = [
+        max(table[_plain_cell_key(s)], 0.0) if _plain_cell_key(s) in table else 100.0
+        for s in states
+    ]
     np.testing.assert_array_equal(values, expected)
     assert 0 < np.mean(values == 100.0) < 1  # both seen and unseen cells were exercised
 
@@ -75,7 +89,13 @@ def _plain_separation(s, t, clock, positions, v_xy, v_z, u, unit_xy=125.0, unit_
         o = (1 - w) * positions[k, i] + w * positions[k, i + 1]
         if np.any(np.isnan(o)):
             continue
-        total += u * max(v_z - abs(s[2] - o[2]), 0) / unit_z * max(v_xy - math.hypot(s[0] - o[0], s[1] - o[1]), 0) / unit_xy
+        total += (
+            u
+            * max(v_z - abs(s[2] - o[2]), 0)
+            / unit_z
+            * max(v_xy - math.hypot(s[0] - o[0], s[1] - o[1]), 0)
+            / unit_xy
+        )
     return total
 
 
@@ -87,7 +107,10 @@ def test_separation_matches_the_cylinder_formula():
     sep = SeparationCylinders(clock, positions, v_xy=6000.0, v_z=2000.0, u=0.7)
     states = _random_states(rng, 2_000, span=9000.0)
     times = rng.uniform(clock[0] - 60, clock[-1] + 60, states.shape[0])
-    expected = [_plain_separation(s, t, clock, positions, 6000.0, 2000.0, 0.7) for s, t in zip(states, times)]
+    expected = [
+        _plain_separation(s, t, clock, positions, 6000.0, 2000.0, 0.7)
+        for s, t in zip(states, times)
+    ]
     np.testing.assert_allclose(sep.values(states, times), expected, rtol=1e-12, atol=1e-12)
     assert np.mean(np.asarray(expected) > 0) > 0.1  # the cylinders were hit
 
@@ -110,7 +133,9 @@ def test_path_cost_is_the_hand_integration(lfpg_arrivals):
     f = lfpg_arrivals[3]
     rng = np.random.default_rng(4)
     routing, _ = _grid_from(rng, f.states[::7], 10_000)
-    sep = SeparationCylinders(f.t[::30].copy(), lfpg_arrivals[4].state_at(f.t[::30])[None, :, :3].copy())
+    sep = SeparationCylinders(
+        f.t[::30].copy(), lfpg_arrivals[4].state_at(f.t[::30])[None, :, :3].copy()
+    )
     cost = Cost(routing, sep)
     total = 0.0
     for i in range(len(f.t) - 1):
@@ -132,12 +157,16 @@ def test_frozen_grid_carries_the_planner_table_and_digest_of_its_arrays():
     rng = np.random.default_rng(7)
     states = _random_states(rng, 5_000)
     plain, _ = _grid_from(rng, states, 3_000)
-    frozen = RoutingGrid.frozen(plain.table_keys.copy(), plain.table_rows.copy(), plain.weights.copy(), ROUTING)
+    frozen = RoutingGrid.frozen(
+        plain.table_keys.copy(), plain.table_rows.copy(), plain.weights.copy(), ROUTING
+    )
     assert frozen.content_digest() == plain.content_digest() and plain.digest is None
     a, b = Cost(frozen).arrays(), Cost(plain).arrays()
     for x, y in zip(a, b):
         np.testing.assert_array_equal(x, y)
-    assert np.shares_memory(a.cell_values, frozen.cell_table) and np.any(a.cell_values == 0.0)  # negatives read as 0
+    assert np.shares_memory(a.cell_values, frozen.cell_table) and np.any(
+        a.cell_values == 0.0
+    )  # negatives read as 0
     np.testing.assert_array_equal(frozen.values(states), plain.values(states))
     with pytest.raises(ValueError, match="read-only"):
         frozen.weights[:] = 7.0
@@ -145,7 +174,9 @@ def test_frozen_grid_carries_the_planner_table_and_digest_of_its_arrays():
     assert moved.cell_table is None and moved.digest is None
     np.testing.assert_array_equal(Cost(moved).arrays().cell_values[frozen.table_rows >= 0], 7.0)
     with pytest.raises(ValueError, match="NaN"):
-        RoutingGrid.frozen(plain.table_keys.copy(), plain.table_rows.copy(), np.full(plain.weights.shape, np.nan))
+        RoutingGrid.frozen(
+            plain.table_keys.copy(), plain.table_rows.copy(), np.full(plain.weights.shape, np.nan)
+        )
 
 
 def test_bad_input_is_named():
@@ -171,15 +202,34 @@ def test_hard_minima_cost_infinity_inside_only_from_their_time():
 
     clock = np.array([0.0, 100.0])
     other = np.array([[[0.0, 0.0, 1000.0], [10_000.0, 0.0, 1000.0]]])  # flies east at 100 m/s
-    cyl = SeparationCylinders(clock, other, v_xy=7500.0, v_z=3000.0, hard_xy=SEPARATION_XY, hard_z=SEPARATION_Z,
-                              hard_from=np.array([50.0]))
-    pts = np.array([[5_000.0 + 5_000.0, 0.0, 1000.0], [5_000.0, 5_500.0, 1000.0], [5_000.0, 0.0, 1000.0 + 310.0],
-                    [5_000.0, 0.0, 1000.0]])
+    cyl = SeparationCylinders(
+        clock,
+        other,
+        v_xy=7500.0,
+        v_z=3000.0,
+        hard_xy=SEPARATION_XY,
+        hard_z=SEPARATION_Z,
+        hard_from=np.array([50.0]),
+    )
+    pts = np.array(
+        [
+            [5_000.0 + 5_000.0, 0.0, 1000.0],
+            [5_000.0, 5_500.0, 1000.0],
+            [5_000.0, 0.0, 1000.0 + 310.0],
+            [5_000.0, 0.0, 1000.0],
+        ]
+    )
     at_60 = cyl.values(pts, np.full(4, 60.0))  # the other is at x = 6,000 m then
     assert np.isinf(at_60[3]) and np.isinf(at_60[0])  # 4 km and 1 km away at the same height
-    assert np.isfinite(at_60[1]) and np.isfinite(at_60[2])  # 5.5 km beside (> 3 NM); 310 m above (> 1,000 ft)
-    before = cyl.values(pts[3:], np.array([40.0]))  # inside, but before hard_from: the soft cylinder only
-    soft = SeparationCylinders(clock, other, v_xy=7500.0, v_z=3000.0).values(pts[3:], np.array([40.0]))
+    assert np.isfinite(at_60[1]) and np.isfinite(
+        at_60[2]
+    )  # 5.5 km beside (> 3 NM); 310 m above (> 1,000 ft)
+    before = cyl.values(
+        pts[3:], np.array([40.0])
+    )  # inside, but before hard_from: the soft cylinder only
+    soft = SeparationCylinders(clock, other, v_xy=7500.0, v_z=3000.0).values(
+        pts[3:], np.array([40.0])
+    )
     assert np.isfinite(before[0]) and before[0] == pytest.approx(soft[0])
     with pytest.raises(ValueError, match="hard_from"):
         SeparationCylinders(clock, other, hard_xy=1.0, hard_z=1.0, hard_from=np.zeros(2))

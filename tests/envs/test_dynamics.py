@@ -18,9 +18,13 @@ SLOW = DubinsAirplane(slow_speeds=(80.0, 65.0))  # 45 primitives: 15 at each spe
 
 def random_states(rng: np.random.Generator, n: int) -> np.ndarray:
     """(n, 4) states spread over the 60 NM crop."""
-    return np.column_stack([
-        rng.uniform(-110_000, 110_000, (n, 2)), rng.uniform(-100, 12_000, n), rng.uniform(-math.pi, math.pi, n)
-    ])
+    return np.column_stack(
+        [
+            rng.uniform(-110_000, 110_000, (n, 2)),
+            rng.uniform(-100, 12_000, n),
+            rng.uniform(-math.pi, math.pi, n),
+        ]
+    )
 
 
 def integrate(state: np.ndarray, controls: list[tuple[float, float, float, float]], t_eval=None):
@@ -30,14 +34,23 @@ def integrate(state: np.ndarray, controls: list[tuple[float, float, float, float
     seconds from the start, inside the first piece. Returns (end state with phi wrapped,
     (len(t_eval), 4)).
     """
+
     def rhs(_t, s, w, c, v):
         return [v * math.cos(s[3]), v * math.sin(s[3]), c, w]
 
     s = np.asarray(state, dtype=np.float64)
     points = None
     for w, c, v, duration in controls:
-        sol = solve_ivp(rhs, (0.0, duration), s, args=(w, c, v), method="DOP853", rtol=1e-12, atol=1e-9,
-                        dense_output=t_eval is not None and points is None)
+        sol = solve_ivp(
+            rhs,
+            (0.0, duration),
+            s,
+            args=(w, c, v),
+            method="DOP853",
+            rtol=1e-12,
+            atol=1e-9,
+            dense_output=t_eval is not None and points is None,
+        )
         if sol.sol is not None:
             points = sol.sol(np.asarray(t_eval)).T
         s = sol.y[:, -1]
@@ -70,12 +83,22 @@ def test_straight_primitive_moves_3000_m_and_a_climb_180_m():
     climb = MODEL.action_index(0.0, 6.0)
     descend_turning = MODEL.action_index(0.025, -6.0)
     moved = MODEL.propagate(starts, straight)
-    np.testing.assert_allclose(np.linalg.norm(moved[:, :2] - starts[:, :2], axis=1), 3000.0, rtol=1e-12)
+    np.testing.assert_allclose(
+        np.linalg.norm(moved[:, :2] - starts[:, :2], axis=1), 3000.0, rtol=1e-12
+    )
     np.testing.assert_array_equal(moved[:, 2], starts[:, 2])
-    np.testing.assert_allclose(MODEL.propagate(starts, climb)[:, 2] - starts[:, 2], 180.0, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(MODEL.propagate(starts, descend_turning)[:, 2] - starts[:, 2], -180.0, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(
+        MODEL.propagate(starts, climb)[:, 2] - starts[:, 2], 180.0, rtol=0, atol=1e-9
+    )
+    np.testing.assert_allclose(
+        MODEL.propagate(starts, descend_turning)[:, 2] - starts[:, 2], -180.0, rtol=0, atol=1e-9
+    )
     # the hard turn turns 0.75 rad, the gentle one 0.075 rad
-    np.testing.assert_allclose(angle_error(MODEL.propagate(starts, descend_turning)[:, 3], starts[:, 3] + 0.75), 0, atol=1e-12)
+    np.testing.assert_allclose(
+        angle_error(MODEL.propagate(starts, descend_turning)[:, 3], starts[:, 3] + 0.75),
+        0,
+        atol=1e-12,
+    )
 
 
 @pytest.mark.parametrize("model", [MODEL, SLOW], ids=["one speed", "three speeds"])
@@ -87,9 +110,13 @@ def test_primitive_lengths_are_the_flown_3d_lengths(model):
     chords = np.linalg.norm(np.diff(dense[..., :3], axis=1), axis=2).sum(axis=1)
     np.testing.assert_allclose(model.primitive_lengths(), chords, rtol=1e-8)
     assert model.primitive_lengths()[model.action_index(0, 0)] == 3000.0
-    assert model.primitive_lengths()[model.action_index(0, 6)] == pytest.approx(math.hypot(3000, 180), rel=1e-15)
+    assert model.primitive_lengths()[model.action_index(0, 6)] == pytest.approx(
+        math.hypot(3000, 180), rel=1e-15
+    )
     if model.slow_speeds:  # the same climb gradient, 80% of the way
-        assert model.primitive_lengths()[model.action_index(0, 6, 80.0)] == pytest.approx(math.hypot(2400, 144), rel=1e-15)
+        assert model.primitive_lengths()[model.action_index(0, 6, 80.0)] == pytest.approx(
+            math.hypot(2400, 144), rel=1e-15
+        )
 
 
 @pytest.mark.parametrize("model", [MODEL, SLOW], ids=["one speed", "three speeds"])
@@ -102,13 +129,17 @@ def test_sample_is_consistent_with_propagate_and_the_ode(model):
     np.testing.assert_array_equal(samples[:, -1], model.propagate(starts, actions))
     times = model.dt * np.arange(1, model.samples + 1) / model.samples
     for k, t in enumerate(times):
-        np.testing.assert_allclose(samples[:, k], model.propagate(starts, actions, t), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(
+            samples[:, k], model.propagate(starts, actions, t), rtol=0, atol=1e-9
+        )
     # and against the integrator at the sample times, for a few
     for i in range(5):
         _, ref = integrate(starts[i], [(*model.controls[actions[i]], model.dt)], t_eval=list(times))
         assert np.max(np.abs(samples[i, :, :3] - ref[:, :3])) < 0.01
     assert model.sample(starts[0], actions[0], n=3).shape == (1, 3, 4)
-    np.testing.assert_array_equal(model.sample(starts[0], actions[0], n=3)[0, -1], model.propagate(starts[0], actions[0]))
+    np.testing.assert_array_equal(
+        model.sample(starts[0], actions[0], n=3)[0, -1], model.propagate(starts[0], actions[0])
+    )
 
 
 @pytest.mark.parametrize("model", [MODEL, SLOW], ids=["one speed", "three speeds"])
@@ -165,14 +196,18 @@ def test_action_index_round_trip_and_controls_layout(model):
             for k, c in enumerate(model.climb_rates):
                 a = model.action_index(w, c, v)
                 assert a == (i * T + j) * C + k
-                np.testing.assert_allclose(model.controls[a], [w * v / 100.0, c * v / 100.0, v], rtol=1e-15)
+                np.testing.assert_allclose(
+                    model.controls[a], [w * v / 100.0, c * v / 100.0, v], rtol=1e-15
+                )
     np.testing.assert_array_equal(model.controls[:15], MODEL.controls)
     assert model.n_actions == 15 * len(model.speeds) and model.max_climb_rate == 6.0
     # every primitive turns on a radius of at least 4 km and climbs at most 6 m per 100 m
     radius = model.controls[:, 2] / np.maximum(np.abs(model.controls[:, 0]), 1e-300)
     gradient = np.abs(model.controls[:, 1]) / model.controls[:, 2]
     assert radius.min() == pytest.approx(model.min_turn_radius) and model.min_turn_radius == 4000.0
-    assert 1.0 / gradient.max() == pytest.approx(model.steepest_climb) and model.steepest_climb == pytest.approx(100.0 / 6.0)
+    assert 1.0 / gradient.max() == pytest.approx(
+        model.steepest_climb
+    ) and model.steepest_climb == pytest.approx(100.0 / 6.0)
 
 
 def test_slow_speeds_must_lie_below_the_speed():
@@ -199,7 +234,9 @@ def test_bad_parameters_and_inputs_raise():
         MODEL.propagate(np.zeros(3), 0)
     with pytest.raises(ValueError, match="no primitive"):
         MODEL.action_index(0.01, 0.0)
-    assert hash(DubinsAirplane(turn_rates=[-0.01, 0.0, 0.01])) == hash(DubinsAirplane(turn_rates=(-0.01, 0.0, 0.01)))
+    assert hash(DubinsAirplane(turn_rates=[-0.01, 0.0, 0.01])) == hash(
+        DubinsAirplane(turn_rates=(-0.01, 0.0, 0.01))
+    )
 
 
 # ---- what the lattice does to a primitive ----
@@ -234,7 +271,9 @@ def test_remaining_discretisation_error_of_a_primitive_against_its_lattice_cell(
     end = MODEL.propagate(start, MODEL.action_index(MODEL.turn_rates[3], 6.0))
     rounded = lattice.center(lattice.cell(end))
     assert abs(abs(rounded[3] - start[3]) - small_turn) == pytest.approx(0.025, abs=1e-9)
-    assert end[3] - start[3] == pytest.approx(small_turn, abs=1e-12)  # the continuous state is exact
+    assert end[3] - start[3] == pytest.approx(
+        small_turn, abs=1e-12
+    )  # the continuous state is exact
     assert end[2] - start[2] == pytest.approx(180.0, abs=1e-9)
     # 20 small turns: the continuous bearing has turned exactly 1.5 rad (30 cells)
     path = MODEL.rollout(start, np.full(20, MODEL.action_index(MODEL.turn_rates[3], 0.0)))
@@ -243,9 +282,17 @@ def test_remaining_discretisation_error_of_a_primitive_against_its_lattice_cell(
 
 def test_airspace_contains_and_lattice_cells():
     airspace = Airspace()
-    inside = np.array([[0.0, 0.0, 0.0, 0.0], [91_000.0, -91_000.0, 14_000.0, 3.0], [0.0, 130_000.0, -200.0, 0.0]])
-    outside = np.array([[92_000.0, -92_000.0, 0.0, 0.0], [0.0, 0.0, -201.0, 0.0], [0.0, 0.0, 15_001.0, 0.0],
-                        [np.nan, 0.0, 0.0, 0.0]])
+    inside = np.array(
+        [[0.0, 0.0, 0.0, 0.0], [91_000.0, -91_000.0, 14_000.0, 3.0], [0.0, 130_000.0, -200.0, 0.0]]
+    )
+    outside = np.array(
+        [
+            [92_000.0, -92_000.0, 0.0, 0.0],
+            [0.0, 0.0, -201.0, 0.0],
+            [0.0, 0.0, 15_001.0, 0.0],
+            [np.nan, 0.0, 0.0, 0.0],
+        ]
+    )
     assert airspace.contains(inside).all() and not airspace.contains(outside).any()
     assert airspace.contains(inside[0]) == np.True_
     with pytest.raises(ValueError, match="goal at x=92000.*outside the airspace"):

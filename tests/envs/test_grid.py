@@ -28,7 +28,16 @@ def random_cells(rng: np.random.Generator, n: int) -> np.ndarray:
 def test_pack_unpack_round_trip_and_numba_pack_agrees():
     rng = np.random.default_rng(0)
     cells = random_cells(rng, 200_000)
-    cells[:8] = [[LIMIT] * 4, [-LIMIT] * 4, [0] * 4, [-1] * 4, [LIMIT, -LIMIT, 0, -1], [-1, 0, 0, 0], [0, -1, -1, -1], [1, 2, 3, 4]]
+    cells[:8] = [
+        [LIMIT] * 4,
+        [-LIMIT] * 4,
+        [0] * 4,
+        [-1] * 4,
+        [LIMIT, -LIMIT, 0, -1],
+        [-1, 0, 0, 0],
+        [0, -1, -1, -1],
+        [1, 2, 3, 4],
+    ]
     keys = pack_cells(cells)
     np.testing.assert_array_equal(unpack_keys(keys), cells)
     assert len(np.unique(keys)) == len(np.unique(cells, axis=0))  # distinct cells, distinct keys
@@ -72,10 +81,14 @@ def test_key_index_grows_by_doubling_and_keeps_its_table_half_full():
     moves, last = 0, None
     seen = pack_cells(rng.integers(-60, 60, (200, 4)))
     for _ in range(300):
-        batch = np.concatenate([rng.choice(seen, 5_000), pack_cells(rng.integers(-60, 60, (40, 4)))])  # mostly seen
+        batch = np.concatenate(
+            [rng.choice(seen, 5_000), pack_cells(rng.integers(-60, 60, (40, 4)))]
+        )  # mostly seen
         index.add(batch)
         moves, last = moves + (index._keys is not last), index._keys
-        assert 2 * len(index) <= index.table_keys.shape[0] < 4 * (len(index) + 40)  # 40: the new keys of a batch
+        assert (
+            2 * len(index) <= index.table_keys.shape[0] < 4 * (len(index) + 40)
+        )  # 40: the new keys of a batch
         assert np.count_nonzero(index.table_keys != EMPTY_KEY) == len(index)
     assert len(index) > 10_000 and moves <= 12  # ~log2(n) reallocations
     np.testing.assert_array_equal(index.find(index.keys), np.arange(len(index)))
@@ -101,10 +114,18 @@ def test_key_index_with_wide_random_keys_and_from_keys():
 def test_grid_cell_and_center_round_trip():
     grid = Grid((125.0, 125.0, 50.0, 0.05))
     rng = np.random.default_rng(3)
-    states = np.column_stack([rng.uniform(-2e5, 2e5, (20_000, 2)), rng.uniform(-500, 15_000, 20_000), rng.uniform(-10, 10, 20_000)])
+    states = np.column_stack(
+        [
+            rng.uniform(-2e5, 2e5, (20_000, 2)),
+            rng.uniform(-500, 15_000, 20_000),
+            rng.uniform(-10, 10, 20_000),
+        ]
+    )
     cells = grid.cell(states)
     # floor(s / rho) per axis, bearing wrapped first (paper eq. 5)
-    expected = np.floor(np.column_stack([states[:, :3], wrap_angle(states[:, 3])]) / grid.rho).astype(np.int64)
+    expected = np.floor(
+        np.column_stack([states[:, :3], wrap_angle(states[:, 3])]) / grid.rho
+    ).astype(np.int64)
     np.testing.assert_array_equal(cells, expected)
     centres = grid.center(cells)
     np.testing.assert_array_equal(grid.cell(centres), cells)

@@ -25,7 +25,14 @@ def colour_pixels(frame: np.ndarray, colour) -> np.ndarray:
 
 
 def test_frames_are_fresh_arrays_and_aircraft_move():
-    env = arrivals.parallel_env(start="2021-10-07T12:10:00", agents=4, max_cycles=40, render_mode="rgb_array", render_size=400, fixed_agents=False)
+    env = arrivals.parallel_env(
+        start="2021-10-07T12:10:00",
+        agents=4,
+        max_cycles=40,
+        render_mode="rgb_array",
+        render_size=400,
+        fixed_agents=False,
+    )
     env.reset(seed=0)
     first = env.render()
     again = env.render()
@@ -44,7 +51,9 @@ def test_frames_are_fresh_arrays_and_aircraft_move():
 
 
 def test_aircraft_are_drawn_where_they_are():
-    env = arrivals.parallel_env(agents=1, replay_others=False, max_cycles=10, render_mode="rgb_array", render_size=500)
+    env = arrivals.parallel_env(
+        agents=1, replay_others=False, max_cycles=10, render_mode="rgb_array", render_size=500
+    )
     env.reset(seed=0)
     (name,) = env.agents
     for _ in range(3):
@@ -76,12 +85,19 @@ def test_routing_shade_marks_cheap_cells():
     assert np.any(frame[row_of_y(125.0)] != frame[row_of_y(10_000.0)])
     # The env uses it as the background when a cost with routing is supplied.
     env = arrivals.parallel_env(
-        agents=1, replay_others=False, cost=Cost(routing=routing), render_mode="rgb_array", render_size=200, render_radius=40_000.0
+        agents=1,
+        replay_others=False,
+        cost=Cost(routing=routing),
+        render_mode="rgb_array",
+        render_size=200,
+        render_radius=40_000.0,
     )
     env.reset(seed=0)
     img = env.render()
     row = row_of_y(125.0)
-    assert np.mean(np.all(img[row] == shade[row], axis=1)) > 0.8  # rings and runways cover a few pixels
+    assert (
+        np.mean(np.all(img[row] == shade[row], axis=1)) > 0.8
+    )  # rings and runways cover a few pixels
     env.close()
 
 
@@ -112,7 +128,9 @@ def test_cost_shading_has_a_scale():
     from atc_env.grid import pack_cells
 
     cells = np.column_stack([rng.integers(-100, 100, (500, 2)), np.full((500, 2), 5)])
-    routing = RoutingGrid.from_weights(np.unique(pack_cells(cells)), np.zeros(len(np.unique(pack_cells(cells)))))
+    routing = RoutingGrid.from_weights(
+        np.unique(pack_cells(cells)), np.zeros(len(np.unique(pack_cells(cells))))
+    )
     plain = Renderer(size=400, radius=60_000.0)
     shaded = Renderer(size=400, radius=60_000.0, routing=routing)
     a = np.ascontiguousarray(pygame.surfarray.array3d(plain.static).transpose(1, 0, 2))
@@ -128,5 +146,7 @@ def test_the_renderer_does_not_import_the_env():
     import sys
 
     code = "import sys, atc_env.envs.render; print('atc_env.envs.arrivals' in sys.modules, 'atc_env.envs.single' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split()
     assert out == ["False", "False"]

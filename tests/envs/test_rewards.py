@@ -17,19 +17,27 @@ MODEL = DubinsAirplane()
 
 
 def random_pairs(rng, n: int, spread: float, climb: float):
-    starts = np.column_stack([rng.normal(0, spread, (n, 2)), rng.uniform(0, climb, n), rng.uniform(-np.pi, np.pi, n)])
-    goals = np.column_stack([rng.normal(0, spread, (n, 2)), rng.uniform(0, climb, n), rng.uniform(-np.pi, np.pi, n)])
+    starts = np.column_stack(
+        [rng.normal(0, spread, (n, 2)), rng.uniform(0, climb, n), rng.uniform(-np.pi, np.pi, n)]
+    )
+    goals = np.column_stack(
+        [rng.normal(0, spread, (n, 2)), rng.uniform(0, climb, n), rng.uniform(-np.pi, np.pi, n)]
+    )
     return starts, goals
 
 
-@pytest.mark.parametrize("spread, climb", [(300.0, 50.0), (4_000.0, 3_000.0), (30_000.0, 12_000.0), (150_000.0, 500.0)])
+@pytest.mark.parametrize(
+    "spread, climb", [(300.0, 50.0), (4_000.0, 3_000.0), (30_000.0, 12_000.0), (150_000.0, 500.0)]
+)
 def test_length_bound_covers_a_flyable_path(spread, climb):
     """Above the paper's Algorithm 1 (Dubins car + helices: a path the airplane can fly) and the
     Dubins car itself, on random pairs near and far; and not loose by more than the Dubins slack."""
     rng = np.random.default_rng(int(spread))
     starts, goals = random_pairs(rng, 20_000, spread, climb)
     bound = path_length_bound(starts, goals, MODEL)
-    flyable = dubins_airplane_heuristics(starts, goals, MODEL)  # Algorithm 1, not the admissible variant
+    flyable = dubins_airplane_heuristics(
+        starts, goals, MODEL
+    )  # Algorithm 1, not the admissible variant
     car = dubins_car_lengths(starts[:, [0, 1, 3]], goals[:, [0, 1, 3]], MODEL.min_turn_radius)
     assert np.all(bound >= flyable - 1e-6) and np.all(bound >= car)
     slack = 2.658 * np.pi * MODEL.min_turn_radius + 2 * np.pi * MODEL.min_turn_radius
@@ -46,7 +54,8 @@ def test_cost_bound_scales_by_the_largest_rate(lfpg_arrivals):
         cost = Cost(routing=RoutingGrid.from_weights(keys, weights, default=default))
         assert max_rate(cost) == max(top, default)
         np.testing.assert_allclose(
-            cost_to_go_bound(starts, goals, MODEL, cost), (1 + max(top, default)) * path_length_bound(starts, goals, MODEL)
+            cost_to_go_bound(starts, goals, MODEL, cost),
+            (1 + max(top, default)) * path_length_bound(starts, goals, MODEL),
         )
     assert max_rate(None) == max_rate(Cost()) == 0.0
 
@@ -77,7 +86,11 @@ def test_parts_sum_to_the_reward_and_the_return_is_minus_flown_plus_left():
                 last[a] = (env.agent_state(a), trunc[a])
     assert set(last) == set(env.possible_agents)
     for a, (state, truncated) in last.items():
-        left = 1e-3 * path_length_bound(state[None], env.goal(a)[None], env.model)[0] if truncated else 0.0
+        left = (
+            1e-3 * path_length_bound(state[None], env.goal(a)[None], env.model)[0]
+            if truncated
+            else 0.0
+        )
         assert returns[a] == pytest.approx(-(flown[a] + left), rel=1e-9)
 
 
@@ -94,17 +107,30 @@ def test_shaping_changes_each_return_by_the_start_potential_only():
             _, rew, term, trunc, infos = env.step({a: int(rng.integers(15)) for a in env.agents})
             for a in rew:
                 total[a] += rew[a]
-                shaping.append((before[a], env.agent_state(a), env.goal(a), term[a] or trunc[a], infos[a]["rewards"]["shaping"]))
+                shaping.append(
+                    (
+                        before[a],
+                        env.agent_state(a),
+                        env.goal(a),
+                        term[a] or trunc[a],
+                        infos[a]["rewards"]["shaping"],
+                    )
+                )
         return env, starts, total, shaping
 
     env, starts, plain, none = run(None)
     assert all(s[-1] == 0.0 for s in none)
     _, _, shaped, steps = run(1.0)
     for a, (s0, g) in starts.items():
-        assert shaped[a] - plain[a] == pytest.approx(1e-3 * path_length_bound(s0[None], g[None], env.model)[0], rel=1e-9)
+        assert shaped[a] - plain[a] == pytest.approx(
+            1e-3 * path_length_bound(s0[None], g[None], env.model)[0], rel=1e-9
+        )
     _, _, _, steps = run(0.9)
+
     def phi(state, goal):
         return -1e-3 * path_length_bound(state[None], goal[None], env.model)[0]
 
     for before, after, goal, done, value in steps:
-        assert value == pytest.approx(0.9 * (0.0 if done else phi(after, goal)) - phi(before, goal), rel=1e-9, abs=1e-12)
+        assert value == pytest.approx(
+            0.9 * (0.0 if done else phi(after, goal)) - phi(before, goal), rel=1e-9, abs=1e-12
+        )

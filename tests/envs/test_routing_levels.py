@@ -12,19 +12,34 @@ from atc_env.grid import Grid, key_levels, pack_level_cells, unpack_level_keys
 from atc_env.routing import CoarseLevel, RoutingGrid, level_cells
 
 BASE = Grid((500.0, 500.0, 250.0, 0.25))
-LEVELS = (CoarseLevel((2, 2, 2, 2), 20.0), CoarseLevel((4, 4, 4, 4), 10.0), CoarseLevel((8, 8, 1, 25), 5.0))
+LEVELS = (
+    CoarseLevel((2, 2, 2, 2), 20.0),
+    CoarseLevel((4, 4, 4, 4), 10.0),
+    CoarseLevel((8, 8, 1, 25), 5.0),
+)
 
 
 def _states(rng, n, span=30_000.0):
-    return np.column_stack([rng.uniform(-span, span, n), rng.uniform(-span, span, n), rng.uniform(-500, 9000, n),
-                            rng.uniform(-4.0, 4.0, n)])  # beyond [-pi, pi): the lookup must wrap
+    return np.column_stack(
+        [
+            rng.uniform(-span, span, n),
+            rng.uniform(-span, span, n),
+            rng.uniform(-500, 9000, n),
+            rng.uniform(-4.0, 4.0, n),
+        ]
+    )  # beyond [-pi, pi): the lookup must wrap
 
 
 def _plain_cells(s, factor):
     """A level's cell written out by hand: floor of each coordinate over the level's cell size
     (the base cell times the factor), after wrapping the bearing."""
     phi = (s[3] + math.pi) % (2 * math.pi) - math.pi
-    base = [math.floor(s[0] / 500.0), math.floor(s[1] / 500.0), math.floor(s[2] / 250.0), math.floor(phi / 0.25)]
+    base = [
+        math.floor(s[0] / 500.0),
+        math.floor(s[1] / 500.0),
+        math.floor(s[2] / 250.0),
+        math.floor(phi / 0.25),
+    ]
     return tuple(math.floor(c / f) for c, f in zip(base, factor))
 
 
@@ -38,7 +53,9 @@ def _levelled_grid(rng, states):
             oracle[(level, c)] = w
             keys.append(int(pack_level_cells(level, np.array(c))))
             weights.append(w)
-    return RoutingGrid.from_weights(np.array(keys), np.array(weights), grid=BASE, default=50.0, coarse=LEVELS), oracle
+    return RoutingGrid.from_weights(
+        np.array(keys), np.array(weights), grid=BASE, default=50.0, coarse=LEVELS
+    ), oracle
 
 
 def test_level_keys_round_trip():
@@ -49,7 +66,13 @@ def test_level_keys_round_trip():
         assert np.all(key_levels(keys) == level)
         levels, back = unpack_level_keys(keys)
         np.testing.assert_array_equal(back, cells)
-    assert len(set(pack_level_cells(0, cells[:1]).tolist()) | set(pack_level_cells(1, cells[:1]).tolist())) == 2
+    assert (
+        len(
+            set(pack_level_cells(0, cells[:1]).tolist())
+            | set(pack_level_cells(1, cells[:1]).tolist())
+        )
+        == 2
+    )
     with pytest.raises(ValueError, match="bearing cell index"):
         pack_level_cells(1, np.array([0, 0, 0, 512]))
 
@@ -61,13 +84,26 @@ def test_levelled_values_sum_each_level_from_a_python_dict():
     routing, oracle = _levelled_grid(rng, states)
     defaults = [50.0, *(lv.default for lv in LEVELS)]
     factors = [(1, 1, 1, 1), *(lv.factor for lv in LEVELS)]
-    expected = np.array([sum(max(oracle[(lv, _plain_cells(s, f))], 0.0) if (lv, _plain_cells(s, f)) in oracle else d
-                             for lv, (f, d) in enumerate(zip(factors, defaults))) for s in states])
+    expected = np.array(
+        [
+            sum(
+                max(oracle[(lv, _plain_cells(s, f))], 0.0)
+                if (lv, _plain_cells(s, f)) in oracle
+                else d
+                for lv, (f, d) in enumerate(zip(factors, defaults))
+            )
+            for s in states
+        ]
+    )
     got = routing.values(states)
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
-    assert (got < routing.unseen).mean() > 0.1 and (got == routing.unseen).mean() > 0.1  # both kinds of state drawn
+    assert (got < routing.unseen).mean() > 0.1 and (
+        got == routing.unseen
+    ).mean() > 0.1  # both kinds of state drawn
     a = Cost(routing=routing).arrays()
-    np.testing.assert_array_equal(cost_rates_nb(states, np.zeros(len(states)), *a), got)  # the planner's kernel
+    np.testing.assert_array_equal(
+        cost_rates_nb(states, np.zeros(len(states)), *a), got
+    )  # the planner's kernel
     assert routing.unseen == 85.0
     assert routing.cheapest_rate() <= got.min() and routing.largest_rate() >= got.max()
 
@@ -83,7 +119,9 @@ def test_one_level_grid_is_the_paper_grid():
     rows = one.rows(states)
     expected = np.where(rows >= 0, np.maximum(w[rows], 0.0), 7.0)
     np.testing.assert_array_equal(one.values(states), expected)
-    two = RoutingGrid.from_weights(keys, w, grid=BASE, default=7.0, coarse=(CoarseLevel((2, 2, 2, 2), 0.0),))
+    two = RoutingGrid.from_weights(
+        keys, w, grid=BASE, default=7.0, coarse=(CoarseLevel((2, 2, 2, 2), 0.0),)
+    )
     assert two.content_digest() != one.content_digest()  # the levels are part of what the cost is
     np.testing.assert_array_equal(two.values(states), expected)  # an empty coarse level adding 0
 
@@ -99,10 +137,15 @@ def test_level_cells_lists_every_weighted_cell_once():
             assert row[4] == max(oracle[(level, c)], 0.0)
 
 
-@pytest.mark.parametrize("bad, match", [
-    (dict(factor=(2, 2, 0, 2)), "four whole numbers"), (dict(factor=(2.5, 2, 2, 2)), "four whole numbers"),
-    (dict(default=-1.0), "default"), (dict(default=math.nan), "default"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (dict(factor=(2, 2, 0, 2)), "four whole numbers"),
+        (dict(factor=(2.5, 2, 2, 2)), "four whole numbers"),
+        (dict(default=-1.0), "default"),
+        (dict(default=math.nan), "default"),
+    ],
+)
 def test_bad_levels_are_named(bad, match):
     with pytest.raises(ValueError, match=match):
         CoarseLevel(**{"factor": (2, 2, 2, 2), "default": 1.0, **bad})

@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 
 from atc_env.separation import (
-    SEPARATION_XY, SEPARATION_Z, SeparationTracker, closest_approach, cpa, segment_conflicts, separation_lost,
+    SEPARATION_XY,
+    SEPARATION_Z,
+    SeparationTracker,
+    closest_approach,
+    cpa,
+    segment_conflicts,
+    separation_lost,
 )
 from atc_env.units import FT, NM
 
@@ -62,8 +68,12 @@ def test_closest_approach_against_brute_force(lfpg_arrivals):
 def test_head_on_closed_form():
     # 20 km apart head-on at 100 m/s each, same height: CPA after 100 s at 0 m; loss when the
     # gap is 3 NM, (20,000 - 5,556) / 200 s after now.
-    p = cpa(np.array([0.0, 0.0, 1000.0]), np.array([100.0, 0.0, 0.0]),
-            np.array([20_000.0, 0.0, 1000.0]), np.array([-100.0, 0.0, 0.0]))
+    p = cpa(
+        np.array([0.0, 0.0, 1000.0]),
+        np.array([100.0, 0.0, 0.0]),
+        np.array([20_000.0, 0.0, 1000.0]),
+        np.array([-100.0, 0.0, 0.0]),
+    )
     assert p.conflict
     assert p.t_cpa == pytest.approx(100.0)
     assert p.d_cpa == pytest.approx(0.0, abs=1e-9)
@@ -87,9 +97,13 @@ def test_crossing_offset_and_vertical_miss():
 
 
 def test_already_in_loss_and_parallel_and_nan():
-    now = cpa(np.zeros(3), np.array([100.0, 0, 0]), np.array([2_000.0, 0, 100.0]), np.array([100.0, 0, 0]))
+    now = cpa(
+        np.zeros(3), np.array([100.0, 0, 0]), np.array([2_000.0, 0, 100.0]), np.array([100.0, 0, 0])
+    )
     assert now.conflict and now.t_in == 0.0 and np.isinf(now.t_out)  # in trail, same speed: forever
-    apart = cpa(np.zeros(3), np.array([100.0, 0, 0]), np.array([0.0, 8_000.0, 0.0]), np.array([100.0, 0, 0]))
+    apart = cpa(
+        np.zeros(3), np.array([100.0, 0, 0]), np.array([0.0, 8_000.0, 0.0]), np.array([100.0, 0, 0])
+    )
     assert not apart.conflict and apart.d_cpa == pytest.approx(8_000.0)
     gone = cpa(np.zeros(3), np.zeros(3), np.full(3, np.nan), np.zeros(3))
     assert not gone.conflict
@@ -115,7 +129,9 @@ def test_matches_a_sampled_minimum_over_random_cases():
     # conflict flag and time to loss against the sampled loss of separation
     sampled = lost.any(axis=1)
     # skip grazing cases the sampling cannot resolve (within 5 m of the cylinder's edge)
-    depth = np.maximum(dxy - SEPARATION_XY, (np.abs(rel[..., 2]) - SEPARATION_Z) * SEPARATION_XY / SEPARATION_Z)
+    depth = np.maximum(
+        dxy - SEPARATION_XY, (np.abs(rel[..., 2]) - SEPARATION_Z) * SEPARATION_XY / SEPARATION_Z
+    )
     margin = np.abs(depth.min(axis=1)) > 5.0
     assert np.array_equal(pred.conflict[margin], sampled[margin])
     assert sampled.sum() > 200 and (~sampled).sum() > 200  # both outcomes are exercised
@@ -163,6 +179,14 @@ def test_tracker_counts_a_pair_that_closes_in_and_separates_again():
         tracker.add(float(k), ["a", "b"], states, np.array([True, False]))
     summary = tracker.summary()
     (loss,) = summary["losses"]
-    assert loss["ticks"] == 2 and loss["first_time"] == 1.0 and loss["min_xy_m"] == 3000.0 and loss["kind"] == "agent-replay"
-    assert loss["seconds"] == 2.0 and summary["separation"]["agent-replay"]["closest_approach_m"] == 3000.0
+    assert (
+        loss["ticks"] == 2
+        and loss["first_time"] == 1.0
+        and loss["min_xy_m"] == 3000.0
+        and loss["kind"] == "agent-replay"
+    )
+    assert (
+        loss["seconds"] == 2.0
+        and summary["separation"]["agent-replay"]["closest_approach_m"] == 3000.0
+    )
     assert summary["loss_counts"] == {"agent-agent": 0, "agent-replay": 1, "replay-replay": 0}

@@ -71,7 +71,10 @@ def test_ego_starts_at_its_first_recorded_state(lfpg_arrivals):
     assert info["callsign"] == f.callsign and info["time"] == pytest.approx(f.t0)
     np.testing.assert_allclose(env.core.agent_state(env.agent), f.states[0], atol=1e-6)
     by_index = SingleArrivalEnv(ego=int(env.candidates[0]), start=f.t0 - 60, duration=600.0)
-    assert by_index.candidates.tolist() == env.candidates.tolist() and by_index.reset(seed=1)[1]["callsign"] == f.callsign
+    assert (
+        by_index.candidates.tolist() == env.candidates.tolist()
+        and by_index.reset(seed=1)[1]["callsign"] == f.callsign
+    )
     with pytest.raises(ValueError, match="no flight with callsign"):
         SingleArrivalEnv(ego="NOSUCH1")
     with pytest.raises(ValueError, match="flight index"):
@@ -83,10 +86,17 @@ def test_ego_starts_at_its_first_recorded_state(lfpg_arrivals):
 def test_config_dict_or_dataclass_through_make():
     from atc_env.envs.config import ArrivalsConfig
 
-    by_dict = gymnasium.make("atc_env/Arrivals-v0", config={"max_cycles": 25, "airspace": {"radius": 125_000.0}})
-    by_object = gymnasium.make("atc_env/Arrivals-v0", config=ArrivalsConfig(max_cycles=25), airspace={"radius": 125_000.0})
+    by_dict = gymnasium.make(
+        "atc_env/Arrivals-v0", config={"max_cycles": 25, "airspace": {"radius": 125_000.0}}
+    )
+    by_object = gymnasium.make(
+        "atc_env/Arrivals-v0", config=ArrivalsConfig(max_cycles=25), airspace={"radius": 125_000.0}
+    )
     for env in (by_dict, by_object):
-        assert env.unwrapped.base.max_cycles == 25 and env.unwrapped.core.config.airspace.radius == 125_000.0
+        assert (
+            env.unwrapped.base.max_cycles == 25
+            and env.unwrapped.core.config.airspace.radius == 125_000.0
+        )
         env.reset(seed=0)
         steps = 0
         done = False
@@ -108,7 +118,11 @@ def test_action_masks_match_the_infos_and_the_ceiling():
         z = env.core.agent_state(env.agent)[2]
         climbs = env.core.model.controls[:, 1]
         # Independent: a climb is allowed iff it ends at or below the ceiling, a descent iff at or above the floor.
-        want = np.where(climbs > 0, z + 30 * climbs <= ceiling, np.where(climbs < 0, z + 30 * climbs >= env.core.config.airspace.floor, True))
+        want = np.where(
+            climbs > 0,
+            z + 30 * climbs <= ceiling,
+            np.where(climbs < 0, z + 30 * climbs >= env.core.config.airspace.floor, True),
+        )
         np.testing.assert_array_equal(mask.astype(bool), want)
         assert mask.dtype == np.int8
         obs, _, term, trunc, info = env.step(8)  # straight climb
@@ -138,7 +152,8 @@ def test_reset_options_ego_and_start(lfpg_arrivals):
         _, info = env.reset(seed=0, options={"ego": int(k)})
         assert info["callsign"] == lfpg_arrivals[int(k)].callsign
     assert env.candidates.size == env.window.size and env.reset(seed=0)[1]["callsign"] in {
-        lfpg_arrivals[int(k)].callsign for k in env.window}
+        lfpg_arrivals[int(k)].callsign for k in env.window
+    }
     with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['egoo'\]"):
         env.reset(seed=0, options={"egoo": f.callsign})
     with pytest.raises(ValueError, match="no flight with callsign"):

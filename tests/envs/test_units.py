@@ -37,7 +37,9 @@ def test_wrap_is_the_same_in_numba_and_numpy(phi):
 
 def test_wrap_edges_stay_in_range():
     eps = np.array([0.0, 1e-17, 2e-16, 4e-16, 1e-15, 1e-9])
-    values = np.concatenate([-np.pi - eps, np.pi + eps, np.pi - eps, -np.pi + eps, 3 * np.pi + eps, -3 * np.pi - eps])
+    values = np.concatenate(
+        [-np.pi - eps, np.pi + eps, np.pi - eps, -np.pi + eps, 3 * np.pi + eps, -3 * np.pi - eps]
+    )
     for w in (wrap_angle(values), _wrap_in_numba(values)):
         assert np.all((w >= -np.pi) & (w < np.pi))
     assert wrap_angle(np.pi) == -np.pi and wrap_angle(0.3) == 0.3 and np.isnan(wrap_angle(np.nan))

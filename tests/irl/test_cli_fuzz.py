@@ -32,9 +32,29 @@ from irl.commands import data as data_command
 from irl.commands import plan as plan_command
 from irl.commands.cli import main
 
-FUZZ = settings(max_examples=max(fuzz_examples() // 3, 20), deadline=timedelta(seconds=60),
-                suppress_health_check=list(HealthCheck))
-ODD = ["nan", "inf", "-inf", "-1", "0", "1e309", "1e-300", "abc", "", "None", "1,5", "9" * 30, "0x1f", "--out", "∞", "3 4"]
+FUZZ = settings(
+    max_examples=max(fuzz_examples() // 3, 20),
+    deadline=timedelta(seconds=60),
+    suppress_health_check=list(HealthCheck),
+)
+ODD = [
+    "nan",
+    "inf",
+    "-inf",
+    "-1",
+    "0",
+    "1e309",
+    "1e-300",
+    "abc",
+    "",
+    "None",
+    "1,5",
+    "9" * 30,
+    "0x1f",
+    "--out",
+    "∞",
+    "3 4",
+]
 START = 1633604455.0  # 2021-10-07T11:00:55Z, inside the embedded sample
 
 
@@ -58,16 +78,30 @@ OPTIONS = {  # --data-options.*: the data wing's own checks (ArrivalOptions)
 COMMON = {"--airport": text("LFPG", "lfpg", "LFPO", "XXXX"), **OPTIONS}
 FLAGS = {
     "data": dict(COMMON),
-    "plan": {**COMMON, "--flight": text("0", "1", "2", numbers=(-3, 10**6)),
-             "--time-limit": text("0.05", "0.2", numbers=(-1, 0.3)), "--model": text("missing-model", "FILE", "DIR")},
-    "fly": {"--airport": COMMON["--airport"], "--start": text("2021-10-07T11:00:55", "tomorrow", str(START), numbers=(-1, 2e9)),
-            "--duration": text("600", "3600", numbers=(-10, 4e6)), "--agents": text("all", "0", "2", numbers=(-3, 10**4)),
-            "--time-limit": text("2", "None", numbers=(-1, 5)), "--max-expansions": text("20000", "None", numbers=(-5, 10**9)),
-            "--separation-nm": text("3", "5", numbers=(-1, 200)), "--separation-ft": text("1000", numbers=(-1, 1e5)),
-            "--slow-speeds": text("50", "50 75", "120", "-5"), "--frame-every": text("1", "4", numbers=(-2, 100)),
-            "--seed": text("0", "7", numbers=(-5, 2**70)), "--soft-cylinders": text("learned", "minima", "neither"),
-            "--model": text("missing-model", "FILE", "DIR"), "--constant-speed": st.just(None), "--baseline": st.just(None),
-            "--soft-only": st.just(None)},
+    "plan": {
+        **COMMON,
+        "--flight": text("0", "1", "2", numbers=(-3, 10**6)),
+        "--time-limit": text("0.05", "0.2", numbers=(-1, 0.3)),
+        "--model": text("missing-model", "FILE", "DIR"),
+    },
+    "fly": {
+        "--airport": COMMON["--airport"],
+        "--start": text("2021-10-07T11:00:55", "tomorrow", str(START), numbers=(-1, 2e9)),
+        "--duration": text("600", "3600", numbers=(-10, 4e6)),
+        "--agents": text("all", "0", "2", numbers=(-3, 10**4)),
+        "--time-limit": text("2", "None", numbers=(-1, 5)),
+        "--max-expansions": text("20000", "None", numbers=(-5, 10**9)),
+        "--separation-nm": text("3", "5", numbers=(-1, 200)),
+        "--separation-ft": text("1000", numbers=(-1, 1e5)),
+        "--slow-speeds": text("50", "50 75", "120", "-5"),
+        "--frame-every": text("1", "4", numbers=(-2, 100)),
+        "--seed": text("0", "7", numbers=(-5, 2**70)),
+        "--soft-cylinders": text("learned", "minima", "neither"),
+        "--model": text("missing-model", "FILE", "DIR"),
+        "--constant-speed": st.just(None),
+        "--baseline": st.just(None),
+        "--soft-only": st.just(None),
+    },
 }
 SWITCHES = {"--constant-speed", "--baseline", "--soft-only"}  # flags without a value
 
@@ -91,20 +125,34 @@ def fast(extract, tmp_path_factory):
     patch.setattr(plan_command, "_draw", lambda *args, **kwargs: None)
     patch.setattr("planners.agents.rollout._rollout", fake_rollout)
     warm = tmp_path_factory.mktemp("warm")
-    assert main(["plan", "--data", extract, "--time-limit", "0.1", "--out", str(warm)]) == 0  # numba compiled, data cached
+    assert (
+        main(["plan", "--data", extract, "--time-limit", "0.1", "--out", str(warm)]) == 0
+    )  # numba compiled, data cached
     yield
     patch.undo()
 
 
-def fake_rollout(settings: dict, cost, pilot: dict, seed: int, *, on_frame, lookahead: float, label: str, **_) -> dict:
+def fake_rollout(
+    settings: dict, cost, pilot: dict, seed: int, *, on_frame, lookahead: float, label: str, **_
+) -> dict:
     """The rollout's env built from its settings (so they are checked as in a real run), no step flown."""
     env = arrivals.parallel_env(**settings)
     env.reset(seed=seed)
     if on_frame is not None:
         on_frame(np.zeros((8, 8, 3), dtype=np.uint8))
-    summary = SeparationTracker(env.config.separation_xy, env.config.separation_z, lookahead).summary()
-    report = {"steps": 0, "seconds": 0.0, "seconds_per_aircraft": 0.0, "agents": [], "replayed": len(env.replay_names),
-              "reached_goal": 0, "path_difference": {}, **summary}
+    summary = SeparationTracker(
+        env.config.separation_xy, env.config.separation_z, lookahead
+    ).summary()
+    report = {
+        "steps": 0,
+        "seconds": 0.0,
+        "seconds_per_aircraft": 0.0,
+        "agents": [],
+        "replayed": len(env.replay_names),
+        "reached_goal": 0,
+        "path_difference": {},
+        **summary,
+    }
     return {"report": report, "clock": np.array([env.start])}
 
 
@@ -116,12 +164,22 @@ def command_lines(draw, command: str):
     argv = [command]
     for flag in chosen:
         value = draw(flags[flag])
-        argv += [flag] if flag in SWITCHES else [flag, *value.split(" ")] if flag == "--slow-speeds" else [flag, value]
+        argv += (
+            [flag]
+            if flag in SWITCHES
+            else [flag, *value.split(" ")]
+            if flag == "--slow-speeds"
+            else [flag, value]
+        )
     if draw(st.integers(0, 9)) == 0:
-        argv += draw(st.sampled_from([["--nope", "1"], ["--duration"], ["--agents", "2", "3"], ["extra"]]))
+        argv += draw(
+            st.sampled_from([["--nope", "1"], ["--duration"], ["--agents", "2", "3"], ["extra"]])
+        )
     # fly takes no data options, so the embedded sample (cached) costs it nothing: its window holds more arrivals
     tables = ["sample"] * 3 if command == "fly" else ["extract"] * 3
-    data = draw(st.sampled_from([*tables, "extract", "missing", "folder", "nomatch", "notes", "sample"]))
+    data = draw(
+        st.sampled_from([*tables, "extract", "missing", "folder", "nomatch", "notes", "sample"])
+    )
     out = draw(st.sampled_from(["folder", "folder", "folder", "file"]))
     return argv, data, out
 
@@ -130,9 +188,16 @@ def run(argv: list[str], data: str, out: str, extract: str, tmp, capsys) -> tupl
     where = tmp.mktemp("case")
     (where / "notes.txt").write_text("not a table\n")
     (where / "empty").mkdir()
-    paths = {"extract": extract, "missing": str(where / "missing.csv"), "folder": str(where / "empty"),
-             "nomatch": str(where / "nomatch*.csv"), "notes": str(where / "notes.txt")}
-    if data != "sample" or any(a.startswith("--data-options") for a in argv):  # the sample under other options: minutes
+    paths = {
+        "extract": extract,
+        "missing": str(where / "missing.csv"),
+        "folder": str(where / "empty"),
+        "nomatch": str(where / "nomatch*.csv"),
+        "notes": str(where / "notes.txt"),
+    }
+    if data != "sample" or any(
+        a.startswith("--data-options") for a in argv
+    ):  # the sample under other options: minutes
         argv = [*argv, "--data", paths.get(data, extract)]
     if argv[0] == "plan" and "--time-limit" not in argv:
         argv += ["--time-limit", "0.2"]  # not the default 5 s
@@ -150,7 +215,9 @@ def check(command: str, code: int, err: str) -> None:
     if code == 2:
         lines = err.strip().splitlines()
         one_line = len(lines) == 1 and lines[0].startswith(f"atc-irl {command}: error: ")
-        parser = bool(lines) and not err.startswith("atc-irl")  # tyro's box: the flag and what it takes
+        parser = bool(lines) and not err.startswith(
+            "atc-irl"
+        )  # tyro's box: the flag and what it takes
         assert one_line or parser, err
         event(f"{command}: exit 2 ({'one line' if one_line else 'parser'})")
     else:

@@ -22,9 +22,19 @@ from irl.config import TRAINING_PLANNER, TrainConfig
 
 # Nested non-default settings, as a config file holds them (JSON null is TOML's "None").
 SETTINGS = {
-    "out": "models/m", "seed": 3, "workers": 2,
-    "train": {"epochs": 5, "spread": None, "noise_std": [100, 100, 50.0],
-              "planner": {"max_expansions": 200000, "guided_eps": [10, 5], "airspace": {"radius": 120000}}},
+    "out": "models/m",
+    "seed": 3,
+    "workers": 2,
+    "train": {
+        "epochs": 5,
+        "spread": None,
+        "noise_std": [100, 100, 50.0],
+        "planner": {
+            "max_expansions": 200000,
+            "guided_eps": [10, 5],
+            "airspace": {"radius": 120000},
+        },
+    },
     "data_options": {"max_gap_s": 300},
 }
 TOML = """out = "models/m"
@@ -47,9 +57,18 @@ radius = 120000
 max_gap_s = 300
 """
 EXPECTED = TrainCommand(
-    out=Path("models/m"), seed=3, workers=2,
-    train=dataclasses.replace(TrainConfig(), epochs=5, spread=None, noise_std=(100.0, 100.0, 50.0), planner=TRAINING_PLANNER.replace(
-        max_expansions=200_000, guided_eps=(10.0, 5.0), airspace=Airspace(radius=120_000.0))),
+    out=Path("models/m"),
+    seed=3,
+    workers=2,
+    train=dataclasses.replace(
+        TrainConfig(),
+        epochs=5,
+        spread=None,
+        noise_std=(100.0, 100.0, 50.0),
+        planner=TRAINING_PLANNER.replace(
+            max_expansions=200_000, guided_eps=(10.0, 5.0), airspace=Airspace(radius=120_000.0)
+        ),
+    ),
     data_options=ArrivalOptions(max_gap_s=300.0),
 )
 
@@ -59,16 +78,57 @@ def test_a_config_file_round_trips_through_the_parser_and_flags_override_it(tmp_
     path = tmp_path / f"train.{kind}"
     path.write_text(json.dumps(SETTINGS) if kind == "json" else TOML)
     assert parse(["train", "--config", str(path)]) == dataclasses.replace(EXPECTED, config=path)
-    overridden = parse(["train", f"--config={path}", "--train.planner.max-expansions", "250000", "--seed", "4",
-                        "--train.no-plan-during-warmup", "--out", "elsewhere"])
+    overridden = parse(
+        [
+            "train",
+            f"--config={path}",
+            "--train.planner.max-expansions",
+            "250000",
+            "--seed",
+            "4",
+            "--train.no-plan-during-warmup",
+            "--out",
+            "elsewhere",
+        ]
+    )
     assert overridden == dataclasses.replace(
-        EXPECTED, config=path, seed=4, out=Path("elsewhere"),
-        train=dataclasses.replace(EXPECTED.train, planner=EXPECTED.train.planner.replace(max_expansions=250_000)))
+        EXPECTED,
+        config=path,
+        seed=4,
+        out=Path("elsewhere"),
+        train=dataclasses.replace(
+            EXPECTED.train, planner=EXPECTED.train.planner.replace(max_expansions=250_000)
+        ),
+    )
     # the same settings as flags alone give the same command
-    flags = parse(["train", "--out", "models/m", "--seed", "3", "--workers", "2", "--train.epochs", "5", "--train.spread", "None",
-                   "--train.noise-std", "100", "100", "50", "--train.planner.max-expansions", "200000",
-                   "--train.planner.guided-eps", "10", "5", "--train.planner.airspace.radius", "120000",
-                   "--data-options.max-gap-s", "300"])
+    flags = parse(
+        [
+            "train",
+            "--out",
+            "models/m",
+            "--seed",
+            "3",
+            "--workers",
+            "2",
+            "--train.epochs",
+            "5",
+            "--train.spread",
+            "None",
+            "--train.noise-std",
+            "100",
+            "100",
+            "50",
+            "--train.planner.max-expansions",
+            "200000",
+            "--train.planner.guided-eps",
+            "10",
+            "5",
+            "--train.planner.airspace.radius",
+            "120000",
+            "--data-options.max-gap-s",
+            "300",
+        ]
+    )
     assert flags == EXPECTED
 
 
@@ -81,20 +141,30 @@ def test_a_config_file_without_the_required_fields_leaves_them_to_the_flags(tmp_
     assert "--out" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("content, message", [
-    ('{"train": {"epoch": 5}}', "unknown setting train.epoch"),
-    ('{"train": {"planner": {"max_expansions": "many"}}}', r"train.planner.max_expansions must be int \| None, found 'many'"),
-    ('{"train": {"batch_size": 0}}', "train: batch_size must be a whole number >= 1"),
-    ('{"train": 5}', "train must be an object of settings"),
-    ('{"train": ', "is not valid JSON"),
-    ("[1, 2]", "must hold an object"),
-])
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ('{"train": {"epoch": 5}}', "unknown setting train.epoch"),
+        (
+            '{"train": {"planner": {"max_expansions": "many"}}}',
+            r"train.planner.max_expansions must be int \| None, found 'many'",
+        ),
+        ('{"train": {"batch_size": 0}}', "train: batch_size must be a whole number >= 1"),
+        ('{"train": 5}', "train must be an object of settings"),
+        ('{"train": ', "is not valid JSON"),
+        ("[1, 2]", "must hold an object"),
+    ],
+)
 def test_a_bad_config_file_is_one_line(tmp_path, capsys, content, message):
     path = tmp_path / "bad.json"
     path.write_text(content)
     assert main(["train", "--config", str(path), "--out", str(tmp_path / "m")]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("atc-irl train: error: ") and err.count("\n") == 1 and re.search(message, err), err
+    assert (
+        err.startswith("atc-irl train: error: ")
+        and err.count("\n") == 1
+        and re.search(message, err)
+    ), err
     assert not (tmp_path / "m").exists()
 
 
@@ -123,10 +193,15 @@ def test_every_flag_has_help_text_and_a_default(name, capsys, monkeypatch):
     flags = _flags(COMMANDS[name])
     assert len(flags) == len(set(flags))
     for flag in flags:
-        match = re.search(rf"\n\s*{re.escape(flag)}(?:, --[\w.-]+)? (.*?)(?=\n\s*--[\w.-]+[ ,\n]|\Z)", text, re.S)
+        match = re.search(
+            rf"\n\s*{re.escape(flag)}(?:, --[\w.-]+)? (.*?)(?=\n\s*--[\w.-]+[ ,\n]|\Z)", text, re.S
+        )
         assert match, (name, flag)
-        words = [w for w in re.sub(r"\((default: [^)]*|required)\)", "", match.group(1)).split()
-                 if not re.fullmatch(r"[\[\]{}|A-Z.,]+", w)]  # the metavar (INT, {None}|PATH, [FLOAT ...]) is no help
+        words = [
+            w
+            for w in re.sub(r"\((default: [^)]*|required)\)", "", match.group(1)).split()
+            if not re.fullmatch(r"[\[\]{}|A-Z.,]+", w)
+        ]  # the metavar (INT, {None}|PATH, [FLOAT ...]) is no help
         assert len(words) >= 2, (name, flag, match.group(1))  # a few words of help, not just a type
         assert "(default:" in match.group(1) or "(required)" in match.group(1), (name, flag)
 
@@ -134,8 +209,14 @@ def test_every_flag_has_help_text_and_a_default(name, capsys, monkeypatch):
 def test_help_names_units_and_defaults(capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "100")
     text = " ".join(re.sub(r"[│╭╮╰╯─]", " ", _help(capsys, "train")).split())
-    assert "--train.planner.max-expansions {None}|INT expansions over all passes (default: 150000)" in text
-    assert "--data-options.max-gap-s FLOAT s, a silence longer than this splits one icao24 into two flights (default: 600.0)" in text
+    assert (
+        "--train.planner.max-expansions {None}|INT expansions over all passes (default: 150000)"
+        in text
+    )
+    assert (
+        "--data-options.max-gap-s FLOAT s, a silence longer than this splits one icao24 into two flights (default: 600.0)"
+        in text
+    )
     assert "--train.planner.time-limit {None}|FLOAT s of wall clock" in text
     listing = _help(capsys)  # `atc-irl --help` lists the commands
     for name in COMMANDS:
@@ -155,15 +236,33 @@ def test_fly_flags(tmp_path, capsys):
 
 
 def test_fly_writes_an_animation_and_a_separation_report(tmp_path, busy_two, capsys):
-    argv = ["fly", "--start", str(busy_two["start"]), "--duration", "600", "--agents", "2", "--time-limit", "None",
-            "--max-expansions", "20000", "--frame-every", "8", "--out", str(tmp_path)]
+    argv = [
+        "fly",
+        "--start",
+        str(busy_two["start"]),
+        "--duration",
+        "600",
+        "--agents",
+        "2",
+        "--time-limit",
+        "None",
+        "--max-expansions",
+        "20000",
+        "--frame-every",
+        "8",
+        "--out",
+        str(tmp_path),
+    ]
     assert main(argv) == 0
     assert "2 planner agents" in capsys.readouterr().out
     saved = json.loads((tmp_path / "separation.json").read_text())
     assert len(saved["agents"]) == 2 and all(a["reached_goal"] for a in saved["agents"])
     assert saved["recordings"]["loss_counts"].keys() == saved["loss_counts"].keys()
     with Image.open(tmp_path / "fly.gif") as gif:
-        assert gif.n_frames == saved["steps"] // 8 + 2 - (saved["steps"] % 8 == 0) and gif.size == (500, 500)
+        assert gif.n_frames == saved["steps"] // 8 + 2 - (saved["steps"] % 8 == 0) and gif.size == (
+            500,
+            500,
+        )
 
 
 def test_plan_command_draws_plan_against_recording(tmp_path, lfpg_arrivals, capsys):

@@ -25,8 +25,15 @@ from irl.config import TrainConfig
 from irl.maxent import MaxEntTrainer
 from irl.folder_lock import LOCK_FILE
 from irl.model_folder import (
-    CONFIG_FILE, CONTENT_FIELD, COST_META_FILE, COST_WEIGHTS_FILE, HASHES_FIELD, check_model_folder, content_sha256,
-    load_learned_cost, save_cost,
+    CONFIG_FILE,
+    CONTENT_FIELD,
+    COST_META_FILE,
+    COST_WEIGHTS_FILE,
+    HASHES_FIELD,
+    check_model_folder,
+    content_sha256,
+    load_learned_cost,
+    save_cost,
 )
 from irl.split import SPLIT_FILE
 
@@ -75,16 +82,24 @@ def copy(finished, tmp_path):
 # ------------------------------------------------------------------ case 1: the checkpoint pair
 
 
-def test_kill_between_checkpoint_files_resumes_to_the_uninterrupted_result(tmp_path, lfpg_arrivals, monkeypatch):
-    whole = MaxEntTrainer(lfpg_arrivals, range(10), QUICK, seed=1, checkpoint_dir=tmp_path / "whole")
+def test_kill_between_checkpoint_files_resumes_to_the_uninterrupted_result(
+    tmp_path, lfpg_arrivals, monkeypatch
+):
+    whole = MaxEntTrainer(
+        lfpg_arrivals, range(10), QUICK, seed=1, checkpoint_dir=tmp_path / "whole"
+    )
     whole.run()
     part = MaxEntTrainer(lfpg_arrivals, range(10), QUICK, seed=1, checkpoint_dir=tmp_path / "part")
     part.run(until_epoch=1)
     die_after_replaces(monkeypatch, 1)  # the second epoch's checkpoint: dead after its first file
     with pytest.raises(Killed):
-        MaxEntTrainer(lfpg_arrivals, range(10), QUICK, seed=1, checkpoint_dir=tmp_path / "part").run(resume=True)
+        MaxEntTrainer(
+            lfpg_arrivals, range(10), QUICK, seed=1, checkpoint_dir=tmp_path / "part"
+        ).run(resume=True)
     monkeypatch.undo()
-    resumed = MaxEntTrainer(lfpg_arrivals, range(10), QUICK, seed=1, checkpoint_dir=tmp_path / "part")
+    resumed = MaxEntTrainer(
+        lfpg_arrivals, range(10), QUICK, seed=1, checkpoint_dir=tmp_path / "part"
+    )
     resumed.run(resume=True)
     arrays_equal(whole.model.state_arrays(), resumed.model.state_arrays())
     assert resumed.epochs_done == whole.epochs_done == 2
@@ -92,7 +107,9 @@ def test_kill_between_checkpoint_files_resumes_to_the_uninterrupted_result(tmp_p
 
 
 def test_kill_between_cost_files_is_refused_not_mixed(tmp_path, lfpg_arrivals, monkeypatch):
-    first = MaxEntTrainer(lfpg_arrivals, range(5), dataclasses.replace(QUICK, epochs=1, warmup_epochs=1), seed=0)
+    first = MaxEntTrainer(
+        lfpg_arrivals, range(5), dataclasses.replace(QUICK, epochs=1, warmup_epochs=1), seed=0
+    )
     first.run()
     save_cost(first.model, tmp_path)
     second = MaxEntTrainer(lfpg_arrivals, range(5), QUICK, seed=0)
@@ -124,16 +141,37 @@ def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path):
 def test_every_model_and_evaluation_file_is_written_atomically(tmp_path, monkeypatch):
     renamed = []
     real = os.replace
-    monkeypatch.setattr(os, "replace", lambda src, dst: (renamed.append(os.path.basename(dst)), real(src, dst))[1])
+    monkeypatch.setattr(
+        os, "replace", lambda src, dst: (renamed.append(os.path.basename(dst)), real(src, dst))[1]
+    )
     model = tmp_path / "model"
-    train(TrainCommand(out=model, train=dataclasses.replace(QUICK, epochs=1, warmup_epochs=1)), quiet=True)
+    train(
+        TrainCommand(out=model, train=dataclasses.replace(QUICK, epochs=1, warmup_epochs=1)),
+        quiet=True,
+    )
     assert renamed[-1] == COST_META_FILE  # the manifest comes last
-    evaluate(EvaluateCommand(model=model, out=tmp_path / "eval", max_flights=1, separation=False, max_expansions=3_000), quiet=True)
+    evaluate(
+        EvaluateCommand(
+            model=model,
+            out=tmp_path / "eval",
+            max_flights=1,
+            separation=False,
+            max_expansions=3_000,
+        ),
+        quiet=True,
+    )
     written = {p.name for p in model.iterdir()} | {p.name for p in (tmp_path / "eval").iterdir()}
     # the log is appended row by row between checkpoints, the lock file is one file for good (never
     # replaced: irl/folder_lock.py) and holds no model; every other file is only ever replaced whole
     assert written - set(renamed) <= {"train_log.csv", LOCK_FILE}
-    assert {"metrics.json", SPLIT_FILE, CONFIG_FILE, COST_WEIGHTS_FILE, CHECKPOINT_FILE, "path_difference.png"} <= set(renamed)
+    assert {
+        "metrics.json",
+        SPLIT_FILE,
+        CONFIG_FILE,
+        COST_WEIGHTS_FILE,
+        CHECKPOINT_FILE,
+        "path_difference.png",
+    } <= set(renamed)
 
 
 # ------------------------------------------------------------------ case 2: a folder is one run
@@ -185,14 +223,19 @@ def test_evaluate_refuses_a_folder_mixing_two_runs(finished, copy, tmp_path):
 def test_resume_refuses_other_data(copy, tmp_path, capsys):
     table = tmp_path / "other.csv"
     table.write_text("timestamp,icao24,latitude,longitude,altitude\n")
-    with pytest.raises(InputError, match="trained on --data .*embedded sample.*resume keeps the data"):
+    with pytest.raises(
+        InputError, match="trained on --data .*embedded sample.*resume keeps the data"
+    ):
         train(TrainCommand(out=copy, data=table, resume=True), quiet=True)
     assert main(["train", "--out", str(copy), "--resume", "--data", str(table)]) == 2
     assert "resume keeps the data" in capsys.readouterr().err
 
 
 def test_resume_of_a_finished_run_changes_nothing(copy):
-    before = {name: (copy / name).read_bytes() for name in (COST_WEIGHTS_FILE, CHECKPOINT_FILE, SPLIT_FILE, CONFIG_FILE)}
+    before = {
+        name: (copy / name).read_bytes()
+        for name in (COST_WEIGHTS_FILE, CHECKPOINT_FILE, SPLIT_FILE, CONFIG_FILE)
+    }
     train(TrainCommand(out=copy, resume=True), quiet=True)
     for name, data in before.items():
         assert (copy / name).read_bytes() == data, name
@@ -206,7 +249,9 @@ def restamp(folder):
     import hashlib
 
     meta = json.loads((folder / COST_META_FILE).read_text())
-    meta[HASHES_FIELD][COST_WEIGHTS_FILE] = hashlib.sha256((folder / COST_WEIGHTS_FILE).read_bytes()).hexdigest()
+    meta[HASHES_FIELD][COST_WEIGHTS_FILE] = hashlib.sha256(
+        (folder / COST_WEIGHTS_FILE).read_bytes()
+    ).hexdigest()
     meta[CONTENT_FIELD] = content_sha256(meta)
     (folder / COST_META_FILE).write_text(json.dumps(meta))
 
@@ -233,37 +278,72 @@ def set_routing(key, value):
     def edit(meta):
         meta["routing"][key] = value
         return meta
+
     return edit
 
 
 CASES = {
-    "truncated cost.npz": (lambda f: (f / COST_WEIGHTS_FILE).write_bytes((f / COST_WEIGHTS_FILE).read_bytes()[:300]),
-                           "cost.npz.*SHA-256"),
+    "truncated cost.npz": (
+        lambda f: (f / COST_WEIGHTS_FILE).write_bytes((f / COST_WEIGHTS_FILE).read_bytes()[:300]),
+        "cost.npz.*SHA-256",
+    ),
     "truncated cost.npz, hash re-stamped": (
-        lambda f: ((f / COST_WEIGHTS_FILE).write_bytes((f / COST_WEIGHTS_FILE).read_bytes()[:300]), restamp(f)),
-        "cost.npz: cost weights is not a readable .npz"),
-    "empty cost.npz, hash re-stamped": (lambda f: ((f / COST_WEIGHTS_FILE).write_bytes(b""), restamp(f)),
-                                        "cost.npz: cost weights is not a readable .npz"),
+        lambda f: (
+            (f / COST_WEIGHTS_FILE).write_bytes((f / COST_WEIGHTS_FILE).read_bytes()[:300]),
+            restamp(f),
+        ),
+        "cost.npz: cost weights is not a readable .npz",
+    ),
+    "empty cost.npz, hash re-stamped": (
+        lambda f: ((f / COST_WEIGHTS_FILE).write_bytes(b""), restamp(f)),
+        "cost.npz: cost weights is not a readable .npz",
+    ),
     "cost.npz a bare .npy array, hash re-stamped": (
-        lambda f: (np.save(f / "bare.npy", np.zeros(3)), (f / "bare.npy").replace(f / COST_WEIGHTS_FILE), restamp(f)),
-        "cost.npz: cost weights is a bare .npy array"),
-    "cost.json a list": (lambda f: (f / COST_META_FILE).write_text("[1, 2]"), "cost.json: cost.json must be a JSON object"),
-    "cost.json not JSON": (lambda f: (f / COST_META_FILE).write_text('{"routing": '), "cost.json: cost.json is not valid JSON"),
-    "wrong-typed field": (lambda f: edit_cost_json(f, set_routing("default_weight", "high")),
-                          "routing.default_weight' must be a number"),
-    "grid_resolution of length 2": (lambda f: edit_cost_json(f, set_routing("grid_resolution", [500, 500])),
-                                    "grid_resolution must be a list of 4"),
-    "negative grid_resolution": (lambda f: edit_cost_json(f, set_routing("grid_resolution", [500, -500, 250, 0.25])),
-                                 r"grid_resolution\[1\]' must be > 0"),
+        lambda f: (
+            np.save(f / "bare.npy", np.zeros(3)),
+            (f / "bare.npy").replace(f / COST_WEIGHTS_FILE),
+            restamp(f),
+        ),
+        "cost.npz: cost weights is a bare .npy array",
+    ),
+    "cost.json a list": (
+        lambda f: (f / COST_META_FILE).write_text("[1, 2]"),
+        "cost.json: cost.json must be a JSON object",
+    ),
+    "cost.json not JSON": (
+        lambda f: (f / COST_META_FILE).write_text('{"routing": '),
+        "cost.json: cost.json is not valid JSON",
+    ),
+    "wrong-typed field": (
+        lambda f: edit_cost_json(f, set_routing("default_weight", "high")),
+        "routing.default_weight' must be a number",
+    ),
+    "grid_resolution of length 2": (
+        lambda f: edit_cost_json(f, set_routing("grid_resolution", [500, 500])),
+        "grid_resolution must be a list of 4",
+    ),
+    "negative grid_resolution": (
+        lambda f: edit_cost_json(f, set_routing("grid_resolution", [500, -500, 250, 0.25])),
+        r"grid_resolution\[1\]' must be > 0",
+    ),
     "grid_resolution edited 500 -> 1000 m": (
-        lambda f: edit_cost_json(f, set_routing("grid_resolution", [1000.0, 500.0, 250.0, 0.25]), stamp=False),
-        "cost.json: content differs from the SHA-256 it was saved with.*edited or mixes two saves"),
+        lambda f: edit_cost_json(
+            f, set_routing("grid_resolution", [1000.0, 500.0, 250.0, 0.25]), stamp=False
+        ),
+        "cost.json: content differs from the SHA-256 it was saved with.*edited or mixes two saves",
+    ),
     "an older cost.json without its own hash": (
-        lambda f: edit_cost_json(f, lambda m: {**{k: v for k, v in m.items() if k != CONTENT_FIELD}, "format_version": 2},
-                                 stamp=False),
-        "cost.json: format_version 2 was written by an older atc-irl.*atc-irl train --resume"),
-    "thresholds of length 1": (lambda f: rewrite_npz(f, thresholds_cells=np.array([60.0])),
-                               "thresholds_cells must hold 2 values"),
+        lambda f: edit_cost_json(
+            f,
+            lambda m: {**{k: v for k, v in m.items() if k != CONTENT_FIELD}, "format_version": 2},
+            stamp=False,
+        ),
+        "cost.json: format_version 2 was written by an older atc-irl.*atc-irl train --resume",
+    ),
+    "thresholds of length 1": (
+        lambda f: rewrite_npz(f, thresholds_cells=np.array([60.0])),
+        "thresholds_cells must hold 2 values",
+    ),
     "weights of another length": (lambda f: rewrite_npz(f, weights=np.zeros(3)), "differ in shape"),
     "split.json not JSON": (lambda f: (f / SPLIT_FILE).write_text("{"), "split.json"),
     "config.json a string": (lambda f: (f / CONFIG_FILE).write_text('"x"'), "config.json"),
@@ -274,8 +354,10 @@ CASES = {
 def test_cli_prints_one_line_for_a_bad_model(copy, tmp_path, capsys, case):
     damage, message = CASES[case]
     damage(copy)
-    for argv in (["evaluate", "--model", str(copy), "--out", str(tmp_path / "eval")],
-                 ["plan", "--model", str(copy), "--out", str(tmp_path / "plan")]):
+    for argv in (
+        ["evaluate", "--model", str(copy), "--out", str(tmp_path / "eval")],
+        ["plan", "--model", str(copy), "--out", str(tmp_path / "plan")],
+    ):
         if argv[0] == "plan" and case.startswith(("split", "config")):
             continue  # `plan` reads only the cost
         assert main(argv) == 2, argv
@@ -288,9 +370,11 @@ def test_cli_prints_one_line_for_a_bad_model(copy, tmp_path, capsys, case):
 def test_cli_out_naming_a_file(copy, tmp_path, capsys):
     a_file = tmp_path / "a_file"
     a_file.write_text("not a folder")
-    for argv in (["evaluate", "--model", str(copy), "--out", str(a_file)],
-                 ["train", "--out", str(a_file)],
-                 ["data", "--out", str(a_file)]):
+    for argv in (
+        ["evaluate", "--model", str(copy), "--out", str(a_file)],
+        ["train", "--out", str(a_file)],
+        ["data", "--out", str(a_file)],
+    ):
         assert main(argv) == 2, argv
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "a_file: is a file; --out must name a folder" in err, err

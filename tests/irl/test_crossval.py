@@ -10,7 +10,14 @@ import pytest
 
 from atc_env.errors import InputError
 from irl.commands.cli import main
-from irl.crossval import assign_folds, bootstrap_interval, fold_split, pool_sides, read_folds, write_folds
+from irl.crossval import (
+    assign_folds,
+    bootstrap_interval,
+    fold_split,
+    pool_sides,
+    read_folds,
+    write_folds,
+)
 from irl.split import route_of
 
 
@@ -24,7 +31,9 @@ def test_folds_hold_every_arrival_out_once_and_share_every_route(lfpg_arrivals, 
     assert held == list(range(len(lfpg_arrivals)))  # each once
     for fold in range(k):
         split = fold_split(folds, fold)
-        assert not set(split.train) & set(split.heldout) and len(split.train) + len(split.heldout) == len(folds)
+        assert not set(split.train) & set(split.heldout) and len(split.train) + len(
+            split.heldout
+        ) == len(folds)
     routes = [route_of(f) for f in lfpg_arrivals]
     for route in set(routes):
         per_fold = Counter(int(folds[i]) for i, r in enumerate(routes) if r == route)
@@ -38,8 +47,11 @@ def test_saved_folds_are_checked_against_the_run(tmp_path, lfpg_arrivals):
     write_folds(tmp_path, lfpg_arrivals, folds, 1, "LFPG", None)
     np.testing.assert_array_equal(read_folds(tmp_path, lfpg_arrivals, 4, 1, "LFPG", None), folds)
     assert read_folds(tmp_path / "none", lfpg_arrivals, 4, 1, "LFPG", None) is None
-    for args, match in (((4, 2, "LFPG", None), "seed"), ((3, 1, "LFPG", None), "folds"),
-                        ((4, 1, "LFPO", None), "airport")):
+    for args, match in (
+        ((4, 2, "LFPG", None), "seed"),
+        ((3, 1, "LFPG", None), "folds"),
+        ((4, 1, "LFPO", None), "airport"),
+    ):
         with pytest.raises(InputError, match=match):
             read_folds(tmp_path, lfpg_arrivals, *args)
     with pytest.raises(InputError, match="other data"):
@@ -55,8 +67,16 @@ def test_pooled_figures_against_a_plain_computation():
     learn = base * rng.uniform(0.05, 1.2, n)
 
     def row(i, d, b):
-        return {"callsign": f"F{i}", "min_path_diff_m": float(d), "symmetric_diff_m": float(d) * 1.1,
-                "frechet_m": float(d) * 3, "final_error_m": 400.0, "length_ratio": 1.0, "bound": b, "timed_out": False}
+        return {
+            "callsign": f"F{i}",
+            "min_path_diff_m": float(d),
+            "symmetric_diff_m": float(d) * 1.1,
+            "frechet_m": float(d) * 3,
+            "final_error_m": 400.0,
+            "length_ratio": 1.0,
+            "bound": b,
+            "timed_out": False,
+        }
 
     baseline = [row(i, b, 1.0) for i, b in enumerate(base)]
     learned = [row(i, v, bd) for i, (v, bd) in enumerate(zip(learn, rng.uniform(1.0, 3.0, n)))]
@@ -81,21 +101,47 @@ def test_pooled_figures_against_a_plain_computation():
 
 def test_crossval_command_resumes_fold_by_fold(tmp_path):
     out = tmp_path / "cv"
-    args = ["crossval", "--out", str(out), "--folds", "2", "--train.epochs", "2", "--train.warmup-epochs", "1",
-            "--train.stage-two-epochs", "0", "--train.max-train-flights", "3", "--train.planner.max-expansions", "3000",
-            "--max-expansions", "3000", "--plain-call", "0.1"]
+    args = [
+        "crossval",
+        "--out",
+        str(out),
+        "--folds",
+        "2",
+        "--train.epochs",
+        "2",
+        "--train.warmup-epochs",
+        "1",
+        "--train.stage-two-epochs",
+        "0",
+        "--train.max-train-flights",
+        "3",
+        "--train.planner.max-expansions",
+        "3000",
+        "--max-expansions",
+        "3000",
+        "--plain-call",
+        "0.1",
+    ]
     assert main(args) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     pooled = metrics["pooled"]
     assert set(pooled) == {"evaluation", "training_budget", "plain_call_0.1s"}
     assert pooled["evaluation"]["n_flights"] == 48  # every arrival, once
-    held = [r["icao24"] for fold in range(2) for r in
-            json.loads((out / f"fold-{fold}" / "eval" / "metrics.json").read_text())["heldout"]]
+    held = [
+        r["icao24"]
+        for fold in range(2)
+        for r in json.loads((out / f"fold-{fold}" / "eval" / "metrics.json").read_text())["heldout"]
+    ]
     assert len(held) == len(set(held)) == 48
     assert (out / "path_difference.png").stat().st_size > 1000
     stamp = (out / "fold-1" / "model" / "cost.npz").stat().st_mtime_ns
     (out / "fold-0" / "eval" / "metrics.json").unlink()  # an evaluation lost: only it is redone
     assert main(args) == 0
     assert (out / "fold-1" / "model" / "cost.npz").stat().st_mtime_ns == stamp
-    assert json.loads((out / "metrics.json").read_text())["pooled"]["evaluation"] == pooled["evaluation"]
-    assert main([*args[:4], "3", *args[5:]]) == 2  # another number of folds into the same folder: refused
+    assert (
+        json.loads((out / "metrics.json").read_text())["pooled"]["evaluation"]
+        == pooled["evaluation"]
+    )
+    assert (
+        main([*args[:4], "3", *args[5:]]) == 2
+    )  # another number of folds into the same folder: refused

@@ -25,9 +25,15 @@ def test_data_report_lfpg(lfpg_arrivals, tmp_path, capsys):
     seconds = np.arange(min(f.t0 for f in lfpg_arrivals), max(f.t1 for f in lfpg_arrivals) + 1)
     inside = [(seconds >= f.t0) & (seconds <= f.t1) for f in lfpg_arrivals]
     assert summary["max_airborne"] == np.sum(inside, axis=0).max()
-    assert summary["start"].startswith("2021-10-07 12:0") and summary["end"].startswith("2021-10-07 14:5")
+    assert summary["start"].startswith("2021-10-07 12:0") and summary["end"].startswith(
+        "2021-10-07 14:5"
+    )
     printed = capsys.readouterr().out
-    assert f"{len(lfpg_arrivals)} complete arrivals" in printed and "26L" in printed and "08R" in printed
+    assert (
+        f"{len(lfpg_arrivals)} complete arrivals" in printed
+        and "26L" in printed
+        and "08R" in printed
+    )
     png = tmp_path / "out" / "LFPG_arrivals.png"
     assert summary["png"] == str(png)
     image = matplotlib.image.imread(png)
@@ -74,7 +80,9 @@ def test_distance_to_go(lfpg_arrivals):
         end = airport.runway(f.runway)
         assert d[-1] == pytest.approx(np.hypot(f.x[-1] - end.x, f.y[-1] - end.y))
         assert np.all(np.diff(d) <= 0)
-        assert d[0] >= np.hypot(f.x[0] - end.x, f.y[0] - end.y) - 1e-6  # never shorter than straight
+        assert (
+            d[0] >= np.hypot(f.x[0] - end.x, f.y[0] - end.y) - 1e-6
+        )  # never shorter than straight
 
 
 def test_cli_data_from_a_folder_without_tables(tmp_path, capsys):
@@ -93,4 +101,10 @@ def test_data_summary_reports_the_drops(capsys, tmp_path):
 def test_data_options_reach_the_loader(tmp_path):
     """--data-options.* are ArrivalOptions: a threshold no recorded arrival meets leaves none."""
     with pytest.raises(InputError, match="no complete arrivals"):
-        run(DataCommand(airport="LFPG", out=tmp_path, data_options=ArrivalOptions(start_min_distance_m=500_000.0)))
+        run(
+            DataCommand(
+                airport="LFPG",
+                out=tmp_path,
+                data_options=ArrivalOptions(start_min_distance_m=500_000.0),
+            )
+        )

@@ -40,8 +40,13 @@ def start_training(out: Path, go: Path) -> subprocess.Popen:
     """A real small training into `out` (the driver's TINY config, --resume) that pauses, holding the
     lock, before its first logged iteration until `go` exists."""
     env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
-    return subprocess.Popen([sys.executable, str(DRIVER), str(out), "0", str(go)], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, str(DRIVER), str(out), "0", str(go)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def paused(go: Path) -> Path:
@@ -64,6 +69,7 @@ def poll(proc: subprocess.Popen, found, what: str):
 
 def wait_for_holder(out: Path, proc: subprocess.Popen) -> dict:
     """The lock file's content once it names `proc`."""
+
     def holder():
         try:
             found = json.loads((out / LOCK_FILE).read_text())
@@ -91,21 +97,31 @@ def test_a_second_training_into_a_held_folder_is_refused_naming_the_holder(train
     assert holder["host"] == socket.gethostname() and "train_until_killed.py" in holder["command"]
     poll(proc, paused(go).exists, "its pause")  # mid-run: config.json and split.json written
     config = (out / CONFIG_FILE).read_bytes()
-    for command in (TrainCommand(out=out, seed=1, overwrite=True, train=QUICK), TrainCommand(out=out, resume=True),
-                    TrainCommand(out=out)):
-        with pytest.raises(FolderLocked, match=rf"another training holds this model folder \(pid {proc.pid} on host "):
+    for command in (
+        TrainCommand(out=out, seed=1, overwrite=True, train=QUICK),
+        TrainCommand(out=out, resume=True),
+        TrainCommand(out=out),
+    ):
+        with pytest.raises(
+            FolderLocked,
+            match=rf"another training holds this model folder \(pid {proc.pid} on host ",
+        ):
             train(command, quiet=True)
     assert main(["train", "--out", str(out), "--seed", "1", "--overwrite"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"pid {proc.pid}" in err and holder["started"] in err, err
     assert "train_until_killed.py" in err and "--resume and --overwrite too" in err
-    assert (out / CONFIG_FILE).read_bytes() == config  # nothing touched: not even --overwrite removed anything
+    assert (
+        out / CONFIG_FILE
+    ).read_bytes() == config  # nothing touched: not even --overwrite removed anything
     go.touch()
     _, stderr = proc.communicate(timeout=600)
     assert proc.returncode == 0, stderr
     _, cfg, _ = check_model_folder(out)  # one run's files, vouched for
     with (out / LOG_FILE).open() as fh:
-        assert len(list(csv.DictReader(fh))) == cfg.total_epochs * cfg.max_train_flights  # one run's rows
+        assert (
+            len(list(csv.DictReader(fh))) == cfg.total_epochs * cfg.max_train_flights
+        )  # one run's rows
     assert (out / LOCK_FILE).read_text() == ""  # released: no holder named
     before = (out / COST_WEIGHTS_FILE).read_bytes()
     train(TrainCommand(out=out, resume=True, train=cfg), quiet=True)  # the lock is free again
@@ -119,9 +135,13 @@ def test_a_lock_left_by_a_killed_training_blocks_nothing(training):
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=60)
     assert proc.returncode == -signal.SIGKILL
-    assert json.loads((out / LOCK_FILE).read_text())["pid"] == proc.pid  # the dead holder's name stays ...
+    assert (
+        json.loads((out / LOCK_FILE).read_text())["pid"] == proc.pid
+    )  # the dead holder's name stays ...
     settings = json.loads((out / CONFIG_FILE).read_text())
-    train(TrainCommand(out=out, resume=True, train=TINY), quiet=True)  # ... and blocks nothing: the OS released it
+    train(
+        TrainCommand(out=out, resume=True, train=TINY), quiet=True
+    )  # ... and blocks nothing: the OS released it
     assert check_model_folder(out)[0]["seed"] == settings["seed"]
 
 
@@ -129,7 +149,9 @@ def test_the_lock_is_taken_before_overwrite_removes_anything(tmp_path):
     out = tmp_path / "model"
     train(TrainCommand(out=out, train=QUICK), quiet=True)
     before = {p.name: p.read_bytes() for p in out.iterdir() if p.name != LOCK_FILE}
-    with FolderLock(out):  # another holder (this process, another open file: flock refuses it alike)
+    with FolderLock(
+        out
+    ):  # another holder (this process, another open file: flock refuses it alike)
         with pytest.raises(FolderLocked, match=f"pid {os.getpid()}"):
             train(TrainCommand(out=out, seed=1, overwrite=True, train=QUICK), quiet=True)
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.name != LOCK_FILE} == before
@@ -138,8 +160,21 @@ def test_the_lock_is_taken_before_overwrite_removes_anything(tmp_path):
 
 def test_crossval_locks_its_folder_and_its_folds(tmp_path, capsys):
     out = tmp_path / "cv"
-    args = ["crossval", "--out", str(out), "--folds", "2", "--train.epochs", "1", "--train.warmup-epochs", "1",
-            "--train.stage-two-epochs", "0", "--train.max-train-flights", "2"]
+    args = [
+        "crossval",
+        "--out",
+        str(out),
+        "--folds",
+        "2",
+        "--train.epochs",
+        "1",
+        "--train.warmup-epochs",
+        "1",
+        "--train.stage-two-epochs",
+        "0",
+        "--train.max-train-flights",
+        "2",
+    ]
     fold = out / "fold-0" / "model"
     fold.mkdir(parents=True)
     with FolderLock(fold):  # a fold's training goes through `train`: its folder is locked

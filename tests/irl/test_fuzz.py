@@ -41,31 +41,71 @@ from atc_env.errors import InputError
 from irl.checkpoint import CHECKPOINT_FILE
 from irl.maxent import MaxEntTrainer
 from irl.model_folder import (
-    CONFIG_FILE, CONTENT_FIELD, COST_META_FILE, COST_WEIGHTS_FILE, HASHES_FIELD, VOUCHED_FILES, check_model_folder,
-    content_sha256, load_cost, load_learned_cost, read_config,
+    CONFIG_FILE,
+    CONTENT_FIELD,
+    COST_META_FILE,
+    COST_WEIGHTS_FILE,
+    HASHES_FIELD,
+    VOUCHED_FILES,
+    check_model_folder,
+    content_sha256,
+    load_cost,
+    load_learned_cost,
+    read_config,
 )
 from irl.split import SPLIT_FILE, read_split
 
-FUZZ = settings(max_examples=fuzz_examples(), deadline=None, suppress_health_check=list(HealthCheck))
+FUZZ = settings(
+    max_examples=fuzz_examples(), deadline=None, suppress_health_check=list(HealthCheck)
+)
 
 
 # Error messages -> the kind counted in the statistics.
 KINDS = [
-    ("the header has", "too many columns"), ("higher than aircraft fly", "implausible altitudes"),
-    ("read as metres", "implausible altitudes"), ("missing column", "missing column"), ("appear more than once", "repeated column"),
-    ("cannot read", "unreadable file"), ("mixes epoch", "mixed time units"), ("cannot parse times", "bad times"),
-    ("no finite numbers", "non-numeric column"), ("true/false", "non-numeric column"),
-    ("no usable state vectors", "no row survives cleaning"), ("no complete arrivals", "no complete arrival"),
-    ("NaN", "all altitudes missing"), ("time value", "all times missing"), ("non-empty", "wrong type or range"),
-    ("empty", "empty table"), ("settings lack", "missing field"), ("do not fit", "wrong type or range"),
-    ("could not convert", "wrong type or range"), ("need eps", "wrong type or range"),
-    ("edited or mixes", "cost.json edited"), ("SHA-256", "content hash differs"), ("not valid JSON", "bad JSON"), ("not UTF-8", "bad JSON"),
-    ("npz", "unreadable npz"), (".npy", "unreadable npz"), ("must be", "wrong type or range"), ("missing", "missing field"),
-    ("unknown field", "unknown field"), ("version", "schema version"), ("was written", "foreign checkpoint"),
-    ("differ", "inconsistent arrays"), ("distinct", "inconsistent arrays"), ("holds", "inconsistent arrays"),
-    ("not in the loaded data", "foreign split"), ("listed twice", "foreign split"), ("lists no", "foreign split"),
-    ("not found", "missing file"), ("needs an", "missing field"), ("is not the one", "mixed folder"), ("does not name", "mixed folder"),
-    ("was drawn for", "mixed folder"), ("not a checkpoint", "foreign checkpoint"), ("outside", "wrong type or range"),
+    ("the header has", "too many columns"),
+    ("higher than aircraft fly", "implausible altitudes"),
+    ("read as metres", "implausible altitudes"),
+    ("missing column", "missing column"),
+    ("appear more than once", "repeated column"),
+    ("cannot read", "unreadable file"),
+    ("mixes epoch", "mixed time units"),
+    ("cannot parse times", "bad times"),
+    ("no finite numbers", "non-numeric column"),
+    ("true/false", "non-numeric column"),
+    ("no usable state vectors", "no row survives cleaning"),
+    ("no complete arrivals", "no complete arrival"),
+    ("NaN", "all altitudes missing"),
+    ("time value", "all times missing"),
+    ("non-empty", "wrong type or range"),
+    ("empty", "empty table"),
+    ("settings lack", "missing field"),
+    ("do not fit", "wrong type or range"),
+    ("could not convert", "wrong type or range"),
+    ("need eps", "wrong type or range"),
+    ("edited or mixes", "cost.json edited"),
+    ("SHA-256", "content hash differs"),
+    ("not valid JSON", "bad JSON"),
+    ("not UTF-8", "bad JSON"),
+    ("npz", "unreadable npz"),
+    (".npy", "unreadable npz"),
+    ("must be", "wrong type or range"),
+    ("missing", "missing field"),
+    ("unknown field", "unknown field"),
+    ("version", "schema version"),
+    ("was written", "foreign checkpoint"),
+    ("differ", "inconsistent arrays"),
+    ("distinct", "inconsistent arrays"),
+    ("holds", "inconsistent arrays"),
+    ("not in the loaded data", "foreign split"),
+    ("listed twice", "foreign split"),
+    ("lists no", "foreign split"),
+    ("not found", "missing file"),
+    ("needs an", "missing field"),
+    ("is not the one", "mixed folder"),
+    ("does not name", "mixed folder"),
+    ("was drawn for", "mixed folder"),
+    ("not a checkpoint", "foreign checkpoint"),
+    ("outside", "wrong type or range"),
 ]
 
 
@@ -76,7 +116,9 @@ def kind_of(error: InputError) -> str:
     return "other InputError"
 
 
-COUNTS: Counter = Counter()  # (test, outcome) -> cases, for the README: FUZZ_COUNTS=path.json writes them
+COUNTS: Counter = (
+    Counter()
+)  # (test, outcome) -> cases, for the README: FUZZ_COUNTS=path.json writes them
 
 
 def outcome(test: str, what: str) -> None:
@@ -88,7 +130,9 @@ def outcome(test: str, what: str) -> None:
 def write_counts():
     yield
     if os.environ.get("FUZZ_COUNTS"):
-        Path(os.environ["FUZZ_COUNTS"]).write_text(json.dumps(dict(sorted(COUNTS.items())), indent=2))
+        Path(os.environ["FUZZ_COUNTS"]).write_text(
+            json.dumps(dict(sorted(COUNTS.items())), indent=2)
+        )
 
 
 # ------------------------------------------------------------------ state-vector tables
@@ -103,8 +147,32 @@ def rows() -> pd.DataFrame:
     return table[table["icao24"].isin(("0101de", "44039e"))].iloc[::3].reset_index(drop=True)
 
 
-COLUMNS = ["timestamp", "icao24", "callsign", "latitude", "longitude", "altitude", "onground", "track"]
-VALUES = [np.nan, np.inf, -np.inf, 95.0, -95.0, 200.0, -1e6, 1e12, 0.0, -1.0, 1.6e9, 1.6e12, "x", ""]
+COLUMNS = [
+    "timestamp",
+    "icao24",
+    "callsign",
+    "latitude",
+    "longitude",
+    "altitude",
+    "onground",
+    "track",
+]
+VALUES = [
+    np.nan,
+    np.inf,
+    -np.inf,
+    95.0,
+    -95.0,
+    200.0,
+    -1e6,
+    1e12,
+    0.0,
+    -1.0,
+    1.6e9,
+    1.6e12,
+    "x",
+    "",
+]
 
 
 @st.composite
@@ -112,14 +180,40 @@ def corruptions(draw):
     """A list of (operation, arguments) applied in order to the real rows."""
     ops = []
     for _ in range(draw(st.integers(0, 4))):
-        op = draw(st.sampled_from(["drop", "rename", "retype", "values", "duplicate", "shuffle", "gap", "ms_to_s"]))
+        op = draw(
+            st.sampled_from(
+                ["drop", "rename", "retype", "values", "duplicate", "shuffle", "gap", "ms_to_s"]
+            )
+        )
         col = draw(st.sampled_from(COLUMNS))
         if op == "rename":
-            ops.append((op, col, draw(st.sampled_from(["lat", "time", "Latitude", "latitude", "x", "altitude "]))))
+            ops.append(
+                (
+                    op,
+                    col,
+                    draw(
+                        st.sampled_from(["lat", "time", "Latitude", "latitude", "x", "altitude "])
+                    ),
+                )
+            )
         elif op == "retype":
-            ops.append((op, col, draw(st.sampled_from(["str", "garbage", "bool", "int", "datetime", "empty"]))))
+            ops.append(
+                (
+                    op,
+                    col,
+                    draw(st.sampled_from(["str", "garbage", "bool", "int", "datetime", "empty"])),
+                )
+            )
         elif op == "values":
-            ops.append((op, col, draw(st.sampled_from(VALUES)), draw(st.floats(0.0, 1.0)), draw(st.integers(0, 2**16))))
+            ops.append(
+                (
+                    op,
+                    col,
+                    draw(st.sampled_from(VALUES)),
+                    draw(st.floats(0.0, 1.0)),
+                    draw(st.integers(0, 2**16)),
+                )
+            )
         elif op in ("duplicate", "shuffle", "gap", "ms_to_s"):
             ops.append((op, col, draw(st.floats(0.0, 1.0)), draw(st.integers(0, 2**16))))
         else:
@@ -158,14 +252,18 @@ def corrupt_table(table: pd.DataFrame, ops) -> pd.DataFrame:
             t.loc[mask, col] = value
         elif op == "duplicate":
             fraction, seed = args
-            idx = np.random.default_rng(seed).choice(len(t), size=int(fraction * len(t)) + 1) if len(t) else []
+            idx = (
+                np.random.default_rng(seed).choice(len(t), size=int(fraction * len(t)) + 1)
+                if len(t)
+                else []
+            )
             t = pd.concat([t, t.iloc[idx]], ignore_index=True)
         elif op == "shuffle":
             t = t.sample(frac=1.0, random_state=args[1]).reset_index(drop=True)
         elif op == "gap":
             fraction, seed = args
             start = int(fraction * len(t))
-            t = pd.concat([t.iloc[:start], t.iloc[start + n // 3:]], ignore_index=True)
+            t = pd.concat([t.iloc[:start], t.iloc[start + n // 3 :]], ignore_index=True)
         elif op == "ms_to_s" and col == "timestamp":
             fraction, seed = args
             mask = np.random.default_rng(seed).random(len(t)) < fraction
@@ -176,7 +274,9 @@ def corrupt_table(table: pd.DataFrame, ops) -> pd.DataFrame:
 
 def write_table(table: pd.DataFrame, path: Path) -> None:
     if path.name.endswith(".parquet"):
-        for col in table.columns:  # parquet needs one type a column: mixed object columns become text
+        for (
+            col
+        ) in table.columns:  # parquet needs one type a column: mixed object columns become text
             if table[col].dtype == object:
                 table[col] = table[col].map(lambda v: None if v is None else str(v))
         table.to_parquet(path)
@@ -211,9 +311,20 @@ def check_flights(flights) -> None:
 
 @FUZZ
 # found by the explore profile: flipped bytes left invalid UTF-8 in a parquet text column
-@example(ops=[("values", "track", np.nan, 0.5, 253)], suffix=".parquet", damage="flip", where=0.0, seed=42)
-@given(ops=corruptions(), suffix=st.sampled_from([".csv", ".csv.gz", ".parquet", ".json"]),
-       damage=st.sampled_from(["none", "none", "cut", "flip"]), where=st.floats(0.0, 1.0), seed=st.integers(0, 2**16))
+@example(
+    ops=[("values", "track", np.nan, 0.5, 253)],
+    suffix=".parquet",
+    damage="flip",
+    where=0.0,
+    seed=42,
+)
+@given(
+    ops=corruptions(),
+    suffix=st.sampled_from([".csv", ".csv.gz", ".parquet", ".json"]),
+    damage=st.sampled_from(["none", "none", "cut", "flip"]),
+    where=st.floats(0.0, 1.0),
+    seed=st.integers(0, 2**16),
+)
 def test_corrupt_state_vector_tables(rows, tmp_path_factory, ops, suffix, damage, where, seed):
     path = tmp_path_factory.mktemp("fuzz") / f"states{suffix}"
     try:
@@ -244,7 +355,9 @@ def model(tmp_path_factory, lfpg_arrivals):
     from irl.config import TrainConfig
 
     out = tmp_path_factory.mktemp("model")
-    cfg = TrainConfig(epochs=2, warmup_epochs=2, stage_two_epochs=0, max_train_flights=3, spread=None)
+    cfg = TrainConfig(
+        epochs=2, warmup_epochs=2, stage_two_epochs=0, max_train_flights=3, spread=None
+    )
     train(TrainCommand(out=out, train=cfg), quiet=True)
     return out
 
@@ -267,9 +380,14 @@ def restamp(folder: Path, content: bool = True) -> None:
 
 
 JSON_VALUES = st.recursive(
-    st.none() | st.booleans() | st.integers(-10**6, 10**6) | st.floats(allow_nan=False, allow_infinity=False)
+    st.none()
+    | st.booleans()
+    | st.integers(-(10**6), 10**6)
+    | st.floats(allow_nan=False, allow_infinity=False)
     | st.text(max_size=8),
-    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=4),
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=4)
+    ),
     max_leaves=8,
 )
 
@@ -345,10 +463,32 @@ def folder_damage(draw):
     if name.endswith(".json"):
         how = draw(st.sampled_from(["flip", "cut", "edit", "edit", "delete", "replace"]))
     else:
-        how = draw(st.sampled_from(["flip", "cut", "empty", "drop", "shorten", "nan", "negative", "retype",
-                                    "reshape", "duplicate", "meta", "npy"]))
-    return (name, how, draw(st.integers(0, 2**16)), draw(st.floats(0.0, 1.0)), draw(JSON_VALUES),
-            draw(st.booleans()))
+        how = draw(
+            st.sampled_from(
+                [
+                    "flip",
+                    "cut",
+                    "empty",
+                    "drop",
+                    "shorten",
+                    "nan",
+                    "negative",
+                    "retype",
+                    "reshape",
+                    "duplicate",
+                    "meta",
+                    "npy",
+                ]
+            )
+        )
+    return (
+        name,
+        how,
+        draw(st.integers(0, 2**16)),
+        draw(st.floats(0.0, 1.0)),
+        draw(JSON_VALUES),
+        draw(st.booleans()),
+    )
 
 
 def damage_folder(folder: Path, damages) -> None:
@@ -398,7 +538,9 @@ def check_everything(folder: Path, flights) -> list[str]:
     split = read_split(folder, flights)
     assert not set(split.train) & set(split.heldout)
     ok.append("folder")
-    trainer = MaxEntTrainer(flights, split.train, cfg, seed=settings_["seed"], checkpoint_dir=folder)
+    trainer = MaxEntTrainer(
+        flights, split.train, cfg, seed=settings_["seed"], checkpoint_dir=folder
+    )
     assert trainer.load_checkpoint()
     assert len(trainer.records) == trainer.epochs_done * len(trainer.train)
     assert np.all(trainer.model.routing.weight.detach().numpy() >= 0)
@@ -428,15 +570,30 @@ def test_corrupt_model_folders(model, lfpg_arrivals, tmp_path_factory, damages):
 
 
 # cost.json's fields that change the cost or the search (the rest: counts, seconds, epochs, its hashes)
-MEANINGFUL = ("routing", "separation", "train", "airport", "enu_frame", "data", "data_options", "seed", HASHES_FIELD)
+MEANINGFUL = (
+    "routing",
+    "separation",
+    "train",
+    "airport",
+    "enu_frame",
+    "data",
+    "data_options",
+    "seed",
+    HASHES_FIELD,
+)
 
 
 @st.composite
 def meaning_edits(draw):
     """(which meaning-bearing field, how: a nudge of its value, another JSON value or a deletion,
     the value, whether the file hashes are re-stamped: everything but cost.json's own content hash)."""
-    return (draw(st.integers(0, 2**16)), draw(st.sampled_from(["nudge", "nudge", "replace", "delete"])),
-            draw(JSON_VALUES), draw(st.floats(1e-6, 0.5)) * draw(st.sampled_from([-1, 1])), draw(st.booleans()))
+    return (
+        draw(st.integers(0, 2**16)),
+        draw(st.sampled_from(["nudge", "nudge", "replace", "delete"])),
+        draw(JSON_VALUES),
+        draw(st.floats(1e-6, 0.5)) * draw(st.sampled_from([-1, 1])),
+        draw(st.booleans()),
+    )
 
 
 def nudged(value, by: float, other):
@@ -455,7 +612,9 @@ def nudged(value, by: float, other):
 @pytest.mark.filterwarnings("ignore::hypothesis.errors.HypothesisWarning")
 @FUZZ
 @given(edit=meaning_edits())
-def test_edits_of_meaningful_cost_json_fields_are_caught(model, lfpg_arrivals, tmp_path_factory, edit):
+def test_edits_of_meaningful_cost_json_fields_are_caught(
+    model, lfpg_arrivals, tmp_path_factory, edit
+):
     pick, how, other, by, stamp_files = edit
     folder = tmp_path_factory.mktemp("edited") / "model"
     shutil.copytree(model, folder)
@@ -473,7 +632,9 @@ def test_edits_of_meaningful_cost_json_fields_are_caught(model, lfpg_arrivals, t
             reject()  # no edit
         meta = _set(meta, where, new)
     (folder / COST_META_FILE).write_text(json.dumps(meta, indent=2))
-    if stamp_files and where[0] != HASHES_FIELD:  # (re-stamping an edited file hash would undo the edit)
+    if (
+        stamp_files and where[0] != HASHES_FIELD
+    ):  # (re-stamping an edited file hash would undo the edit)
         restamp(folder, content=False)
     with no_hang():
         with pytest.raises(InputError) as caught:  # never valid, never another exception
@@ -487,5 +648,7 @@ def test_an_undamaged_model_reads_back(model, lfpg_arrivals):
     assert check_everything(model, lfpg_arrivals) == ["cost", "folder", "checkpoint"]
     settings_, cfg = read_config(model)
     assert cfg.max_train_flights == 3 and settings_["airport"] == "LFPG"
-    assert re.fullmatch("[0-9a-f]{64}", json.loads((model / COST_META_FILE).read_text())[HASHES_FIELD][CONFIG_FILE])
+    assert re.fullmatch(
+        "[0-9a-f]{64}", json.loads((model / COST_META_FILE).read_text())[HASHES_FIELD][CONFIG_FILE]
+    )
     assert load_learned_cost(model).routing.weight.shape[0] > 0

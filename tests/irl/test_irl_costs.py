@@ -17,7 +17,13 @@ from atc_env.errors import InputError
 from atc_env.grid import unpack_keys
 from irl import load_cost
 from irl.costs import LearnedCost, RoutingCost, SeparationCost, with_traffic
-from irl.features import ROUTING_RESOLUTION, features, obstacle_tracks, resample_by_arc_length, separation_distances
+from irl.features import (
+    ROUTING_RESOLUTION,
+    features,
+    obstacle_tracks,
+    resample_by_arc_length,
+    separation_distances,
+)
 from irl.features import expert_trajectory
 from irl.metrics import feature_cost
 from irl.model_folder import load_learned_cost, load_metadata, save_cost
@@ -48,7 +54,14 @@ def _hand_counts(states, times, spacing=300.0):
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(st.tuples(st.floats(-5e3, 5e3), st.floats(-5e3, 5e3), st.floats(-300, 300)), min_size=2, max_size=12), st.floats(50, 700))
+@given(
+    st.lists(
+        st.tuples(st.floats(-5e3, 5e3), st.floats(-5e3, 5e3), st.floats(-300, 300)),
+        min_size=2,
+        max_size=12,
+    ),
+    st.floats(50, 700),
+)
 def test_resampling_on_the_path_at_the_spacing(steps, spacing):
     # aircraft always move horizontally (constant ground speed): vertical-only steps are out of scope
     assume(all(np.hypot(dx, dy) >= 1.0 for dx, dy, _ in steps))
@@ -66,7 +79,9 @@ def test_resampling_on_the_path_at_the_spacing(steps, spacing):
     # every sample lies on the polyline: its distance to the nearest segment is ~0
     a, b = xyz[:-1], xyz[1:]
     ab = b - a
-    f = np.clip(np.einsum("mkd,kd->mk", pts[:, None, :3] - a, ab) / np.maximum((ab**2).sum(1), 1e-12), 0, 1)
+    f = np.clip(
+        np.einsum("mkd,kd->mk", pts[:, None, :3] - a, ab) / np.maximum((ab**2).sum(1), 1e-12), 0, 1
+    )
     nearest = np.min(np.linalg.norm(pts[:, None, :3] - (a + f[..., None] * ab), axis=2), axis=1)
     assert np.all(nearest < 1e-6)
 
@@ -95,10 +110,14 @@ def test_features_charge_what_the_planner_charges():
         routing.weight.copy_(torch.from_numpy(rng.uniform(0, 50, len(routing))))
     cost = Cost(routing=routing.snapshot())
     straight, climb = model.action_index(0.0, 0.0), model.action_index(0.0, -6.0)
-    exact_states, exact_times = _rollout([-40_000.0, 10_000.0, 3000.0, 0.3], [straight, climb, climb, straight])
+    exact_states, exact_times = _rollout(
+        [-40_000.0, 10_000.0, 3000.0, 0.3], [straight, climb, climb, straight]
+    )
     exact = features(exact_states, exact_times)
     np.testing.assert_allclose(exact.states, exact_states[1:], atol=1e-6)
-    assert feature_cost(cost, exact) == pytest.approx(cost.path_cost(exact_states, exact_times), rel=1e-12)
+    assert feature_cost(cost, exact) == pytest.approx(
+        cost.path_cost(exact_states, exact_times), rel=1e-12
+    )
 
 
 def test_features_identical_for_recorded_and_planned_sources(lfpg_arrivals):
@@ -159,7 +178,9 @@ def test_projected_step_lowers_expert_cost_relative_to_learner(lfpg_arrivals):
     assert after < before
     assert routing.weight.min() >= 0.0
     # a weight at 0 rises again when the learner visits its cell (0 is not absorbing)
-    only_learner = np.setdiff1d(routing.rows(learner.keys).numpy(), routing.rows(expert.keys).numpy())
+    only_learner = np.setdiff1d(
+        routing.rows(learner.keys).numpy(), routing.rows(expert.keys).numpy()
+    )
     assert only_learner.size > 0
     with torch.no_grad():
         routing.weight[only_learner] = 0.0
@@ -189,15 +210,21 @@ def test_separation_cost_matches_cylinders_and_hand_gradient(lfpg_arrivals):
     total.backward()
     gz = np.maximum(2500.0 / 50 - d_z / 50, 0)
     gxy = np.maximum(9000.0 / 125 - d_xy / 125, 0)
-    np.testing.assert_allclose(float(sep.v_xy.grad), np.sum(feats.weights[:, None] * gz * (gxy > 0)), rtol=1e-9)
-    np.testing.assert_allclose(float(sep.v_z.grad), np.sum(feats.weights[:, None] * gxy * (gz > 0)), rtol=1e-9)
+    np.testing.assert_allclose(
+        float(sep.v_xy.grad), np.sum(feats.weights[:, None] * gz * (gxy > 0)), rtol=1e-9
+    )
+    np.testing.assert_allclose(
+        float(sep.v_z.grad), np.sum(feats.weights[:, None] * gxy * (gz > 0)), rtol=1e-9
+    )
 
 
 def test_save_load_round_trip(tmp_path, lfpg_arrivals):
     model = LearnedCost(RoutingCost(), SeparationCost(v_xy_m=6100.0, v_z_m=900.0))
     rng = np.random.default_rng(4)
     for flight in lfpg_arrivals[:3]:
-        model.routing.register(features(flight.states, flight.t, noise_std=(250, 250, 125), rng=rng).keys)
+        model.routing.register(
+            features(flight.states, flight.t, noise_std=(250, 250, 125), rng=rng).keys
+        )
     with torch.no_grad():
         model.routing.weight.copy_(torch.from_numpy(rng.uniform(0, 100, len(model.routing))))
     save_cost(model, tmp_path, extra={"airport": "LFPG"})
@@ -205,7 +232,9 @@ def test_save_load_round_trip(tmp_path, lfpg_arrivals):
     probe = np.vstack([f.states[::7] for f in lfpg_arrivals[:5]])
     keys = model.routing.grid.key(probe)
     np.testing.assert_array_equal(cost.routing.values(probe), model.routing.values(keys))
-    assert cost.separation.v_xy == pytest.approx(6100.0) and cost.separation.v_z == pytest.approx(900.0)
+    assert cost.separation.v_xy == pytest.approx(6100.0) and cost.separation.v_z == pytest.approx(
+        900.0
+    )
     meta = load_metadata(tmp_path)
     assert meta["airport"] == "LFPG" and meta["separation"]["v_z_m"] == pytest.approx(900.0)
     assert meta["routing"]["grid_resolution"] == list(ROUTING_RESOLUTION)
@@ -214,7 +243,10 @@ def test_save_load_round_trip(tmp_path, lfpg_arrivals):
     other = lfpg_arrivals[4]
     clock, positions = obstacle_tracks([(other.states, other.t)])
     traffic_cost = with_traffic(cost, clock, positions)
-    assert traffic_cost.rate(other.states[::50], other.t[::50]).min() > cost.routing.values(other.states[::50]).min()
+    assert (
+        traffic_cost.rate(other.states[::50], other.t[::50]).min()
+        > cost.routing.values(other.states[::50]).min()
+    )
     reloaded = load_learned_cost(tmp_path)
     np.testing.assert_array_equal(reloaded.routing.index.keys, model.routing.index.keys)
 
@@ -239,8 +271,14 @@ def test_snapshot_stays_frozen_while_cells_are_added_and_rows_stepped(lfpg_arriv
     snap = routing.snapshot()
     keys, weights = routing.index.keys.copy(), routing.weight.detach().numpy().copy()
     table = [a.copy() for a in (snap.table_keys, snap.table_rows, snap.cell_table)]
-    for flight in lfpg_arrivals[1:6]:  # new cells: within the buffer and past it, the table rehashed
-        routing.register(features(flight.states, flight.t, noise_std=(250, 250, 125), rng=np.random.default_rng(0)).keys)
+    for flight in lfpg_arrivals[
+        1:6
+    ]:  # new cells: within the buffer and past it, the table rehashed
+        routing.register(
+            features(
+                flight.states, flight.t, noise_std=(250, 250, 125), rng=np.random.default_rng(0)
+            ).keys
+        )
     routing.write_rows_(rows, torch.zeros(rows.shape[0], dtype=torch.float64))
     assert len(routing) > 2 * len(keys)
     for a, b in zip(table, (snap.table_keys, snap.table_rows, snap.cell_table)):
@@ -264,7 +302,7 @@ def test_register_grows_by_doubling_and_touch_gathers_the_rows_a_loss_reads(lfpg
         routing.register(f.keys)
         w = routing.weight.detach().numpy()
         np.testing.assert_array_equal(w[: before.size], before)
-        assert np.all(w[before.size:] == 40.0)
+        assert np.all(w[before.size :] == 40.0)
         with torch.no_grad():
             routing.weight[: before.size // 2] = float(k)  # rows written in place survive growth
         moves, last = moves + (routing._buffer.data_ptr() != last), routing._buffer.data_ptr()

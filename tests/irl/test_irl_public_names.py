@@ -14,7 +14,10 @@ import irl
 def test_public_names_are_the_owners_objects():
     from irl import config, costs, maxent, model_folder
 
-    assert irl.load_cost is model_folder.load_cost and irl.trained_planner is model_folder.trained_planner
+    assert (
+        irl.load_cost is model_folder.load_cost
+        and irl.trained_planner is model_folder.trained_planner
+    )
     assert irl.TrainConfig is config.TrainConfig and irl.MaxEntTrainer is maxent.MaxEntTrainer
     assert irl.LearnedCost is costs.LearnedCost
     assert set(irl.__all__) <= set(dir(irl))
@@ -26,7 +29,11 @@ def test_unknown_names_are_an_attribute_error():
 
 
 def test_the_package_and_the_parser_import_no_torch():
-    code = ("import sys, irl; from irl.commands.cli import parse; parse(['train', '--out', 'm']); "
-            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'torch'))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    code = (
+        "import sys, irl; from irl.commands.cli import parse; parse(['train', '--out', 'm']); "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'torch'))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
     assert out.strip() == "[]"

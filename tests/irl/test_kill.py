@@ -31,8 +31,13 @@ SEED = 11
 
 def life(out: Path, kill_at: int) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
-    return subprocess.run([sys.executable, str(DRIVER), str(out), str(kill_at)], env=env, capture_output=True,
-                          text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, str(DRIVER), str(out), str(kill_at)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
 
 
 def without_wall_clock(folder: Path) -> dict:
@@ -50,9 +55,14 @@ def without_wall_clock(folder: Path) -> dict:
     with (folder / LOG_FILE).open() as fh:
         log = [{k: v for k, v in row.items() if k != "plan_seconds"} for row in csv.DictReader(fh)]
     return {
-        "checkpoint arrays": {k: v.tolist() for k, v in arrays.items()}, "checkpoint meta": meta,
-        "cost.json": cost, "log": log,
-        **{name: (folder / name).read_bytes() for name in (COST_WEIGHTS_FILE, CONFIG_FILE, SPLIT_FILE)},
+        "checkpoint arrays": {k: v.tolist() for k, v in arrays.items()},
+        "checkpoint meta": meta,
+        "cost.json": cost,
+        "log": log,
+        **{
+            name: (folder / name).read_bytes()
+            for name in (COST_WEIGHTS_FILE, CONFIG_FILE, SPLIT_FILE)
+        },
     }
 
 

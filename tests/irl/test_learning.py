@@ -16,8 +16,16 @@ BUDGET = 150_000  # expansions: deterministic plans
 def _plan_difference(flight, cost) -> float:
     # The 3-D cost-to-go heuristic, as when this test was written: it asserts what learning does
     # to plans, so a change of the planner's default search must not move it (README, "The planner").
-    result = plan(flight.states[0], flight.states[-1], cost, TRAINING_PLANNER, t0=float(flight.t0),
-                  time_limit=None, max_expansions=BUDGET, heuristic="cost3d")
+    result = plan(
+        flight.states[0],
+        flight.states[-1],
+        cost,
+        TRAINING_PLANNER,
+        t0=float(flight.t0),
+        time_limit=None,
+        max_expansions=BUDGET,
+        heuristic="cost3d",
+    )
     assert not result.timed_out
     dense, _ = result.dense()
     return average_min_path_difference(dense, flight.states, flight.t)
@@ -25,7 +33,12 @@ def _plan_difference(flight, cost) -> float:
 
 def test_learned_routing_cost_pulls_plans_onto_the_recorded_routes(lfpg_arrivals):
     east = [i for i, f in enumerate(lfpg_arrivals) if flow_of(f) == "east"][:10]
-    config = TrainConfig(epochs=1, warmup_epochs=1, stage_two_epochs=0, planner=TRAINING_PLANNER.replace(max_expansions=BUDGET))
+    config = TrainConfig(
+        epochs=1,
+        warmup_epochs=1,
+        stage_two_epochs=0,
+        planner=TRAINING_PLANNER.replace(max_expansions=BUDGET),
+    )
     trainer = MaxEntTrainer(lfpg_arrivals, east, config, seed=0)
     trainer.run()
     learned = trainer.model.snapshot()

@@ -9,8 +9,17 @@ from atc_env.costs import Cost
 from atc_env.routing import RoutingGrid
 from irl.features import ROUTING_GRID, features, straight_line
 from irl.metrics import (
-    SEPARATION_XY_M, SEPARATION_Z_M, FlightResult, average_min_path_difference, cost_margin, feature_cost,
-    final_state_error, min_path_differences, path_length_ratio, separation_losses, summarize,
+    SEPARATION_XY_M,
+    SEPARATION_Z_M,
+    FlightResult,
+    average_min_path_difference,
+    cost_margin,
+    feature_cost,
+    final_state_error,
+    min_path_differences,
+    path_length_ratio,
+    separation_losses,
+    summarize,
 )
 
 
@@ -23,7 +32,9 @@ def test_min_path_differences_match_brute_force(lfpg_arrivals):
 
 def test_average_min_path_difference_of_shifted_recording(lfpg_arrivals):
     flight = lfpg_arrivals[2]
-    assert average_min_path_difference(flight.states, flight.states, flight.t) == pytest.approx(0.0, abs=1e-9)
+    assert average_min_path_difference(flight.states, flight.states, flight.t) == pytest.approx(
+        0.0, abs=1e-9
+    )
     shifted = flight.states.copy()
     shifted[:, 2] += 400.0
     d = average_min_path_difference(shifted, flight.states, flight.t)
@@ -58,10 +69,17 @@ def test_separation_losses_match_brute_force(lfpg_arrivals):
     for i in range(len(tracks)):
         for j in range(i + 1, len(tracks)):
             lost = 0
-            for t in np.arange(max(tracks[i][1][0], tracks[j][1][0]), min(tracks[i][1][-1], tracks[j][1][-1]) + 1e-9, 10.0):
+            for t in np.arange(
+                max(tracks[i][1][0], tracks[j][1][0]),
+                min(tracks[i][1][-1], tracks[j][1][-1]) + 1e-9,
+                10.0,
+            ):
                 a = [np.interp(t, tracks[i][1], tracks[i][0][:, k]) for k in range(3)]
                 b = [np.interp(t, tracks[j][1], tracks[j][0][:, k]) for k in range(3)]
-                if np.hypot(a[0] - b[0], a[1] - b[1]) < SEPARATION_XY_M and abs(a[2] - b[2]) < SEPARATION_Z_M:
+                if (
+                    np.hypot(a[0] - b[0], a[1] - b[1]) < SEPARATION_XY_M
+                    and abs(a[2] - b[2]) < SEPARATION_Z_M
+                ):
                     lost += 1
             pairs += lost > 0
             seconds += lost * 10.0
@@ -92,7 +110,9 @@ def test_cost_margin_against_path_cost(lfpg_arrivals):
 
 def test_summary_counts_timeouts_as_failures():
     def result(diff, out):
-        return FlightResult("abc", "X", 0.0, "west", out, diff, np.nan, np.nan, np.nan, np.nan, 1.0, 10)
+        return FlightResult(
+            "abc", "X", 0.0, "west", out, diff, np.nan, np.nan, np.nan, np.nan, 1.0, 10
+        )
 
     results = [result(1000.0, False), result(3000.0, False), result(9000.0, True)]
     s = summarize(results)
@@ -101,10 +121,16 @@ def test_summary_counts_timeouts_as_failures():
     assert s["solved_mean_min_path_diff_m"] == pytest.approx(2000.0)
     assert s["timeout_fraction"] == pytest.approx(1 / 3) and s["n_flights"] == 3
     assert s["n_bound_at_most_2"] == 0 and s["median_bound"] is None  # no bounds given
-    bounded = [FlightResult("abc", "X", 0.0, "west", out, 1.0, np.nan, np.nan, np.nan, np.nan, 1.0, 10, bound)
-               for out, bound in ((False, 1.5), (False, 2.0), (False, 3.25), (True, np.nan))]
+    bounded = [
+        FlightResult(
+            "abc", "X", 0.0, "west", out, 1.0, np.nan, np.nan, np.nan, np.nan, 1.0, 10, bound
+        )
+        for out, bound in ((False, 1.5), (False, 2.0), (False, 3.25), (True, np.nan))
+    ]
     s = summarize(bounded)
-    assert s["n_bound_at_most_2"] == 2 and s["median_bound"] == pytest.approx(2.0)  # time-outs prove nothing
+    assert s["n_bound_at_most_2"] == 2 and s["median_bound"] == pytest.approx(
+        2.0
+    )  # time-outs prove nothing
     with pytest.raises(ValueError):
         summarize([])
     with pytest.raises(ValueError, match="recorded"):

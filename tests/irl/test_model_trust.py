@@ -27,12 +27,19 @@ from irl.config import TrainConfig
 from irl.folder_lock import LOCK_FILE
 from irl.maxent import MaxEntTrainer
 from irl.model_folder import (
-    CONFIG_FILE, CONTENT_FIELD, COST_META_FILE, COST_WEIGHTS_FILE, check_model_folder, content_sha256,
+    CONFIG_FILE,
+    CONTENT_FIELD,
+    COST_META_FILE,
+    COST_WEIGHTS_FILE,
+    check_model_folder,
+    content_sha256,
     present_model_files,
 )
 from irl.split import SPLIT_FILE
 
-QUICK = TrainConfig(epochs=2, warmup_epochs=2, stage_two_epochs=0, max_train_flights=3)  # expert-only: seconds
+QUICK = TrainConfig(
+    epochs=2, warmup_epochs=2, stage_two_epochs=0, max_train_flights=3
+)  # expert-only: seconds
 
 
 @pytest.fixture(scope="module")
@@ -94,12 +101,18 @@ def test_the_manifest_vouches_for_the_bytes_its_run_wrote(tmp_path, monkeypatch)
 
 
 MEANINGFUL_EDITS = {  # fields of cost.json that change the cost or the search
-    "routing.grid_resolution 500 -> 1000 m": lambda m: m["routing"]["grid_resolution"].__setitem__(0, 1000.0),
+    "routing.grid_resolution 500 -> 1000 m": lambda m: m["routing"]["grid_resolution"].__setitem__(
+        0, 1000.0
+    ),
     "routing.default_weight": lambda m: m["routing"].__setitem__("default_weight", 50.0),
-    "routing.coarse_levels": lambda m: m["routing"]["coarse_levels"].append({"factor": [2, 2, 2, 2], "default_weight": 5.0}),
+    "routing.coarse_levels": lambda m: m["routing"]["coarse_levels"].append(
+        {"factor": [2, 2, 2, 2], "default_weight": 5.0}
+    ),
     "separation.u": lambda m: m["separation"].__setitem__("u", 3.0),
     "separation.v_xy_m": lambda m: m["separation"].__setitem__("v_xy_m", 9000.0),
-    "train.planner.heuristic": lambda m: m["train"]["planner"].__setitem__("heuristic", "geometric"),
+    "train.planner.heuristic": lambda m: m["train"]["planner"].__setitem__(
+        "heuristic", "geometric"
+    ),
     "train.planner.guided_share": lambda m: m["train"]["planner"].__setitem__("guided_share", 0.3),
     "airport": lambda m: m.__setitem__("airport", "LFPO"),
     "enu_frame.lat0_deg": lambda m: m["enu_frame"].__setitem__("lat0_deg", 48.7),
@@ -116,13 +129,17 @@ def test_an_edited_field_of_cost_json_is_refused(copy, tmp_path, capsys, field):
     for read in (load_cost, trained_planner, check_model_folder):
         with pytest.raises(InputError, match=message):
             read(copy)
-    err = one_line_error(capsys, ["evaluate", "--model", str(copy), "--out", str(tmp_path / "eval")])
+    err = one_line_error(
+        capsys, ["evaluate", "--model", str(copy), "--out", str(tmp_path / "eval")]
+    )
     assert "edited or mixes two saves" in err and "--resume" in err
 
 
 def test_cost_json_written_again_in_another_layout_still_loads(copy):
     meta = json.loads((copy / COST_META_FILE).read_text())
-    (copy / COST_META_FILE).write_text(json.dumps(dict(reversed(list(meta.items())))))  # one line, keys reversed
+    (copy / COST_META_FILE).write_text(
+        json.dumps(dict(reversed(list(meta.items()))))
+    )  # one line, keys reversed
     check_model_folder(copy)  # the hash is of the canonical content, not of the layout
 
 
@@ -132,12 +149,17 @@ def test_an_older_folder_is_refused_with_the_way_to_a_trusted_one(copy, tmp_path
         del meta[CONTENT_FIELD]
 
     edit_cost_json(copy, older)
-    with pytest.raises(InputError, match="format_version 2 was written by an older atc-irl without a hash of its own "
-                                         r"content.*`atc-irl train --resume`"):
+    with pytest.raises(
+        InputError,
+        match="format_version 2 was written by an older atc-irl without a hash of its own "
+        r"content.*`atc-irl train --resume`",
+    ):
         load_cost(copy)
     one_line_error(capsys, ["evaluate", "--model", str(copy), "--out", str(tmp_path / "eval")])
     weights = (copy / COST_WEIGHTS_FILE).read_bytes()
-    train(TrainCommand(out=copy, resume=True, train=QUICK), quiet=True)  # rewrites cost.json from the checkpoint
+    train(
+        TrainCommand(out=copy, resume=True, train=QUICK), quiet=True
+    )  # rewrites cost.json from the checkpoint
     assert (copy / COST_WEIGHTS_FILE).read_bytes() == weights  # nothing trained again
     assert json.loads((copy / COST_META_FILE).read_text())["format_version"] == 3
     check_model_folder(copy)
@@ -149,9 +171,13 @@ def test_an_older_folder_is_refused_with_the_way_to_a_trusted_one(copy, tmp_path
 def test_load_cost_and_the_environment_refuse_a_model_of_another_airport(finished):
     cost = load_cost(finished)
     assert cost.airport == "LFPG" and load_cost(finished, airport="lfpg").airport == "LFPG"
-    with pytest.raises(InputError, match="this model was trained at LFPG, not at LFPO.*allow_other_airport=True"):
+    with pytest.raises(
+        InputError, match="this model was trained at LFPG, not at LFPO.*allow_other_airport=True"
+    ):
         load_cost(finished, airport="LFPO")
-    assert load_cost(finished, airport="LFPO", allow_other_airport=True).airport == "LFPG"  # asked for: it keeps its own
+    assert (
+        load_cost(finished, airport="LFPO", allow_other_airport=True).airport == "LFPG"
+    )  # asked for: it keeps its own
     with pytest.raises(ValueError, match="cost was learned at LFPG, this env flies LFPO"):
         arrivals_v0.parallel_env(airport="LFPO", cost=cost)
     assert ArrivalsConfig(airport="LFPO", cost=cost, allow_other_airport=True).cost is cost
@@ -160,19 +186,61 @@ def test_load_cost_and_the_environment_refuse_a_model_of_another_airport(finishe
 
 def test_plan_and_fly_refuse_a_model_of_another_airport_unless_asked(finished, tmp_path, capsys):
     for command in ("plan", "fly"):
-        err = one_line_error(capsys, [command, "--airport", "LFPO", "--model", str(finished), "--out", str(tmp_path)])
+        err = one_line_error(
+            capsys, [command, "--airport", "LFPO", "--model", str(finished), "--out", str(tmp_path)]
+        )
         assert "trained at LFPG, not at LFPO" in err and "--any-airport" in err, err
-    assert main(["plan", "--airport", "LFPO", "--model", str(finished), "--any-airport", "--time-limit", "0.5",
-                 "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "plan",
+                "--airport",
+                "LFPO",
+                "--model",
+                str(finished),
+                "--any-airport",
+                "--time-limit",
+                "0.5",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     assert "LFPO flight 0" in capsys.readouterr().out
-    assert main(["fly", "--airport", "LFPO", "--model", str(finished), "--any-airport", "--agents", "1",
-                 "--duration", "300", "--time-limit", "None", "--max-expansions", "2000", "--constant-speed",
-                 "--frame-every", "100", "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "fly",
+                "--airport",
+                "LFPO",
+                "--model",
+                str(finished),
+                "--any-airport",
+                "--agents",
+                "1",
+                "--duration",
+                "300",
+                "--time-limit",
+                "None",
+                "--max-expansions",
+                "2000",
+                "--constant-speed",
+                "--frame-every",
+                "100",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     assert json.loads((tmp_path / "separation.json").read_text())["airport"] == "LFPO"
 
 
 def test_evaluate_refuses_a_cost_of_another_airport_than_its_data(copy, tmp_path):
-    edit_cost_json(copy, lambda m: m.__setitem__("airport", "LFPO"), stamp=True)  # forged, hash and all
+    edit_cost_json(
+        copy, lambda m: m.__setitem__("airport", "LFPO"), stamp=True
+    )  # forged, hash and all
     with pytest.raises(InputError, match="trained at LFPO, not at LFPG"):
         evaluate(EvaluateCommand(model=copy, out=tmp_path / "eval"), quiet=True)
 
@@ -182,7 +250,9 @@ def test_evaluate_refuses_a_cost_of_another_airport_than_its_data(copy, tmp_path
 
 def test_too_few_arrivals_for_a_held_out_split_is_said_before_anything_is_written(tmp_path, capsys):
     out = tmp_path / "model"
-    err = one_line_error(capsys, ["train", "--airport", "LFOB", "--out", str(out)])  # 2 arrivals in the sample
+    err = one_line_error(
+        capsys, ["train", "--airport", "LFOB", "--out", str(out)]
+    )  # 2 arrivals in the sample
     assert "2 arrival(s) at LFOB, too few for a held-out split" in err and "at least 3" in err, err
     assert present_model_files(out) == []
 
@@ -190,17 +260,25 @@ def test_too_few_arrivals_for_a_held_out_split_is_said_before_anything_is_writte
 def test_a_failed_start_leaves_nothing_that_blocks_the_corrected_command(tmp_path, capsys):
     out = tmp_path / "model"
     missing = tmp_path / "missing.csv"
-    for argv, message in ((["--data", str(missing)], "missing.csv"), (["--seed", "-1"], "--seed must be a whole number"),
-                          (["--airport", "EGLL"], "no complete arrivals at EGLL")):
+    for argv, message in (
+        (["--data", str(missing)], "missing.csv"),
+        (["--seed", "-1"], "--seed must be a whole number"),
+        (["--airport", "EGLL"], "no complete arrivals at EGLL"),
+    ):
         err = one_line_error(capsys, ["train", "--out", str(out), *argv])
         assert message in err, err
-        assert present_model_files(out) == [] and sorted(p.name for p in out.iterdir()) == [LOCK_FILE]
+        assert present_model_files(out) == [] and sorted(p.name for p in out.iterdir()) == [
+            LOCK_FILE
+        ]
     train(TrainCommand(out=out, train=QUICK), quiet=True)  # neither --resume nor --overwrite needed
     check_model_folder(out)
 
 
 def test_overwrite_with_bad_data_keeps_the_good_model(copy, tmp_path, capsys):
     before = {p.name: p.read_bytes() for p in copy.iterdir()}
-    one_line_error(capsys, ["train", "--out", str(copy), "--overwrite", "--data", str(tmp_path / "missing.csv")])
+    one_line_error(
+        capsys,
+        ["train", "--out", str(copy), "--overwrite", "--data", str(tmp_path / "missing.csv")],
+    )
     assert {p.name: p.read_bytes() for p in copy.iterdir()} == before
     check_model_folder(copy)

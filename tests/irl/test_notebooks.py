@@ -14,11 +14,21 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[2] / "notebooks").glob("*.i
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_executes(path):
     nb = nbformat.read(path, as_version=4)
-    NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}).execute()
-    errors = [o for cell in nb.cells if cell.cell_type == "code" for o in cell.get("outputs", []) if o.output_type == "error"]
+    NotebookClient(
+        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
+    ).execute()
+    errors = [
+        o
+        for cell in nb.cells
+        if cell.cell_type == "code"
+        for o in cell.get("outputs", [])
+        if o.output_type == "error"
+    ]
     assert not errors
     outputs = [o for c in nb.cells for o in c.get("outputs", [])]
-    images = [o for o in outputs if o.output_type == "display_data" and "image/png" in o.get("data", {})]
+    images = [
+        o for o in outputs if o.output_type == "display_data" and "image/png" in o.get("data", {})
+    ]
     text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
     if path.name == "quickstart.ipynb":  # it shows rendered frames
         assert images
@@ -39,4 +49,7 @@ def test_notebooks_are_kept_with_their_outputs(path):
     assert all(c.get("execution_count") for c in code), "run `make notebooks` to store the outputs"
     outputs = [o for c in code for o in c.get("outputs", [])]
     assert not [o for o in outputs if o.output_type == "error"]
-    assert any(o.output_type in ("display_data", "execute_result") and "image/png" in o.get("data", {}) for o in outputs)
+    assert any(
+        o.output_type in ("display_data", "execute_result") and "image/png" in o.get("data", {})
+        for o in outputs
+    )

@@ -34,7 +34,12 @@ pytestmark = pytest.mark.xdist_group("ray")
 # Stage one plans in batches of 3 against one snapshot; stage two's one batch holds flights that
 # fly among each other (waves) and flights that do not (planned together).
 BATCHED = TrainConfig(
-    epochs=2, warmup_epochs=1, stage_two_epochs=1, batch_size=3, stage_two_batch_size=6, max_train_flights=6,
+    epochs=2,
+    warmup_epochs=1,
+    stage_two_epochs=1,
+    batch_size=3,
+    stage_two_batch_size=6,
+    max_train_flights=6,
     planner=TRAINING_PLANNER.replace(max_expansions=15_000, time_limit=600.0),
 )
 
@@ -77,16 +82,26 @@ def test_shared_handles_and_side_by_side_calls(pool, lfpg_arrivals):
     once = pool.share(cost)
     assert pool.share(once) is once  # a handle passes through
     plain = pool.map(plan_task, [plan_item(flight, config)], shared=cost)[0]
-    for handle in (once, Workers(1).share(cost)):  # one made without Ray is put when a Ray map needs it
+    for handle in (
+        once,
+        Workers(1).share(cost),
+    ):  # one made without Ray is put when a Ray map needs it
         again = pool.map(plan_task, [plan_item(flight, config)], shared=handle)[0]
         np.testing.assert_array_equal(again.actions, plain.actions)
     assert Workers(1).share(cost).value is cost
 
     # side by side: the first call waits for the second, which a one-after-the-other run never starts in time
     signal = threading.Event()
-    assert pool.together(lambda: signal.wait(20.0), lambda: signal.set() or "set", lambda: 3) == [True, "set", 3]
+    assert pool.together(lambda: signal.wait(20.0), lambda: signal.set() or "set", lambda: 3) == [
+        True,
+        "set",
+        3,
+    ]
     signal.clear()
-    assert Workers(1).together(lambda: signal.wait(0.1), signal.set) == [False, None]  # in order, without Ray
+    assert Workers(1).together(lambda: signal.wait(0.1), signal.set) == [
+        False,
+        None,
+    ]  # in order, without Ray
     with pytest.raises(ZeroDivisionError):
         pool.together(lambda: 1, lambda: 1 / 0)
 
@@ -113,7 +128,10 @@ def test_waves_against_a_plain_recursion():
     for k, ds in enumerate(deps):
         depth[k] = 0 if not ds else 1 + max(depth[d] for d in ds)
     got = waves(deps)
-    assert got == [[k for k in range(len(deps)) if depth[k] == level] for level in range(max(depth.values()) + 1)]
+    assert got == [
+        [k for k in range(len(deps)) if depth[k] == level]
+        for level in range(max(depth.values()) + 1)
+    ]
     assert sorted(k for wave in got for k in wave) == list(range(len(deps)))
     with pytest.raises(ValueError, match="earlier"):
         waves([[1], []])
@@ -128,11 +146,13 @@ def test_training_is_identical_with_one_and_two_workers_and_resumes(pool, extrac
     _same_model(one, two)
     # stage two had a wave of more than one flight (something ran in parallel), and a chain
     size = BATCHED.stage_two_batch_size
-    batches = [list(range(len(two.train)))[k:k + size] for k in range(0, len(two.train), size)]
+    batches = [list(range(len(two.train)))[k : k + size] for k in range(0, len(two.train), size)]
     sizes = []
     for batch in batches:
         local = {two.train[p]: k for k, p in enumerate(batch)}
-        sizes += [len(w) for w in waves([[local[j] for j in two._others(p) if j in local] for p in batch])]
+        sizes += [
+            len(w) for w in waves([[local[j] for j in two._others(p) if j in local] for p in batch])
+        ]
     assert max(sizes) >= 2 and len(sizes) > len(batches)
     # resumed from the stage-one checkpoint on one worker: the same end
     part = MaxEntTrainer(extracts, train, BATCHED, seed=3, checkpoint_dir=tmp_path, workers=pool)
@@ -143,7 +163,9 @@ def test_training_is_identical_with_one_and_two_workers_and_resumes(pool, extrac
     # the batch size is part of the algorithm (plans read a cost up to two updates old)
     serial = MaxEntTrainer(extracts, train, dataclasses.replace(BATCHED, batch_size=1), seed=3)
     serial.run()
-    assert not np.array_equal(serial.model.routing.weight.detach().numpy(), one.model.routing.weight.detach().numpy())
+    assert not np.array_equal(
+        serial.model.routing.weight.detach().numpy(), one.model.routing.weight.detach().numpy()
+    )
 
 
 CLOCK_FIELDS = ("seconds", "median_planner_seconds")  # wall time: the one thing workers may change
@@ -158,16 +180,29 @@ def _without_clock(value):
 
 
 def test_train_and_evaluate_commands_identical_with_one_and_two_workers(pool, tmp_path):
-    tiny = TrainConfig(epochs=2, warmup_epochs=1, stage_two_epochs=1, max_train_flights=4,
-                       planner=TRAINING_PLANNER.replace(max_expansions=8_000, time_limit=600.0))
+    tiny = TrainConfig(
+        epochs=2,
+        warmup_epochs=1,
+        stage_two_epochs=1,
+        max_train_flights=4,
+        planner=TRAINING_PLANNER.replace(max_expansions=8_000, time_limit=600.0),
+    )
     batched = dataclasses.replace(tiny, batch_size=2)
     a = train(TrainCommand(out=tmp_path / "a", train=batched), quiet=True)
     b = train(TrainCommand(out=tmp_path / "b", train=batched, workers=2), quiet=True)
     for name in ("cost.npz", "split.json", "config.json"):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
     assert json.loads((a / "config.json").read_text())["train"]["batch_size"] == 2
-    one = evaluate(EvaluateCommand(model=a, out=tmp_path / "e1", max_flights=3, max_expansions=8_000), quiet=True)
-    two = evaluate(EvaluateCommand(model=a, out=tmp_path / "e2", max_flights=3, max_expansions=8_000, workers=2), quiet=True)
+    one = evaluate(
+        EvaluateCommand(model=a, out=tmp_path / "e1", max_flights=3, max_expansions=8_000),
+        quiet=True,
+    )
+    two = evaluate(
+        EvaluateCommand(
+            model=a, out=tmp_path / "e2", max_flights=3, max_expansions=8_000, workers=2
+        ),
+        quiet=True,
+    )
     assert one["learned"]["n_flights"] == 3
     assert _without_clock(one) == _without_clock(two)
     written = [json.loads((tmp_path / e / "metrics.json").read_text()) for e in ("e1", "e2")]
@@ -193,7 +228,9 @@ def test_bad_worker_settings_name_the_fix(tmp_path, capsys, monkeypatch):
     assert Workers(1).map(plan_task, []) == []  # one worker needs no Ray
 
 
-def test_many_files_through_the_workers_give_the_same_flights(pool, lfpg_arrivals, tmp_path, monkeypatch):
+def test_many_files_through_the_workers_give_the_same_flights(
+    pool, lfpg_arrivals, tmp_path, monkeypatch
+):
     from atc_env.data import readers
 
     monkeypatch.setenv("ATC_IRL_CACHE_DIR", str(tmp_path / "cache"))

@@ -17,7 +17,9 @@ GRID = Grid((500.0, 500.0, 250.0, 0.25))
 SIGMA = (500.0, 500.0, 250.0, 0.25)
 
 
-def _plain_spread(point: np.ndarray, grid: Grid, sigma: tuple[float, ...]) -> dict[tuple[int, ...], float]:
+def _plain_spread(
+    point: np.ndarray, grid: Grid, sigma: tuple[float, ...]
+) -> dict[tuple[int, ...], float]:
     """The same kernel written plainly, cell by cell, for one point of weight 1."""
     rho = grid.resolution
     own = [math.floor(point[a] / rho[a]) for a in range(4)]
@@ -34,7 +36,14 @@ def _plain_spread(point: np.ndarray, grid: Grid, sigma: tuple[float, ...]) -> di
 def test_spread_matches_a_plain_cell_by_cell_kernel():
     rng = np.random.default_rng(5)
     for _ in range(25):
-        point = np.array([rng.uniform(-50e3, 50e3), rng.uniform(-50e3, 50e3), rng.uniform(0, 5e3), rng.uniform(-2.5, 2.5)])
+        point = np.array(
+            [
+                rng.uniform(-50e3, 50e3),
+                rng.uniform(-50e3, 50e3),
+                rng.uniform(0, 5e3),
+                rng.uniform(-2.5, 2.5),
+            ]
+        )
         keys, shares = gaussian_spread(point[None], np.ones(1), GRID, SIGMA)
         got = {tuple(c): w for c, w in zip(unpack_keys(keys).tolist(), shares.tolist())}
         want = _plain_spread(point, GRID, SIGMA)
@@ -50,8 +59,12 @@ def test_spread_keeps_each_sample_weight_and_is_shift_equivariant(lfpg_arrivals)
     assert spread.key_weights.sum() == pytest.approx(plain.weights.sum(), rel=1e-12)
     # every sample's own cell is among its shares, with the largest share of that sample
     per_sample = len(spread.keys) // len(plain.keys)
-    own = spread.keys.reshape(len(plain.keys), per_sample)[np.arange(len(plain.keys)), spread.key_weights.reshape(-1, per_sample).argmax(axis=1)]
-    assert np.mean(own == plain.keys) > 0.5  # the largest share is the own cell unless the point sits near an edge
+    own = spread.keys.reshape(len(plain.keys), per_sample)[
+        np.arange(len(plain.keys)), spread.key_weights.reshape(-1, per_sample).argmax(axis=1)
+    ]
+    assert (
+        np.mean(own == plain.keys) > 0.5
+    )  # the largest share is the own cell unless the point sits near an edge
     assert np.all(np.any(spread.keys.reshape(-1, per_sample) == plain.keys[:, None], axis=1))
     # moving the flight by whole cells moves every share by the same cells
     shifted = flight.states.copy()
@@ -77,7 +90,9 @@ def test_routing_gradient_with_spread_is_learner_minus_expert_counts(lfpg_arriva
             counts[key] = counts.get(key, 0.0) + sign * w
     # descent on the loss moves each weight by step * (learner - expert) count
     rows = routing.index.find(np.array(list(counts), dtype=np.int64))
-    np.testing.assert_allclose(-routing.weight.grad.numpy()[rows], np.array(list(counts.values())), atol=1e-9)
+    np.testing.assert_allclose(
+        -routing.weight.grad.numpy()[rows], np.array(list(counts.values())), atol=1e-9
+    )
     assert torch.all(torch.isfinite(routing.weight.grad))
 
 
@@ -86,4 +101,11 @@ def test_spread_rejects_bad_sigma_and_noise_together(lfpg_arrivals):
     with pytest.raises(ValueError, match="spread"):
         features(flight.states, flight.t, grid=GRID, spread=(500.0, 500.0, -1.0, 0.25))
     with pytest.raises(ValueError, match="not both"):
-        features(flight.states, flight.t, grid=GRID, spread=SIGMA, noise_std=(250, 250, 125), rng=np.random.default_rng(0))
+        features(
+            flight.states,
+            flight.t,
+            grid=GRID,
+            spread=SIGMA,
+            noise_std=(250, 250, 125),
+            rng=np.random.default_rng(0),
+        )

@@ -28,8 +28,14 @@ def test_a_plans_primitives_end_where_the_planner_said():
     env.reset(seed=0)
     (name,) = env.agents
     result = plan(
-        env.agent_state(name), env.goal(name), None, time_limit=None, max_expansions=20_000,
-        t0=env.time, model=env.model, goal_tolerance=env.config.goal_tolerance,
+        env.agent_state(name),
+        env.goal(name),
+        None,
+        time_limit=None,
+        max_expansions=20_000,
+        t0=env.time,
+        model=env.model,
+        goal_tolerance=env.config.goal_tolerance,
     )
     assert not result.timed_out and len(result.actions) > 10
     for k, a in enumerate(result.actions, start=1):
@@ -45,7 +51,9 @@ def test_a_plans_primitives_end_where_the_planner_said():
 def test_planner_agents_fly_to_their_goals_in_arrival_order(busy_two):
     env = arrivals.parallel_env(**busy_two)
     env.reset(seed=0)
-    agents = [PlannerAgent(name, time_limit=None, max_expansions=20_000) for name in env.possible_agents]
+    agents = [
+        PlannerAgent(name, time_limit=None, max_expansions=20_000) for name in env.possible_agents
+    ]
     first, second = sorted(agents, key=lambda p: env.appear_time(p.agent))
     reached = {}
     steps = 0
@@ -88,13 +96,28 @@ def test_every_plan_is_flyable_to_its_goal_in_the_env(lfpg_arrivals, cost_kind):
 
     cost = corridor_cost(lfpg_arrivals, seed=0) if cost_kind == "corridor" else None
     for f in lfpg_arrivals:
-        env = arrivals.parallel_env(agents=f.icao24, start=f.t0, duration=60.0, max_cycles=400, cost=cost,
-                                    replay_others=False)
+        env = arrivals.parallel_env(
+            agents=f.icao24,
+            start=f.t0,
+            duration=60.0,
+            max_cycles=400,
+            cost=cost,
+            replay_others=False,
+        )
         env.reset(seed=0)
         (name,) = env.agents
-        result = plan(env.agent_state(name), env.goal(name), cost, time_limit=None, max_expansions=200_000, max_passes=1,
-                      t0=env.time, model=env.model, goal_tolerance=tuple(env.config.goal_tolerance),
-                      airspace=env.config.airspace)
+        result = plan(
+            env.agent_state(name),
+            env.goal(name),
+            cost,
+            time_limit=None,
+            max_expansions=200_000,
+            max_passes=1,
+            t0=env.time,
+            model=env.model,
+            goal_tolerance=tuple(env.config.goal_tolerance),
+            airspace=env.config.airspace,
+        )
         assert not result.timed_out, f.callsign
         assert env.config.airspace.contains(result.dense()[0]).all(), f.callsign
         for a in result.actions:
@@ -117,7 +140,9 @@ def test_a_plan_never_enters_a_hard_minimum(lfpg_arrivals):
     clock = np.arange(t0, t[-1] + 600.0, 10.0)
     back = np.stack([np.interp(t[-1] - (clock - t0), t, s[:, j]) for j in range(3)], axis=-1)
     back[clock > t[-1]] = np.nan
-    cyl = SeparationCylinders(clock, back[None].copy(), u=0.0, hard_xy=SEPARATION_XY, hard_z=SEPARATION_Z)
+    cyl = SeparationCylinders(
+        clock, back[None].copy(), u=0.0, hard_xy=SEPARATION_XY, hard_z=SEPARATION_Z
+    )
     cost = Cost(separation=cyl)
 
     def losses(states, times):
@@ -142,14 +167,17 @@ def test_plans_are_obstacles_past_the_last_recording(busy_two):
     clock = obstacle_clock(env)
     assert clock[-1] >= env.start + env.config.max_cycles * env.config.dt > env.clock[-1]
     np.testing.assert_array_equal(clock[: env.clock.size], env.clock)
-    first, second = (PlannerAgent(name, time_limit=None, max_expansions=20_000) for name in env.possible_agents)
+    first, second = (
+        PlannerAgent(name, time_limit=None, max_expansions=20_000) for name in env.possible_agents
+    )
     first.replan(env, [])
     cost = second.planning_cost(env, [first])
     assert cost.separation.positions.shape == (env.replay_states.shape[0] + 1, clock.size, 3)
     end = first.plan.times[-1]
     assert np.isfinite(first.positions_on(clock)[clock <= end]).all() or end > clock[-1]
-    assert cost.separation.hard_xy == second.hard_xy and np.all(np.isneginf(cost.separation.hard_from)
-                                                                   | (cost.separation.hard_from > env.time))
+    assert cost.separation.hard_xy == second.hard_xy and np.all(
+        np.isneginf(cost.separation.hard_from) | (cost.separation.hard_from > env.time)
+    )
 
 
 @pytest.mark.parametrize("lookahead", [300.0, 0.0])
@@ -161,11 +189,21 @@ def test_the_look_ahead_replans_around_a_plan_it_did_not_know(lfpg_arrivals, loo
 
     pair = (16, 17)
     assert [lfpg_arrivals[i].callsign for i in pair] == ["EZY32GF", "AFR96EU"]
-    env = arrivals.parallel_env(start=min(lfpg_arrivals[i].t0 for i in pair), duration=600.0, agents=pair,
-                                fixed_agents=False, replay_others=False, max_cycles=150)
+    env = arrivals.parallel_env(
+        start=min(lfpg_arrivals[i].t0 for i in pair),
+        duration=600.0,
+        agents=pair,
+        fixed_agents=False,
+        replay_others=False,
+        max_cycles=150,
+    )
     env.reset(seed=0)
-    first = PlannerAgent(env.possible_agents[0], time_limit=None, max_expansions=30_000, lookahead=lookahead)
-    blind = PlannerAgent(env.possible_agents[1], time_limit=None, max_expansions=30_000, avoid_traffic=False)
+    first = PlannerAgent(
+        env.possible_agents[0], time_limit=None, max_expansions=30_000, lookahead=lookahead
+    )
+    blind = PlannerAgent(
+        env.possible_agents[1], time_limit=None, max_expansions=30_000, avoid_traffic=False
+    )
     tracker = SeparationTracker(env.config.separation_xy, env.config.separation_z)
     while env.agents:
         tracker.add(env.time, *env.airborne())

@@ -35,32 +35,54 @@ def _small_problem(seed, model=MODEL):
     rng = np.random.default_rng(seed)
     start = np.array([0.0, 0.0, 1000.0, rng.uniform(-np.pi, np.pi)])
     ends = model.rollout(start, rng.integers(0, model.n_actions, 3))
-    goal = ends[-1] + np.array([*rng.uniform(-200, 200, 2), rng.uniform(-10, 10), rng.uniform(-0.05, 0.05)])
+    goal = ends[-1] + np.array(
+        [*rng.uniform(-200, 200, 2), rng.uniform(-10, 10), rng.uniform(-0.05, 0.05)]
+    )
     grid = Grid((250.0, 250.0, 125.0, 0.125))
-    near = np.column_stack([
-        rng.uniform(-12_000, 12_000, 20_000), rng.uniform(-12_000, 12_000, 20_000),
-        rng.uniform(300, 1700, 20_000), rng.uniform(-np.pi, np.pi, 20_000),
-    ])
+    near = np.column_stack(
+        [
+            rng.uniform(-12_000, 12_000, 20_000),
+            rng.uniform(-12_000, 12_000, 20_000),
+            rng.uniform(300, 1700, 20_000),
+            rng.uniform(-np.pi, np.pi, 20_000),
+        ]
+    )
     keys = np.unique(grid.key(near))
-    routing = RoutingGrid.from_weights(keys, rng.uniform(0.0, 1.0, keys.size), grid=grid, default=1.0)
+    routing = RoutingGrid.from_weights(
+        keys, rng.uniform(0.0, 1.0, keys.size), grid=grid, default=1.0
+    )
     return start, goal, Cost(routing=routing)
 
 
 def _check_against_oracle(start, goal, cost, optimum, t0=0.0, **options):
-    result = plan(start, goal, cost, time_limit=None, max_expansions=300_000, lattice=FINE, airspace=SMALL, t0=t0,
-                  **options)
+    result = plan(
+        start,
+        goal,
+        cost,
+        time_limit=None,
+        max_expansions=300_000,
+        lattice=FINE,
+        airspace=SMALL,
+        t0=t0,
+        **options,
+    )
     assert result.status == "optimal" and result.epsilon == 1.0
     assert result.cost == pytest.approx(optimum, rel=1e-9)
     costs = [p.cost for p in result.passes]
     assert all(b <= a + 1e-9 for a, b in zip(costs, costs[1:])), "costs rose across passes"
     for p in result.passes:
-        assert p.cost <= p.epsilon * optimum * (1 + 1e-9), f"pass at eps {p.epsilon} broke its bound"
+        assert p.cost <= p.epsilon * optimum * (1 + 1e-9), (
+            f"pass at eps {p.epsilon} broke its bound"
+        )
     assert [p.epsilon for p in result.passes][-1] == 1.0
     return result
 
 
-@pytest.mark.parametrize("seed, model", [(0, MODEL), (1, MODEL), (2, MODEL), (5, DubinsAirplane(slow_speeds=(70.0,)))],
-                         ids=["seed 0", "seed 1", "seed 2", "two speeds"])
+@pytest.mark.parametrize(
+    "seed, model",
+    [(0, MODEL), (1, MODEL), (2, MODEL), (5, DubinsAirplane(slow_speeds=(70.0,)))],
+    ids=["seed 0", "seed 1", "seed 2", "two speeds"],
+)
 def test_routing_optimum_matches_plain_dijkstra(seed, model):
     """ARA* down to eps 1 finds the oracle's optimum: its heuristic never overestimates, with
     slow primitives too."""
@@ -69,7 +91,9 @@ def test_routing_optimum_matches_plain_dijkstra(seed, model):
     assert math.isfinite(optimum)
     _check_against_oracle(start, goal, cost, optimum, model=model)
     # Path length only, same problem.
-    _check_against_oracle(start, goal, Cost(), dijkstra(start, goal, Cost(), model, TOL, SMALL), model=model)
+    _check_against_oracle(
+        start, goal, Cost(), dijkstra(start, goal, Cost(), model, TOL, SMALL), model=model
+    )
 
 
 def test_greedy_first_pass_keeps_the_bounds_honest():
@@ -81,8 +105,16 @@ def test_greedy_first_pass_keeps_the_bounds_honest():
     for greedy in (True, False):
         for kind in ("geometric", "cost3d", "heading"):
             for below in (True, False):
-                _check_against_oracle(start, goal, cost, optimum, greedy_first_pass=greedy, greedy_eps=3.0, heuristic=kind,
-                                      eps_below_bound=below)
+                _check_against_oracle(
+                    start,
+                    goal,
+                    cost,
+                    optimum,
+                    greedy_first_pass=greedy,
+                    greedy_eps=3.0,
+                    heuristic=kind,
+                    eps_below_bound=below,
+                )
 
 
 def test_ara_passes_start_below_the_bound_already_proven(lfpg_arrivals):
@@ -110,8 +142,18 @@ def test_greedy_first_pass_solves_arrivals_that_flood_without_it(lfpg_arrivals):
     cost = corridor_cost(lfpg_arrivals, seed=0)
     for f in (lfpg_arrivals[0], lfpg_arrivals[4]):
         start, goal = f.states[0], f.states[-1]
-        off = plan(start, goal, cost, time_limit=None, max_expansions=10_000, eps_initial=151.5,
-                   eps_final=151.5, greedy_first_pass=False, heuristic="cost3d", t0=f.t0)
+        off = plan(
+            start,
+            goal,
+            cost,
+            time_limit=None,
+            max_expansions=10_000,
+            eps_initial=151.5,
+            eps_final=151.5,
+            greedy_first_pass=False,
+            heuristic="cost3d",
+            t0=f.t0,
+        )
         assert off.timed_out and off.status == "expansions"
         on = plan(start, goal, cost, time_limit=None, max_expansions=10_000, t0=f.t0)
         _check_plan(on, start, goal, cost, f.t0)
@@ -119,7 +161,15 @@ def test_greedy_first_pass_solves_arrivals_that_flood_without_it(lfpg_arrivals):
         assert math.isfinite(first.epsilon) and first.epsilon >= 1.0  # a search result, not a seed
         # The proven lower bound cost / eps is below what a feasible path costs: the
         # path-length plan priced under the cost.
-        length = plan(start, goal, None, time_limit=None, max_expansions=200_000, eps_initial=5.0, eps_final=5.0)
+        length = plan(
+            start,
+            goal,
+            None,
+            time_limit=None,
+            max_expansions=200_000,
+            eps_initial=5.0,
+            eps_final=5.0,
+        )
         assert not length.timed_out
         assert on.cost / on.epsilon <= cost.path_cost(*length.dense()) * (1 + 1e-9)
         costs = [p.cost for p in on.passes]
@@ -172,11 +222,22 @@ def test_plans_of_real_arrivals_are_exact_and_priced_like_path_cost(lfpg_arrival
     # time-dependent: another recorded arrival as a moving obstacle
     f, other = lfpg_arrivals[2], lfpg_arrivals[1]
     clock = np.arange(f.t0, f.t1 + 600, 30.0)
-    pos = np.where(((clock >= other.t0) & (clock <= other.t1))[:, None], other.state_at(np.clip(clock, other.t0, other.t1))[:, :3], np.nan)
+    pos = np.where(
+        ((clock >= other.t0) & (clock <= other.t1))[:, None],
+        other.state_at(np.clip(clock, other.t0, other.t1))[:, :3],
+        np.nan,
+    )
     sep_cost = Cost(separation=SeparationCylinders(clock, pos[None].copy()))
     assert sep_cost.rate(f.states, f.t).max() > 0  # the obstacle matters
-    result = plan(f.states[0], f.states[-1], sep_cost, time_limit=None, max_expansions=60_000, eps_initial=20.0,
-                  t0=f.t0)
+    result = plan(
+        f.states[0],
+        f.states[-1],
+        sep_cost,
+        time_limit=None,
+        max_expansions=60_000,
+        eps_initial=20.0,
+        t0=f.t0,
+    )
     _check_plan(result, f.states[0], f.states[-1], sep_cost, f.t0)
 
 
@@ -184,19 +245,32 @@ def test_path_length_planner_reaches_every_lfpg_arrival(lfpg_arrivals):
     """A first (eps = 5) solution for every embedded arrival, within an expansion budget."""
     assert len(lfpg_arrivals) >= 30
     for f in lfpg_arrivals:
-        result = plan(f.states[0], f.states[-1], None, time_limit=None, max_expansions=200_000,
-                      eps_initial=5.0, eps_final=5.0)
+        result = plan(
+            f.states[0],
+            f.states[-1],
+            None,
+            time_limit=None,
+            max_expansions=200_000,
+            eps_initial=5.0,
+            eps_final=5.0,
+        )
         assert not result.timed_out, f.callsign
         assert _in_region(result.states[-1], f.states[-1])
-        straight = np.linalg.norm(np.maximum(np.abs(f.states[0, :3] - f.states[-1, :3]) - TOL[:3], 0))
+        straight = np.linalg.norm(
+            np.maximum(np.abs(f.states[0, :3] - f.states[-1, :3]) - TOL[:3], 0)
+        )
         assert straight <= result.cost <= 5.0 * 2.0 * straight  # a sane length, within the bound
 
 
 def test_same_budget_same_plan(lfpg_arrivals):
     f = lfpg_arrivals[5]
     cost = corridor_cost(lfpg_arrivals[:10], seed=1)
-    a = plan(f.states[0], f.states[-1], cost, time_limit=None, max_expansions=15_000, eps_initial=30.0)
-    b = plan(f.states[0], f.states[-1], cost, time_limit=None, max_expansions=15_000, eps_initial=30.0)
+    a = plan(
+        f.states[0], f.states[-1], cost, time_limit=None, max_expansions=15_000, eps_initial=30.0
+    )
+    b = plan(
+        f.states[0], f.states[-1], cost, time_limit=None, max_expansions=15_000, eps_initial=30.0
+    )
     assert a.expansions == b.expansions and a.cost == b.cost and a.status == b.status
     np.testing.assert_array_equal(a.actions, b.actions)
     np.testing.assert_array_equal(a.states, b.states)
@@ -236,20 +310,23 @@ def test_bad_input_is_named():
         plan(start, goal, t0=float("nan"))
 
 
-@pytest.mark.parametrize("settings, match", [
-    (dict(max_expansions=2.7, time_limit=None), "max_expansions"),
-    (dict(max_expansions=0, time_limit=None), "max_expansions"),
-    (dict(max_expansions=True, time_limit=None), "max_expansions"),
-    (dict(max_expansions=float("nan"), time_limit=None), "max_expansions"),
-    (dict(chunk=0), "chunk"),
-    (dict(chunk=2.5), "chunk"),
-    (dict(max_records=0), "max_records"),
-    (dict(max_records=10), "max_records"),
-    (dict(time_limit=0.0), "time_limit"),
-    (dict(time_limit=float("inf")), "time_limit"),
-    (dict(time_limit="5"), "time_limit"),
-    (dict(max_passes=0), "max_passes"),
-])
+@pytest.mark.parametrize(
+    "settings, match",
+    [
+        (dict(max_expansions=2.7, time_limit=None), "max_expansions"),
+        (dict(max_expansions=0, time_limit=None), "max_expansions"),
+        (dict(max_expansions=True, time_limit=None), "max_expansions"),
+        (dict(max_expansions=float("nan"), time_limit=None), "max_expansions"),
+        (dict(chunk=0), "chunk"),
+        (dict(chunk=2.5), "chunk"),
+        (dict(max_records=0), "max_records"),
+        (dict(max_records=10), "max_records"),
+        (dict(time_limit=0.0), "time_limit"),
+        (dict(time_limit=float("inf")), "time_limit"),
+        (dict(time_limit="5"), "time_limit"),
+        (dict(max_passes=0), "max_passes"),
+    ],
+)
 def test_bad_budgets_are_rejected_before_searching(settings, match):
     """No budget can make the search spin: a non-integer or non-positive one is an error."""
     start, goal = np.array([0.0, 0.0, 1000.0, 0.0]), np.array([-100_000.0, 0.0, 1000.0, 0.0])
@@ -274,8 +351,12 @@ def test_budgets_end_unreachable_searches():
     assert far.expansions == 50 and far.cost == math.inf
     # An airspace too small to turn around in (a U-turn needs 8 km): the search runs out of states.
     narrow = Airspace(radius=3_500.0, floor=0.0, ceiling=2_000.0)
-    stuck = plan(np.array([-2_000.0, 0.0, 1000.0, 0.0]), np.array([2_000.0, 0.0, 1000.0, np.pi]),
-                 time_limit=30.0, airspace=narrow)
+    stuck = plan(
+        np.array([-2_000.0, 0.0, 1000.0, 0.0]),
+        np.array([2_000.0, 0.0, 1000.0, np.pi]),
+        time_limit=30.0,
+        airspace=narrow,
+    )
     assert stuck.timed_out and stuck.status == "exhausted"
     # A height band a level-only aircraft never reaches: the climb bound says so at once.
     level = DubinsAirplane(climb_rates=(0.0,))
@@ -285,8 +366,14 @@ def test_budgets_end_unreachable_searches():
     assert not flat.timed_out and flat.status == "optimal"
     # A wall-clock budget ends a search that cannot finish (no assertion on the time itself).
     cost = Cost(RoutingGrid.from_weights(np.array([0]), np.array([0.0])))  # 100 everywhere
-    timed = plan(start, np.array([-60_000.0, 30_000.0, 3000.0, 2.0]), cost, time_limit=0.3, eps_initial=1.0,
-                 greedy_first_pass=False)
+    timed = plan(
+        start,
+        np.array([-60_000.0, 30_000.0, 3000.0, 2.0]),
+        cost,
+        time_limit=0.3,
+        eps_initial=1.0,
+        greedy_first_pass=False,
+    )
     assert timed.status == "time"
 
 
@@ -308,16 +395,37 @@ def test_guided_pass_keeps_to_its_share_and_only_improves(lfpg_arrivals):
     cost = corridor_cost(lfpg_arrivals, seed=0)
     f = lfpg_arrivals[4]
     budget = 40_000
-    on = plan(f.states[0], f.states[-1], cost, time_limit=None, max_expansions=budget, t0=f.t0, guided_share=0.25)
+    on = plan(
+        f.states[0],
+        f.states[-1],
+        cost,
+        time_limit=None,
+        max_expansions=budget,
+        t0=f.t0,
+        guided_share=0.25,
+    )
     greedy, guided = on.passes[0], on.passes[1]
     assert guided.cost <= greedy.cost
     assert guided.expansions - greedy.expansions <= 0.25 * budget
     costs = [p.cost for p in on.passes]
     assert all(b <= a for a, b in zip(costs, costs[1:]))
     _check_plan(on, f.states[0], f.states[-1], cost, f.t0)
-    assert guided.expansions - greedy.expansions == 0.25 * budget  # here it did not finish before its share
-    off = plan(f.states[0], f.states[-1], cost, time_limit=None, max_expansions=budget, t0=f.t0, guided_pass=False)
-    assert (off.passes[0].cost, off.passes[0].expansions) == (greedy.cost, greedy.expansions)  # the same greedy pass
+    assert (
+        guided.expansions - greedy.expansions == 0.25 * budget
+    )  # here it did not finish before its share
+    off = plan(
+        f.states[0],
+        f.states[-1],
+        cost,
+        time_limit=None,
+        max_expansions=budget,
+        t0=f.t0,
+        guided_pass=False,
+    )
+    assert (off.passes[0].cost, off.passes[0].expansions) == (
+        greedy.cost,
+        greedy.expansions,
+    )  # the same greedy pass
     assert all(p.expansions != guided.expansions for p in off.passes)
 
 
@@ -329,7 +437,10 @@ def test_guided_share_has_no_clock_under_an_expansion_budget():
 
     both = PlannerConfig(time_limit=60.0, max_expansions=10_000, guided_share=0.3)
     assert guided_deadline(both, 500, 2.0) == (3_500, math.inf)
-    assert guided_deadline(both.replace(guided_share=1e-6), 500, 2.0) == (501, math.inf)  # at least one
+    assert guided_deadline(both.replace(guided_share=1e-6), 500, 2.0) == (
+        501,
+        math.inf,
+    )  # at least one
     clock = PlannerConfig(time_limit=60.0, guided_share=0.3)
     assert guided_deadline(clock, 500, 2.0) == (np.iinfo(np.int64).max, 2.0 + 18.0)
 
@@ -337,18 +448,26 @@ def test_guided_share_has_no_clock_under_an_expansion_budget():
 def test_guided_passes_run_in_turn_each_from_the_best_solution(lfpg_arrivals):
     """guided_eps=(w1, w2): the w1 pass is the one a lone (w1,) schedule runs, the w2 pass follows
     from its solution and can only improve on it; every pass is a real plan."""
-    cost = corridor_cost(lfpg_arrivals, seed=0, default=5.0)  # corridors the guided passes find in 30k
+    cost = corridor_cost(
+        lfpg_arrivals, seed=0, default=5.0
+    )  # corridors the guided passes find in 30k
     f = lfpg_arrivals[1]
     settings = dict(time_limit=None, max_expansions=30_000, t0=f.t0)
     one = plan(f.states[0], f.states[-1], cost, guided_eps=(10.0,), **settings)
     two = plan(f.states[0], f.states[-1], cost, guided_eps=(10.0, 5.0), **settings)
     first = [(p.cost, p.expansions) for p in one.passes[:2]]
-    assert [(p.cost, p.expansions) for p in two.passes[:2]] == first  # greedy pass, then the w1 pass
+    assert [
+        (p.cost, p.expansions) for p in two.passes[:2]
+    ] == first  # greedy pass, then the w1 pass
     costs = [p.cost for p in two.passes]
-    assert all(b <= a for a, b in zip(costs, costs[1:])) and two.cost < one.passes[1].cost  # w2 improved here
+    assert (
+        all(b <= a for a, b in zip(costs, costs[1:])) and two.cost < one.passes[1].cost
+    )  # w2 improved here
     _check_plan(two, f.states[0], f.states[-1], cost, f.t0)
-    assert plan(f.states[0], f.states[-1], cost, guided_eps=(5.0,), **settings).cost == plan(
-        f.states[0], f.states[-1], cost, **settings).cost  # the default schedule
+    assert (
+        plan(f.states[0], f.states[-1], cost, guided_eps=(5.0,), **settings).cost
+        == plan(f.states[0], f.states[-1], cost, **settings).cost
+    )  # the default schedule
 
 
 def test_guided_eps_validated_and_models_saved_before_it_keep_their_search():
@@ -358,10 +477,17 @@ def test_guided_eps_validated_and_models_saved_before_it_keep_their_search():
         with pytest.raises(ValueError, match="guided_eps"):
             PlannerConfig(guided_eps=bad)
     saved = PlannerConfig(greedy_eps=3.0, guided_eps=(10.0, 3.0)).to_json()
-    assert PlannerConfig.from_json(saved, strict=True).guided_eps == (10.0, 3.0)  # a JSON list reads back
-    del saved["guided_eps"]  # what a model saved before guided_eps holds: one guided pass at greedy_eps
+    assert PlannerConfig.from_json(saved, strict=True).guided_eps == (
+        10.0,
+        3.0,
+    )  # a JSON list reads back
+    del saved[
+        "guided_eps"
+    ]  # what a model saved before guided_eps holds: one guided pass at greedy_eps
     assert PlannerConfig.from_json(saved, strict=True).guided_eps == (3.0,)
-    del saved["eps_below_bound"]  # ... and before eps_below_bound: the schedule walked from eps_initial
+    del saved[
+        "eps_below_bound"
+    ]  # ... and before eps_below_bound: the schedule walked from eps_initial
     assert PlannerConfig.from_json(saved, strict=True).eps_below_bound is False
     assert PlannerConfig().eps_below_bound is True
 
@@ -371,8 +497,16 @@ def test_a_guided_pass_that_finds_nothing_hands_over_and_never_spins(lfpg_arriva
     search goes on with ARA* and ends at the expansion budget, as every budget must."""
     cost = corridor_cost(lfpg_arrivals, seed=0)
     f = lfpg_arrivals[0]
-    r = plan(f.states[0], f.states[-1], cost, time_limit=None, max_expansions=3_000, greedy_first_pass=False,
-             guided_share=0.01, t0=f.t0)
+    r = plan(
+        f.states[0],
+        f.states[-1],
+        cost,
+        time_limit=None,
+        max_expansions=3_000,
+        greedy_first_pass=False,
+        guided_share=0.01,
+        t0=f.t0,
+    )
     assert r.expansions == 3_000 and r.status in ("expansions", "optimal")
 
 
@@ -386,17 +520,25 @@ def test_search_memory_reused_between_plans_changes_no_plan(lfpg_arrivals):
     cost = corridor_cost(lfpg_arrivals[:10], seed=1)
     settings = dict(time_limit=None, eps_initial=30.0, t0=f.t0)
     first = plan(f.states[0], f.states[-1], cost, max_expansions=4_000, **settings)
-    plan(g.states[0], g.states[-1], cost, max_expansions=40_000, **settings)  # a larger search between
+    plan(
+        g.states[0], g.states[-1], cost, max_expansions=40_000, **settings
+    )  # a larger search between
     again = plan(f.states[0], f.states[-1], cost, max_expansions=4_000, **settings)
     np.testing.assert_array_equal(first.states, again.states)
-    assert (first.cost, first.expansions, first.epsilon) == (again.cost, again.expansions, again.epsilon)
+    assert (first.cost, first.expansions, first.epsilon) == (
+        again.cost,
+        again.expansions,
+        again.epsilon,
+    )
     held = SearchArrays(1_000, timed=False)
     other = SearchArrays(1_000, timed=False)
     assert not np.shares_memory(held.rs, other.rs) and not np.shares_memory(held.table, other.table)
     held.release()
     other.release()
     reused = SearchArrays(500, timed=False)
-    assert np.shares_memory(reused.rs, held.rs) and not reused.table.any()  # same pages, table emptied
+    assert (
+        np.shares_memory(reused.rs, held.rs) and not reused.table.any()
+    )  # same pages, table emptied
     reused.release()
     release_search_memory()
     fresh = SearchArrays(500, timed=False)
@@ -411,7 +553,9 @@ def test_proof_pass_bounds_are_honest_and_tighter(seed):
     exact optimum of the Dijkstra oracle), and no looser than the same search without it."""
     start, goal, cost = _small_problem(seed)
     optimum = dijkstra(start, goal, cost, MODEL, TOL, SMALL)
-    settings = dict(time_limit=None, lattice=FINE, airspace=SMALL, eps_initial=5.0, max_expansions=60)
+    settings = dict(
+        time_limit=None, lattice=FINE, airspace=SMALL, eps_initial=5.0, max_expansions=60
+    )
     without = plan(start, goal, cost, proof_share=0.0, **settings)
     proven = plan(start, goal, cost, proof_share=0.5, **settings)
     for result in (without, proven):
@@ -419,7 +563,9 @@ def test_proof_pass_bounds_are_honest_and_tighter(seed):
         assert result.expansions <= 60
     assert proven.epsilon <= without.epsilon * (1 + 1e-9) or proven.cost < without.cost
     full = plan(start, goal, cost, proof_share=0.5, **{**settings, "max_expansions": 300_000})
-    assert full.status == "optimal" and full.cost == pytest.approx(optimum, rel=1e-9)  # ends as ARA* does
+    assert full.status == "optimal" and full.cost == pytest.approx(
+        optimum, rel=1e-9
+    )  # ends as ARA* does
 
 
 def test_proof_pass_starts_at_its_share_of_the_budget(lfpg_arrivals):
@@ -428,8 +574,14 @@ def test_proof_pass_starts_at_its_share_of_the_budget(lfpg_arrivals):
     from planners import PlannerConfig
     from planners.search.budgets import proof_start
 
-    assert proof_start(PlannerConfig(time_limit=60.0, max_expansions=10_000, proof_share=0.1)) == (9_000, math.inf)
-    assert proof_start(PlannerConfig(time_limit=20.0, proof_share=0.25)) == (np.iinfo(np.int64).max, 15.0)
+    assert proof_start(PlannerConfig(time_limit=60.0, max_expansions=10_000, proof_share=0.1)) == (
+        9_000,
+        math.inf,
+    )
+    assert proof_start(PlannerConfig(time_limit=20.0, proof_share=0.25)) == (
+        np.iinfo(np.int64).max,
+        15.0,
+    )
     assert proof_start(PlannerConfig(proof_share=0.0)) == (np.iinfo(np.int64).max, math.inf)
     for bad in (-0.1, 1.0, math.nan, "0.1", True):
         with pytest.raises(ValueError, match="proof_share"):
@@ -441,7 +593,9 @@ def test_proof_pass_starts_at_its_share_of_the_budget(lfpg_arrivals):
     proven = plan(f.states[0], f.states[-1], cost, proof_share=0.2, **settings)
     assert proven.expansions == 30_000 and without.expansions == 30_000
     before = [p for p in proven.passes if p.expansions <= 24_000]
-    assert [(p.cost, p.expansions) for p in before] == [(p.cost, p.expansions) for p in without.passes[:len(before)]]
+    assert [(p.cost, p.expansions) for p in before] == [
+        (p.cost, p.expansions) for p in without.passes[: len(before)]
+    ]
     assert proven.cost <= without.cost * (1 + 1e-9) or proven.epsilon < without.epsilon
     assert proven.epsilon < without.epsilon
     _check_plan(proven, f.states[0], f.states[-1], cost, f.t0)
@@ -461,4 +615,6 @@ def test_saved_models_keep_no_proof_share_but_their_callers_get_one():
     assert PlannerConfig.from_json(saved, strict=True).proof_share == 0.0
     settings = PlannerConfig(proof_share=0.0).search_settings()  # what load_cost hands the planner
     assert "proof_share" not in settings
-    assert PlannerConfig.from_json(settings).proof_share == PlannerConfig().proof_share  # the caller's default
+    assert (
+        PlannerConfig.from_json(settings).proof_share == PlannerConfig().proof_share
+    )  # the caller's default

@@ -18,7 +18,10 @@ HALF = DubinsAirplane(slow_speeds=(50.0,))
 def test_the_delaying_speed_is_the_fastest_of_speed_k_over_k_plus_1():
     assert delay_speed(DubinsAirplane()) is None
     assert delay_speed(HALF) == (1, 15)
-    assert delay_speed(DubinsAirplane(slow_speeds=(50.0, 75.0))) == (3, 30)  # 75 = 100 x 3/4, the second set
+    assert delay_speed(DubinsAirplane(slow_speeds=(50.0, 75.0))) == (
+        3,
+        30,
+    )  # 75 = 100 x 3/4, the second set
     assert delay_speed(DubinsAirplane(slow_speeds=(70.0,))) is None
     with pytest.raises(ValueError, match="no slow speed"):
         delayed_actions(np.array([7, 7, 7]), DubinsAirplane(slow_speeds=(70.0,)), 1)
@@ -38,9 +41,13 @@ def test_delay_units_keep_the_path_and_add_30_s_each(lfpg_arrivals, units):
     assert slowed.times[-1] - free.times[-1] == pytest.approx(30.0 * units)
     fine_free, _ = free.dense(200)
     fine_slow, _ = slowed.dense(200)
-    length = [np.linalg.norm(np.diff(s[:, :3], axis=0), axis=1).sum() for s in (fine_free, fine_slow)]
+    length = [
+        np.linalg.norm(np.diff(s[:, :3], axis=0), axis=1).sum() for s in (fine_free, fine_slow)
+    ]
     assert length[1] == pytest.approx(length[0], rel=1e-6)
-    assert delayed_actions(free.actions, HALF, free.actions.size) is None  # not that many primitives apart
+    assert (
+        delayed_actions(free.actions, HALF, free.actions.size) is None
+    )  # not that many primitives apart
 
 
 def _in_trail():
@@ -49,9 +56,15 @@ def _in_trail():
     band = Airspace(radius=80_000.0, floor=2_850.0, ceiling=3_150.0)
     start, goal = np.array([-30_000.0, 0.0, 3_000.0, 0.0]), np.array([30_000.0, 0.0, 3_000.0, 0.0])
     clock = np.arange(0.0, 1_500.0, 10.0)
-    ahead = np.column_stack([-23_000.0 + 80.0 * clock, np.zeros_like(clock), np.full_like(clock, 3_000.0)])
+    ahead = np.column_stack(
+        [-23_000.0 + 80.0 * clock, np.zeros_like(clock), np.full_like(clock, 3_000.0)]
+    )
     ahead[ahead[:, 0] > 31_000.0] = np.nan  # it has landed
-    cost = Cost(separation=SeparationCylinders(clock, ahead[None].copy(), u=0.0, hard_xy=SEPARATION_XY, hard_z=SEPARATION_Z))
+    cost = Cost(
+        separation=SeparationCylinders(
+            clock, ahead[None].copy(), u=0.0, hard_xy=SEPARATION_XY, hard_z=SEPARATION_Z
+        )
+    )
 
     def losses(result):
         s, t = result.dense()
@@ -83,10 +96,14 @@ def test_a_search_with_slow_primitives_falls_in_behind_instead_of_a_detour():
     band, start, goal, cost, losses = _in_trail()
     plans = {}
     for model in (DubinsAirplane(), DubinsAirplane(slow_speeds=(80.0,))):
-        r = plan(start, goal, cost, model=model, airspace=band, max_expansions=40_000, time_limit=None)
+        r = plan(
+            start, goal, cost, model=model, airspace=band, max_expansions=40_000, time_limit=None
+        )
         assert not r.timed_out and losses(r) == 0
         s, _ = r.dense()
-        assert r.cost == pytest.approx(Cost().path_cost(s), rel=1e-9)  # no soft part: the cost is the length
+        assert r.cost == pytest.approx(
+            Cost().path_cost(s), rel=1e-9
+        )  # no soft part: the cost is the length
         plans[len(model.speeds)] = (r, s, model)
     (one, s1, _), (two, s2, slow) = plans[1], plans[2]
     assert np.abs(s1[:, 1]).max() > SEPARATION_XY  # around it

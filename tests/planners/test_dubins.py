@@ -43,15 +43,21 @@ def ompl_lengths(starts: np.ndarray, goals: np.ndarray, radius: float) -> np.nda
     a, b = space.allocState(), space.allocState()
     out = np.empty(len(starts))
     for i, (s, g) in enumerate(zip(starts.tolist(), goals.tolist())):
-        a.setX(s[0]); a.setY(s[1]); a.setYaw(s[2])
-        b.setX(g[0]); b.setY(g[1]); b.setYaw(g[2])
+        a.setX(s[0])
+        a.setY(s[1])
+        a.setYaw(s[2])
+        b.setX(g[0])
+        b.setY(g[1])
+        b.setYaw(g[2])
         out[i] = space.distance(a, b)
     return out
 
 
 def test_ompl_distance_is_in_metres_not_in_radii():
     # OMPL's DubinsStateSpace returns rho * normalised length: a straight 1 km leg is 1,000
-    assert ompl_lengths(np.array([[0.0, 0.0, 0.0]]), np.array([[1000.0, 0.0, 0.0]]), R)[0] == pytest.approx(1000.0)
+    assert ompl_lengths(np.array([[0.0, 0.0, 0.0]]), np.array([[1000.0, 0.0, 0.0]]), R)[
+        0
+    ] == pytest.approx(1000.0)
 
 
 def test_car_length_agrees_with_ompl_on_100k_random_cases():
@@ -76,7 +82,11 @@ def test_car_length_at_other_radii_matches_ompl():
     rng = np.random.default_rng(1)
     for radius in (1.0, 250.0, 40_000.0):
         starts, goals = random_poses(rng, 2000, 3 * radius), random_poses(rng, 2000, 3 * radius)
-        np.testing.assert_allclose(dubins_car_lengths(starts, goals, radius), ompl_lengths(starts, goals, radius), rtol=1e-9)
+        np.testing.assert_allclose(
+            dubins_car_lengths(starts, goals, radius),
+            ompl_lengths(starts, goals, radius),
+            rtol=1e-9,
+        )
 
 
 @pytest.mark.parametrize("phi", [0.0, 1.0, -2.5, 3.0])
@@ -107,7 +117,9 @@ def test_pure_circle_arc(turn, side):
 
 def test_same_pose_is_zero_and_a_full_loop_is_not_needed():
     assert dubins_car_length([5.0, 6.0, 1.0], [5.0, 6.0, 1.0], R) == 0.0
-    assert dubins_car_length([5.0, 6.0, 1.0], [5.0, 6.0, 1.0 + 2 * math.pi], R) == pytest.approx(0.0, abs=1e-9)
+    assert dubins_car_length([5.0, 6.0, 1.0], [5.0, 6.0, 1.0 + 2 * math.pi], R) == pytest.approx(
+        0.0, abs=1e-9
+    )
 
 
 def test_bad_input_raises():
@@ -187,16 +199,26 @@ def test_heuristic_steps_by_one_loop_as_the_climb_grows():
 def test_batched_and_kernel_agree_with_scalar():
     rng = np.random.default_rng(3)
     n = 500
-    starts = np.column_stack([rng.uniform(-5e4, 5e4, (n, 2)), rng.uniform(0, 8000, n), rng.uniform(-math.pi, math.pi, n)])
-    goals = np.column_stack([rng.uniform(-5e4, 5e4, (n, 2)), rng.uniform(0, 8000, n), rng.uniform(-math.pi, math.pi, n)])
+    starts = np.column_stack(
+        [rng.uniform(-5e4, 5e4, (n, 2)), rng.uniform(0, 8000, n), rng.uniform(-math.pi, math.pi, n)]
+    )
+    goals = np.column_stack(
+        [rng.uniform(-5e4, 5e4, (n, 2)), rng.uniform(0, 8000, n), rng.uniform(-math.pi, math.pi, n)]
+    )
     batch = dubins_airplane_heuristics(starts, goals, MODEL)
     for i in range(0, n, 37):
         assert dubins_airplane_heuristic(starts[i], goals[i], MODEL) == batch[i]
-        assert dubins_airplane_heuristic_nb(
-            *starts[i], *goals[i], MODEL.speed, MODEL.max_turn_rate, MODEL.max_climb_rate
-        ) == batch[i]
+        assert (
+            dubins_airplane_heuristic_nb(
+                *starts[i], *goals[i], MODEL.speed, MODEL.max_turn_rate, MODEL.max_climb_rate
+            )
+            == batch[i]
+        )
     # one goal broadcast against many starts
-    np.testing.assert_array_equal(dubins_airplane_heuristics(starts, goals[0], MODEL), dubins_airplane_heuristics(starts, np.tile(goals[0], (n, 1)), MODEL))
+    np.testing.assert_array_equal(
+        dubins_airplane_heuristics(starts, goals[0], MODEL),
+        dubins_airplane_heuristics(starts, np.tile(goals[0], (n, 1)), MODEL),
+    )
 
 
 # ---- heuristic versus what the primitives really fly ----
@@ -205,7 +227,14 @@ def test_batched_and_kernel_agree_with_scalar():
 def random_flights(rng: np.random.Generator, n: int, k_max: int):
     """Random starts and primitive sequences: (start (4,), actions (K,)) pairs."""
     for _ in range(n):
-        start = np.array([rng.uniform(-5e4, 5e4), rng.uniform(-5e4, 5e4), rng.uniform(0, 8000), rng.uniform(-math.pi, math.pi)])
+        start = np.array(
+            [
+                rng.uniform(-5e4, 5e4),
+                rng.uniform(-5e4, 5e4),
+                rng.uniform(0, 8000),
+                rng.uniform(-math.pi, math.pi),
+            ]
+        )
         yield start, rng.integers(0, MODEL.n_actions, rng.integers(1, k_max + 1))
 
 
@@ -235,7 +264,13 @@ def test_algorithm_1_exceeds_the_flown_length_only_by_whole_loops_when_the_climb
     turns, climbs = MODEL.controls[:, 0], MODEL.controls[:, 1]
     gentle_climb = (np.abs(turns) > 0) & (np.abs(turns) < MODEL.max_turn_rate) & (climbs != 0)
     rng = np.random.default_rng(5)
-    starts = np.column_stack([rng.uniform(-5e4, 5e4, (200, 2)), rng.uniform(0, 8000, 200), rng.uniform(-math.pi, math.pi, 200)])
+    starts = np.column_stack(
+        [
+            rng.uniform(-5e4, 5e4, (200, 2)),
+            rng.uniform(0, 8000, 200),
+            rng.uniform(-math.pi, math.pi, 200),
+        ]
+    )
     for a in range(MODEL.n_actions):
         ends = MODEL.propagate(starts, np.full(len(starts), a))
         h = dubins_airplane_heuristics(starts, ends, MODEL)

@@ -14,7 +14,12 @@ from atc_env.dynamics import DubinsAirplane
 from atc_env.grid import Grid, wrap_angle
 from planners import DEFAULT_TOLERANCE, heuristic
 from planners.heuristics.cost3d import cost_to_go
-from planners.heuristics.heading import PIECE_FRACTION, HeadingTableConfig, _piece_geometry, heading_cost_to_go
+from planners.heuristics.heading import (
+    PIECE_FRACTION,
+    HeadingTableConfig,
+    _piece_geometry,
+    heading_cost_to_go,
+)
 from reference_search import dijkstra
 
 MODEL = DubinsAirplane()
@@ -42,8 +47,16 @@ def test_pieces_end_and_pass_only_where_the_geometry_says(cell, bins):
             omega = rng.uniform(-1, 1) / radius  # rad per metre, |omega| <= 1 / R
             for _sub in range(10):
                 ds = step / 10
-                x += ds * math.cos(phi + omega * ds / 2) * (math.sin(omega * ds / 2) / (omega * ds / 2) if omega else 1.0)
-                y += ds * math.sin(phi + omega * ds / 2) * (math.sin(omega * ds / 2) / (omega * ds / 2) if omega else 1.0)
+                x += (
+                    ds
+                    * math.cos(phi + omega * ds / 2)
+                    * (math.sin(omega * ds / 2) / (omega * ds / 2) if omega else 1.0)
+                )
+                y += (
+                    ds
+                    * math.sin(phi + omega * ds / 2)
+                    * (math.sin(omega * ds / 2) / (omega * ds / 2) if omega else 1.0)
+                )
                 phi += omega * ds
                 visited.add((math.floor(x / cell), math.floor(y / cell)))
             flown += step
@@ -58,16 +71,25 @@ def test_pieces_end_and_pass_only_where_the_geometry_says(cell, bins):
 def _random_routing(rng, default=3.0):
     """Weights in [0, default] on most cells around the origin, `default` elsewhere."""
     grid = Grid((250.0, 250.0, 125.0, 0.125))
-    near = np.column_stack([
-        rng.uniform(-15_000, 15_000, 40_000), rng.uniform(-15_000, 15_000, 40_000),
-        rng.uniform(300, 1700, 40_000), rng.uniform(-np.pi, np.pi, 40_000),
-    ])
+    near = np.column_stack(
+        [
+            rng.uniform(-15_000, 15_000, 40_000),
+            rng.uniform(-15_000, 15_000, 40_000),
+            rng.uniform(300, 1700, 40_000),
+            rng.uniform(-np.pi, np.pi, 40_000),
+        ]
+    )
     keys = np.unique(grid.key(near))
-    return RoutingGrid.from_weights(keys, rng.uniform(0.0, default, keys.size), grid=grid, default=default)
+    return RoutingGrid.from_weights(
+        keys, rng.uniform(0.0, default, keys.size), grid=grid, default=default
+    )
 
 
-@pytest.mark.parametrize("seed, model", [(0, MODEL), (1, MODEL), (2, MODEL), (3, DubinsAirplane(slow_speeds=(70.0,)))],
-                         ids=["seed 0", "seed 1", "seed 2", "two speeds"])
+@pytest.mark.parametrize(
+    "seed, model",
+    [(0, MODEL), (1, MODEL), (2, MODEL), (3, DubinsAirplane(slow_speeds=(70.0,)))],
+    ids=["seed 0", "seed 1", "seed 2", "two speeds"],
+)
 def test_table_and_full_heuristic_stay_below_the_exact_optimum(seed, model):
     """The exact optimum (plain Dijkstra over primitive sequences, tests/reference_search.py)
     from starts 3-4 primitives from the goal bounds the table and the whole heuristic (with slow
@@ -78,11 +100,15 @@ def test_table_and_full_heuristic_stay_below_the_exact_optimum(seed, model):
     for _ in range(2):
         start = np.array([0.0, 0.0, 1000.0, rng.uniform(-np.pi, np.pi)])
         ends = model.rollout(start, rng.integers(0, model.n_actions, int(rng.integers(3, 5))))
-        goal = ends[-1] + np.array([*rng.uniform(-200, 200, 2), rng.uniform(-10, 10), rng.uniform(-0.05, 0.05)])
+        goal = ends[-1] + np.array(
+            [*rng.uniform(-200, 200, 2), rng.uniform(-10, 10), rng.uniform(-0.05, 0.05)]
+        )
         optimum = dijkstra(start, goal, cost, model, TOL, SMALL)
         table = heading_cost_to_go(cost.routing, goal, TOL, model, SMALL, config)
         h_table = table.lookup(start[None])[0]
-        h_full = heuristic(start[None], start, goal, cost, airspace=SMALL, heading_table=config, model=model)[0]
+        h_full = heuristic(
+            start[None], start, goal, cost, airspace=SMALL, heading_table=config, model=model
+        )[0]
         assert 0.0 < h_table <= optimum * (1 + 1e-9), (h_table, optimum)
         assert h_table <= h_full <= optimum * (1 + 1e-9), (h_full, optimum)
 
@@ -91,8 +117,12 @@ def _eastbound_corridor(default=100.0):
     """A corridor of free cells along y = 0 for bearings near east only, ending at the origin."""
     grid = Grid((500.0, 500.0, 250.0, 0.25))
     xs = np.arange(-60_000.0, 500.0, 250.0)
-    pts = [np.column_stack([xs, np.full_like(xs, y), np.full_like(xs, z), np.full_like(xs, phi)])
-           for y in (-400.0, 0.0, 400.0) for z in (500.0, 1500.0, 2500.0) for phi in (-0.2, 0.0, 0.2)]
+    pts = [
+        np.column_stack([xs, np.full_like(xs, y), np.full_like(xs, z), np.full_like(xs, phi)])
+        for y in (-400.0, 0.0, 400.0)
+        for z in (500.0, 1500.0, 2500.0)
+        for phi in (-0.2, 0.0, 0.2)
+    ]
     keys = np.unique(grid.key(np.vstack(pts)))
     return RoutingGrid.from_weights(keys, np.zeros(keys.size), grid=grid, default=default)
 

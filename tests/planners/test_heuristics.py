@@ -29,7 +29,9 @@ def _charged_until_region(start, actions, goal, cost, model=MODEL):
     goal region (chord x (1 + J) per sample), or None if no sample does."""
     pts = model.sample(model.rollout(start, actions)[:-1], actions).reshape(-1, 4)
     pts = np.vstack([start[None], pts])
-    inside = np.all(np.abs(pts[:, :3] - goal[:3]) <= TOL[:3], axis=1) & (np.abs(wrap_angle(pts[:, 3] - goal[3])) <= TOL[3])
+    inside = np.all(np.abs(pts[:, :3] - goal[:3]) <= TOL[:3], axis=1) & (
+        np.abs(wrap_angle(pts[:, 3] - goal[3])) <= TOL[3]
+    )
     hits = np.flatnonzero(inside[1:])
     if hits.size == 0:
         return None
@@ -72,7 +74,9 @@ def test_cost_to_go_dijkstra_matches_scipy():
     # block minimum: what a piece starting in a cell is charged at least
     block = np.empty_like(unit)
     for i, j, k in np.ndindex(unit.shape):
-        block[i, j, k] = unit[max(i - 1, 0):i + 2, max(j - 1, 0):j + 2, max(k - kz, 0):k + kz + 1].min()
+        block[i, j, k] = unit[
+            max(i - 1, 0) : i + 2, max(j - 1, 0) : j + 2, max(k - kz, 0) : k + kz + 1
+        ].min()
     rows, cols, weights = [], [], []
     for i, j, k in np.ndindex(unit.shape):
         for di, dj, dk in np.ndindex(3, 3, 3):
@@ -105,9 +109,13 @@ def test_climb_and_turn_bounds_are_tight_and_below_the_charge(kind):
     tells the heuristic how far it is. h must stay below the charge and, on these paths, within
     1% of it (the straight line alone would say a fraction: a loop ends near its start)."""
     rng = np.random.default_rng({"climb": 11, "descend": 12, "turn": 13}[kind])
-    turn_hard = [a for a in range(MODEL.n_actions) if abs(MODEL.controls[a, 0]) == MODEL.max_turn_rate]
+    turn_hard = [
+        a for a in range(MODEL.n_actions) if abs(MODEL.controls[a, 0]) == MODEL.max_turn_rate
+    ]
     for _ in range(20):
-        start = np.array([*rng.uniform(-20_000, 20_000, 2), rng.uniform(3000, 6000), rng.uniform(-np.pi, np.pi)])
+        start = np.array(
+            [*rng.uniform(-20_000, 20_000, 2), rng.uniform(3000, 6000), rng.uniform(-np.pi, np.pi)]
+        )
         n = int(rng.integers(2, 9)) if kind != "turn" else int(rng.integers(1, 5))
         climb = {"climb": 6.0, "descend": -6.0, "turn": 0.0}[kind]
         choices = [a for a in turn_hard if MODEL.controls[a, 1] == climb]
@@ -130,7 +138,9 @@ def test_climb_and_turn_bounds_are_tight_and_below_the_charge(kind):
 
 def test_airspace_table_matches_a_numpy_scan_of_the_routing_cells(lfpg_arrivals):
     """The coarse table every plan's region is sliced from, against np.minimum.at over the cells."""
-    routing = corridor_cost(lfpg_arrivals[:8], seed=4, low=(-0.5, 3.0)).routing  # negative weights count as 0
+    routing = corridor_cost(
+        lfpg_arrivals[:8], seed=4, low=(-0.5, 3.0)
+    ).routing  # negative weights count as 0
     cell = np.array([2000.0, 2000.0, 250.0])
     whole, origin = airspace_cheapest(routing, cell, Airspace(), routing_digest(routing))
     assert not whole.flags.writeable
@@ -145,8 +155,12 @@ def test_airspace_table_matches_a_numpy_scan_of_the_routing_cells(lfpg_arrivals)
     count = np.zeros(whole.shape, dtype=np.int64)
     np.minimum.at(expected, tuple(index.T), weights)
     np.add.at(count, tuple(index.T), 1)
-    n_phi = np.unique(np.floor(np.linspace(-np.pi, np.pi, 100_001, endpoint=False) / routing.grid.rho[3])).size
-    expected = np.where(count < ratio.prod() * n_phi, np.minimum(expected, routing.default), expected)
+    n_phi = np.unique(
+        np.floor(np.linspace(-np.pi, np.pi, 100_001, endpoint=False) / routing.grid.rho[3])
+    ).size
+    expected = np.where(
+        count < ratio.prod() * n_phi, np.minimum(expected, routing.default), expected
+    )
     np.testing.assert_array_equal(whole, expected)
     assert (whole < routing.default).sum() > 100  # the flights' corridors are in it
 
@@ -159,6 +173,7 @@ def test_tables_scan_the_routing_cost_once_for_every_start_and_goal(lfpg_arrival
         def wrapper(*args):
             scans[name] += 1
             return fn(*args)
+
         return wrapper
 
     monkeypatch.setattr(cost3d, "_scatter_cheapest", counted("cost3d", cost3d._scatter_cheapest))
@@ -189,7 +204,9 @@ def test_both_tables_are_zero_on_the_goal_box(lfpg_arrivals):
     lo, hi = goal_box(goal, TOL)
     np.testing.assert_array_equal(lo, goal[:3] - TOL[:3])
     np.testing.assert_array_equal(hi, goal[:3] + TOL[:3])
-    corners = np.array([[x, y, z, goal[3]] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    corners = np.array(
+        [[x, y, z, goal[3]] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
     ctg = cost_to_go(cost.routing, goal, TOL, f.states[0])
     table = heading_cost_to_go(cost.routing, goal, TOL)
     for lookup in (ctg.lookup, table.lookup):

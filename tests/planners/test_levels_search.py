@@ -28,20 +28,32 @@ LEVELS = (CoarseLevel((2, 2, 2, 2), 0.5), CoarseLevel((8, 8, 4, 4), 0.3))
 
 def _levelled_routing(rng, span=14_000.0, n=20_000, base_default=1.0):
     """Random weights on most cells around the origin at every level (the coarse ones too)."""
-    near = np.column_stack([rng.uniform(-span, span, n), rng.uniform(-span, span, n), rng.uniform(300, 1700, n),
-                            rng.uniform(-np.pi, np.pi, n)])
-    probe = RoutingGrid.from_weights(np.zeros(0, dtype=np.int64), np.zeros(0), grid=BASE, coarse=LEVELS)
+    near = np.column_stack(
+        [
+            rng.uniform(-span, span, n),
+            rng.uniform(-span, span, n),
+            rng.uniform(300, 1700, n),
+            rng.uniform(-np.pi, np.pi, n),
+        ]
+    )
+    probe = RoutingGrid.from_weights(
+        np.zeros(0, dtype=np.int64), np.zeros(0), grid=BASE, coarse=LEVELS
+    )
     keys = np.unique(probe.level_keys(near).ravel())
     keep = rng.uniform(size=keys.size) < 0.8  # some cells of each level unseen
     weights = rng.uniform(0.0, 1.0, keys.size)
-    return RoutingGrid.from_weights(keys[keep], weights[keep], grid=BASE, default=base_default, coarse=LEVELS)
+    return RoutingGrid.from_weights(
+        keys[keep], weights[keep], grid=BASE, default=base_default, coarse=LEVELS
+    )
 
 
 def _problem(seed):
     rng = np.random.default_rng(seed)
     start = np.array([0.0, 0.0, 1000.0, rng.uniform(-np.pi, np.pi)])
     ends = MODEL.rollout(start, rng.integers(0, MODEL.n_actions, 3))
-    goal = ends[-1] + np.array([*rng.uniform(-200, 200, 2), rng.uniform(-10, 10), rng.uniform(-0.05, 0.05)])
+    goal = ends[-1] + np.array(
+        [*rng.uniform(-200, 200, 2), rng.uniform(-10, 10), rng.uniform(-0.05, 0.05)]
+    )
     return start, goal, Cost(routing=_levelled_routing(rng))
 
 
@@ -52,11 +64,15 @@ def test_levelled_optimum_matches_plain_dijkstra(seed):
     start, goal, cost = _problem(seed)
     optimum = dijkstra(start, goal, cost, MODEL, TOL, SMALL)
     assert math.isfinite(optimum)
-    result = plan(start, goal, cost, time_limit=None, max_expansions=300_000, lattice=FINE, airspace=SMALL)
+    result = plan(
+        start, goal, cost, time_limit=None, max_expansions=300_000, lattice=FINE, airspace=SMALL
+    )
     assert result.status == "optimal" and result.epsilon == 1.0
     assert result.cost == pytest.approx(optimum, rel=1e-9)
     dense, times = result.dense()
-    assert cost.path_cost(dense, times) == pytest.approx(result.cost, rel=1e-12)  # charged as Cost.path_cost
+    assert cost.path_cost(dense, times) == pytest.approx(
+        result.cost, rel=1e-12
+    )  # charged as Cost.path_cost
 
 
 @pytest.mark.parametrize("seed", [3, 4])
@@ -67,9 +83,13 @@ def test_levelled_tables_stay_below_the_exact_optimum(seed):
     for _ in range(2):
         start = np.array([0.0, 0.0, 1000.0, rng.uniform(-np.pi, np.pi)])
         ends = MODEL.rollout(start, rng.integers(0, MODEL.n_actions, int(rng.integers(3, 5))))
-        goal = ends[-1] + np.array([*rng.uniform(-200, 200, 2), rng.uniform(-10, 10), rng.uniform(-0.05, 0.05)])
+        goal = ends[-1] + np.array(
+            [*rng.uniform(-200, 200, 2), rng.uniform(-10, 10), rng.uniform(-0.05, 0.05)]
+        )
         optimum = dijkstra(start, goal, cost, MODEL, TOL, SMALL)
-        h_table = heading_cost_to_go(cost.routing, goal, TOL, MODEL, SMALL, config).lookup(start[None])[0]
+        h_table = heading_cost_to_go(cost.routing, goal, TOL, MODEL, SMALL, config).lookup(
+            start[None]
+        )[0]
         h_full = heuristic(start[None], start, goal, cost, airspace=SMALL, heading_table=config)[0]
         assert 0.0 < h_table <= optimum * (1 + 1e-9), (h_table, optimum)
         assert h_table <= h_full <= optimum * (1 + 1e-9), (h_full, optimum)
@@ -82,8 +102,14 @@ def test_levelled_airspace_table_bounds_every_state_of_its_cells():
     routing = _levelled_routing(rng)
     cell = np.array([2000.0, 2000.0, 250.0])
     whole, origin = airspace_cheapest(routing, cell, SMALL, routing_digest(routing))
-    states = np.column_stack([rng.uniform(-14_000, 14_000, 50_000), rng.uniform(-14_000, 14_000, 50_000),
-                              rng.uniform(300, 1700, 50_000), rng.uniform(-np.pi, np.pi, 50_000)])
+    states = np.column_stack(
+        [
+            rng.uniform(-14_000, 14_000, 50_000),
+            rng.uniform(-14_000, 14_000, 50_000),
+            rng.uniform(300, 1700, 50_000),
+            rng.uniform(-np.pi, np.pi, 50_000),
+        ]
+    )
     index = np.floor(states[:, :3] / cell).astype(np.int64) - origin
     bound = whole[tuple(index.T)]
     assert np.all(bound <= routing.values(states) + 1e-12)
@@ -93,7 +119,11 @@ def test_levelled_airspace_table_bounds_every_state_of_its_cells():
 
 
 def test_levels_must_nest_in_the_tables():
-    bad = RoutingGrid.from_weights(np.zeros(0, dtype=np.int64), np.zeros(0), grid=BASE,
-                                   coarse=(CoarseLevel((3, 3, 1, 1), 1.0),))
+    bad = RoutingGrid.from_weights(
+        np.zeros(0, dtype=np.int64),
+        np.zeros(0),
+        grid=BASE,
+        coarse=(CoarseLevel((3, 3, 1, 1), 1.0),),
+    )
     with pytest.raises(ValueError, match="does not nest"):
         airspace_cheapest(bad, np.array([2000.0, 2000.0, 250.0]), SMALL, routing_digest(bad))

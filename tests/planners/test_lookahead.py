@@ -70,8 +70,13 @@ def test_lookahead_equals_brute_force_rollouts_under_a_routing_cost(depth, lfpg_
 
 def test_lookahead_leaves_the_airspace_at_infinite_cost():
     space = Airspace(radius=20_000.0)
-    look = LookAhead(np.array([19_000.0, 0.0, 3000.0, 0.0]), np.array([0.0, 0.0, 0.0, np.pi]), None, depth=1,
-                     airspace=space)
+    look = LookAhead(
+        np.array([19_000.0, 0.0, 3000.0, 0.0]),
+        np.array([0.0, 0.0, 0.0, np.pi]),
+        None,
+        depth=1,
+        airspace=space,
+    )
     q, _ = look.actions(np.array([19_000.0, 0.0, 3000.0, 0.0]))  # heading east, out of the cylinder
     assert np.isinf(q).all()  # every primitive ends beyond 20 km (3 km of flight, 4 km turn radius)
 
@@ -100,7 +105,9 @@ def test_observation_wrapper_appends_the_features_and_passes_gymnasium_checks():
         assert gaps[np.argmin(np.where(allowed, q, np.inf))] == 0.0
         order = np.argsort(q[allowed], kind="stable")
         assert np.all(np.diff(gaps[allowed][order]) >= -1e-6) or gaps.max() == GAP_CAP
-        np.testing.assert_array_equal(obs[base + 15 : base + 30], (finishes & allowed).astype(np.float32))
+        np.testing.assert_array_equal(
+            obs[base + 15 : base + 30], (finishes & allowed).astype(np.float32)
+        )
         obs, _, term, trunc, info = env.step(int(np.argmin(np.where(allowed, q, np.inf))))
         if term or trunc:
             break
@@ -132,6 +139,11 @@ def test_features_stay_finite_where_every_sequence_leaves_the_airspace():
     env = CostToGoObservation(gymnasium.make("atc_env/Arrivals-v0", config={"max_cycles": 30}))
     env.reset(seed=0)
     core, agent = env.unwrapped.core, env.unwrapped.agent
-    core.world.states[core.world.index[agent]] = [129_500.0, 0.0, 3000.0, 0.0]  # heading out at the edge (130 km)
+    core.world.states[core.world.index[agent]] = [
+        129_500.0,
+        0.0,
+        3000.0,
+        0.0,
+    ]  # heading out at the edge (130 km)
     features = env.features()
     assert np.isfinite(features).all() and (features[:15] == GAP_CAP).all()

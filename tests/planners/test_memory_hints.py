@@ -64,7 +64,9 @@ def test_prefetch_changes_no_result_on_any_layout():
     # and the hint is really there: a read prefetch, kept in every cache level, of data
     for kernel in (_gather, _gather_column):
         llvm = kernel.inspect_llvm(kernel.signatures[0])
-        assert re.search(r"call void @llvm\.prefetch\.p0\(ptr [^,]+, i32 0, i32 3, i32 1\)", llvm), kernel
+        assert re.search(
+            r"call void @llvm\.prefetch\.p0\(ptr [^,]+, i32 0, i32 3, i32 1\)", llvm
+        ), kernel
 
 
 def test_prefetch_out_of_range_is_only_a_wasted_hint():

@@ -16,7 +16,10 @@ def test_public_names_are_the_owners_objects():
 
     assert planners.plan is arastar.plan and planners.planner_config is arastar.planner_config
     assert planners.heuristic is arastar.heuristic
-    assert planners.PlannerConfig is config.PlannerConfig and planners.DEFAULT_TOLERANCE is config.DEFAULT_TOLERANCE
+    assert (
+        planners.PlannerConfig is config.PlannerConfig
+        and planners.DEFAULT_TOLERANCE is config.DEFAULT_TOLERANCE
+    )
     assert planners.PlanResult is result.PlanResult and planners.PassRecord is result.PassRecord
     assert planners.release_search_memory is memory.release_search_memory
     assert planners.PlannerAgent is PlannerAgent
@@ -30,5 +33,7 @@ def test_unknown_names_are_an_attribute_error():
 
 def test_importing_the_package_loads_nothing_else():
     code = "import sys, planners; print(sorted(m for m in sys.modules if m.startswith(('planners.', 'numba'))))"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
     assert out.strip() == "[]"

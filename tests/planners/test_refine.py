@@ -16,7 +16,14 @@ MODEL = DubinsAirplane()
 
 def random_plan(rng: np.random.Generator, k: int, t0: float = 1_633_608_000.0):
     """A plan as the planner returns it: a rollout of k random primitives on a 30 s clock."""
-    start = np.array([rng.uniform(-8e4, 8e4), rng.uniform(-8e4, 8e4), rng.uniform(1000, 9000), rng.uniform(-math.pi, math.pi)])
+    start = np.array(
+        [
+            rng.uniform(-8e4, 8e4),
+            rng.uniform(-8e4, 8e4),
+            rng.uniform(1000, 9000),
+            rng.uniform(-math.pi, math.pi),
+        ]
+    )
     actions = rng.integers(0, MODEL.n_actions, k)
     states = MODEL.rollout(start, actions)
     times = t0 + MODEL.dt * np.arange(k + 1)
@@ -52,7 +59,9 @@ def test_refined_path_stays_close_to_the_exact_primitives():
     assert worst_xy < 5.0
     assert worst_z <= 6 * 30 * 4 / 27 + 1e-6
     assert worst_phi < 0.05
-    print(f"refine vs exact primitives: {worst_xy:.2f} m horizontal, {worst_z:.2f} m vertical, {worst_phi:.4f} rad")
+    print(
+        f"refine vs exact primitives: {worst_xy:.2f} m horizontal, {worst_z:.2f} m vertical, {worst_phi:.4f} rad"
+    )
 
 
 def test_straight_level_plan_is_refined_exactly():
@@ -68,7 +77,9 @@ def test_uneven_times_and_coarse_dt():
     states, times, actions = random_plan(np.random.default_rng(7), 4)
     dense, dense_t = refine(states, times, dt=45.0)  # coarser than the plan: knots still there
     assert set(times).issubset(set(dense_t.tolist()))
-    np.testing.assert_allclose(dense_t, np.unique(np.concatenate([times, times[0] + 45.0 * np.arange(3)])))
+    np.testing.assert_allclose(
+        dense_t, np.unique(np.concatenate([times, times[0] + 45.0 * np.arange(3)]))
+    )
     # a plan's last primitive stops early in the goal region: the last interval is 12 s, not 30 s
     states[-1] = MODEL.propagate(states[-2], actions[-1], 12.0)
     times = times.copy()
@@ -101,7 +112,9 @@ def test_refining_real_flights_recovers_the_recorded_path(lfpg_arrivals):
         dense, dense_t = refine(coarse.states, coarse.t, dt=1.0)
         recorded = flight.state_at(dense_t)
         err = np.linalg.norm(dense[:, :2] - recorded[:, :2], axis=1)
-        straight = np.column_stack([np.interp(dense_t, coarse.t, coarse.states[:, i]) for i in range(2)])
+        straight = np.column_stack(
+            [np.interp(dense_t, coarse.t, coarse.states[:, i]) for i in range(2)]
+        )
         err_straight = np.linalg.norm(straight - recorded[:, :2], axis=1)
         assert err.mean() < 0.5 * err_straight.mean()
         assert err.max() < 0.5 * err_straight.max()
