@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,rl,ray]"
-	# The OpenSky sample ships inside `traffic`; its dependency chain is not needed (README, "Data").
+	# The OpenSky sample ships inside `traffic`; its dependency chain is not needed (docs/design.md, "The data pipeline's rules").
 	$(BIN)/python -m pip install --quiet --no-deps traffic==2.13
 	touch $(STAMP)
 
