@@ -4,7 +4,7 @@ One definition, so that a plan the planner returns is a trajectory the environme
 agent fly to its goal: the planner never keeps a successor outside it, and the environments
 truncate an agent that leaves it. Heights are above the airport elevation (metres); the
 floor lies below 0 because barometric finals read -20 to -120 m in the embedded sample
-(README, "Data"), so 0 would reject recorded goals.
+(docs/design.md, "The data pipeline's rules"), so 0 would reject recorded goals.
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ from atc_env.units import wrap_angle
 
 @dataclass(frozen=True)
 class Airspace:
-    """A cylinder around the airport: horizontal `radius` (m), `floor` and `ceiling` (m above it)."""
+    """A cylinder around the airport: horizontal `radius` (m), `floor` and `ceiling` (m above
+    it)."""
 
     radius: float = (
         130_000.0  # m; the data crop is 60 NM (111 km), so every recorded start is inside
@@ -53,7 +54,8 @@ class Airspace:
         return (-r, r), (-r, r), (self.floor, self.ceiling)
 
     def contains(self, states: np.ndarray) -> np.ndarray:
-        """Whether positions lie inside (boundary included; NaN is outside).  (..., >=3) -> (...) bool"""
+        """Whether positions lie inside (boundary included; NaN is outside).
+        (..., >=3) -> (...) bool"""
         s = np.asarray(states, dtype=np.float64)
         return (
             (np.hypot(s[..., 0], s[..., 1]) <= self.radius)
@@ -70,8 +72,10 @@ class Airspace:
         s = np.asarray(state, dtype=np.float64)
         if not bool(self.contains(s)):
             raise ValueError(
-                f"{name} at x={s[0]:.0f} m, y={s[1]:.0f} m, z={s[2]:.0f} m lies outside the airspace "
-                f"(radius {self.radius:.0f} m, floor {self.floor:.0f} m, ceiling {self.ceiling:.0f} m); "
+                f"{name} at x={s[0]:.0f} m, y={s[1]:.0f} m, z={s[2]:.0f} m "
+                "lies outside the airspace "
+                f"(radius {self.radius:.0f} m, floor {self.floor:.0f} m, "
+                f"ceiling {self.ceiling:.0f} m); "
                 "pass a larger atc_env.airspace.Airspace"
             )
 

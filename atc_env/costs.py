@@ -11,10 +11,11 @@ primitive; the environment's reward and drawing read the same values. Three piec
   lattice cells as the paper's thresholds are (60 cells each at the initial 7.5 km / 3 km).
   Other aircraft move on a clock; their positions are interpolated linearly in time, and an
   aircraft contributes nothing where either bracketing sample is NaN or outside the clock.
-  Optional hard minima (`hard_xy`, `hard_z`, e.g. the 3 NM / 1,000 ft of atc_env/separation.py): a
-  position closer than both to aircraft k at a time >= `hard_from[k]` costs +inf, so the planner
-  never expands it (a hard constraint under the soft cylinder). `hard_from` lets a plan leave a
-  minimum it starts in (planners/agents/agent.py sets it); -inf (the default) makes it hard throughout.
+  Optional hard minima (`hard_xy`, `hard_z`, e.g. the 3 NM / 1,000 ft of
+  atc_env/separation.py): a position closer than both to aircraft k at a time >= `hard_from[k]`
+  costs +inf, so the planner never expands it (a hard constraint under the soft cylinder).
+  `hard_from` lets a plan leave a minimum it starts in (planners/agents/agent.py sets it); -inf
+  (the default) makes it hard throughout.
 - `Cost(routing=None, separation=None)`: the composition; `Cost()` is path length only.
 
 `Cost.arrays()` flattens a cost into the tuple of arrays that `cost_rate_nb(x, y, z, phi, t,
@@ -81,7 +82,8 @@ class SeparationCylinders:
             hf = np.asarray(self.hard_from, dtype=np.float64)
             if hf.shape != (pos.shape[0],) or np.any(np.isnan(hf)):
                 raise ValueError(
-                    f"hard_from must hold one time (UNIX s, -inf allowed) per aircraft, got shape {hf.shape}"
+                    "hard_from must hold one time (UNIX s, -inf allowed) per aircraft, "
+                    f"got shape {hf.shape}"
                 )
         if clock.ndim != 1 or clock.dtype != np.float64 or clock.shape[0] < 1:
             raise ValueError("clock must be a non-empty 1-D float64 array")

@@ -7,14 +7,14 @@ with `slow_speeds`, the horizontal speed v), held for one primitive of dt second
     x' = v cos(phi),  y' = v sin(phi),  z' = u_z,  phi' = u_phi
 
 v is `speed` unless the model also has slower speeds: an aircraft that must fall in behind
-another then slows down instead of flying a detour, as controllers have arrivals do (README,
-"Separation"). A primitive at a slow speed v flies the same manoeuvre as the one at `speed`,
-slower: its turn and climb rates are scaled by v / speed, so it draws the same arc and climbs
-at the same gradient and ends v / speed of the way along it. The geometric limits the
-planner's lower bounds rest on (the tightest radius, the steepest gradient) are those of the
-constant-speed model. A primitive is propagated in closed form (a constant-turn arc), so states stay
-continuous and exact; the lattice cell only serves duplicate detection, as in Hybrid A*.
-Primitive `a` is `(speed_index * len(turn_rates) + turn_index) * len(climb_rates) +
+another then slows down instead of flying a detour, as controllers have arrivals do
+(docs/design.md, "Keeping separation"). A primitive at a slow speed v flies the same manoeuvre
+as the one at `speed`, slower: its turn and climb rates are scaled by v / speed, so it draws the
+same arc and climbs at the same gradient and ends v / speed of the way along it. The geometric
+limits the planner's lower bounds rest on (the tightest radius, the steepest gradient) are those
+of the constant-speed model. A primitive is propagated in closed form (a constant-turn arc), so
+states stay continuous and exact; the lattice cell only serves duplicate detection, as in
+Hybrid A*. Primitive `a` is `(speed_index * len(turn_rates) + turn_index) * len(climb_rates) +
 climb_index`, speed index 0 being `speed`: without slow speeds, `turn_index *
 len(climb_rates) + climb_index`. `arc_step_nb` is the same step as a scalar numba kernel for
 search loops.
@@ -69,7 +69,8 @@ class DubinsAirplane:
         object.__setattr__(self, "slow_speeds", tuple(float(v) for v in self.slow_speeds))
         if not all(math.isfinite(v) and 0 < v < self.speed for v in self.slow_speeds):
             raise ValueError(
-                f"slow_speeds must lie strictly between 0 and speed ({self.speed} m/s), got {self.slow_speeds}"
+                f"slow_speeds must lie strictly between 0 and speed ({self.speed} m/s), "
+                f"got {self.slow_speeds}"
             )
         if len(set(self.slow_speeds)) != len(self.slow_speeds):
             raise ValueError(f"slow_speeds must differ from each other, got {self.slow_speeds}")

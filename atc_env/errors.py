@@ -132,7 +132,8 @@ def require_number(
 
 
 def _matches(annotation: str, value: Any) -> bool:
-    """Does a JSON value fit a dataclass field's annotation ("int | None", "tuple[float, float]")?"""
+    """Does a JSON value fit a dataclass field's annotation ("int | None",
+    "tuple[float, float]")?"""
     for option in (a.strip() for a in annotation.split("|")):
         if option == "None" and value is None:
             return True
@@ -192,7 +193,8 @@ def dataclass_from_json(cls: type, data: Any, path: str | Path, where: str) -> A
 
 
 def output_folder(out: str | Path, what: str = "output folder") -> Path:
-    """`out` as a folder, created if need be; an existing file or an uncreatable path is an InputError."""
+    """`out` as a folder, created if need be; an existing file or an uncreatable path is an
+    InputError."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError("is a file; --out must name a folder (new or existing)", out)

@@ -8,7 +8,8 @@ the bearing to [-pi, pi).
 A cell packs into one int64 key, 16 bits per axis with an offset of 2**15, so any cell within
 +-32,767 cells of the origin is exact (about +-4,000 km at 125 m). `KeyIndex` maps keys to
 dense rows with open addressing; it never shares a row between two cells (hashing cells into
-buckets did, docs/architecture.md, "Design facts"). Its arrays are plain numpy so numba loops read them directly.
+buckets did, docs/architecture.md, "Design facts"). Its arrays are plain numpy so numba loops
+read them directly.
 """
 
 from __future__ import annotations
@@ -240,8 +241,8 @@ def pack_level_cells(level: int, cells: np.ndarray) -> np.ndarray:
     c = np.array(cells, dtype=np.int64, copy=True)
     if np.any((c[..., 3] < -LEVEL_SPAN // 2) | (c[..., 3] >= LEVEL_SPAN // 2)):
         raise ValueError(
-            f"bearing cell index outside [-{LEVEL_SPAN // 2}, {LEVEL_SPAN // 2}): too fine a bearing "
-            "cell for a routing level"
+            f"bearing cell index outside [-{LEVEL_SPAN // 2}, {LEVEL_SPAN // 2}): "
+            "too fine a bearing cell for a routing level"
         )
     c[..., 3] += level << LEVEL_SHIFT
     return pack_cells(c)

@@ -72,7 +72,8 @@ class CoarseLevel:
             isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1 for v in f
         ):
             raise ValueError(
-                f"a coarse level's factor must be four whole numbers >= 1 (x, y, z, bearing), got {self.factor!r}"
+                "a coarse level's factor must be four whole numbers >= 1 (x, y, z, bearing), "
+                f"got {self.factor!r}"
             )
         object.__setattr__(self, "factor", tuple(int(v) for v in f))
         if not (math.isfinite(self.default) and self.default >= 0):

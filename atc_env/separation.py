@@ -9,8 +9,8 @@ reports (`SeparationTracker` below) all call it.
 
 Conflict prediction: closest point of approach (CPA) of two aircraft flying straight lines,
 the one place the project predicts a loss of separation before it happens; the env infos
-(atc_env/envs/arrivals.py), the planner agents' look-ahead (planners/agents/agent.py) and the separation
-reports (`SeparationTracker`) all call it. The rule is BlueSky's state-based detection
+(atc_env/envs/arrivals.py), the planner agents' look-ahead (planners/agents/agent.py) and the
+separation reports (`SeparationTracker`) all call it. The rule is BlueSky's state-based detection
 (`bluesky/traffic/asas/statebased.py`): extrapolate both aircraft along their current velocity;
 the horizontal distance |d + w t| (d relative position, w relative velocity) is smallest at
 t_cpa = -d.w / |w|^2; the pair is *in conflict* when the time interval in which it is closer than
@@ -142,7 +142,8 @@ def cpa_pairs(
 
 @numba.njit(cache=True)
 def _cpa_many(d, w, lookahead, min_xy, min_z, out):
-    """The closed form per pair (rows of d, w); out (6, N): t_cpa, d_cpa, dz_cpa, t_in, t_out, conflict."""
+    """The closed form per pair (rows of d, w); out (6, N): t_cpa, d_cpa, dz_cpa, t_in, t_out,
+    conflict."""
     for n in range(d.shape[0]):
         _cpa_one(
             d[n, 0],
@@ -178,7 +179,8 @@ def _cpa_grid(pa, va, pb, vb, lookahead, min_xy, min_z, out):
 
 @numba.njit(cache=True, inline="always")
 def _cpa_one(dx, dy, dz, wx, wy, wz, lookahead, min_xy, min_z, res):
-    """One pair: relative position d, velocity w -> res[:] = t_cpa, d_cpa, dz_cpa, t_in, t_out, conflict."""
+    """One pair: relative position d, velocity w -> res[:] = t_cpa, d_cpa, dz_cpa, t_in, t_out,
+    conflict."""
     r2 = min_xy * min_xy
     w2 = wx * wx + wy * wy
     moving = w2 > 1e-12

@@ -2,8 +2,9 @@
 
 For every pair of recorded arrivals airborne together, the closest horizontal distance over the
 times both are within the vertical minimum (1,000 ft) of each other (`closest_approach`,
-atc_env/separation.py), on a common clock (`synchronize`, 5 s by default). Pairs that come no closer than `max_range` (30 km)
-never interact and are left out. Each pair is put in the flow phase of its closest moment:
+atc_env/separation.py), on a common clock (`synchronize`, 5 s by default). Pairs that come no
+closer than `max_range` (30 km) never interact and are left out. Each pair is put in the flow
+phase of its closest moment:
 
 - final: within 25 km of the landing runway's threshold and heading within 30 deg of the
   landing direction (the intercept and the final approach);
@@ -35,7 +36,8 @@ DOWNWIND_RANGE, DOWNWIND_HEADING = 45_000.0, np.radians(45.0)
 def flow_phase(
     states: np.ndarray, threshold: tuple[float, float], landing_phi: float
 ) -> np.ndarray:
-    """Phase index (into PHASES) of states (N, 4) flying to a runway threshold (x, y) landing along phi."""
+    """Phase index (into PHASES) of states (N, 4) flying to a runway threshold (x, y) landing
+    along phi."""
     s = np.asarray(states, dtype=np.float64)
     dist = np.hypot(s[:, 0] - threshold[0], s[:, 1] - threshold[1])
     off = np.abs(wrap_angle(s[:, 3] - landing_phi))

@@ -95,14 +95,16 @@ def main() -> None:
     )
 
     print(
-        f"LFPG, embedded sample: {len(states):,} rows -> {len(cleaned):,} cleaned -> {len(segments)} flights -> {len(flights)} arrivals"
+        f"LFPG, embedded sample: {len(states):,} rows -> {len(cleaned):,} cleaned "
+        f"-> {len(segments)} flights -> {len(flights)} arrivals"
     )
     print(f"  read (gzip JSON -> schema)   {t_read:7.3f} s")
     print(f"  clean                        {t_clean:7.3f} s")
     print(f"  segment + ENU + filter       {t_seg:7.3f} s")
     print(f"  detect + runway              {t_detect:7.3f} s")
     print(
-        f"  splines ({points:,} points)    {t_fit:7.3f} s   ({1e6 * t_fit / points:.2f} us/point; ratio to read {t_fit / t_read:.2f})"
+        f"  splines ({points:,} points)    {t_fit:7.3f} s   "
+        f"({1e6 * t_fit / points:.2f} us/point; ratio to read {t_fit / t_read:.2f})"
     )
     print(f"  load_arrivals, cache off     {t_total:7.3f} s")
     print(
@@ -110,7 +112,8 @@ def main() -> None:
     )
     print(
         f"ENU of 1e6 points: pyproj {t_pyproj:.3f} s, closed-form numpy {t_numpy:.3f} s "
-        f"(ratio numpy/pyproj {t_numpy / t_pyproj:.2f}), max difference {np.abs(enu - ref).max() * 1000:.2e} mm"
+        f"(ratio numpy/pyproj {t_numpy / t_pyproj:.2f}), "
+        f"max difference {np.abs(enu - ref).max() * 1000:.2e} mm"
     )
 
 

@@ -96,7 +96,8 @@ def main() -> None:
     env = arrivals.parallel_env(**WINDOW)
     env.reset(seed=0)
     print(
-        f"window: {len(env.possible_agents)} agents, {len(env.replay_names)} replayed, max_cycles {WINDOW['max_cycles']}"
+        f"window: {len(env.possible_agents)} agents, {len(env.replay_names)} replayed, "
+        f"max_cycles {WINDOW['max_cycles']}"
     )
     par, aec = parallel_rate(), aec_rate()
     print(f"parallel env : {par:10,.0f} agent-steps/s  (target >= 10,000)")
@@ -109,7 +110,8 @@ def main() -> None:
     for depth in (1, 2):
         rate = single_rate(lookahead=depth)
         print(
-            f"  + look-ahead features, depth {depth}: {rate:8,.0f} steps/s ({single / rate:.1f}x slower)"
+            f"  + look-ahead features, depth {depth}: {rate:8,.0f} steps/s "
+            f"({single / rate:.1f}x slower)"
         )
     fps = frame_rate()
     print(f"render 600x600 rgb_array, step + frame: {fps:6.1f} frames/s  (target >= 25)")

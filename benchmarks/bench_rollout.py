@@ -60,26 +60,32 @@ def main() -> None:
     n = len(mine["agents"])
     speeds = ", ".join(f"{v:g}" for v in (100.0, *slow))
     print(
-        f"\n{args.airport}, {n} arrivals, every one a planner agent ({args.max_expansions:,} expansions a plan, "
+        f"\n{args.airport}, {n} arrivals, every one a planner agent "
+        f"({args.max_expansions:,} expansions a plan, "
         f"speeds {speeds} m/s)"
     )
     print(
-        f"separated (minima, J_o, look-ahead{', speeds' if slow else ''}): {mine['seconds']:8.1f} s, {mine['seconds_per_aircraft']:6.2f} s/aircraft,"
+        f"separated (minima, J_o, look-ahead{', speeds' if slow else ''}): "
+        f"{mine['seconds']:8.1f} s, {mine['seconds_per_aircraft']:6.2f} s/aircraft,"
         f" {sum(a['plans'] for a in mine['agents'])} plans"
     )
     print(
-        f"routing only (baseline, same run)         : {base['seconds']:8.1f} s, {base['seconds_per_aircraft']:6.2f} s/aircraft,"
+        "routing only (baseline, same run)         : "
+        f"{base['seconds']:8.1f} s, {base['seconds_per_aircraft']:6.2f} s/aircraft,"
         f" {sum(a['plans'] for a in base['agents'])} plans"
     )
     print(
-        f"ratio                                     : {mine['seconds'] / max(base['seconds'], 1e-9):8.2f}x"
+        "ratio                                     : "
+        f"{mine['seconds'] / max(base['seconds'], 1e-9):8.2f}x"
     )
     print(
         f"pairs in loss of separation: separated {sum(mine['loss_counts'].values())}, routing only "
-        f"{sum(base['loss_counts'].values())}, recordings {sum(mine['recordings']['loss_counts'].values())}"
+        f"{sum(base['loss_counts'].values())}, "
+        f"recordings {sum(mine['recordings']['loss_counts'].values())}"
     )
     print(
-        f"path difference to the recordings: separated / routing only = {mine['path_difference_ratio_to_routing_only']:.3f}"
+        "path difference to the recordings: separated / routing only = "
+        f"{mine['path_difference_ratio_to_routing_only']:.3f}"
     )
 
 

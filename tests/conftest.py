@@ -36,7 +36,8 @@ HANG_S = (
 
 @contextmanager
 def no_hang(seconds: int = HANG_S):
-    """Fail a case that runs longer than `seconds` (SIGALRM: a hang never returns to hypothesis's deadline)."""
+    """Fail a case that runs longer than `seconds` (SIGALRM: a hang never returns to hypothesis's
+    deadline)."""
 
     def fail(signum, frame):
         raise AssertionError(f"hang: a case ran for more than {seconds} s")
@@ -64,7 +65,8 @@ def lfpo_arrivals():
 
 @pytest.fixture(scope="session")
 def busy_two(lfpg_arrivals):
-    """Two LFPG arrivals airborne together (the second appears later), others replayed: env settings."""
+    """Two LFPG arrivals airborne together (the second appears later), others replayed: env
+    settings."""
     f0 = lfpg_arrivals[1]
     overlap = [i for i, f in enumerate(lfpg_arrivals) if f0.t0 < f.t0 < f0.t1 - 300]
     return {

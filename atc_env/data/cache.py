@@ -105,7 +105,8 @@ def _prune_cache(keep: Path) -> None:
 
 
 def flight_arrays(flights: list[Flight]) -> tuple[dict[str, np.ndarray], list[dict]]:
-    """Flights as plain arrays and JSON metadata (a cache entry; `flights_from_arrays` reads them)."""
+    """Flights as plain arrays and JSON metadata (a cache entry; `flights_from_arrays` reads
+    them)."""
     arrays: dict[str, np.ndarray] = {}
     meta = []
     for i, f in enumerate(flights):
@@ -151,7 +152,8 @@ def flights_from_arrays(data, meta: list[dict]) -> list[Flight]:
 
 
 def save_arrivals(path: Path, found: tuple[list[Flight], LoadReport]) -> None:
-    """Store a table's arrivals and report as the entry `path`; entries of other code versions go."""
+    """Store a table's arrivals and report as the entry `path`; entries of other code versions
+    go."""
     flights, report = found
     arrays, meta = flight_arrays(flights)
     arrays["meta"] = np.array(json.dumps(meta))

@@ -75,7 +75,8 @@ class ArrivalOptions:
             not MIN_SAMPLE_DT <= self.sample_dt <= MAX_SAMPLE_DT
         ):  # a flight of an hour at 1e-6 s would be 3.6e9 samples
             raise InputError(
-                f"arrival option sample_dt must lie in [{MIN_SAMPLE_DT}, {MAX_SAMPLE_DT:g}] s, got {self.sample_dt!r}"
+                f"arrival option sample_dt must lie in [{MIN_SAMPLE_DT}, {MAX_SAMPLE_DT:g}] s, "
+                f"got {self.sample_dt!r}"
             )
         for name in (
             "max_gap_s",
@@ -105,7 +106,9 @@ DROP_REASONS = {
     "bad_coordinates": "with latitude outside [-90, 90] or longitude outside [-180, 180]",
     "bad_time": "with a time before 1990 or after 2100",
     "duplicate_time": "repeating an aircraft's time",
-    "conflicting_time": "conflicting with another copy of an aircraft's time (the copy nearest its track kept)",
+    "conflicting_time": (
+        "conflicting with another copy of an aircraft's time (the copy nearest its track kept)"
+    ),
     "stale": "repeating the previous position (stale vectors)",
     "bad_altitude": "with an altitude outside the options' bounds",
 }
@@ -256,7 +259,8 @@ def _keep(
 
 
 def clean_states(states: pd.DataFrame, options: ArrivalOptions = ArrivalOptions()) -> pd.DataFrame:
-    """Drop on-ground rows, missing and impossible values, duplicates and stale repeated positions."""
+    """Drop on-ground rows, missing and impossible values, duplicates and stale repeated
+    positions."""
     return clean_states_counted(states, options)[0]
 
 
@@ -279,6 +283,7 @@ class LoadReport:
 
     def line(self) -> str:
         return (
-            f"{self.source}: {describe_drops(self.rows, self.drops)}; {self.examined} flight(s) examined, "
+            f"{self.source}: {describe_drops(self.rows, self.drops)}; "
+            f"{self.examined} flight(s) examined, "
             f"{self.arrivals} complete arrival(s)"
         )

@@ -44,8 +44,10 @@ def _checked(
     if not flights:
         raise InputError(
             f"no complete arrivals at {info.icao}: {report.examined} flight(s) examined, none "
-            f"started >= {opts.start_min_distance_m / 1000:.0f} km out above {opts.start_min_height_m:.0f} m "
-            f"and ended on a final to one of its runways ({describe_drops(report.rows, report.drops)})",
+            f"started >= {opts.start_min_distance_m / 1000:.0f} km out "
+            f"above {opts.start_min_height_m:.0f} m "
+            "and ended on a final to one of its runways "
+            f"({describe_drops(report.rows, report.drops)})",
             source,
         )
     return flights
@@ -60,8 +62,10 @@ def _metres_in_feet(states, cleaned, info: Airport, opts: ArrivalOptions, source
     as_metres, _ = arrivals_of(cleaned.assign(alt_m=cleaned["alt_m"].to_numpy() / FT), info, opts)
     if as_metres:
         raise InputError(
-            f"no complete arrivals at {info.icao} with column {column!r} read as feet (the traffic schema's unit), but "
-            f"{len(as_metres)} with it read as metres: it holds metres; convert it to feet (metres / {FT}), or name "
+            f"no complete arrivals at {info.icao} with column {column!r} read as feet "
+            "(the traffic schema's unit), but "
+            f"{len(as_metres)} with it read as metres: it holds metres; "
+            f"convert it to feet (metres / {FT}), or name "
             "it baroaltitude (OpenSky's schema, metres)",
             source,
         )
@@ -100,7 +104,8 @@ def load_arrivals_report(
     unknown = sorted(set(options) - valid)
     if unknown:
         raise InputError(
-            f"load_arrivals: unknown option(s) {', '.join(unknown)}; known: {', '.join(sorted(valid))}"
+            f"load_arrivals: unknown option(s) {', '.join(unknown)}; "
+            f"known: {', '.join(sorted(valid))}"
         )
     opts = ArrivalOptions(**options)
     info = airport if isinstance(airport, Airport) else get_airport(airport)

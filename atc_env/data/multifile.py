@@ -1,4 +1,5 @@
-"""Many state-vector files read as one table: a directory or a glob (a month of hourly OpenSky tables).
+"""Many state-vector files read as one table: a directory or a glob (a month of hourly OpenSky
+tables).
 
 Each file is read, normalised and checked on its own (in parallel when the caller passes a
 `mapper`; `atc_env` itself starts no processes), and its arrivals are found there too, except for
@@ -52,7 +53,8 @@ def is_many(path) -> bool:
 
 
 def table_files(path) -> list[Path]:
-    """The state-vector files of a directory (its tables, not recursive) or a glob, sorted by name."""
+    """The state-vector files of a directory (its tables, not recursive) or a glob, sorted by
+    name."""
     text = str(path)
     if Path(path).is_dir():
         files = [
@@ -191,7 +193,10 @@ def _part_file(source: Path, airport: Airport, opts: ArrivalOptions, everything:
     return (
         cache_dir()
         / "parts"
-        / f"part-{airport.icao}-{code_version()}-{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
+        / (
+            f"part-{airport.icao}-{code_version()}-"
+            f"{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
+        )
     )
 
 

@@ -76,16 +76,17 @@ def _table_bytes(path: Path, gzipped: bool) -> tuple[bytes, int]:
     return data, 0
 
 
-# A state-vector table has about 10 (traffic) to 17 (OpenSky) columns; a header this wide is no such
-# table, and pandas would take minutes and gigabytes to build its empty frame (400,000 columns: 41 s).
+# A state-vector table has about 10 (traffic) to 17 (OpenSky) columns; a header this wide is no
+# such table, and pandas would take minutes and gigabytes to build its empty frame (400,000
+# columns: 41 s).
 MAX_COLUMNS = 1_000
 
 
 def _too_wide(count: int, path: Path) -> None:
     if count > MAX_COLUMNS:
         raise InputError(
-            f"the header has {count:,} columns, more than the {MAX_COLUMNS:,} a state-vector table may "
-            "have (the traffic and OpenSky schemas have under 20)",
+            f"the header has {count:,} columns, more than the {MAX_COLUMNS:,} "
+            "a state-vector table may have (the traffic and OpenSky schemas have under 20)",
             path,
         )
 
@@ -169,8 +170,8 @@ def _unix_seconds(column: pd.Series, name: str, source: str) -> np.ndarray:
         # sizeable share of each is a table that mixes units, which no threshold can repair.
         if min(in_ms, in_s) >= max(2, 0.01 * plausible.shape[0]):
             raise InputError(
-                f"column {name!r} mixes epoch seconds ({in_s} rows) and milliseconds ({in_ms} rows): "
-                "convert it to one unit",
+                f"column {name!r} mixes epoch seconds ({in_s} rows) "
+                f"and milliseconds ({in_ms} rows): convert it to one unit",
                 source,
             )
         return values * (1e-3 if in_ms > in_s else 1.0)
@@ -236,14 +237,17 @@ def _check_altitude_unit(
     if feet:
         raise InputError(
             f"column {column!r} (feet, the traffic schema) puts a tenth of the airborne rows above "
-            f"{PLAUSIBLE_CEILING_M / FT:,.0f} ft ({PLAUSIBLE_CEILING_M:,.0f} m; 90th percentile {high / FT:,.0f} ft), "
+            f"{PLAUSIBLE_CEILING_M / FT:,.0f} ft ({PLAUSIBLE_CEILING_M:,.0f} m; "
+            f"90th percentile {high / FT:,.0f} ft), "
             "higher than aircraft fly: give the altitudes in feet",
             source,
         )
     raise InputError(
         f"column {column!r} (metres, OpenSky's schema) puts a tenth of the airborne rows above "
-        f"{PLAUSIBLE_CEILING_M:,.0f} m (90th percentile {high:,.0f}), higher than aircraft fly: it seems to hold "
-        f"feet; convert it to metres (feet x {FT}), or name it altitude (the traffic schema, feet)",
+        f"{PLAUSIBLE_CEILING_M:,.0f} m (90th percentile {high:,.0f}), "
+        "higher than aircraft fly: it seems to hold "
+        f"feet; convert it to metres (feet x {FT}), "
+        "or name it altitude (the traffic schema, feet)",
         source,
     )
 
@@ -252,7 +256,8 @@ def normalize_states(table: pd.DataFrame, source: str = "table") -> pd.DataFrame
     """A state-vector table (traffic or OpenSky column names) -> the internal schema.
 
     `attrs["altitude"]` names the altitude column and its unit ("altitude", "ft"), or
-    ("baroaltitude", "m"); a column whose airborne altitudes are higher than aircraft fly is refused.
+    ("baroaltitude", "m"); a column whose airborne altitudes are higher than aircraft fly is
+    refused.
     """
     if len(table) == 0:
         raise InputError("the state-vector table is empty (no rows)", source)
@@ -337,7 +342,8 @@ def table_source(path: str | os.PathLike | None) -> Path:
     source = Path(path)
     if source.is_dir():
         raise InputError(
-            "is a directory; --data must name a state-vector file (csv, csv.gz, parquet, json(.gz))",
+            "is a directory; --data must name a state-vector file "
+            "(csv, csv.gz, parquet, json(.gz))",
             source,
         )
     if not source.is_file():

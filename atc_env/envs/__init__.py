@@ -3,10 +3,11 @@
 `arrivals` holds the multi-agent `ArrivalsParallelEnv` and its card (the module docstring),
 `arrivals_v0` the versioned import PettingZoo users write (`from atc_env.envs import arrivals_v0`),
 `single` the one-aircraft gymnasium view `SingleArrivalEnv`. Below them: `config`
-(`ArrivalsConfig`), `world` (the replay and the agents' motion), `observation` and `infos` (what
-an agent sees and is told), `rewards` (the reward's parts and terminal bound) and `render` (the
-pictures, which import nothing of the env). Names are imported on first use, so importing the
-package loads none of them (`atc_env.envs.render` stays free of the env).
+(`ArrivalsConfig`), `world` (the replay and the agents' motion), `step` (the helpers of the
+parallel env's `step()`), `observation` and `infos` (what an agent sees and is told), `rewards`
+(the reward's parts and terminal bound) and `render` (the pictures, which import nothing of the
+env). Names are imported on first use, so importing the package loads none of them
+(`atc_env.envs.render` stays free of the env).
 """
 
 from __future__ import annotations

@@ -20,9 +20,9 @@ step is one motion primitive (30 s by default); the whole world moves together, 
 
 Every agent must reach its recorded final state: it **terminates** when any of the primitive's
 sample points lies in the goal region (+-500 m, +-500 m, +-25 m, +-0.125 rad by default) and
-stops at the first such point (where `planners.search.arastar.plan` ends a plan). It is **truncated**
-when it leaves the `Airspace` (atc_env/airspace.py: radius, floor, ceiling) or the episode runs
-out of cycles. Replayed aircraft follow their recording and vanish when it ends.
+stops at the first such point (where `planners.search.arastar.plan` ends a plan). It is
+**truncated** when it leaves the `Airspace` (atc_env/airspace.py: radius, floor, ceiling) or the
+episode runs out of cycles. Replayed aircraft follow their recording and vanish when it ends.
 
 Two agent sets (`fixed_agents`):
 - `True` (default, what MARL tooling such as SuperSuit's vector envs needs): every agent is
@@ -43,13 +43,13 @@ arrivals_v0.parallel_env(airport="LFPG", path=None, start=None, duration=3600.0,
 
 Every field of `ArrivalsConfig` (atc_env/envs/config.py) is a keyword; or pass `config=` an
 `ArrivalsConfig` or a dict of its fields (keywords then override it). `airport`, `path`
-(OpenSky-style state vectors; None: the embedded sample), `start` (UNIX s or ISO 8601 UTC) and `duration` (s) choose the time window:
-every flight airborne in it takes part. `agents`: an int n, one callsign, or a tuple of
-callsigns, icao24 codes or flight indices; asking for more than the window holds is an error
-that says how many it holds. `replay_others`: replay the other flights of the window. `cost`:
-an `atc_env.costs.Cost` (load a trained one with `irl.load_cost(DIR)`; one learned at another
-airport only with `allow_other_airport=True`) or None for path length only. `airspace`: an
-`atc_env.airspace.Airspace` or a dict of its fields.
+(OpenSky-style state vectors; None: the embedded sample), `start` (UNIX s or ISO 8601 UTC) and
+`duration` (s) choose the time window: every flight airborne in it takes part. `agents`: an
+int n, one callsign, or a tuple of callsigns, icao24 codes or flight indices; asking for more
+than the window holds is an error that says how many it holds. `replay_others`: replay the other
+flights of the window. `cost`: an `atc_env.costs.Cost` (load a trained one with
+`irl.load_cost(DIR)`; one learned at another airport only with `allow_other_airport=True`) or
+None for path length only. `airspace`: an `atc_env.airspace.Airspace` or a dict of its fields.
 
 Reset options: a dict or None; `start` (a window start for this episode); unknown keys are
 ignored with a warning, as PettingZoo's API test passes `{"options": 1}`. `set_window(start,
@@ -112,8 +112,17 @@ from atc_env.data.airports import get_airport
 from atc_env.envs.config import ArrivalsConfig, start_seconds
 from atc_env.envs.infos import agent_infos
 from atc_env.envs.limits import check_action, check_reset_options, check_seed
-from atc_env.envs.observation import OBS_BOUND, observation_size, observations
-from atc_env.envs.rewards import PARTS, cost_to_go_bound, primitive_costs
+from atc_env.envs.observation import OBS_BOUND, observation_size
+from atc_env.envs.rewards import cost_to_go_bound
+from atc_env.envs.step import (
+    advance,
+    agent_observations,
+    check_actions,
+    results,
+    reward_parts,
+    terminations,
+    truncations,
+)
 from atc_env.envs.world import World
 from atc_env.separation import separation_lost
 
@@ -184,7 +193,8 @@ class ArrivalsParallelEnv(ParallelEnv):
         if duration is not None and duration != self.config.duration:
             self.config = replace(self.config, duration=duration)
         self.world.configure(start, agents, self.config.duration)
-        # Spaces are built once per agent name and kept (PettingZoo's tests compare them by identity).
+        # Spaces are built once per agent name and kept (PettingZoo's tests compare them by
+        # identity).
         n_obs = observation_size(self.config.k_nearest)
         for name in self.possible_agents:
             if name not in self._space_cache:
@@ -207,7 +217,8 @@ class ArrivalsParallelEnv(ParallelEnv):
         start = start_seconds(options.pop("start", None), "reset option start")
         if options:
             warnings.warn(
-                f"reset option(s) {sorted(options, key=str)} unknown to the arrivals env, ignored; it takes: start",
+                f"reset option(s) {sorted(options, key=str)} unknown to the arrivals env, "
+                "ignored; it takes: start",
                 stacklevel=2,
             )
         if (
@@ -227,26 +238,28 @@ class ArrivalsParallelEnv(ParallelEnv):
         self.world.restart(self.np_random, np.asarray(self.config.start_noise, dtype=np.float64))
         self.agents = [self.possible_agents[a] for a in np.flatnonzero(self.world.alive)]
         pool = self.world.pool()
-        observations = self._observations(self.agents, pool)
+        observations = agent_observations(self.world, self.config, self.agents, pool)
         infos = agent_infos(self.world, self.config, self.agents, {}, pool)
         self._record_trails()
         return observations, infos
 
     def step(self, actions: dict[str, Any]):
-        acting, act = self._check_actions(actions)
-        before = self.world.states[acting].copy()
-        samples, reached = self.world.fly(acting, act)
-        terminated = self._terminations(acting, reached)
-        truncated = self._truncations(acting, terminated)
-        parts = self._rewards(acting, before, samples, terminated, truncated)
-        self.world.finish(acting[terminated | truncated])
-        new = self._advance()
-        results = self._results(acting, new, parts, terminated, truncated)
-        self.agents = [self.possible_agents[a] for a in np.flatnonzero(self.world.alive)]
+        """highway-env's AbstractEnv.step template; the helpers: atc_env/envs/step.py."""
+        world, cfg = self.world, self.config
+        acting, act = check_actions(world, actions, self.agents)
+        before = world.states[acting].copy()
+        samples, reached = world.fly(acting, act)
+        terminated = terminations(world, acting, reached)
+        truncated = truncations(world, cfg, acting, terminated)
+        parts = reward_parts(world, cfg, acting, before, samples, terminated, truncated)
+        world.finish(acting[terminated | truncated])
+        new = advance(world, cfg)
+        out = results(world, cfg, acting, new, parts, terminated, truncated)
+        self.agents = [self.possible_agents[a] for a in np.flatnonzero(world.alive)]
         self._record_trails()
         if self.render_mode == "human":
             self.render()
-        return results
+        return out
 
     def render(self):
         if self.render_mode is None:
@@ -263,7 +276,8 @@ class ArrivalsParallelEnv(ParallelEnv):
             self._renderer = None
 
     def state(self) -> np.ndarray:
-        """Global state: every agent's (x, y, z, phi) in possible_agents order, NaN if absent.  (A, 4)"""
+        """Global state: every agent's (x, y, z, phi) in possible_agents order, NaN if absent.
+        (A, 4)"""
         out = np.full((len(self.possible_agents), 4), np.nan)
         out[self.world.alive] = self.world.states[self.world.alive]
         return out
@@ -291,11 +305,13 @@ class ArrivalsParallelEnv(ParallelEnv):
         return self.world.airborne()
 
     def action_masks(self, states: np.ndarray) -> np.ndarray:
-        """int8 (M, n_actions): climbs ending above the ceiling and descents below the floor are off."""
+        """int8 (M, n_actions): climbs ending above the ceiling and descents below the floor are
+        off."""
         return self.world.action_masks(states, self.config.airspace)
 
     def cost_to_go(self, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
-        """The terminal charge (m): a flyable path's cost to the goal (atc_env/envs/rewards.py).  (N, 4), (N, 4) -> (N,)"""
+        """The terminal charge (m): a flyable path's cost to the goal (atc_env/envs/rewards.py).
+        (N, 4), (N, 4) -> (N,)"""
         return cost_to_go_bound(states, goals, self.model, self.config.cost)
 
     def static_scene(self) -> dict:
@@ -342,138 +358,6 @@ class ArrivalsParallelEnv(ParallelEnv):
             goal_owners=tuple(self.possible_agents[a] for a in live),
         )
 
-    # -- one step, in the shape of highway-env's AbstractEnv.step -------------------------
-
-    def _check_actions(self, actions: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-        """Live agents' indices and integer actions; anything else named clearly.  -> (A,), (A,)"""
-        if not isinstance(actions, dict):
-            raise TypeError(
-                f"actions must be a dict agent -> primitive index, got {type(actions).__name__}"
-            )
-        world = self.world
-        alive = world.alive.tolist()
-        for name, a in actions.items():
-            idx = world.index.get(name)
-            if idx is None:
-                raise ValueError(f"action for unknown agent {name!r}; agents now: {self.agents}")
-            if not alive[idx] and a is not None:
-                why = (
-                    f"has finished ({world.outcomes[idx]})"
-                    if world.done[idx]
-                    else "has not appeared yet"
-                )
-                raise ValueError(
-                    f"action for {name}, which {why}: step only the agents in env.agents"
-                )
-        acting = np.flatnonzero(world.alive)
-        names = [self.possible_agents[a] for a in acting.tolist()]
-        chosen = [actions.get(name) for name in names]
-        if any(a is None for a in chosen):
-            raise ValueError(
-                f"no action for live agent(s) {[n for n, a in zip(names, chosen) if a is None]}"
-            )
-        n = self.model.n_actions  # each checked as a Python int, before numpy casts it
-        act = np.array(
-            [
-                a if type(a) is int and 0 <= a < n else check_action(name, a, n)
-                for name, a in zip(names, chosen)
-            ],
-            dtype=np.int64,
-        )
-        return acting, act
-
-    def _terminations(self, acting: np.ndarray, reached: np.ndarray) -> np.ndarray:
-        """(A,) bool: reached the goal."""
-        for a in acting[reached]:
-            self.world.outcomes[a] = "goal"
-        return reached
-
-    def _truncations(self, acting: np.ndarray, terminated: np.ndarray) -> np.ndarray:
-        """(A,) bool: out of the airspace or out of cycles, without reaching the goal."""
-        outside = ~self.config.airspace.contains(self.world.states[acting])
-        out_of_time = self.cycles >= self.config.max_cycles
-        truncated = ~terminated & (outside | out_of_time)
-        for a, out in zip(acting[truncated], outside[truncated]):
-            self.world.outcomes[a] = "airspace" if out else "cycles"
-        return truncated
-
-    def _rewards(self, acting, before, samples, terminated, truncated) -> dict[str, np.ndarray]:
-        """The reward's parts for each acting agent (atc_env/envs/rewards.py).  -> {part: (A,)}"""
-        cfg = self.config
-        cost = cfg.cost
-        sep = (
-            None
-            if cost is None or cost.separation is None or acting.size == 0
-            else self.world.separation_rate(acting, samples, cost.separation)
-        )
-        metres = primitive_costs(before, samples, getattr(cost, "routing", None), sep)
-        parts = {name: -cfg.reward_scale * value for name, value in metres.items()}
-        after, goals = self.world.states[acting], self.goals[acting]
-        parts["terminal"] = np.zeros(acting.size)
-        if truncated.any():
-            parts["terminal"][truncated] = -cfg.reward_scale * self.cost_to_go(
-                after[truncated], goals[truncated]
-            )
-        parts["shaping"] = np.zeros(acting.size)
-        if cfg.shaping_gamma is not None:
-            # Phi = -scale * bound, and 0 once the arrival is over (Ng et al. 1999).
-            phi_before = -cfg.reward_scale * self.cost_to_go(before, goals)
-            phi_after = np.where(
-                terminated | truncated, 0.0, -cfg.reward_scale * self.cost_to_go(after, goals)
-            )
-            parts["shaping"] = cfg.shaping_gamma * phi_after - phi_before
-        return parts
-
-    def _advance(self) -> np.ndarray:
-        """After a step: end the episode on its last cycle, else bring in agents due now.  -> (A,) new"""
-        if self.cycles >= self.config.max_cycles:
-            self.world.alive[:] = False
-            return np.zeros(len(self.possible_agents), dtype=bool)
-        return self.world.bring_in()
-
-    def _results(
-        self, acting, new, parts, terminated, truncated
-    ) -> tuple[dict, dict, dict, dict, dict]:
-        """step()'s five dicts: the acting agents' results and the new agents' first ones."""
-        names = [self.possible_agents[a] for a in acting]
-        keys = names + [self.possible_agents[a] for a in np.flatnonzero(new)]
-        pool = self.world.pool()
-        observations = self._observations(keys, pool)
-        table = np.stack([parts[p] for p in PARTS], axis=1)  # (A, parts)
-        infos = agent_infos(
-            self.world,
-            self.config,
-            keys,
-            {name: dict(zip(PARTS, row)) for name, row in zip(names, table.tolist())},
-            pool,
-        )
-        rewards = dict(zip(names, table.sum(axis=1).tolist()))
-        term_d = dict(zip(names, terminated.tolist()))
-        trunc_d = dict(zip(names, truncated.tolist()))
-        for a in np.flatnonzero(new):
-            name = self.possible_agents[a]
-            rewards[name], term_d[name], trunc_d[name] = 0.0, False, False
-        return observations, rewards, term_d, trunc_d, infos
-
-    def _observations(self, keys: list[str], pool: tuple) -> dict[str, np.ndarray]:
-        """float32 observations of the named agents (atc_env/envs/observation.py); `pool` is `World.pool()`."""
-        if not keys:
-            return {}
-        cfg = self.config
-        idx = np.array([self.world.index[name] for name in keys])
-        obs = observations(
-            self.world.states[idx],
-            self.goals[idx],
-            idx,
-            pool[0],
-            pool[1],
-            cfg.airspace,
-            cfg.k_nearest,
-            self.cycles,
-            cfg.max_cycles,
-        )
-        return {name: obs[m] for m, name in enumerate(keys)}
-
     def _record_trails(self) -> None:
         if self.render_mode is None:
             return
@@ -486,14 +370,16 @@ class ArrivalsParallelEnv(ParallelEnv):
 
 class _CheckedActions(BaseWrapper):
     """AEC: a finished agent's last turn takes None (PettingZoo's protocol); any other action is
-    checked (`check_action`) and passed on as a Python int, so the bounds check gets no cast to fail."""
+    checked (`check_action`) and passed on as a Python int, so the bounds check gets no cast to
+    fail."""
 
     def step(self, action) -> None:
         agent = self.agent_selection
         done = self.terminations[agent] or self.truncations[agent]
         if done != (action is None):
             raise ValueError(
-                f"{agent} has finished: step it with None (PettingZoo's AEC protocol), got {action!r}"
+                f"{agent} has finished: step it with None (PettingZoo's AEC protocol), "
+                f"got {action!r}"
                 if done
                 else f"no action for live agent {agent}: None is a finished agent's last turn"
             )
@@ -510,10 +396,12 @@ def parallel_env(
 def raw_env(
     config: ArrivalsConfig | dict | None = None, render_mode: str | None = None, **kwargs: Any
 ):
-    """The AEC version, converted from the ParallelEnv (PettingZoo's agent selector needs an agent)."""
+    """The AEC version, converted from the ParallelEnv (PettingZoo's agent selector needs an
+    agent)."""
     if not (par := parallel_env(config, render_mode=render_mode, **kwargs)).possible_agents:
         raise ValueError(
-            "agents=0: the AEC env needs one agent at least to select; replay with parallel_env(agents=0)"
+            "agents=0: the AEC env needs one agent at least to select; "
+            "replay with parallel_env(agents=0)"
         )
     return parallel_to_aec(par)
 

@@ -77,7 +77,8 @@ class ArrivalsConfig:
             object.__setattr__(self, "airspace", Airspace(**self.airspace))
         if not isinstance(self.airspace, Airspace):
             raise TypeError(
-                f"airspace must be an atc_env.airspace.Airspace or a dict of its fields, got {self.airspace!r}"
+                "airspace must be an atc_env.airspace.Airspace or a dict of its fields, "
+                f"got {self.airspace!r}"
             )
         if isinstance(self.agents, str):
             object.__setattr__(self, "agents", (self.agents,))  # one callsign, not its letters
@@ -90,7 +91,8 @@ class ArrivalsConfig:
                 else "irl.load_cost(DIR)"
             )
             raise TypeError(
-                f"cost must be an atc_env.costs.Cost or None (path length only), got {type(self.cost).__name__} "
+                "cost must be an atc_env.costs.Cost or None (path length only), "
+                f"got {type(self.cost).__name__} "
                 f"{self.cost!r}; load a trained model with {hint}"
             )
         learned_at = getattr(self.cost, "airport", None)
@@ -100,8 +102,9 @@ class ArrivalsConfig:
             and learned_at.upper() != str(self.airport).strip().upper()
         ):
             raise ValueError(
-                f"cost was learned at {learned_at}, this env flies {self.airport}: its cells lie in "
-                f"{learned_at}'s frame; load a model of {self.airport}, or set allow_other_airport=True"
+                f"cost was learned at {learned_at}, this env flies {self.airport}: "
+                f"its cells lie in {learned_at}'s frame; load a model of {self.airport}, "
+                "or set allow_other_airport=True"
             )
         object.__setattr__(self, "slow_speeds", tuple(self.slow_speeds))
         DubinsAirplane(dt=self.dt, slow_speeds=self.slow_speeds)  # its errors name a bad speed
@@ -118,7 +121,8 @@ class ArrivalsConfig:
             config = {f.name: getattr(config, f.name) for f in fields(cls)}
         if not isinstance(config, dict):
             raise TypeError(
-                f"config must be an ArrivalsConfig or a dict of its fields, got {type(config).__name__}"
+                "config must be an ArrivalsConfig or a dict of its fields, "
+                f"got {type(config).__name__}"
             )
         merged = {**config, **overrides}
         known = {f.name for f in fields(cls)}

@@ -24,7 +24,8 @@ def agent_infos(
     rewards: dict[str, dict[str, float]],
     pool: tuple,
 ) -> dict[str, dict]:
-    """Infos of the named agents; `rewards` holds the parts of those that acted, `pool` is `World.pool()`."""
+    """Infos of the named agents; `rewards` holds the parts of those that acted, `pool` is
+    `World.pool()`."""
     if not keys:
         return {}
     idx = np.array([world.index[name] for name in keys])

@@ -74,7 +74,8 @@ def _figure(x: float) -> str:
 def _number(
     name: str, value: Any, low: float, high: float, *, open_low: bool = False, unit: str = ""
 ) -> float:
-    """A finite real number in [low, high] ((low, high] with `open_low`; high may be inf); bools are no numbers."""
+    """A finite real number in [low, high] ((low, high] with `open_low`; high may be inf); bools
+    are no numbers."""
     if math.isinf(high):
         where = f"a finite number {'>' if open_low else '>='} {_figure(low)}"
     else:
@@ -89,7 +90,8 @@ def _number(
 
 
 def _whole(name: str, value: Any, low: int, high: int, floats: bool = False) -> int:
-    """A whole number in [low, high]: an int or a numpy integer (with `floats`, an integral float too)."""
+    """A whole number in [low, high]: an int or a numpy integer (with `floats`, an integral float
+    too)."""
     where = f"a whole number in [{low:,}, {high:,}]"
     if not _is_number(value) or not (floats or isinstance(value, (int, np.integer))):
         raise TypeError(f"{name} must be {where}, got {_shown(value)}")
@@ -111,7 +113,8 @@ def _numbers(
     length: int | None = None,
     most: int | None = None,
 ) -> None:
-    """A tuple or list (or 1-D array) of numbers, each passing `check`, of `length` or at most `most` entries."""
+    """A tuple or list (or 1-D array) of numbers, each passing `check`, of `length` or at most
+    `most` entries."""
     if isinstance(value, np.ndarray) and value.ndim == 1:
         value = value.tolist()
     if not isinstance(value, (tuple, list)):
@@ -160,7 +163,8 @@ def _airspace(name: str, value: Any) -> None:
         value = Airspace(**value)  # its errors name the field and its rule
     if not isinstance(value, Airspace):
         raise TypeError(
-            f"{name} must be an atc_env.airspace.Airspace or a dict of its fields, got {_shown(value)}"
+            f"{name} must be an atc_env.airspace.Airspace or a dict of its fields, "
+            f"got {_shown(value)}"
         )
     if not value.ceiling > 0:
         raise ValueError(
@@ -181,7 +185,8 @@ def _text(name: str, value: Any) -> None:
 def _path(name: str, value: Any) -> None:
     if value is not None and not isinstance(value, (str, os.PathLike)):
         raise TypeError(
-            f"{name} must be a path to state vectors (text) or None (the embedded sample), got {_shown(value)}"
+            f"{name} must be a path to state vectors (text) or None (the embedded sample), "
+            f"got {_shown(value)}"
         )
 
 
@@ -192,18 +197,21 @@ def _start(name: str, value: Any) -> None:
 def _agents(name: str, value: Any) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer, str, tuple, list)):
         raise TypeError(
-            f"{name} must be an int, a callsign or a tuple of callsigns/icao24/indices, got {value!r}"
+            f"{name} must be an int, a callsign or a tuple of callsigns/icao24/indices, "
+            f"got {value!r}"
         )
     if isinstance(value, (tuple, list)):
         if len(value) == 0:
             raise ValueError(
-                f"{name} names no flight (an empty tuple); pass an int (0 for none) or callsigns/icao24/indices"
+                f"{name} names no flight (an empty tuple); "
+                "pass an int (0 for none) or callsigns/icao24/indices"
             )
         if not all(
             isinstance(a, (str, int, np.integer)) and not isinstance(a, bool) for a in value
         ):
             raise TypeError(
-                f"{name} tuple entries must be callsigns, icao24 codes or flight indices, got {value!r}"
+                f"{name} tuple entries must be callsigns, icao24 codes or flight indices, "
+                f"got {value!r}"
             )
     elif not isinstance(value, str) and value < 0:
         raise ValueError(f"{name} must be >= 0, got {value}")

@@ -24,7 +24,8 @@ N_OWN = 13  # own state (5), goal (5), goal at the approach scale (3)
 
 
 def observation_size(k_nearest: int) -> int:
-    """Length of an observation with k neighbours: own and goal parts, 6 per neighbour, time left."""
+    """Length of an observation with k neighbours: own and goal parts, 6 per neighbour, time
+    left."""
     return N_OWN + 6 * k_nearest + 1
 
 

@@ -179,7 +179,8 @@ class Renderer:
             )
 
     def _cost_scale(self, surface: pygame.Surface, default: float) -> None:
-        """Bottom right: the shading's scale, cheapest routing weight 0 .. the default of unseen cells."""
+        """Bottom right: the shading's scale, cheapest routing weight 0 .. the default of unseen
+        cells."""
         width, height = self.size // 4, max(8, self.size // 60)
         x0, y0 = self.size - width - 10, self.size - 3 * self.font.get_height() - height
         bg, tint = np.array(BACKGROUND, float), np.array(CORRIDOR, float)
@@ -246,7 +247,10 @@ class Renderer:
             )
             c.blit(self.font.render(f"{self.title}  {clock}", True, TEXT), (8, 8))
         n_agents = int(np.sum(is_agent))
-        counts = f"agents {n_agents}  replayed {len(scene.names) - n_agents}  losses {int(np.sum(losses))}"
+        counts = (
+            f"agents {n_agents}  replayed {len(scene.names) - n_agents}  "
+            f"losses {int(np.sum(losses))}"
+        )
         c.blit(self.font.render(counts, True, TEXT), (8, self.size - 8 - self.font.get_height()))
         return c
 

@@ -15,8 +15,8 @@ its goal, so no truncation returns more than flying on to the goal at best:
   planners/heuristics/dubins.py), with r the minimum turn radius (4 km);
 - vertically, whole circles of 2 pi r are added until the climb rate covers the height change
   (the helices of the paper's Algorithm 1,
-  `planners.heuristics.dubins.dubins_airplane_heuristic`, whose length this bounds), and the 3-D length of a constant climb over that horizontal length H is
-  sqrt(H^2 + dz^2);
+  `planners.heuristics.dubins.dubins_airplane_heuristic`, whose length this bounds), and the
+  3-D length of a constant climb over that horizontal length H is sqrt(H^2 + dz^2);
 - under a routing cost every metre costs at most 1 + max J_a (the largest weight or the
   default of unseen cells), so the bound is that factor times the length.
 

@@ -5,8 +5,8 @@ while every other flight airborne meanwhile is replayed from the recording. The 
 from the arrivals of the configured time window with the reset seed (same seed, same ego and
 episode), or fixed with `ego=` (a callsign, icao24 or flight index). Observations, actions,
 reward and infos are those of `atc_env.envs.arrivals` for that aircraft (atc_env/envs/rewards.py
-for the reward); `action_masks()` gives the int8 mask of allowed primitives (sb3-contrib's MaskablePPO
-calls it), also in `info["action_mask"]`.
+for the reward); `action_masks()` gives the int8 mask of allowed primitives (sb3-contrib's
+MaskablePPO calls it), also in `info["action_mask"]`.
 
 Reset options: `ego` (this episode's ego) and `start` (UNIX s or ISO 8601: the episode starts
 then, the ego at its recorded state then, drawn among the arrivals airborne then unless `ego`
@@ -52,10 +52,12 @@ class SingleArrivalEnv(gymnasium.Env):
         fleet = sorted({"agents", "fixed_agents"} & {*given, *overrides})
         if fleet:
             raise ValueError(
-                f"unknown arrivals option(s) {fleet} for the single-aircraft env: it flies one ego; pass ego="
+                f"unknown arrivals option(s) {fleet} for the single-aircraft env: "
+                "it flies one ego; pass ego="
             )
         base = ArrivalsConfig.build(config, **overrides)
-        # The window's arrivals are the candidate egos; each episode re-tabulates the core for its ego.
+        # The window's arrivals are the candidate egos; each episode re-tabulates the core for its
+        # ego.
         self.core = ArrivalsParallelEnv(
             replace(base, agents=0, fixed_agents=True), render_mode=render_mode
         )
@@ -80,7 +82,8 @@ class SingleArrivalEnv(gymnasium.Env):
             ego, (str, int, np.integer, type(None))
         ):
             raise TypeError(
-                f"ego must be a callsign, an icao24 code, a flight index or None, got {ego!r} ({type(ego).__name__})"
+                "ego must be a callsign, an icao24 code, a flight index or None, "
+                f"got {ego!r} ({type(ego).__name__})"
             )
         return (
             self.window if ego is None else resolve_flights(self.core.flights, self.window, (ego,))
@@ -92,7 +95,8 @@ class SingleArrivalEnv(gymnasium.Env):
         unknown = set(options) - set(RESET_OPTIONS)
         if unknown:
             raise ValueError(
-                f"unknown reset option(s) {sorted(unknown, key=str)}; Arrivals-v0 takes {list(RESET_OPTIONS)}"
+                f"unknown reset option(s) {sorted(unknown, key=str)}; "
+                f"Arrivals-v0 takes {list(RESET_OPTIONS)}"
             )
         core = self.core
         start = start_seconds(options.get("start"), "reset option start")
@@ -104,12 +108,14 @@ class SingleArrivalEnv(gymnasium.Env):
             if airborne.size == 0:
                 names = [core.flights[i].callsign for i in pool[:5]]
                 raise ValueError(
-                    f"start {options['start']!r}: none of the candidate egos {names}... is airborne then"
+                    f"start {options['start']!r}: "
+                    f"none of the candidate egos {names}... is airborne then"
                 )
             pool = airborne
         ego = int(pool[self.np_random.integers(pool.size)])
         begin = core.flights[ego].t0 if start is None else start
-        # The ego's recording from `begin` is the episode; every flight airborne meanwhile is replayed.
+        # The ego's recording from `begin` is the episode; every flight airborne meanwhile is
+        # replayed.
         core.set_window(begin, (ego,), duration=self.episode_duration)
         self.agent = core.possible_agents[0]
         obs, infos = core.reset(seed=int(self.np_random.integers(2**31)))

@@ -33,7 +33,8 @@ def cached_arrivals(airport: str, path: str | None) -> tuple:
 
 
 def resolve_flights(flights, pool: np.ndarray, names) -> np.ndarray:
-    """Flight indices of callsigns, icao24 codes or indices, looked up among `pool`, by start time."""
+    """Flight indices of callsigns, icao24 codes or indices, looked up among `pool`, by start
+    time."""
     chosen = []
     for name in names:
         if isinstance(name, (int, np.integer)):
@@ -112,8 +113,10 @@ class World:
         need = len(self.replay_flights) * n_clock * 2 * 4 * 8  # states and velocities, float64
         if need > MAX_REPLAY_BYTES:
             raise ValueError(
-                f"the window replays {len(self.replay_flights)} flights over {n_clock:,} ticks of dt={self.dt:g} s, "
-                f"{need / 2**30:.1f} GiB of tables (at most {MAX_REPLAY_BYTES / 2**30:.0f} GiB): shorten duration "
+                f"the window replays {len(self.replay_flights)} flights "
+                f"over {n_clock:,} ticks of dt={self.dt:g} s, "
+                f"{need / 2**30:.1f} GiB of tables "
+                f"(at most {MAX_REPLAY_BYTES / 2**30:.0f} GiB): shorten duration "
                 f"({duration:g} s) or lengthen dt"
             )
         self.clock = start + self.dt * np.arange(n_clock)
@@ -133,7 +136,8 @@ class World:
             back[:, :-1][first[:, :-1]] = back[:, 1:][first[:, :-1]]
         self.replay_velocities = back
 
-        # Each agent appears at the first clock tick inside its recording (tick 0 if it began earlier).
+        # Each agent appears at the first clock tick inside its recording (tick 0 if it began
+        # earlier).
         self.appear = np.array(
             [
                 max(0, int(math.ceil((self.t0[i] - start) / self.dt - 1e-9)))
@@ -174,8 +178,9 @@ class World:
             late = [self.flights[i].callsign for i in named if not self.airborne_at(start)[i]]
             if late:
                 raise ValueError(
-                    f"flights {late} land before {iso_utc(start)}, when the last named agent appears: they are never "
-                    "airborne together; pass fixed_agents=False to let agents appear over the window"
+                    f"flights {late} land before {iso_utc(start)}, "
+                    "when the last named agent appears: they are never airborne together; "
+                    "pass fixed_agents=False to let agents appear over the window"
                 )
             return start
         if agents == 0:
@@ -184,8 +189,9 @@ class World:
         enough = np.flatnonzero(counts >= agents)
         if enough.size == 0:
             raise ValueError(
-                f"agents={agents}, but at most {counts.max()} arrivals at {self.airport} are airborne at once; ask for "
-                f"at most {counts.max()}, or pass fixed_agents=False to let agents appear over the window"
+                f"agents={agents}, but at most {counts.max()} arrivals at {self.airport} "
+                f"are airborne at once; ask for at most {counts.max()}, "
+                "or pass fixed_agents=False to let agents appear over the window"
             )
         return float(np.sort(self.t0)[enough[0]])
 
@@ -202,18 +208,20 @@ class World:
             missing = [self.flights[i].callsign for i in chosen if i not in pool]
             if missing:
                 raise ValueError(
-                    f"agent flights {missing} are not {where}; choose another start, or pass fixed_agents=False "
-                    "to let agents appear when their flights begin"
+                    f"agent flights {missing} are not {where}; choose another start, "
+                    "or pass fixed_agents=False to let agents appear when their flights begin"
                 )
             return chosen
         if agents > pool.size:
             more = (
-                f"; or pass fixed_agents=False to let agents appear over the window ({members.size} arrivals)"
+                "; or pass fixed_agents=False to let agents appear over the window "
+                f"({members.size} arrivals)"
                 if self.fixed_agents
                 else ""
             )
             raise ValueError(
-                f"agents={agents}, but only {pool.size} arrivals are {where}: ask for at most {pool.size}{more}"
+                f"agents={agents}, but only {pool.size} arrivals are {where}: "
+                f"ask for at most {pool.size}{more}"
             )
         return pool[: int(agents)]
 
@@ -278,7 +286,8 @@ class World:
         return arc_step(rep, ctrl[:, 0], ctrl[:, 1], ctrl[:, 2], t).reshape(states.shape[0], n, 4)
 
     def action_masks(self, states: np.ndarray, airspace: Airspace) -> np.ndarray:
-        """int8 (M, n_actions): climbs ending above the ceiling and descents below the floor are off."""
+        """int8 (M, n_actions): climbs ending above the ceiling and descents below the floor are
+        off."""
         climb = self.controls[None, :, 1]
         end_z = states[:, None, 2] + climb * self.dt
         ok = (end_z <= airspace.ceiling) | (climb <= 0)
@@ -290,7 +299,8 @@ class World:
         return in_goal_region(samples, self.goals[acting][:, None, :], self.goal_tolerance)
 
     def heading_velocity(self, states: np.ndarray) -> np.ndarray:
-        """(N, 3) level flight along the bearing at the model's speed: an agent's velocity before its first step."""
+        """(N, 3) level flight along the bearing at the model's speed: an agent's velocity before
+        its first step."""
         v = np.zeros((states.shape[0], 3))
         v[:, 0] = self.model.speed * np.cos(states[:, 3])
         v[:, 1] = self.model.speed * np.sin(states[:, 3])

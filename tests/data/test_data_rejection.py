@@ -155,7 +155,8 @@ def to_opensky_feet(table: pd.DataFrame) -> pd.DataFrame:
 def test_feet_in_opensky_baroaltitude_is_refused(extract, write):
     with gzip.open(sample_path(), "rt") as f:
         sample = pd.DataFrame.from_records(json.load(f))
-    # the whole embedded sample so (it loaded 47 of 48 arrivals, starting at a median 16.2 km), and 3 of its arrivals
+    # the whole embedded sample so (it loaded 47 of 48 arrivals, starting at a median 16.2 km), and
+    # 3 of its arrivals
     for table, name in (
         (to_opensky_feet(sample), "sample.parquet"),
         (to_opensky_feet(extract), "three.csv"),
@@ -163,7 +164,8 @@ def test_feet_in_opensky_baroaltitude_is_refused(extract, write):
         with pytest.raises(
             InputError,
             match=r"column 'baroaltitude' \(metres, OpenSky's schema\) puts a tenth of the "
-            r"airborne rows above 15,000 m .* it seems to hold feet; convert it to metres \(feet x 0.3048\)",
+            r"airborne rows above 15,000 m .* it seems to hold feet; "
+            r"convert it to metres \(feet x 0.3048\)",
         ):
             load_arrivals("LFPG", write(table, name), cache=False)
     metres = to_opensky_feet(extract).assign(baroaltitude=extract["altitude"] * FT)
@@ -190,15 +192,16 @@ def copies(table: pd.DataFrame, icao: str, share: float, seed: int = 0, **shift)
 
 def test_conflicting_copies_are_resolved_by_the_track_not_by_file_order(extract, write, caplog):
     clean = load_arrivals("LFPG", write(extract, "clean.csv"), cache=False)
-    # 60% of an arrival's times again, 5 km north, first in the file: keeping the first copy lost the arrival
+    # 60% of an arrival's times again, 5 km north, first in the file: keeping the first copy lost
+    # the arrival
     table, n = copies(extract, "44039e", 0.6, latitude=0.045)
     with caplog.at_level(logging.INFO, logger="atc_env.data.load"):
         flights, report = load_arrivals_report("LFPG", write(table, "north.csv"), cache=False)
     same(flights, clean)
     assert report.drops["conflicting_time"] == n and report.drops["duplicate_time"] == 0
     assert (
-        f"{n:,} conflicting with another copy of an aircraft's time (the copy nearest its track kept)"
-        in report.line()
+        f"{n:,} conflicting with another copy of an aircraft's time "
+        "(the copy nearest its track kept)" in report.line()
     )
     assert any(
         r.levelno == logging.WARNING and "conflicting" in r.getMessage() for r in caplog.records
@@ -212,7 +215,8 @@ def test_conflicting_copies_are_resolved_by_the_track_not_by_file_order(extract,
 
 def test_copies_no_track_can_settle_are_dropped_and_exact_copies_kept_once(extract, write):
     clean = load_arrivals("LFPG", write(extract, "clean.csv"), cache=False)
-    # every time of one arrival twice, 5 km apart: nothing tells the copies apart, so neither is kept
+    # every time of one arrival twice, 5 km apart: nothing tells the copies apart, so neither is
+    # kept
     table, n = copies(extract, "44039e", 1.0, latitude=0.045)
     flights, report = load_arrivals_report("LFPG", write(table, "all.csv"), cache=False)
     same(flights, [f for f in clean if f.icao24 != "44039e"])
@@ -248,7 +252,8 @@ def test_a_header_of_too_many_columns_is_refused_before_the_rows(tmp_path, suffi
     clock = time.perf_counter()
     with pytest.raises(
         InputError,
-        match=f"the header has {columns:,} columns, more than the 1,000 a state-vector table may have",
+        match=f"the header has {columns:,} columns, "
+        "more than the 1,000 a state-vector table may have",
     ):
         load_arrivals("LFPG", path, cache=False)
     assert (

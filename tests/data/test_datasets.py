@@ -369,7 +369,8 @@ def test_the_cache_key_hashes_the_data_wing(tmp_path, monkeypatch):
     for p in modules:
         h.update(p.read_bytes())
     assert cache.code_version() == h.hexdigest()[:16]
-    # One rule for an entry: a valid one is read, a corrupt one rebuilt, an unwritable one only costs speed.
+    # One rule for an entry: a valid one is read, a corrupt one rebuilt, an unwritable one only
+    # costs speed.
     entry, built = tmp_path / "entry.txt", []
     read, store = (lambda e: e.read_text()), (lambda e, v: e.write_text(v))
     assert (

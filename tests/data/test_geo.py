@@ -1,4 +1,5 @@
-"""atc_env.data.geo.ENUFrame against a closed-form WGS-84 -> ECEF -> ENU rotation, and round trips."""
+"""atc_env.data.geo.ENUFrame against a closed-form WGS-84 -> ECEF -> ENU rotation, and round
+trips."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""atc_env.data.multifile: the real OpenSky sample split into many files gives the flights of the one table.
+"""atc_env.data.multifile: the real OpenSky sample split into many files gives the flights of the
+one table.
 
 The reference is the single-table loader on the sample itself (`lfpg_arrivals`) and on the
 same rows written as one file; the splits are by the hour (flights cross the boundaries), by
@@ -116,7 +117,8 @@ def test_the_cache_rereads_only_new_and_changed_files(raw, tmp_path, cache, monk
 
 
 def test_a_repeat_after_a_silence_is_not_stale():
-    # the same aircraft at the same place twice, 20 minutes apart: a new flight's fix, not a receiver repeat
+    # the same aircraft at the same place twice, 20 minutes apart: a new flight's fix, not a
+    # receiver repeat
     t = np.array([0.0, 1.0, 1201.0, 1202.0]) + 1.6e9
     states = pd.DataFrame(
         {
@@ -145,8 +147,8 @@ def test_bad_paths_name_the_fix(tmp_path):
 
 
 def test_conflicting_copies_are_settled_the_same_in_hourly_files(raw, tmp_path, cache):
-    """Copies of times 5 km apart (issue 25) are settled by each flight's own rows, so split by the hour
-    (flights crossing the files) they give the flights and counts of the one table."""
+    """Copies of times 5 km apart (issue 25) are settled by each flight's own rows, so split by the
+    hour (flights crossing the files) they give the flights and counts of the one table."""
     rng = np.random.default_rng(3)
     picked = raw[
         raw["icao24"].isin(raw["icao24"].drop_duplicates().iloc[:40]) & (rng.random(len(raw)) < 0.3)

@@ -60,7 +60,10 @@ def test_package_names_are_lazy_and_the_versioned_import_is_the_env():
     import atc_env.envs
     from atc_env.envs import arrivals
 
-    code = "import sys, atc_env; print(sorted(m for m in sys.modules if m.startswith(('atc_env.', 'pandas', 'scipy', 'numba'))))"
+    code = (
+        "import sys, atc_env; print(sorted(m for m in sys.modules "
+        "if m.startswith(('atc_env.', 'pandas', 'scipy', 'numba'))))"
+    )
     assert subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     ).stdout.split() == ["[]"]
@@ -97,7 +100,8 @@ def test_parallel_api_test():
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             parallel_api_test(arrivals_v0.parallel_env(**kwargs), num_cycles=1000)
-        # A key-set warning would mean an agent got the wrong dicts; only the probe's option is expected.
+        # A key-set warning would mean an agent got the wrong dicts; only the probe's option is
+        # expected.
         assert [
             str(w.message) for w in caught if "unknown to the arrivals env" not in str(w.message)
         ] == []
@@ -551,7 +555,8 @@ def test_reward_under_a_routing_and_separation_cost():
         before = {a: env.agent_state(a) for a in env.agents}
         t0 = env.time
         times = t0 + env.model.dt * np.arange(0, n + 1) / n
-        # Every other aircraft's path this step: agents along their primitive, replay linear in time.
+        # Every other aircraft's path this step: agents along their primitive, replay linear in
+        # time.
         tracks = []
         for a in env.agents:
             tracks.append(
@@ -565,7 +570,8 @@ def test_reward_under_a_routing_and_separation_cost():
         for a, act in acts.items():
             assert not (term[a] or trunc[a])
             others = np.stack([p for name, p in tracks if name != a])  # (K, n+1, 3)
-            # Independent route: the costs module's own Cost.path_cost with cylinders on a fine clock.
+            # Independent route: the costs module's own Cost.path_cost with cylinders on a fine
+            # clock.
             cyl = SeparationCylinders(
                 times, np.ascontiguousarray(others), v_xy=20_000.0, v_z=2_000.0, u=0.5
             )

@@ -75,7 +75,8 @@ START = 1633604455.0  # 2021-10-07T11:00:55Z, inside the embedded sample
 
 
 def numbers(low: float, high: float):
-    """Numbers of a range around the valid one (its ends and beyond), twice as often as odd values."""
+    """Numbers of a range around the valid one (its ends and beyond), twice as often as odd
+    values."""
     return st.one_of(
         st.floats(low, high), st.integers(int(max(low, -1e18)), int(min(high, 1e18))), FLOATS | ODD
     )
@@ -206,7 +207,8 @@ ACTIONS = st.one_of(
 
 @pytest.fixture(scope="module", autouse=True)
 def warm():
-    """Both airports' arrivals in the process (and numba compiled), so a case's deadline measures the case."""
+    """Both airports' arrivals in the process (and numba compiled), so a case's deadline measures
+    the case."""
     for airport in ("LFPG", "LFPO"):
         cached_arrivals(airport, None)
     env = arrivals_v0.parallel_env(agents=1)

@@ -152,8 +152,8 @@ def test_the_ranges_hold_at_their_ends():
 
 
 def test_the_replay_table_is_bounded(monkeypatch):
-    """dt and the window set the replay table's size (flights x ticks); one over the limit is refused
-    before it is allocated, naming dt and duration."""
+    """dt and the window set the replay table's size (flights x ticks); one over the limit is
+    refused before it is allocated, naming dt and duration."""
     monkeypatch.setattr("atc_env.envs.world.MAX_REPLAY_BYTES", 2**20)
     arrivals_v0.parallel_env(agents=1, duration=600.0)
     with pytest.raises(

@@ -68,7 +68,8 @@ def test_aircraft_are_drawn_where_they_are():
 
 
 def test_routing_shade_marks_cheap_cells():
-    # A corridor of free cells along the x axis at every altitude and heading; everything else default.
+    # A corridor of free cells along the x axis at every altitude and heading; everything else
+    # default.
     grid_res = (250.0, 250.0, 125.0, 0.125)
     ix = np.arange(-200, 200)
     cells = np.stack(np.meshgrid(ix, [0], [10], [0], indexing="ij"), -1).reshape(-1, 4)
@@ -135,7 +136,8 @@ def test_cost_shading_has_a_scale():
     shaded = Renderer(size=400, radius=60_000.0, routing=routing)
     a = np.ascontiguousarray(pygame.surfarray.array3d(plain.static).transpose(1, 0, 2))
     b = np.ascontiguousarray(pygame.surfarray.array3d(shaded.static).transpose(1, 0, 2))
-    # The scale bar sits bottom right: a horizontal gradient from the corridor tint to the background.
+    # The scale bar sits bottom right: a horizontal gradient from the corridor tint to the
+    # background.
     bar = b[-400 // 60 - 3 * shaded.font.get_height() + 2, -100 - 10 : -10]
     assert np.any(bar != a[-400 // 60 - 3 * shaded.font.get_height() + 2, -110:-10])
     assert len({tuple(p) for p in bar}) > 10  # a gradient, not one colour
@@ -145,7 +147,10 @@ def test_the_renderer_does_not_import_the_env():
     import subprocess
     import sys
 
-    code = "import sys, atc_env.envs.render; print('atc_env.envs.arrivals' in sys.modules, 'atc_env.envs.single' in sys.modules)"
+    code = (
+        "import sys, atc_env.envs.render; "
+        "print('atc_env.envs.arrivals' in sys.modules, 'atc_env.envs.single' in sys.modules)"
+    )
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     ).stdout.split()

@@ -1,4 +1,5 @@
-"""The reward's terminal bound and parts (atc_env/envs/rewards.py), and that landing is optimal under it."""
+"""The reward's terminal bound and parts (atc_env/envs/rewards.py), and that landing is optimal
+under it."""
 
 from __future__ import annotations
 

@@ -109,7 +109,8 @@ def test_levelled_values_sum_each_level_from_a_python_dict():
 
 
 def test_one_level_grid_is_the_paper_grid():
-    """Without coarse levels nothing changes: same values, digest and kernel parameters as before."""
+    """Without coarse levels nothing changes: same values, digest and kernel parameters as
+    before."""
     rng = np.random.default_rng(2)
     states = _states(rng, 500)
     keys = np.unique(BASE.key(states[:200]))

@@ -1,5 +1,5 @@
-"""Separation (atc_env/separation.py): loss of separation and the closest approach against brute force,
-conflict prediction against closed forms and a brute-force sampled minimum."""
+"""Separation (atc_env/separation.py): loss of separation and the closest approach against brute
+force, conflict prediction against closed forms and a brute-force sampled minimum."""
 
 from __future__ import annotations
 
@@ -83,7 +83,8 @@ def test_head_on_closed_form():
 
 def test_crossing_offset_and_vertical_miss():
     # b passes 4 km abeam: CPA distance 4 km (< 3 NM), t_cpa = 150 s; 400 m above is a conflict,
-    # 400 m above and climbing away at 5 m/s leaves the 1,000 ft band after (304.8 - 400)... never in.
+    # 400 m above and climbing away at 5 m/s leaves the 1,000 ft band after (304.8 - 400)...
+    # never in.
     a, va = np.zeros(3), np.zeros(3)
     b, vb = np.array([-15_000.0, 4_000.0, 200.0]), np.array([100.0, 0.0, 0.0])
     p = cpa(a, va, b, vb)

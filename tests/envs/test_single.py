@@ -117,7 +117,8 @@ def test_action_masks_match_the_infos_and_the_ceiling():
         mask = env.action_masks()
         z = env.core.agent_state(env.agent)[2]
         climbs = env.core.model.controls[:, 1]
-        # Independent: a climb is allowed iff it ends at or below the ceiling, a descent iff at or above the floor.
+        # Independent: a climb is allowed iff it ends at or below the ceiling, a descent iff at or
+        # above the floor.
         want = np.where(
             climbs > 0,
             z + 30 * climbs <= ceiling,

@@ -1,4 +1,5 @@
-"""atc_env.spacing: the spacing recorded pairs kept within 1,000 ft, per flow phase, on the real arrivals."""
+"""atc_env.spacing: the spacing recorded pairs kept within 1,000 ft, per flow phase, on the real
+arrivals."""
 
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ def test_recorded_spacing_per_flow_phase(lfpg_arrivals, lfpo_arrivals):
         for p in pairs
     )
     assert not [p for p in recorded_spacing(lfpo_arrivals, get_airport("LFPO")) if p["lost_3nm"]]
-    # phases: 10 km before a threshold landing east, heading east is final, west downwind, north en route
+    # phases: 10 km before a threshold landing east, heading east is final, west downwind, north en
+    # route
     states = np.array(
         [
             [-10_000.0, 0.0, 500.0, 0.0],

@@ -47,7 +47,8 @@ def test_wrap_edges_stay_in_range():
 
 
 def test_the_constants_live_in_one_place():
-    """No module but atc_env/units.py spells out the foot or the nautical mile (the minima are built on them)."""
+    """No module but atc_env/units.py spells out the foot or the nautical mile (the minima are built
+    on them)."""
     pattern = re.compile(r"\b1852(\.0)?\b|\b0\.3048\b")
     offenders = []
     for package in ("atc_env", "planners", "irl", "examples", "benchmarks"):
