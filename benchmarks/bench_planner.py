@@ -1,11 +1,12 @@
-"""Benchmark the ARA* planner: compiled speed against plain Python, and every LFPG arrival.
+r"""Benchmark the ARA* planner: compiled speed against plain Python, and every LFPG arrival.
 
     python benchmarks/bench_planner.py            # all parts (~10-20 min on 2 shared cores)
     python benchmarks/bench_planner.py --part speed
     python benchmarks/bench_planner.py --part arrivals --budgets 1 5 30
     python benchmarks/bench_planner.py --part anytime --full-budget 5
     python benchmarks/bench_planner.py --part heldout --model runs/lfpg --budgets 1 5 15
-    python benchmarks/bench_planner.py --part share --model runs/lfpg --expansions 150000 600000 --shares 0.3 1
+    python benchmarks/bench_planner.py --part share --model runs/lfpg \
+        --expansions 150000 600000 --shares 0.3 1
     python benchmarks/bench_planner.py --part arrivals --budgets 1 5 --stride 4   # quick subset
 
 Parts:
@@ -73,11 +74,13 @@ def bench_speed(flights, n_python: int, n_long: int) -> None:
     nb_wall, nb_cpu = time.perf_counter() - t, time.process_time() - c
     print(f"fixed problem: LFPG arrival 0 ({f.callsign}), path length only, one pass at eps 2")
     print(
-        f"  plain Python : {py_exp:>9,} expansions in {py_wall:6.2f} s wall ({py_exp / py_wall:>10,.0f}/s, "
+        f"  plain Python : {py_exp:>9,} expansions in {py_wall:6.2f} s wall "
+        f"({py_exp / py_wall:>10,.0f}/s, "
         f"{py_exp / py_cpu:>10,.0f}/s CPU)  cost {py_cost:,.1f}"
     )
     print(
-        f"  compiled     : {r.expansions:>9,} expansions in {nb_wall:6.2f} s wall ({r.expansions / nb_wall:>10,.0f}/s, "
+        f"  compiled     : {r.expansions:>9,} expansions in {nb_wall:6.2f} s wall "
+        f"({r.expansions / nb_wall:>10,.0f}/s, "
         f"{r.expansions / nb_cpu:>10,.0f}/s CPU)  cost {r.cost:,.1f}"
     )
     print(
@@ -101,7 +104,8 @@ def bench_speed(flights, n_python: int, n_long: int) -> None:
         )
         wall, cpu = time.perf_counter() - t, time.process_time() - c
         print(
-            f"  long run eps 1 ({run}): {r.expansions:,} expansions in {wall:.2f} s: {r.expansions / wall:,.0f}/s wall, "
+            f"  long run eps 1 ({run}): {r.expansions:,} expansions in {wall:.2f} s: "
+            f"{r.expansions / wall:,.0f}/s wall, "
             f"{r.expansions / cpu:,.0f}/s CPU ({r.status})"
         )
 
@@ -152,20 +156,23 @@ def bench_arrivals(flights, budgets) -> None:
     (before, *_), (after, *_) = list(rows.values())[:2]
     for b in budgets:
         print(
-            f"  time-outs at {b:g} s: {np.mean(before > b):.1%} before, {np.mean(after > b):.1%} with the greedy pass"
+            f"  time-outs at {b:g} s: {np.mean(before > b):.1%} before, "
+            f"{np.mean(after > b):.1%} with the greedy pass"
         )
     both = np.isfinite(before) & np.isfinite(after)
     if both.any():
         print(
-            f"  median time to first solution on arrivals both solve: {np.median(before[both]):.3f} s before, "
-            f"{np.median(after[both]):.3f} s after ({np.median(before[both]) / np.median(after[both]):.1f}x)"
+            "  median time to first solution on arrivals both solve: "
+            f"{np.median(before[both]):.3f} s before, {np.median(after[both]):.3f} s after "
+            f"({np.median(before[both]) / np.median(after[both]):.1f}x)"
         )
 
 
 def bench_anytime(flights, full_budget: float) -> None:
     cost = corridor_cost(flights, seed=0)
     print(
-        f"anytime runs at {full_budget:g} s per arrival (default config; greedy first pass under the corridor cost)"
+        f"anytime runs at {full_budget:g} s per arrival "
+        "(default config; greedy first pass under the corridor cost)"
     )
     for name, c, options in (
         ("path length only", None, dict()),
@@ -185,9 +192,12 @@ def bench_anytime(flights, full_budget: float) -> None:
         rows = np.array(rows, dtype=float)
         ok = rows[:, 0] == 0
         print(
-            f"  {name}: time-outs {np.mean(~ok):.1%}; cost / recording median {np.median(rows[ok, 1]):.2f} "
-            f"(range {rows[ok, 1].min():.2f}-{rows[ok, 1].max():.2f}); proven eps median {np.median(rows[ok, 2]):.2f}; "
-            f"{np.median(rows[:, 3]):,.0f} expansions/s median; {np.median(rows[:, 4]):.0f} passes median"
+            f"  {name}: time-outs {np.mean(~ok):.1%}; "
+            f"cost / recording median {np.median(rows[ok, 1]):.2f} "
+            f"(range {rows[ok, 1].min():.2f}-{rows[ok, 1].max():.2f}); "
+            f"proven eps median {np.median(rows[ok, 2]):.2f}; "
+            f"{np.median(rows[:, 3]):,.0f} expansions/s median; "
+            f"{np.median(rows[:, 4]):.0f} passes median"
         )
 
 
@@ -204,7 +214,8 @@ def bench_heldout(model: str, budgets) -> None:
 
     held, learned, routing = _heldout(model)
     print(
-        f"{len(held)} held-out flights of {model} under its learned cost (plain plan(..., load_cost(DIR), time_limit=B))"
+        f"{len(held)} held-out flights of {model} under its learned cost "
+        "(plain plan(..., load_cost(DIR), time_limit=B))"
     )
     _learned_speed(held, learned)
     for budget in budgets:
@@ -238,9 +249,11 @@ def bench_heldout(model: str, budgets) -> None:
                 )
             d, e, m, hs, rate = (np.array(c, dtype=float) for c in zip(*rows))
             print(
-                f"  {name} {budget:>4g} s: path difference mean {d.mean() / 1e3:.2f} km (ratio {d.mean() / base:.2f}, "
-                f"max {d.max() / 1e3:.2f}); bound <= 2 on {(e <= 2).sum()}/{len(e)} (median {np.median(e):.2f}); "
-                f"no dearer than the recording on {(m <= 0).sum()}/{len(m)}; heuristic build {np.median(hs):.2f} s, "
+                f"  {name} {budget:>4g} s: path difference mean {d.mean() / 1e3:.2f} km "
+                f"(ratio {d.mean() / base:.2f}, max {d.max() / 1e3:.2f}); "
+                f"bound <= 2 on {(e <= 2).sum()}/{len(e)} (median {np.median(e):.2f}); "
+                f"no dearer than the recording on {(m <= 0).sum()}/{len(m)}; "
+                f"heuristic build {np.median(hs):.2f} s, "
                 f"{np.median(rate):,.0f} expansions/s median"
             )
 
@@ -264,7 +277,8 @@ def _heldout(model: str):
 
 
 def _difference(flight, result) -> float:
-    """Average minimum path difference of a plan to the recording (a time-out: the straight line)."""
+    """Average minimum path difference of a plan to the recording (a time-out: the straight
+    line)."""
     from irl.features import learner_trajectory, straight_line
     from irl.metrics import average_min_path_difference
 
@@ -278,7 +292,8 @@ def _difference(flight, result) -> float:
 
 def bench_guided_share(model: str, expansions, shares) -> None:
     """The held-out flights at fixed expansion budgets (deterministic) with the guided pass given
-    each share of the budget: mean and median path difference, plans no dearer than the recording."""
+    each share of the budget: mean and median path difference, plans no dearer than the
+    recording."""
     from irl.features import expert_trajectory, features, learner_trajectory
     from irl.metrics import cost_margin
 
@@ -307,8 +322,10 @@ def bench_guided_share(model: str, expansions, shares) -> None:
                 )
             d, m = np.array(d), np.array(m)
             print(
-                f"  {int(budget):>9,} expansions, share {share:.2f}: path difference mean {d.mean() / 1e3:.2f} km, "
-                f"median {np.median(d) / 1e3:.2f} km; no dearer than the recording on {(m <= 0).sum()}/{len(m)}"
+                f"  {int(budget):>9,} expansions, share {share:.2f}: "
+                f"path difference mean {d.mean() / 1e3:.2f} km, "
+                f"median {np.median(d) / 1e3:.2f} km; "
+                f"no dearer than the recording on {(m <= 0).sum()}/{len(m)}"
             )
 
 
@@ -342,8 +359,10 @@ def _learned_speed(held, learned, expansions: int = 100_000) -> None:
             )
             rates.append(r.expansions / (time.process_time() - c))
         print(
-            f"  {name} search at {expansions:,} expansions: {np.median(rates):,.0f} expansions/s CPU median; "
-            f"heuristic tables built cold in {np.median(builds):.2f} s median, {np.median(sizes) / 1e6:.1f} MB"
+            f"  {name} search at {expansions:,} expansions: "
+            f"{np.median(rates):,.0f} expansions/s CPU median; "
+            f"heuristic tables built cold in {np.median(builds):.2f} s median, "
+            f"{np.median(sizes) / 1e6:.1f} MB"
         )
 
 

@@ -1,4 +1,4 @@
-"""Scale out: 1 versus 2 workers, and growth with the amount of data, in one run.
+r"""Scale out: 1 versus 2 workers, and growth with the amount of data, in one run.
 
 Part "speed" (real LFPG arrivals, the default training planner, 150,000 expansions a plan):
 one planned stage-one epoch over the 36 training flights at batch size 8 with 1 and with 2
@@ -17,7 +17,8 @@ in it too), in CPU time (user + sys: the machine is shared, wall clock would mis
 into plans, snapshots and the rest (features and updates). `--code DIR` times another checkout's
 code with this script (e.g. the commit before a change, for the ratio on the same machine).
 
-    python benchmarks/bench_scale.py [--part speed|evaluate|scale|epoch-cpu|all] [--out runs/bench_scale] [--code DIR]
+    python benchmarks/bench_scale.py [--part speed|evaluate|scale|epoch-cpu|all] \
+        [--out runs/bench_scale] [--code DIR]
 
 Prints the figures and writes them to OUT/bench_scale.json.
 """
@@ -157,8 +158,9 @@ def speed(out: Path, epochs: bool = True) -> dict:
             },
         }
         print(
-            f"evaluate (12 held-out flights, 150,000 expansions, with the separation sequences): 1 worker {timings[1]:.0f} s, "
-            f"2 workers {timings[2]:.0f} s, speed-up {timings[1] / timings[2]:.2f}x; identical metrics: "
+            "evaluate (12 held-out flights, 150,000 expansions, with the separation sequences): "
+            f"1 worker {timings[1]:.0f} s, 2 workers {timings[2]:.0f} s, "
+            f"speed-up {timings[1] / timings[2]:.2f}x; identical metrics: "
             f"{figures['evaluate']['identical_metrics']}",
             flush=True,
         )
@@ -180,7 +182,8 @@ def speed(out: Path, epochs: bool = True) -> dict:
             **epoch_log(one),
         }
         print(
-            f"one epoch (36 plans, batch 8): 1 worker {t1:.0f} s, 2 workers {t2:.0f} s, speed-up {t1 / t2:.2f}x; "
+            f"one epoch (36 plans, batch 8): 1 worker {t1:.0f} s, 2 workers {t2:.0f} s, "
+            f"speed-up {t1 / t2:.2f}x; "
             f"identical parameters: {same}",
             flush=True,
         )
@@ -194,9 +197,11 @@ def speed(out: Path, epochs: bool = True) -> dict:
             "batch8": heldout_difference(one, flights, split.heldout, pool),
         }
         print(
-            f"batch 1 vs 8 after one planned epoch: training path difference {figures['epoch_batch1']['mean_min_path_diff_m'] / 1e3:.2f}"
+            "batch 1 vs 8 after one planned epoch: training path difference "
+            f"{figures['epoch_batch1']['mean_min_path_diff_m'] / 1e3:.2f}"
             f" vs {figures['epoch_batch8']['mean_min_path_diff_m'] / 1e3:.2f} km, held-out "
-            f"{figures['heldout_after_epoch_m']['batch1'] / 1e3:.2f} vs {figures['heldout_after_epoch_m']['batch8'] / 1e3:.2f} km",
+            f"{figures['heldout_after_epoch_m']['batch1'] / 1e3:.2f} vs "
+            f"{figures['heldout_after_epoch_m']['batch8'] / 1e3:.2f} km",
             flush=True,
         )
         (out / "speed.json").write_text(json.dumps(figures, indent=1))
@@ -216,8 +221,12 @@ if task == "load":
     from irl.parallel import Workers
     with Workers(workers) as pool:
         pool.ready()  # start the Ray workers outside the clock
-        t = time.perf_counter(); flights = load_arrivals("LFPG", folder, mapper=pool.map); out["cold_s"] = time.perf_counter() - t
-        t = time.perf_counter(); load_arrivals("LFPG", folder, mapper=pool.map); out["cached_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        flights = load_arrivals("LFPG", folder, mapper=pool.map)
+        out["cold_s"] = time.perf_counter() - t
+        t = time.perf_counter()
+        load_arrivals("LFPG", folder, mapper=pool.map)
+        out["cached_s"] = time.perf_counter() - t
     out["arrivals"] = len(flights)
 else:
     from irl.config import TrainConfig
@@ -227,7 +236,10 @@ else:
     flights = load_arrivals("LFPG", folder)
     split = split_flights(flights, 0.25, 0)
     base = TrainConfig()
-    cfg = TrainConfig(epochs=1, warmup_epochs=0, stage_two_epochs=0, batch_size={batch}, planner=base.planner.replace(max_expansions={budget}))
+    cfg = TrainConfig(
+        epochs=1, warmup_epochs=0, stage_two_epochs=0, batch_size={batch},
+        planner=base.planner.replace(max_expansions={budget}),
+    )
     with Workers(2) as pool:
         pool.map(plan_task, [plan_item(flights[0], cfg.planner)] * 4)  # start and warm the workers
         trainer = MaxEntTrainer(flights, split.train, cfg, seed=0, workers=pool)
@@ -235,7 +247,9 @@ else:
     out["train_flights"] = len(trainer.train)
     out["cells"] = len(trainer.model.routing)
 # VmHWM: this process's own peak (ru_maxrss would include the parent's memory at fork)
-out["peak_rss_mb"] = next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM")) / 1024
+out["peak_rss_mb"] = next(
+    int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM")
+) / 1024
 print(json.dumps(out))
 """
 
@@ -252,7 +266,10 @@ from irl.split import split_flights
 flights = load_arrivals("LFPG", folder)
 split = split_flights(flights, 0.25, 0)
 base = TrainConfig()
-cfg = TrainConfig(epochs=1, warmup_epochs=0, stage_two_epochs=0, batch_size={batch}, planner=base.planner.replace(max_expansions={budget}))
+cfg = TrainConfig(
+    epochs=1, warmup_epochs=0, stage_two_epochs=0, batch_size={batch},
+    planner=base.planner.replace(max_expansions={budget}),
+)
 spent = {{"plans": 0.0, "snapshots": 0.0}}
 def timed(name, fn):
     def wrapper(*args, **kw):
@@ -264,14 +281,22 @@ def timed(name, fn):
     return wrapper
 maxent.plan_task = timed("plans", maxent.plan_task)
 LearnedCost.snapshot = timed("snapshots", LearnedCost.snapshot)
-maxent.MaxEntTrainer(flights, split.train[:2], cfg, seed=0).run()  # compile and import outside the clock
+# compile and import outside the clock
+maxent.MaxEntTrainer(flights, split.train[:2], cfg, seed=0).run()
 spent.update(plans=0.0, snapshots=0.0)
 trainer = maxent.MaxEntTrainer(flights, split.train, cfg, seed=0)
 t = time.process_time(); trainer.run(); total = time.process_time() - t
-out = {{"epoch_cpu_s": total, "plans_cpu_s": spent["plans"], "snapshots_cpu_s": spent["snapshots"],
-        "driver_cpu_s": total - spent["plans"] - spent["snapshots"], "train_flights": len(trainer.train),
-        "cells": len(trainer.model.routing)}}
-out["peak_rss_mb"] = next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM")) / 1024
+out = {{
+    "epoch_cpu_s": total,
+    "plans_cpu_s": spent["plans"],
+    "snapshots_cpu_s": spent["snapshots"],
+    "driver_cpu_s": total - spent["plans"] - spent["snapshots"],
+    "train_flights": len(trainer.train),
+    "cells": len(trainer.model.routing),
+}}
+out["peak_rss_mb"] = next(
+    int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM")
+) / 1024
 print(json.dumps(out))
 """
 
@@ -315,15 +340,17 @@ def scale(out: Path) -> dict:
             load["cold_2_workers_s"] = load2["cold_s"]
             figures["loader"][days] = load
             print(
-                f"{days:2d} day(s), {3 * days} files: {load['arrivals']} arrivals, load cold {load['cold_s']:.1f} s "
-                f"(2 workers {load2['cold_s']:.1f} s), cached {load['cached_s']:.2f} s, peak {load['peak_rss_mb']:.0f} MB",
+                f"{days:2d} day(s), {3 * days} files: {load['arrivals']} arrivals, "
+                f"load cold {load['cold_s']:.1f} s (2 workers {load2['cold_s']:.1f} s), "
+                f"cached {load['cached_s']:.2f} s, peak {load['peak_rss_mb']:.0f} MB",
                 flush=True,
             )
             epoch = child("epoch", folder, days, cache=Path(tmp) / f"cache{days}")
             figures["epoch"][days] = epoch
             print(
-                f"{days:2d} day(s): one epoch over {epoch['train_flights']} flights ({SCALE_EXPANSIONS:,} expansions, "
-                f"batch {SCALE_BATCH}, 2 workers) {epoch['epoch_s']:.0f} s, peak {epoch['peak_rss_mb']:.0f} MB",
+                f"{days:2d} day(s): one epoch over {epoch['train_flights']} flights "
+                f"({SCALE_EXPANSIONS:,} expansions, batch {SCALE_BATCH}, 2 workers) "
+                f"{epoch['epoch_s']:.0f} s, peak {epoch['peak_rss_mb']:.0f} MB",
                 flush=True,
             )
     base = DAYS[0]
@@ -341,7 +368,8 @@ def scale(out: Path) -> dict:
 
 
 def epoch_cpu(out: Path, code: Path) -> dict:
-    """One planned epoch (the scale part's settings, 1 worker) at each size, CPU time, fresh processes."""
+    """One planned epoch (the scale part's settings, 1 worker) at each size, CPU time, fresh
+    processes."""
     figures: dict = {"code": str(code)}
     script = CHILD_CPU.format(root=str(code), batch=SCALE_BATCH, budget=SCALE_EXPANSIONS)
     with tempfile.TemporaryDirectory() as tmp:
@@ -360,9 +388,11 @@ def epoch_cpu(out: Path, code: Path) -> dict:
             f = figures[days] = json.loads(done.stdout.strip().splitlines()[-1])
             n = f["train_flights"]
             print(
-                f"{days:2d} day(s), {n} flights, {f['cells'] / 1e6:.2f} M cells: epoch {f['epoch_cpu_s']:.0f} s CPU "
-                f"({f['epoch_cpu_s'] / n:.3f} s a flight: plans {f['plans_cpu_s'] / n:.3f}, snapshots "
-                f"{f['snapshots_cpu_s'] / n:.3f}, the rest {f['driver_cpu_s'] / n:.3f}), peak {f['peak_rss_mb']:.0f} MB",
+                f"{days:2d} day(s), {n} flights, {f['cells'] / 1e6:.2f} M cells: "
+                f"epoch {f['epoch_cpu_s']:.0f} s CPU "
+                f"({f['epoch_cpu_s'] / n:.3f} s a flight: plans {f['plans_cpu_s'] / n:.3f}, "
+                f"snapshots {f['snapshots_cpu_s'] / n:.3f}, the rest {f['driver_cpu_s'] / n:.3f}), "
+                f"peak {f['peak_rss_mb']:.0f} MB",
                 flush=True,
             )
     for days in DAYS[1:]:

@@ -35,7 +35,8 @@ def sample_chords(offsets: np.ndarray) -> np.ndarray:
 
 
 def rotate_offsets(state: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """Sample states of one primitive from `state`, the same arithmetic as the search.  (4,), (n, 4)"""
+    """Sample states of one primitive from `state`, the same arithmetic as the search.
+    (4,), (n, 4)"""
     c, s = math.cos(state[3]), math.sin(state[3])
     out = np.empty_like(offsets)
     out[:, 0] = state[0] + (c * offsets[:, 0] - s * offsets[:, 1])

@@ -122,7 +122,8 @@ class PlannerAgent:
 
         cost = self.planning_cost(env, others)
         # The env's own goal region and airspace and its constant-speed primitives (the first 15
-        # of its model's; slow ones only through speed control): a plan the env truncates is no plan.
+        # of its model's; slow ones only through speed control): a plan the env truncates is no
+        # plan.
         search_model = dataclasses.replace(env.model, slow_speeds=())
         config = planner_config(
             cost,

@@ -1,10 +1,10 @@
 """Speed control: the same plan flown later, by slowing down on the way.
 
 Why: an aircraft that must fall in behind another cannot slow down in a constant-speed plan, so
-the separated search flies a detour (README, "Separation"); controllers slow it down instead.
-Searching with slow primitives as well doubles the branching and loses the learned corridors
-(held-out plans 3.9-5.4 km off their recordings instead of 2.0). So the search keeps the
-constant-speed primitives, and delays are put into its plan afterwards.
+the separated search flies a detour (docs/design.md, "Keeping separation"); controllers slow it
+down instead. Searching with slow primitives as well doubles the branching and loses the learned
+corridors (held-out plans 3.9-5.4 km off their recordings instead of 2.0). So the search keeps
+the constant-speed primitives, and delays are put into its plan afterwards.
 
 A slow primitive flies the same arc as its constant-speed one, at `v / speed` of the way
 (`atc_env/dynamics.py`). When v = speed k / (k + 1), k + 1 slow primitives of one control cover
@@ -109,7 +109,8 @@ def slow_down(
 def _rolled_out(
     result: PlanResult, actions: np.ndarray, model: DubinsAirplane, t0: float
 ) -> PlanResult:
-    """A plan of `actions` from `result`'s start, its last primitive stopping where `result`'s did."""
+    """A plan of `actions` from `result`'s start, its last primitive stopping where `result`'s
+    did."""
     states = model.rollout(result.states[0], actions)
     n = model.samples
     if (

@@ -55,7 +55,8 @@ GAP_CAP = 8.0  # log(1 + gap / L) above this (a gap of ~3,000 straight primitive
 
 @numba.njit(cache=True)
 def values_nb(states, hp, guide, guide3d):
-    """V at each state (cost units): max(the tables' guides, cheapest rate x metres to fly).  (N, 4) -> (N,)"""
+    """V at each state (cost units): max(the tables' guides, cheapest rate x metres to fly).
+    (N, 4) -> (N,)"""
     out = np.empty(states.shape[0])
     for n in range(states.shape[0]):
         x, y, z, phi = states[n, 0], states[n, 1], states[n, 2], states[n, 3]
@@ -69,7 +70,8 @@ def values_nb(states, hp, guide, guide3d):
 
 
 class LookAhead:
-    """V and the look-ahead over `depth` primitives for one goal under one cost (module docstring)."""
+    """V and the look-ahead over `depth` primitives for one goal under one cost (module
+    docstring)."""
 
     def __init__(
         self,
@@ -133,7 +135,8 @@ class LookAhead:
     def actions(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """For each first primitive a: q_a, the cheapest over continuations of `depth` - 1 more
         primitives of (their cost + V at the end; no V once a sample reaches the goal region,
-        no cost after it; inf once it leaves the airspace), and whether that cheapest sequence finishes.
+        no cost after it; inf once it leaves the airspace), and whether that cheapest sequence
+        finishes.
         (4,) -> (15,) float, (15,) bool"""
         n = self.model.n_actions
         ends = np.asarray(state, dtype=np.float64)[None]  # (S, 4) ends of the sequences so far

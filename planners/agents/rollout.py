@@ -43,7 +43,7 @@ Progress = Callable[[str, int], Any]
 
 SOFT_CYLINDERS = ("learned", "minima")  # fly(soft_cylinders=...)
 # fly(slow_speeds=...) by default: speed control, delay units of one primitive flown as two at
-# half speed (planners/agents/delays.py; README, "Separation")
+# half speed (planners/agents/delays.py; docs/design.md, "Keeping separation")
 SPEED_CONTROL = (50.0,)
 
 
@@ -94,7 +94,8 @@ def fly(
     constraint by the agents (e.g. 5 NM en route: 9260 m). `baseline` flies the window again
     with routing-only agents (the same cost without any separation part) for comparison.
     `soft_cylinders` "learned" keeps the model's J_o as the soft cost around traffic, "minima"
-    replaces it by cylinders of the separation minima themselves (README, "Separation").
+    replaces it by cylinders of the separation minima themselves
+    (docs/design.md, "Keeping separation").
     `slow_speeds` (m/s) gives every agent, of both runs, primitives at those speeds as well
     (`atc_env.dynamics.DubinsAirplane`); with half the speed (the default) the separated agents
     slow down to fall in behind another (`planners.agents.delays`), () flies at constant speed.
@@ -225,7 +226,8 @@ def _rollout(
     progress: Progress | None,
     label: str,
 ) -> dict:
-    """One rollout of the window with planner agents. -> report part, tick clock; frames go to `on_frame`."""
+    """One rollout of the window with planner agents. -> report part, tick clock; frames go to
+    `on_frame`."""
     frames = on_frame is not None
     env = arrivals.parallel_env(**settings, render_mode="rgb_array" if frames else None)
     env.reset(seed=seed)

@@ -28,7 +28,8 @@ replaces the loop by the admissible bound
 
 (the planar path must be at least d_xy long and last at least t_z, and by Minkowski's
 inequality a path of horizontal length L climbing dz is at least sqrt(L^2 + dz^2) long),
-which the tests find never above the length actually flown over random primitive sequences. Both are never below the straight-line 3-D distance.
+which the tests find never above the length actually flown over random primitive sequences.
+Both are never below the straight-line 3-D distance.
 
 Metres, seconds and radians throughout; the numba kernels take scalars so the planner's search
 loop can call them without allocating.
@@ -134,7 +135,8 @@ def dubins_car_length_nb(
 @numba.njit(cache=True, inline="always")
 def _planar_and_climb(x0, y0, z0, phi0, x1, y1, z1, phi1, speed, max_turn_rate, max_climb_rate):
     """The shared start of both airplane kernels: the Dubins car length at the minimum turn
-    radius (m), |dz| (m) and the climb time t_z (s; 0 when level, inf when the model cannot climb)."""
+    radius (m), |dz| (m) and the climb time t_z (s; 0 when level, inf when the model cannot
+    climb)."""
     d_xy = dubins_car_length_nb(x0, y0, phi0, x1, y1, phi1, speed / max_turn_rate)
     dz = abs(z1 - z0)
     if dz <= 0.0:
@@ -263,7 +265,8 @@ def _check_params(params: DubinsAirplane) -> tuple[float, float, float]:
 
 
 def dubins_car_lengths(starts: np.ndarray, goals: np.ndarray, radius: float) -> np.ndarray:
-    """Shortest Dubins car lengths, metres.  (N, 3), (N, 3) [x, y, phi] (either may be (3,)) -> (N,)"""
+    """Shortest Dubins car lengths, metres.
+    (N, 3), (N, 3) [x, y, phi] (either may be (3,)) -> (N,)"""
     s, g = _pairs(starts, goals, 3)
     return _car_lengths(s, g, _check_radius(radius))
 
@@ -292,7 +295,8 @@ def dubins_airplane_heuristics(
     params: DubinsAirplane = DubinsAirplane(),
     admissible: bool = False,
 ) -> np.ndarray:
-    """Algorithm 1 (or, with `admissible`, its lower-bound variant), metres.  (N, 4), (N, 4) -> (N,)"""
+    """Algorithm 1 (or, with `admissible`, its lower-bound variant), metres.
+    (N, 4), (N, 4) -> (N,)"""
     s, g = _pairs(starts, goals, 4)
     speed, turn, climb = _check_params(params)
     return _airplane(s, g, speed, turn, climb, bool(admissible))

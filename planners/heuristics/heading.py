@@ -2,14 +2,15 @@
 
 Why: the 3-D cost-to-go (`planners.heuristics.cost3d.cost_to_go`) takes the cheapest routing
 cell over every bearing, so a corridor flown the other way (a downwind leg beside the final
-approach) looks as cheap to it as the corridor the aircraft must fly. This table keeps the bearing and
-the Dubins-airplane turn limit, and it is still a lower bound of what the planner charges.
+approach) looks as cheap to it as the corridor the aircraft must fly. This table keeps the
+bearing and the Dubins-airplane turn limit, and it is still a lower bound of what the planner
+charges.
 
 The argument (each step is a test in tests/planners/test_heading_table.py):
 - Cut any flown path into pieces of horizontal arc length `piece` (= the cell side a).
 - A piece that starts in cell (i, j) with bearing in bin m (width beta) turns at most
-  piece / R (R the minimum turn radius, slow primitives' too): its bearing stays in the bins m - k .. m + k,
-  k = ceil(piece / (R beta)).
+  piece / R (R the minimum turn radius, slow primitives' too): its bearing stays in the bins
+  m - k .. m + k, k = ceil(piece / (R beta)).
 - Its displacement is piece times an average of unit vectors with bearings in that range,
   so it lies in piece x conv(arc); the end state lies in the cell square plus that set and the
   samples charged on the way in the cell square plus conv({0}, piece x arc). Both sets are
@@ -275,7 +276,8 @@ def _source_cells(goal, tol, a, radius, bins, origin, shape) -> np.ndarray:
 
     The goal's own region, not the goal's whole table cell: widened to the cell (so that goals
     on one runway end share a table) the bound is looser near the goal, and the default model
-    trained with it imitated its held-out flights less well (README, "The planner")."""
+    trained with it imitated its held-out flights less well
+    (docs/design.md, "Heuristics and their admissibility")."""
     beta = 2.0 * math.pi / bins
     box_lo, box_hi = goal_box(goal, tol)
     gx = np.array([box_lo[0], box_hi[0]])
@@ -339,8 +341,8 @@ def _cheapest_by_column_and_bin(
 def _scatter_min(out, table_keys, table_rows, weights, ratio, rho_phi, i0, j0, level, factor):
     """One pass over the routing table (keys unpacked as `atc_env.grid.unpack_level_keys` does),
     level `level`'s cells only: a cell factor[0] base cells wide covers columns
-    (i f) // ratio .. (i f + f - 1) // ratio, and its bearing interval, base cells p f .. p f + f - 1
-    ([p f rho, (p f + f) rho) within [-pi, pi)), meets bins m_lo..m_hi."""
+    (i f) // ratio .. (i f + f - 1) // ratio, and its bearing interval, base cells
+    p f .. p f + f - 1 ([p f rho, (p f + f) rho) within [-pi, pi)), meets bins m_lo..m_hi."""
     nx, ny, bins = out.shape
     beta = 2.0 * math.pi / bins
     for n in range(table_keys.shape[0]):
@@ -424,7 +426,8 @@ def _backward_dijkstra(piece, ends, spread, sources):
         i2 = c // (ny * nb)
         j2 = (c // nb) % ny
         m2 = c % nb
-        # predecessors: bins m whose pieces can end in bin m2, cells whose end offsets reach (i2, j2)
+        # predecessors: bins m whose pieces can end in bin m2, cells whose end offsets reach
+        # (i2, j2)
         for dm in range(-spread, spread + 1):
             m = (m2 + dm) % nb
             for q in range(ends.shape[1]):

@@ -160,7 +160,8 @@ def greedy_guide(x, y, z, phi, hp, guide, guide3d):
 
 @numba.njit(cache=True, inline="always")
 def length_bound(x, y, z, phi, hp):
-    """Metres still to fly (straight line, climb and turn bounds; no cost): the greedy pass's guide."""
+    """Metres still to fly (straight line, climb and turn bounds; no cost): the greedy pass's
+    guide."""
     d, ez, ephi = goal_gaps(x, y, z, phi, hp)
     if ez > 0.0:
         d = max(d, ez * hp[H_M_PER_M_Z])

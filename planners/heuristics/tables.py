@@ -24,8 +24,9 @@ def nested_count(ratio: int, factor: int) -> int:
     wide, both aligned at 0 (one divides the other: the cells nest)."""
     if ratio % factor and factor % ratio:
         raise ValueError(
-            f"a routing level {factor} base cells wide does not nest in a heuristic cell {ratio} base "
-            "cells wide: choose level factors that divide or are multiples of it (powers of two)"
+            f"a routing level {factor} base cells wide does not nest in a heuristic cell "
+            f"{ratio} base cells wide: choose level factors that divide or are multiples of it "
+            "(powers of two)"
         )
     return max(ratio // factor, 1)
 
@@ -72,7 +73,8 @@ def routing_digest(routing: RoutingGrid) -> str:
     return routing.content_digest()
 
 
-# The binary heap of both backward Dijkstras: values beside items, pushed once each (no decrease-key).
+# The binary heap of both backward Dijkstras: values beside items, pushed once each (no
+# decrease-key).
 
 
 @numba.njit(cache=True, inline="always")

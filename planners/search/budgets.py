@@ -16,7 +16,7 @@ def proof_start(config: PlannerConfig) -> tuple[int, float]:
     in expansions alone whenever an expansion budget is given (a plan then does not depend on
     the machine's speed or load), else in seconds of the time limit; or earlier, when the same
     share of the search's record arrays is all that is left
-    (`planners.search.arastar._AnytimeSearch._proof_due`)."""
+    (`planners.search.anytime.AnytimeSearch._proof_due`)."""
     never = (np.iinfo(np.int64).max, math.inf)
     if config.proof_share == 0.0:
         return never

@@ -42,28 +42,31 @@ class PlannerConfig:
     # (+ the heading-aware (x, y, bearing) cost-to-go, whose guides the guided pass follows).
     heuristic: str = "heading"
     # Under a routing cost, a first pass keyed g + greedy_eps max(h, (1 + default) x metres to
-    # go): a first solution fast whatever the heuristic (README, "The planner").
+    # go): a first solution fast whatever the heuristic (docs/design.md, "The planner's passes").
     greedy_first_pass: bool = True
     greedy_eps: float = 5.0  # weight of the greedy first pass's key (>= 1)
     # After the greedy pass, a second one keyed g + greedy_eps max(h, guide), the guide the
     # larger of the heading and 3-D tables' estimates along the learned corridors (with
-    # heuristic "heading" only: the guides are its tables). It starts with the first solution as incumbent, so it can only
-    # improve on it; where the guides are too optimistic it spends the budget (README).
+    # heuristic "heading" only: the guides are its tables). It starts with the first solution as
+    # incumbent, so it can only improve on it; where the guides are too optimistic it spends the
+    # budget (docs/design.md, "The guided pass and its share").
     guided_pass: bool = True
     # Of the budget the guided pass may use: of max_expansions when given (deterministic), else of
     # time_limit. All of it: some held-out corridors took the guided pass 120-150k expansions to
     # find; on the default model the held-out mean is 2.04 km with 1 against 3.44 with 0.3 at 150k
-    # expansions, 1.61 against 2.04 at 600k (README, "The planner"). ARA* passes follow whenever
-    # the guided pass ends early.
+    # expansions, 1.61 against 2.04 at 600k (docs/design.md, "The guided pass and its share").
+    # ARA* passes follow whenever the guided pass ends early.
     guided_share: float = 1.0
     # The guided passes' weights, one pass each, in turn: each starts with the best solution so
     # far as incumbent and may use guided_share of the budget from where it starts. (10, 5), a
     # greedier pass first, found one held-out corridor sooner but tied on the training flights and
-    # trained a worse model, so the default is one pass (README, "The planner").
+    # trained a worse model, so the default is one pass (docs/design.md, "Tried and not kept").
     guided_eps: tuple[float, ...] = (5.0,)
     # ARA* inflation after the greedy pass: eps_{k+1} = max(eps_final, min(eps_k - eps_decrement,
     # eps_k x eps_factor)); SBPL's schedule is 5.0 / 0.2 / 1.0 with eps_factor 1.
-    eps_initial: float = 5.0  # inflation of the first ARA* pass; the next: max(eps_final, min(eps - eps_decrement, eps x eps_factor))
+    # inflation of the first ARA* pass; the next: max(eps_final, min(eps - eps_decrement,
+    # eps x eps_factor))
+    eps_initial: float = 5.0
     eps_decrement: float = 0.2  # step of the ARA* inflation down from pass to pass
     eps_factor: float = 1.0  # factor of the ARA* inflation from pass to pass, in (0, 1]
     eps_final: float = 1.0  # inflation of the last ARA* pass (1: A*, the plan then proven optimal)
@@ -72,13 +75,14 @@ class PlannerConfig:
     # the proven bound cannot prove a better one.
     eps_below_bound: bool = True
     # The last share of the budget (of max_expansions when given, else of time_limit, or of the
-    # record arrays, max_records, when they fill first) goes to one
-    # pass at eps_final (A* at the default 1), which proves the bound: every inflated pass and the
-    # guided pass stop there. Under a learned cost the admissible heuristic sees ~0.3 of the cost
-    # to go, so passes inflated to eps 3-5 raise min(g + h) over OPEN slowly and the bound of a 5 s
-    # plan stayed at 2-5; A* raises it fastest (README, "The planner": through the plain 5 s call,
+    # record arrays, max_records, when they fill first) goes to one pass at eps_final (A* at the
+    # default 1), which proves the bound: every inflated pass and the guided pass stop there.
+    # Under a learned cost the admissible heuristic sees ~0.3 of the cost to go, so passes
+    # inflated to eps 3-5 raise min(g + h) over OPEN slowly and the bound of a 5 s plan stayed at
+    # 2-5; A* raises it fastest (docs/design.md, "The proof pass": through the plain 5 s call,
     # bound <= 2 on 11 of 12 held-out flights with 0.1 against 6 with 0, the same plans). 0: no
-    # proof pass (training, whose plans need no bound). A budget setting: the caller's, not a model's.
+    # proof pass (training, whose plans need no bound). A budget setting: the caller's, not a
+    # model's.
     proof_share: float = 0.1
     max_passes: int | None = (
         None  # stop after this many finished passes (1: the first solution; None: no limit)
@@ -129,7 +133,8 @@ class PlannerConfig:
             and all(_is_number(e) and math.isfinite(e) and e >= 1.0 for e in self.guided_eps)
         ):
             raise ValueError(
-                f"guided_eps must be a non-empty tuple of finite numbers >= 1, got {self.guided_eps!r}"
+                "guided_eps must be a non-empty tuple of finite numbers >= 1, "
+                f"got {self.guided_eps!r}"
             )
         if not isinstance(self.eps_below_bound, bool):
             raise ValueError(f"eps_below_bound must be true or false, got {self.eps_below_bound!r}")
@@ -165,7 +170,8 @@ class PlannerConfig:
         ):
             if not isinstance(getattr(self, name), kind):
                 raise ValueError(
-                    f"{name} must be a {kind.__module__}.{kind.__name__}, got {type(getattr(self, name)).__name__}"
+                    f"{name} must be a {kind.__module__}.{kind.__name__}, "
+                    f"got {type(getattr(self, name)).__name__}"
                 )
 
     def replace(self, **changes: Any) -> "PlannerConfig":

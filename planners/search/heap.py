@@ -1,7 +1,7 @@
 """OPEN of the ARA* search: a 4-ary heap of (f, g, record) rows, and its key (numba).
 
-`planners.search.kernels` pushes and pops it in the expansion loop and rebuilds it between
-passes; ties in f go to the larger g (deeper)."""
+`planners.search.kernels` pushes and pops it in the expansion loop and
+`planners.search.open_list` rebuilds it between passes; ties in f go to the larger g (deeper)."""
 
 from __future__ import annotations
 

@@ -1,6 +1,9 @@
-"""The compiled expansion loop of the ARA* search and the steps between passes (numba).
-`planners.search.arastar` drives them; OPEN (a 4-ary heap) is `planners.search.heap`, the cell
-table `planners.search.cells`.
+"""The compiled expansion loop of the ARA* search (numba): `improve` expands the top of OPEN
+until a pass ends, a chunk of expansions is done or the record arrays fill up.
+`planners.search.anytime` drives it; the steps between passes are `planners.search.open_list`,
+the two prefetching sweeps of an expansion `planners.search.sweeps`, OPEN (a 4-ary heap)
+`planners.search.heap`, the cell table `planners.search.cells`, and the slots of the arrays it
+shares with them `planners.search.slots`.
 
 Records are immutable arrivals in a cell (state, g, parent record, action); the cell table
 maps a lattice cell (and the step depth when the cost depends on time) to the cell's current
@@ -16,8 +19,8 @@ import numba
 import numpy as np
 
 from atc_env.costs import separation_rate_nb
-from atc_env.routing import routing_key_nb, routing_total_nb
-from atc_env.grid import EMPTY_KEY, hash_key, pack_cell
+from atc_env.routing import routing_total_nb
+from atc_env.grid import EMPTY_KEY, pack_cell
 from atc_env.units import wrap
 from planners.heuristics.kernels import (
     H_DUBINS_SCALE,
@@ -31,59 +34,35 @@ from planners.heuristics.kernels import (
 from planners.search.cells import MEMO_SIZE, home_slot, memo_slot, probe_from
 from planners.search.heap import heap_pop, heap_push, open_key, sift_down
 from planners.search.memory_hints import borrowed, prefetch_row
-
-# Status codes of `improve`.
-PASS_DONE, CHUNK_DONE, EXHAUSTED, FULL = 0, 1, 2, 3
-# Slots of the int64 counter array `ctr`.
-N_REC, HEAP_N, INCONS_N, EXPANSIONS, PASS_ID, GOAL_PARENT, GOAL_ACTION, GOAL_K, REOPEN = range(9)
-N_CTR = 9
-# Slots of the float64 array `fctr`.
-F_INCUMBENT, F_EPS, F_WEIGHT = 0, 1, 2  # best solution's cost, the pass's inflation, greedy weight
-# Record flag bits.
-SUPERSEDED, IN_INCONS, H_FULL = 1, 2, 4
-# What a primitive of one expansion leads to.
-SUCCESSOR, AT_GOAL, PRUNED = 0, 1, 2
-# Slots of the float64 array `lat`: the lattice resolution and the airspace.
-L_RES = 0  # 4: x, y, z, phi cell sides
-L_RADIUS, L_FLOOR, L_CEILING = 4, 5, 6
-N_LAT = 7
-
-
-# --------------------------------------------------------------------------- expansions
-
-
-@numba.njit(cache=True, inline="always")
-def sample_cells(x, y, z, phi, c, s, first, offsets, route_params, memo_keys, cell_keys, cells):
-    """Sweep 0 of an expansion: cells[a, k] <- the routing cell of primitive a's sample k from
-    (x, y, z, phi) (c, s its bearing's cosine and sine), and a prefetch of the weight table's
-    slot of every cell the memo does not hold."""
-    mask = np.int64(cell_keys.shape[0] - 1)
-    for a in range(offsets.shape[0]):
-        for k in range(first, offsets.shape[1]):
-            bx = offsets[a, k, 0]
-            by = offsets[a, k, 1]
-            cell = routing_key_nb(
-                x + (c * bx - s * by),
-                y + (s * bx + c * by),
-                z + offsets[a, k, 2],
-                wrap(phi + offsets[a, k, 3]),
-                route_params,
-            )
-            cells[a, k] = cell
-            if memo_keys[memo_slot(cell)] != cell:
-                prefetch_row(cell_keys, hash_key(cell, mask))
-
-
-@numba.njit(cache=True, inline="always")
-def prefetch_held_records(kinds, homes, table, rs, rflag):
-    """Sweep 2: a prefetch of the record at each successor's home slot in the cell table (most
-    often the cell's current record, whose g the successor is compared with)."""
-    for a in range(kinds.shape[0]):
-        if kinds[a] == SUCCESSOR:
-            held = table[homes[a], 1] - 1
-            if held >= 0:
-                prefetch_row(rs, held)
-                prefetch_row(rflag, held)
+from planners.search.slots import (
+    AT_GOAL,
+    CHUNK_DONE,
+    EXHAUSTED,
+    EXPANSIONS,
+    F_EPS,
+    F_INCUMBENT,
+    F_WEIGHT,
+    FULL,
+    GOAL_ACTION,
+    GOAL_K,
+    GOAL_PARENT,
+    H_FULL,
+    HEAP_N,
+    IN_INCONS,
+    INCONS_N,
+    L_CEILING,
+    L_FLOOR,
+    L_RADIUS,
+    L_RES,
+    N_REC,
+    PASS_DONE,
+    PASS_ID,
+    PRUNED,
+    REOPEN,
+    SUCCESSOR,
+    SUPERSEDED,
+)
+from planners.search.sweeps import prefetch_held_records, sample_cells
 
 
 @numba.njit(cache=True)
@@ -287,7 +266,8 @@ def _improve(
         # cell holds; 3 the goal test and the cell, as one sweep over the actions would do them.
         # Sweeps 0-2 prefetch what the next one reads: the weight table (tens of MB), the cell
         # table and the records (100s of MB) are read at random, and an expansion's misses
-        # issued together overlap instead of following one another (planners/search/memory_hints.py).
+        # issued together overlap instead of following one another
+        # (planners/search/memory_hints.py).
         if route_on:
             sample_cells(
                 x, y, z, phi, c, s, first, offsets, route_params, memo_keys, cell_keys, succ_cells
@@ -412,62 +392,3 @@ def _improve(
                 ctr[HEAP_N] = heap_push(
                     heap, ctr[HEAP_N], open_key(new_g, h, rlen[r], eps, weight), new_g, r
                 )
-
-
-@numba.njit(cache=True)
-def next_pass(rg, rh, rlen, rflag, rclosed, heap, incons, ctr, fctr, eps, weight, reopen):
-    """OPEN <- OPEN + INCONS re-keyed with the new eps and weight; CLOSED and INCONS emptied."""
-    size = 0
-    for i in range(ctr[HEAP_N]):
-        r = np.int64(heap[i, 2])
-        if not (rflag[r] & SUPERSEDED):
-            heap[size, 2] = r
-            size += 1
-    for i in range(ctr[INCONS_N]):
-        r = incons[i]
-        if not (rflag[r] & SUPERSEDED):
-            rflag[r] &= ~IN_INCONS
-            rclosed[r] = -1
-            heap[size, 2] = r
-            size += 1
-    ctr[INCONS_N] = 0
-    for i in range(size):
-        r = np.int64(heap[i, 2])
-        heap[i, 1] = rg[r]
-        heap[i, 0] = open_key(rg[r], rh[r], rlen[r], eps, weight)
-    for pos in range((size - 2) // 4, -1, -1):  # the last parent of a 4-ary heap down to the root
-        sift_down(heap, size, pos)
-    ctr[HEAP_N] = size
-    ctr[PASS_ID] += 1
-    ctr[REOPEN] = 1 if reopen else 0
-    fctr[F_EPS] = eps
-    fctr[F_WEIGHT] = weight
-
-
-@numba.njit(cache=True)
-def refresh_guides(rs, rlen, rflag, heap, incons, ctr, hp, guide, guide3d):
-    """rlen of every record in OPEN and INCONS recomputed for the pass about to start (the
-    guide switched on or off in hp); `next_pass` then keys them."""
-    for i in range(ctr[HEAP_N]):
-        r = np.int64(heap[i, 2])
-        if not (rflag[r] & SUPERSEDED):
-            rlen[r] = greedy_guide(rs[r, 0], rs[r, 1], rs[r, 2], rs[r, 3], hp, guide, guide3d)
-    for i in range(ctr[INCONS_N]):
-        r = incons[i]
-        if not (rflag[r] & SUPERSEDED):
-            rlen[r] = greedy_guide(rs[r, 0], rs[r, 1], rs[r, 2], rs[r, 3], hp, guide, guide3d)
-
-
-@numba.njit(cache=True)
-def open_lower_bound(rg, rh, rflag, heap, incons, ctr):
-    """min over OPEN and INCONS of g + h (inf when both are empty)."""
-    best = np.inf
-    for i in range(ctr[HEAP_N]):
-        r = np.int64(heap[i, 2])
-        if not (rflag[r] & SUPERSEDED):
-            best = min(best, rg[r] + rh[r])
-    for i in range(ctr[INCONS_N]):
-        r = incons[i]
-        if not (rflag[r] & SUPERSEDED):
-            best = min(best, rg[r] + rh[r])
-    return best

@@ -1,5 +1,5 @@
 """The search's memory: flat record arrays allocated once per search, kept per thread for the
-next one (`planners.search.arastar` builds a `SearchArrays` per plan; the compiled loop,
+next one (`planners.search.anytime` builds a `SearchArrays` per plan; the compiled loop,
 `planners.search.kernels`, reads and writes them)."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import threading
 
 import numpy as np
 
-from planners.search import kernels as sk
+from planners.search.slots import N_CTR
 
 
 def _aligned_rows(raw: np.ndarray, n: int, width: int, dtype) -> np.ndarray:
@@ -89,7 +89,7 @@ class SearchArrays:
         self.heap = b.heap[:capacity]  # OPEN: 4-ary heap rows (f, g, record), lazy deletion
         self.incons = b.incons[:capacity]
         self.table = b.table[:table_rows]
-        self.ctr = np.zeros(sk.N_CTR, dtype=np.int64)
+        self.ctr = np.zeros(N_CTR, dtype=np.int64)
         self.fctr = np.array([np.inf, 1.0, 0.0])  # F_INCUMBENT, F_EPS, F_WEIGHT
 
     def release(self) -> None:

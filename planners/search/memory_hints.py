@@ -10,8 +10,9 @@ changes what a kernel computes.
   of every array handed to a function with an atomic add and subtract (NRT_incref/decref);
   in the expansion loop, where every successor's heuristic and every routing lookup is such a
   call, those atomics took 28% of a search under a learned cost. A kernel whose caller keeps
-  the arrays alive for the whole call (`planners.search.kernels.improve`) runs on borrowed views, whose
-  count updates do nothing. A borrowed view must not outlive the call: never return or store one.
+  the arrays alive for the whole call (`planners.search.kernels.improve`) runs on borrowed
+  views, whose count updates do nothing. A borrowed view must not outlive the call: never
+  return or store one.
 """
 
 from __future__ import annotations

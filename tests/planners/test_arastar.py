@@ -1,4 +1,5 @@
-"""planners.search.arastar: optimality against a plain Dijkstra, exact plans, real arrivals, bad input."""
+"""planners.search.arastar: optimality against a plain Dijkstra, exact plans, real arrivals, bad
+input."""
 
 from __future__ import annotations
 

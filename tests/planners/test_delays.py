@@ -92,7 +92,7 @@ def test_a_search_with_slow_primitives_falls_in_behind_instead_of_a_detour():
     """The same encounter searched directly: at one speed the hard minimum forces a detour of
     kilometres; with primitives at 80 m/s as well the plan stays on the line behind it, cheaper;
     neither comes within the minima (the planner supports slow primitives; the agents use them
-    through `slow_down`, README "Separation")."""
+    through `slow_down`; docs/design.md, "Tried and not kept")."""
     band, start, goal, cost, losses = _in_trail()
     plans = {}
     for model in (DubinsAirplane(), DubinsAirplane(slow_speeds=(80.0,))):

@@ -1,4 +1,5 @@
-"""planners.heuristics.heading: the heading-aware cost-to-go is a lower bound, and it knows bearing."""
+"""planners.heuristics.heading: the heading-aware cost-to-go is a lower bound, and it knows
+bearing."""
 
 from __future__ import annotations
 

@@ -197,7 +197,8 @@ def test_tables_scan_the_routing_cost_once_for_every_start_and_goal(lfpg_arrival
 
 def test_both_tables_are_zero_on_the_goal_box(lfpg_arrivals):
     """The goal region's box (`goal_box`, shared by both tables' source cells) is where both
-    cost-to-go tables are 0: the 3-D one at its corners, the heading one there at the goal's bearing."""
+    cost-to-go tables are 0: the 3-D one at its corners, the heading one there at the goal's
+    bearing."""
     f = lfpg_arrivals[3]
     cost = corridor_cost(lfpg_arrivals)
     goal = f.states[-1]

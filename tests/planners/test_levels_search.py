@@ -1,4 +1,5 @@
-"""The planner under a routing cost with coarse levels: exact optimum, admissible tables, honest cost."""
+"""The planner under a routing cost with coarse levels: exact optimum, admissible tables, honest
+cost."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""planners/agents/lookahead.py: the look-ahead against brute-force rollouts, and the observation wrapper."""
+"""planners/agents/lookahead.py: the look-ahead against brute-force rollouts, and the observation
+wrapper."""
 
 from __future__ import annotations
 
@@ -114,7 +115,8 @@ def test_observation_wrapper_appends_the_features_and_passes_gymnasium_checks():
 
 
 def test_greedy_on_two_primitives_reaches_goals_that_one_primitive_circles():
-    """The docstring's claim: one step of look-ahead cannot line up with the goal region, two can."""
+    """The docstring's claim: one step of look-ahead cannot line up with the goal region, two
+    can."""
     import policies
 
     env = gymnasium.make("atc_env/Arrivals-v0", config={"max_cycles": 240})

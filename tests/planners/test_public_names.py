@@ -1,4 +1,5 @@
-"""planners/__init__.py: the package's public names, loaded on first use from the modules that own them."""
+"""planners/__init__.py: the package's public names, loaded on first use from the modules that
+own them."""
 
 from __future__ import annotations
 
@@ -32,7 +33,10 @@ def test_unknown_names_are_an_attribute_error():
 
 
 def test_importing_the_package_loads_nothing_else():
-    code = "import sys, planners; print(sorted(m for m in sys.modules if m.startswith(('planners.', 'numba'))))"
+    code = (
+        "import sys, planners; "
+        "print(sorted(m for m in sys.modules if m.startswith(('planners.', 'numba'))))"
+    )
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     ).stdout

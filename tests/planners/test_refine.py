@@ -60,7 +60,8 @@ def test_refined_path_stays_close_to_the_exact_primitives():
     assert worst_z <= 6 * 30 * 4 / 27 + 1e-6
     assert worst_phi < 0.05
     print(
-        f"refine vs exact primitives: {worst_xy:.2f} m horizontal, {worst_z:.2f} m vertical, {worst_phi:.4f} rad"
+        f"refine vs exact primitives: {worst_xy:.2f} m horizontal, {worst_z:.2f} m vertical, "
+        f"{worst_phi:.4f} rad"
     )
 
 

@@ -1,4 +1,5 @@
-"""planners.agents.rollout: planner agents fly a window of real LFPG arrivals among the replayed rest."""
+"""planners.agents.rollout: planner agents fly a window of real LFPG arrivals among the replayed
+rest."""
 
 from __future__ import annotations
 
@@ -41,9 +42,10 @@ def test_fly_renders_every_nth_frame_and_checks_its_window(busy_two):
 
 @pytest.mark.parametrize("slow_speeds", [(), (50.0,)], ids=["one speed", "speed control"])
 def test_agents_keep_the_minima_that_routing_only_agents_lose(lfpg_arrivals, slow_speeds):
-    """The README's 15-minute window from 12:10 UTC with two agents: flown by path length alone
-    an agent loses separation with a replayed aircraft; with the hard minima nobody does, and
-    the report counts the recordings' own pairs over the same ticks (with a slower speed too)."""
+    """The 15-minute LFPG window from 12:10 UTC on 2021-10-07 with two agents: flown by path
+    length alone an agent loses separation with a replayed aircraft; with the hard minima nobody
+    does, and the report counts the recordings' own pairs over the same ticks (with a slower
+    speed too)."""
     report = fly(
         LFPG,
         start="2021-10-07T12:10:00",
