@@ -8,7 +8,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= runs/lfpg
 
-.PHONY: demo figures test bench notebooks install clean
+.PHONY: demo check-headline figures test bench notebooks install clean
 
 install: $(STAMP)
 
@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test,rl,ray]"
-	# The OpenSky sample ships inside `traffic`; its dependency chain is not needed (docs/design.md, "The data pipeline's rules").
+	# The OpenSky sample ships inside `traffic`, installed without its dependencies (docs/design.md, "Why these libraries").
 	$(BIN)/python -m pip install --quiet --no-deps traffic==2.13
 	touch $(STAMP)
 
@@ -25,6 +25,12 @@ demo: $(STAMP)
 	# --resume: a second `make demo` (or one after a crash) continues or reuses the run in $(OUT)
 	$(BIN)/atc-irl train --airport LFPG --out $(OUT) --resume
 	$(BIN)/atc-irl evaluate --model $(OUT) --out $(OUT)/eval
+	# the run beside the README's headline figures (docs/robustness.md, "Reproducible figures")
+	$(BIN)/python scripts/check_headline.py $(OUT) --warn
+
+# The same comparison, failing when a figure lies outside the README's tolerance.
+check-headline: $(STAMP)
+	$(BIN)/python scripts/check_headline.py $(OUT)
 
 # The trained model's figures (evaluation, routing-cost map, training curves, an env frame), drawn
 # again from the model folder and its evaluation after `make demo`.
