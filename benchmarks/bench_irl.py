@@ -43,7 +43,8 @@ def main() -> None:
     )
     slow = best_of(lambda: [python_counts(f.states, f.t) for f in flights])
     print(
-        f"features of {len(flights)} flights: {fast * 1e3:.1f} ms (python loop {slow * 1e3:.1f} ms, ratio {slow / fast:.1f}x)"
+        f"features of {len(flights)} flights: {fast * 1e3:.1f} ms "
+        f"(python loop {slow * 1e3:.1f} ms, ratio {slow / fast:.1f}x)"
     )
     config = TrainConfig()
     grid = Grid(config.routing_resolution)
@@ -51,7 +52,8 @@ def main() -> None:
         lambda: [features(f.states, f.t, grid=grid, spread=config.spread) for f in flights]
     )
     print(
-        f"Gaussian-spread features (the training default, 81 cells a sample): {spread * 1e3:.1f} ms ({spread / fast:.1f}x the single-cell ones)"
+        "Gaussian-spread features (the training default, 81 cells a sample): "
+        f"{spread * 1e3:.1f} ms ({spread / fast:.1f}x the single-cell ones)"
     )
     trainer = MaxEntTrainer(flights, range(len(flights)), config)
     feats = [features(f.states, f.t, grid=grid, spread=config.spread) for f in flights]
@@ -60,7 +62,8 @@ def main() -> None:
         trainer.routing_update(e, None)
     per = (time.perf_counter() - t) / len(feats)
     print(
-        f"expert-only routing update: {per * 1e3:.2f} ms per flight, {len(trainer.model.routing)} cells"
+        f"expert-only routing update: {per * 1e3:.2f} ms per flight, "
+        f"{len(trainer.model.routing)} cells"
     )
     t = time.perf_counter()
     trainer.model.snapshot()

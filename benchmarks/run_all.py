@@ -20,7 +20,8 @@ def main() -> int:
         start = time.perf_counter()
         completed = subprocess.run([sys.executable, str(script)], cwd=here.parent)
         print(
-            f"--- {script.name}: exit {completed.returncode} in {time.perf_counter() - start:.1f} s",
+            f"--- {script.name}: exit {completed.returncode} "
+            f"in {time.perf_counter() - start:.1f} s",
             flush=True,
         )
         failures += completed.returncode != 0

@@ -1,4 +1,4 @@
-"""PPO on `atc_env/Arrivals-v0` with the learned cost as the reward, against reference policies.
+r"""PPO on `atc_env/Arrivals-v0` with the learned cost as the reward, against reference policies.
 
 Stable-Baselines3's PPO (sb3-contrib's MaskablePPO with the env's `action_masks()` when
 sb3-contrib is installed; both come with `pip install -e ".[rl]"`) learns to fly one recorded
@@ -8,7 +8,8 @@ rate and mean return are logged; the random policy, the exit policies and the pl
 (examples/policies.py) fly the same seeds once. Writes OUT/ppo_curve.csv, OUT/ppo_summary.json
 and the figure OUT/ppo_arrivals.png.
 
-    python examples/train_ppo.py --model runs/lfpg --steps 200000 --gamma 0.999 --demos 40 --dagger-rounds 4 --out runs/ppo
+    python examples/train_ppo.py --model runs/lfpg --steps 200000 --gamma 0.999 --demos 40 \
+        --dagger-rounds 4 --out runs/ppo
     python examples/train_ppo.py --corridor --steps 3000 --out /tmp/ppo   # no trained model needed
 
 The policy sees the env's observation plus planners/agents/lookahead.py's look-ahead features (what
@@ -59,11 +60,12 @@ class ChargedEnd(gymnasium.Wrapper):
     """What the learner sees: truncations carry the cost-to-go charge already, so they are
     reported as terminal; rewards are scaled by `factor`; with `gamma`, potential-based shaping
     gamma Phi(s') - Phi(s) (Ng et al. 1999, Phi = 0 at the end) with Phi = minus the paper's
-    Dubins-airplane distance to the goal (planners/heuristics/dubins.py, Algorithm 1), which also counts
-    the heading and height still to change. Shaping of this form leaves the optimal policies as
-    they are; evaluation uses the plain env. With `midway` > 0, that fraction of episodes starts
-    the ego at its recorded state at a random time of its recording (the env's `start` reset
-    option), so the final approach is met early in training (a start-state curriculum)."""
+    Dubins-airplane distance to the goal (planners/heuristics/dubins.py, Algorithm 1), which also
+    counts the heading and height still to change. Shaping of this form leaves the optimal
+    policies as they are; evaluation uses the plain env. With `midway` > 0, that fraction of
+    episodes starts the ego at its recorded state at a random time of its recording (the env's
+    `start` reset option), so the final approach is met early in training (a start-state
+    curriculum)."""
 
     def __init__(
         self,
@@ -161,7 +163,8 @@ def demonstrations(
     lookahead: int = 0,
 ):
     """(obs (N, D), actions (N,)) of the planner agent flying `episodes` episodes (seeds from
-    `seed` on, the egos in turn: `nth_ego`; `midway` of them started midway), for behaviour cloning."""
+    `seed` on, the egos in turn: `nth_ego`; `midway` of them started midway), for behaviour
+    cloning."""
     env = make_env(cost, max_cycles, midway=midway, seed=seed, lookahead=lookahead)
     pilot, rng = planner(cost, expansions), np.random.default_rng(seed)
     observations, actions = [], []
@@ -362,7 +365,8 @@ def train(
         )
         cloned = {"episodes": demos, "pairs": int(len(acts)), "nll": clone(model, obs, acts)}
         print(
-            f"behaviour cloning on {len(acts)} planner steps ({demos} episodes): nll {cloned['nll']:.3f}",
+            f"behaviour cloning on {len(acts)} planner steps ({demos} episodes): "
+            f"nll {cloned['nll']:.3f}",
             flush=True,
         )
         if dagger_rounds:
@@ -399,7 +403,8 @@ def train(
         ):
             kept.update(row=row, parameters=copy.deepcopy(model.policy.state_dict()))
         print(
-            f"{step:>8} steps: goal rate {row['goal_rate']:.2f}, mean return {row['mean_return']:.1f} "
+            f"{step:>8} steps: goal rate {row['goal_rate']:.2f}, "
+            f"mean return {row['mean_return']:.1f} "
             f"(validation {row['validation_goal_rate']:.2f}, {row['validation_return']:.1f})",
             flush=True,
         )
@@ -572,13 +577,19 @@ def main() -> None:
         "--lookahead",
         type=int,
         default=2,
-        help="primitives of planners/agents/lookahead.py's look-ahead in the observation (0: the env's alone)",
+        help=(
+            "primitives of planners/agents/lookahead.py's look-ahead in the observation "
+            "(0: the env's alone)"
+        ),
     )
     parser.add_argument(
         "--keep",
         choices=("best", "last"),
         default="best",
-        help="end with the policy of the best evaluation on the validation seeds 100-109, or the last",
+        help=(
+            "end with the policy of the best evaluation on the validation seeds 100-109, "
+            "or the last"
+        ),
     )
     parser.add_argument("--out", default="runs/ppo")
     args = parser.parse_args()
@@ -636,7 +647,8 @@ def main() -> None:
         f"{result['algorithm']} on atc_env/Arrivals-v0, {kind}, seeds 0-9",
     )
     print(
-        f"wrote {out / 'ppo_arrivals.png'}, {out / 'ppo_curve.csv'}, {out / 'ppo_summary.json'}, {out / 'ppo_model.zip'}"
+        f"wrote {out / 'ppo_arrivals.png'}, {out / 'ppo_curve.csv'}, "
+        f"{out / 'ppo_summary.json'}, {out / 'ppo_model.zip'}"
     )
 
 

@@ -6,9 +6,9 @@ minus learner counts: a descent step is the paper's ascent step on the likelihoo
 
 The planner never touches torch: `snapshot()` freezes the parameters into the array-backed
 `atc_env.costs` types. `state_arrays` / `load_arrays` are the parameters as arrays (checked by
-`validate_arrays`), what a checkpoint and a model folder's cost.npz hold; irl/model_folder.py
-saves and loads a trained model (npz plus JSON, both open formats) and gives its planner-ready
-cost (`load_cost`).
+`validate_arrays`), what a checkpoint and a model folder's cost.npz hold; irl/cost_files.py
+saves and loads a trained model's cost (npz plus JSON, both open formats) and gives its
+planner-ready cost (`load_cost`).
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ class RoutingCost(nn.Module):
 
     The parameter is a view of the first rows of a longer buffer that doubles when full, so a
     flight's new cells cost those cells, not a copy of the millions already seen; `touch` and
-    `cost_on` let a training step run on the rows a flight touches alone (irl/maxent.py).
+    `cost_on` let a training step run on the rows a flight touches alone (irl/updates.py).
     """
 
     def __init__(
@@ -53,7 +53,8 @@ class RoutingCost(nn.Module):
             raise ValueError(f"the default routing weight must be >= 0, got {default}")
         self.grid = Grid(tuple(float(r) for r in resolution))
         self.default = float(default)
-        # coarse levels (atc_env/routing.py): keys of level l carry l; a new row starts at its level's default
+        # coarse levels (atc_env/routing.py): keys of level l carry l; a new row starts at its
+        # level's default
         self.coarse = tuple(coarse)
         self.factors = np.array(
             [(1, 1, 1, 1), *(level.factor for level in self.coarse)], dtype=np.int64
@@ -80,7 +81,8 @@ class RoutingCost(nn.Module):
         return rows
 
     def _extend(self, n: int) -> None:
-        """Rows up to n, the new ones at `default`; the buffer doubles when full (amortised O(1) a row)."""
+        """Rows up to n, the new ones at `default`; the buffer doubles when full (amortised O(1) a
+        row)."""
         w = self.weight.detach()
         n_old = w.shape[0]
         if (
@@ -238,7 +240,8 @@ class SeparationCost(nn.Module):
         return float(self.v_z.detach()) * self.unit_z
 
     def forward(self, weights: np.ndarray, d_xy: np.ndarray, d_z: np.ndarray) -> torch.Tensor:
-        """J_o summed along a trajectory and over aircraft.  weights (M,), d_xy (M, K) m, d_z (M, K) m -> scalar
+        """J_o summed along a trajectory and over aircraft.
+        weights (M,), d_xy (M, K) m, d_z (M, K) m -> scalar
 
         Infinite distances (aircraft not airborne) contribute 0.
         """
@@ -303,7 +306,8 @@ class LearnedCost(nn.Module):
         }
 
     def load_arrays(self, arrays: dict[str, np.ndarray], source: str | Path = "arrays") -> None:
-        """Restore the parameters from `state_arrays()` output, validated (InputError naming `source`)."""
+        """Restore the parameters from `state_arrays()` output, validated (InputError naming
+        `source`)."""
         keys, weights, thresholds = validate_arrays(arrays, source)
         self.routing.load(keys, weights)
         with torch.no_grad():
@@ -314,7 +318,8 @@ class LearnedCost(nn.Module):
 def validate_arrays(
     arrays: dict[str, np.ndarray], source: str | Path
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(keys int64 (R,), weights float64 (R,), thresholds_cells (2,)) of saved parameters, checked."""
+    """(keys int64 (R,), weights float64 (R,), thresholds_cells (2,)) of saved parameters,
+    checked."""
     for name in ("keys", "weights", "thresholds_cells"):
         if name not in arrays:
             raise InputError(
@@ -351,7 +356,8 @@ def validate_arrays(
 
 
 def with_traffic(cost: Cost, clock: np.ndarray, positions: np.ndarray) -> Cost:
-    """The same cost with other aircraft (positions (K, T, 3) m on clock (T,) UNIX s) in its cylinders."""
+    """The same cost with other aircraft (positions (K, T, 3) m on clock (T,) UNIX s) in its
+    cylinders."""
     if cost.separation is None:
         raise ValueError("this cost has no separation part (path length or J_a only)")
     s = cost.separation

@@ -86,8 +86,8 @@ def read_folds(
     for key, value in asked.items():
         if saved.get(key) != value:
             raise InputError(
-                f"was drawn with {key} {saved.get(key)!r}, this run asks for {value!r}: resume with the "
-                "same settings or choose a new --out",
+                f"was drawn with {key} {saved.get(key)!r}, this run asks for {value!r}: resume "
+                "with the same settings or choose a new --out",
                 path,
             )
     entries = saved.get("flights")
@@ -163,7 +163,8 @@ def pool_sides(baseline: list[dict], learned: list[dict], seed: int = 0) -> dict
     flights on which the learned plan is farther from its recording than the baseline's."""
     if len(baseline) != len(learned) or not learned:
         raise ValueError(
-            f"pool_sides needs the same flights on both sides, got {len(baseline)} and {len(learned)}"
+            "pool_sides needs the same flights on both sides, "
+            f"got {len(baseline)} and {len(learned)}"
         )
     rng = np.random.default_rng(seed)
     out: dict = {"n_flights": len(learned)}

@@ -100,7 +100,8 @@ def plan_in_sequence(
     workers: Workers | None = None,
     each=None,
 ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Plan flights in arrival order, each among the earlier ones as planned (recorded if timed out).
+    """Plan flights in arrival order, each among the earlier ones as planned (recorded if timed
+    out).
 
     `cost` carries the separation thresholds (`SeparationCylinders`, any traffic is replaced).
     Flights whose other aircraft are all planned go out together (`irl.parallel.waves`), so the
@@ -109,7 +110,8 @@ def plan_in_sequence(
     -> the flown trajectory of each flight [(states, times), ...].
     """
     workers = workers if workers is not None else Workers(1)
-    # the earlier flights each one flies among; without cylinders none: every plan independent, one wave
+    # the earlier flights each one flies among; without cylinders none: every plan independent,
+    # one wave
     others = [
         [j for j in range(k) if flights[j].t1 > flight.t0][-cfg.max_obstacles :]
         if cost.separation is not None
@@ -189,7 +191,10 @@ def evaluate_heldout(
             "recorded": separation_losses([expert_trajectory(f) for f in in_order]),
             "learned_routing_only": sequenced[0],
             "learned_routing_and_separation": sequenced[1],
-            "rule": "3 NM horizontal and 1,000 ft vertical at the same time, 10 s ticks, among held-out flights",
+            "rule": (
+                "3 NM horizontal and 1,000 ft vertical at the same time, 10 s ticks, "
+                "among held-out flights"
+            ),
         }
     return metrics, plans
 
@@ -228,7 +233,8 @@ def compare(
 ) -> tuple[dict, dict[str, list[PlanResult]]]:
     """The baseline-versus-learned plans of the held-out flights (one fan-out, in the background
     of whatever runs `together` with it; both costs shared once), scored.
-    -> ({"baseline", "learned": summaries, "heldout", "per_flight"}, {side: [PlanResult per flight]})"""
+    -> ({"baseline", "learned": summaries, "heldout", "per_flight"},
+        {side: [PlanResult per flight]})"""
     costs = {"baseline": Cost(), "learned": routing_only}
     jobs = [(name, flight) for flight in heldout for name in costs]
     done = workers.map(

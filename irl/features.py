@@ -1,12 +1,12 @@
 """Feature counts: the one road from a trajectory, recorded or planned, to what the cost charges.
 
 The planner charges `|p_{i+1} - p_i| * (1 + J(s_{i+1}))` at its samples, 300 m apart on the
-ground (a 3 km primitive, 10 samples). The authors' code charged the planner once per primitive but trained on
-~100 m samples, so learner and expert were counted differently (docs/architecture.md,
-"Design facts"). Here every
-trajectory, whatever its source, is resampled at the same horizontal arc-length spacing and each
-sample carries the 3-D length of the segment that ends at it, in units of the spacing (so one sample
-counts about 1, the paper's feature count, and the routing step of 10 keeps its meaning).
+ground (a 3 km primitive, 10 samples). The authors' code charged the planner once per primitive
+but trained on ~100 m samples, so learner and expert were counted differently
+(docs/architecture.md, "Design facts"). Here every trajectory, whatever its source, is resampled
+at the same horizontal arc-length spacing and each sample carries the 3-D length of the segment
+that ends at it, in units of the spacing (so one sample counts about 1, the paper's feature
+count, and the routing step of 10 keeps its meaning).
 
 Routing features are the routing-grid cells of the samples (optionally after Gaussian state
 noise, paper "Learning"); separation features are the horizontal and vertical distances from
@@ -221,7 +221,8 @@ def gaussian_spread_cells(
 
 
 def learner_trajectory(result) -> tuple[np.ndarray, np.ndarray]:
-    """The states a planner agent flies: start plus a `planners.search.result.PlanResult`'s dense samples.  -> (M, 4), (M,)"""
+    """The states a planner agent flies: start plus a `planners.search.result.PlanResult`'s dense
+    samples.  -> (M, 4), (M,)"""
     states, times = result.dense()
     if states.shape[0] == 0 or not np.allclose(states[0], result.states[0]):
         states = np.vstack([result.states[:1], states])
@@ -237,7 +238,8 @@ def expert_trajectory(flight) -> tuple[np.ndarray, np.ndarray]:
 def straight_line(
     start: np.ndarray, goal: np.ndarray, spacing: float = DEFAULT_SPACING
 ) -> np.ndarray:
-    """States along the segment start -> goal every `spacing` m, both ends included.  (4,), (4,) -> (M, 4)
+    """States along the segment start -> goal every `spacing` m, both ends included.
+    (4,), (4,) -> (M, 4)
 
     What the paper assumes a timed-out learner did ("instantly move directly from the start to
     the goal"); the metrics use it as the path of a time-out.
@@ -256,7 +258,8 @@ def straight_line(
 def obstacle_tracks(
     trajectories: list[tuple[np.ndarray, np.ndarray]], dt: float = 10.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Other aircraft on one clock: [(states (N_k, >=3), times (N_k,)), ...] -> clock (T,), positions (K, T, 3).
+    """Other aircraft on one clock: [(states (N_k, >=3), times (N_k,)), ...] -> clock (T,),
+    positions (K, T, 3).
 
     Positions are NaN outside each aircraft's time span (not airborne). With no trajectory the
     clock is empty and positions (0, 0, 3).
@@ -301,7 +304,8 @@ def positions_at(clock: np.ndarray, positions: np.ndarray, times: np.ndarray) ->
 def separation_distances(
     feats: TrajectoryFeatures, clock: np.ndarray, positions: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Horizontal and vertical distance from each sample to each other aircraft at the sample's time.
+    """Horizontal and vertical distance from each sample to each other aircraft at the sample's
+    time.
 
     -> d_xy (M, K), d_z (M, K) in metres; +inf where the other aircraft is not airborne.
     """

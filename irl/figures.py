@@ -200,7 +200,8 @@ def training_curves(records: list[StepRecord], path: Path) -> None:
 
 
 def env_frame(frame: np.ndarray, path: Path) -> None:
-    """A rendered frame of the environment ((H, W, 3) uint8, `ArrivalsParallelEnv.render()`) as a PNG."""
+    """A rendered frame of the environment ((H, W, 3) uint8, `ArrivalsParallelEnv.render()`) as a
+    PNG."""
     from PIL import Image
 
     image = Image.fromarray(frame)

@@ -37,7 +37,8 @@ class FolderLocked(InputError):
 
 
 class FolderLock:
-    """`with FolderLock(folder): ...`: the folder's lock, or FolderLocked at once naming its holder."""
+    """`with FolderLock(folder): ...`: the folder's lock, or FolderLocked at once naming its
+    holder."""
 
     def __init__(self, folder: str | Path, what: str = "model folder") -> None:
         self.folder = Path(folder)
@@ -65,8 +66,9 @@ class FolderLock:
             holder = read_holder(fd)
             os.close(fd)
             raise FolderLocked(
-                f"another training holds this {self.what} ({describe(holder)}); a second one would mix its files "
-                "with that one's, so it is refused (--resume and --overwrite too): wait for it to end, or stop it",
+                f"another training holds this {self.what} ({describe(holder)}); a second one would "
+                "mix its files with that one's, so it is refused (--resume and --overwrite too): "
+                "wait for it to end, or stop it",
                 self.folder,
             ) from None
         except OSError as err:
@@ -126,6 +128,6 @@ def describe(holder: dict | None) -> str:
     if holder is None:
         return "a process that has not written its name into the lock file"
     return (
-        f"pid {holder.get('pid', '?')} on host {holder.get('host', '?')}, started {holder.get('started', '?')}: "
-        f"{holder.get('command', '?')}"
+        f"pid {holder.get('pid', '?')} on host {holder.get('host', '?')}, "
+        f"started {holder.get('started', '?')}: {holder.get('command', '?')}"
     )

@@ -5,7 +5,8 @@ current cost; the learner's trajectory is the plan's dense samples (the states a
 flies); the loss is cost(expert) - cost(learner), so one SGD step moves the parameters by
 step * (learner - expert feature counts), the paper's gradient-ascent step on the likelihood.
 Gaussian state noise is added before the update; warm-up epochs and planner time-outs update
-on the expert alone (the paper's "learner cost of zero").
+on the expert alone (the paper's "learner cost of zero"). This module is the loop: epochs,
+batches, plans, log and checkpoints; the update steps themselves are irl/updates.py.
 
 Stage one learns J_a alone. Stage two freezes it and learns the separation thresholds: flights
 are planned in arrival order, each among the earlier training flights that overlap it in time
@@ -29,11 +30,9 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-import torch
 
 from atc_env.costs import Cost
 from atc_env.data.flight import Flight
-from atc_env.grid import key_levels
 from irl.checkpoint import CHECKPOINT_FILE, StepRecord, load_checkpoint, save_checkpoint
 from irl.config import TrainConfig
 from irl.costs import LearnedCost, RoutingCost, SeparationCost
@@ -48,6 +47,7 @@ from irl.features import (
 )
 from irl.metrics import average_min_path_difference, cost_margin
 from irl.parallel import Shared, Workers, plan_item, plan_task, waves
+from irl.updates import update_routing, update_separation
 from planners import PlanResult, plan
 
 
@@ -75,9 +75,8 @@ class MaxEntTrainer:
         self.seed = int(seed)
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         self.progress = progress
-        self.workers = (
-            workers if workers is not None else Workers(1)
-        )  # where plans run; results do not depend on it
+        # where plans run; results do not depend on it
+        self.workers = workers if workers is not None else Workers(1)
         self.model = LearnedCost(
             RoutingCost(
                 resolution=config.routing_resolution,
@@ -97,7 +96,8 @@ class MaxEntTrainer:
         )
 
     def plan_flights(self, flights: list[Flight], cost: Cost) -> list[PlanResult]:
-        """Plan every flight against one cost snapshot, fanned out over the workers (input order)."""
+        """Plan every flight against one cost snapshot, fanned out over the workers (input
+        order)."""
         return self.workers.map(
             plan_task, [plan_item(f, self.config.planner) for f in flights], shared=cost
         )
@@ -123,78 +123,24 @@ class MaxEntTrainer:
             levels=levels,
         )
 
-    # --- updates ---------------------------------------------------------------------------
+    # --- updates (irl/updates.py) ----------------------------------------------------------
 
     def routing_update(
         self, expert: TrajectoryFeatures, learner: TrajectoryFeatures | None
     ) -> tuple[float, float]:
-        """One projected SGD step on J_a with loss J_a(expert) - J_a(learner); returns both costs.
-
-        The gradient is zero outside the cells the two trajectories touch, so the step runs on
-        those rows alone: a leaf copy of them carries the loss, its gradient is clipped, stepped
-        and projected, and the rows are written back. Per flight that is work in the flight's
-        cells, not in every cell seen so far, and each row goes through the same element-wise
-        operations as in a step over the whole vector: the same parameters bit for bit
-        (tests/irl/test_maxent.py checks it against the dense step).
-        """
-        routing = self.model.routing
-        rows, local = routing.touch([expert] if learner is None else [expert, learner])
-        touched = torch.nn.Parameter(routing.weight.detach()[torch.from_numpy(rows)])  # (U,) leaf
-        expert_cost = routing.cost_on(expert, touched, local[0])
-        learner_cost = (
-            routing.cost_on(learner, touched, local[1])
-            if learner is not None
-            else torch.zeros((), dtype=torch.float64)
-        )
-        scale = None
-        if routing.coarse:  # level l steps routing_step x level_step^l (TrainConfig)
-            scale = torch.from_numpy(
-                self.config.level_steps()[key_levels(routing.index.keys[rows])]
-            )
-        self._step([touched], expert_cost - learner_cost, self.config.routing_step, scale)
-        with torch.no_grad():
-            touched.clamp_(min=0.0)  # the projection: rows not touched did not move
-        routing.write_rows_(rows, touched.detach())
-        return float(expert_cost.detach()), float(learner_cost.detach())
+        """One projected SGD step on J_a with loss J_a(expert) - J_a(learner), on the rows the
+        two trajectories touch (`irl.updates.update_routing`); returns both costs."""
+        return update_routing(self.model.routing, self.config, expert, learner)
 
     def separation_update(
         self,
         expert: tuple[np.ndarray, np.ndarray, np.ndarray],
         learner: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
     ) -> tuple[float, float]:
-        """One projected SGD step on (v_xy, v_z) with loss J_o(expert) - J_o(learner).
-
-        Each argument is (weights (M,), d_xy (M, K), d_z (M, K)).
-        """
-        sep = self.model.separation
-        expert_cost = sep(*expert)
-        learner_cost = (
-            sep(*learner) if learner is not None else torch.zeros((), dtype=torch.float64)
-        )
-        self._step([sep.v_xy, sep.v_z], expert_cost - learner_cost, self.config.separation_step)
-        sep.project_()
-        return float(expert_cost.detach()), float(learner_cost.detach())
-
-    def _step(
-        self,
-        params: list[torch.nn.Parameter],
-        loss: torch.Tensor,
-        lr: float,
-        scale: torch.Tensor | None = None,
-    ) -> None:
-        """SGD on the loss, gradients clipped element-wise; `scale` multiplies the first
-        parameter's clipped gradient element by element (a step size per row)."""
-        for p in params:
-            p.grad = None
-        if not loss.requires_grad:  # nothing in reach (no other aircraft near): no step
-            return
-        loss.backward()
-        torch.nn.utils.clip_grad_value_(params, self.config.grad_clip)
-        if scale is not None:
-            params[0].grad.mul_(scale)
-        # Plain SGD keeps no state, so a fresh optimiser per step is the paper's update exactly
-        # and fits a parameter made for this step (the routing rows a flight touches).
-        torch.optim.SGD(params, lr=lr).step()
+        """One projected SGD step on (v_xy, v_z) with loss J_o(expert) - J_o(learner)
+        (`irl.updates.update_separation`); each argument is (weights (M,), d_xy (M, K),
+        d_z (M, K))."""
+        return update_separation(self.model.separation, self.config, expert, learner)
 
     # --- epochs ----------------------------------------------------------------------------
 
@@ -232,9 +178,8 @@ class MaxEntTrainer:
         for batch in _batches(order, c.batch_size):
             cost, results = None, [None] * len(batch)
             if not warmup or c.plan_during_warmup:
-                cost = (
-                    self.model.snapshot()
-                )  # one snapshot per batch: every plan of the batch reads it
+                # one snapshot per batch: every plan of the batch reads it
+                cost = self.model.snapshot()
                 results = self.plan_flights([self.flights[i] for i in batch], cost)
             for i, result in zip(batch, results):  # the updates, one by one in the epoch's order
                 self._stage_one_update(epoch, i, cost, result, warmup, rng)

@@ -34,7 +34,8 @@ TIMEOUT_POLICY = (
 
 
 def min_path_differences(planned_xyz: np.ndarray, recorded_xyz: np.ndarray) -> np.ndarray:
-    """For each planned position, the distance to the nearest recorded position.  (M, 3), (N, 3) -> (M,) m"""
+    """For each planned position, the distance to the nearest recorded position.
+    (M, 3), (N, 3) -> (M,) m"""
     p, r = np.asarray(planned_xyz, dtype=np.float64), np.asarray(recorded_xyz, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3 or r.ndim != 2 or r.shape[1] != 3 or len(r) == 0:
         raise ValueError(

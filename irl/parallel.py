@@ -1,4 +1,5 @@
-"""Fan-out of independent plans: in this process (one worker) or on Ray (a local instance or a cluster).
+"""Fan-out of independent plans: in this process (one worker) or on Ray (a local instance or a
+cluster).
 
 `Workers(n, address)` is the one object the trainer and the evaluation hand their plans to;
 `map(fn, items, shared=...)` returns `[fn(item, shared) for item in items]` in input order,
@@ -95,7 +96,8 @@ class Workers:
         ray = require_ray()
         if not ray.is_initialized():
             # A local instance's workers inherit this process's environment (PYTHONPATH, a source
-            # checkout); a cluster's machines need the package installed (README, "Scale out").
+            # checkout); a cluster's machines need the package installed (docs/scale-out.md,
+            # "On a cluster").
             if self.address is not None:
                 ray.init(address=self.address, log_to_driver=False)
             else:
@@ -200,7 +202,8 @@ class Workers:
             return [f.result() for f in futures]
 
     def ready(self) -> int:
-        """Start the workers now (Ray starts them on first use, a few seconds each) -> how many answered."""
+        """Start the workers now (Ray starts them on first use, a few seconds each) -> how many
+        answered."""
         if not self.uses_ray:
             return 1
         return len(set(self.map(_worker_pid, [0.5] * self.n)))
@@ -250,5 +253,6 @@ def plan_task(item: tuple, cost) -> Any:
 
 
 def plan_item(flight, config, cylinders=None) -> tuple:
-    """The item `plan_task` takes for planning `flight` from its first to its last recorded state."""
+    """The item `plan_task` takes for planning `flight` from its first to its last recorded
+    state."""
     return (flight.states[0], flight.states[-1], float(flight.t0), config, cylinders)

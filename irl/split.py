@@ -92,8 +92,9 @@ def require_heldout_split(flights: list[Flight], airport: str) -> None:
     most = max((routes.count(r) for r in set(routes)), default=0)
     if most < MIN_ROUTE_FLIGHTS:
         raise InputError(
-            f"{len(flights)} arrival(s) at {airport}, too few for a held-out split: it needs a route (landing direction "
-            f"x entry sector) of at least {MIN_ROUTE_FLIGHTS} arrivals, to hold some out and keep two in training, and "
+            f"{len(flights)} arrival(s) at {airport}, too few for a held-out split: it needs a "
+            f"route (landing direction x entry sector) of at least {MIN_ROUTE_FLIGHTS} arrivals, "
+            "to hold some out and keep two in training, and "
             f"the most on one route here is {most}: train on more arrivals (--data)"
         )
 

@@ -1,4 +1,5 @@
-"""A small real training run that SIGKILLs itself at a chosen point (tests/irl/test_kill.py drives it).
+"""A small real training run that SIGKILLs itself at a chosen point (tests/irl/test_kill.py
+drives it).
 
     python tests/train_until_killed.py OUT KILL_AT [GO_FILE]
 

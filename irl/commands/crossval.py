@@ -242,8 +242,10 @@ def pooled_metrics(
         ],
         "pooled": pooled,
         "per_flight": rows,
-        "method": "every arrival held out once; means over flights with 95% percentile-bootstrap intervals "
-        "(flights resampled, irl/crossval.py)",
+        "method": (
+            "every arrival held out once; means over flights with 95% percentile-bootstrap "
+            "intervals (flights resampled, irl/crossval.py)"
+        ),
     }
 
 

@@ -135,7 +135,8 @@ def plot_arrivals(flights: list[Flight], airport: Airport, path: Path) -> None:
 
 
 def run(command: DataCommand) -> dict:
-    """Print a summary of the arrivals at the command's airport and write OUT/<airport>_arrivals.png."""
+    """Print a summary of the arrivals at the command's airport and write
+    OUT/<airport>_arrivals.png."""
     info = get_airport(command.airport)
     output_folder(command.out)
     flights, report = load_arrivals_report(

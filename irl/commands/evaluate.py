@@ -100,7 +100,8 @@ def evaluate(
 
 
 class _Progress:
-    """One tqdm bar over plans; the context value is a thread-safe tick (`together`'s threads share it)."""
+    """One tqdm bar over plans; the context value is a thread-safe tick (`together`'s threads
+    share it)."""
 
     def __init__(self, total: int, label: str, quiet: bool) -> None:
         self._bar = tqdm(total=total, desc=label, unit="plan", disable=quiet)
@@ -173,7 +174,8 @@ def format_table(metrics: dict) -> str:
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, width)) for r in rows]
     t = metrics["separation_thresholds"]
     lines.append(
-        f"learned separation thresholds: v_xy {t['v_xy_m'] / 1e3:.2f} km (from {t['initial_v_xy_m'] / 1e3:.1f}), "
+        f"learned separation thresholds: v_xy {t['v_xy_m'] / 1e3:.2f} km "
+        f"(from {t['initial_v_xy_m'] / 1e3:.1f}), "
         f"v_z {t['v_z_m'] / 1e3:.2f} km (from {t['initial_v_z_m'] / 1e3:.1f})"
     )
     if "separation_losses" in metrics:

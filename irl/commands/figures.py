@@ -104,7 +104,8 @@ def read_metrics(path: Path) -> dict:
 
 
 def evaluated_flights(flights: list, metrics: dict, path: Path) -> list:
-    """The held-out flights the evaluation planned, in its order (matched by icao24 and start time)."""
+    """The held-out flights the evaluation planned, in its order (matched by icao24 and start
+    time)."""
     found = []
     for entry in metrics["heldout"]:
         match = [
@@ -116,7 +117,8 @@ def evaluated_flights(flights: list, metrics: dict, path: Path) -> list:
         ]
         if not match:
             raise InputError(
-                f"held-out flight {entry!r} is not in the model's data (another model's evaluation?)",
+                f"held-out flight {entry!r} is not in the model's data "
+                "(another model's evaluation?)",
                 path,
             )
         found.append(match[0])

@@ -40,7 +40,8 @@ FLAGS = {
 def check(command: FlyCommand) -> tuple[float, ...]:
     """The command's values checked before anything is read or flown: the env settings by the env's
     own rules (`atc_env.envs.limits.check_settings`), the plan budget by the planner's
-    (`PlannerConfig`). -> the agents' slow speeds; a bad value is a ValueError or TypeError naming its flag."""
+    (`PlannerConfig`). -> the agents' slow speeds; a bad value is a ValueError or TypeError
+    naming its flag."""
     slow = slow_speeds(command)
     check_settings(
         {
@@ -59,7 +60,8 @@ def check(command: FlyCommand) -> tuple[float, ...]:
         PlannerConfig(time_limit=command.time_limit, max_expansions=command.max_expansions)
     except ValueError as err:
         raise ValueError(f"--time-limit / --max-expansions: {err}") from None
-    return slow  # --agents and --frame-every: `planners.agents.rollout.fly` checks them before it loads anything
+    # --agents and --frame-every: `planners.agents.rollout.fly` checks them before it loads anything
+    return slow
 
 
 def run(command: FlyCommand) -> dict:
@@ -101,7 +103,8 @@ def run(command: FlyCommand) -> dict:
 
 
 def slow_speeds(command: FlyCommand) -> tuple[float, ...]:
-    """The agents' slow speeds: none with --constant-speed, else --slow-speeds or speed control's default."""
+    """The agents' slow speeds: none with --constant-speed, else --slow-speeds or speed control's
+    default."""
     if command.constant_speed:
         if command.slow_speeds:
             raise InputError("--constant-speed and --slow-speeds exclude each other")
@@ -111,18 +114,20 @@ def slow_speeds(command: FlyCommand) -> tuple[float, ...]:
 
 def print_report(report: dict) -> None:
     print(
-        f"{report['airport']}: {len(report['agents'])} planner agents, {report['replayed']} replayed, "
-        f"{report['steps']} steps, {report['seconds']:.0f} s ({report['seconds_per_aircraft']:.1f} s per aircraft)"
+        f"{report['airport']}: {len(report['agents'])} planner agents, "
+        f"{report['replayed']} replayed, {report['steps']} steps, {report['seconds']:.0f} s "
+        f"({report['seconds_per_aircraft']:.1f} s per aircraft)"
     )
     print(
-        f"{'agent':<14}{'callsign':<10}{'goal':<6}{'path km':>9}{'recorded':>10}{'diff km':>9}{'plans':>7}{'timeouts':>10}"
-        f"{'delay s':>9}"
+        f"{'agent':<14}{'callsign':<10}{'goal':<6}{'path km':>9}{'recorded':>10}{'diff km':>9}"
+        f"{'plans':>7}{'timeouts':>10}{'delay s':>9}"
     )
     for a in report["agents"]:
         diff = a.get("path_difference_km")
         print(
             f"{a['agent']:<14}{a['callsign']:<10}{'yes' if a['reached_goal'] else 'no':<6}"
-            f"{a['planned_path_km']:>9.1f}{a['recorded_path_km']:>10.1f}{'' if diff is None else f'{diff:.2f}':>9}"
+            f"{a['planned_path_km']:>9.1f}{a['recorded_path_km']:>10.1f}"
+            f"{'' if diff is None else f'{diff:.2f}':>9}"
             f"{a['plans']:>7}{a['planner_timeouts']:>10}{30 * a['delay_units']:>9}"
         )
     rows = [("planner agents", report)]

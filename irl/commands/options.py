@@ -1,8 +1,10 @@
-"""What each `atc-irl` command takes: one frozen dataclass per command, from which irl/commands/cli.py
-generates the command line (tyro), and `read_config_file`, which reads the same fields from a
-JSON or TOML file (`--config FILE`; flags override it).
+"""What each `atc-irl` command takes: one frozen dataclass per command, from which
+irl/commands/cli.py generates the command line (tyro), and `read_config_file`, which reads the
+same fields from a JSON or TOML file (`--config FILE`; flags override it).
 
-Each field's comment is its help text (with its unit); nested configurations (`TrainConfig`
+Each field's comment is its help text (with its unit): the comment on the field's line or, with
+none there, the comment lines right above it (a field line without a comment of its own right
+below one with such a comment shares it); nested configurations (`TrainConfig`
 and its `PlannerConfig`, `ArrivalOptions`) are nested flags: `--train.planner.max-expansions`,
 `--data-options.max-gap-s`. Flags and files cannot drift apart: both fill these dataclasses.
 This module imports no torch, so `atc-irl --help` stays fast; each command's module
@@ -59,28 +61,25 @@ class PlanCommand(Source):
 
     flight: int = 0  # index of the arrival (sorted by start time)
     model: Path | None = None  # trained model folder (None: path length only)
-    any_airport: bool = (
-        False  # plan with a --model trained at another airport than --airport (refused otherwise)
-    )
+    # plan with a --model trained at another airport than --airport (refused otherwise)
+    any_airport: bool = False
     time_limit: float = 5.0  # s, the planner's wall-clock budget
     out: Path = Path("runs/plan")  # folder for the PNG
 
 
 @dataclass(frozen=True, kw_only=True)
 class FlyCommand(Recordings):
-    """Fly a window of arrivals with planner agents among replayed traffic: fly.gif and separation.json."""
+    """Fly a window of arrivals with planner agents among replayed traffic: fly.gif and
+    separation.json."""
 
     model: Path | None = None  # trained model folder (None: path length only)
-    any_airport: bool = (
-        False  # fly a --model trained at another airport than --airport (refused otherwise)
-    )
-    start: float | str | None = (
-        None  # window start, UNIX s or ISO 8601 UTC (None: the first arrival)
-    )
+    # fly a --model trained at another airport than --airport (refused otherwise)
+    any_airport: bool = False
+    # window start, UNIX s or ISO 8601 UTC (None: the first arrival)
+    start: float | str | None = None
     duration: float = 3600.0  # s, window length
-    agents: int | Literal["all"] = (
-        4  # how many arrivals of the window planner agents fly, or all of them
-    )
+    # how many arrivals of the window planner agents fly, or all of them
+    agents: int | Literal["all"] = 4
     time_limit: float | None = 2.0  # s, planner budget per plan (wall clock)
     max_expansions: int | None = None  # planner budget per plan, expansions (deterministic)
     separation_nm: float = 3.0  # NM, horizontal separation minimum (e.g. 5 en route)
@@ -88,7 +87,8 @@ class FlyCommand(Recordings):
     soft_only: bool = False  # no hard separation minima (the learned J_o alone)
     # Soft cost around traffic: the model's learned J_o, or cylinders of the separation minima.
     soft_cylinders: Literal["learned", "minima"] = "learned"
-    baseline: bool = False  # also fly the window with routing-only agents (no separation) and compare path differences
+    # also fly the window with routing-only agents (no separation) and compare path differences
+    baseline: bool = False
     # m/s, speeds the agents may also fly below 100 m/s (None: 50, speed control: they slow down
     # along their traffic-free plan instead of flying a detour, planners/agents/delays.py;
     # 100 k/(k+1) works too).
@@ -109,57 +109,55 @@ class TrainCommand(Source):
     overwrite: bool = False  # replace the model or run already in --out
     # Plans at once (1: in this process; more start a local Ray instance); results do not change.
     workers: int = 1
-    # Join a running Ray cluster (`ray start --head`; HOST:6379 or auto) instead of a local instance.
+    # Join a running Ray cluster (`ray start --head`; HOST:6379 or auto) instead of a local
+    # instance.
     ray_address: str | None = None
-    train: TrainConfig = field(
-        default_factory=TrainConfig
-    )  # the training hyperparameters (irl.config)
+    # the training hyperparameters (irl.config)
+    train: TrainConfig = field(default_factory=TrainConfig)
 
 
 @dataclass(frozen=True, kw_only=True)
 class EvaluateCommand(Command):
-    """Baseline (path length only) versus learned cost on the held-out flights: metrics.json and figures."""
+    """Baseline (path length only) versus learned cost on the held-out flights: metrics.json and
+    figures."""
 
     model: Path  # model folder written by `atc-irl train`
     out: Path  # folder for metrics.json and the figures
     time_limit: float | None = None  # s, planner wall-clock limit (None: 4x training's)
-    max_expansions: int | None = (
-        None  # planner budget of the comparison, expansions (None: 4x training's)
-    )
-    max_flights: int | None = (
-        None  # evaluate only the first N held-out flights by start time (None: all)
-    )
-    separation: bool = (
-        True  # also plan the held-out flights in sequence and count losses of separation
-    )
+    # planner budget of the comparison, expansions (None: 4x training's)
+    max_expansions: int | None = None
+    # evaluate only the first N held-out flights by start time (None: all)
+    max_flights: int | None = None
+    # also plan the held-out flights in sequence and count losses of separation
+    separation: bool = True
     # Plans at once (1: in this process; more start a local Ray instance); results do not change.
     workers: int = 1
-    # Join a running Ray cluster (`ray start --head`; HOST:6379 or auto) instead of a local instance.
+    # Join a running Ray cluster (`ray start --head`; HOST:6379 or auto) instead of a local
+    # instance.
     ray_address: str | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
 class SpacingCommand(Source):
-    """The spacing recorded pairs kept within 1,000 ft, per flow phase: spacing.json and spacing.png."""
+    """The spacing recorded pairs kept within 1,000 ft, per flow phase: spacing.json and
+    spacing.png."""
 
-    model: Path | None = (
-        None  # trained model folder whose learned thresholds are drawn beside it (None: none)
-    )
+    # trained model folder whose learned thresholds are drawn beside it (None: none)
+    model: Path | None = None
     out: Path = Path("runs/spacing")  # folder for spacing.json and spacing.png
 
 
 @dataclass(frozen=True, kw_only=True)
 class FiguresCommand(Command):
-    """Draw a trained model's figures (evaluation, routing-cost map, training curves, an env frame) into a folder."""
+    """Draw a trained model's figures (evaluation, routing-cost map, training curves, an env
+    frame) into a folder."""
 
     model: Path  # model folder written by `atc-irl train`
-    eval: Path | None = (
-        None  # folder written by `atc-irl evaluate` for this model (None: MODEL/eval)
-    )
+    # folder written by `atc-irl evaluate` for this model (None: MODEL/eval)
+    eval: Path | None = None
     out: Path  # folder for the figures
-    frame_start: float | str | None = (
-        None  # UNIX s or ISO 8601 UTC of the env frame (None: when most arrivals are airborne)
-    )
+    # UNIX s or ISO 8601 UTC of the env frame (None: when most arrivals are airborne)
+    frame_start: float | str | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -172,27 +170,24 @@ class CrossvalCommand(Source):
     seed: int = 0  # seed of the folds and of every training
     # Evaluation budget of each fold's comparison, expansions (None: 4x training's, as `evaluate`).
     max_expansions: int | None = None
-    time_limit: float | None = (
-        None  # s, planner wall-clock safety net of that comparison (None: 4x training's)
-    )
-    training_budget: bool = (
-        True  # also evaluate each fold at the training budget (fold-K/eval-training-budget)
-    )
+    # s, planner wall-clock safety net of that comparison (None: 4x training's)
+    time_limit: float | None = None
+    # also evaluate each fold at the training budget (fold-K/eval-training-budget)
+    training_budget: bool = True
     # s, wall-clock budgets of the plain call `plan(s, g, irl.load_cost(fold model), time_limit=T)`
     # on every held-out flight, next to `plan(s, g, time_limit=T)`; run one plan at a time after
     # the trainings, so the clock measures one search ((): none).
     plain_call: tuple[float, ...] = (1.0, 5.0)
-    separation: bool = (
-        False  # also plan each fold's held-out flights in sequence and count losses of separation
-    )
+    # also plan each fold's held-out flights in sequence and count losses of separation
+    separation: bool = False
     # Folds trained at once (1: one after the other in this process; more start a local Ray
     # instance, one fold a worker); results do not change.
     workers: int = 1
-    # Join a running Ray cluster (`ray start --head`; HOST:6379 or auto) instead of a local instance.
+    # Join a running Ray cluster (`ray start --head`; HOST:6379 or auto) instead of a local
+    # instance.
     ray_address: str | None = None
-    train: TrainConfig = field(
-        default_factory=TrainConfig
-    )  # the training hyperparameters of every fold (irl.config)
+    # the training hyperparameters of every fold (irl.config)
+    train: TrainConfig = field(default_factory=TrainConfig)
 
 
 COMMANDS: dict[str, type[Command]] = {
@@ -253,7 +248,8 @@ def _settings(cls: type, data: dict, base: dict, path: Path, where: str) -> dict
         name = str(key).replace("-", "_")
         if name not in names or name == "config":
             raise InputError(
-                f"unknown setting {where}{key} (known: {', '.join(n for n in names if n != 'config')})",
+                f"unknown setting {where}{key} "
+                f"(known: {', '.join(n for n in names if n != 'config')})",
                 path,
             )
         hint = hints[name]
@@ -280,7 +276,8 @@ def _settings(cls: type, data: dict, base: dict, path: Path, where: str) -> dict
 
 
 def _value(value: Any, hint: Any, path: Path, where: str) -> Any:
-    """`value` (JSON or TOML) as the type `hint`; lists become tuples, strings paths, "None" None."""
+    """`value` (JSON or TOML) as the type `hint`; lists become tuples, strings paths, "None"
+    None."""
     origin, args = typing.get_origin(hint), typing.get_args(hint)
     if origin in (typing.Union, types.UnionType):
         if (value is None or value == "None") and type(None) in args:

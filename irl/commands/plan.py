@@ -33,7 +33,8 @@ def run(command: PlanCommand) -> PlanResult:
     index = command.flight
     if not 0 <= index < len(flights):
         raise ValueError(
-            f"flight {index} out of range: {airport.icao} has {len(flights)} arrivals (0..{len(flights) - 1})"
+            f"flight {index} out of range: {airport.icao} has {len(flights)} arrivals "
+            f"(0..{len(flights) - 1})"
         )
     f = flights[index]
     result = plan(f.states[0], f.states[-1], cost, time_limit=command.time_limit, t0=f.t0)
@@ -57,9 +58,10 @@ def _summary(airport, index, f, r: PlanResult, cost) -> str:
         )
     recorded = (cost or Cost()).path_cost(f.states, f.t)
     return (
-        f"{airport} flight {index} ({f.callsign}) [{kind}]: {len(r.actions)} primitives, cost {r.cost:,.0f} "
-        f"(recording {recorded:,.0f}), bound eps {r.epsilon:.3f}, {len(r.passes)} passes, "
-        f"first solution {r.time_to_first:.3f} s, {r.expansions} expansions in {r.seconds:.2f} s ({r.status})"
+        f"{airport} flight {index} ({f.callsign}) [{kind}]: {len(r.actions)} primitives, "
+        f"cost {r.cost:,.0f} (recording {recorded:,.0f}), bound eps {r.epsilon:.3f}, "
+        f"{len(r.passes)} passes, first solution {r.time_to_first:.3f} s, "
+        f"{r.expansions} expansions in {r.seconds:.2f} s ({r.status})"
     )
 
 
@@ -83,7 +85,8 @@ def _draw(f, r: PlanResult, png: Path, airport: str, index: int) -> None:
         xlabel="east (km)",
         ylabel="north (km)",
         aspect="equal",
-        title=f"{airport} arrival {index}: {'timed out' if r.timed_out else f'cost {r.cost / 1e3:,.1f} km-eq'}",
+        title=f"{airport} arrival {index}: "
+        f"{'timed out' if r.timed_out else f'cost {r.cost / 1e3:,.1f} km-eq'}",
     )
     side.set(xlabel="minutes since start", ylabel="height above airport (m)", title="altitude")
     for ax in (top, side):

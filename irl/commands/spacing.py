@@ -25,7 +25,8 @@ from irl.model_folder import load_metadata
 
 
 def run(command: SpacingCommand) -> dict:
-    """Write spacing.json and spacing.png of the command's airport into OUT and print the summary."""
+    """Write spacing.json and spacing.png of the command's airport into OUT and print the
+    summary."""
     airport = get_airport(command.airport)
     v_xy = v_z = None
     if command.model is not None:
@@ -49,8 +50,8 @@ def summary_line(report: dict) -> str:
         else ""
     )
     return (
-        f"recorded pairs within 1,000 ft: {every['pairs']}, closest spacing median {every['median_km']:.1f} km"
-        f"{inside} (spacing.json, spacing.png)"
+        f"recorded pairs within 1,000 ft: {every['pairs']}, "
+        f"closest spacing median {every['median_km']:.1f} km{inside} (spacing.json, spacing.png)"
     )
 
 
@@ -92,7 +93,8 @@ def _plot(records: list[dict], v_xy: float | None, airport: str, path: Path) -> 
     ax.set_xlabel("closest horizontal spacing while within 1,000 ft, km")
     ax.set_ylabel("recorded pairs")
     ax.set_title(
-        f"{airport}: spacing the recorded traffic kept ({len(records)} pairs, {NM / 1e3 * 3:.1f} km = 3 NM)",
+        f"{airport}: spacing the recorded traffic kept ({len(records)} pairs, "
+        f"{NM / 1e3 * 3:.1f} km = 3 NM)",
         fontsize=10,
     )
     ax.legend(fontsize=8)

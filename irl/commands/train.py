@@ -6,7 +6,8 @@ row per iteration: margin, time-out, path difference, thresholds), `epochs.csv` 
 means), `checkpoint.npz` (after every epoch; `--resume` continues from it) and
 `training_curves.png`; `irl.model_folder` says in which order and how they vouch for each other.
 Outside the vouched files, just before the manifest: `spacing.json` + `spacing.png`, the closest
-spacing recorded pairs kept, per flow phase, next to the learned thresholds (irl/commands/spacing.py).
+spacing recorded pairs kept, per flow phase, next to the learned thresholds
+(irl/commands/spacing.py).
 
 `--resume` keeps the folder's airport, data, seed, data options and training config: a run
 that asks for another airport, data or seed, or sets a training or data option (a flag or
@@ -172,7 +173,8 @@ def train_locked(
     bar = None
 
     def progress(rec: StepRecord) -> None:
-        # Appended row by row; a kill can cut the last row, and --resume rewrites the log from the checkpoint.
+        # Appended row by row; a kill can cut the last row, and --resume rewrites the log from the
+        # checkpoint.
         with log_path.open("a", newline="") as fh:
             csv.DictWriter(fh, fieldnames=LOG_FIELDS).writerow(dataclasses.asdict(rec))
         if bar is not None:
@@ -210,8 +212,8 @@ def train_locked(
     write_csv(out / EPOCH_FILE, summary, list(summary[0].keys()) if summary else ["epoch"])
     if trainer.records:
         training_curves(trainer.records, out / CURVES_FILE)
-    # Next to the learned thresholds, the spacing the recorded controllers kept (atc_env/spacing.py);
-    # before the manifest, which is written last.
+    # Next to the learned thresholds, the spacing the recorded controllers kept
+    # (atc_env/spacing.py); before the manifest, which is written last.
     sep = trainer.model.separation
     spacing = spacing_report(flights, airport, sep.v_xy_m, sep.v_z_m, out)
     described = {k: v for k, v in settings.items() if k != "schema_version"}
@@ -238,7 +240,8 @@ def train_locked(
     if not quiet:
         last = summary[-1] if summary else {}
         print(
-            f"trained on {len(trainer.train)} {airport.icao} arrivals ({len(split.heldout)} held out) in {seconds:.0f} s; "
+            f"trained on {len(trainer.train)} {airport.icao} arrivals "
+            f"({len(split.heldout)} held out) in {seconds:.0f} s; "
             f"last epoch: time-outs {last.get('timeout_fraction', float('nan')):.2f}, "
             f"path difference {last.get('mean_min_path_diff_m', float('nan')) / 1e3:.2f} km; "
             f"thresholds v_xy {sep.v_xy_m / 1e3:.2f} km, v_z {sep.v_z_m / 1e3:.2f} km "
@@ -256,13 +259,12 @@ def prepare_folder(out: Path, resume: bool, overwrite: bool) -> None:
     present = present_model_files(out)
     if present and not (resume or overwrite):
         raise InputError(
-            f"already holds a model or a training run ({', '.join(present)}): pass --resume to continue it, "
-            "--overwrite to replace it, or choose a new --out",
+            f"already holds a model or a training run ({', '.join(present)}): pass --resume to "
+            "continue it, --overwrite to replace it, or choose a new --out",
             out,
         )
-    for stale in out.glob(
-        ".*.tmp"
-    ):  # temporary files of a killed write (the lock: no live writer's)
+    # temporary files of a killed write (the lock: no live writer's)
+    for stale in out.glob(".*.tmp"):
         stale.unlink(missing_ok=True)
 
 
@@ -275,7 +277,8 @@ def resumed_settings(
 ) -> tuple[dict, TrainConfig, ArrivalOptions, str]:
     """The saved settings, training config and data options of the run to continue, and the
     SHA-256 of the config.json read; refused if the command asks for another airport, data or
-    seed, or sets an option (one that differs from its default) to another value than the folder's."""
+    seed, or sets an option (one that differs from its default) to another value than the
+    folder's."""
     saved, cfg, sha = read_config_sha256(config_path.parent)
     options = read_data_options(saved, config_path)
     if saved["airport"] != airport.icao or int(saved["seed"]) != int(command.seed):

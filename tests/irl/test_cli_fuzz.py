@@ -108,7 +108,8 @@ SWITCHES = {"--constant-speed", "--baseline", "--soft-only"}  # flags without a 
 
 @pytest.fixture(scope="module")
 def extract(tmp_path_factory) -> str:
-    """Two LFPG arrivals of the embedded sample as a small csv (the fuzz fixture of test_fuzz.py)."""
+    """Two LFPG arrivals of the embedded sample as a small csv (the fuzz fixture of
+    test_fuzz.py)."""
     with gzip.open(sample_path(), "rt") as f:
         table = pd.DataFrame.from_records(json.load(f))
     table["icao24"] = table["icao24"].astype(str)
@@ -135,7 +136,8 @@ def fast(extract, tmp_path_factory):
 def fake_rollout(
     settings: dict, cost, pilot: dict, seed: int, *, on_frame, lookahead: float, label: str, **_
 ) -> dict:
-    """The rollout's env built from its settings (so they are checked as in a real run), no step flown."""
+    """The rollout's env built from its settings (so they are checked as in a real run), no step
+    flown."""
     env = arrivals.parallel_env(**settings)
     env.reset(seed=seed)
     if on_frame is not None:
@@ -175,7 +177,8 @@ def command_lines(draw, command: str):
         argv += draw(
             st.sampled_from([["--nope", "1"], ["--duration"], ["--agents", "2", "3"], ["extra"]])
         )
-    # fly takes no data options, so the embedded sample (cached) costs it nothing: its window holds more arrivals
+    # fly takes no data options, so the embedded sample (cached) costs it nothing: its window
+    # holds more arrivals
     tables = ["sample"] * 3 if command == "fly" else ["extract"] * 3
     data = draw(
         st.sampled_from([*tables, "extract", "missing", "folder", "nomatch", "notes", "sample"])

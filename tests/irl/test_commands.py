@@ -214,8 +214,8 @@ def test_help_names_units_and_defaults(capsys, monkeypatch):
         in text
     )
     assert (
-        "--data-options.max-gap-s FLOAT s, a silence longer than this splits one icao24 into two flights (default: 600.0)"
-        in text
+        "--data-options.max-gap-s FLOAT s, a silence longer than this splits one icao24 into two "
+        "flights (default: 600.0)" in text
     )
     assert "--train.planner.time-limit {None}|FLOAT s of wall clock" in text
     listing = _help(capsys)  # `atc-irl --help` lists the commands

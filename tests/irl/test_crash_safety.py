@@ -37,7 +37,8 @@ from irl.model_folder import (
 )
 from irl.split import SPLIT_FILE
 
-# Expert-only epochs: no planning, so a run takes seconds and still learns (every epoch moves weights).
+# Expert-only epochs: no planning, so a run takes seconds and still learns (every epoch moves
+# weights).
 QUICK = TrainConfig(epochs=2, warmup_epochs=2, stage_two_epochs=0, max_train_flights=3)
 
 
@@ -245,7 +246,8 @@ def test_resume_of_a_finished_run_changes_nothing(copy):
 
 
 def restamp(folder):
-    """Re-write cost.json's hash of cost.npz (as if the npz had been edited on purpose), and its own."""
+    """Re-write cost.json's hash of cost.npz (as if the npz had been edited on purpose), and its
+    own."""
     import hashlib
 
     meta = json.loads((folder / COST_META_FILE).read_text())
@@ -257,7 +259,8 @@ def restamp(folder):
 
 
 def edit_cost_json(folder, edit, stamp=True):
-    """Edit cost.json; `stamp` re-stamps its own content hash, so the validators must catch the edit."""
+    """Edit cost.json; `stamp` re-stamps its own content hash, so the validators must catch the
+    edit."""
     meta = edit(json.loads((folder / COST_META_FILE).read_text()))
     if stamp:
         meta[CONTENT_FIELD] = content_sha256(meta)

@@ -24,7 +24,8 @@ def corridor(lfpg_arrivals):
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", ["path length", "corridor"])
 def test_the_planner_agent_returns_more_than_exits_and_random_on_seeds_0_to_9(kind, corridor):
-    """Issue 10's criterion: under the reward of atc_env/envs/rewards.py completing the arrival pays."""
+    """Issue 10's criterion: under the reward of atc_env/envs/rewards.py completing the arrival
+    pays."""
     results = policies.compare(None if kind == "path length" else corridor, seeds=range(10))
     for s in range(10):
         plan = results["planner"][s]

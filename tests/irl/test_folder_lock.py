@@ -33,12 +33,13 @@ from irl.model_folder import CONFIG_FILE, COST_WEIGHTS_FILE, LOG_FILE, check_mod
 DRIVER = Path(__file__).resolve().parents[1] / "train_until_killed.py"
 ROOT = DRIVER.parent.parent
 QUICK = TrainConfig(epochs=2, warmup_epochs=2, stage_two_epochs=0, max_train_flights=3)
-WAIT_S = 300  # for the subprocess to take the lock (imports, data, numba's cache): a timeout, not a timing
+# for the subprocess to take the lock (imports, data, numba's cache): a timeout, not a timing
+WAIT_S = 300
 
 
 def start_training(out: Path, go: Path) -> subprocess.Popen:
-    """A real small training into `out` (the driver's TINY config, --resume) that pauses, holding the
-    lock, before its first logged iteration until `go` exists."""
+    """A real small training into `out` (the driver's TINY config, --resume) that pauses, holding
+    the lock, before its first logged iteration until `go` exists."""
     env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     return subprocess.Popen(
         [sys.executable, str(DRIVER), str(out), "0", str(go)],

@@ -11,7 +11,7 @@ must catch it); and plausible edits of the cost.json fields that change the cost
 (grid, defaults, thresholds, planner, airport, frame, data), which its own content hash must
 catch, whatever else is re-stamped.
 
-`hypothesis.event` records each outcome; the README's counts come from
+`hypothesis.event` records each outcome; the counts in docs/robustness.md, "Fuzzing", come from
     pytest tests/irl/test_fuzz.py --hypothesis-profile=explore --hypothesis-show-statistics
 """
 
@@ -116,9 +116,8 @@ def kind_of(error: InputError) -> str:
     return "other InputError"
 
 
-COUNTS: Counter = (
-    Counter()
-)  # (test, outcome) -> cases, for the README: FUZZ_COUNTS=path.json writes them
+# (test, outcome) -> cases, for docs/robustness.md ("Fuzzing"): FUZZ_COUNTS=path.json writes them
+COUNTS: Counter = Counter()
 
 
 def outcome(test: str, what: str) -> None:
@@ -569,7 +568,8 @@ def test_corrupt_model_folders(model, lfpg_arrivals, tmp_path_factory, damages):
     outcome("model", f"valid ({', '.join(ok)})")
 
 
-# cost.json's fields that change the cost or the search (the rest: counts, seconds, epochs, its hashes)
+# cost.json's fields that change the cost or the search (the rest: counts, seconds, epochs, its
+# hashes)
 MEANINGFUL = (
     "routing",
     "separation",
@@ -586,7 +586,8 @@ MEANINGFUL = (
 @st.composite
 def meaning_edits(draw):
     """(which meaning-bearing field, how: a nudge of its value, another JSON value or a deletion,
-    the value, whether the file hashes are re-stamped: everything but cost.json's own content hash)."""
+    the value, whether the file hashes are re-stamped: everything but cost.json's own content
+    hash)."""
     return (
         draw(st.integers(0, 2**16)),
         draw(st.sampled_from(["nudge", "nudge", "replace", "delete"])),
@@ -644,7 +645,8 @@ def test_edits_of_meaningful_cost_json_fields_are_caught(
 
 
 def test_an_undamaged_model_reads_back(model, lfpg_arrivals):
-    """The fuzz baseline: the real folder itself is valid everywhere (so errors come from the damage)."""
+    """The fuzz baseline: the real folder itself is valid everywhere (so errors come from the
+    damage)."""
     assert check_everything(model, lfpg_arrivals) == ["cost", "folder", "checkpoint"]
     settings_, cfg = read_config(model)
     assert cfg.max_train_flights == 3 and settings_["airport"] == "LFPG"

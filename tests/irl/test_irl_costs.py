@@ -1,4 +1,5 @@
-"""Learned costs: features, autograd gradients against hand-counted features, snapshots, save/load."""
+"""Learned costs: features, autograd gradients against hand-counted features, snapshots,
+save/load."""
 
 from __future__ import annotations
 
@@ -63,7 +64,8 @@ def _hand_counts(states, times, spacing=300.0):
     st.floats(50, 700),
 )
 def test_resampling_on_the_path_at_the_spacing(steps, spacing):
-    # aircraft always move horizontally (constant ground speed): vertical-only steps are out of scope
+    # aircraft always move horizontally (constant ground speed): vertical-only steps are out of
+    # scope
     assume(all(np.hypot(dx, dy) >= 1.0 for dx, dy, _ in steps))
     xyz = np.cumsum(np.vstack([[0, 0, 1000], np.asarray(steps)]), axis=0)
     seg3 = np.linalg.norm(np.diff(xyz, axis=0), axis=1)

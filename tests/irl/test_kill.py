@@ -1,5 +1,5 @@
 """Fault injection: a real training run SIGKILLed at seeded random points, resumed each time,
-ends bit-identical to an uninterrupted run (README, "What a kill can lose").
+ends bit-identical to an uninterrupted run (docs/robustness.md, "What a kill can lose").
 
 The run (tests/train_until_killed.py) numbers its kill points: before and after every rename
 of a file into the model folder, and before every logged iteration. Each life draws its point

@@ -15,7 +15,8 @@ BUDGET = 150_000  # expansions: deterministic plans
 
 def _plan_difference(flight, cost) -> float:
     # The 3-D cost-to-go heuristic, as when this test was written: it asserts what learning does
-    # to plans, so a change of the planner's default search must not move it (README, "The planner").
+    # to plans, so a change of the planner's default search must not move it (docs/design.md,
+    # "The planner's passes").
     result = plan(
         flight.states[0],
         flight.states[-1],

@@ -1,4 +1,5 @@
-"""A model folder the user can trust (issue 25, the cases after the lock: tests/irl/test_folder_lock.py).
+"""A model folder the user can trust (issue 25, the cases after the lock:
+tests/irl/test_folder_lock.py).
 
 - the manifest vouches for the bytes its own run wrote, not for what lies in the folder at the end;
 - cost.json hashes its own content: an edit of a field that changes the cost or the search is
@@ -57,7 +58,8 @@ def copy(finished, tmp_path):
 
 
 def edit_cost_json(folder, edit, stamp: bool = False) -> None:
-    """Edit cost.json's fields in place; `stamp`: re-stamp its content hash (a deliberate forgery)."""
+    """Edit cost.json's fields in place; `stamp`: re-stamp its content hash (a deliberate
+    forgery)."""
     meta = json.loads((folder / COST_META_FILE).read_text())
     edit(meta)
     if stamp:
@@ -72,7 +74,7 @@ def one_line_error(capsys, argv: list[str]) -> str:
     return err
 
 
-# ------------------------------------------------------------------ the manifest vouches for what its run wrote
+# ------------------------------------------------------ the manifest vouches for what its run wrote
 
 
 def test_the_manifest_vouches_for_the_bytes_its_run_wrote(tmp_path, monkeypatch):
@@ -82,7 +84,8 @@ def test_the_manifest_vouches_for_the_bytes_its_run_wrote(tmp_path, monkeypatch)
     real_run = MaxEntTrainer.run
 
     def others_files_land_midway(self, *args, **kwargs):
-        # what a second training without the lock did: its config.json and split.json replace the first's
+        # what a second training without the lock did: its config.json and split.json replace the
+        # first's
         for name in (CONFIG_FILE, SPLIT_FILE):
             shutil.copyfile(other / name, out / name)
         return real_run(self, *args, **kwargs)
@@ -90,14 +93,15 @@ def test_the_manifest_vouches_for_the_bytes_its_run_wrote(tmp_path, monkeypatch)
     monkeypatch.setattr(MaxEntTrainer, "run", others_files_land_midway)
     train(TrainCommand(out=out, train=QUICK), quiet=True)
     monkeypatch.undo()
-    # hashes read back from disk at save time vouched for the other run's files; these are the run's own
+    # hashes read back from disk at save time vouched for the other run's files; these are the
+    # run's own
     with pytest.raises(InputError, match="config.json is not the one cost.json was trained with"):
         check_model_folder(out)
     with pytest.raises(InputError, match="mixes two training runs"):
         evaluate(EvaluateCommand(model=out, out=tmp_path / "eval"), quiet=True)
 
 
-# ------------------------------------------------------------------ cost.json hashes its own content
+# ----------------------------------------------------------------- cost.json hashes its own content
 
 
 MEANINGFUL_EDITS = {  # fields of cost.json that change the cost or the search
@@ -125,7 +129,10 @@ MEANINGFUL_EDITS = {  # fields of cost.json that change the cost or the search
 @pytest.mark.parametrize("field", sorted(MEANINGFUL_EDITS))
 def test_an_edited_field_of_cost_json_is_refused(copy, tmp_path, capsys, field):
     edit_cost_json(copy, MEANINGFUL_EDITS[field])
-    message = rf"{COST_META_FILE}: content differs from the SHA-256 it was saved with .*edited or mixes two saves"
+    message = (
+        rf"{COST_META_FILE}: content differs from the SHA-256 it was saved with "
+        r".*edited or mixes two saves"
+    )
     for read in (load_cost, trained_planner, check_model_folder):
         with pytest.raises(InputError, match=message):
             read(copy)

@@ -90,7 +90,8 @@ def test_shared_handles_and_side_by_side_calls(pool, lfpg_arrivals):
         np.testing.assert_array_equal(again.actions, plain.actions)
     assert Workers(1).share(cost).value is cost
 
-    # side by side: the first call waits for the second, which a one-after-the-other run never starts in time
+    # side by side: the first call waits for the second, which a one-after-the-other run never
+    # starts in time
     signal = threading.Event()
     assert pool.together(lambda: signal.wait(20.0), lambda: signal.set() or "set", lambda: 3) == [
         True,
@@ -216,7 +217,8 @@ def test_bad_worker_settings_name_the_fix(tmp_path, capsys, monkeypatch):
     assert main(["train", "--out", str(tmp_path / "m"), "--workers", "0"]) == 2
     assert "--workers must be a whole number >= 1" in capsys.readouterr().err
     assert not (tmp_path / "m").exists()  # refused before anything was written
-    # a training setting the config's own checks refuse: the parser says so (exit 2), nothing written
+    # a training setting the config's own checks refuse: the parser says so (exit 2), nothing
+    # written
     assert main(["train", "--out", str(tmp_path / "m"), "--train.batch-size", "0"]) == 2
     assert "batch_size must be a whole number >= 1" in capsys.readouterr().err
     assert main(["train", "--out", str(tmp_path / "m"), "--train.stage-two-batch-size", "-2"]) == 2

@@ -220,7 +220,8 @@ def test_figures_command_draws_the_model_and_its_evaluation(trained, tmp_path, c
     ):
         assert (tmp_path / "figures" / name).stat().st_size > 1000, name
         assert name in printed
-    # the evaluation's figures it redraws are the evaluation's own (its plans are planned again alike)
+    # the evaluation's figures it redraws are the evaluation's own (its plans are planned again
+    # alike)
     for name in ("path_difference.png", "expert_vs_learner_3d.png", "routing_cost_map.png"):
         assert (tmp_path / "figures" / name).read_bytes() == (evaluation / name).read_bytes(), name
     assert metrics["learned"]["n_flights"] == 2
