@@ -23,9 +23,8 @@ class Airspace:
     """A cylinder around the airport: horizontal `radius` (m), `floor` and `ceiling` (m above
     it)."""
 
-    radius: float = (
-        130_000.0  # m; the data crop is 60 NM (111 km), so every recorded start is inside
-    )
+    # m; the data crop is 60 NM (111 km), so every recorded start is inside
+    radius: float = 130_000.0
     floor: float = -200.0  # m above the airport elevation
     ceiling: float = 15_000.0  # m above the airport elevation
 

@@ -42,18 +42,12 @@ class DubinsAirplane:
 
     speed: float = 100.0  # m/s, horizontal (the fastest, when there are slow speeds)
     dt: float = 30.0  # s, duration of one motion primitive
-    turn_rates: tuple[float, ...] = (
-        -0.025,
-        -0.0025,
-        0.0,
-        0.0025,
-        0.025,
-    )  # rad/s, the primitives' turn rates
+    # rad/s, the primitives' turn rates
+    turn_rates: tuple[float, ...] = (-0.025, -0.0025, 0.0, 0.0025, 0.025)
     climb_rates: tuple[float, ...] = (-6.0, 0.0, 6.0)  # m/s, the primitives' climb rates
     samples: int = 10  # points per primitive where costs are charged (300 m apart by default)
-    slow_speeds: tuple[
-        float, ...
-    ] = ()  # m/s, further horizontal speeds below `speed`, each a set of primitives
+    # m/s, further horizontal speeds below `speed`, each a set of primitives
+    slow_speeds: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         # NaN compares False with everything, so test for the good case
@@ -243,12 +237,8 @@ class Lattice(Grid):
     """The planner's lattice (paper resolution): it only detects duplicate states. Where the
     planner may search is the airspace (`atc_env.airspace.Airspace`)."""
 
-    resolution: tuple[float, float, float, float] = (
-        125.0,
-        125.0,
-        50.0,
-        0.05,
-    )  # m, m, m, rad: cells of duplicate detection
+    # m, m, m, rad: cells of duplicate detection
+    resolution: tuple[float, float, float, float] = (125.0, 125.0, 50.0, 0.05)
 
 
 @numba.njit(cache=True, inline="always")

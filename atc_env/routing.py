@@ -43,12 +43,8 @@ from atc_env.grid import (
 )
 from atc_env.units import wrap
 
-PAPER_ROUTING_RESOLUTION = (
-    250.0,
-    250.0,
-    125.0,
-    0.125,
-)  # m, m, m, rad: the routing grid's cell (paper)
+# m, m, m, rad: the routing grid's cell (paper)
+PAPER_ROUTING_RESOLUTION = (250.0, 250.0, 125.0, 0.125)
 DEFAULT_WEIGHT = 100.0  # J_a of a cell without a weight (dimensionless; the paper's initial value)
 # Slots of `route_params`, the flat parameter array of the routing kernels: on, the base cell
 # (4), the base level's default, the number of coarse levels, then per coarse level its factor

@@ -39,8 +39,15 @@ def compare(model: Path, headline: dict) -> list[tuple[str, float, float, float,
     rows = []
     for name, spec in headline["figures"].items():
         got = read_figure(model, spec["source"]) * SCALE[spec["unit"]]
-        rows.append((name, spec["value"], got, spec["tolerance"],
-                     abs(got - spec["value"]) <= spec["tolerance"] + 1e-9))
+        rows.append(
+            (
+                name,
+                spec["value"],
+                got,
+                spec["tolerance"],
+                abs(got - spec["value"]) <= spec["tolerance"] + 1e-9,
+            )
+        )
     return rows
 
 
@@ -58,8 +65,10 @@ def main(argv: list[str] | None = None) -> int:
     if not out:
         print("every headline figure lies within the README's tolerance")
         return 0
-    print(f"{len(out)} figure(s) outside the README's tolerance (docs/robustness.md, "
-          '"Reproducible figures", says what can move them)')
+    print(
+        f"{len(out)} figure(s) outside the README's tolerance (docs/robustness.md, "
+        '"Reproducible figures", says what can move them)'
+    )
     return 0 if args.warn else 1
 
 

@@ -19,7 +19,9 @@ HEADLINE = json.loads((ROOT / "docs" / "headline.json").read_text())
 
 
 def checker():
-    spec = importlib.util.spec_from_file_location("check_headline", ROOT / "scripts" / "check_headline.py")
+    spec = importlib.util.spec_from_file_location(
+        "check_headline", ROOT / "scripts" / "check_headline.py"
+    )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -35,9 +37,13 @@ def what_it_learns() -> str:
 @pytest.mark.parametrize("name", sorted(HEADLINE["figures"]))
 def test_the_readme_shows_each_headline_figure(name):
     spec = HEADLINE["figures"][name]
-    assert spec["readme"] in what_it_learns(), f"README's headline lacks {spec['readme']!r} ({name})"
+    assert spec["readme"] in what_it_learns(), (
+        f"README's headline lacks {spec['readme']!r} ({name})"
+    )
     shown = float(re.match(r"[\d.]+", spec["readme"]).group())
-    assert shown == pytest.approx(spec["value"]), f"{name}: README {shown}, headline.json {spec['value']}"
+    assert shown == pytest.approx(spec["value"]), (
+        f"{name}: README {shown}, headline.json {spec['value']}"
+    )
 
 
 def fake_run(tmp_path: Path, shift: dict[str, float]) -> Path:
@@ -62,7 +68,9 @@ def test_a_run_inside_every_tolerance_passes(tmp_path, capsys):
     names = sorted(HEADLINE["figures"])
     shift = {n: 0.9 * HEADLINE["figures"][n]["tolerance"] * (-1) ** i for i, n in enumerate(names)}
     if any(HEADLINE["figures"][n]["unit"] != "km" for n in names):  # counts move by whole units
-        shift = {n: (round(s) if HEADLINE["figures"][n]["unit"] != "km" else s) for n, s in shift.items()}
+        shift = {
+            n: (round(s) if HEADLINE["figures"][n]["unit"] != "km" else s) for n, s in shift.items()
+        }
     assert checker().main([str(fake_run(tmp_path, shift))]) == 0
     assert "within the README's tolerance" in capsys.readouterr().out
 

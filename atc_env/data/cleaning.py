@@ -37,25 +37,20 @@ class ArrivalOptions:
     min_altitude_m: float = -1000.0  # m, absolute altitude below which a vector is corrupt
     max_altitude_m: float = 20_000.0  # m, absolute altitude above which a vector is corrupt
     filter_window: int = 31  # samples in the rolling median of the outlier filter
-    altitude_tolerance_m: float = (
-        150.0  # m, max vertical deviation from the rolling median (outlier filter)
-    )
-    position_tolerance_m: float = (
-        1_000.0  # m, max horizontal deviation from the rolling median (outlier filter)
-    )
-    start_min_distance_m: float = (
-        100_000.0  # m, a complete arrival's first point is this far from the airport
-    )
+    # m, max vertical deviation from the rolling median (outlier filter)
+    altitude_tolerance_m: float = 150.0
+    # m, max horizontal deviation from the rolling median (outlier filter)
+    position_tolerance_m: float = 1_000.0
+    # m, a complete arrival's first point is this far from the airport
+    start_min_distance_m: float = 100_000.0
     start_min_height_m: float = 3_000.0  # m, ... and this high above it
     end_max_distance_m: float = 12_000.0  # m, its last point at most this far before a threshold
     end_max_height_m: float = 800.0  # m, ... and this low above the airport
     final_window_s: float = 90.0  # s, the last seconds of track used to pick the runway
-    runway_max_angle_deg: float = (
-        20.0  # deg, largest angle of the final track to the landing direction
-    )
-    runway_max_offset_m: float = (
-        600.0  # m, largest median distance of the final track to the centreline
-    )
+    # deg, largest angle of the final track to the landing direction
+    runway_max_angle_deg: float = 20.0
+    # m, largest median distance of the final track to the centreline
+    runway_max_offset_m: float = 600.0
     smoothing_xy_m: float = 25.0  # m, spline residual scale (s = N * sigma^2), horizontal
     smoothing_z_m: float = 15.0  # m, spline residual scale (s = N * sigma^2), vertical
     sample_dt: float = 1.0  # s, spacing of the Flight arrays (splines resample anywhere)
@@ -112,12 +107,8 @@ DROP_REASONS = {
     "stale": "repeating the previous position (stale vectors)",
     "bad_altitude": "with an altitude outside the options' bounds",
 }
-IMPOSSIBLE = (
-    "truncated_last_row",
-    "bad_coordinates",
-    "bad_time",
-    "conflicting_time",
-)  # corrupt input, not routine filtering
+# corrupt input, not routine filtering
+IMPOSSIBLE = ("truncated_last_row", "bad_coordinates", "bad_time", "conflicting_time")
 
 
 def clean_states_counted(

@@ -24,21 +24,16 @@ class ArrivalsConfig:
     """What an arrivals episode replays and how agents fly in it."""
 
     airport: str = "LFPG"  # ICAO code
-    path: str | None = (
-        None  # OpenSky-style state vectors (csv, csv.gz, parquet); None: embedded sample
-    )
-    start: float | str | None = (
-        None  # window start, UNIX s or ISO 8601 UTC; None: see atc_env/envs/arrivals.py
-    )
-    duration: float = (
-        3600.0  # s, window length: flights airborne in [start, start + duration] take part
-    )
-    agents: int | str | tuple[int | str, ...] = (
-        3  # n arrivals of the window, or callsigns/icao24/indices
-    )
-    fixed_agents: bool = (
-        True  # every agent airborne from reset (False: agents appear as their flights begin)
-    )
+    # OpenSky-style state vectors (csv, csv.gz, parquet); None: embedded sample
+    path: str | None = None
+    # window start, UNIX s or ISO 8601 UTC; None: see atc_env/envs/arrivals.py
+    start: float | str | None = None
+    # s, window length: flights airborne in [start, start + duration] take part
+    duration: float = 3600.0
+    # n arrivals of the window, or callsigns/icao24/indices
+    agents: int | str | tuple[int | str, ...] = 3
+    # every agent airborne from reset (False: agents appear as their flights begin)
+    fixed_agents: bool = True
     replay_others: bool = True  # replay the window's other flights from the recording
     dt: float = 30.0  # s per step (one motion primitive)
     # m/s, speeds an agent may also fly below the model's 100 m/s (15 more actions each, after the
@@ -47,26 +42,20 @@ class ArrivalsConfig:
     max_cycles: int = 240  # steps per episode
     k_nearest: int = 4  # other aircraft in each observation
     cost: Cost | None = None  # None: path length only
-    allow_other_airport: bool = (
-        False  # accept a cost learned at another airport than `airport` (Cost.airport)
-    )
+    # accept a cost learned at another airport than `airport` (Cost.airport)
+    allow_other_airport: bool = False
     reward_scale: float = 1e-3  # reward per metre of cost-weighted path (1e-3: per km)
     shaping_gamma: float | None = None  # potential-based shaping with this discount; None: off
     goal_tolerance: tuple[float, float, float, float] = (500.0, 500.0, 25.0, 0.125)  # m, m, m, rad
     airspace: Airspace = Airspace()  # leaving it truncates; also the observation scale
-    start_noise: tuple[float, float, float, float] = (
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-    )  # std of agents' start states
+    # std of agents' start states
+    start_noise: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     separation_xy: float = SEPARATION_XY  # m, horizontal separation minimum (3 NM)
     separation_z: float = SEPARATION_Z  # m, vertical separation minimum (1,000 ft)
     conflict_lookahead: float = LOOKAHEAD  # s, horizon of the predicted conflicts in the infos
     render_size: int = 600  # px, square frame
-    render_radius: float = (
-        110_000.0  # m from the airport to the frame's edge (the data crop is 60 NM)
-    )
+    # m from the airport to the frame's edge (the data crop is 60 NM)
+    render_radius: float = 110_000.0
     trail_length: int = 20  # past positions drawn per aircraft
 
     def __post_init__(self) -> None:

@@ -35,12 +35,8 @@ SEPARATION_XY_MAX = 200_000.0  # m, horizontal separation minimum at most (3 NM 
 SEPARATION_Z_MAX = 15_000.0  # m, vertical separation minimum at most (1,000 ft is 305 m)
 MAX_LOOKAHEAD = 86_400.0  # s, conflict look-ahead at most (a day)
 MAX_REWARD_SCALE = 1e6  # reward per metre at most (rewards stay far from float overflow)
-START_NOISE_MAX = (
-    100_000.0,
-    100_000.0,
-    10_000.0,
-    math.pi,
-)  # m, m, m, rad: std of the start states at most
+# m, m, m, rad: std of the start states at most
+START_NOISE_MAX = (100_000.0, 100_000.0, 10_000.0, math.pi)
 RENDER_SIZE_RANGE = (16, 4096)  # px, square frame
 RENDER_RADIUS_RANGE = (1_000.0, 1_000_000.0)  # m from the airport to the frame's edge
 TRAIL_LENGTH_RANGE = (1, 10_000)  # positions drawn per aircraft

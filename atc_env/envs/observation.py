@@ -15,11 +15,8 @@ import numpy as np
 from atc_env.airspace import Airspace
 
 OBS_BOUND = 2.5  # observation Box is [-OBS_BOUND, OBS_BOUND]; values are clipped into it
-GOAL_SCALE = (
-    10_000.0,
-    10_000.0,
-    1_000.0,
-)  # m: the goal's offsets again at the final approach's scale
+# m: the goal's offsets again at the final approach's scale
+GOAL_SCALE = (10_000.0, 10_000.0, 1_000.0)
 N_OWN = 13  # own state (5), goal (5), goal at the approach scale (3)
 
 

@@ -111,9 +111,8 @@ def cost_to_go(
     # The region's part of the airspace-wide table (one per routing cost, shared by its plans)
     whole, whole_origin = airspace_cheapest(routing, cell, airspace, digest)
     at = origin - whole_origin
-    unit = (
-        1.0 + whole[at[0] : at[0] + shape[0], at[1] : at[1] + shape[1], at[2] : at[2] + shape[2]]
-    )  # (nx, ny, nz)
+    # (nx, ny, nz)
+    unit = 1.0 + whole[at[0] : at[0] + shape[0], at[1] : at[1] + shape[1], at[2] : at[2] + shape[2]]
     assert unit.shape == tuple(shape), (
         "the region lies inside the airspace box (lo and hi are clipped to it)"
     )
@@ -121,9 +120,8 @@ def cost_to_go(
     # 1.001: the charged polyline of chords climbs a hair faster per horizontal metre than the arc
     climb_per_piece = 1.001 * a / model.steepest_climb
     kz = int(math.ceil(climb_per_piece / b - 1e-12))
-    spacing = (
-        model.speed * model.dt / model.samples
-    )  # horizontal metres between charged samples (at most)
+    # horizontal metres between charged samples (at most)
+    spacing = model.speed * model.dt / model.samples
     piece = max(a - spacing, 0.0)
     box_lo, box_hi = goal_box(goal, tol)
     goal_lo = np.floor(box_lo / cell).astype(np.int64) - origin

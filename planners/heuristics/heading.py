@@ -60,9 +60,8 @@ from planners.heuristics.tables import (
 class HeadingTableConfig:
     """The coarse (x, y, bearing) grid of the heading-aware cost-to-go."""
 
-    cell_xy: float = (
-        2000.0  # m, cell side and piece length (rounded to a multiple of the routing cell)
-    )
+    # m, cell side and piece length (rounded to a multiple of the routing cell)
+    cell_xy: float = 2000.0
     bins: int = 24  # bearing bins over the circle (0.26 rad each)
 
     def __post_init__(self) -> None:

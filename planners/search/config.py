@@ -34,9 +34,8 @@ class PlannerConfig:
 
     time_limit: float | None = 5.0  # s of wall clock, the heuristic's tables included
     max_expansions: int | None = None  # expansions over all passes
-    goal_tolerance: tuple[float, float, float, float] = (
-        DEFAULT_TOLERANCE  # m, m, m, rad half-widths
-    )
+    # m, m, m, rad half-widths
+    goal_tolerance: tuple[float, float, float, float] = DEFAULT_TOLERANCE
     # Lower bounds combined by max (planners.heuristics.kernels): "geometric" (straight line, climb,
     # turn, Dubins airplane), "cost3d" (+ the 3-D cost-to-go under a routing cost), "heading"
     # (+ the heading-aware (x, y, bearing) cost-to-go, whose guides the guided pass follows).
@@ -84,13 +83,11 @@ class PlannerConfig:
     # proof pass (training, whose plans need no bound). A budget setting: the caller's, not a
     # model's.
     proof_share: float = 0.1
-    max_passes: int | None = (
-        None  # stop after this many finished passes (1: the first solution; None: no limit)
-    )
+    # stop after this many finished passes (1: the first solution; None: no limit)
+    max_passes: int | None = None
     chunk: int = 4096  # expansions between two looks at the clock
-    max_records: int = (
-        1 << 22
-    )  # search records (~150 bytes each); the search stops there ("memory")
+    # search records (~150 bytes each); the search stops there ("memory")
+    max_records: int = 1 << 22
     cost_to_go: CostToGoConfig = field(default_factory=CostToGoConfig)
     heading_table: HeadingTableConfig = field(default_factory=HeadingTableConfig)
     model: DubinsAirplane = field(default_factory=DubinsAirplane)

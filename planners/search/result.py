@@ -42,12 +42,10 @@ class PlanResult:
     timed_out: bool  # the budget ended before any solution
     passes: list[PassRecord] = field(default_factory=list)
     time_to_first: float = math.inf  # s until the first solution
-    final_samples: int = (
-        0  # sample intervals of the last primitive flown (== model.samples if whole)
-    )
-    status: str = (
-        ""  # "optimal", "time", "expansions", "memory", "exhausted", "passes" (max_passes)
-    )
+    # sample intervals of the last primitive flown (== model.samples if whole)
+    final_samples: int = 0
+    # "optimal", "time", "expansions", "memory", "exhausted", "passes" (max_passes)
+    status: str = ""
     model: DubinsAirplane = field(default_factory=DubinsAirplane)
     heuristic_seconds: float = 0.0  # s of `seconds` spent building the heuristic's tables
 

@@ -237,9 +237,8 @@ def test_copies_no_track_can_settle_are_dropped_and_exact_copies_kept_once(extra
 
 @pytest.mark.parametrize("suffix", [".csv", ".csv.gz", ".json", ".parquet"])
 def test_a_header_of_too_many_columns_is_refused_before_the_rows(tmp_path, suffix):
-    columns = (
-        5_000 if suffix == ".parquet" else 400_000
-    )  # a 3 MB csv header (41 s and 1.9 GB before this check)
+    # a 3 MB csv header (41 s and 1.9 GB before this check)
+    columns = 5_000 if suffix == ".parquet" else 400_000
     names = [f"c{i}" for i in range(columns)]
     path = tmp_path / f"wide{suffix}"
     if suffix == ".parquet":
