@@ -59,13 +59,31 @@ atc_env/envs/limits.py; a value outside is a TypeError or ValueError naming it.
 
 ### Observation space
 
-All float32 (atc_env/envs/observation.py), positions divided by the airspace radius (x, y) and
-ceiling (z), relative vectors in the aircraft's body frame (forward, left, up):
-own `x, y, z, cos phi, sin phi`; goal `forward, left, up, cos dphi, sin dphi`; the goal's
-`forward, left, up` again on the scale of the final approach (divided by `GOAL_SCALE`, 10 km,
-10 km, 1 km, so the +-500 m, +-25 m goal region is resolved; clipped); then for each of the k
-nearest other airborne aircraft (agents and replayed, by horizontal distance)
-`forward, left, up, cos dphi, sin dphi, present`; last the fraction of cycles left.
+float32 (atc_env/envs/observation.py) clipped into [-2.5, 2.5] (`OBS_BOUND`): positions over the
+airspace radius R (x, y; 130 km by default) and ceiling C (z; 15 km), relative vectors in the
+aircraft's body frame, angles as cos, sin; neighbours are the k nearest other airborne aircraft
+(agents and replayed) by horizontal distance, slot j = 0..k-1 (all 0 if empty). 1-99 %: over
+100 episodes under random actions (benchmarks/obs_ranges.py; no entry is ever at the clip there).
+
+| Entry     | What                      | Unit, transform         | 1-99 %      |
+|-----------|---------------------------|-------------------------|-------------|
+| 0, 1      | own x, y                  | m / R                   | -0.9..0.9   |
+| 2         | own z                     | m / C                   | 0.14..0.5   |
+| 3, 4      | own cos phi, sin phi      | phi: rad from east, ccw | -1..1       |
+| 5, 6      | goal forward, left        | m / R                   | -0.95..0.9  |
+| 7         | goal up                   | m / C                   | -0.5..-0.14 |
+| 8, 9      | goal cos dphi, sin dphi   | its heading minus own   | -1..1       |
+| 10, 11    | goal forward, left again  | squash(m, 10 km)        | -1.6..1.6   |
+| 12        | goal up again             | squash(m, 1 km)         | -1.4..-0.8  |
+| 13+6j, +1 | neighbour j forward, left | m / R                   | -1.3..1.2   |
+| 15+6j     | neighbour j up            | m / C                   | -0.43..0.12 |
+| 16+6j, +1 | neighbour j cos, sin dphi | its heading minus own   | -1..1       |
+| 18+6j     | neighbour j present       | 1 or 0                  | 0, 1        |
+| 13+6k     | fraction of cycles left   | 1 - cycles / max_cycles | 0.03..1     |
+
+squash(x, s) = 0.5 sign(x) log1p(|x| / (0.5 s)), s = `GOAL_SCALE` (`observation.squash`, inverse
+`unsquash`): x / s near the goal (the +-500 m, +-25 m region is resolved), logarithmic far off,
+below 2 for any offset inside the default airspace.
 
 ### Action space
 
@@ -95,6 +113,10 @@ displacement over the last step), `action_mask`, `time` (the simulation clock, U
 
 ### Version history
 * v0: first version.
+* v0, 2026-12-22: entries 10-12 (the goal at the approach scale) are squashed (`squash`), not
+  divided by `GOAL_SCALE` and clipped, which held them at the clip on 57-100 % of steps (12 on
+  98 %+); same id, shape and bounds, but policies trained before see other values there. Frames
+  draw planned paths (`set_planned_path`).
 """
 
 from __future__ import annotations
@@ -113,6 +135,7 @@ from atc_env.envs.config import ArrivalsConfig, start_seconds
 from atc_env.envs.infos import agent_infos
 from atc_env.envs.limits import check_action, check_reset_options, check_seed
 from atc_env.envs.observation import OBS_BOUND, observation_size
+from atc_env.envs.paths import Path, check_path, path_from
 from atc_env.envs.rewards import cost_to_go_bound
 from atc_env.envs.step import (
     advance,
@@ -202,6 +225,7 @@ class ArrivalsParallelEnv(ParallelEnv):
                 self._space_cache[name] = (box, spaces.Discrete(self.model.n_actions))
         self.agents = []
         self._trails: dict[str, list[np.ndarray]] = {}
+        self.plans: dict[str, Path] = {}  # agent -> planned path drawn in frames (set_planned_path)
 
     # -- PettingZoo API -------------------------------------------------------------------
 
@@ -234,7 +258,7 @@ class ArrivalsParallelEnv(ParallelEnv):
             for a, name in enumerate(self.possible_agents):
                 self.action_space(name).seed(seed + a)
                 self.observation_space(name).seed(seed + a)
-        self._trails = {}
+        self._trails, self.plans = {}, {}
         self.world.restart(self.np_random, np.asarray(self.config.start_noise, dtype=np.float64))
         self.agents = [self.possible_agents[a] for a in np.flatnonzero(self.world.alive)]
         pool = self.world.pool()
@@ -256,6 +280,7 @@ class ArrivalsParallelEnv(ParallelEnv):
         new = advance(world, cfg)
         out = results(world, cfg, acting, new, parts, terminated, truncated)
         self.agents = [self.possible_agents[a] for a in np.flatnonzero(world.alive)]
+        self.plans = {a: p for a, p in self.plans.items() if a in self.agents}  # finished: gone
         self._record_trails()
         if self.render_mode == "human":
             self.render()
@@ -314,6 +339,17 @@ class ArrivalsParallelEnv(ParallelEnv):
         (N, 4), (N, 4) -> (N,)"""
         return cost_to_go_bound(states, goals, self.model, self.config.cost)
 
+    def set_planned_path(self, agent: str, states, times=None) -> None:
+        """Frames draw a live agent's planned path: (N, >=2) states (x, y first, m) and, if given,
+        their (N,) UNIX s times (then only the part from the clock on); None clears it. Paths go
+        when their agent finishes; planners.agents.PlannerAgent sets its own at every step."""
+        if agent not in self.agents:
+            raise ValueError(f"set_planned_path: {agent!r} is not a live agent ({self.agents})")
+        if (path := check_path(agent, states, times)) is None:
+            self.plans.pop(agent, None)
+        else:
+            self.plans[agent] = path
+
     def static_scene(self) -> dict:
         """What does not change over an episode, as `atc_env.envs.render.Renderer` keywords."""
         cfg = self.config
@@ -356,6 +392,7 @@ class ArrivalsParallelEnv(ParallelEnv):
             trails=tuple(np.asarray(self._trails.get(n, np.zeros((0, 3)))) for n in names),
             goals=self.goals[live],
             goal_owners=tuple(self.possible_agents[a] for a in live),
+            paths=tuple(path_from(p, self.time) for p in self.plans.values()),
         )
 
     def _record_trails(self) -> None:

@@ -3,9 +3,12 @@
 All float32, positions divided by the airspace radius (x, y) and ceiling (z), relative vectors in
 the aircraft's body frame (forward, left, up): own `x, y, z, cos phi, sin phi`; goal `forward,
 left, up, cos dphi, sin dphi`; the goal's `forward, left, up` again on the scale of the final
-approach (divided by `GOAL_SCALE`); then for each of the k nearest other airborne aircraft
-`forward, left, up, cos dphi, sin dphi, present`; last the fraction of cycles left (the env card
-in atc_env/envs/arrivals.py says why).
+approach, squashed (`squash(offset, GOAL_SCALE)`): linear near the goal as before (1 per 10 km
+forward and left, 1 per km up) and logarithmic beyond, so it stays inside the bounds anywhere in
+the default airspace (the plain offset / GOAL_SCALE sat at the clip on 57-100% of steps); then
+for each of the k nearest other airborne aircraft `forward, left, up, cos dphi, sin dphi,
+present`; last the fraction of cycles left. The env card (atc_env/envs/arrivals.py) tables
+every entry.
 """
 
 from __future__ import annotations
@@ -15,12 +18,30 @@ import numpy as np
 from atc_env.airspace import Airspace
 
 OBS_BOUND = 2.5  # observation Box is [-OBS_BOUND, OBS_BOUND]; values are clipped into it
-GOAL_SCALE = (
-    10_000.0,
-    10_000.0,
-    1_000.0,
-)  # m: the goal's offsets again at the final approach's scale
+# m: the goal's offsets are squashed again on this scale (`squash`: slope 1 / GOAL_SCALE at 0)
+GOAL_SCALE = (10_000.0, 10_000.0, 1_000.0)
+# Of `squash`: growth beyond the knee (SQUASH_GAIN * scale). 0.5 keeps any offset inside the
+# default airspace below 2 (260 km -> 1.98, 15.2 km up -> 1.72); offsets clip beyond ~740 km
+# horizontally or ~74 km vertically.
+SQUASH_GAIN = 0.5
 N_OWN = 13  # own state (5), goal (5), goal at the approach scale (3)
+
+
+def squash(x, scale) -> np.ndarray:
+    """Signed log squash: `SQUASH_GAIN` sign(x) log1p(|x| / (SQUASH_GAIN scale)). Odd, strictly
+    increasing, slope 1 / scale at 0 (the linear x / scale near 0), logarithmic far off;
+    `unsquash` inverts it."""
+    x = np.asarray(x, dtype=np.float64)
+    knee = SQUASH_GAIN * np.asarray(scale, dtype=np.float64)
+    return SQUASH_GAIN * np.sign(x) * np.log1p(np.abs(x) / knee)
+
+
+def unsquash(y, scale) -> np.ndarray:
+    """The inverse of `squash`: e.g. the goal's offsets in metres back from observation entries
+    10-12 (with `GOAL_SCALE`)."""
+    y = np.asarray(y, dtype=np.float64)
+    knee = SQUASH_GAIN * np.asarray(scale, dtype=np.float64)
+    return np.sign(y) * knee * np.expm1(np.abs(y) / SQUASH_GAIN)
 
 
 def observation_size(k_nearest: int) -> int:
@@ -73,7 +94,7 @@ def observations(
     obs[:, 0:3] = own[:, :3] / scale
     obs[:, 3], obs[:, 4] = cos[:, 0], sin[:, 0]
     obs[:, 5:10] = body[:, 0, :5]
-    obs[:, 10:13] = body[:, 0, :3] * scale / np.asarray(GOAL_SCALE)
+    obs[:, 10:13] = squash(body[:, 0, :3] * scale, GOAL_SCALE)  # metres, squashed
     obs[:, N_OWN : N_OWN + 6 * k] = body[:, 1:].reshape(m, -1)
     obs[:, -1] = (max_cycles - cycles) / max_cycles
     return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)

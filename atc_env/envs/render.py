@@ -3,7 +3,8 @@
 A square map in km around the airport: runways, range rings with their distances, every
 aircraft as a heading triangle with its trail and a label (callsign, altitude in hundreds of
 feet above the airport), agents in orange and replayed traffic in blue, each agent's goal (its
-recorded final state) as a diamond joined to the agent, a circle of the separation radius
+recorded final state) as a diamond joined to the agent, planned paths (`Scene.paths`, set with
+`ArrivalsParallelEnv.set_planned_path`) as violet lines, a circle of the separation radius
 around each aircraft (red when separation is lost), the routing cost as a shaded background
 with its scale when one is supplied, a legend and the clock.
 
@@ -39,6 +40,8 @@ GOAL = (255, 215, 90)
 LOSS = (235, 60, 60)
 TEXT = (220, 225, 230)
 CORRIDOR = (40, 120, 80)  # tint of cheap routing cells
+PLAN = (190, 110, 255)  # planned paths
+PLAN_WIDTH = 2  # px
 
 
 @dataclass(frozen=True)
@@ -56,6 +59,7 @@ class Scene:
         default_factory=lambda: np.zeros((0, 4))
     )  # (G, 4) goals of the live agents
     goal_owners: tuple[str, ...] = ()  # (G,) the agent of each goal
+    paths: tuple[np.ndarray, ...] = ()  # (N, 2) x, y m: planned paths from now on
 
 
 class Renderer:
@@ -146,6 +150,7 @@ class Renderer:
             ("agent", AGENT, "triangle"),
             ("replayed", REPLAY, "triangle"),
             ("agent's goal", GOAL, "diamond"),
+            ("planned path", PLAN, "line"),
             ("loss of separation", LOSS, "triangle"),
         ]
         if self.separation_radius:
@@ -171,6 +176,8 @@ class Renderer:
                 pygame.draw.polygon(
                     surface, colour, ((cx, cy - r), (cx + r, cy), (cx, cy + r), (cx - r, cy)), 1
                 )
+            elif mark == "line":
+                pygame.draw.line(surface, colour, (cx - r, cy), (cx + r, cy), PLAN_WIDTH)
             else:
                 pygame.draw.circle(surface, colour, (cx, cy), r, 1)
             surface.blit(
@@ -224,6 +231,9 @@ class Renderer:
             pygame.draw.polygon(
                 c, GOAL, ((gx, gy - r), (gx + r, gy), (gx, gy + r), (gx - r, gy)), 1
             )
+        for path in scene.paths:  # over the goal lines, under the aircraft
+            if len(path) > 1:
+                pygame.draw.lines(c, PLAN, False, self.to_px(np.asarray(path)[:, :2]), PLAN_WIDTH)
         for m in range(len(scene.names)):
             colour = AGENT if is_agent[m] else REPLAY
             x, y = px[m]

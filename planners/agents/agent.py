@@ -88,7 +88,20 @@ class PlannerAgent:
     _greedy_left: int = field(default=0, init=False)
 
     def act(self, env, others: list["PlannerAgent"] = ()) -> int:
-        """The next primitive index for this agent; the `others`' current plans are obstacles."""
+        """The next primitive index for this agent; the `others`' current plans are obstacles.
+
+        The plan it flies (None while it flies greedily) is shown in the env's frames
+        (`set_planned_path`, with its times, so a frame draws it from the clock on)."""
+        action = self._next_action(env, others)
+        show = getattr(env, "set_planned_path", None)
+        if show is not None and self.agent in env.agents:
+            if self.plan is None:
+                show(self.agent, None)
+            else:
+                show(self.agent, *self._dense_plan())
+        return action
+
+    def _next_action(self, env, others: list["PlannerAgent"]) -> int:
         if self.plan is not None and self._cursor < len(self.plan.actions):
             if self.avoid_traffic and self.hard_xy is not None and self.conflict_ahead(env, others):
                 self.lookahead_replans += 1
@@ -249,13 +262,17 @@ class PlannerAgent:
         out = np.full((len(clock), 3), np.nan)
         if self.plan is None:
             return out
-        if self._dense is None or self._dense[0] is not self.plan:  # one densification per plan
-            self._dense = (self.plan, *self.plan.dense())  # start included
-        _, states, times = self._dense
+        states, times = self._dense_plan()
         inside = (clock >= times[0]) & (clock <= times[-1])
         for j in range(3):
             out[inside, j] = np.interp(clock[inside], times, states[:, j])
         return out
+
+    def _dense_plan(self) -> tuple[np.ndarray, np.ndarray]:
+        """The plan's states and times at its sample points, start included (cached per plan)."""
+        if self._dense is None or self._dense[0] is not self.plan:  # one densification per plan
+            self._dense = (self.plan, *self.plan.dense())
+        return self._dense[1], self._dense[2]
 
 
 def obstacle_clock(env) -> np.ndarray:

@@ -88,7 +88,8 @@ def fly(
     `allow_other_airport`: fly a cost learned at another airport (`ArrivalsConfig`'s check).
 
     `n_agents` None flies every arrival of the window by planner. `on_frame` receives every
-    `frame_every`-th rendered frame (and the last) of the separated run, (H, W, 3) uint8.
+    `frame_every`-th rendered frame (and the last) of the separated run, (H, W, 3) uint8, each
+    agent's planned path drawn from the clock on (`PlannerAgent.act` sets it in the env).
     `max_cycles` defaults to the window plus one hour, so the last arrivals can land.
     `separation_xy`/`separation_z` are the minima counted and (with `hard`) kept as a hard
     constraint by the agents (e.g. 5 NM en route: 9260 m). `baseline` flies the window again

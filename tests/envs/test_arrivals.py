@@ -349,9 +349,11 @@ def test_observations_decode_to_the_world_state():
                 fwd * np.sin(s[3]) + lft * np.cos(s[3]),
             ]
             np.testing.assert_allclose(world, g[:2] - s[:2], atol=5.0)
-            # The approach-scale copy of the goal offset, clipped into the box.
-            near = np.clip(np.array([fwd, lft, o[7] * ceiling]) / GOAL_SCALE, -2.5, 2.5)
+            # The approach-scale copy of the goal offset: 0.5 sign log1p(|m| / (0.5 GOAL_SCALE)).
+            off = np.array([fwd, lft, o[7] * ceiling])
+            near = 0.5 * np.sign(off) * np.log1p(np.abs(off) / (0.5 * np.asarray(GOAL_SCALE)))
             np.testing.assert_allclose(o[10:13], near, atol=1e-3)
+            assert np.all(np.abs(o[10:13]) < OBS_BOUND)  # inside the box, never clipped
             assert infos[a]["distance_to_goal"] == pytest.approx(np.linalg.norm(g[:3] - s[:3]))
             # The nearest neighbour in the observation is the brute-force nearest.
             names, states, _ = env.airborne()

@@ -213,3 +213,40 @@ def test_the_look_ahead_replans_around_a_plan_it_did_not_know(lfpg_arrivals, loo
         assert first.lookahead_replans >= 1 and losses == 0
     else:
         assert first.lookahead_replans == 0 and losses == 1
+
+
+def test_planner_agent_shows_its_plan_from_now_on_and_clears_it():
+    env = arrivals.parallel_env(
+        agents=1, replay_others=False, max_cycles=200, render_mode="rgb_array", render_size=400
+    )
+    env.reset(seed=0)
+    (name,) = env.agents
+    pilot = PlannerAgent(name, time_limit=None, max_expansions=20_000)
+    action = pilot.act(env)
+    assert pilot.plan is not None
+    # The env keeps the plan's sample points and their times ...
+    states, times = pilot.plan.dense()
+    xy, kept = env.plans[name]
+    np.testing.assert_allclose(xy, states[:, :2])
+    np.testing.assert_allclose(kept, times)
+    env.step({name: action})
+    # ... and a frame draws it from the aircraft's position now, the first primitive flown.
+    (drawn,) = env.scene().paths
+    np.testing.assert_allclose(drawn[0], env.agent_state(name)[:2], atol=1e-6)
+    np.testing.assert_allclose(drawn[1:], states[times > env.time + 1e-9, :2], atol=1e-6)
+    frame = env.render()
+    size, radius = env.config.render_size, env.config.render_radius
+    mid = drawn[len(drawn) // 2]  # halfway along, far from the aircraft and its goal
+    col = int(round(size / 2 + mid[0] * size / (2 * radius)))
+    row = int(round(size / 2 - mid[1] * size / (2 * radius)))
+    from atc_env.envs.render import PLAN
+
+    assert np.all(frame[row - 1 : row + 2, col - 1 : col + 2] == PLAN, axis=2).any()
+    # An agent that cannot plan (one expansion) flies greedily and shows no plan.
+    blind = PlannerAgent(name, time_limit=None, max_expansions=1)
+    blind.act(env)
+    assert blind.plan is None and name not in env.plans
+    # Flown to the end, the agent's path goes with it.
+    while env.agents:
+        env.step({name: pilot.act(env)})
+    assert env.plans == {} and env.scene().paths == ()

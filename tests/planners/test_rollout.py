@@ -11,6 +11,7 @@ import pytest
 from atc_env.costs import SeparationCylinders
 from atc_env.data.airports import get_airport
 from atc_env.envs import arrivals
+from atc_env.envs.render import PLAN
 from atc_env.separation import SEPARATION_XY
 from planners.agents.agent import PlannerAgent
 from planners.agents.rollout import fly, pilot_cost
@@ -36,6 +37,10 @@ def test_fly_renders_every_nth_frame_and_checks_its_window(busy_two):
     assert len(frames) == report["steps"] // 4 + 2 - (report["steps"] % 4 == 0) and frames[
         0
     ].shape == (300, 300, 3)
+    # The agents' planned paths are drawn while they fly: past the first frame (before any plan)
+    # frames hold more of the path colour than the last (every agent done; the legend's only).
+    plan_px = [int(np.all(f == np.array(PLAN, dtype=np.uint8), axis=2).sum()) for f in frames]
+    assert plan_px[0] == plan_px[-1] and plan_px[1] > plan_px[-1] + 50
     with pytest.raises(ValueError, match="n_agents"):
         fly(LFPG, start=busy_two["start"], duration=600.0, n_agents=99)
 
