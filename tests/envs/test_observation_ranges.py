@@ -3,7 +3,9 @@ the squash of the goal's approach-scale offsets (entries 10-12) is monotonic and
 
 from __future__ import annotations
 
-import gymnasium
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -11,25 +13,17 @@ import atc_env  # noqa: F401  (registers atc_env/Arrivals-v0)
 from atc_env.envs.observation import GOAL_SCALE, OBS_BOUND, squash, unsquash
 
 EPISODES = 30  # seeds 0..29: a few thousand steps (benchmarks/obs_ranges.py runs 100)
-CLIP_LIMIT = 0.05
+CLIP_LIMIT = 0.05  # the issue's limit (benchmarks/obs_ranges.py reports against the same)
 
 
 def episode_observations(policy: str, episodes: int = EPISODES) -> np.ndarray:
-    """(N, D) every observation of whole episodes, the reset's included."""
-    env = gymnasium.make("atc_env/Arrivals-v0")
-    rows = []
-    for seed in range(episodes):
-        obs, _ = env.reset(seed=seed)
-        env.action_space.seed(seed)
-        rows.append(obs)
-        done = False
-        while not done:
-            action = env.action_space.sample() if policy == "random" else 7  # straight and level
-            obs, _, terminated, truncated, _ = env.step(action)
-            rows.append(obs)
-            done = terminated or truncated
-    env.close()
-    return np.array(rows)
+    """(N, D) every observation of whole episodes, the reset's included: the benchmark's own
+    collection (benchmarks/obs_ranges.py), on fewer episodes."""
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "obs_ranges.py"
+    spec = importlib.util.spec_from_file_location("obs_ranges", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    return bench.observations(policy, episodes)
 
 
 @pytest.mark.parametrize("policy", ["random", "straight-and-level"])
