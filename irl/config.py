@@ -80,7 +80,8 @@ class TrainConfig:
     noise_draws: int = 1  # noisy copies per sample (with noise_std)
     spacing: float = 300.0  # m, arc length between charged samples (the planner's)
     # J_a of a cell unseen at every level: a metre there costs 1 + this. The paper starts at 100;
-    # 30 generalises better to routes no training flight flew (docs/results.md, "Cross-validation").
+    # 30 generalises better to routes no training flight flew (docs/results.md, "What the
+    # default weight, the grid and the levels do").
     default_weight: float = 30.0
     # Coarse levels of J_a summed with the base grid (docs/design.md, "The routing cost"): level l's
     # cell is level_growth^l base cells along x, y, z and bearing, its cells nested in the base
