@@ -6,7 +6,8 @@ function is still a cycle), relative imports resolved:
   (commands on top of irl; agents -> search -> heuristics -> planners.primitives; the
   environments on top of atc_env's data and core);
 - no import cycle among modules;
-- no torch below irl, no `print(` in atc_env/ and planners/ (they log), no module over 450 lines.
+- no torch below irl, no `print(` in atc_env/ and planners/ (they log), no module over 450 lines;
+- no comment or docstring of the code cites the README (it cites docs/).
 """
 
 from __future__ import annotations
@@ -150,6 +151,31 @@ def test_modules_stay_small():
         if (n := len(p.read_text().splitlines())) > MAX_LINES
     }
     assert not big, f"modules over {MAX_LINES} lines (split them by concern): {big}"
+
+
+def readme_citations(path: Path) -> list[int]:
+    """Lines of `path` whose comment or docstring names the README (code cites docs/ instead)."""
+    import io
+    import tokenize
+
+    lines = []
+    for token in tokenize.generate_tokens(io.StringIO(path.read_text()).readline):
+        if token.type in (tokenize.COMMENT, tokenize.STRING) and "README" in token.string:
+            lines.append(token.start[0])
+    return lines
+
+
+def test_code_cites_docs_not_the_readme(tmp_path):
+    found = {
+        str(p.relative_to(ROOT)): n
+        for folder in (*PACKAGES, "benchmarks", "examples")
+        for p in (ROOT / folder).rglob("*.py")
+        if (n := readme_citations(p))
+    }
+    assert not found, f"comments citing the README (cite a docs/ section): {found}"
+    probe = tmp_path / "probe.py"
+    probe.write_text('x = 1  # see README, "Data"\n')
+    assert readme_citations(probe) == [1]  # the check can fail
 
 
 def test_the_checks_see_what_they_check(tmp_path):
