@@ -10,7 +10,8 @@ that fly the environments by planning.
   and heading-aware cost-to-go tables) and their compiled lookups (`kernels`).
 - `planners.agents`: `PlannerAgent` (flies an aircraft of the environments), speed control
   (`delays`), the RL look-ahead features (`lookahead`) and the rollout of a window of
-  arrivals by planner agents (`rollout`, behind `atc-irl fly`).
+  arrivals by planner agents (`rollout`, behind `atc-irl fly`) and the env's planned
+  terminal bound (`cost_to_go`, `PlannedCostToGo`).
 - `planners.corridor`: `corridor_cost`, a learned-like routing cost for tests and benchmarks.
 
 The names below load on first use (module `__getattr__`), so `import planners` stays light.
@@ -31,6 +32,7 @@ _OWNERS = {
     "PassRecord": "planners.search.result",
     "release_search_memory": "planners.search.memory",
     "PlannerAgent": "planners.agents.agent",
+    "PlannedCostToGo": "planners.agents.cost_to_go",
 }
 
 __all__ = sorted(_OWNERS)

@@ -98,25 +98,25 @@ in the infos) forbids climbs that would end above the ceiling and descents below
 ### Rewards and infos
 
 Reward: minus `reward_scale` times the IRL path cost (atc_env/envs/rewards.py): each primitive's
-chord lengths between sample points times (1 + J), and on truncation a bound on the cost still
-to go (the cost of a flyable path to the goal), so an episode's return is minus (cost flown +
-cost left) and reaching the goal is optimal. `shaping_gamma` adds potential-based shaping
-with that bound (off by default). A learned separation cost is charged against the aircraft
-actually in the env. Infos: `callsign`, `icao24`, `distance_to_goal` (m, 3-D), `goal_reached`,
-`outcome` (None while flying, then "goal", "airspace" or "cycles"), `rewards` (the reward's
-parts: length, routing, separation, terminal, shaping), `separation_losses` (names of aircraft
-within 3 NM and 1,000 ft), `predicted_conflicts` (one dict per aircraft with which a loss of
-separation is predicted within `conflict_lookahead` seconds, soonest first: `with` its name,
-`time_to_loss` s, `time_to_cpa` s, `distance_at_cpa` m horizontal, `dz_at_cpa` m; closest point
-of approach of straight-line extrapolations, atc_env/separation.py; velocities are each aircraft's
-displacement over the last step), `action_mask`, `time` (the simulation clock, UNIX s).
+chord lengths between sample points times (1 + J), and on truncation a bound on the cost still to go
+(the cost of a flyable path to the goal), so an episode's return is minus (cost flown + cost left)
+and reaching the goal is optimal; with `cost_to_go` (a callable (states, goals) -> upper bounds, as
+planners' `PlannedCostToGo`) the minimum of both. `shaping_gamma`: potential-based shaping by that
+bound. Separation is charged against the env's aircraft. Infos: `callsign`, `icao24`,
+`distance_to_goal` (m, 3-D), `goal_reached`, `outcome` (None while flying, then "goal", "airspace"
+or "cycles"), `rewards` (its parts: length, routing, separation, terminal, shaping),
+`separation_losses` (aircraft within 3 NM and 1,000 ft), `predicted_conflicts` (a dict per aircraft
+with which a loss of separation is predicted within `conflict_lookahead` seconds, soonest first:
+`with` its name, `time_to_loss` s, `time_to_cpa` s, `distance_at_cpa` m horizontal, `dz_at_cpa` m;
+closest point of approach of straight-line extrapolations, atc_env/separation.py; velocities are
+each aircraft's displacement over the last step), `action_mask`, `time` (the clock, UNIX s).
 
 ### Version history
 * v0: first version.
 * v0, 2026-12-22: entries 10-12 (the goal at the approach scale) are squashed (`squash`), not
   divided by `GOAL_SCALE` and clipped, which held them at the clip on 57-100 % of steps (12 on
   98 %+); same id, shape and bounds, but policies trained before see other values there. Frames
-  draw planned paths (`set_planned_path`).
+  draw planned paths (`set_planned_path`). `cost_to_go`: an optional tighter terminal bound.
 """
 
 from __future__ import annotations
@@ -136,7 +136,7 @@ from atc_env.envs.infos import agent_infos
 from atc_env.envs.limits import check_action, check_reset_options, check_seed
 from atc_env.envs.observation import OBS_BOUND, observation_size
 from atc_env.envs.paths import Path, check_path, path_from
-from atc_env.envs.rewards import cost_to_go_bound
+from atc_env.envs.rewards import cost_to_go
 from atc_env.envs.step import (
     advance,
     agent_observations,
@@ -337,7 +337,7 @@ class ArrivalsParallelEnv(ParallelEnv):
     def cost_to_go(self, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
         """The terminal charge (m): a flyable path's cost to the goal (atc_env/envs/rewards.py).
         (N, 4), (N, 4) -> (N,)"""
-        return cost_to_go_bound(states, goals, self.model, self.config.cost)
+        return cost_to_go(states, goals, self.model, self.config.cost, self.config.cost_to_go)
 
     def set_planned_path(self, agent: str, states, times=None) -> None:
         """Frames draw a live agent's planned path: (N, >=2) states (x, y first, m) and, if given,

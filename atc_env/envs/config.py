@@ -9,8 +9,9 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
+import numpy as np
 
 from atc_env.airspace import Airspace
 from atc_env.costs import Cost
@@ -46,6 +47,10 @@ class ArrivalsConfig:
     allow_other_airport: bool = False
     reward_scale: float = 1e-3  # reward per metre of cost-weighted path (1e-3: per km)
     shaping_gamma: float | None = None  # potential-based shaping with this discount; None: off
+    # (states (N, 4), goals (N, 4)) -> (N,) upper bounds on the cost to go (m, (1 + J)-weighted);
+    # the terminal charge and shaping potential take their minimum with the Dubins bound
+    # (atc_env/envs/rewards.py); None: the Dubins bound alone
+    cost_to_go: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
     goal_tolerance: tuple[float, float, float, float] = (500.0, 500.0, 25.0, 0.125)  # m, m, m, rad
     airspace: Airspace = Airspace()  # leaving it truncates; also the observation scale
     # std of agents' start states
@@ -123,7 +128,8 @@ class ArrivalsConfig:
         return cls(**merged)
 
     def to_dict(self) -> dict:
-        """The fields as a plain dict (the airspace as its own dict; the cost object as is)."""
+        """The fields as a plain dict (the airspace as its own dict; the cost and cost_to_go objects
+        as they are)."""
         out = {f.name: getattr(self, f.name) for f in fields(self)}
         out["airspace"] = asdict(self.airspace)
         return out

@@ -232,6 +232,14 @@ def _optional_gamma(name: str, value: Any) -> None:
         _number(name, value, 0.0, 1.0, open_low=True)
 
 
+def _optional_callable(name: str, value: Any) -> None:
+    if value is not None and not callable(value):
+        raise TypeError(
+            f"{name} must be a callable (states (N, 4), goals (N, 4)) -> (N,) upper bounds on "
+            f"the cost to go, or None (the Dubins bound alone), got {_shown(value)}"
+        )
+
+
 # Field -> its rule (fields without one, `agents` types and `cost`, are checked by ArrivalsConfig).
 RULES: dict[str, Callable[[str, Any], Any]] = {
     "airport": _text,
@@ -249,6 +257,7 @@ RULES: dict[str, Callable[[str, Any], Any]] = {
     "k_nearest": lambda n, v: _whole(n, v, 0, MAX_K_NEAREST),
     "reward_scale": lambda n, v: _number(n, v, 0.0, MAX_REWARD_SCALE, open_low=True),
     "shaping_gamma": _optional_gamma,
+    "cost_to_go": _optional_callable,
     "goal_tolerance": lambda n, v: _numbers(
         n, v, lambda m, x: _number(m, x, 0.0, math.inf, open_low=True), length=4
     ),

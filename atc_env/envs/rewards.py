@@ -26,6 +26,18 @@ after flying cost c returns -(c + bound(s')) <= -(c + V*(s')) <= -V*(start): com
 arrival optimally is optimal. With `shaping_gamma` the env adds potential-based shaping
 gamma Phi(s') - Phi(s) with Phi = -scale * bound (Ng, Harada and Russell 1999), Phi = 0 at the
 end of an arrival, which leaves the optimal policies unchanged.
+
+Under a learned cost that bound is loose: every metre is priced at the largest rate, ~100 off
+the corridors, while a good path flies the corridors at 1 + J of about 1 to 2. A tighter bound
+can come from outside atc_env through `ArrivalsConfig.cost_to_go`, a callable (states (N, 4),
+goals (N, 4)) -> (N,) upper bounds in the same units (m, each metre times 1 + J, as
+`Cost.path_cost` charges; +inf where it has none): the cost of any path the aircraft can fly
+to its goal region is one (`planners.agents.cost_to_go.PlannedCostToGo` plans such a path with
+a fixed expansion budget). `cost_to_go` takes the elementwise minimum of the hook and
+`cost_to_go_bound`, the minimum of two upper bounds being one too, so the argument above holds
+unchanged; the terminal charge and the shaping potential both use it. None (the default) is the
+Dubins bound alone, exactly. The hook is called with copies, on the agents' states after the
+step (truncated ones may lie outside the airspace) and, with shaping, before it.
 """
 
 from __future__ import annotations
@@ -68,6 +80,25 @@ def cost_to_go_bound(
     """Cost (m, (1 + J)-weighted) of a flyable path to the goal, an upper bound on the cheapest:
     (1 + max J_a) times `path_length_bound`.  (N, 4), (N, 4) -> (N,)"""
     return (1.0 + max_rate(cost)) * path_length_bound(states, goals, model)
+
+
+def cost_to_go(
+    states: np.ndarray, goals: np.ndarray, model: DubinsAirplane, cost=None, hook=None
+) -> np.ndarray:
+    """The terminal charge and shaping potential (m): `cost_to_go_bound`, or its elementwise
+    minimum with `hook(states, goals)` (`ArrivalsConfig.cost_to_go`).  (N, 4), (N, 4) -> (N,)"""
+    bound = cost_to_go_bound(states, goals, model, cost)
+    if hook is None or bound.size == 0:
+        return bound
+    s, g = np.array(states, dtype=np.float64), np.array(goals, dtype=np.float64)
+    other = np.asarray(hook(s, g), dtype=np.float64)
+    if other.shape != bound.shape:
+        raise ValueError(
+            f"cost_to_go must return one bound per state, shape {bound.shape}, got {other.shape}"
+        )
+    if np.isnan(other).any() or (other < 0).any():
+        raise ValueError(f"cost_to_go must return bounds >= 0 (or +inf), got {other}")
+    return np.minimum(bound, other)
 
 
 def primitive_costs(

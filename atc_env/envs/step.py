@@ -18,7 +18,7 @@ from atc_env.envs.config import ArrivalsConfig
 from atc_env.envs.infos import agent_infos
 from atc_env.envs.limits import check_action
 from atc_env.envs.observation import observations
-from atc_env.envs.rewards import PARTS, cost_to_go_bound, primitive_costs
+from atc_env.envs.rewards import PARTS, cost_to_go, primitive_costs
 from atc_env.envs.world import World
 
 
@@ -93,20 +93,22 @@ def reward_parts(
     metres = primitive_costs(before, samples, getattr(cost, "routing", None), sep)
     parts = {name: -config.reward_scale * value for name, value in metres.items()}
     after, goals, model = world.states[acting], world.goals[acting], world.model
+    hook = config.cost_to_go
     parts["terminal"] = np.zeros(acting.size)
     if truncated.any():
-        parts["terminal"][truncated] = -config.reward_scale * cost_to_go_bound(
-            after[truncated], goals[truncated], model, cost
+        parts["terminal"][truncated] = -config.reward_scale * cost_to_go(
+            after[truncated], goals[truncated], model, cost, hook
         )
     parts["shaping"] = np.zeros(acting.size)
     if config.shaping_gamma is not None:
         # Phi = -scale * bound, and 0 once the arrival is over (Ng et al. 1999).
-        phi_before = -config.reward_scale * cost_to_go_bound(before, goals, model, cost)
-        phi_after = np.where(
-            terminated | truncated,
-            0.0,
-            -config.reward_scale * cost_to_go_bound(after, goals, model, cost),
-        )
+        phi_before = -config.reward_scale * cost_to_go(before, goals, model, cost, hook)
+        phi_after = np.zeros(acting.size)
+        flying = ~(terminated | truncated)
+        if flying.any():
+            phi_after[flying] = -config.reward_scale * cost_to_go(
+                after[flying], goals[flying], model, cost, hook
+            )
         parts["shaping"] = config.shaping_gamma * phi_after - phi_before
     return parts
 

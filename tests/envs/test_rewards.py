@@ -135,3 +135,76 @@ def test_shaping_changes_each_return_by_the_start_potential_only():
         assert value == pytest.approx(
             0.9 * (0.0 if done else phi(after, goal)) - phi(before, goal), rel=1e-9, abs=1e-12
         )
+
+
+def spiky_hook(calls):
+    """An upper-bound-shaped callable that is below the Dubins bound for some states and above
+    it for others, recording what it is called with."""
+
+    def hook(states, goals):
+        calls.append((states.copy(), goals.copy()))
+        d = np.linalg.norm(goals[:, :3] - states[:, :3], axis=1)
+        return np.where(states[:, 0] > states[:, 1], 1.2 * d, 1e12)
+
+    return hook
+
+
+def independent_bound(state, goal, hook):
+    dubins = path_length_bound(state[None], goal[None], MODEL)[0]  # Cost(): 1 + max J = 1
+    return min(dubins, float(hook(state[None], goal[None])[0]))
+
+
+def test_the_cost_to_go_hook_sets_the_terminal_charge_to_the_minimum():
+    calls = []
+    hook = spiky_hook(calls)
+    seen = {"hook": 0, "dubins": 0}
+    for config_hook in (None, hook):
+        env = arrivals.parallel_env(agents=3, max_cycles=25, cost_to_go=config_hook)
+        env.reset(seed=0)
+        rng = np.random.default_rng(3)
+        while env.agents:
+            _, _, term, trunc, infos = env.step({a: int(rng.integers(15)) for a in env.agents})
+            for a in infos:
+                if not trunc[a]:
+                    continue
+                state, goal = env.agent_state(a), env.goal(a)
+                dubins = 1e-3 * path_length_bound(state[None], goal[None], MODEL)[0]
+                if config_hook is None:
+                    assert infos[a]["rewards"]["terminal"] == pytest.approx(-dubins, rel=1e-12)
+                    continue
+                want = 1e-3 * independent_bound(state, goal, spiky_hook([]))
+                assert infos[a]["rewards"]["terminal"] == pytest.approx(-want, rel=1e-12)
+                seen["hook" if want < dubins else "dubins"] += 1
+    assert calls and seen["hook"] and seen["dubins"]  # both sides of the minimum were taken
+
+
+def test_shaping_uses_the_hooked_potential():
+    hook = spiky_hook([])
+    env = arrivals.parallel_env(agents=3, max_cycles=25, shaping_gamma=0.9, cost_to_go=hook)
+    env.reset(seed=0)
+    rng = np.random.default_rng(4)
+    steps = 0
+    while env.agents:
+        before = {a: env.agent_state(a) for a in env.agents}
+        _, _, term, trunc, infos = env.step({a: int(rng.integers(15)) for a in env.agents})
+        for a in infos:
+            goal = env.goal(a)
+            phi_before = -1e-3 * independent_bound(before[a], goal, hook)
+            done = term[a] or trunc[a]
+            phi_after = 0.0 if done else -1e-3 * independent_bound(env.agent_state(a), goal, hook)
+            assert infos[a]["rewards"]["shaping"] == pytest.approx(
+                0.9 * phi_after - phi_before, rel=1e-9, abs=1e-9
+            )
+            steps += 1
+    assert steps > 30
+
+
+def test_a_bad_cost_to_go_is_named():
+    with pytest.raises(TypeError, match="cost_to_go must be a callable"):
+        arrivals.ArrivalsConfig(cost_to_go=42)
+    env = arrivals.parallel_env(agents=1, max_cycles=1, cost_to_go=lambda s, g: np.zeros(3))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="one bound per state"):
+        env.step({a: 7 for a in env.agents})
+    cfg = arrivals.ArrivalsConfig(cost_to_go=np.linalg.norm)
+    assert arrivals.ArrivalsConfig.build(cfg.to_dict()) == cfg

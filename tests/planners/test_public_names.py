@@ -24,6 +24,9 @@ def test_public_names_are_the_owners_objects():
     assert planners.PlanResult is result.PlanResult and planners.PassRecord is result.PassRecord
     assert planners.release_search_memory is memory.release_search_memory
     assert planners.PlannerAgent is PlannerAgent
+    from planners.agents.cost_to_go import PlannedCostToGo
+
+    assert planners.PlannedCostToGo is PlannedCostToGo
     assert set(planners.__all__) <= set(dir(planners))
 
 
