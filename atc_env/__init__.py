@@ -12,7 +12,7 @@ the data wing (atc_env/data/), the environment wing (atc_env/envs/) and the modu
 
 from __future__ import annotations
 
-import importlib
+from atc_env.lazy import lazy_exports
 
 _NAMES = {
     "data.load": ("load_arrivals", "load_arrivals_report"),
@@ -28,23 +28,10 @@ _NAMES = {
     "envs.arrivals": ("ArrivalsParallelEnv",),
     "envs.single": ("SingleArrivalEnv",),
 }
-_HOME = {name: module for module, names in _NAMES.items() for name in names}
-_MODULES = {
-    "arrivals_v0": "envs.arrivals_v0"
-}  # PettingZoo's versioned import, `atc_env.arrivals_v0.parallel_env()`
-__all__ = sorted([*_HOME, *_MODULES])
-
-
-def __getattr__(name: str):
-    if name in _MODULES:
-        return importlib.import_module(f"{__name__}.{_MODULES[name]}")
-    if name not in _HOME:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(importlib.import_module(f"{__name__}.{_HOME[name]}"), name)
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+_MODULES = {"arrivals_v0": "atc_env.envs.arrivals_v0"}  # PettingZoo's versioned import
+_OWNERS = {name: f"{__name__}.{module}" for module, names in _NAMES.items() for name in names}
+__getattr__, __dir__ = lazy_exports(__name__, _OWNERS, _MODULES)
+__all__ = sorted([*_OWNERS, *_MODULES])
 
 
 def _register() -> None:

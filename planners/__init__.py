@@ -19,7 +19,7 @@ The names below load on first use (module `__getattr__`), so `import planners` s
 
 from __future__ import annotations
 
-import importlib
+from atc_env.lazy import lazy_exports
 
 # public name -> the module that owns it
 _OWNERS = {
@@ -35,17 +35,5 @@ _OWNERS = {
     "PlannedCostToGo": "planners.agents.cost_to_go",
 }
 
+__getattr__, __dir__ = lazy_exports(__name__, _OWNERS)
 __all__ = sorted(_OWNERS)
-
-
-def __getattr__(name: str):
-    owner = _OWNERS.get(name)
-    if owner is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(owner), name)
-    globals()[name] = value  # found once; later lookups skip this function
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))

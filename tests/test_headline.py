@@ -7,24 +7,16 @@ inside every tolerance and fail one outside any.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 from pathlib import Path
 
 import pytest
+from repo_scripts import load_script  # tests/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 HEADLINE = json.loads((ROOT / "docs" / "headline.json").read_text())
-
-
-def checker():
-    spec = importlib.util.spec_from_file_location(
-        "check_headline", ROOT / "scripts" / "check_headline.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+CHECKER = load_script("scripts/check_headline.py")
 
 
 def what_it_learns() -> str:
@@ -65,13 +57,11 @@ def fake_run(tmp_path: Path, shift: dict[str, float]) -> Path:
 
 
 def test_a_run_inside_every_tolerance_passes(tmp_path, capsys):
-    names = sorted(HEADLINE["figures"])
-    shift = {n: 0.9 * HEADLINE["figures"][n]["tolerance"] * (-1) ** i for i, n in enumerate(names)}
-    if any(HEADLINE["figures"][n]["unit"] != "km" for n in names):  # counts move by whole units
-        shift = {
-            n: (round(s) if HEADLINE["figures"][n]["unit"] != "km" else s) for n, s in shift.items()
-        }
-    assert checker().main([str(fake_run(tmp_path, shift))]) == 0
+    shift = {}  # 0.9 of each tolerance, alternately up and down; counts move by whole units
+    for i, (name, spec) in enumerate(sorted(HEADLINE["figures"].items())):
+        step = 0.9 * spec["tolerance"] * (-1) ** i
+        shift[name] = step if spec["unit"] == "km" else round(step)
+    assert CHECKER.main([str(fake_run(tmp_path, shift))]) == 0
     assert "within the README's tolerance" in capsys.readouterr().out
 
 
@@ -80,12 +70,12 @@ def test_a_run_outside_one_tolerance_fails(name, tmp_path, capsys):
     spec = HEADLINE["figures"][name]
     step = spec["tolerance"] + (1.0 if spec["unit"] != "km" else 0.05)
     run = fake_run(tmp_path, {name: step})
-    assert checker().main([str(run)]) == 1
+    assert CHECKER.main([str(run)]) == 1
     out = capsys.readouterr().out
     assert "OUT OF TOLERANCE" in [line for line in out.splitlines() if line.startswith(name)][0]
-    assert checker().main([str(run), "--warn"]) == 0
+    assert CHECKER.main([str(run), "--warn"]) == 0
 
 
 def test_a_missing_evaluation_is_named(tmp_path):
     with pytest.raises(SystemExit, match="make demo"):
-        checker().main([str(tmp_path)])
+        CHECKER.main([str(tmp_path)])

@@ -73,10 +73,8 @@ class PlannedCostToGo:
         """The cost of a plan from `state` to the region around `goal`, or +inf."""
         s = np.asarray(state, dtype=np.float64).reshape(4)
         g = np.asarray(goal, dtype=np.float64).reshape(4)
-        if not np.all(np.isfinite(s)) or not np.all(np.isfinite(g)):
-            return math.inf
-        inside = self.config.airspace.contains(np.stack([s, g]))
-        if not bool(np.all(inside)):
+        both = np.stack([s, g])
+        if not (np.isfinite(both).all() and self.config.airspace.contains(both).all()):
             return math.inf
         key = s.tobytes() + g.tobytes()
         if key in self._cache:
@@ -84,9 +82,7 @@ class PlannedCostToGo:
             return self._cache[key]
         result = plan(s, g, self.cost, self.config)
         self.plans += 1
-        value = float(result.cost) if not result.timed_out else math.inf
-        if not math.isfinite(value):
-            value = math.inf
+        value = math.inf if result.timed_out else float(result.cost)
         if self.cache_size:
             self._cache[key] = value
             if len(self._cache) > self.cache_size:

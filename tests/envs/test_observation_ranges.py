@@ -3,27 +3,22 @@ the squash of the goal's approach-scale offsets (entries 10-12) is monotonic and
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
+from repo_scripts import load_script  # tests/ is on sys.path
 
 import atc_env  # noqa: F401  (registers atc_env/Arrivals-v0)
 from atc_env.envs.observation import GOAL_SCALE, OBS_BOUND, squash, unsquash
 
 EPISODES = 30  # seeds 0..29: a few thousand steps (benchmarks/obs_ranges.py runs 100)
-CLIP_LIMIT = 0.05  # the issue's limit (benchmarks/obs_ranges.py reports against the same)
+BENCH = load_script("benchmarks/obs_ranges.py")
+CLIP_LIMIT = BENCH.CLIP_LIMIT  # the issue's limit, which the benchmark reports against
 
 
 def episode_observations(policy: str, episodes: int = EPISODES) -> np.ndarray:
     """(N, D) every observation of whole episodes, the reset's included: the benchmark's own
-    collection (benchmarks/obs_ranges.py), on fewer episodes."""
-    path = Path(__file__).resolve().parents[2] / "benchmarks" / "obs_ranges.py"
-    spec = importlib.util.spec_from_file_location("obs_ranges", path)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
-    return bench.observations(policy, episodes)
+    collection, on fewer episodes."""
+    return BENCH.observations(policy, episodes)
 
 
 @pytest.mark.parametrize("policy", ["random", "straight-and-level"])

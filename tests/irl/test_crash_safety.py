@@ -12,6 +12,7 @@ import shutil
 
 import numpy as np
 import pytest
+from quick_training import QUICK  # tests/ is on sys.path
 
 from atc_env import atomic
 from atc_env.errors import InputError
@@ -21,7 +22,6 @@ from irl.commands.cli import main
 from irl.commands.evaluate import run as evaluate
 from irl.commands.options import EvaluateCommand, TrainCommand
 from irl.commands.train import run as train
-from irl.config import TrainConfig
 from irl.maxent import MaxEntTrainer
 from irl.folder_lock import LOCK_FILE
 from irl.model_folder import (
@@ -39,7 +39,6 @@ from irl.split import SPLIT_FILE
 
 # Expert-only epochs: no planning, so a run takes seconds and still learns (every epoch moves
 # weights).
-QUICK = TrainConfig(epochs=2, warmup_epochs=2, stage_two_epochs=0, max_train_flights=3)
 
 
 class Killed(BaseException):
@@ -64,20 +63,6 @@ def arrays_equal(a: dict, b: dict) -> None:
     assert a.keys() == b.keys()
     for k in a:
         np.testing.assert_array_equal(a[k], b[k])
-
-
-@pytest.fixture(scope="module")
-def finished(tmp_path_factory):
-    out = tmp_path_factory.mktemp("finished") / "model"
-    train(TrainCommand(out=out, train=QUICK), quiet=True)
-    return out
-
-
-@pytest.fixture()
-def copy(finished, tmp_path):
-    target = tmp_path / "model"
-    shutil.copytree(finished, target)
-    return target
 
 
 # ------------------------------------------------------------------ case 1: the checkpoint pair

@@ -15,6 +15,7 @@ import json
 import shutil
 
 import pytest
+from quick_training import QUICK  # tests/ is on sys.path
 
 from atc_env.envs import arrivals_v0
 from atc_env.envs.config import ArrivalsConfig
@@ -24,7 +25,6 @@ from irl.commands.cli import main
 from irl.commands.evaluate import run as evaluate
 from irl.commands.options import EvaluateCommand, TrainCommand
 from irl.commands.train import run as train
-from irl.config import TrainConfig
 from irl.folder_lock import LOCK_FILE
 from irl.maxent import MaxEntTrainer
 from irl.model_folder import (
@@ -37,24 +37,6 @@ from irl.model_folder import (
     present_model_files,
 )
 from irl.split import SPLIT_FILE
-
-QUICK = TrainConfig(
-    epochs=2, warmup_epochs=2, stage_two_epochs=0, max_train_flights=3
-)  # expert-only: seconds
-
-
-@pytest.fixture(scope="module")
-def finished(tmp_path_factory):
-    out = tmp_path_factory.mktemp("trusted") / "model"
-    train(TrainCommand(out=out, train=QUICK), quiet=True)
-    return out
-
-
-@pytest.fixture()
-def copy(finished, tmp_path):
-    target = tmp_path / "model"
-    shutil.copytree(finished, target)
-    return target
 
 
 def edit_cost_json(folder, edit, stamp: bool = False) -> None:
