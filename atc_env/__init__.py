@@ -8,11 +8,41 @@ The entry points are strings, so nothing heavy is imported until an env is made.
 The public names below are imported on first use (`atc_env.load_arrivals`, `atc_env.Cost`):
 the data wing (atc_env/data/), the environment wing (atc_env/envs/) and the modules beside them
 (units, separation, grid, dynamics, airspace, routing, costs, errors, atomic, spacing).
+`lazy_exports` gives this package, `planners` and `irl` those first-use names; it lives here,
+not in a submodule, so `import atc_env` loads no module of the package.
 """
 
 from __future__ import annotations
 
-from atc_env.lazy import lazy_exports
+import importlib
+import sys
+from collections.abc import Callable, Mapping
+
+
+def lazy_exports(
+    package: str, owners: Mapping[str, str], modules: Mapping[str, str] | None = None
+) -> tuple[Callable[[str], object], Callable[[], list[str]]]:
+    """(`__getattr__`, `__dir__`) for `package`: `owners` maps a public name to the module that
+    defines it, `modules` a public name to a module given whole (both absolute). A name is looked
+    up once, then kept in the package's globals, so later lookups skip `__getattr__`."""
+    modules = dict(modules or {})
+    public = sorted({*owners, *modules})
+
+    def __getattr__(name: str):
+        if name in modules:
+            value = importlib.import_module(modules[name])
+        elif name in owners:
+            value = getattr(importlib.import_module(owners[name]), name)
+        else:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        setattr(sys.modules[package], name, value)
+        return value
+
+    def __dir__() -> list[str]:
+        return sorted(set(vars(sys.modules[package])) | set(public))
+
+    return __getattr__, __dir__
+
 
 _NAMES = {
     "data.load": ("load_arrivals", "load_arrivals_report"),

@@ -17,7 +17,7 @@ The names below load on first use (module `__getattr__`), so `import irl` stays 
 
 from __future__ import annotations
 
-from atc_env.lazy import lazy_exports
+from atc_env import lazy_exports
 
 # public name -> the module that owns it
 _OWNERS = {

@@ -76,3 +76,25 @@ def busy_two(lfpg_arrivals):
         "max_cycles": 200,
         "fixed_agents": False,
     }
+
+
+@pytest.fixture(scope="session")
+def finished(tmp_path_factory):
+    """A finished quick model folder (tests/quick_training.py), trained once per test process."""
+    from irl.commands.options import TrainCommand
+    from irl.commands.train import run as train
+    from quick_training import QUICK
+
+    out = tmp_path_factory.mktemp("finished") / "model"
+    train(TrainCommand(out=out, train=QUICK), quiet=True)
+    return out
+
+
+@pytest.fixture()
+def copy(finished, tmp_path):
+    """A fresh copy of `finished` for a test that may damage it."""
+    import shutil
+
+    target = tmp_path / "model"
+    shutil.copytree(finished, target)
+    return target
