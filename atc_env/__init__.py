@@ -71,6 +71,13 @@ def _register() -> None:
         gymnasium.register(
             id="atc_env/Arrivals-v0", entry_point="atc_env.envs.single:SingleArrivalEnv"
         )
+    if "atc_env/Arrivals-v1" not in gymnasium.registry:
+        # v0's task set up for RL; its look-ahead and potential are the planner's, so the entry
+        # point is in planners (a name, imported by gymnasium.make: atc_env imports no planners;
+        # docs/architecture.md)
+        gymnasium.register(
+            id="atc_env/Arrivals-v1", entry_point="planners.agents.rl_env:ArrivalsV1"
+        )
     try:
         import pettingzoo
         from pettingzoo import aec_registry, parallel_registry

@@ -9,6 +9,7 @@ and the fraction of states where the planned bound is below the reference (ARA* 
 a smaller budget can beat a larger one only by search noise).
 
     python benchmarks/cost_to_go_ratio.py [--cost length|learned] [--states 200] [--ref 300000]
+        [--model runs/lfpg]
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from atc_env.envs.rewards import cost_to_go_bound
 from planners import PlannedCostToGo, plan
 from planners.corridor import corridor_cost
 
-MODEL_DIR = "/work/main/runs/lfpg"
+MODEL_DIR = "runs/lfpg"  # what `make demo` trains; --model for another
 
 
 def episode_states(n: int, every: int) -> tuple[np.ndarray, np.ndarray]:
@@ -51,11 +52,11 @@ def episode_states(n: int, every: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(states), np.array(goals)
 
 
-def learned_cost():
-    if os.path.isdir(MODEL_DIR):
+def learned_cost(model_dir: str = MODEL_DIR):
+    if os.path.isdir(model_dir):
         import irl
 
-        return irl.load_cost(MODEL_DIR), f"trained model {MODEL_DIR}"
+        return irl.load_cost(model_dir), f"trained model {model_dir}"
     return corridor_cost(load_arrivals("LFPG")), "planners.corridor.corridor_cost (LFPG)"
 
 
@@ -70,13 +71,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cost", choices=("length", "learned"), default="length")
     ap.add_argument("--states", type=int, default=200)
+    ap.add_argument("--model", default=MODEL_DIR, help="model folder for --cost learned")
     ap.add_argument("--every", type=int, default=12, help="sample every k-th step")
     ap.add_argument("--budget", type=int, default=20_000, help="PlannedCostToGo expansions")
     ap.add_argument("--ref", type=int, default=300_000, help="reference plan expansions")
     args = ap.parse_args()
     t_all = time.perf_counter()
     states, goals = episode_states(args.states, args.every)
-    cost, name = (None, "path length") if args.cost == "length" else learned_cost()
+    cost, name = (None, "path length") if args.cost == "length" else learned_cost(args.model)
     model = gymnasium.make("atc_env/Arrivals-v0").unwrapped.core.model
     dubins = cost_to_go_bound(states, goals, model, cost)
     ctg = PlannedCostToGo(cost, model=model, max_expansions=args.budget)

@@ -51,6 +51,10 @@ class ArrivalsConfig:
     # the terminal charge and shaping potential take their minimum with the Dubins bound
     # (atc_env/envs/rewards.py); None: the Dubins bound alone
     cost_to_go: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+    # (states (N, 4), goals (N, 4)) -> (N,) estimates of the cost to go (m) for the shaping
+    # potential Phi = -reward_scale * potential; any function keeps the optimal policies
+    # (atc_env/envs/rewards.py); None: the terminal charge (`cost_to_go`)
+    potential: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
     goal_tolerance: tuple[float, float, float, float] = (500.0, 500.0, 25.0, 0.125)  # m, m, m, rad
     airspace: Airspace = Airspace()  # leaving it truncates; also the observation scale
     # std of agents' start states
@@ -128,8 +132,8 @@ class ArrivalsConfig:
         return cls(**merged)
 
     def to_dict(self) -> dict:
-        """The fields as a plain dict (the airspace as its own dict; the cost and cost_to_go objects
-        as they are)."""
+        """The fields as a plain dict (the airspace as its own dict; the cost and the hooks as they
+        are)."""
         out = {f.name: getattr(self, f.name) for f in fields(self)}
         out["airspace"] = asdict(self.airspace)
         return out

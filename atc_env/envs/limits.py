@@ -234,9 +234,11 @@ def _optional_gamma(name: str, value: Any) -> None:
 
 def _optional_callable(name: str, value: Any) -> None:
     if value is not None and not callable(value):
+        what = "upper bounds on the cost to go" if name == "cost_to_go" else "cost-to-go estimates"
+        fallback = "the Dubins bound alone" if name == "cost_to_go" else "the terminal charge"
         raise TypeError(
-            f"{name} must be a callable (states (N, 4), goals (N, 4)) -> (N,) upper bounds on "
-            f"the cost to go, or None (the Dubins bound alone), got {_shown(value)}"
+            f"{name} must be a callable (states (N, 4), goals (N, 4)) -> (N,) {what} (m), "
+            f"or None ({fallback}), got {_shown(value)}"
         )
 
 
@@ -258,6 +260,7 @@ RULES: dict[str, Callable[[str, Any], Any]] = {
     "reward_scale": lambda n, v: _number(n, v, 0.0, MAX_REWARD_SCALE, open_low=True),
     "shaping_gamma": _optional_gamma,
     "cost_to_go": _optional_callable,
+    "potential": _optional_callable,
     "goal_tolerance": lambda n, v: _numbers(
         n, v, lambda m, x: _number(m, x, 0.0, math.inf, open_low=True), length=4
     ),

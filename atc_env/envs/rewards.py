@@ -82,23 +82,44 @@ def cost_to_go_bound(
     return (1.0 + max_rate(cost)) * path_length_bound(states, goals, model)
 
 
+def hook_values(hook, states: np.ndarray, goals: np.ndarray, name: str) -> np.ndarray:
+    """`hook(states, goals)` on copies, checked: one value >= 0 (or +inf) per state.
+    (N, 4), (N, 4) -> (N,)"""
+    s, g = np.array(states, dtype=np.float64), np.array(goals, dtype=np.float64)
+    out = np.asarray(hook(s, g), dtype=np.float64)
+    if out.shape != (s.shape[0],):
+        raise ValueError(
+            f"{name} must return one value per state, shape {(s.shape[0],)}, got {out.shape}"
+        )
+    if np.isnan(out).any() or (out < 0).any():
+        raise ValueError(f"{name} must return values >= 0 (or +inf), got {out}")
+    return out
+
+
 def cost_to_go(
     states: np.ndarray, goals: np.ndarray, model: DubinsAirplane, cost=None, hook=None
 ) -> np.ndarray:
-    """The terminal charge and shaping potential (m): `cost_to_go_bound`, or its elementwise
-    minimum with `hook(states, goals)` (`ArrivalsConfig.cost_to_go`).  (N, 4), (N, 4) -> (N,)"""
+    """The terminal charge (m): `cost_to_go_bound`, or its elementwise minimum with
+    `hook(states, goals)` (`ArrivalsConfig.cost_to_go`).  (N, 4), (N, 4) -> (N,)"""
     bound = cost_to_go_bound(states, goals, model, cost)
     if hook is None or bound.size == 0:
         return bound
-    s, g = np.array(states, dtype=np.float64), np.array(goals, dtype=np.float64)
-    other = np.asarray(hook(s, g), dtype=np.float64)
-    if other.shape != bound.shape:
-        raise ValueError(
-            f"cost_to_go must return one bound per state, shape {bound.shape}, got {other.shape}"
-        )
-    if np.isnan(other).any() or (other < 0).any():
-        raise ValueError(f"cost_to_go must return bounds >= 0 (or +inf), got {other}")
-    return np.minimum(bound, other)
+    return np.minimum(bound, hook_values(hook, states, goals, "cost_to_go"))
+
+
+def potential(
+    states: np.ndarray,
+    goals: np.ndarray,
+    model: DubinsAirplane,
+    cost=None,
+    hook=None,
+    estimate=None,
+) -> np.ndarray:
+    """The shaping potential's cost to go (m): `estimate(states, goals)`
+    (`ArrivalsConfig.potential`), else the terminal charge `cost_to_go`.  (N, 4), (N, 4) -> (N,)"""
+    if estimate is None or len(states) == 0:
+        return cost_to_go(states, goals, model, cost, hook)
+    return hook_values(estimate, states, goals, "potential")
 
 
 def primitive_costs(

@@ -18,7 +18,7 @@ from atc_env.envs.config import ArrivalsConfig
 from atc_env.envs.infos import agent_infos
 from atc_env.envs.limits import check_action
 from atc_env.envs.observation import observations
-from atc_env.envs.rewards import PARTS, cost_to_go, primitive_costs
+from atc_env.envs.rewards import PARTS, cost_to_go, potential, primitive_costs
 from atc_env.envs.world import World
 
 
@@ -101,15 +101,18 @@ def reward_parts(
         )
     parts["shaping"] = np.zeros(acting.size)
     if config.shaping_gamma is not None:
-        # Phi = -scale * bound, and 0 once the arrival is over (Ng et al. 1999).
-        phi_before = -config.reward_scale * cost_to_go(before, goals, model, cost, hook)
+        # Phi = -scale * the potential's cost to go, and 0 once the arrival is over (Ng et al.
+        # 1999).
+        def phi(states, goals_of):
+            return -config.reward_scale * potential(
+                states, goals_of, model, cost, hook, config.potential
+            )
+
         phi_after = np.zeros(acting.size)
         flying = ~(terminated | truncated)
         if flying.any():
-            phi_after[flying] = -config.reward_scale * cost_to_go(
-                after[flying], goals[flying], model, cost, hook
-            )
-        parts["shaping"] = config.shaping_gamma * phi_after - phi_before
+            phi_after[flying] = phi(after[flying], goals[flying])
+        parts["shaping"] = config.shaping_gamma * phi_after - phi(before, goals)
     return parts
 
 

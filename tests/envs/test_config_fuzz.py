@@ -107,6 +107,7 @@ BROAD = {  # around and beyond each setting's range, and values of other types
     "reward_scale": numbers(0.0, 2e6),
     "shaping_gamma": numbers(-0.5, 1.5),
     "cost_to_go": st.sampled_from([42, "planned"]) | ODD,
+    "potential": st.sampled_from([42, "planner"]) | ODD,
     "goal_tolerance": tuples(st.floats(-10, 1e4) | FLOATS, (3, 5)),
     "airspace": st.builds(
         dict, radius=numbers(-1.0, 2e5), floor=numbers(-1e3, 1e3), ceiling=numbers(-100.0, 2e4)
@@ -137,6 +138,7 @@ VALID = {  # inside each setting's range
     "reward_scale": st.floats(1e-6, 1e3),
     "shaping_gamma": st.none() | st.floats(0.01, 1.0),
     "cost_to_go": st.none(),
+    "potential": st.none(),
     "goal_tolerance": st.tuples(*[st.floats(1.0, 1e4)] * 4),
     "airspace": st.just(Airspace())
     | st.builds(

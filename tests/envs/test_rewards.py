@@ -178,25 +178,41 @@ def test_the_cost_to_go_hook_sets_the_terminal_charge_to_the_minimum():
     assert calls and seen["hook"] and seen["dubins"]  # both sides of the minimum were taken
 
 
-def test_shaping_uses_the_hooked_potential():
+def half_spiky(states, goals):  # not a bound: any estimate may shape
+    return 0.5 * spiky_hook([])(states, goals)
+
+
+@pytest.mark.parametrize("potential", [None, half_spiky])
+def test_shaping_uses_the_potential_and_the_terminal_charge_the_bound(potential):
+    # Without a potential the shaping potential is the terminal charge (min of hook and Dubins).
     hook = spiky_hook([])
-    env = arrivals.parallel_env(agents=3, max_cycles=25, shaping_gamma=0.9, cost_to_go=hook)
+    env = arrivals.parallel_env(
+        agents=3, max_cycles=25, shaping_gamma=0.9, cost_to_go=hook, potential=potential
+    )
+
+    def phi(state, goal):
+        if potential is None:
+            return -1e-3 * independent_bound(state, goal, hook)
+        return -1e-3 * potential(state[None], goal[None])[0]
+
     env.reset(seed=0)
     rng = np.random.default_rng(4)
-    steps = 0
+    steps = ends = 0
     while env.agents:
         before = {a: env.agent_state(a) for a in env.agents}
         _, _, term, trunc, infos = env.step({a: int(rng.integers(15)) for a in env.agents})
         for a in infos:
-            goal = env.goal(a)
-            phi_before = -1e-3 * independent_bound(before[a], goal, hook)
-            done = term[a] or trunc[a]
-            phi_after = 0.0 if done else -1e-3 * independent_bound(env.agent_state(a), goal, hook)
-            assert infos[a]["rewards"]["shaping"] == pytest.approx(
-                0.9 * phi_after - phi_before, rel=1e-9, abs=1e-9
+            goal, after, parts = env.goal(a), env.agent_state(a), infos[a]["rewards"]
+            phi_after = 0.0 if term[a] or trunc[a] else phi(after, goal)
+            assert parts["shaping"] == pytest.approx(
+                0.9 * phi_after - phi(before[a], goal), rel=1e-9, abs=1e-9
             )
+            if trunc[a]:
+                ends += 1
+                want = -1e-3 * independent_bound(after, goal, hook)
+                assert parts["terminal"] == pytest.approx(want, rel=1e-12)
             steps += 1
-    assert steps > 30
+    assert steps > 30 and ends
 
 
 def test_a_bad_cost_to_go_is_named():
@@ -204,7 +220,7 @@ def test_a_bad_cost_to_go_is_named():
         arrivals.ArrivalsConfig(cost_to_go=42)
     env = arrivals.parallel_env(agents=1, max_cycles=1, cost_to_go=lambda s, g: np.zeros(3))
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="one bound per state"):
+    with pytest.raises(ValueError, match="cost_to_go must return one value per state"):
         env.step({a: 7 for a in env.agents})
     cfg = arrivals.ArrivalsConfig(cost_to_go=np.linalg.norm)
     assert arrivals.ArrivalsConfig.build(cfg.to_dict()) == cfg

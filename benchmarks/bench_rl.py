@@ -1,0 +1,285 @@
+"""RL from scratch on `atc_env/Arrivals-v1` with SB3's defaults, beside the reference policies.
+
+Each algorithm (PPO and DQN of Stable-Baselines3, MaskablePPO of sb3-contrib; `pip install -e
+".[rl]"`) is built as `Algo("MlpPolicy", gymnasium.make("atc_env/Arrivals-v1", config=...),
+seed=s)`, nothing else set, and trained with `--seeds` training seeds. Every `--eval-every` steps
+the deterministic policy flies evaluation seeds 0-9 (each picks an ego) in the unshaped env
+(`shaping=False`: v1's scaled reward, so -1 is about the planner's arrival; MaskablePPO with its
+action masks); the goal rate and the mean return per evaluation are written. The planner agent
+(examples/policies.py, 100,000 expansions), random actions and each of the 15 constant actions
+(6: dive, 7: hold) fly the same seeds once.
+
+Aggregates follow rliable (Agarwal et al., "Deep RL at the edge of the statistical precipice",
+NeurIPS 2021): the interquartile mean over training seeds of each seed's score, with a 95%
+percentile bootstrap interval over seeds (2,000 resamples, seeded).
+
+    python benchmarks/bench_rl.py --out runs/bench_rl                           # path length
+    python benchmarks/bench_rl.py --model runs/lfpg --out runs/bench_rl_learned  # learned cost
+    python benchmarks/bench_rl.py --algos ppo --seeds 2 --steps 20000 --out /tmp/rl  # quick look
+
+Writes OUT/runs/ALGO-SEED.json (one per training run; a rerun skips the finished ones, so an
+interrupted benchmark resumes), OUT/references.json, OUT/summary.json, OUT/table.md and the
+learning curves OUT/rl_curves.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))  # policies.py
+
+ALGOS = ("ppo", "dqn", "maskable_ppo")
+EVAL_SEEDS = tuple(range(10))
+ENV_ID = "atc_env/Arrivals-v1"
+
+
+def make_env(model_dir: str | None, **kwargs):
+    import gymnasium
+
+    import atc_env  # noqa: F401  (registers the ids)
+
+    config = {}
+    if model_dir:
+        import irl
+
+        config["cost"] = irl.load_cost(model_dir)
+    return gymnasium.make(ENV_ID, config=config, **kwargs)
+
+
+def algorithm(name: str):
+    if name == "maskable_ppo":
+        from sb3_contrib import MaskablePPO
+
+        return MaskablePPO
+    from stable_baselines3 import DQN, PPO
+
+    return {"ppo": PPO, "dqn": DQN}[name]
+
+
+def evaluate(env, policy) -> dict:
+    """`policy(env, obs, info, rng) -> action` (examples/policies.py's signature) on the
+    evaluation seeds: goal rate, mean return and each episode."""
+    episodes = []
+    for seed in EVAL_SEEDS:
+        obs, info = env.reset(seed=seed)
+        rng = np.random.default_rng(seed)
+        total, done = 0.0, False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(policy(env, obs, info, rng))
+            total += reward
+            done = terminated or truncated
+        episodes.append({"seed": seed, "return": total, "outcome": info["outcome"]})
+    return {
+        "goal_rate": float(np.mean([e["outcome"] == "goal" for e in episodes])),
+        "mean_return": float(np.mean([e["return"] for e in episodes])),
+        "episodes": episodes,
+    }
+
+
+def train_run(job: tuple) -> dict:
+    """One training run: the learning curve at every evaluation, saved to `path`."""
+    name, seed, steps, every, model_dir, path = job
+    import torch
+
+    torch.set_num_threads(1)  # one run per core (--workers)
+    env, test = make_env(model_dir), make_env(model_dir, shaping=False)
+    model = algorithm(name)("MlpPolicy", env, seed=seed)
+    masked = name == "maskable_ppo"
+
+    def act(env, obs, info, rng):
+        masks = {"action_masks": info["action_mask"].astype(bool)} if masked else {}
+        return int(model.predict(obs, deterministic=True, **masks)[0])
+
+    curve, start = [], time.perf_counter()
+    curve.append({"step": 0, **evaluate(test, act)})
+    while model.num_timesteps < steps:
+        model.learn(min(every, steps - model.num_timesteps), reset_num_timesteps=False)
+        curve.append({"step": int(model.num_timesteps), **evaluate(test, act)})
+    out = {
+        "algo": name,
+        "seed": seed,
+        "steps": steps,
+        "seconds": time.perf_counter() - start,
+        "curve": curve,
+    }
+    tmp = Path(str(path) + ".tmp")
+    tmp.write_text(json.dumps(out, indent=1))
+    os.replace(tmp, path)  # a run file is whole or absent
+    return out
+
+
+def references(model_dir: str | None) -> dict:
+    """The reference policies on the evaluation seeds, and each of the 15 constant actions."""
+    from policies import planner, uniform
+
+    cost = None
+    if model_dir:
+        import irl
+
+        cost = irl.load_cost(model_dir)
+    env = make_env(model_dir, shaping=False)
+    out = {"planner agent": evaluate(env, planner(cost)), "random": evaluate(env, uniform)}
+    for a in range(env.action_space.n):
+        out[f"constant {a}"] = evaluate(env, lambda env, obs, info, rng, a=a: a)
+    return out
+
+
+def planner_beats_the_rest(refs: dict) -> dict:
+    """Seeds where the planner agent returns more than random and than every constant action."""
+    planned = [e["return"] for e in refs["planner agent"]["episodes"]]
+    others = [k for k in refs if k != "planner agent"]
+    best_other = [
+        max(refs[k]["episodes"][i]["return"] for k in others) for i in range(len(planned))
+    ]
+    wins = [p > b for p, b in zip(planned, best_other)]
+    return {"seeds_won": int(sum(wins)), "of": len(wins), "best_other_per_seed": best_other}
+
+
+def iqm(x: np.ndarray) -> float:
+    """Interquartile mean: the mean of the middle half (rliable's IQM; scipy's trim_mean 0.25)."""
+    from scipy.stats import trim_mean
+
+    return float(trim_mean(np.asarray(x, dtype=float), 0.25))
+
+
+def iqm_interval(x, resamples: int = 2000, seed: int = 0) -> tuple[float, float]:
+    """95% percentile bootstrap interval of the IQM, resampling training seeds."""
+    x = np.asarray(x, dtype=float)
+    rng = np.random.default_rng(seed)
+    draws = [iqm(x[rng.integers(0, x.size, x.size)]) for _ in range(resamples)]
+    lo, hi = np.percentile(draws, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def summarise(runs: list[dict], refs: dict) -> dict:
+    """Per algorithm, per evaluation step: IQM and interval of goal rate and mean return."""
+    shown = {"planner agent": "planner agent", "random": "random"}
+    shown.update({"constant 6": "dive (constant 6)", "constant 7": "hold (constant 7)"})
+    out = {
+        "algorithms": {},
+        "references": {
+            label: {m: refs[k][m] for m in ("goal_rate", "mean_return")}
+            for k, label in shown.items()
+        },
+        "planner_beats_random_and_every_constant": planner_beats_the_rest(refs),
+    }
+    for name in sorted({r["algo"] for r in runs}):
+        mine = [r for r in runs if r["algo"] == name]
+        steps = [p["step"] for p in mine[0]["curve"]]
+        rows = []
+        for k, step in enumerate(steps):
+            row = {"step": step}
+            for metric in ("goal_rate", "mean_return"):
+                values = [r["curve"][k][metric] for r in mine if len(r["curve"]) > k]
+                row[metric] = iqm(values)
+                row[metric + "_ci"] = iqm_interval(values)
+            rows.append(row)
+        out["algorithms"][name] = {"seeds": [r["seed"] for r in mine], "curve": rows}
+    return out
+
+
+def table(summary: dict) -> str:
+    lines = [
+        "| policy | goal rate (IQM, 95% CI) | mean return (IQM, 95% CI) |",
+        "|---|---|---|",
+    ]
+    for name, entry in summary["algorithms"].items():
+        last = entry["curve"][-1]
+        g, r = last["goal_rate_ci"], last["mean_return_ci"]
+        lines.append(
+            f"| {name}, {last['step']:,} steps, {len(entry['seeds'])} seeds | "
+            f"{last['goal_rate']:.2f} ({g[0]:.2f}-{g[1]:.2f}) | "
+            f"{last['mean_return']:.3f} ({r[0]:.3f}-{r[1]:.3f}) |"
+        )
+    for name, ref in summary["references"].items():
+        lines.append(f"| {name} | {ref['goal_rate']:.2f} | {ref['mean_return']:.3f} |")
+    won = summary["planner_beats_random_and_every_constant"]
+    lines.append(
+        f"\nThe planner agent returns more than random and every constant action on "
+        f"{won['seeds_won']} of {won['of']} seeds.\n"
+    )
+    return "\n".join(lines) + "\n"
+
+
+def figure(summary: dict, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, metric, label in (
+        (axes[0], "goal_rate", "goal rate, seeds 0-9"),
+        (axes[1], "mean_return", "mean return (v1, unshaped)"),
+    ):
+        for name, entry in summary["algorithms"].items():
+            steps = [row["step"] for row in entry["curve"]]
+            mid = [row[metric] for row in entry["curve"]]
+            lo = [row[metric + "_ci"][0] for row in entry["curve"]]
+            hi = [row[metric + "_ci"][1] for row in entry["curve"]]
+            (line,) = ax.plot(steps, mid, label=f"{name} (IQM)")
+            ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2)
+        for k, (name, ref) in enumerate(summary["references"].items()):
+            ax.axhline(ref[metric], ls=":", color=f"C{k + 4}", label=name)
+        ax.set_xlabel("training steps")
+        ax.set_ylabel(label)
+    axes[1].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", required=True, help="output folder (resumed if it has runs)")
+    ap.add_argument("--model", default=None, help="model folder (irl.load_cost); none: length")
+    ap.add_argument("--algos", nargs="+", choices=ALGOS, default=list(ALGOS))
+    ap.add_argument("--seeds", type=int, default=5, help="training seeds 0..N-1 per algorithm")
+    ap.add_argument("--steps", type=int, default=100_000, help="training steps per run")
+    ap.add_argument("--eval-every", type=int, default=10_000, help="steps between evaluations")
+    ap.add_argument("--workers", type=int, default=1, help="training runs at once (processes)")
+    args = ap.parse_args()
+    from tqdm import tqdm
+
+    out = Path(args.out)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    jobs = [
+        (name, seed, args.steps, args.eval_every, args.model, out / "runs" / f"{name}-{seed}.json")
+        for name in args.algos
+        for seed in range(args.seeds)
+    ]
+    done = [json.loads(j[-1].read_text()) for j in jobs if j[-1].exists()]
+    todo = [j for j in jobs if not j[-1].exists()]
+    refs_path = out / "references.json"
+    refs = json.loads(refs_path.read_text()) if refs_path.exists() else {}
+    with tqdm(total=len(jobs), initial=len(done), desc="training runs") as bar:
+        if todo:
+            ctx = multiprocessing.get_context("spawn")
+            with ctx.Pool(max(1, args.workers)) as pool:
+                for run in pool.imap_unordered(train_run, todo):
+                    done.append(run)
+                    bar.update()
+    if not refs:
+        refs = references(args.model)
+        refs_path.write_text(json.dumps(refs, indent=1))
+    summary = summarise(done, refs)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    text = table(summary)
+    (out / "table.md").write_text(text)
+    cost = f"learned cost ({args.model})" if args.model else "path length"
+    figure(summary, out / "rl_curves.png", f"{ENV_ID}, SB3 defaults, {cost}")
+    print(text)
+    print(f"wrote {out}/summary.json, table.md, rl_curves.png")
+
+
+if __name__ == "__main__":
+    main()
