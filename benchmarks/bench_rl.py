@@ -4,8 +4,9 @@ Each algorithm (PPO and DQN of Stable-Baselines3, MaskablePPO of sb3-contrib; `p
 ".[rl]"`) is built as `Algo("MlpPolicy", gymnasium.make("atc_env/Arrivals-v1", config=...),
 seed=s)`, nothing else set, and trained with `--seeds` training seeds. Every `--eval-every` steps
 the deterministic policy flies evaluation seeds 0-9 (each picks an ego) in the unshaped env
-(`shaping=False`: v1's scaled reward, so -1 is about the planner's arrival; MaskablePPO with its
-action masks); the goal rate and the mean return per evaluation are written. The planner agent
+(`shaping=False`: v1's scaled reward, -1 about the planner's arrival under path length;
+MaskablePPO with its action masks); the goal rate and the mean return per evaluation are
+written. The planner agent
 (examples/policies.py, 100,000 expansions), random actions and each of the 15 constant actions
 (6: dive, 7: hold) fly the same seeds once.
 

@@ -18,9 +18,10 @@ actions), goal region and path cost. What v1 changes is what a learner is told (
   `terminated` (the charge stands for the rest of the arrival: a learner must not add a
   bootstrapped value to it), with `info["outcome"]` saying why;
 - rewards are divided by V at the episode's start (in metres, `info["return_scale"]` holds the
-  factor), so a good arrival returns about -1 unshaped and about 0 shaped, whatever its length or
-  the cost's scale. `info["rewards"]` keeps the env's unscaled parts (reward_scale units: km of
-  IRL path cost), `info["rewards"]["shaping"]` included.
+  factor): under path length the planner's arrival returns about -1 unshaped and about 0
+  shaped, whatever its length; under a learned cost a few times more, V being an estimate at
+  the corridors' cheapest. `info["rewards"]` keeps the env's unscaled parts (reward_scale
+  units: km of IRL path cost), `info["rewards"]["shaping"]` included.
 
     import gymnasium, atc_env
     env = gymnasium.make("atc_env/Arrivals-v1")                          # path length
@@ -95,6 +96,9 @@ class ArrivalsV1(gymnasium.Wrapper):
     ) -> None:
         base = ArrivalsConfig.build(config, **overrides)
         model = DubinsAirplane(dt=base.dt, slow_speeds=base.slow_speeds)  # the env's own
+        # V: the shaping potential and the reward's scale at the start (one per env, its tables
+        # built once per goal)
+        value = base.potential or PlannerPotential(base.cost, model, base.airspace)
         hooks: dict[str, Any] = {}
         if planned_terminal and base.cost_to_go is None:
             hooks["cost_to_go"] = PlannedCostToGo(
@@ -105,24 +109,21 @@ class ArrivalsV1(gymnasium.Wrapper):
                 goal_tolerance=base.goal_tolerance,
             )
         if shaping:
-            hooks["shaping_gamma"] = float(gamma)
-            if base.potential is None:
-                hooks["potential"] = PlannerPotential(base.cost, model, base.airspace)
+            hooks.update(shaping_gamma=float(gamma), potential=value)
         single = SingleArrivalEnv(replace(base, **hooks), render_mode=render_mode, ego=ego)
         super().__init__(CostToGoObservation(single) if lookahead else single)
         self.scale_rewards = scale_rewards
-        self._value = PlannerPotential(base.cost, model, base.airspace)
+        self._value = value
         self.return_scale = 1.0
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
-        core, agent = self.unwrapped.core, self.unwrapped.agent
-        start_value = float(self._value(core.agent_state(agent), core.goal(agent))[0])
-        reward_scale = core.config.reward_scale
-        # reward (reward_scale per metre) -> metres -> fractions of the start's cost to go
-        self.return_scale = (
-            1.0 / (reward_scale * max(start_value, 1.0)) if self.scale_rewards else 1.0
-        )
+        self.return_scale = 1.0
+        if self.scale_rewards:
+            core, agent = self.unwrapped.core, self.unwrapped.agent
+            start_value = float(self._value(core.agent_state(agent), core.goal(agent))[0])
+            # reward (reward_scale per metre) -> metres -> fractions of the start's cost to go
+            self.return_scale = 1.0 / (core.config.reward_scale * max(start_value, 1.0))
         info["return_scale"] = self.return_scale
         return obs, info
 
