@@ -98,30 +98,26 @@ in the infos) forbids climbs that would end above the ceiling and descents below
 ### Rewards and infos
 
 Reward: minus `reward_scale` times the IRL path cost (atc_env/envs/rewards.py): each primitive's
-chord lengths between sample points times (1 + J), and on truncation a bound on the cost still to go
-(the cost of a flyable path to the goal), so an episode's return is minus (cost flown + cost left)
-and reaching the goal is optimal; with `cost_to_go` (a callable (states, goals) -> upper bounds, as
-planners' `PlannedCostToGo`) the minimum of both. `shaping_gamma`: potential-based shaping by that
-bound, or by `potential` (a callable (states, goals) -> cost-to-go estimates; any keeps the
-optimal policies). Separation is charged against the env's aircraft. Infos: `callsign`, `icao24`,
-`distance_to_goal` (m, 3-D), `goal_reached`, `outcome` (None while flying, then "goal", "airspace"
-or "cycles"), `rewards` (its parts: length, routing, separation, terminal, shaping),
-`separation_losses` (aircraft within 3 NM and 1,000 ft), `predicted_conflicts` (a dict per aircraft
-with which a loss of separation is predicted within `conflict_lookahead` seconds, soonest first:
-`with` its name, `time_to_loss` s, `time_to_cpa` s, `distance_at_cpa` m horizontal, `dz_at_cpa` m;
-closest point of approach of straight-line extrapolations, atc_env/separation.py; velocities are
-each aircraft's displacement over the last step), `action_mask`, `time` (the clock, UNIX s).
+chord lengths between sample points times (1 + J), and on truncation a bound on the cost still to
+go (a flyable path's cost), so a return is minus (cost flown + cost left) and reaching the goal is
+optimal; with `cost_to_go` (a callable (states, goals) -> upper bounds, as `PlannedCostToGo`)
+the minimum of both. `shaping_gamma`: potential-based shaping by that bound, or by `potential`
+(a callable (states, goals) -> estimates). Separation is charged against the env's aircraft.
+Infos: `callsign`, `icao24`, `distance_to_goal` (m, 3-D), `goal_reached`, `outcome` (None while
+flying, then "goal", "airspace" or "cycles"), `rewards` (its parts: length, routing, separation,
+terminal, shaping), `separation_losses` (aircraft within 3 NM and 1,000 ft),
+`predicted_conflicts` (a dict per aircraft with which a loss of separation is predicted within
+`conflict_lookahead` seconds, soonest first: `with` its name, `time_to_loss` s, `time_to_cpa` s,
+`distance_at_cpa` m horizontal, `dz_at_cpa` m; closest point of approach of straight-line
+extrapolations, atc_env/separation.py; velocities are each aircraft's displacement over the last
+step), `action_mask`, `time` (the clock, UNIX s).
 
 ### Version history
 * v0: first version.
-* v0, 2026-12-22: entries 10-12 (the goal at the approach scale) are squashed (`squash`), not
-  divided by `GOAL_SCALE` and clipped, which held them at the clip on 57-100 % of steps (12 on
-  98 %+); same id, shape and bounds, but policies trained before see other values there. Frames
-  draw planned paths (`set_planned_path`). `cost_to_go`: an optional tighter terminal bound.
-* gymnasium `atc_env/Arrivals-v1`, 2026-12-22: v0's single-aircraft task set up for RL
-  (`planners.agents.rl_env.ArrivalsV1`; docs/design.md, "Arrivals-v1: the RL set-up"): look-ahead
-  observations, shaping by the planner's cost-to-go estimate (`potential`), a planned terminal
-  charge, rewards scaled by the start's estimate, every end a termination. v0 is unchanged.
+* v0, 2026-12-22: entries 10-12 squashed (`squash`), not divided by `GOAL_SCALE` and clipped
+  (at the clip on 57-100 % of steps); same id, shape and bounds. Frames draw planned paths
+  (`set_planned_path`); `cost_to_go` and `potential` hooks.
+* gymnasium `atc_env/Arrivals-v1`, 2026-12-22: v0's task set up for RL (`planners.agents.rl_env`).
 """
 
 from __future__ import annotations
