@@ -12,7 +12,8 @@ written. The planner agent
 
 Aggregates follow rliable (Agarwal et al., "Deep RL at the edge of the statistical precipice",
 NeurIPS 2021): the interquartile mean over training seeds of each seed's score, with a 95%
-percentile bootstrap interval over seeds (2,000 resamples, seeded).
+percentile bootstrap interval over seeds (`irl.crossval.bootstrap_interval`: 10,000
+resamples, seeded).
 
     python benchmarks/bench_rl.py --out runs/bench_rl                           # path length
     python benchmarks/bench_rl.py --model runs/lfpg --out runs/bench_rl_learned  # learned cost
@@ -28,12 +29,13 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
-import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from atc_env.atomic import atomic_write_json, atomic_write_text
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))  # policies.py
 
@@ -42,17 +44,21 @@ EVAL_SEEDS = tuple(range(10))
 ENV_ID = "atc_env/Arrivals-v1"
 
 
-def make_env(model_dir: str | None, **kwargs):
+def load(model_dir: str | None):
+    """The cost of `model_dir` (irl.load_cost), or None (path length)."""
+    if not model_dir:
+        return None
+    import irl
+
+    return irl.load_cost(model_dir)
+
+
+def make_env(cost, **kwargs):
     import gymnasium
 
     import atc_env  # noqa: F401  (registers the ids)
 
-    config = {}
-    if model_dir:
-        import irl
-
-        config["cost"] = irl.load_cost(model_dir)
-    return gymnasium.make(ENV_ID, config=config, **kwargs)
+    return gymnasium.make(ENV_ID, config={"cost": cost}, **kwargs)
 
 
 def algorithm(name: str):
@@ -66,18 +72,11 @@ def algorithm(name: str):
 
 
 def evaluate(env, policy) -> dict:
-    """`policy(env, obs, info, rng) -> action` (examples/policies.py's signature) on the
-    evaluation seeds: goal rate, mean return and each episode."""
-    episodes = []
-    for seed in EVAL_SEEDS:
-        obs, info = env.reset(seed=seed)
-        rng = np.random.default_rng(seed)
-        total, done = 0.0, False
-        while not done:
-            obs, reward, terminated, truncated, info = env.step(policy(env, obs, info, rng))
-            total += reward
-            done = terminated or truncated
-        episodes.append({"seed": seed, "return": total, "outcome": info["outcome"]})
+    """`policy(env, obs, info, rng) -> action` on the evaluation seeds (examples/policies.py's
+    `episode`): goal rate, mean return and each episode."""
+    from policies import episode
+
+    episodes = [{"seed": seed, **episode(env, policy, seed)} for seed in EVAL_SEEDS]
     return {
         "goal_rate": float(np.mean([e["outcome"] == "goal" for e in episodes])),
         "mean_return": float(np.mean([e["return"] for e in episodes])),
@@ -91,7 +90,8 @@ def train_run(job: tuple) -> dict:
     import torch
 
     torch.set_num_threads(1)  # one run per core (--workers)
-    env, test = make_env(model_dir), make_env(model_dir, shaping=False)
+    cost = load(model_dir)
+    env, test = make_env(cost), make_env(cost, shaping=False)
     model = algorithm(name)("MlpPolicy", env, seed=seed)
     masked = name == "maskable_ppo"
 
@@ -111,9 +111,7 @@ def train_run(job: tuple) -> dict:
         "seconds": time.perf_counter() - start,
         "curve": curve,
     }
-    tmp = Path(str(path) + ".tmp")
-    tmp.write_text(json.dumps(out, indent=1))
-    os.replace(tmp, path)  # a run file is whole or absent
+    atomic_write_json(path, out)  # a run file is whole or absent
     return out
 
 
@@ -121,12 +119,8 @@ def references(model_dir: str | None) -> dict:
     """The reference policies on the evaluation seeds, and each of the 15 constant actions."""
     from policies import planner, uniform
 
-    cost = None
-    if model_dir:
-        import irl
-
-        cost = irl.load_cost(model_dir)
-    env = make_env(model_dir, shaping=False)
+    cost = load(model_dir)
+    env = make_env(cost, shaping=False)
     out = {"planner agent": evaluate(env, planner(cost)), "random": evaluate(env, uniform)}
     for a in range(env.action_space.n):
         out[f"constant {a}"] = evaluate(env, lambda env, obs, info, rng, a=a: a)
@@ -151,13 +145,11 @@ def iqm(x: np.ndarray) -> float:
     return float(trim_mean(np.asarray(x, dtype=float), 0.25))
 
 
-def iqm_interval(x, resamples: int = 2000, seed: int = 0) -> tuple[float, float]:
-    """95% percentile bootstrap interval of the IQM, resampling training seeds."""
-    x = np.asarray(x, dtype=float)
-    rng = np.random.default_rng(seed)
-    draws = [iqm(x[rng.integers(0, x.size, x.size)]) for _ in range(resamples)]
-    lo, hi = np.percentile(draws, [2.5, 97.5])
-    return float(lo), float(hi)
+def iqm_interval(x) -> tuple[float, float]:
+    """95% percentile bootstrap interval of the IQM, resampling training seeds (seeded)."""
+    from irl.crossval import bootstrap_interval
+
+    return bootstrap_interval(np.asarray(x, dtype=float), iqm, np.random.default_rng(0))
 
 
 def summarise(runs: list[dict], refs: dict) -> dict:
@@ -271,11 +263,11 @@ def main() -> None:
                     bar.update()
     if not refs:
         refs = references(args.model)
-        refs_path.write_text(json.dumps(refs, indent=1))
+        atomic_write_json(refs_path, refs)
     summary = summarise(done, refs)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    atomic_write_json(out / "summary.json", summary)
     text = table(summary)
-    (out / "table.md").write_text(text)
+    atomic_write_text(out / "table.md", text)
     cost = f"learned cost ({args.model})" if args.model else "path length"
     figure(summary, out / "rl_curves.png", f"{ENV_ID}, SB3 defaults, {cost}")
     print(text)

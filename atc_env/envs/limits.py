@@ -232,14 +232,18 @@ def _optional_gamma(name: str, value: Any) -> None:
         _number(name, value, 0.0, 1.0, open_low=True)
 
 
-def _optional_callable(name: str, value: Any) -> None:
-    if value is not None and not callable(value):
-        what = "upper bounds on the cost to go" if name == "cost_to_go" else "cost-to-go estimates"
-        fallback = "the Dubins bound alone" if name == "cost_to_go" else "the terminal charge"
-        raise TypeError(
-            f"{name} must be a callable (states (N, 4), goals (N, 4)) -> (N,) {what} (m), "
-            f"or None ({fallback}), got {_shown(value)}"
-        )
+def _optional_hook(returns: str, without: str) -> Callable[[str, Any], None]:
+    """The rule of a hook field: None (meaning `without`) or a callable (states (N, 4), goals
+    (N, 4)) -> (N,) `returns`."""
+
+    def rule(name: str, value: Any) -> None:
+        if value is not None and not callable(value):
+            raise TypeError(
+                f"{name} must be a callable (states (N, 4), goals (N, 4)) -> (N,) {returns} "
+                f"(m), or None ({without}), got {_shown(value)}"
+            )
+
+    return rule
 
 
 # Field -> its rule (fields without one, `agents` types and `cost`, are checked by ArrivalsConfig).
@@ -259,8 +263,8 @@ RULES: dict[str, Callable[[str, Any], Any]] = {
     "k_nearest": lambda n, v: _whole(n, v, 0, MAX_K_NEAREST),
     "reward_scale": lambda n, v: _number(n, v, 0.0, MAX_REWARD_SCALE, open_low=True),
     "shaping_gamma": _optional_gamma,
-    "cost_to_go": _optional_callable,
-    "potential": _optional_callable,
+    "cost_to_go": _optional_hook("upper bounds on the cost to go", "the Dubins bound alone"),
+    "potential": _optional_hook("cost-to-go estimates", "the terminal charge"),
     "goal_tolerance": lambda n, v: _numbers(
         n, v, lambda m, x: _number(m, x, 0.0, math.inf, open_low=True), length=4
     ),
