@@ -28,18 +28,17 @@ import numpy as np
 from atc_env.grid import (
     EMPTY_KEY,
     KEY_OFFSET,
+    LEVEL_SHIFT,
     LEVEL_SPAN,
     MAX_LEVELS,
     Grid,
     KeyIndex,
     find_slot,
-    key_levels,
     lookup_rows,
     pack_cell,
     pack_cells,
     pack_level_cell,
     pack_level_cells,
-    unpack_level_keys,
 )
 from atc_env.units import wrap
 
@@ -103,6 +102,12 @@ class RoutingGrid:
     digest: str | None = field(
         default=None, init=False, compare=False, repr=False
     )  # `content_digest()`
+    extremes: tuple[np.ndarray, np.ndarray] | None = field(
+        default=None, init=False, compare=False, repr=False
+    )  # `level_extremes()`, once asked
+    keys_by_row: np.ndarray | None = field(
+        default=None, init=False, compare=False, repr=False
+    )  # (R,) `row_keys()`, once asked
 
     def __post_init__(self) -> None:
         keys = np.asarray(self.table_keys)
@@ -215,42 +220,55 @@ class RoutingGrid:
         """Keys of the states' cells at every level.  (N, 4) -> (L, N) int64"""
         return level_keys_of_cells(self.grid.cell(np.atleast_2d(states)), self.factors)
 
-    def level_weights(self) -> list[np.ndarray]:
-        """max(w, 0) of the weighted cells of each level, for bounds.  -> [(R_l,) per level]"""
-        keys, rows = np.asarray(self.table_keys), np.asarray(self.table_rows)
-        used = keys != EMPTY_KEY
-        levels = key_levels(keys[used])
-        w = np.maximum(np.asarray(self.weights, dtype=np.float64)[rows[used]], 0.0)
-        return [w[levels == level] for level in range(self.n_levels)]
+    def row_keys(self) -> np.ndarray:
+        """(R,) int64: the key of each weight's row (EMPTY_KEY for a row no slot names), in row
+        order. Scans of every weighted cell read these instead of the hashed slots: rows come in
+        the order the cells were first met, along tracks, so what a scan writes per cell stays
+        in cache (5-7x faster at a million cells, docs/design.md "Search speed"). A frozen
+        grid computes them once."""
+        if self.keys_by_row is not None:
+            return self.keys_by_row
+        keys = _row_keys(
+            np.asarray(self.table_keys), np.asarray(self.table_rows), self.weights.shape[0]
+        )
+        if self.cell_table is not None:  # frozen: the arrays are read-only, the answer stays
+            keys.flags.writeable = False
+            object.__setattr__(self, "keys_by_row", keys)
+        return keys
+
+    def level_extremes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Smallest and largest max(w, 0) of each level's weighted cells (+inf and 0 where a
+        level has none); a frozen grid computes them once.  -> (L,), (L,)"""
+        if self.extremes is not None:
+            return self.extremes
+        found = _level_extremes(
+            self.row_keys(), np.asarray(self.weights, dtype=np.float64), self.n_levels
+        )
+        if self.cell_table is not None:
+            object.__setattr__(self, "extremes", found)
+        return found
 
     def cheapest_rate(self) -> float:
         """A lower bound of J_a anywhere: the sum over levels of min(default, smallest weight)."""
-        return float(
-            sum(
-                min(d, float(w.min(initial=np.inf)))
-                for d, w in zip(self.defaults, self.level_weights())
-            )
-        )
+        smallest, _ = self.level_extremes()
+        return float(sum(min(d, float(w)) for d, w in zip(self.defaults, smallest)))
 
     def largest_rate(self) -> float:
         """An upper bound of J_a anywhere: the sum over levels of max(default, largest weight)."""
-        return float(
-            sum(
-                max(d, float(w.max(initial=0.0)))
-                for d, w in zip(self.defaults, self.level_weights())
-            )
-        )
+        _, largest = self.level_extremes()
+        return float(sum(max(d, float(w)) for d, w in zip(self.defaults, largest)))
 
     # --- contents -----------------------------------------------------------------------------
 
     def content_digest(self) -> str:
-        """A digest of what this cost is (slots, rows, weights, defaults, grid, levels): heuristic
-        tables are cached by it, not by the object, since a caller may reuse arrays it changed
-        in place."""
+        """A digest of what this cost is (each row's cell and weight, defaults, grid, levels):
+        heuristic tables are cached by it, not by the object, since a caller may reuse arrays it
+        changed in place. The rows' cells, not the hashed slots (4x the bytes at the trainer's
+        load): the same cells with the same weights are the same cost whatever the slots."""
         if self.digest is not None:
             return self.digest
         digest = hashlib.blake2b(digest_size=16)
-        for arr in (self.table_keys, self.table_rows, self.weights):
+        for arr in (self.row_keys(), self.weights):
             digest.update(np.ascontiguousarray(arr).view(np.uint8))
         digest.update(np.array([self.default, *self.grid.resolution]).view(np.uint8))
         for (
@@ -303,35 +321,6 @@ def level_keys_of_cells(cells: np.ndarray, factors: np.ndarray) -> np.ndarray:
     return out
 
 
-def level_cells(routing: RoutingGrid) -> list[np.ndarray]:
-    """Cells (in each level's own indices) and max(w, 0) of each level's weighted cells.
-    -> [(R_l, 5) float64: ix, iy, iz, iphi, value, per level]"""
-    keys, rows = np.asarray(routing.table_keys), np.asarray(routing.table_rows)
-    used = keys != EMPTY_KEY
-    levels, cells = unpack_level_keys(keys[used])
-    w = np.maximum(np.asarray(routing.weights, dtype=np.float64)[rows[used]], 0.0)
-    table = np.column_stack([cells.astype(np.float64), w])
-    return [table[levels == level] for level in range(routing.n_levels)]
-
-
-def column_cheapest(routing: RoutingGrid, ix: np.ndarray, iy: np.ndarray) -> np.ndarray:
-    """J_a's cheapest value over heights and bearings above base x-y columns, summed over the
-    levels (each level's smallest weight above the column, or its default): the background of
-    drawings. ix (W,), iy (H,) base column indices -> (H, W)"""
-    ix, iy = np.asarray(ix, dtype=np.int64), np.asarray(iy, dtype=np.int64)
-    value = None
-    for cells, factor, default in zip(level_cells(routing), routing.factors, routing.defaults):
-        lx, ly = ix // factor[0], iy // factor[1]  # the level's columns
-        lo_x, lo_y = lx.min(), ly.min()
-        best = np.full((lx.max() - lo_x + 1, ly.max() - lo_y + 1), float(default))
-        cx, cy = cells[:, 0].astype(np.int64), cells[:, 1].astype(np.int64)
-        inside = (cx >= lo_x) & (cx <= lx.max()) & (cy >= lo_y) & (cy <= ly.max())
-        np.minimum.at(best, (cx[inside] - lo_x, cy[inside] - lo_y), cells[inside, 4])
-        part = best[lx[None, :] - lo_x, ly[:, None] - lo_y]  # (H, W)
-        value = part if value is None else value + part
-    return value
-
-
 def _require_finite(weights: np.ndarray) -> None:
     if not np.all(np.isfinite(weights)):
         raise ValueError("routing weights contain NaN or infinite values")
@@ -356,6 +345,38 @@ def empty_cell_table() -> np.ndarray:
     return cell_table(
         np.full(16, EMPTY_KEY, dtype=np.int64), np.full(16, -1, dtype=np.int64), np.zeros(1)
     )
+
+
+@numba.njit(cache=True)
+def _row_keys(table_keys, table_rows, n_rows):
+    """(R,) the key each slot holds, at its row (EMPTY_KEY where no slot names the row)."""
+    out = np.full(n_rows, EMPTY_KEY, dtype=np.int64)
+    for s in range(table_keys.shape[0]):
+        if table_keys[s] != EMPTY_KEY:
+            out[table_rows[s]] = table_keys[s]
+    return out
+
+
+@numba.njit(cache=True, inline="always")
+def key_level_nb(key) -> int:
+    """The routing level of a packed key (`atc_env.grid.key_levels`, one key)."""
+    return (((key & 0xFFFF) - KEY_OFFSET) + LEVEL_SPAN // 2) >> LEVEL_SHIFT
+
+
+@numba.njit(cache=True)
+def _level_extremes(row_keys, weights, n_levels):
+    """(smallest, largest) max(w, 0) per level over the rows that hold a cell.  -> (L,), (L,)"""
+    smallest = np.full(n_levels, np.inf)
+    largest = np.zeros(n_levels)
+    for r in range(row_keys.shape[0]):
+        if row_keys[r] == EMPTY_KEY:
+            continue
+        level = key_level_nb(row_keys[r])
+        w = weights[r]
+        w = 0.0 if w < 0.0 else w
+        smallest[level] = min(smallest[level], w)
+        largest[level] = max(largest[level], w)
+    return smallest, largest
 
 
 @numba.njit(cache=True)

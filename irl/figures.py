@@ -15,7 +15,7 @@ import numpy as np
 from atc_env.atomic import atomic_write, atomic_write_bytes
 from atc_env.costs import Cost
 from atc_env.data.flight import Flight
-from atc_env.routing import column_cheapest, level_cells
+from atc_env.routing_map import column_cheapest, level_cells
 from irl.checkpoint import StepRecord, epoch_summary
 from irl.features import learner_trajectory
 from irl.model_folder import CURVES_FILE

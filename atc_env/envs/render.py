@@ -27,7 +27,7 @@ if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pygame  # noqa: E402
 
-from atc_env.routing import column_cheapest  # noqa: E402
+from atc_env.routing_map import column_cheapest  # noqa: E402
 from atc_env.units import FT  # noqa: E402
 
 BACKGROUND = (18, 24, 33)

@@ -23,9 +23,9 @@ import numba
 import numpy as np
 
 from atc_env.airspace import Airspace
-from atc_env.routing import RoutingGrid
+from atc_env.routing import RoutingGrid, key_level_nb
 from atc_env.dynamics import DubinsAirplane
-from atc_env.grid import EMPTY_KEY, KEY_OFFSET, LEVEL_SHIFT, LEVEL_SPAN
+from atc_env.grid import EMPTY_KEY, KEY_OFFSET
 from planners.heuristics.region import goal_box
 from planners.heuristics.tables import (
     TableCache,
@@ -163,8 +163,7 @@ def airspace_cheapest(
         cheapest = np.full(shape, np.inf)
         count = np.zeros(shape, dtype=np.int64)
         _scatter_cheapest(
-            routing.table_keys,
-            routing.table_rows,
+            routing.row_keys(),
             routing.weights,
             ratio,
             origin,
@@ -185,24 +184,20 @@ _WHOLE = TableCache(2)  # ~9 MB each: the current snapshot and the one before
 
 
 @numba.njit(cache=True)
-def _scatter_cheapest(
-    table_keys, table_rows, weights, ratio, origin, cheapest, count, level, factor
-):
+def _scatter_cheapest(row_keys, weights, ratio, origin, cheapest, count, level, factor):
     """Per coarse cell: the smallest max(w, 0) of routing level `level`'s cells that meet it, and
-    how many meet it (one pass over the routing table; keys unpacked as
+    how many meet it (one pass over the routing cost's rows, `RoutingGrid.row_keys`; keys as
     `atc_env.grid.unpack_level_keys` does). A level cell `factor` base cells wide covers base
     cells i f .. i f + f - 1, so the coarse cells (i f) // ratio .. (i f + f - 1) // ratio."""
     nx, ny, nz = cheapest.shape
-    for n in range(table_keys.shape[0]):
-        key = table_keys[n]
-        if key == EMPTY_KEY:
-            continue
-        if (((key & 0xFFFF) - KEY_OFFSET + LEVEL_SPAN // 2) >> LEVEL_SHIFT) != level:
+    for n in range(row_keys.shape[0]):
+        key = row_keys[n]
+        if key == EMPTY_KEY or key_level_nb(key) != level:
             continue
         i = ((key >> 48) & 0xFFFF) - KEY_OFFSET
         j = ((key >> 32) & 0xFFFF) - KEY_OFFSET
         k = ((key >> 16) & 0xFFFF) - KEY_OFFSET
-        w = max(weights[table_rows[n]], 0.0)
+        w = max(weights[n], 0.0)
         for ci in range(
             i * factor[0] // ratio[0] - origin[0],
             (i * factor[0] + factor[0] - 1) // ratio[0] - origin[0] + 1,

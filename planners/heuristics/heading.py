@@ -41,9 +41,9 @@ import numba
 import numpy as np
 
 from atc_env.airspace import Airspace
-from atc_env.routing import RoutingGrid
+from atc_env.routing import RoutingGrid, key_level_nb
 from atc_env.dynamics import DubinsAirplane
-from atc_env.grid import EMPTY_KEY, KEY_OFFSET, LEVEL_SHIFT, LEVEL_SPAN
+from atc_env.grid import EMPTY_KEY, KEY_OFFSET, LEVEL_SHIFT
 from atc_env.units import TWO_PI, wrap, wrap_angle
 from planners.heuristics.region import goal_box
 from planners.heuristics.tables import (
@@ -320,8 +320,7 @@ def _cheapest_by_column_and_bin(
         part = np.full((shape[0], shape[1], bins), float(default))
         _scatter_min(
             part,
-            routing.table_keys,
-            routing.table_rows,
+            routing.row_keys(),
             routing.weights,
             ratio,
             float(rho[3]),
@@ -337,28 +336,26 @@ def _cheapest_by_column_and_bin(
 
 
 @numba.njit(cache=True)
-def _scatter_min(out, table_keys, table_rows, weights, ratio, rho_phi, i0, j0, level, factor):
-    """One pass over the routing table (keys unpacked as `atc_env.grid.unpack_level_keys` does),
-    level `level`'s cells only: a cell factor[0] base cells wide covers columns
-    (i f) // ratio .. (i f + f - 1) // ratio, and its bearing interval, base cells
-    p f .. p f + f - 1 ([p f rho, (p f + f) rho) within [-pi, pi)), meets bins m_lo..m_hi."""
+def _scatter_min(out, row_keys, weights, ratio, rho_phi, i0, j0, level, factor):
+    """One pass over the routing cost's rows (`RoutingGrid.row_keys`, keys unpacked as
+    `atc_env.grid.unpack_level_keys` does), level `level`'s cells only: a cell factor[0] base
+    cells wide covers columns (i f) // ratio .. (i f + f - 1) // ratio, and its bearing
+    interval, base cells p f .. p f + f - 1 ([p f rho, (p f + f) rho) within [-pi, pi)), meets
+    bins m_lo..m_hi."""
     nx, ny, bins = out.shape
     beta = 2.0 * math.pi / bins
-    for n in range(table_keys.shape[0]):
-        key = table_keys[n]
-        if key == EMPTY_KEY:
+    for n in range(row_keys.shape[0]):
+        key = row_keys[n]
+        if key == EMPTY_KEY or key_level_nb(key) != level:
             continue
-        p = (key & 0xFFFF) - KEY_OFFSET
-        if ((p + LEVEL_SPAN // 2) >> LEVEL_SHIFT) != level:
-            continue
-        p -= level << LEVEL_SHIFT
+        p = (key & 0xFFFF) - KEY_OFFSET - (level << LEVEL_SHIFT)
         i = ((key >> 48) & 0xFFFF) - KEY_OFFSET
         j = ((key >> 32) & 0xFFFF) - KEY_OFFSET
         lo = max(p * factor[3] * rho_phi, -math.pi)
         hi = min((p * factor[3] + factor[3]) * rho_phi, math.pi)
         m_lo = max(int(math.floor((lo + math.pi) / beta)), 0)
         m_hi = min(int(math.ceil((hi + math.pi) / beta)) - 1, bins - 1)
-        w = max(weights[table_rows[n]], 0.0)
+        w = max(weights[n], 0.0)
         for ci in range(
             i * factor[0] // ratio - i0, (i * factor[0] + factor[0] - 1) // ratio - i0 + 1
         ):

@@ -9,7 +9,8 @@ import pytest
 
 from atc_env.costs import Cost, cost_rates_nb
 from atc_env.grid import Grid, key_levels, pack_level_cells, unpack_level_keys
-from atc_env.routing import CoarseLevel, RoutingGrid, level_cells
+from atc_env.routing import CoarseLevel, RoutingGrid
+from atc_env.routing_map import level_cells
 
 BASE = Grid((500.0, 500.0, 250.0, 0.25))
 LEVELS = (
@@ -150,3 +151,36 @@ def test_level_cells_lists_every_weighted_cell_once():
 def test_bad_levels_are_named(bad, match):
     with pytest.raises(ValueError, match=match):
         CoarseLevel(**{"factor": (2, 2, 2, 2), "default": 1.0, **bad})
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_level_extremes_are_each_levels_smallest_and_largest_value(seed):
+    """`level_extremes` (one compiled pass over the slots) against the dict oracle of the
+    weights by level: max(w, 0) at each level's smallest and largest, negative weights read as
+    0; the bounds are the sums over levels with the defaults. A frozen grid keeps its answer, a
+    grid over a caller's array sees in-place changes."""
+    rng = np.random.default_rng(seed)
+    routing, oracle = _levelled_grid(rng, _states(rng, 2_000))
+    smallest, largest = routing.level_extremes()
+    for level in range(routing.n_levels):
+        values = [max(w, 0.0) for (lv, _), w in oracle.items() if lv == level]
+        assert smallest[level] == min(values) and largest[level] == max(values)
+    assert routing.cheapest_rate() == pytest.approx(
+        sum(min(d, s) for d, s in zip(routing.defaults, smallest)), abs=1e-12
+    )
+    assert routing.largest_rate() == pytest.approx(
+        sum(max(d, v) for d, v in zip(routing.defaults, largest)), abs=1e-12
+    )
+    routing.weights[:] = 1000.0  # a caller's array, changed in place: the next answer follows
+    assert routing.largest_rate() == pytest.approx(1000.0 * routing.n_levels)
+    frozen = RoutingGrid.frozen(
+        routing.table_keys.copy(),
+        routing.table_rows.copy(),
+        rng.uniform(-2.0, 8.0, routing.weights.shape[0]),
+        BASE,
+        50.0,
+        LEVELS,
+    )
+    assert frozen.level_extremes() is frozen.level_extremes()  # computed once
+    empty = RoutingGrid.from_weights(np.zeros(0, dtype=np.int64), np.zeros(0), grid=BASE)
+    assert empty.cheapest_rate() == empty.largest_rate() == empty.default
