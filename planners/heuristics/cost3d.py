@@ -34,6 +34,7 @@ from planners.heuristics.tables import (
     multiple_of,
     nested_count,
     routing_digest,
+    side_by_side,
     square_cell_side,
 )
 
@@ -126,8 +127,10 @@ def cost_to_go(
     box_lo, box_hi = goal_box(goal, tol)
     goal_lo = np.floor(box_lo / cell).astype(np.int64) - origin
     goal_hi = np.floor(box_hi / cell).astype(np.int64) - origin
-    values = _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece)
-    guide = _backward_dijkstra(unit, goal_lo, goal_hi, kz, a, False)
+    values, guide = side_by_side(
+        lambda: _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece),
+        lambda: _backward_dijkstra(unit, goal_lo, goal_hi, kz, a, False),
+    )
     result = CostToGo(values, origin, cell, guide)
     _CACHE.put(key, result)
     return result
@@ -216,7 +219,7 @@ def _scatter_cheapest(row_keys, weights, ratio, origin, cheapest, count, level, 
                         count[ci, cj, ck] += 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _backward_dijkstra(unit, goal_lo, goal_hi, kz, piece, dilate=True):
     """(nx, ny, nz) cell costs -> (nx, ny, nz) lower bounds of the cost to the goal
     (`dilate` False: each piece priced at its own cell, an estimate instead of a bound)."""

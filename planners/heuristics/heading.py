@@ -52,6 +52,7 @@ from planners.heuristics.tables import (
     dijkstra_push,
     nested_count,
     routing_digest,
+    side_by_side,
     square_cell_side,
 )
 
@@ -148,9 +149,12 @@ def heading_cost_to_go(
         routing, a, bins, origin, shape, digest
     )  # (nx, ny, bins)
     charged = _charged_metres(PIECE_FRACTION * a, model)
-    piece = _piece_lower_bounds(cheapest, swept, spread, charged)
-    values = _backward_dijkstra(piece, ends, spread, sources)
-    guide = _backward_dijkstra(PIECE_FRACTION * a * (1.0 + cheapest), ends, spread, sources)
+    values, guide = side_by_side(
+        lambda: _backward_dijkstra(
+            _piece_lower_bounds(cheapest, swept, spread, charged), ends, spread, sources
+        ),
+        lambda: _backward_dijkstra(PIECE_FRACTION * a * (1.0 + cheapest), ends, spread, sources),
+    )
     result = HeadingCostToGo(values, guide, origin, a, bins)
     _CACHE.put(key, result)
     return result
@@ -369,7 +373,7 @@ def _scatter_min(out, row_keys, weights, ratio, rho_phi, i0, j0, level, factor):
                         out[ci, cj, m] = w
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _piece_lower_bounds(cheapest, swept, spread, charged):
     """(nx, ny, bins): charged x (1 + cheapest J_a over the piece's footprint and bearing bins)."""
     nx, ny, nb = cheapest.shape
@@ -396,7 +400,7 @@ def _piece_lower_bounds(cheapest, swept, spread, charged):
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _backward_dijkstra(piece, ends, spread, sources):
     """h(C) = piece(C) + min over successors h(C'); h = 0 on sources.  -> (nx, ny, bins)
 

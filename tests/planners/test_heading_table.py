@@ -143,3 +143,35 @@ def test_heading_table_sees_the_wrong_way_along_a_corridor():
     assert 0.8 * 40_000 <= h_east <= 40_000
     # westbound: the turn back takes at least pi R of flight, some of it at 101 per metre
     assert h_west > h_east + 10 * 40_000
+
+
+def test_tables_built_on_two_threads_equal_the_serial_build(monkeypatch, lfpg_arrivals):
+    """Each table's bound and guide run side by side (`tables.side_by_side`, one of them on a
+    helper thread): the arrays equal those of the same Dijkstras one after the other, for the
+    heading table and the 3-D one, under a routing cost on real tracks."""
+    import planners.heuristics.cost3d as cost3d
+    import planners.heuristics.heading as heading
+    from planners.corridor import corridor_cost
+    from planners.heuristics.tables import clear_table_caches
+
+    routing = corridor_cost(lfpg_arrivals[:12]).routing
+    goals = [f.states[-1] for f in lfpg_arrivals[:3]]
+    starts = [f.states[0] for f in lfpg_arrivals[:3]]
+
+    def build():
+        clear_table_caches()
+        out = []
+        for start, goal in zip(starts, goals):
+            h = heading_cost_to_go(routing, goal, TOL, MODEL)
+            c = cost_to_go(routing, goal, TOL, start, MODEL)
+            out.append((h.values, h.guide, c.values, c.guide))
+        return out
+
+    threaded = build()
+    for module in (heading, cost3d):
+        monkeypatch.setattr(module, "side_by_side", lambda first, second: (first(), second()))
+    serial = build()
+    for got, want in zip(threaded, serial):
+        for a, b in zip(got, want):
+            np.testing.assert_array_equal(a, b)
+    assert np.isfinite(threaded[0][0]).any() and (threaded[0][1] > 0).any()  # real tables
