@@ -247,7 +247,7 @@ def separation_rate_nb(x, y, z, t, sep_params, clock, positions) -> float:
     return total
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def cost_rate_nb(
     x, y, z, phi, t, route_params, cell_keys, cell_values, sep_params, clock, positions
 ) -> float:
@@ -260,7 +260,7 @@ def cost_rate_nb(
     return j
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _separation_many(states, times, sep_params, clock, positions):
     out = np.empty(states.shape[0])
     for n in range(states.shape[0]):
@@ -270,7 +270,7 @@ def _separation_many(states, times, sep_params, clock, positions):
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def cost_rates_nb(
     states, times, route_params, cell_keys, cell_values, sep_params, clock, positions
 ):

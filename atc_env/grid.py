@@ -63,7 +63,7 @@ def hash_key(key: np.int64, mask: np.int64) -> np.int64:
     return np.int64(h & np.uint64(mask))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def lookup_rows(table_keys: np.ndarray, table_rows: np.ndarray, keys: np.ndarray) -> np.ndarray:
     """Rows of `keys` in an open-addressing table; -1 where a key is absent.  (N,) -> (N,)"""
     mask = np.int64(table_keys.shape[0] - 1)
@@ -96,7 +96,7 @@ def lookup_row(
     return table_rows[slot] if slot >= 0 else np.int64(-1)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _insert(table_keys, table_rows, keys, next_row):
     """Insert keys not yet present; return their rows and the new row count."""
     mask = np.int64(table_keys.shape[0] - 1)

@@ -347,7 +347,7 @@ def empty_cell_table() -> np.ndarray:
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _row_keys(table_keys, table_rows, n_rows):
     """(R,) the key each slot holds, at its row (EMPTY_KEY where no slot names the row)."""
     out = np.full(n_rows, EMPTY_KEY, dtype=np.int64)
@@ -363,7 +363,7 @@ def key_level_nb(key) -> int:
     return (((key & 0xFFFF) - KEY_OFFSET) + LEVEL_SPAN // 2) >> LEVEL_SHIFT
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _level_extremes(row_keys, weights, n_levels):
     """(smallest, largest) max(w, 0) per level over the rows that hold a cell.  -> (L,), (L,)"""
     smallest = np.full(n_levels, np.inf)
@@ -379,7 +379,7 @@ def _level_extremes(row_keys, weights, n_levels):
     return smallest, largest
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _fill_cell_table(table_keys, table_rows, weights, table, values):
     """One pass over the slots (`values` is `table` seen as float64); max(w, 0) as np.maximum
     has it (NaN stays NaN)."""

@@ -140,7 +140,7 @@ def cpa_pairs(
     return Prediction(out[0], out[1], out[2], out[3], out[4], out[5] != 0.0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _cpa_many(d, w, lookahead, min_xy, min_z, out):
     """The closed form per pair (rows of d, w); out (6, N): t_cpa, d_cpa, dz_cpa, t_in, t_out,
     conflict."""
@@ -159,7 +159,7 @@ def _cpa_many(d, w, lookahead, min_xy, min_z, out):
         )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _cpa_grid(pa, va, pb, vb, lookahead, min_xy, min_z, out):
     for m in range(pa.shape[0]):
         for n in range(pb.shape[0]):

@@ -13,7 +13,8 @@ Parts:
 - speed: one fixed problem (LFPG arrival 0, path length only, one weighted-A* pass at eps 2)
   run by the compiled search and by tests/reference_search.python_astar (the same algorithm in
   plain Python) for the same number of expansions, in this process; prints expansions/s of
-  both and the ratio, then the compiled search's steady rate over a long run.
+  both and the ratio, then the compiled search's steady rate over a long run, under path length
+  and (with a model at --model) under its learned cost.
 - arrivals: every embedded LFPG arrival planned from its first to its last recorded state.
   The time-out fraction at a budget B is the fraction whose first solution took longer than
   B; the first pass does not depend on the budget, so one run per arrival, stopped at its
@@ -57,7 +58,9 @@ def _reference():
     return module
 
 
-def bench_speed(flights, n_python: int, n_long: int) -> None:
+def bench_speed(flights, n_python: int, n_long: int, learned=None) -> None:
+    """Compiled against plain Python on the fixed problem, then the compiled search's steady
+    rate there under path length and, with `learned` (a trained model's cost), under it."""
     f = flights[0]
     start, goal = f.states[0], f.states[-1]
     plan(start, goal, time_limit=None, max_expansions=10)  # compile / load the cache
@@ -87,15 +90,26 @@ def bench_speed(flights, n_python: int, n_long: int) -> None:
         f"  ratio        : {(r.expansions / nb_wall) / (py_exp / py_wall):.1f}x wall, "
         f"{(r.expansions / nb_cpu) / (py_exp / py_cpu):.1f}x CPU"
     )
-    # 1M expansions: eps 1 on the same problem runs that far (about 8 records an expansion,
-    # so max_records above the default). The first run maps fresh pages, the second reuses the
-    # thread's search memory (planners.search.memory._Buffers), as every plan after the first does.
+    _long_runs(start, goal, n_long, None, "path length")
+    if learned is not None:
+        plan(start, goal, learned, time_limit=None, max_expansions=10)  # its tables, once
+        _long_runs(start, goal, n_long, learned, "learned cost")
+
+
+def _long_runs(start, goal, n_long: int, cost, label: str) -> None:
+    """The steady rate: `n_long` expansions at eps 1 on the fixed problem, twice.
+
+    1M expansions: eps 1 on this problem runs that far (about 8 records an expansion, so
+    max_records above the default). The first run maps fresh pages, the second reuses the
+    thread's search memory (planners.search.memory._Buffers), as every plan after the first
+    does. Under a learned cost the heuristic's tables are cached by the call before."""
     for run in ("first", "second"):
         t = time.perf_counter()
         c = time.process_time()
         r = plan(
             start,
             goal,
+            cost,
             time_limit=None,
             max_expansions=n_long,
             eps_initial=1.0,
@@ -104,7 +118,7 @@ def bench_speed(flights, n_python: int, n_long: int) -> None:
         )
         wall, cpu = time.perf_counter() - t, time.process_time() - c
         print(
-            f"  long run eps 1 ({run}): {r.expansions:,} expansions in {wall:.2f} s: "
+            f"  long run eps 1, {label} ({run}): {r.expansions:,} expansions in {wall:.2f} s: "
             f"{r.expansions / wall:,.0f}/s wall, "
             f"{r.expansions / cpu:,.0f}/s CPU ({r.status})"
         )
@@ -374,7 +388,7 @@ def main() -> None:
         "--part", choices=("speed", "arrivals", "anytime", "heldout", "share", "all"), default="all"
     )
     parser.add_argument(
-        "--model", default="runs/lfpg", help="a trained model folder (part heldout)"
+        "--model", default="runs/lfpg", help="a trained model folder (parts speed, heldout)"
     )
     parser.add_argument("--budgets", type=float, nargs="+", default=[1.0, 5.0, 30.0])
     parser.add_argument("--full-budget", type=float, default=5.0)
@@ -390,7 +404,12 @@ def main() -> None:
     args = parser.parse_args()
     flights = load_arrivals("LFPG")[:: args.stride]
     if args.part in ("speed", "all"):
-        bench_speed(flights, args.python_expansions, args.long_expansions)
+        learned = None
+        if (Path(args.model) / "cost.json").exists():
+            from irl import load_cost
+
+            learned = load_cost(args.model)
+        bench_speed(flights, args.python_expansions, args.long_expansions, learned)
     if args.part in ("arrivals", "all"):
         bench_arrivals(flights, sorted(args.budgets))
     if args.part in ("anytime", "all"):

@@ -55,7 +55,8 @@ SCALE_BATCH = 16
 
 
 def warm(pool: Workers, flight) -> float:
-    """Start the Ray workers and load the planner in each (seconds): not part of an epoch."""
+    """Start the workers and load the planner in each (seconds; threads: nothing to start):
+    not part of an epoch."""
     start = time.perf_counter()
     item = plan_item(flight, EPOCH.planner.replace(max_expansions=20_000))
     pool.map(plan_task, [item] * 4, shared=None)

@@ -181,7 +181,7 @@ class RoutingCost(nn.Module):
         )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _distinct_rows(rows: np.ndarray, mark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Distinct rows in order of first appearance, and each entry's position among them.
 

@@ -99,7 +99,7 @@ def frechet_distance(
     return float(_frechet(np.vstack([plan[:1, :3], a[:, :3]]), np.vstack([rec[:1, :3], b[:, :3]])))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _frechet(p, q):
     """The dynamic programme of the discrete Frechet distance, one row at a time.  (n, 3), (m, 3)"""
     n, m = p.shape[0], q.shape[0]

@@ -1,11 +1,16 @@
-"""Fan-out of independent plans: in this process (one worker) or on Ray (a local instance or a
-cluster).
+"""Fan-out of independent plans: in this process (one worker, or threads), or on Ray (a
+cluster, or a local Ray instance).
 
 `Workers(n, address)` is the one object the trainer and the evaluation hand their plans to;
 `map(fn, items, shared=...)` returns `[fn(item, shared) for item in items]` in input order,
-whichever worker finished first. On Ray, `shared` (the cost snapshot: routing arrays of
-megabytes once trained) goes into the object store once per call, not once per task, and each
-task carries only its own small item (a start, a goal, a time).
+whichever worker finished first. `n > 1` without an address runs the plans on `n` threads of
+this process: the search kernel releases the GIL (`planners.search.kernels.improve`, compiled
+`nogil`), each thread keeps its own search memory, and the cost snapshot and the heuristic
+tables built from it are shared in memory, so nothing is started, imported or copied
+(docs/scale-out.md, "Workers on one machine"). With `address`, Ray: `shared` (the cost
+snapshot: routing arrays of megabytes once trained) goes into the object store once per call,
+not once per task, and each task carries only its own small item (a start, a goal, a time);
+`address="local"` starts a Ray instance of `n` CPUs here.
 
 Results do not depend on the backend or the number of workers: a plan is a pure function of its
 inputs when the expansion budget binds (`planners.search.config.PlannerConfig`), and every
@@ -26,7 +31,7 @@ from __future__ import annotations
 import os
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from typing import Any, Callable, Sequence
 
 from atc_env.errors import InputError
@@ -39,9 +44,7 @@ def require_ray():
     try:
         import ray
     except ImportError:
-        raise InputError(
-            f"--workers > 1 and --ray-address need Ray, which is not installed: {RAY_HINT}"
-        ) from None
+        raise InputError(f"--ray-address needs Ray, which is not installed: {RAY_HINT}") from None
     return ray
 
 
@@ -54,10 +57,14 @@ class Shared:
         self.ref = ref
 
 
+LOCAL_RAY = "local"  # the address that starts a Ray instance of `n` CPUs in this process
+
+
 class Workers:
-    """Where plans run. `n=1` without an address: in this process, no Ray. Otherwise Ray: a local
-    instance with `n` CPUs started on first use (and stopped by `close`), or with `address` the
-    cluster there (`ray start --head`, then `--ray-address HOST:6379`; its CPUs set the fan-out)."""
+    """Where plans run. Without an address: in this process, `n` at once on threads (`n=1`: in
+    the calling thread). With `address`, Ray: the cluster there (`ray start --head`, then
+    `--ray-address HOST:6379`; its CPUs set the fan-out), or with "local" an instance of `n` CPUs
+    started on first use (and stopped by `close`)."""
 
     def __init__(self, n: int = 1, address: str | None = None) -> None:
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
@@ -71,6 +78,7 @@ class Workers:
         self._ray = None  # the ray module once started
         self._owned = False  # True when this object started the instance (and so stops it)
         self._remote: dict[Callable, Any] = {}
+        self._threads: ThreadPoolExecutor | None = None  # the in-process workers, once started
         self._lock = threading.Lock()  # `together` calls `map` from several threads
         self._running = 0  # tasks of this object's `map` calls on the workers now
         if self.uses_ray:
@@ -78,7 +86,12 @@ class Workers:
 
     @property
     def uses_ray(self) -> bool:
-        return self.n > 1 or self.address is not None
+        return self.address is not None
+
+    @property
+    def parallel(self) -> bool:
+        """Whether plans run anywhere but in the calling thread, one after the other."""
+        return self.n > 1 or self.uses_ray
 
     def __enter__(self) -> "Workers":
         return self
@@ -98,7 +111,7 @@ class Workers:
             # A local instance's workers inherit this process's environment (PYTHONPATH, a source
             # checkout); a cluster's machines need the package installed (docs/scale-out.md,
             # "On a cluster").
-            if self.address is not None:
+            if self.address != LOCAL_RAY:
                 ray.init(address=self.address, log_to_driver=False)
             else:
                 # Ray runs workers at nice 15; plans are this job's main work, and on a shared
@@ -117,19 +130,32 @@ class Workers:
         background: bool = False,
         each: Callable[[], Any] | None = None,
     ) -> list:
-        """[fn(item, shared) for item in items], in input order. `fn` must be a module-level
-        function (Ray ships it by reference). `background`: these tasks only go to workers the
-        other calls running `together` with this one leave free (they go first). `each`: called
-        here once per finished task (a progress bar)."""
+        """[fn(item, shared) for item in items], in input order. On Ray `fn` must be a
+        module-level function (Ray ships it by reference). `background`: these tasks only go to
+        workers the other calls running `together` with this one leave free (they go first).
+        `each`: called here once per finished task (a progress bar)."""
         items = list(items)
         each = each or (lambda: None)
-        if not self.uses_ray or len(items) == 0:
+        if not self.parallel or len(items) == 0:
             value = shared.value if isinstance(shared, Shared) else shared
             results = []
             for item in items:
                 results.append(fn(item, value))
                 each()
             return results
+        return self._gather(
+            self._submitter(fn, shared), items, self.slots if background else None, each
+        )
+
+    def _submitter(self, fn: Callable, shared: Any) -> Callable[[Any], Any]:
+        """item -> a `concurrent.futures.Future` of fn(item, shared) on a worker."""
+        if not self.uses_ray:
+            with self._lock:
+                if self._threads is None:
+                    self._threads = ThreadPoolExecutor(self.n, thread_name_prefix="workers")
+                threads = self._threads
+            value = shared.value if isinstance(shared, Shared) else shared
+            return lambda item: threads.submit(fn, item, value)
         ray = self._start()
         with self._lock:
             remote = self._remote.get(fn)
@@ -138,14 +164,15 @@ class Workers:
         ref = self.share(
             shared
         ).ref  # once per call (or once per `share`): every task reads the same object
-        return self._gather(remote, items, ref, self.slots if background else None, each)
+        return lambda item: remote.remote(item, ref).future()
 
-    def _gather(self, remote, items: list, ref, slots: int | None, each: Callable[[], Any]) -> list:
+    def _gather(
+        self, submit: Callable, items: list, slots: int | None, each: Callable[[], Any]
+    ) -> list:
         """Submit the tasks (all at once, or while fewer than `slots` of this object's tasks
         run) and collect their results in input order."""
-        ray = self._ray
         results: list = [None] * len(items)
-        running: dict = {}  # task -> its index
+        running: dict = {}  # future -> its index
         waiting = list(enumerate(items))[::-1]  # popped from the end: input order
         try:
             while waiting or running:
@@ -153,19 +180,21 @@ class Workers:
                     free = len(waiting) if slots is None else slots - self._running
                     for _ in range(min(free, len(waiting))):
                         k, item = waiting.pop()
-                        running[remote.remote(item, ref)] = k
+                        running[submit(item)] = k
                         self._running += 1
                 if not running:
                     time.sleep(0.05)  # every worker busy with the other calls' tasks
                     continue
-                finished, _ = ray.wait(
-                    list(running), num_returns=1, timeout=None if slots is None else 0.1
+                finished, _ = wait(
+                    list(running),
+                    timeout=None if slots is None else 0.1,
+                    return_when=FIRST_COMPLETED,
                 )
                 for task in finished:
                     k = running.pop(task)
                     with self._lock:
                         self._running -= 1
-                    results[k] = ray.get(task)
+                    results[k] = task.result()
                     each()
         finally:  # on an error, what still runs no longer counts against the other calls
             with self._lock:
@@ -175,7 +204,7 @@ class Workers:
     @property
     def slots(self) -> int:
         """How many plans can run at once: `n`, or the cluster's CPUs when joined to one."""
-        if self.address is None:
+        if self.address in (None, LOCAL_RAY):
             return self.n
         return max(1, int(self._start().cluster_resources().get("CPU", 1)))
 
@@ -190,25 +219,31 @@ class Workers:
         return Shared(value, self._start().put(value))
 
     def together(self, *calls: Callable[[], Any]) -> list:
-        """[call() for call in calls], side by side when on Ray (each in a thread of this process
-        whose `map` calls share the workers), one after the other otherwise. Each call must be
+        """[call() for call in calls], side by side when the plans run in parallel (each in a
+        thread of this process whose `map` calls share the workers), one after the other
+        otherwise. Each call must be
         independent of the others; results come back in the given order, and the first error
         is raised."""
-        if not self.uses_ray or len(calls) < 2:
+        if not self.parallel or len(calls) < 2:
             return [call() for call in calls]
-        self._start()
+        if self.uses_ray:
+            self._start()
         with ThreadPoolExecutor(max_workers=len(calls)) as threads:
             futures = [threads.submit(call) for call in calls]
             return [f.result() for f in futures]
 
     def ready(self) -> int:
         """Start the workers now (Ray starts them on first use, a few seconds each) -> how many
-        answered."""
+        answered (threads: `n`, started on first use in no time)."""
         if not self.uses_ray:
-            return 1
+            return self.n
         return len(set(self.map(_worker_pid, [0.5] * self.n)))
 
     def close(self) -> None:
+        with self._lock:
+            threads, self._threads = self._threads, None
+        if threads is not None:
+            threads.shutdown(wait=True)
         if self._ray is not None and self._owned:
             self._ray.shutdown()
         self._ray = None

@@ -72,7 +72,7 @@ def cross_validate(command: CrossvalCommand, airport, out: Path, quiet: bool) ->
         with tqdm(
             total=command.folds, desc=f"crossval {airport.icao}", unit="fold", disable=quiet
         ) as bar:
-            inner_quiet = quiet or pool.uses_ray  # workers' bars would interleave
+            inner_quiet = quiet or pool.parallel  # workers' bars would interleave
             results = pool.map(run_fold, [(*item, inner_quiet) for item in items], each=bar.update)
     plain = {
         limit: [

@@ -107,10 +107,11 @@ class TrainCommand(Source):
     seed: int = 0  # seed of the held-out split and of every epoch's order and noise
     resume: bool = False  # continue the run in --out from its last checkpoint (keeps its config)
     overwrite: bool = False  # replace the model or run already in --out
-    # Plans at once (1: in this process; more start a local Ray instance); results do not change.
+    # Plans at once (1: one after the other; more: on threads of this process); results do not
+    # change.
     workers: int = 1
-    # Join a running Ray cluster (`ray start --head`; HOST:6379 or auto) instead of a local
-    # instance.
+    # Plan on Ray instead: a running cluster (`ray start --head`; HOST:6379 or auto), or "local"
+    # for a Ray instance of --workers CPUs started here.
     ray_address: str | None = None
     # the training hyperparameters (irl.config)
     train: TrainConfig = field(default_factory=TrainConfig)
@@ -130,10 +131,11 @@ class EvaluateCommand(Command):
     max_flights: int | None = None
     # also plan the held-out flights in sequence and count losses of separation
     separation: bool = True
-    # Plans at once (1: in this process; more start a local Ray instance); results do not change.
+    # Plans at once (1: one after the other; more: on threads of this process); results do not
+    # change.
     workers: int = 1
-    # Join a running Ray cluster (`ray start --head`; HOST:6379 or auto) instead of a local
-    # instance.
+    # Plan on Ray instead: a running cluster (`ray start --head`; HOST:6379 or auto), or "local"
+    # for a Ray instance of --workers CPUs started here.
     ray_address: str | None = None
 
 
@@ -180,11 +182,11 @@ class CrossvalCommand(Source):
     plain_call: tuple[float, ...] = (1.0, 5.0)
     # also plan each fold's held-out flights in sequence and count losses of separation
     separation: bool = False
-    # Folds trained at once (1: one after the other in this process; more start a local Ray
-    # instance, one fold a worker); results do not change.
+    # Folds trained at once (1: one after the other; more: on threads of this process, one fold
+    # a worker); results do not change.
     workers: int = 1
-    # Join a running Ray cluster (`ray start --head`; HOST:6379 or auto) instead of a local
-    # instance.
+    # Train the folds on Ray instead: a running cluster (`ray start --head`; HOST:6379 or auto),
+    # or "local" for a Ray instance of --workers CPUs started here.
     ray_address: str | None = None
     # the training hyperparameters of every fold (irl.config)
     train: TrainConfig = field(default_factory=TrainConfig)

@@ -53,7 +53,7 @@ from planners.search.arastar import check_cost, planner_config
 GAP_CAP = 8.0  # log(1 + gap / L) above this (a gap of ~3,000 straight primitives) is clipped
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def values_nb(states, hp, guide, guide3d):
     """V at each state (cost units): max(the tables' guides, cheapest rate x metres to fly).
     (N, 4) -> (N,)"""

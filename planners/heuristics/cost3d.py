@@ -186,7 +186,7 @@ _CACHE = TableCache(32)
 _WHOLE = TableCache(2)  # ~9 MB each: the current snapshot and the one before
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _scatter_cheapest(row_keys, weights, ratio, origin, cheapest, count, level, factor):
     """Per coarse cell: the smallest max(w, 0) of routing level `level`'s cells that meet it, and
     how many meet it (one pass over the routing cost's rows, `RoutingGrid.row_keys`; keys as

@@ -65,7 +65,7 @@ def _mod2pi(x: float) -> float:
     return m
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def dubins_car_length_nb(
     x0: float, y0: float, phi0: float, x1: float, y1: float, phi1: float, radius: float
 ) -> float:
@@ -148,7 +148,7 @@ def _planar_and_climb(x0, y0, z0, phi0, x1, y1, z1, phi1, speed, max_turn_rate, 
     return d_xy, dz, t_z
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def dubins_airplane_heuristic_nb(
     x0: float,
     y0: float,
@@ -176,7 +176,7 @@ def dubins_airplane_heuristic_nb(
     return math.hypot(speed * t_min, dz)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def dubins_airplane_lower_bound_nb(
     x0: float,
     y0: float,
@@ -201,7 +201,7 @@ def dubins_airplane_lower_bound_nb(
     return math.hypot(h, dz)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _car_lengths(starts: np.ndarray, goals: np.ndarray, radius: float) -> np.ndarray:
     out = np.empty(starts.shape[0])
     for i in range(starts.shape[0]):
@@ -211,7 +211,7 @@ def _car_lengths(starts: np.ndarray, goals: np.ndarray, radius: float) -> np.nda
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _airplane(
     starts: np.ndarray, goals: np.ndarray, speed: float, turn: float, climb: float, admissible: bool
 ) -> np.ndarray:

@@ -339,7 +339,7 @@ def _cheapest_by_column_and_bin(
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _scatter_min(out, row_keys, weights, ratio, rho_phi, i0, j0, level, factor):
     """One pass over the routing cost's rows (`RoutingGrid.row_keys`, keys unpacked as
     `atc_env.grid.unpack_level_keys` does), level `level`'s cells only: a cell factor[0] base

@@ -120,7 +120,7 @@ def dubins_heuristic(x, y, z, phi, hp):
     return d * hp[H_DUBINS_SCALE]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def full_heuristic(x, y, z, phi, hp, grid3d, heading):
     """The full heuristic: max of the cheap bounds and the Dubins bound."""
     return max(

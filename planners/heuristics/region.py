@@ -57,7 +57,7 @@ def region_target(
     return target, worst + margin
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _region_max(goal, tol, target, n_xy, n_z, n_phi, speed, turn, climb):
     worst = 0.0
     for i in range(n_xy):

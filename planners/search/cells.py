@@ -21,7 +21,7 @@ def home_slot(key, depth, timed, mask):
     return hash_key(mixed, mask)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def table_slot(table, rdepth, key, depth, timed, mask):
     """Slot of (key, depth) in the cell table: its record there, or the empty slot to use.
 

@@ -24,7 +24,7 @@ def _move(heap, dst, src):
     heap[dst, 2] = heap[src, 2]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def heap_push(heap, size, f, g, r):
     """Push record r with key f. Rows of `heap` are (f, g, record): a comparison reads one
     cache line instead of chasing the record index into the record arrays. The heap is 4-ary
@@ -43,7 +43,7 @@ def heap_push(heap, size, f, g, r):
     return size + 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def sift_down(heap, size, pos):
     f, g, r = heap[pos, 0], heap[pos, 1], heap[pos, 2]
     while True:
@@ -69,7 +69,7 @@ def sift_down(heap, size, pos):
     heap[pos, 2] = r
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def heap_pop(heap, size):
     """Remove the top; returns the new size (read the top before calling)."""
     size -= 1

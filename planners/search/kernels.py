@@ -65,7 +65,7 @@ from planners.search.slots import (
 from planners.search.sweeps import prefetch_held_records, sample_cells
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def improve(
     rs,
     rg,
@@ -141,7 +141,7 @@ def improve(
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _improve(
     rs,
     rg,

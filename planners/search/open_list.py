@@ -24,7 +24,7 @@ from planners.search.slots import (
 )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def next_pass(rg, rh, rlen, rflag, rclosed, heap, incons, ctr, fctr, eps, weight, reopen):
     """OPEN <- OPEN + INCONS re-keyed with the new eps and weight; CLOSED and INCONS emptied."""
     size = 0
@@ -54,7 +54,7 @@ def next_pass(rg, rh, rlen, rflag, rclosed, heap, incons, ctr, fctr, eps, weight
     fctr[F_WEIGHT] = weight
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def refresh_guides(rs, rlen, rflag, heap, incons, ctr, hp, guide, guide3d):
     """rlen of every record in OPEN and INCONS recomputed for the pass about to start (the
     guide switched on or off in hp); `next_pass` then keys them."""
@@ -68,7 +68,7 @@ def refresh_guides(rs, rlen, rflag, heap, incons, ctr, hp, guide, guide3d):
             rlen[r] = greedy_guide(rs[r, 0], rs[r, 1], rs[r, 2], rs[r, 3], hp, guide, guide3d)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def open_lower_bound(rg, rh, rflag, heap, incons, ctr):
     """min over OPEN and INCONS of g + h (inf when both are empty)."""
     best = np.inf

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from collections import Counter
 
 import numpy as np
@@ -145,3 +146,13 @@ def test_crossval_command_resumes_fold_by_fold(tmp_path):
     assert (
         main([*args[:4], "3", *args[5:]]) == 2
     )  # another number of folds into the same folder: refused
+    # two folds at once, on two threads of this process: the same models and pooled figures
+    side = tmp_path / "cv-two-workers"
+    assert main([args[0], "--out", str(side), *args[3:], "--workers", "2"]) == 0
+    for fold in range(2):
+        model = Path("fold-" + str(fold)) / "model" / "cost.npz"
+        assert (side / model).read_bytes() == (out / model).read_bytes()
+    assert (
+        json.loads((side / "metrics.json").read_text())["pooled"]["evaluation"]
+        == pooled["evaluation"]
+    )

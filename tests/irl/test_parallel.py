@@ -1,8 +1,10 @@
-"""irl.parallel on a local Ray instance (2 CPUs): training, resume and evaluation give the same
-results with 1 and 2 workers, on real LFPG arrivals; the fan-out helpers against plain loops.
+"""irl.parallel on 2 threads of this process and on a local Ray instance (2 CPUs): training,
+resume and evaluation give the same results with 1 and 2 workers, on real LFPG arrivals; the
+fan-out helpers against plain loops.
 
-One Ray instance serves the module (started by the first `Workers(2)`, stopped at teardown);
-the module runs in one xdist group (`--dist loadgroup`, Makefile) so a CI run starts one.
+One Ray instance serves the module (started by the first `Workers(2, address="local")`, stopped
+at teardown); the module runs in one xdist group (`--dist loadgroup`, Makefile) so a CI run
+starts one.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from irl.commands.options import EvaluateCommand, TrainCommand
 from irl.commands.train import run as train
 from irl.config import TRAINING_PLANNER, TrainConfig
 from irl.maxent import MaxEntTrainer
-from irl.parallel import Workers, _worker_pid, plan_item, plan_task, waves
+from irl.parallel import LOCAL_RAY, Workers, _worker_pid, plan_item, plan_task, waves
 from training_logs import comparable_log, tail  # tests/ is on sys.path
 
 pytestmark = pytest.mark.xdist_group("ray")
@@ -52,11 +54,19 @@ def _same_model(a, b):
     assert comparable_log(a) == comparable_log(b)
 
 
-@pytest.fixture(scope="module")
-def pool():
-    workers = Workers(2)
+@pytest.fixture(scope="module", params=["threads", "ray"])
+def pool(request):
+    """Two workers: threads of this process, or a local Ray instance."""
+    workers = Workers(2) if request.param == "threads" else Workers(2, address=LOCAL_RAY)
     yield workers
     workers.close()
+
+
+@pytest.fixture(scope="module")
+def threads():
+    """Two threads of this process (what `--workers 2` runs on)."""
+    with Workers(2) as workers:
+        yield workers
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +95,7 @@ def test_shared_handles_and_side_by_side_calls(pool, lfpg_arrivals):
     for handle in (
         once,
         Workers(1).share(cost),
-    ):  # one made without Ray is put when a Ray map needs it
+    ):  # one made without Ray is put when a Ray map needs it (threads read it as it is)
         again = pool.map(plan_task, [plan_item(flight, config)], shared=handle)[0]
         np.testing.assert_array_equal(again.actions, plain.actions)
     assert Workers(1).share(cost).value is cost
@@ -102,7 +112,7 @@ def test_shared_handles_and_side_by_side_calls(pool, lfpg_arrivals):
     assert Workers(1).together(lambda: signal.wait(0.1), signal.set) == [
         False,
         None,
-    ]  # in order, without Ray
+    ]  # in order, with one worker
     with pytest.raises(ZeroDivisionError):
         pool.together(lambda: 1, lambda: 1 / 0)
 
@@ -180,7 +190,7 @@ def _without_clock(value):
     return value
 
 
-def test_train_and_evaluate_commands_identical_with_one_and_two_workers(pool, tmp_path):
+def test_train_and_evaluate_commands_identical_with_one_and_two_workers(tmp_path):
     tiny = TrainConfig(
         epochs=2,
         warmup_epochs=1,
@@ -225,13 +235,16 @@ def test_bad_worker_settings_name_the_fix(tmp_path, capsys, monkeypatch):
     assert "stage_two_batch_size must be" in capsys.readouterr().err
     assert not (tmp_path / "m").exists()
     monkeypatch.setitem(sys.modules, "ray", None)  # as if ray were not installed
-    with pytest.raises(InputError, match=r"pip install -e '\.\[ray\]'"):
-        Workers(2)
-    assert Workers(1).map(plan_task, []) == []  # one worker needs no Ray
+    for address in (LOCAL_RAY, "auto"):
+        with pytest.raises(InputError, match=r"pip install -e '\.\[ray\]'"):
+            Workers(2, address=address)
+    assert Workers(1).map(plan_task, []) == []  # one worker needs no Ray, nor do threads:
+    with Workers(2) as two:
+        assert two.map(lambda item, shared: item + shared, [1, 2, 3], shared=10) == [11, 12, 13]
 
 
 def test_many_files_through_the_workers_give_the_same_flights(
-    pool, lfpg_arrivals, tmp_path, monkeypatch
+    threads, lfpg_arrivals, tmp_path, monkeypatch
 ):
     from atc_env.data import readers
 
@@ -239,7 +252,7 @@ def test_many_files_through_the_workers_give_the_same_flights(
     raw, _ = readers.read_table(readers.sample_path())
     for hour, part in raw.groupby(raw["timestamp"] // 3_600_000):
         part.to_parquet(tmp_path / f"states_{hour}.parquet")
-    flights = load_arrivals("LFPG", str(tmp_path / "states_*.parquet"), mapper=pool.map)
+    flights = load_arrivals("LFPG", str(tmp_path / "states_*.parquet"), mapper=threads.map)
     assert [(f.icao24, f.t0) for f in flights] == [(f.icao24, f.t0) for f in lfpg_arrivals]
     for f, g in zip(flights, lfpg_arrivals):
         np.testing.assert_array_equal(f.states, g.states)
