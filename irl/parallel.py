@@ -242,8 +242,8 @@ class Workers:
     def close(self) -> None:
         with self._lock:
             threads, self._threads = self._threads, None
-        if threads is not None:
-            threads.shutdown(wait=True)
+        if threads is not None:  # after an error or Ctrl-C: the queued plans are dropped,
+            threads.shutdown(wait=True, cancel_futures=True)  # the running ones end
         if self._ray is not None and self._owned:
             self._ray.shutdown()
         self._ray = None
