@@ -358,8 +358,12 @@ def _row_keys(table_keys, table_rows, n_rows):
 
 
 @numba.njit(cache=True, inline="always")
-def key_level_nb(key) -> int:
-    """The routing level of a packed key (`atc_env.grid.key_levels`, one key)."""
+def key_level_nb(key, n_levels) -> int:
+    """The routing level of a packed key of a grid of `n_levels` levels (`atc_env.grid.key_levels`,
+    one key). A one-level grid's keys are all level 0: its bearing cells may be finer than the
+    level tag allows (`RoutingGrid` checks that only with coarse levels), so they are not read."""
+    if n_levels == 1:
+        return 0
     return (((key & 0xFFFF) - KEY_OFFSET) + LEVEL_SPAN // 2) >> LEVEL_SHIFT
 
 
@@ -371,7 +375,7 @@ def _level_extremes(row_keys, weights, n_levels):
     for r in range(row_keys.shape[0]):
         if row_keys[r] == EMPTY_KEY:
             continue
-        level = key_level_nb(row_keys[r])
+        level = key_level_nb(row_keys[r], n_levels)
         w = weights[r]
         w = 0.0 if w < 0.0 else w
         smallest[level] = min(smallest[level], w)

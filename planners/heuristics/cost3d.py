@@ -173,6 +173,7 @@ def airspace_cheapest(
             cheapest,
             count,
             level,
+            routing.n_levels,
             factor[:3].copy(),
         )
         cheapest = np.where(count < per_cell, np.minimum(cheapest, default), cheapest)
@@ -187,7 +188,7 @@ _WHOLE = TableCache(2)  # ~9 MB each: the current snapshot and the one before
 
 
 @numba.njit(cache=True, nogil=True)
-def _scatter_cheapest(row_keys, weights, ratio, origin, cheapest, count, level, factor):
+def _scatter_cheapest(row_keys, weights, ratio, origin, cheapest, count, level, n_levels, factor):
     """Per coarse cell: the smallest max(w, 0) of routing level `level`'s cells that meet it, and
     how many meet it (one pass over the routing cost's rows, `RoutingGrid.row_keys`; keys as
     `atc_env.grid.unpack_level_keys` does). A level cell `factor` base cells wide covers base
@@ -195,7 +196,7 @@ def _scatter_cheapest(row_keys, weights, ratio, origin, cheapest, count, level, 
     nx, ny, nz = cheapest.shape
     for n in range(row_keys.shape[0]):
         key = row_keys[n]
-        if key == EMPTY_KEY or key_level_nb(key) != level:
+        if key == EMPTY_KEY or key_level_nb(key, n_levels) != level:
             continue
         i = ((key >> 48) & 0xFFFF) - KEY_OFFSET
         j = ((key >> 32) & 0xFFFF) - KEY_OFFSET

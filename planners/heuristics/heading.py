@@ -331,6 +331,7 @@ def _cheapest_by_column_and_bin(
             origin[0],
             origin[1],
             level,
+            routing.n_levels,
             factor.copy(),
         )
         out = part if out is None else out + part
@@ -340,7 +341,7 @@ def _cheapest_by_column_and_bin(
 
 
 @numba.njit(cache=True, nogil=True)
-def _scatter_min(out, row_keys, weights, ratio, rho_phi, i0, j0, level, factor):
+def _scatter_min(out, row_keys, weights, ratio, rho_phi, i0, j0, level, n_levels, factor):
     """One pass over the routing cost's rows (`RoutingGrid.row_keys`, keys unpacked as
     `atc_env.grid.unpack_level_keys` does), level `level`'s cells only: a cell factor[0] base
     cells wide covers columns (i f) // ratio .. (i f + f - 1) // ratio, and its bearing
@@ -350,7 +351,7 @@ def _scatter_min(out, row_keys, weights, ratio, rho_phi, i0, j0, level, factor):
     beta = 2.0 * math.pi / bins
     for n in range(row_keys.shape[0]):
         key = row_keys[n]
-        if key == EMPTY_KEY or key_level_nb(key) != level:
+        if key == EMPTY_KEY or key_level_nb(key, n_levels) != level:
             continue
         p = (key & 0xFFFF) - KEY_OFFSET - (level << LEVEL_SHIFT)
         i = ((key >> 48) & 0xFFFF) - KEY_OFFSET

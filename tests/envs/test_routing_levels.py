@@ -184,3 +184,19 @@ def test_level_extremes_are_each_levels_smallest_and_largest_value(seed):
     assert frozen.level_extremes() is frozen.level_extremes()  # computed once
     empty = RoutingGrid.from_weights(np.zeros(0, dtype=np.int64), np.zeros(0), grid=BASE)
     assert empty.cheapest_rate() == empty.largest_rate() == empty.default
+
+
+def test_a_one_level_grid_with_fine_bearing_cells_reads_every_key_as_level_0():
+    """A one-level grid may have bearing cells finer than the coarse levels' tag allows (2 pi /
+    1024 rad): its extremes are every weight's, not those of a misread level."""
+    grid = Grid((500.0, 500.0, 250.0, 0.002))  # 3,142 bearing cells
+    rng = np.random.default_rng(5)
+    states = _states(rng, 500)
+    keys = np.unique(grid.key(states))
+    weights = rng.uniform(-1.0, 9.0, keys.shape[0])
+    routing = RoutingGrid.from_weights(keys, weights, grid=grid, default=50.0)
+    assert (key_levels(keys) != 0).any()  # the tag would misread them
+    smallest, largest = routing.level_extremes()
+    assert smallest.shape == (1,)
+    assert smallest[0] == np.maximum(weights, 0).min() and largest[0] == weights.max()
+    assert routing.cheapest_rate() == np.maximum(weights, 0).min()
