@@ -248,15 +248,35 @@ def pack_level_cells(level: int, cells: np.ndarray) -> np.ndarray:
     return pack_cells(c)
 
 
-def key_levels(keys: np.ndarray) -> np.ndarray:
-    """The routing level of each key (`pack_level_cells`).  (...) -> (...) int64"""
-    phi = (np.asarray(keys, dtype=np.int64) & 0xFFFF) - KEY_OFFSET
+# The level of a key of a grid of `n_levels` levels. A one-level grid's keys are all level 0:
+# without coarse levels its bearing cells may be finer than the tag allows (`RoutingGrid` checks
+# the bearing cell only when there are coarse levels), so its bearing index is not read as a tag.
+
+
+@numba.njit(cache=True, inline="always")
+def key_level_nb(key, n_levels) -> int:
+    """The routing level of one packed key (the rule of `key_levels`)."""
+    if n_levels == 1:
+        return 0
+    return (((key & 0xFFFF) - KEY_OFFSET) + LEVEL_SPAN // 2) >> LEVEL_SHIFT
+
+
+def key_levels(keys: np.ndarray, n_levels: int = MAX_LEVELS) -> np.ndarray:
+    """The routing level of each key (`pack_level_cells`) of a grid of `n_levels` levels.
+    (...) -> (...) int64"""
+    keys = np.asarray(keys, dtype=np.int64)
+    if n_levels == 1:
+        return np.zeros(keys.shape, dtype=np.int64)
+    phi = (keys & 0xFFFF) - KEY_OFFSET
     return (phi + LEVEL_SPAN // 2) >> LEVEL_SHIFT
 
 
-def unpack_level_keys(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inverse of `pack_level_cells`: (levels (...), cells (..., 4)) of level-tagged keys."""
-    levels = key_levels(keys)
+def unpack_level_keys(
+    keys: np.ndarray, n_levels: int = MAX_LEVELS
+) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse of `pack_level_cells`: (levels (...), cells (..., 4)) of level-tagged keys of a
+    grid of `n_levels` levels."""
+    levels = key_levels(keys, n_levels)
     cells = unpack_keys(keys)
     cells[..., 3] -= levels << LEVEL_SHIFT
     return levels, cells

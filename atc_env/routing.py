@@ -28,12 +28,12 @@ import numpy as np
 from atc_env.grid import (
     EMPTY_KEY,
     KEY_OFFSET,
-    LEVEL_SHIFT,
     LEVEL_SPAN,
     MAX_LEVELS,
     Grid,
     KeyIndex,
     find_slot,
+    key_level_nb,
     lookup_rows,
     pack_cell,
     pack_cells,
@@ -231,10 +231,8 @@ class RoutingGrid:
         keys = _row_keys(
             np.asarray(self.table_keys), np.asarray(self.table_rows), self.weights.shape[0]
         )
-        if self.cell_table is not None:  # frozen: the arrays are read-only, the answer stays
-            keys.flags.writeable = False
-            object.__setattr__(self, "keys_by_row", keys)
-        return keys
+        keys.flags.writeable = False
+        return self._keep("keys_by_row", keys)
 
     def level_extremes(self) -> tuple[np.ndarray, np.ndarray]:
         """Smallest and largest max(w, 0) of each level's weighted cells (+inf and 0 where a
@@ -244,9 +242,14 @@ class RoutingGrid:
         found = _level_extremes(
             self.row_keys(), np.asarray(self.weights, dtype=np.float64), self.n_levels
         )
+        return self._keep("extremes", found)
+
+    def _keep(self, name: str, value):
+        """`value`, kept in field `name` if this grid is frozen (its arrays are read-only, so
+        the answer stays; `frozen` sets the cell table first)."""
         if self.cell_table is not None:
-            object.__setattr__(self, "extremes", found)
-        return found
+            object.__setattr__(self, name, value)
+        return value
 
     def cheapest_rate(self) -> float:
         """A lower bound of J_a anywhere: the sum over levels of min(default, smallest weight)."""
@@ -355,16 +358,6 @@ def _row_keys(table_keys, table_rows, n_rows):
         if table_keys[s] != EMPTY_KEY:
             out[table_rows[s]] = table_keys[s]
     return out
-
-
-@numba.njit(cache=True, inline="always")
-def key_level_nb(key, n_levels) -> int:
-    """The routing level of a packed key of a grid of `n_levels` levels (`atc_env.grid.key_levels`,
-    one key). A one-level grid's keys are all level 0: its bearing cells may be finer than the
-    level tag allows (`RoutingGrid` checks that only with coarse levels), so they are not read."""
-    if n_levels == 1:
-        return 0
-    return (((key & 0xFFFF) - KEY_OFFSET) + LEVEL_SPAN // 2) >> LEVEL_SHIFT
 
 
 @numba.njit(cache=True, nogil=True)

@@ -14,7 +14,7 @@ def level_cells(routing: RoutingGrid) -> list[np.ndarray]:
     -> [(R_l, 5) float64: ix, iy, iz, iphi, value, per level]"""
     keys, rows = np.asarray(routing.table_keys), np.asarray(routing.table_rows)
     used = keys != EMPTY_KEY
-    levels, cells = unpack_level_keys(keys[used])
+    levels, cells = unpack_level_keys(keys[used], routing.n_levels)
     w = np.maximum(np.asarray(routing.weights, dtype=np.float64)[rows[used]], 0.0)
     table = np.column_stack([cells.astype(np.float64), w])
     return [table[levels == level] for level in range(routing.n_levels)]

@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from atc_env.atomic import atomic_write_json, json_safe
 from atc_env.data.load import load_arrivals
-from irl.crossval import bootstrap_interval
+from irl.crossval import FOLDS_FILE, bootstrap_interval, read_folds
 from irl.evaluate import evaluation_planners, score_plan
 from irl.features import learner_trajectory, straight_line
 from irl.metrics import average_min_path_difference
@@ -35,16 +35,15 @@ OUT_FILE = "in_sample.json"
 SIDES = ("trained", "held_out")
 
 
-def fold_of_each(crossval: Path, flights: list) -> np.ndarray:
-    """The fold of every flight, from DIR/folds.json (matched by icao24 and start time)."""
-    saved = json.loads((crossval / "folds.json").read_text())
-    fold = {(e["icao24"], round(float(e["t0"]), 1)): e["fold"] for e in saved["flights"]}
-    try:
-        return np.array([fold[(f.icao24, round(float(f.t0), 1))] for f in flights])
-    except KeyError as err:
-        raise SystemExit(
-            f"{crossval / 'folds.json'} does not list flight {err}: drawn on other data?"
-        ) from None
+def fold_of_each(crossval: Path) -> tuple[list, np.ndarray]:
+    """The arrivals the cross-validation drew its folds from, and the fold of each: the data
+    DIR/folds.json names, checked against it by `irl.crossval.read_folds`."""
+    saved = json.loads((crossval / FOLDS_FILE).read_text())
+    flights = load_arrivals(saved["airport"], saved["data"])
+    folds = read_folds(
+        crossval, flights, saved["folds"], saved["seed"], saved["airport"], saved["data"]
+    )
+    return flights, folds
 
 
 def horizontal(states: np.ndarray) -> np.ndarray:
@@ -68,7 +67,9 @@ def score(flight, result, routing_only, spacing: float) -> dict:
     return row
 
 
-def run_fold(model: Path, flights: list, folds: np.ndarray, k: int, workers: Workers) -> dict:
+def run_fold(
+    model: Path, sha: str, flights: list, folds: np.ndarray, k: int, workers: Workers
+) -> dict:
     """Plans of fold k's model from every flight, scored, split into trained and held out."""
     _, cfg, _ = check_model_folder(model)
     routing_only = dataclasses.replace(load_cost(model), separation=None)
@@ -87,7 +88,7 @@ def run_fold(model: Path, flights: list, folds: np.ndarray, k: int, workers: Wor
             score(f, result, routing_only, cfg.spacing)
         )
     return {
-        "model_cost_sha256": file_sha256(model / COST_META_FILE),
+        "model_cost_sha256": sha,
         "max_expansions": comparison.max_expansions,
         "rows": rows,
     }
@@ -110,22 +111,21 @@ def pooled(done: list[dict], seed: int = 0) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--crossval", type=Path, required=True, help="an atc-irl crossval --out")
-    parser.add_argument("--airport", default="LFPG")
-    parser.add_argument("--workers", type=int, default=1, help="plans at once (Ray above 1)")
+    parser.add_argument("--workers", type=int, default=1, help="plans at once (threads)")
     args = parser.parse_args()
-    flights = load_arrivals(args.airport)
-    folds = fold_of_each(args.crossval, flights)
+    flights, folds = fold_of_each(args.crossval)
     path = args.crossval / OUT_FILE
     kept = json.loads(path.read_text()) if path.exists() else {"folds": {}}
     done = []
     with Workers(args.workers) as workers:
         for k in range(int(folds.max()) + 1):
             model = args.crossval / f"fold-{k}" / "model"
+            sha = file_sha256(model / COST_META_FILE)
             previous = kept["folds"].get(str(k))
-            if previous and previous["model_cost_sha256"] == file_sha256(model / COST_META_FILE):
+            if previous and previous["model_cost_sha256"] == sha:
                 done.append(previous)
                 continue
-            done.append(run_fold(model, flights, folds, k, workers))
+            done.append(run_fold(model, sha, flights, folds, k, workers))
             kept["folds"][str(k)] = done[-1]
             atomic_write_json(path, json_safe(kept))
     kept["pooled"] = pooled(done)

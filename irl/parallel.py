@@ -57,6 +57,11 @@ class Shared:
         self.ref = ref
 
 
+def _value_of(shared: Any) -> Any:
+    """What a task is handed: the object itself, or the one a `Shared` handle holds."""
+    return shared.value if isinstance(shared, Shared) else shared
+
+
 LOCAL_RAY = "local"  # the address that starts a Ray instance of `n` CPUs in this process
 
 
@@ -137,7 +142,7 @@ class Workers:
         items = list(items)
         each = each or (lambda: None)
         if not self.parallel or len(items) == 0:
-            value = shared.value if isinstance(shared, Shared) else shared
+            value = _value_of(shared)
             results = []
             for item in items:
                 results.append(fn(item, value))
@@ -154,7 +159,7 @@ class Workers:
                 if self._threads is None:
                     self._threads = ThreadPoolExecutor(self.n, thread_name_prefix="workers")
                 threads = self._threads
-            value = shared.value if isinstance(shared, Shared) else shared
+            value = _value_of(shared)
             return lambda item: threads.submit(fn, item, value)
         ray = self._start()
         with self._lock:

@@ -23,9 +23,9 @@ import numba
 import numpy as np
 
 from atc_env.airspace import Airspace
-from atc_env.routing import RoutingGrid, key_level_nb
+from atc_env.routing import RoutingGrid
 from atc_env.dynamics import DubinsAirplane
-from atc_env.grid import EMPTY_KEY, KEY_OFFSET
+from atc_env.grid import EMPTY_KEY, KEY_OFFSET, key_level_nb
 from planners.heuristics.region import goal_box
 from planners.heuristics.tables import (
     TableCache,

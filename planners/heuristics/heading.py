@@ -41,9 +41,9 @@ import numba
 import numpy as np
 
 from atc_env.airspace import Airspace
-from atc_env.routing import RoutingGrid, key_level_nb
+from atc_env.routing import RoutingGrid
 from atc_env.dynamics import DubinsAirplane
-from atc_env.grid import EMPTY_KEY, KEY_OFFSET, LEVEL_SHIFT
+from atc_env.grid import EMPTY_KEY, KEY_OFFSET, LEVEL_SHIFT, key_level_nb
 from atc_env.units import TWO_PI, wrap, wrap_angle
 from planners.heuristics.region import goal_box
 from planners.heuristics.tables import (

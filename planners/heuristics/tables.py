@@ -3,7 +3,6 @@ the rounding of their cells to whole routing cells, and the heap of their Dijkst
 
 from __future__ import annotations
 
-import threading
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
 
@@ -69,8 +68,7 @@ def clear_table_caches() -> None:
         cache.clear()
 
 
-_HELPER: list[ThreadPoolExecutor] = []  # one helper thread, started on first use
-_HELPER_LOCK = threading.Lock()
+_HELPER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="tables")  # its thread: on use
 
 
 def side_by_side(first, second):
@@ -78,10 +76,7 @@ def side_by_side(first, second):
     table's bound and guide are two Dijkstras over the same cells, compiled `nogil`, so on a
     machine with a free core a plan's tables take the time of one (a plain call's clock
     includes them); the values do not depend on it."""
-    with _HELPER_LOCK:
-        if not _HELPER:
-            _HELPER.append(ThreadPoolExecutor(max_workers=1, thread_name_prefix="tables"))
-    later = _HELPER[0].submit(second)
+    later = _HELPER.submit(second)
     return first(), later.result()
 
 

@@ -155,7 +155,7 @@ def test_bad_levels_are_named(bad, match):
 
 @pytest.mark.parametrize("seed", range(4))
 def test_level_extremes_are_each_levels_smallest_and_largest_value(seed):
-    """`level_extremes` (one compiled pass over the slots) against the dict oracle of the
+    """`level_extremes` (one compiled pass over the rows) against the dict oracle of the
     weights by level: max(w, 0) at each level's smallest and largest, negative weights read as
     0; the bounds are the sums over levels with the defaults. A frozen grid keeps its answer, a
     grid over a caller's array sees in-place changes."""
@@ -188,7 +188,8 @@ def test_level_extremes_are_each_levels_smallest_and_largest_value(seed):
 
 def test_a_one_level_grid_with_fine_bearing_cells_reads_every_key_as_level_0():
     """A one-level grid may have bearing cells finer than the coarse levels' tag allows (2 pi /
-    1024 rad): its extremes are every weight's, not those of a misread level."""
+    1024 rad): its extremes are every weight's and its drawing cells every cell, with their own
+    bearing index, not those of a misread level."""
     grid = Grid((500.0, 500.0, 250.0, 0.002))  # 3,142 bearing cells
     rng = np.random.default_rng(5)
     states = _states(rng, 500)
@@ -200,3 +201,9 @@ def test_a_one_level_grid_with_fine_bearing_cells_reads_every_key_as_level_0():
     assert smallest.shape == (1,)
     assert smallest[0] == np.maximum(weights, 0).min() and largest[0] == weights.max()
     assert routing.cheapest_rate() == np.maximum(weights, 0).min()
+    (cells,) = level_cells(routing)  # the drawings read every cell too, at level 0
+    assert cells.shape[0] == keys.shape[0]
+    np.testing.assert_array_equal(
+        np.sort(cells[:, 3]),
+        np.sort(grid.cell(states)[:, 3][np.unique(grid.key(states), return_index=True)[1]]),
+    )
