@@ -14,17 +14,22 @@ primitive a of the Dubins airplane (15),
 - whether that cheapest sequence reaches the goal region (the env terminates at the first
   sample inside it, so the arrival ends within `depth` steps);
 
-and log(1 + V(now) / L), the primitives' worth of cost still to go. The values are those of
-the planner (planners/heuristics/kernels.py): V is the larger of the heading-aware and 3-D
-tables' guides (estimates along the learned corridors) and (1 + the cheapest J_a) times the
-metres still to fly (the straight line, climb and turn bounds), so that near the goal, where
-the coarse tables are 0, the geometry still ranks the actions. Under path length alone V is
-those metres. The tables are built once per (cost, goal) and cached (planners/heuristics/).
+and log(1 + V(now) / L), the primitives' worth of cost still to go. V is the largest of the
+planner's estimates (planners/heuristics/kernels.py: the heading-aware and 3-D tables' guides
+along the learned corridors, the straight line, climb and turn bounds) and (1 + the cheapest
+J_a) times the Dubins airplane's path length to the goal pose (paper Algorithm 1,
+`dubins_airplane_heuristic_nb`). The planner's own bounds must stay admissible, so near the goal
+they aim at a virtual target and give up the goal's heading; V need not bound anything (it
+ranks actions and shapes rewards), and the path to the pose is what tells a policy where to
+turn to line up: with it, greedy on one primitive reaches the goal on 7 of the 10 evaluation
+seeds of Arrivals-v1 instead of none, and on two on all 10 instead of 7 (docs/design.md,
+"Arrivals-v1: the RL set-up"). Under path length alone V is metres. The tables are built once
+per (cost, goal) and cached (planners/heuristics/).
 
-Why a look-ahead of two: one primitive is 3 km and the turn radius 4 km, so V (a bound on
-2 km cells, blind to the approach geometry inside a cell) cannot tell which single step lines
-the aircraft up with the +-500 m, +-0.125 rad goal region: the greedy policy on one step
-circles the goal on all 10 evaluation seeds of examples/train_ppo.py, on two it reaches it.
+Why a look-ahead of two: one primitive is 3 km and the turn radius 4 km, and a descent drops
+180 m a primitive against the goal region's +-25 m: which single step lines the aircraft up
+with the +-500 m, +-25 m, +-0.125 rad region often shows only a step later, so the greedy
+policy on one step still circles the goal on 3 of the 10 seeds, on two it reaches every goal.
 
     env = CostToGoObservation(gymnasium.make("atc_env/Arrivals-v0", config={"cost": cost}))
 """
@@ -40,9 +45,13 @@ from gymnasium import spaces
 
 from atc_env.airspace import Airspace, in_goal_region
 from atc_env.envs.rewards import primitive_costs
+from planners.heuristics.dubins import dubins_airplane_heuristic_nb
 from planners.heuristics.kernels import (
+    H_CLIMB,
     H_GUIDE_ON,
     H_LINE_SCALE,
+    H_SPEED,
+    H_TURN,
     dubins_heuristic,
     greedy_guide,
     heuristic_params,
@@ -54,14 +63,18 @@ GAP_CAP = 8.0  # log(1 + gap / L) above this (a gap of ~3,000 straight primitive
 
 
 @numba.njit(cache=True, nogil=True)
-def values_nb(states, hp, guide, guide3d):
-    """V at each state (cost units): max(the tables' guides, cheapest rate x metres to fly).
-    (N, 4) -> (N,)"""
+def values_nb(states, hp, guide, guide3d, goal):
+    """V at each state (cost units): max(the tables' guides, cheapest rate x metres to fly, and
+    cheapest rate x the Dubins airplane path to the goal pose).  (N, 4), (4,) -> (N,)"""
     out = np.empty(states.shape[0])
     for n in range(states.shape[0]):
         x, y, z, phi = states[n, 0], states[n, 1], states[n, 2], states[n, 3]
+        to_pose = dubins_airplane_heuristic_nb(
+            x, y, z, phi, goal[0], goal[1], goal[2], goal[3], hp[H_SPEED], hp[H_TURN], hp[H_CLIMB]
+        )
         v = max(
-            length_bound(x, y, z, phi, hp) * hp[H_LINE_SCALE], dubins_heuristic(x, y, z, phi, hp)
+            max(length_bound(x, y, z, phi, hp), to_pose) * hp[H_LINE_SCALE],
+            dubins_heuristic(x, y, z, phi, hp),
         )
         if hp[H_GUIDE_ON] != 0.0:
             v = max(v, greedy_guide(x, y, z, phi, hp, guide, guide3d))
@@ -130,7 +143,7 @@ class LookAhead:
     def value(self, states: np.ndarray) -> np.ndarray:
         """V (cost units) at states.  (N, 4) -> (N,)"""
         s = np.ascontiguousarray(np.atleast_2d(states), dtype=np.float64)
-        return values_nb(s, self.hp, self.guide, self.guide3d)
+        return values_nb(s, self.hp, self.guide, self.guide3d, self.goal)
 
     def actions(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """For each first primitive a: q_a, the cheapest over continuations of `depth` - 1 more

@@ -9,14 +9,21 @@ actions), goal region and path cost. What v1 changes is what a learner is told (
   whether it reaches the goal; the cost still to go). They price actions under the env's cost,
   which v0's observation cannot show (where the learned corridors run); no planned action is in
   them;
-- rewards are shaped with the potential Phi = -V, V the planner's cost-to-go estimate
-  (`PlannerPotential`, the look-ahead's V), at discount `gamma` (SB3's default 0.99); any
-  potential keeps the optimal policies (Ng, Harada and Russell 1999);
+- rewards are shaped with the potential Phi = -V, V the look-ahead's cost-to-go estimate (the
+  planner's estimates and the Dubins airplane path to the goal pose; `PlannerPotential`), at
+  discount `gamma` (SB3's default 0.99); any potential keeps the optimal policies (Ng, Harada
+  and Russell 1999);
 - an arrival that ends outside the goal is charged the cost of a planned path from where it ended
   (`planners.agents.cost_to_go.PlannedCostToGo`, at most the Dubins bound): an upper bound on the
   cost still to go, so ending early never pays more than landing; such an end is reported as
   `terminated` (the charge stands for the rest of the arrival: a learner must not add a
   bootstrapped value to it), with `info["outcome"]` saying why;
+- an arrival that leaves the airspace (through its floor, its ceiling or its edge) has failed:
+  beyond the cost of a path from where it left (the Dubins bound: no path inside the airspace
+  starts there) it is charged `exit_charge` (default 1) times V at the episode's start, as if it
+  had to fly its arrival again, so that every exit returns at least one start estimate less
+  than the best landing (`info["rewards"]["exit"]`, 0 at other steps; docs/design.md,
+  "Arrivals-v1: the RL set-up");
 - rewards are divided by V at the episode's start (in metres, `info["return_scale"]` holds the
   factor): under path length the planner's arrival returns about -1 unshaped and about 0
   shaped, whatever its length; under a learned cost a few times more, V being an estimate at
@@ -27,8 +34,9 @@ actions), goal region and path cost. What v1 changes is what a learner is told (
     env = gymnasium.make("atc_env/Arrivals-v1")                          # path length
     env = gymnasium.make("atc_env/Arrivals-v1", config={"cost": irl.load_cost(DIR)})
 
-`lookahead=False`, `shaping=False`, `scale_rewards=False` and `planned_terminal=False` turn each
-change off (all four off: v0's rewards and observations, with charged ends as terminations).
+`lookahead=False`, `shaping=False`, `scale_rewards=False`, `planned_terminal=False` and
+`exit_charge=0` turn each change off (all five off: v0's rewards and observations, with charged
+ends as terminations).
 """
 
 from __future__ import annotations
@@ -46,9 +54,10 @@ from atc_env.envs.single import SingleArrivalEnv
 from planners.agents.cost_to_go import PlannedCostToGo
 from planners.agents.lookahead import CostToGoObservation, LookAhead
 
-__all__ = ["ArrivalsV1", "PlannerPotential", "TERMINAL_EXPANSIONS"]
+__all__ = ["EXIT_CHARGE", "ArrivalsV1", "PlannerPotential", "TERMINAL_EXPANSIONS"]
 
 TERMINAL_EXPANSIONS = 20_000  # budget of the planned terminal charge's plan (one per early end)
+EXIT_CHARGE = 1.0  # what leaving the airspace costs on top of its cost to go, in V(start)s
 
 
 class PlannerPotential:
@@ -76,9 +85,10 @@ class PlannerPotential:
 
 class ArrivalsV1(gymnasium.Wrapper):
     """Arrivals-v0 with look-ahead observations, planner-potential shaping, a planned terminal
-    charge and per-episode reward scaling (module docstring). Arguments as for
-    `SingleArrivalEnv` (config, render_mode, ego, overrides), plus the four switches, `gamma` (the
-    shaping discount: set it to the learner's) and `terminal_expansions`."""
+    charge, a charge for leaving the airspace and per-episode reward scaling (module docstring).
+    Arguments as for `SingleArrivalEnv` (config, render_mode, ego, overrides), plus the switches,
+    `gamma` (the shaping discount: set it to the learner's), `terminal_expansions` and
+    `exit_charge` (>= 0, in units of V at the start)."""
 
     def __init__(
         self,
@@ -92,8 +102,15 @@ class ArrivalsV1(gymnasium.Wrapper):
         planned_terminal: bool = True,
         gamma: float = 0.99,
         terminal_expansions: int = TERMINAL_EXPANSIONS,
+        exit_charge: float = EXIT_CHARGE,
         **overrides: Any,
     ) -> None:
+        if not (isinstance(exit_charge, (int, float)) and np.isfinite(exit_charge)) or (
+            exit_charge < 0
+        ):
+            raise ValueError(
+                f"exit_charge must be a finite number >= 0 (V(start)s), got {exit_charge!r}"
+            )
         base = ArrivalsConfig.build(config, **overrides)
         model = DubinsAirplane(dt=base.dt, slow_speeds=base.slow_speeds)  # the env's own
         # V: the shaping potential and the reward's scale at the start (one per env, its tables
@@ -113,23 +130,34 @@ class ArrivalsV1(gymnasium.Wrapper):
         single = SingleArrivalEnv(replace(base, **hooks), render_mode=render_mode, ego=ego)
         super().__init__(CostToGoObservation(single) if lookahead else single)
         self.scale_rewards = scale_rewards
+        self.exit_charge = float(exit_charge)
         self._value = value
         self.return_scale = 1.0
+        self._start_value = 1.0  # V at the episode's start (m), at least a metre
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
         self.return_scale = 1.0
+        core, agent = self.unwrapped.core, self.unwrapped.agent
+        if self.scale_rewards or self.exit_charge:
+            start = float(self._value(core.agent_state(agent), core.goal(agent))[0])
+            self._start_value = max(start, 1.0)
         if self.scale_rewards:
-            core, agent = self.unwrapped.core, self.unwrapped.agent
-            start_value = float(self._value(core.agent_state(agent), core.goal(agent))[0])
             # reward (reward_scale per metre) -> metres -> fractions of the start's cost to go
-            self.return_scale = 1.0 / (core.config.reward_scale * max(start_value, 1.0))
+            self.return_scale = 1.0 / (core.config.reward_scale * self._start_value)
         info["return_scale"] = self.return_scale
         return obs, info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         info["return_scale"] = self.return_scale
+        if self.exit_charge:  # a part at every step, nonzero on leaving the airspace
+            charge = 0.0
+            if info.get("outcome") == "airspace":
+                scale = self.unwrapped.core.config.reward_scale
+                charge = -scale * self.exit_charge * self._start_value
+            info["rewards"] = {**info["rewards"], "exit": charge}
+            reward = float(reward) + charge
         # A charged end is the end of the task's cost: report it as terminal (module docstring).
         return obs, float(reward) * self.return_scale, terminated or truncated, False, info
 

@@ -114,15 +114,42 @@ def test_observation_wrapper_appends_the_features_and_passes_gymnasium_checks():
             break
 
 
-def test_greedy_on_two_primitives_reaches_goals_that_one_primitive_circles():
-    """The docstring's claim: one step of look-ahead cannot line up with the goal region, two
-    can."""
+def test_greedy_on_two_primitives_reaches_every_goal_that_one_primitive_may_circle():
+    """The docstring's claims under path length: on two primitives the greedy policy reaches the
+    goal on all ten evaluation seeds; on one it circles on some (seed 1) and not others (4)."""
     import policies
 
     env = gymnasium.make("atc_env/Arrivals-v0", config={"max_cycles": 240})
     one = [policies.episode(env, policies.greedy(depth=1), s)["outcome"] for s in (1, 4)]
-    two = [policies.episode(env, policies.greedy(depth=2), s)["outcome"] for s in (1, 4)]
-    assert one == ["cycles", "cycles"] and two == ["goal", "goal"]
+    two = [policies.episode(env, policies.greedy(depth=2), s)["outcome"] for s in range(10)]
+    assert one == ["cycles", "goal"] and two == ["goal"] * 10
+
+
+def test_value_prices_the_turn_that_lines_up_with_the_goal():
+    """V is at least the Dubins airplane's path to the goal pose (planners/heuristics/dubins.py,
+    paper Algorithm 1), which the admissible bounds give up near the goal: just past the goal
+    and heading away, the aircraft must turn round, and V says so."""
+    from planners.heuristics.dubins import dubins_airplane_heuristic
+
+    goal = np.array([0.0, 0.0, 300.0, np.pi])  # landing westward
+    look = LookAhead(np.array([60_000.0, 5_000.0, 3_000.0, np.pi]), goal, None)
+    rng = np.random.default_rng(0)
+    states = np.column_stack(
+        [
+            rng.uniform(-30_000, 30_000, 300),
+            rng.uniform(-30_000, 30_000, 300),
+            rng.uniform(0, 4_000, 300),
+            rng.uniform(-np.pi, np.pi, 300),
+        ]
+    )
+    to_pose = np.array([dubins_airplane_heuristic(s, goal, look.model) for s in states])
+    values = look.value(states)
+    assert np.all(values >= to_pose - 1e-6)
+    assert np.any(values <= to_pose + 1e-6)  # and it is that path where it is the largest
+    behind = np.array([[-2_000.0, 0.0, 300.0, np.pi]])  # 2 km past the goal, flying on
+    turn_round = dubins_airplane_heuristic(behind[0], goal, look.model)
+    assert turn_round > 2 * np.pi * look.model.min_turn_radius / 2  # at least a half circle
+    assert look.value(behind)[0] == pytest.approx(turn_round, rel=1e-12)
 
 
 def test_features_use_the_env_model():

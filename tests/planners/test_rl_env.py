@@ -17,7 +17,13 @@ from planners.agents.cost_to_go import PlannedCostToGo
 from planners.agents.rl_env import TERMINAL_EXPANSIONS, ArrivalsV1, PlannerPotential
 from planners.corridor import corridor_cost
 
-OFF = {"lookahead": False, "shaping": False, "scale_rewards": False, "planned_terminal": False}
+OFF = {
+    "lookahead": False,
+    "shaping": False,
+    "scale_rewards": False,
+    "planned_terminal": False,
+    "exit_charge": 0.0,
+}
 
 
 def _episode(env, seed: int, actions: np.random.Generator, limit: int = 400):
@@ -93,6 +99,44 @@ def test_an_early_end_is_a_termination_charged_a_planned_path(lfpg_arrivals):
     charge = min(cost_to_go_bound(end, goal, env.unwrapped.core.model, cost)[0], planned[0])
     assert np.isfinite(planned[0])  # inside the airspace a plan is found: the tight bound
     assert info["rewards"]["terminal"] == pytest.approx(-1e-3 * charge, rel=1e-12)
+
+
+@pytest.mark.parametrize("charge", [1.0, 2.5])
+def test_leaving_the_airspace_costs_its_cost_to_go_plus_whole_start_values(charge):
+    # A dive leaves through the floor; the exit part is charge x V(start), the rest as without it.
+    runs = {}
+    for c in (0.0, charge):
+        env = ArrivalsV1(exit_charge=c, shaping=False)
+        env.reset(seed=2)
+        rewards, info, done = [], {}, False
+        while not done:
+            _, reward, done, _, info = env.step(6)
+            rewards.append(reward)
+        runs[c] = (rewards, info, env)
+    (plain, plain_info, _), (charged, info, env) = runs[0.0], runs[charge]
+    assert info["outcome"] == plain_info["outcome"] == "airspace"
+    assert "exit" not in plain_info["rewards"]
+    core, agent = env.unwrapped.core, env.unwrapped.agent
+    env.reset(seed=2)
+    start_value = PlannerPotential()(core.agent_state(agent), core.goal(agent))[0]
+    assert info["rewards"]["exit"] == pytest.approx(-1e-3 * charge * start_value, rel=1e-12)
+    assert charged[:-1] == plain[:-1]
+    # scaled: the exit costs `charge` on top, in units of the start's cost to go
+    assert charged[-1] - plain[-1] == pytest.approx(-charge, rel=1e-9)
+
+
+def test_an_arrival_out_of_cycles_is_not_charged_for_an_exit():
+    env = ArrivalsV1({"max_cycles": 3}, lookahead=False)
+    env.reset(seed=0)
+    for _ in range(3):
+        _, _, done, _, info = env.step(7)
+    assert done and info["outcome"] == "cycles" and info["rewards"]["exit"] == 0.0
+
+
+@pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf"), "1"])
+def test_a_bad_exit_charge_is_named(bad):
+    with pytest.raises(ValueError, match="exit_charge must be a finite number >= 0"):
+        ArrivalsV1(exit_charge=bad)
 
 
 def test_with_every_change_off_the_rewards_are_v0s():
