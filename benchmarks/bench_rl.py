@@ -84,6 +84,26 @@ def evaluate(env, policy) -> dict:
     }
 
 
+def every_n_steps(every: int, evaluate_at):
+    """An SB3 callback calling `evaluate_at(steps)` every `every` steps inside one `learn(steps)`:
+    training runs as `learn(steps)` does (in chunks of `learn` calls, DQN's exploration rate,
+    scheduled over the whole call, reached its floor after a tenth of the first chunk)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class EveryNSteps(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.due = every
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.due:
+                evaluate_at(int(self.num_timesteps))
+                self.due += every
+            return True
+
+    return EveryNSteps()
+
+
 def train_run(job: tuple) -> dict:
     """One training run: the learning curve at every evaluation, saved to `path`."""
     name, seed, steps, every, model_dir, path = job
@@ -101,8 +121,11 @@ def train_run(job: tuple) -> dict:
 
     curve, start = [], time.perf_counter()
     curve.append({"step": 0, **evaluate(test, act)})
-    while model.num_timesteps < steps:
-        model.learn(min(every, steps - model.num_timesteps), reset_num_timesteps=False)
+    model.learn(
+        steps,
+        callback=every_n_steps(every, lambda n: curve.append({"step": n, **evaluate(test, act)})),
+    )
+    if curve[-1]["step"] != model.num_timesteps:
         curve.append({"step": int(model.num_timesteps), **evaluate(test, act)})
     out = {
         "algo": name,

@@ -1,7 +1,9 @@
 """Run every benchmark script in this folder, one process each, and print their figures.
 
 Each `bench_<topic>.py` measures its part against a baseline run in the same process and
-prints figures and ratios; this runner only collects them (`make bench`).
+prints figures and ratios; this runner only collects them (`make bench`). The learning
+benchmarks (`bench_rl.py`, `bench_marl.py`) train for tens of minutes into an `--out` folder
+and are run on their own (docs/results.md, "RL from scratch on Arrivals-v1").
 """
 
 from __future__ import annotations
@@ -11,11 +13,13 @@ import sys
 import time
 from pathlib import Path
 
+LEARNING = {"bench_rl.py", "bench_marl.py"}  # run on their own: training runs into --out
+
 
 def main() -> int:
     here = Path(__file__).resolve().parent
     failures = 0
-    for script in sorted(here.glob("bench_*.py")):
+    for script in sorted(p for p in here.glob("bench_*.py") if p.name not in LEARNING):
         print(f"\n=== {script.name}", flush=True)
         start = time.perf_counter()
         completed = subprocess.run([sys.executable, str(script)], cwd=here.parent)
