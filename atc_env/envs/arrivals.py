@@ -117,10 +117,7 @@ step), `action_mask`, `time` (the clock, UNIX s).
 * v0, 2026-12-22: entries 10-12 squashed (`squash`), not divided by `GOAL_SCALE` and clipped
   (at the clip on 57-100 % of steps); same id, shape and bounds. Frames draw planned paths
   (`set_planned_path`); `cost_to_go` and `potential` hooks.
-* gymnasium `atc_env/Arrivals-v1`, 2026-12-22: v0's task set up for RL (`planners.agents.rl_env`).
-* v1, 2026-12-22 (later): the look-ahead's V (features, shaping potential, return scale) takes
-  the Dubins airplane path to the goal pose; leaving the airspace is charged `exit_charge` (1)
-  start estimates on top of its cost to go (`info["rewards"]["exit"]`). Same id and spaces.
+* `atc_env/Arrivals-v1` (gymnasium), 2026-12-22: v0 set up for RL (planners/agents/rl_env.py).
 """
 
 from __future__ import annotations

@@ -37,6 +37,12 @@ actions), goal region and path cost. What v1 changes is what a learner is told (
 `lookahead=False`, `shaping=False`, `scale_rewards=False`, `planned_terminal=False` and
 `exit_charge=0` turn each change off (all five off: v0's rewards and observations, with charged
 ends as terminations).
+
+Version history (the task's own: atc_env/envs/arrivals.py)
+* v1, 2026-12-22: first version.
+* v1, 2026-12-22, later: V (the look-ahead features, the shaping potential, the return scale)
+  also takes the Dubins airplane path to the goal pose; leaving the airspace pays
+  `exit_charge` (1) start estimates. Same id and spaces.
 """
 
 from __future__ import annotations
