@@ -29,15 +29,21 @@ OUT/summary.json, OUT/table.md and the learning curves OUT/marl_curves.png.
 from __future__ import annotations
 
 import argparse
-import json
-import multiprocessing
 import time
 from pathlib import Path
 
 import numpy as np
 
 from atc_env.atomic import atomic_write_json, atomic_write_text
-from bench_rl import iqm, iqm_interval, load  # benchmarks/: one IQM, one cost loader
+from bench_rl import (  # benchmarks/bench_rl.py: one of each for both learning benchmarks
+    cached_json,
+    iqm,
+    iqm_interval,
+    learning_curve,
+    load,
+    run_jobs,
+    save_figure,
+)
 
 AGENTS = 8
 TICK = 30.0  # s, the env's step (ArrivalsConfig.dt's default): where separation is counted
@@ -110,10 +116,17 @@ def scores(run: dict, recorded_pairs: int) -> dict:
     }
 
 
-def evaluate(cost, policy) -> dict:
-    """`policy` on the window, scored against the recordings of its agents."""
-    env = make_parallel(cost)
-    return scores(fly(env, policy), pairs_in_loss(recorded_tracks(env)))
+class Window:
+    """The evaluation window: the parallel env under `cost`, and the pairs its agents' recordings
+    lost (computed once; every evaluation flies the same window)."""
+
+    def __init__(self, cost) -> None:
+        self.env = make_parallel(cost)
+        self.recorded_pairs = pairs_in_loss(recorded_tracks(self.env))
+
+    def evaluate(self, policy) -> dict:
+        """`policy` on the window (reset), scored against the recordings of its agents."""
+        return scores(fly(self.env, policy), self.recorded_pairs)
 
 
 def train_run(job: tuple) -> dict:
@@ -133,10 +146,9 @@ def train_run(job: tuple) -> dict:
     def shared(env, obs, infos):  # one policy for every agent
         return {a: int(model.predict(obs[a], deterministic=True)[0]) for a in env.agents}
 
-    curve, start = [{"step": 0, **evaluate(cost, shared)}], time.perf_counter()
-    while model.num_timesteps < steps:
-        model.learn(min(every, steps - model.num_timesteps), reset_num_timesteps=False)
-        curve.append({"step": int(model.num_timesteps), **evaluate(cost, shared)})
+    start = time.perf_counter()
+    window = Window(cost)
+    curve = learning_curve(model, steps, every, lambda: window.evaluate(shared))
     out = {"seed": seed, "steps": steps, "seconds": time.perf_counter() - start, "curve": curve}
     atomic_write_json(path, out)  # a run file is whole or absent
     return out
@@ -157,7 +169,7 @@ def planner_reference(model_dir: str | None, max_expansions: int) -> dict:
             )
         return act_all(env, list(pilots.values()))
 
-    return evaluate(cost, planned)
+    return Window(cost).evaluate(planned)
 
 
 def summarise(runs: list[dict], planner: dict) -> dict:
@@ -221,10 +233,7 @@ def figure(summary: dict, path: Path, title: str) -> None:
         ax.set_xlabel("training steps (agent steps)")
         ax.set_ylabel(m.replace("_", " "))
     axes[-1].legend(fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, title)
 
 
 def main() -> None:
@@ -241,29 +250,16 @@ def main() -> None:
         "--planner-expansions", type=int, default=100_000, help="the planner agents' budget a plan"
     )
     args = ap.parse_args()
-    from tqdm import tqdm
-
     out = Path(args.out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     jobs = [
         (seed, args.steps, args.eval_every, args.model, out / "runs" / f"ppo-{seed}.json")
         for seed in range(args.seeds)
     ]
-    done = [json.loads(j[-1].read_text()) for j in jobs if j[-1].exists()]
-    todo = [j for j in jobs if not j[-1].exists()]
-    with tqdm(total=len(jobs), initial=len(done), desc="training runs") as bar:
-        if todo:
-            ctx = multiprocessing.get_context("spawn")
-            with ctx.Pool(max(1, args.workers)) as pool:
-                for run in pool.imap_unordered(train_run, todo):
-                    done.append(run)
-                    bar.update()
-    ref_path = out / "planner.json"
-    if ref_path.exists():
-        planner = json.loads(ref_path.read_text())
-    else:
-        planner = planner_reference(args.model, args.planner_expansions)
-        atomic_write_json(ref_path, planner)
+    done = run_jobs(train_run, jobs, args.workers)
+    planner = cached_json(
+        out / "planner.json", lambda: planner_reference(args.model, args.planner_expansions)
+    )
     summary = summarise(sorted(done, key=lambda r: r["seed"]), planner)
     atomic_write_json(out / "summary.json", summary)
     text = table(summary)

@@ -84,24 +84,31 @@ def evaluate(env, policy) -> dict:
     }
 
 
-def every_n_steps(every: int, evaluate_at):
-    """An SB3 callback calling `evaluate_at(steps)` every `every` steps inside one `learn(steps)`:
-    training runs as `learn(steps)` does (in chunks of `learn` calls, DQN's exploration rate,
-    scheduled over the whole call, reached its floor after a tenth of the first chunk)."""
+def learning_curve(model, steps: int, every: int, scores) -> list[dict]:
+    """`model.learn(steps)` with the policy scored at step 0, then every `every` steps and at
+    the end: [{"step": n, **scores()}, ...].
+
+    One `learn` call, so what SB3 schedules over a whole call (DQN's exploration rate) runs as in
+    `learn(steps)`; a chunk of `learn` calls squeezed it into each chunk. The scores are taken at
+    the start of a rollout (an SB3 callback's `_on_rollout_start`), after the update before it,
+    so the policy at step n has taken every update of its n steps: PPO is scored at the end of
+    its rollouts (10,240, 20,480, ... with 2,048-step rollouts), DQN every `every` steps."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    class EveryNSteps(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self.due = every
+    curve = [{"step": 0, **scores()}]
+
+    class Scored(BaseCallback):
+        def _on_rollout_start(self) -> None:
+            if self.num_timesteps >= curve[-1]["step"] + every:
+                curve.append({"step": int(self.num_timesteps), **scores()})
 
         def _on_step(self) -> bool:
-            if self.num_timesteps >= self.due:
-                evaluate_at(int(self.num_timesteps))
-                self.due += every
             return True
 
-    return EveryNSteps()
+    model.learn(steps, callback=Scored())
+    if curve[-1]["step"] != model.num_timesteps:
+        curve.append({"step": int(model.num_timesteps), **scores()})
+    return curve
 
 
 def train_run(job: tuple) -> dict:
@@ -119,14 +126,8 @@ def train_run(job: tuple) -> dict:
         masks = {"action_masks": info["action_mask"].astype(bool)} if masked else {}
         return int(model.predict(obs, deterministic=True, **masks)[0])
 
-    curve, start = [], time.perf_counter()
-    curve.append({"step": 0, **evaluate(test, act)})
-    model.learn(
-        steps,
-        callback=every_n_steps(every, lambda n: curve.append({"step": n, **evaluate(test, act)})),
-    )
-    if curve[-1]["step"] != model.num_timesteps:
-        curve.append({"step": int(model.num_timesteps), **evaluate(test, act)})
+    start = time.perf_counter()
+    curve = learning_curve(model, steps, every, lambda: evaluate(test, act))
     out = {
         "algo": name,
         "seed": seed,
@@ -136,6 +137,43 @@ def train_run(job: tuple) -> dict:
     }
     atomic_write_json(path, out)  # a run file is whole or absent
     return out
+
+
+def run_jobs(train_run, jobs: list[tuple], workers: int) -> list[dict]:
+    """`train_run(job)` for every job whose run file (the job's last entry) is not written yet,
+    `workers` at once in spawned processes, and the runs already written read back: the runs,
+    finished ones first. An interrupted benchmark so resumes run by run."""
+    from tqdm import tqdm
+
+    done = [json.loads(job[-1].read_text()) for job in jobs if job[-1].exists()]
+    todo = [job for job in jobs if not job[-1].exists()]
+    with tqdm(total=len(jobs), initial=len(done), desc="training runs") as bar:
+        if todo:
+            ctx = multiprocessing.get_context("spawn")
+            with ctx.Pool(max(1, workers)) as pool:
+                for run in pool.imap_unordered(train_run, todo):
+                    done.append(run)
+                    bar.update()
+    return done
+
+
+def cached_json(path: Path, compute) -> dict:
+    """The JSON at `path`, or `compute()` written there (atomically) when there is none."""
+    if path.exists():
+        return json.loads(path.read_text())
+    value = compute()
+    atomic_write_json(path, value)
+    return value
+
+
+def save_figure(fig, path: Path, title: str) -> None:
+    """A learning benchmark's figure: titled, laid out, written as PNG and closed."""
+    import matplotlib.pyplot as plt
+
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def references(model_dir: str | None) -> dict:
@@ -248,10 +286,7 @@ def figure(summary: dict, path: Path, title: str) -> None:
         ax.set_xlabel("training steps")
         ax.set_ylabel(label)
     axes[1].legend(fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, title)
 
 
 def main() -> None:
@@ -264,8 +299,6 @@ def main() -> None:
     ap.add_argument("--eval-every", type=int, default=10_000, help="steps between evaluations")
     ap.add_argument("--workers", type=int, default=1, help="training runs at once (processes)")
     args = ap.parse_args()
-    from tqdm import tqdm
-
     out = Path(args.out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     jobs = [
@@ -273,20 +306,8 @@ def main() -> None:
         for name in args.algos
         for seed in range(args.seeds)
     ]
-    done = [json.loads(j[-1].read_text()) for j in jobs if j[-1].exists()]
-    todo = [j for j in jobs if not j[-1].exists()]
-    refs_path = out / "references.json"
-    refs = json.loads(refs_path.read_text()) if refs_path.exists() else {}
-    with tqdm(total=len(jobs), initial=len(done), desc="training runs") as bar:
-        if todo:
-            ctx = multiprocessing.get_context("spawn")
-            with ctx.Pool(max(1, args.workers)) as pool:
-                for run in pool.imap_unordered(train_run, todo):
-                    done.append(run)
-                    bar.update()
-    if not refs:
-        refs = references(args.model)
-        atomic_write_json(refs_path, refs)
+    done = run_jobs(train_run, jobs, args.workers)
+    refs = cached_json(out / "references.json", lambda: references(args.model))
     summary = summarise(done, refs)
     atomic_write_json(out / "summary.json", summary)
     text = table(summary)

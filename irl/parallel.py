@@ -226,9 +226,8 @@ class Workers:
     def together(self, *calls: Callable[[], Any]) -> list:
         """[call() for call in calls], side by side when the plans run in parallel (each in a
         thread of this process whose `map` calls share the workers), one after the other
-        otherwise. Each call must be
-        independent of the others; results come back in the given order, and the first error
-        is raised."""
+        otherwise. Each call must be independent of the others; results come back in the given
+        order, and the first error is raised."""
         if not self.parallel or len(calls) < 2:
             return [call() for call in calls]
         if self.uses_ray:

@@ -2,7 +2,8 @@
 
 `check_settings` checks any of `ArrivalsConfig`'s fields against the rules below; the config
 calls it on all of them, the `fly` command on the values it passes (irl/commands/fly.py), and the
-envs' `reset` checks its `start` option with `unix_start`. A wrong type is a TypeError, a value
+envs' `reset` checks its `start` option with `unix_start`, and the env wrappers their own number
+arguments with `check_number` (planners/agents/rl_env.py). A wrong type is a TypeError, a value
 out of range a ValueError; every message names the setting and what it may be.
 
 The ranges keep every array an episode allocates small and every number finite: at most
@@ -67,7 +68,7 @@ def _figure(x: float) -> str:
     return f"{int(x):,}" if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
 
 
-def _number(
+def check_number(
     name: str, value: Any, low: float, high: float, *, open_low: bool = False, unit: str = ""
 ) -> float:
     """A finite real number in [low, high] ((low, high] with `open_low`; high may be inf); bools
@@ -217,19 +218,19 @@ def _slow_speeds(name: str, value: Any) -> None:
     _numbers(
         name,
         value,
-        lambda n, v: _number(n, v, 0.0, math.inf, open_low=True, unit="m/s"),
+        lambda n, v: check_number(n, v, 0.0, math.inf, open_low=True, unit="m/s"),
         most=MAX_SLOW_SPEEDS,
     )
 
 
 def _start_noise(name: str, value: Any) -> None:
     bounds = iter(START_NOISE_MAX)
-    _numbers(name, value, lambda n, v: _number(n, v, 0.0, next(bounds)), length=4)
+    _numbers(name, value, lambda n, v: check_number(n, v, 0.0, next(bounds)), length=4)
 
 
 def _optional_gamma(name: str, value: Any) -> None:
     if value is not None:
-        _number(name, value, 0.0, 1.0, open_low=True)
+        check_number(name, value, 0.0, 1.0, open_low=True)
 
 
 def _optional_hook(returns: str, without: str) -> Callable[[str, Any], None]:
@@ -251,30 +252,32 @@ RULES: dict[str, Callable[[str, Any], Any]] = {
     "airport": _text,
     "path": _path,
     "start": _start,
-    "duration": lambda n, v: _number(n, v, 0.0, MAX_DURATION, open_low=True, unit="s"),
+    "duration": lambda n, v: check_number(n, v, 0.0, MAX_DURATION, open_low=True, unit="s"),
     "agents": _agents,
     "fixed_agents": _flag,
     "replay_others": _flag,
-    "dt": lambda n, v: _number(n, v, *DT_RANGE, unit="s"),
+    "dt": lambda n, v: check_number(n, v, *DT_RANGE, unit="s"),
     "slow_speeds": _slow_speeds,
     "max_cycles": lambda n, v: _whole(
         n, v, 1, MAX_CYCLES, floats=True
     ),  # 50.0 steps worked before: still does
     "k_nearest": lambda n, v: _whole(n, v, 0, MAX_K_NEAREST),
-    "reward_scale": lambda n, v: _number(n, v, 0.0, MAX_REWARD_SCALE, open_low=True),
+    "reward_scale": lambda n, v: check_number(n, v, 0.0, MAX_REWARD_SCALE, open_low=True),
     "shaping_gamma": _optional_gamma,
     "cost_to_go": _optional_hook("upper bounds on the cost to go", "the Dubins bound alone"),
     "potential": _optional_hook("cost-to-go estimates", "the terminal charge"),
     "goal_tolerance": lambda n, v: _numbers(
-        n, v, lambda m, x: _number(m, x, 0.0, math.inf, open_low=True), length=4
+        n, v, lambda m, x: check_number(m, x, 0.0, math.inf, open_low=True), length=4
     ),
     "airspace": _airspace,
     "start_noise": _start_noise,
-    "separation_xy": lambda n, v: _number(n, v, 0.0, SEPARATION_XY_MAX, open_low=True, unit="m"),
-    "separation_z": lambda n, v: _number(n, v, 0.0, SEPARATION_Z_MAX, open_low=True, unit="m"),
-    "conflict_lookahead": lambda n, v: _number(n, v, 0.0, MAX_LOOKAHEAD, unit="s"),
+    "separation_xy": lambda n, v: check_number(
+        n, v, 0.0, SEPARATION_XY_MAX, open_low=True, unit="m"
+    ),
+    "separation_z": lambda n, v: check_number(n, v, 0.0, SEPARATION_Z_MAX, open_low=True, unit="m"),
+    "conflict_lookahead": lambda n, v: check_number(n, v, 0.0, MAX_LOOKAHEAD, unit="s"),
     "render_size": lambda n, v: _whole(n, v, *RENDER_SIZE_RANGE),
-    "render_radius": lambda n, v: _number(n, v, *RENDER_RADIUS_RANGE, unit="m"),
+    "render_radius": lambda n, v: check_number(n, v, *RENDER_RADIUS_RANGE, unit="m"),
     "trail_length": lambda n, v: _whole(n, v, *TRAIL_LENGTH_RANGE),
 }
 

@@ -47,6 +47,7 @@ Version history (the task's own: atc_env/envs/arrivals.py)
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import Any
 
@@ -56,6 +57,7 @@ import numpy as np
 from atc_env.airspace import Airspace
 from atc_env.dynamics import DubinsAirplane
 from atc_env.envs.config import ArrivalsConfig
+from atc_env.envs.limits import check_number
 from atc_env.envs.single import SingleArrivalEnv
 from planners.agents.cost_to_go import PlannedCostToGo
 from planners.agents.lookahead import CostToGoObservation, LookAhead
@@ -111,12 +113,7 @@ class ArrivalsV1(gymnasium.Wrapper):
         exit_charge: float = EXIT_CHARGE,
         **overrides: Any,
     ) -> None:
-        if not (isinstance(exit_charge, (int, float)) and np.isfinite(exit_charge)) or (
-            exit_charge < 0
-        ):
-            raise ValueError(
-                f"exit_charge must be a finite number >= 0 (V(start)s), got {exit_charge!r}"
-            )
+        exit_charge = check_number("exit_charge", exit_charge, 0.0, math.inf, unit="V(start)s")
         base = ArrivalsConfig.build(config, **overrides)
         model = DubinsAirplane(dt=base.dt, slow_speeds=base.slow_speeds)  # the env's own
         # V: the shaping potential and the reward's scale at the start (one per env, its tables
@@ -136,7 +133,7 @@ class ArrivalsV1(gymnasium.Wrapper):
         single = SingleArrivalEnv(replace(base, **hooks), render_mode=render_mode, ego=ego)
         super().__init__(CostToGoObservation(single) if lookahead else single)
         self.scale_rewards = scale_rewards
-        self.exit_charge = float(exit_charge)
+        self.exit_charge = exit_charge
         self._value = value
         self.return_scale = 1.0
         self._start_value = 1.0  # V at the episode's start (m), at least a metre

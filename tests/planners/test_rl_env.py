@@ -133,9 +133,19 @@ def test_an_arrival_out_of_cycles_is_not_charged_for_an_exit():
     assert done and info["outcome"] == "cycles" and info["rewards"]["exit"] == 0.0
 
 
-@pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf"), "1"])
-def test_a_bad_exit_charge_is_named(bad):
-    with pytest.raises(ValueError, match="exit_charge must be a finite number >= 0"):
+@pytest.mark.parametrize(
+    "bad, error",
+    [
+        (-1.0, ValueError),
+        (float("nan"), ValueError),
+        (float("inf"), ValueError),
+        ("1", TypeError),
+        (True, TypeError),
+    ],
+)
+def test_a_bad_exit_charge_is_named(bad, error):
+    # the env's rule for numbers (atc_env/envs/limits.py): a wrong type is a TypeError
+    with pytest.raises(error, match="exit_charge must be a finite number >= 0"):
         ArrivalsV1(exit_charge=bad)
 
 
