@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from atc_env.atomic import atomic_write_json, atomic_write_text
+from atc_env.plots import pyplot
 from bench_rl import (  # benchmarks/bench_rl.py: one of each for both learning benchmarks
     cached_json,
     iqm,
@@ -212,10 +213,7 @@ def table(summary: dict) -> str:
 
 
 def figure(summary: dict, path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axes = plt.subplots(1, 3, figsize=(14, 4))
     steps = [row["step"] for row in summary["curve"]]

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from atc_env.atomic import atomic_write_json, atomic_write_text
+from atc_env.plots import pyplot, save_png
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))  # policies.py
 
@@ -168,12 +169,9 @@ def cached_json(path: Path, compute) -> dict:
 
 def save_figure(fig, path: Path, title: str) -> None:
     """A learning benchmark's figure: titled, laid out, written as PNG and closed."""
-    import matplotlib.pyplot as plt
-
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_png(fig, path)
 
 
 def references(model_dir: str | None) -> dict:
@@ -264,10 +262,7 @@ def table(summary: dict) -> str:
 
 
 def figure(summary: dict, path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for ax, metric, label in (

@@ -44,6 +44,7 @@ from policies import dive, episode, hold, planner, uniform  # noqa: E402
 
 import atc_env  # noqa: E402,F401  (registers atc_env/Arrivals-v0)
 from atc_env.envs.rewards import max_rate  # noqa: E402
+from atc_env.plots import pyplot, save_png  # noqa: E402
 from planners.agents.lookahead import CostToGoObservation  # noqa: E402
 
 try:  # MaskablePPO where sb3-contrib is present
@@ -481,10 +482,7 @@ def train(
 
 
 def plot(result: dict, png: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     steps = [r["steps"] for r in result["curve"]]
     fig, (rate, ret) = plt.subplots(1, 2, figsize=(11, 4))
@@ -536,8 +534,7 @@ def plot(result: dict, png: Path, title: str) -> None:
         ax.legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
+    save_png(fig, png)
 
 
 def main() -> None:

@@ -26,6 +26,7 @@ import numpy as np
 from atc_env.atomic import atomic_write_json
 from atc_env.data.flight import Flight
 from atc_env.errors import InputError, read_json, require_mapping
+from atc_env.plots import pyplot, save_png
 from irl.split import Split, flight_id, route_of
 
 FOLDS_FILE = "folds.json"
@@ -210,12 +211,7 @@ def pooled_rows(fold_metrics: list[dict]) -> tuple[list[dict], list[dict]]:
 
 def plot_pooled(baseline: list[dict], learned: list[dict], title: str, path: Path) -> None:
     """Per-flight bars, learned beside path length only, flights by their learned difference."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from atc_env.atomic import atomic_write
+    plt = pyplot()
 
     order = np.argsort([r["min_path_diff_m"] for r in learned])
     x = np.arange(len(order))
@@ -240,5 +236,4 @@ def plot_pooled(baseline: list[dict], learned: list[dict], title: str, path: Pat
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=110))
-    plt.close(fig)
+    save_png(fig, path)

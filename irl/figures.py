@@ -15,24 +15,12 @@ import numpy as np
 from atc_env.atomic import atomic_write, atomic_write_bytes
 from atc_env.costs import Cost
 from atc_env.data.flight import Flight
+from atc_env.plots import pyplot, save_png
 from atc_env.routing_map import column_cheapest, level_cells
 from irl.checkpoint import StepRecord, epoch_summary
 from irl.features import learner_trajectory
 from irl.model_folder import CURVES_FILE
 from planners import PlanResult
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save_png(fig, path: Path) -> None:
-    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=110))
 
 
 def draw_evaluation_figures(
@@ -56,7 +44,7 @@ def draw_evaluation_figures(
 
 def path_difference(metrics: dict, n_flights: int, path: Path) -> None:
     """Fig. 3: the mean minimum path difference of both sides, with its standard deviation."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(4.5, 4))
     names = ["baseline", "learned"]
     means = [metrics[n]["mean_min_path_diff_m"] / 1e3 for n in names]
@@ -67,8 +55,7 @@ def path_difference(metrics: dict, n_flights: int, path: Path) -> None:
     ax.set_ylabel("average minimum path difference, km")
     ax.set_title(f"{n_flights} held-out flights (time-outs counted)", fontsize=9)
     fig.tight_layout()
-    _save_png(fig, path)
-    plt.close(fig)
+    save_png(fig, path)
 
 
 def gain_picks(metrics: dict, n: int = 2) -> list[int]:
@@ -90,7 +77,7 @@ def expert_vs_learner(
 ) -> None:
     """Fig. 5: expert versus learner in 3-D, the two held-out flights where learning helps most
     (`picks`: indices into `heldout` and the plans, by default `gain_picks(metrics)`)."""
-    plt = _pyplot()
+    plt = pyplot()
     picks = gain_picks(metrics) if picks is None else picks
     fig = plt.figure(figsize=(11, 5))
     for n, i in enumerate(picks):
@@ -112,8 +99,7 @@ def expert_vs_learner(
         ax.set_zlabel("z, km")
         ax.legend(fontsize=7)
     fig.tight_layout()
-    _save_png(fig, path)
-    plt.close(fig)
+    save_png(fig, path)
 
 
 def routing_cost_map(learned: Cost, heldout: list[Flight], path: Path) -> None:
@@ -121,7 +107,7 @@ def routing_cost_map(learned: Cost, heldout: list[Flight], path: Path) -> None:
     the held-out flights drawn over it."""
     import matplotlib
 
-    plt = _pyplot()
+    plt = pyplot()
     r = learned.routing
     base = level_cells(r)[0]  # the base level's weighted cells span the map
     fig, ax = plt.subplots(figsize=(6.5, 6))
@@ -159,13 +145,12 @@ def routing_cost_map(learned: Cost, heldout: list[Flight], path: Path) -> None:
         fontsize=8,
     )
     fig.tight_layout()
-    _save_png(fig, path)
-    plt.close(fig)
+    save_png(fig, path)
 
 
 def training_curves(records: list[StepRecord], path: Path) -> None:
     """Paper Fig. 4 in spirit: margin, time-outs, path difference and thresholds per epoch."""
-    plt = _pyplot()
+    plt = pyplot()
     rows = epoch_summary(records)
     epochs = [r["epoch"] for r in rows]
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.6))
@@ -195,8 +180,7 @@ def training_curves(records: list[StepRecord], path: Path) -> None:
     axes[3].set_xlabel("iteration")
     axes[3].legend()
     fig.tight_layout()
-    _save_png(fig, path)
-    plt.close(fig)
+    save_png(fig, path)
 
 
 def env_frame(frame: np.ndarray, path: Path) -> None:

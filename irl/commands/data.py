@@ -13,12 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
-from atc_env.atomic import atomic_write
 from atc_env.data.airports import Airport, get_airport
 from atc_env.data.cleaning import describe_drops
 from atc_env.data.flight import Flight
 from atc_env.data.load import load_arrivals_report
 from atc_env.errors import output_folder
+from atc_env.plots import pyplot, save_png
 from irl.commands.options import DataCommand
 
 
@@ -68,10 +68,7 @@ def summarize(flights: list[Flight], airport: Airport) -> dict:
 
 
 def plot_arrivals(flights: list[Flight], airport: Airport, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     counts = Counter(f.runway or "unknown" for f in flights)
     idents = sorted(counts)
@@ -130,8 +127,7 @@ def plot_arrivals(flights: list[Flight], airport: Airport, path: Path) -> None:
     fig.text(0.01, 0.01, "Data: OpenSky Network (via the traffic package)", fontsize=7, alpha=0.7)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=120))
-    plt.close(fig)
+    save_png(fig, path)
 
 
 def run(command: DataCommand) -> dict:

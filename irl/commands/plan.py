@@ -10,11 +10,11 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from atc_env.atomic import atomic_write
 from atc_env.costs import Cost
 from atc_env.data.airports import get_airport
 from atc_env.data.load import load_arrivals
 from atc_env.errors import output_folder
+from atc_env.plots import pyplot, save_png
 from irl.commands.options import PlanCommand
 from irl.model_folder import load_cost
 from planners.search.arastar import plan
@@ -66,10 +66,7 @@ def _summary(airport, index, f, r: PlanResult, cost) -> str:
 
 
 def _draw(f, r: PlanResult, png: Path, airport: str, index: int) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5.5))
     top.plot(f.x / 1e3, f.y / 1e3, color="0.3", lw=1.5, label=f"recorded {f.callsign}")
@@ -93,5 +90,4 @@ def _draw(f, r: PlanResult, png: Path, airport: str, index: int) -> None:
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    atomic_write(png, lambda fh: fig.savefig(fh, format="png", dpi=110))
-    plt.close(fig)
+    save_png(fig, png)

@@ -12,11 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from atc_env.atomic import atomic_write, atomic_write_text
+from atc_env.atomic import atomic_write_text
 from atc_env.data.airports import Airport, get_airport
 from atc_env.data.flight import Flight
 from atc_env.data.load import load_arrivals
 from atc_env.errors import output_folder
+from atc_env.plots import pyplot, save_png
 from atc_env.separation import SEPARATION_XY
 from atc_env.spacing import PHASES, recorded_spacing, spacing_table
 from atc_env.units import NM
@@ -76,10 +77,7 @@ def spacing_report(
 
 
 def _plot(records: list[dict], v_xy: float | None, airport: str, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(7, 3.8))
     bins = np.arange(0.0, 30.5, 1.0)
@@ -99,5 +97,4 @@ def _plot(records: list[dict], v_xy: float | None, airport: str, path: Path) -> 
     )
     ax.legend(fontsize=8)
     fig.tight_layout()
-    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=110))
-    plt.close(fig)
+    save_png(fig, path)
