@@ -2,8 +2,9 @@
 
 Each `bench_<topic>.py` measures its part against a baseline run in the same process and
 prints figures and ratios; this runner only collects them (`make bench`). The learning
-benchmarks (`bench_rl.py`, `bench_marl.py`) train for tens of minutes into an `--out` folder
-and are run on their own (docs/results.md, "RL from scratch on Arrivals-v1").
+benchmarks (`bench_rl.py`, `bench_marl.py`, `bench_clone.py`) train into an `--out` folder
+(tens of minutes for the first two) and are run on their own (docs/results.md, "RL from
+scratch on Arrivals-v1").
 """
 
 from __future__ import annotations
@@ -13,7 +14,8 @@ import sys
 import time
 from pathlib import Path
 
-LEARNING = {"bench_rl.py", "bench_marl.py"}  # run on their own: training runs into --out
+# run on their own: they train into --out
+LEARNING = {"bench_rl.py", "bench_marl.py", "bench_clone.py"}
 
 
 def main() -> int:

@@ -1,0 +1,133 @@
+"""Can SB3's default policy fly `atc_env/Arrivals-v1`? Greedy on the look-ahead, cloned into it.
+
+PPO from scratch does not land in Arrivals-v1 (docs/results.md, "What was tried to make PPO
+land"). This separates what the policy can represent from what PPO learns: the network PPO
+builds by default (`PPO("MlpPolicy", env)`: two tanh layers of 64) is fitted by cross-entropy
+to the look-ahead's greedy choice (the action whose two-primitive gap, observation entry
+38 + a, is smallest; masked actions carry the largest gap, so it is an allowed one), then
+flown deterministically on the evaluation seeds 0-9, as benchmarks/bench_rl.py scores its
+learners; greedy itself flies them beside it. The demonstrations fly seeds 100 on
+(other draws of the egos than the evaluation's), greedy with a share `--noise` of uniformly
+random actions so that they show recoveries; every state is labelled with the greedy choice.
+
+    python benchmarks/bench_clone.py --out runs/bench_clone                   # path length
+    python benchmarks/bench_clone.py --model runs/lfpg --out runs/bench_clone_learned
+
+Writes OUT/clone.json: the fit (accuracy on the demonstrations), the clone's and greedy's
+evaluations, per episode. Seeded: the same arguments give the same numbers on one machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from atc_env.atomic import atomic_write_json
+from bench_rl import evaluate, load, make_env  # benchmarks/bench_rl.py: the same env and scoring
+
+N_GAPS = 15  # one look-ahead gap per primitive, right after v0's observation
+
+
+def greedy_choice(obs: np.ndarray, base: int) -> int:
+    """The action with the smallest look-ahead gap (the first of equal ones)."""
+    return int(np.argmin(obs[base : base + N_GAPS]))
+
+
+def demonstrations(env, episodes: int, noise: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """States of `episodes` greedy arrivals (seeds 100...) with a share `noise` of random
+    actions, each labelled with the greedy choice.  -> (N, D) float32, (N,) int64"""
+    rng = np.random.default_rng(seed)
+    base = env.observation_space.shape[0] - (2 * N_GAPS + 1)  # v0's observation comes first
+    states, labels = [], []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=100 + episode)
+        done = False
+        while not done:
+            label = greedy_choice(obs, base)
+            states.append(obs)
+            labels.append(label)
+            action = label if rng.random() >= noise else int(rng.integers(env.action_space.n))
+            obs, _, terminated, truncated, _ = env.step(action)
+            done = terminated or truncated
+    return np.asarray(states, dtype=np.float32), np.asarray(labels, dtype=np.int64)
+
+
+def clone(env, states: np.ndarray, labels: np.ndarray, epochs: int, seed: int):
+    """SB3's default PPO policy fitted to (states, labels) by cross-entropy (Adam, 1e-3,
+    minibatches of 64): the PPO model and its accuracy on the demonstrations."""
+    import torch
+    from stable_baselines3 import PPO
+
+    model = PPO("MlpPolicy", env, seed=seed)  # the network PPO from scratch starts from
+    policy = model.policy
+    x, y = torch.as_tensor(states), torch.as_tensor(labels)
+    optimiser = torch.optim.Adam(policy.parameters(), lr=1e-3)
+    generator = torch.Generator().manual_seed(seed)
+    for _ in range(epochs):
+        order = torch.randperm(len(x), generator=generator)
+        for start in range(0, len(x), 64):
+            batch = order[start : start + 64]
+            logits = policy.get_distribution(x[batch]).distribution.logits
+            loss = torch.nn.functional.cross_entropy(logits, y[batch])
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+    with torch.no_grad():
+        chosen = policy.get_distribution(x).distribution.logits.argmax(dim=1)
+    return model, float((chosen == y).float().mean())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", required=True, help="output folder")
+    ap.add_argument("--model", default=None, help="model folder (irl.load_cost); none: length")
+    ap.add_argument("--episodes", type=int, default=60, help="demonstration arrivals")
+    ap.add_argument("--noise", type=float, default=0.2, help="share of random actions in them")
+    ap.add_argument("--epochs", type=int, default=300, help="passes over the demonstrations")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    if not 0.0 <= args.noise <= 1.0:
+        ap.error(f"--noise is a share of actions, in [0, 1]; got {args.noise}")
+    import torch
+
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(1)  # a 64-wide network: one thread is quickest, and leaves a core free
+    cost = load(args.model)
+    env, test = make_env(cost), make_env(cost, shaping=False)
+    start = time.perf_counter()
+    states, labels = demonstrations(env, args.episodes, args.noise, args.seed)
+    model, accuracy = clone(env, states, labels, args.epochs, args.seed)
+    base = test.observation_space.shape[0] - (2 * N_GAPS + 1)
+
+    def cloned(env, obs, info, rng):
+        return int(model.predict(obs, deterministic=True)[0])
+
+    def greedy(env, obs, info, rng):
+        return greedy_choice(obs, base)
+
+    result = {
+        "model": args.model,
+        "episodes": args.episodes,
+        "noise": args.noise,
+        "epochs": args.epochs,
+        "seed": args.seed,
+        "demonstration_states": int(len(labels)),
+        "accuracy_on_demonstrations": accuracy,
+        "clone": evaluate(test, cloned),
+        "greedy": evaluate(test, greedy),
+        "seconds": time.perf_counter() - start,
+    }
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out / "clone.json", result)
+    for name in ("clone", "greedy"):
+        r = result[name]
+        print(f"{name}: goal rate {r['goal_rate']:.2f}, mean return {r['mean_return']:.3f}")
+    print(f"accuracy on {len(labels)} demonstration states {accuracy:.3f}; wrote {out}/clone.json")
+
+
+if __name__ == "__main__":
+    main()
