@@ -8,8 +8,8 @@ The entry points are strings, so nothing heavy is imported until an env is made.
 The public names below are imported on first use (`atc_env.load_arrivals`, `atc_env.Cost`):
 the data wing (atc_env/data/), the environment wing (atc_env/envs/) and the modules beside them
 (units, separation, grid, dynamics, airspace, routing, costs, errors, atomic, spacing).
-`lazy_exports` gives this package, `planners` and `irl` those first-use names; it lives here,
-not in a submodule, so `import atc_env` loads no module of the package.
+`lazy_exports` gives this package, its two wings, `planners` and `irl` those first-use names;
+it lives here, not in a submodule, so `import atc_env` loads no module of the package.
 """
 
 from __future__ import annotations

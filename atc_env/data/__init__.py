@@ -21,7 +21,7 @@ Names are imported on first use (`atc_env.data.load_arrivals`), so importing the
 
 from __future__ import annotations
 
-import importlib
+from atc_env import lazy_exports
 
 _NAMES = {
     "flight": ("Flight", "FlightSplines", "Traffic", "synchronize", "ticks"),
@@ -50,15 +50,6 @@ _NAMES = {
     "airports": ("Airport", "RunwayEnd", "get_airport"),
     "geo": ("ENUFrame",),
 }
-_HOME = {name: module for module, names in _NAMES.items() for name in names}
-__all__ = sorted(_HOME)
-
-
-def __getattr__(name: str):
-    if name not in _HOME:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(importlib.import_module(f"{__name__}.{_HOME[name]}"), name)
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+_OWNERS = {name: f"{__name__}.{module}" for module, names in _NAMES.items() for name in names}
+__getattr__, __dir__ = lazy_exports(__name__, _OWNERS)
+__all__ = sorted(_OWNERS)

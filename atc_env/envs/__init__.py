@@ -12,7 +12,7 @@ env). Names are imported on first use, so importing the package loads none of th
 
 from __future__ import annotations
 
-import importlib
+from atc_env import lazy_exports
 
 _NAMES = {
     "arrivals": ("ArrivalsParallelEnv",),
@@ -21,15 +21,6 @@ _NAMES = {
     "single": ("SingleArrivalEnv",),
     "world": ("World",),
 }
-_HOME = {name: module for module, names in _NAMES.items() for name in names}
-__all__ = sorted(_HOME)
-
-
-def __getattr__(name: str):
-    if name not in _HOME:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(importlib.import_module(f"{__name__}.{_HOME[name]}"), name)
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+_OWNERS = {name: f"{__name__}.{module}" for module, names in _NAMES.items() for name in names}
+__getattr__, __dir__ = lazy_exports(__name__, _OWNERS)
+__all__ = sorted(_OWNERS)
