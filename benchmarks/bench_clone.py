@@ -26,7 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from atc_env.atomic import atomic_write_json
-from bench_rl import evaluate, load, make_env  # benchmarks/bench_rl.py: the same env and scoring
+
+# benchmarks/bench_rl.py: the same env, cost option and scoring
+from bench_rl import add_model_argument, evaluate, load, make_env
 
 N_GAPS = 15  # one look-ahead gap per primitive, right after v0's observation
 
@@ -83,7 +85,7 @@ def clone(env, states: np.ndarray, labels: np.ndarray, epochs: int, seed: int):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True, help="output folder")
-    ap.add_argument("--model", default=None, help="model folder (irl.load_cost); none: length")
+    add_model_argument(ap)
     ap.add_argument("--episodes", type=int, default=60, help="demonstration arrivals")
     ap.add_argument("--noise", type=float, default=0.2, help="share of random actions in them")
     ap.add_argument("--epochs", type=int, default=300, help="passes over the demonstrations")

@@ -37,6 +37,7 @@ import numpy as np
 from atc_env.atomic import atomic_write_json, atomic_write_text
 from atc_env.plots import pyplot
 from bench_rl import (  # benchmarks/bench_rl.py: one of each for both learning benchmarks
+    add_model_argument,
     cached_json,
     iqm,
     iqm_interval,
@@ -237,7 +238,7 @@ def figure(summary: dict, path: Path, title: str) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True, help="output folder (resumed if it has runs)")
-    ap.add_argument("--model", default=None, help="model folder (irl.load_cost); none: length")
+    add_model_argument(ap)
     ap.add_argument("--seeds", type=int, default=5, help="training seeds 0..N-1")
     ap.add_argument("--steps", type=int, default=100_000, help="agent steps per training run")
     ap.add_argument(

@@ -54,6 +54,11 @@ def load(model_dir: str | None):
     return irl.load_cost(model_dir)
 
 
+def add_model_argument(ap) -> None:
+    """`--model DIR`: the learned cost of a model folder (`load`); without it, path length."""
+    ap.add_argument("--model", default=None, help="model folder (irl.load_cost); none: length")
+
+
 def make_env(cost, **kwargs):
     import gymnasium
 
@@ -287,7 +292,7 @@ def figure(summary: dict, path: Path, title: str) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True, help="output folder (resumed if it has runs)")
-    ap.add_argument("--model", default=None, help="model folder (irl.load_cost); none: length")
+    add_model_argument(ap)
     ap.add_argument("--algos", nargs="+", choices=ALGOS, default=list(ALGOS))
     ap.add_argument("--seeds", type=int, default=5, help="training seeds 0..N-1 per algorithm")
     ap.add_argument("--steps", type=int, default=100_000, help="training steps per run")

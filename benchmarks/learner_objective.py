@@ -18,7 +18,8 @@ import argparse
 
 import numpy as np
 
-from bench_rl import EVAL_SEEDS, load, make_env  # benchmarks/bench_rl.py: the same env and seeds
+# benchmarks/bench_rl.py: the same env, cost option and seeds
+from bench_rl import EVAL_SEEDS, add_model_argument, load, make_env
 
 GAMMA = 0.99  # SB3's default discount, which Arrivals-v1's shaping also uses
 
@@ -42,7 +43,7 @@ def main() -> None:
     from policies import greedy, planner  # examples/policies.py (bench_rl puts it on the path)
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--model", default=None, help="model folder (irl.load_cost); none: length")
+    add_model_argument(ap)
     args = ap.parse_args()
     cost = load(args.model)
     env = make_env(cost)  # the training env: shaped at GAMMA, as a learner meets it
