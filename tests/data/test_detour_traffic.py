@@ -45,5 +45,5 @@ def test_recorded_tracks_are_no_shorter_than_the_dubins_airplane_path(lfpg_arriv
     model = DubinsAirplane()
     detours = np.array([BENCH.detour(f.states, model) for f in lfpg_arrivals])
     # every recorded arrival flies farther than the model's shortest path between its ends (the
-    # most direct of LFPG's: 1.02); a bug in the ratio (a 2-D length, swapped ends) breaks this
+    # most direct of LFPG's: 1.02), and most detour by more than 5%
     assert (detours >= 1.0).all() and np.median(detours) > 1.05
