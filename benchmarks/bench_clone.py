@@ -93,6 +93,8 @@ def main() -> None:
     args = ap.parse_args()
     if not 0.0 <= args.noise <= 1.0:
         ap.error(f"--noise is a share of actions, in [0, 1]; got {args.noise}")
+    if args.episodes < 1 or args.epochs < 1:
+        ap.error(f"--episodes and --epochs must be >= 1; got {args.episodes}, {args.epochs}")
     import torch
 
     torch.manual_seed(args.seed)
