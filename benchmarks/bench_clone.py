@@ -30,25 +30,31 @@ from atc_env.atomic import atomic_write_json
 # benchmarks/bench_rl.py: the same env, cost option and scoring
 from bench_rl import add_model_argument, evaluate, load, make_env
 
-N_GAPS = 15  # one look-ahead gap per primitive, right after v0's observation
+
+def gap_entries(env) -> slice:
+    """Where the look-ahead gaps sit in an Arrivals-v1 observation: after v0's entries come one
+    gap per action, one finish flag per action and V (planners/agents/lookahead.py)."""
+    n = env.action_space.n
+    base = env.observation_space.shape[0] - (2 * n + 1)
+    return slice(base, base + n)
 
 
-def greedy_choice(obs: np.ndarray, base: int) -> int:
+def greedy_choice(obs: np.ndarray, gaps: slice) -> int:
     """The action with the smallest look-ahead gap (the first of equal ones)."""
-    return int(np.argmin(obs[base : base + N_GAPS]))
+    return int(np.argmin(obs[gaps]))
 
 
 def demonstrations(env, episodes: int, noise: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """States of `episodes` greedy arrivals (seeds 100...) with a share `noise` of random
     actions, each labelled with the greedy choice.  -> (N, D) float32, (N,) int64"""
     rng = np.random.default_rng(seed)
-    base = env.observation_space.shape[0] - (2 * N_GAPS + 1)  # v0's observation comes first
+    gaps = gap_entries(env)
     states, labels = [], []
     for episode in range(episodes):
         obs, _ = env.reset(seed=100 + episode)
         done = False
         while not done:
-            label = greedy_choice(obs, base)
+            label = greedy_choice(obs, gaps)
             states.append(obs)
             labels.append(label)
             action = label if rng.random() >= noise else int(rng.integers(env.action_space.n))
@@ -99,18 +105,18 @@ def main() -> None:
 
     torch.manual_seed(args.seed)
     torch.set_num_threads(1)  # a 64-wide network: one thread is quickest, and leaves a core free
-    cost = load(args.model)
-    env, test = make_env(cost), make_env(cost, shaping=False)
+    # unshaped: the demonstrations need only observations, and the evaluation is bench_rl's
+    env = make_env(load(args.model), shaping=False)
     start = time.perf_counter()
     states, labels = demonstrations(env, args.episodes, args.noise, args.seed)
     model, accuracy = clone(env, states, labels, args.epochs, args.seed)
-    base = test.observation_space.shape[0] - (2 * N_GAPS + 1)
+    gaps = gap_entries(env)
 
     def cloned(env, obs, info, rng):
         return int(model.predict(obs, deterministic=True)[0])
 
     def greedy(env, obs, info, rng):
-        return greedy_choice(obs, base)
+        return greedy_choice(obs, gaps)
 
     result = {
         "model": args.model,
@@ -120,8 +126,8 @@ def main() -> None:
         "seed": args.seed,
         "demonstration_states": int(len(labels)),
         "accuracy_on_demonstrations": accuracy,
-        "clone": evaluate(test, cloned),
-        "greedy": evaluate(test, greedy),
+        "clone": evaluate(env, cloned),
+        "greedy": evaluate(env, greedy),
         "seconds": time.perf_counter() - start,
     }
     out = Path(args.out)

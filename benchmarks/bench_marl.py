@@ -39,6 +39,7 @@ from atc_env.plots import pyplot
 from bench_rl import (  # benchmarks/bench_rl.py: one of each for both learning benchmarks
     add_model_argument,
     cached_json,
+    cost_label,
     iqm,
     iqm_interval,
     learning_curve,
@@ -263,11 +264,11 @@ def main() -> None:
     atomic_write_json(out / "summary.json", summary)
     text = table(summary)
     atomic_write_text(out / "table.md", text)
-    cost = f"learned cost ({args.model})" if args.model else "path length"
     figure(
         summary,
         out / "marl_curves.png",
-        f"arrivals_v0.parallel_env({AGENTS} agents), SuperSuit + SB3 PPO defaults, {cost}",
+        f"arrivals_v0.parallel_env({AGENTS} agents), SuperSuit + SB3 PPO defaults, "
+        f"{cost_label(args.model)}",
     )
     print(text)
     print(f"wrote {out}/summary.json, table.md, marl_curves.png")

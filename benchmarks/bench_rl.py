@@ -59,6 +59,11 @@ def add_model_argument(ap) -> None:
     ap.add_argument("--model", default=None, help="model folder (irl.load_cost); none: length")
 
 
+def cost_label(model_dir: str | None) -> str:
+    """How a figure's title names the cost `load(model_dir)` gives."""
+    return f"learned cost ({model_dir})" if model_dir else "path length"
+
+
 def make_env(cost, **kwargs):
     import gymnasium
 
@@ -312,8 +317,7 @@ def main() -> None:
     atomic_write_json(out / "summary.json", summary)
     text = table(summary)
     atomic_write_text(out / "table.md", text)
-    cost = f"learned cost ({args.model})" if args.model else "path length"
-    figure(summary, out / "rl_curves.png", f"{ENV_ID}, SB3 defaults, {cost}")
+    figure(summary, out / "rl_curves.png", f"{ENV_ID}, SB3 defaults, {cost_label(args.model)}")
     print(text)
     print(f"wrote {out}/summary.json, table.md, rl_curves.png")
 

@@ -15,6 +15,7 @@ circle (constant 1: the hardest turn, level) that the learners settle on (docs/r
 from __future__ import annotations
 
 import argparse
+from collections import Counter
 
 import numpy as np
 
@@ -24,23 +25,9 @@ from bench_rl import EVAL_SEEDS, add_model_argument, load, make_env
 GAMMA = 0.99  # SB3's default discount, which Arrivals-v1's shaping also uses
 
 
-def returns(env, policy, seed: int) -> tuple[float, float, str]:
-    """One episode of `policy(env, obs, info, rng)`: discounted return, return, outcome."""
-    obs, info = env.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    discounted = undiscounted = 0.0
-    step, done = 0, False
-    while not done:
-        obs, reward, terminated, truncated, info = env.step(policy(env, obs, info, rng))
-        discounted += GAMMA**step * reward
-        undiscounted += reward
-        step += 1
-        done = terminated or truncated
-    return discounted, undiscounted, info["outcome"]
-
-
 def main() -> None:
-    from policies import greedy, planner  # examples/policies.py (bench_rl puts it on the path)
+    # examples/policies.py (bench_rl puts it on the path)
+    from policies import episode, greedy, planner
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     add_model_argument(ap)
@@ -55,11 +42,11 @@ def main() -> None:
     }
     print(f"{'policy':<26} {'discounted':>11} {'return':>9}  outcomes")
     for name, policy in policies.items():
-        runs = [returns(env, policy, seed) for seed in EVAL_SEEDS]
-        outcomes = {o: sum(r[2] == o for r in runs) for o in sorted({r[2] for r in runs})}
+        runs = [episode(env, policy, seed, discount=GAMMA) for seed in EVAL_SEEDS]
+        outcomes = dict(sorted(Counter(r["outcome"] for r in runs).items()))
         print(
-            f"{name:<26} {np.mean([r[0] for r in runs]):>11.3f} "
-            f"{np.mean([r[1] for r in runs]):>9.3f}  {outcomes}"
+            f"{name:<26} {np.mean([r['discounted_return'] for r in runs]):>11.3f} "
+            f"{np.mean([r['return'] for r in runs]):>9.3f}  {outcomes}"
         )
 
 

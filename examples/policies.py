@@ -25,22 +25,29 @@ DIVE = DubinsAirplane().action_index(0.0, -6.0)  # 6
 HOLD = DubinsAirplane().action_index(0.0, 0.0)  # 7
 
 
-def episode(env, policy, seed: int) -> dict:
-    """One episode of `policy(env, obs, info, rng) -> action`: return, steps, outcome."""
+def episode(env, policy, seed: int, discount: float | None = None) -> dict:
+    """One episode of `policy(env, obs, info, rng) -> action`: return, steps, outcome; with
+    `discount`, also the return discounted by it per step (what a learner of that discount
+    maximises)."""
     obs, info = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
-    total, steps, done = 0.0, 0, False
+    total, discounted, steps, done = 0.0, 0.0, 0, False
     while not done:
         obs, reward, term, trunc, info = env.step(policy(env, obs, info, rng))
         total += reward
+        if discount is not None:
+            discounted += discount**steps * reward
         steps += 1
         done = term or trunc
-    return {
+    out = {
         "return": total,
         "steps": steps,
         "outcome": info["outcome"],
         "callsign": info["callsign"],
     }
+    if discount is not None:
+        out["discounted_return"] = discounted
+    return out
 
 
 def dive(env, obs, info, rng) -> int:
