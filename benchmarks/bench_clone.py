@@ -13,8 +13,16 @@ random actions so that they show recoveries; every state is labelled with the gr
     python benchmarks/bench_clone.py --out runs/bench_clone                   # path length
     python benchmarks/bench_clone.py --model runs/lfpg --out runs/bench_clone_learned
 
+With `--finetune STEPS` the clone is then PPO's starting point: `PPO("MlpPolicy", env)` with
+SB3's defaults, its policy and value networks loaded from the clone (the value net as PPO built
+it: the clone fits only the actor), learns STEPS more in the shaped env PPO from scratch trains
+in (benchmarks/bench_rl.py), scored every `--eval-every` steps as bench_rl scores its learners.
+
+    python benchmarks/bench_clone.py --finetune 100000 --out runs/bench_clone_ft
+
 Writes OUT/clone.json: the fit (accuracy on the demonstrations), the clone's and greedy's
-evaluations, per episode. Seeded: the same arguments give the same numbers on one machine.
+evaluations, per episode, and the fine-tuning's learning curve. Seeded: the same arguments give
+the same numbers on one machine.
 """
 
 from __future__ import annotations
@@ -28,7 +36,7 @@ import numpy as np
 from atc_env.atomic import atomic_write_json
 
 # benchmarks/bench_rl.py: the same env, cost option and scoring
-from bench_rl import add_model_argument, evaluate, load, make_env
+from bench_rl import add_model_argument, evaluate, learning_curve, load, make_env
 
 
 def gap_entries(env) -> slice:
@@ -88,6 +96,20 @@ def clone(env, states: np.ndarray, labels: np.ndarray, epochs: int, seed: int):
     return model, float((chosen == y).float().mean())
 
 
+def finetune(cloned, cost, test, steps: int, every: int, seed: int) -> list[dict]:
+    """PPO with SB3's defaults from the clone's networks, `steps` steps in the shaped env,
+    flown deterministically in `test` every `every` steps: bench_rl's learning curve."""
+    from stable_baselines3 import PPO
+
+    model = PPO("MlpPolicy", make_env(cost), seed=seed)
+    model.policy.load_state_dict(cloned.policy.state_dict())
+
+    def act(env, obs, info, rng):
+        return int(model.predict(obs, deterministic=True)[0])
+
+    return learning_curve(model, steps, every, lambda: evaluate(test, act))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True, help="output folder")
@@ -96,17 +118,24 @@ def main() -> None:
     ap.add_argument("--noise", type=float, default=0.2, help="share of random actions in them")
     ap.add_argument("--epochs", type=int, default=300, help="passes over the demonstrations")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--finetune", type=int, default=0, help="PPO steps from the clone (0: none)")
+    ap.add_argument("--eval-every", type=int, default=10_000, help="steps between its scores")
     args = ap.parse_args()
     if not 0.0 <= args.noise <= 1.0:
         ap.error(f"--noise is a share of actions, in [0, 1]; got {args.noise}")
     if args.episodes < 1 or args.epochs < 1:
         ap.error(f"--episodes and --epochs must be >= 1; got {args.episodes}, {args.epochs}")
+    if args.finetune < 0 or args.eval_every < 1:
+        ap.error(
+            f"--finetune must be >= 0 and --eval-every >= 1; got {args.finetune}, {args.eval_every}"
+        )
     import torch
 
     torch.manual_seed(args.seed)
     torch.set_num_threads(1)  # a 64-wide network: one thread is quickest, and leaves a core free
     # unshaped: the demonstrations need only observations, and the evaluation is bench_rl's
-    env = make_env(load(args.model), shaping=False)
+    cost = load(args.model)
+    env = make_env(cost, shaping=False)
     start = time.perf_counter()
     states, labels = demonstrations(env, args.episodes, args.noise, args.seed)
     model, accuracy = clone(env, states, labels, args.epochs, args.seed)
@@ -128,14 +157,21 @@ def main() -> None:
         "accuracy_on_demonstrations": accuracy,
         "clone": evaluate(env, cloned),
         "greedy": evaluate(env, greedy),
-        "seconds": time.perf_counter() - start,
     }
+    if args.finetune:
+        result["finetune"] = finetune(model, cost, env, args.finetune, args.eval_every, args.seed)
+    result["seconds"] = time.perf_counter() - start
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out / "clone.json", result)
     for name in ("clone", "greedy"):
         r = result[name]
         print(f"{name}: goal rate {r['goal_rate']:.2f}, mean return {r['mean_return']:.3f}")
+    for row in result.get("finetune", []):
+        print(
+            f"PPO from the clone, {row['step']:,} steps: goal rate {row['goal_rate']:.2f}, "
+            f"mean return {row['mean_return']:.3f}"
+        )
     print(f"accuracy on {len(labels)} demonstration states {accuracy:.3f}; wrote {out}/clone.json")
 
 
