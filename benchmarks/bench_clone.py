@@ -107,7 +107,16 @@ def finetune(cloned, cost, test, steps: int, every: int, seed: int) -> list[dict
     def act(env, obs, info, rng):
         return int(model.predict(obs, deterministic=True)[0])
 
-    return learning_curve(model, steps, every, lambda: evaluate(test, act))
+    def score() -> dict:
+        row = evaluate(test, act)
+        print(  # a line a score: progress through minutes of training
+            f"PPO from the clone, {model.num_timesteps:,} of {steps:,} steps: goal rate "
+            f"{row['goal_rate']:.2f}, mean return {row['mean_return']:.3f}",
+            flush=True,
+        )
+        return row
+
+    return learning_curve(model, steps, every, score)
 
 
 def main() -> None:
@@ -167,11 +176,6 @@ def main() -> None:
     for name in ("clone", "greedy"):
         r = result[name]
         print(f"{name}: goal rate {r['goal_rate']:.2f}, mean return {r['mean_return']:.3f}")
-    for row in result.get("finetune", []):
-        print(
-            f"PPO from the clone, {row['step']:,} steps: goal rate {row['goal_rate']:.2f}, "
-            f"mean return {row['mean_return']:.3f}"
-        )
     print(f"accuracy on {len(labels)} demonstration states {accuracy:.3f}; wrote {out}/clone.json")
 
 
