@@ -99,16 +99,14 @@ def clone(env, states: np.ndarray, labels: np.ndarray, epochs: int, seed: int):
 def finetune(cloned, cost, test, steps: int, every: int, seed: int) -> list[dict]:
     """PPO with SB3's defaults from the clone's networks, `steps` steps in the shaped env,
     flown deterministically in `test` every `every` steps: bench_rl's learning curve."""
+    from policies import trained
     from stable_baselines3 import PPO
 
     model = PPO("MlpPolicy", make_env(cost), seed=seed)
     model.policy.load_state_dict(cloned.policy.state_dict())
 
-    def act(env, obs, info, rng):
-        return int(model.predict(obs, deterministic=True)[0])
-
     def score() -> dict:
-        row = evaluate(test, act)
+        row = evaluate(test, trained(model))
         print(  # a line a score: progress through minutes of training
             f"PPO from the clone, {model.num_timesteps:,} of {steps:,} steps: goal rate "
             f"{row['goal_rate']:.2f}, mean return {row['mean_return']:.3f}",
@@ -139,6 +137,7 @@ def main() -> None:
             f"--finetune must be >= 0 and --eval-every >= 1; got {args.finetune}, {args.eval_every}"
         )
     import torch
+    from policies import trained  # examples/policies.py (bench_rl puts it on the path)
 
     torch.manual_seed(args.seed)
     torch.set_num_threads(1)  # a 64-wide network: one thread is quickest, and leaves a core free
@@ -149,9 +148,6 @@ def main() -> None:
     states, labels = demonstrations(env, args.episodes, args.noise, args.seed)
     model, accuracy = clone(env, states, labels, args.epochs, args.seed)
     gaps = gap_entries(env)
-
-    def cloned(env, obs, info, rng):
-        return int(model.predict(obs, deterministic=True)[0])
 
     def greedy(env, obs, info, rng):
         return greedy_choice(obs, gaps)
@@ -164,7 +160,7 @@ def main() -> None:
         "seed": args.seed,
         "demonstration_states": int(len(labels)),
         "accuracy_on_demonstrations": accuracy,
-        "clone": evaluate(env, cloned),
+        "clone": evaluate(env, trained(model)),
         "greedy": evaluate(env, greedy),
     }
     if args.finetune:

@@ -126,17 +126,13 @@ def train_run(job: tuple) -> dict:
     """One training run: the learning curve at every evaluation, saved to `path`."""
     name, seed, steps, every, model_dir, path = job
     import torch
+    from policies import trained
 
     torch.set_num_threads(1)  # one run per core (--workers)
     cost = load(model_dir)
     env, test = make_env(cost), make_env(cost, shaping=False)
     model = algorithm(name)("MlpPolicy", env, seed=seed)
-    masked = name == "maskable_ppo"
-
-    def act(env, obs, info, rng):
-        masks = {"action_masks": info["action_mask"].astype(bool)} if masked else {}
-        return int(model.predict(obs, deterministic=True, **masks)[0])
-
+    act = trained(model, masked=name == "maskable_ppo")
     start = time.perf_counter()
     curve = learning_curve(model, steps, every, lambda: evaluate(test, act))
     out = {

@@ -50,6 +50,17 @@ def episode(env, policy, seed: int, discount: float | None = None) -> dict:
     return out
 
 
+def trained(model, masked: bool = False):
+    """A trained SB3 model as a policy for `episode`: its deterministic action; with `masked`
+    (sb3-contrib's MaskablePPO), given the env's action mask."""
+
+    def act(env, obs, info, rng) -> int:
+        masks = {"action_masks": info["action_mask"].astype(bool)} if masked else {}
+        return int(model.predict(obs, deterministic=True, **masks)[0])
+
+    return act
+
+
 def dive(env, obs, info, rng) -> int:
     return DIVE
 

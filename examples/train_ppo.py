@@ -40,7 +40,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # examples/policies.py beside this file
 
-from policies import dive, episode, hold, planner, uniform  # noqa: E402
+from policies import dive, episode, hold, planner, trained, uniform  # noqa: E402
 
 import atc_env  # noqa: E402,F401  (registers atc_env/Arrivals-v0)
 from atc_env.envs.rewards import max_rate  # noqa: E402
@@ -131,17 +131,6 @@ def make_env(
     return ChargedEnd(
         observed_env(cost, max_cycles, lookahead), factor, shaping_gamma, midway, seed
     )
-
-
-def policy_of(model):
-    """A trained model as a policy for examples/policies.episode (deterministic, masked)."""
-
-    def act(env, obs, info, rng) -> int:
-        kwargs = {"action_masks": info["action_mask"].astype(bool)} if MASKED else {}
-        action, _ = model.predict(obs, deterministic=True, **kwargs)
-        return int(action)
-
-    return act
 
 
 def nth_ego(env, n: int) -> dict:
@@ -240,7 +229,7 @@ def dagger(
 
     env = observed_env(cost, max_cycles, lookahead)
     rng = np.random.default_rng(seed)
-    clone_policy = policy_of(model)
+    clone_policy = trained(model, MASKED)
     avoid = cost is not None and cost.separation is not None
     log = []
     for r in range(rounds):
@@ -389,10 +378,10 @@ def train(
     kept: dict = {}  # the row and policy parameters `keep` ends with
 
     def log(step: int) -> None:
-        validation = evaluate(eval_env, policy_of(model), validation_seeds)
+        validation = evaluate(eval_env, trained(model, MASKED), validation_seeds)
         row = {
             "steps": step,
-            **evaluate(eval_env, policy_of(model), seeds),
+            **evaluate(eval_env, trained(model, MASKED), seeds),
             "validation_goal_rate": validation["goal_rate"],
             "validation_return": validation["mean_return"],
         }

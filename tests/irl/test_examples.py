@@ -85,7 +85,9 @@ def test_ppo_example_runs_a_few_thousand_steps(tmp_path):
     best = max(range(len(curve)), key=lambda i: (curve[i]["validation_return"], -i))
     assert result["kept"] is curve[best]
     again = train_ppo.evaluate(
-        train_ppo.observed_env(None, 60), train_ppo.policy_of(model), range(100, 102)
+        train_ppo.observed_env(None, 60),
+        train_ppo.trained(model, train_ppo.MASKED),
+        range(100, 102),
     )
     assert again["mean_return"] == result["kept"]["validation_return"]
     with pytest.raises(ValueError, match="keep must be"):
